@@ -1,0 +1,19 @@
+//! `tqlbo._native`: the thin pyo3 layer over the `tqlbo` core.
+//!
+//! One file per core module (`operators.rs`, …), array handling in `arrays.rs`, every error
+//! mapping in `error.rs`. No algorithm lives here: each function extracts arrays, releases the
+//! GIL, calls the core, and wraps the result in numpy arrays without copying it again.
+
+mod arrays;
+mod error;
+mod operators;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    error::register(m)?;
+    operators::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,26 @@
+//! # tqlbo — Laplacian mesh processing for triangle, quad and polygon meshes
+//!
+//! The core of TQ Laplacian: pure Rust, no Python. It implements the adapted Laplace–Beltrami
+//! operator for hybrid quad/triangle meshes of A. Pinzón's thesis ("An Adapted Laplacian
+//! Operator for Hybrid Quad/Triangle Meshes"; TQLBO, SIBGRAPI 2013), its n-gon extension and
+//! the standard alternatives, and the algorithms built on them.
+//!
+//! Data flows one way: flat arrays in Blender's layout ([`mesh::Mesh`]: `corner_verts`,
+//! `face_offsets`; positions as `[f64; 3]`) → operators ([`operators`]) → algorithms → new
+//! positions. Nothing here panics on bad input: every public function validates and returns
+//! [`Error`].
+//!
+//! Modules:
+//! * [`mesh`] — validated connectivity;
+//! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen);
+//! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`.
+
+pub mod error;
+pub mod geometry;
+pub mod mesh;
+pub mod operators;
+
+pub use error::{Error, Result};
+pub use geometry::Vec3;
+pub use mesh::Mesh;
+pub use operators::{laplacian, Assembler, Kind, Laplacian, MassKind};

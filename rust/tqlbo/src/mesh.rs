@@ -1,0 +1,253 @@
+//! Polygon-mesh connectivity in Blender's own layout, validated once.
+//!
+//! A mesh is `#V` vertices and `#F` faces given as two flat index arrays, exactly what
+//! `Mesh.polygons` / `Mesh.loops` hand out through `foreach_get`:
+//!
+//! * `corner_verts` — `#C` vertex indices, the corners of all faces one after the other;
+//! * `face_offsets` — `#F + 1` offsets into `corner_verts`, starting at 0 and ending at `#C`;
+//!   face `f` is `corner_verts[face_offsets[f]..face_offsets[f + 1]]`.
+//!
+//! Positions are kept apart from connectivity (geometry-central's split of mesh and geometry):
+//! an iterative algorithm re-uses one [`Mesh`] for many position arrays.
+//!
+//! What is an error and what is merely unusual:
+//! * errors ([`Error::InvalidMesh`]): an index out of range, a face with fewer than 3 corners,
+//!   a vertex repeated within one face, offsets that do not start at 0 / decrease / do not end
+//!   at `#C`, a non-finite coordinate;
+//! * supported: non-manifold edges, loose (unreferenced) vertices, several connected
+//!   components, boundaries, zero-area faces, coincident vertices.
+
+use std::borrow::Cow;
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::Vec3;
+
+/// Validated face connectivity. Borrowed from the caller's arrays where their layout allows it.
+#[derive(Debug, Clone)]
+pub struct Mesh<'a> {
+    n_vertices: usize,
+    corner_verts: Cow<'a, [u32]>,
+    face_offsets: Cow<'a, [u32]>,
+}
+
+/// Faces are validated in parallel blocks of this many.
+const VALIDATE_BLOCK: usize = 4096;
+
+impl<'a> Mesh<'a> {
+    /// Validates Blender-layout connectivity for a mesh of `n_vertices` vertices.
+    ///
+    /// The `i32` slices are re-interpreted as `u32` without a copy once every entry is known
+    /// to be non-negative.
+    pub fn new(n_vertices: usize, corner_verts: &'a [i32], face_offsets: &'a [i32]) -> Result<Self> {
+        if n_vertices > u32::MAX as usize / 2 {
+            return Err(Error::mesh(format!("{n_vertices} vertices is more than this build supports")));
+        }
+        check_offsets(face_offsets, corner_verts.len())?;
+        if let Some(c) = corner_verts.par_iter().position_first(|&v| v < 0 || v as usize >= n_vertices) {
+            let face = face_of_corner(face_offsets, c);
+            return Err(Error::mesh(format!(
+                "face {face} uses vertex {} but the mesh has {n_vertices} vertices (corner {c})",
+                corner_verts[c]
+            )));
+        }
+        let mesh = Mesh {
+            n_vertices,
+            corner_verts: Cow::Borrowed(bytemuck::cast_slice(corner_verts)),
+            face_offsets: Cow::Borrowed(bytemuck::cast_slice(face_offsets)),
+        };
+        mesh.check_repeated_vertices()?;
+        Ok(mesh)
+    }
+
+    /// Builds a mesh from owned `u32` arrays (generated meshes, tests).
+    pub fn from_vecs(n_vertices: usize, corner_verts: Vec<u32>, face_offsets: Vec<u32>) -> Result<Mesh<'static>> {
+        let cv: Vec<i32> = corner_verts.iter().map(|&v| v.min(i32::MAX as u32) as i32).collect();
+        let fo: Vec<i32> = face_offsets.iter().map(|&v| v.min(i32::MAX as u32) as i32).collect();
+        Mesh::new(n_vertices, &cv, &fo)?;
+        Ok(Mesh { n_vertices, corner_verts: Cow::Owned(corner_verts), face_offsets: Cow::Owned(face_offsets) })
+    }
+
+    /// Builds a mesh from a list of polygons (tests and small tools).
+    pub fn from_polygons<P: AsRef<[u32]>>(n_vertices: usize, polygons: &[P]) -> Result<Mesh<'static>> {
+        let mut cv = Vec::new();
+        let mut fo = vec![0u32];
+        for p in polygons {
+            cv.extend_from_slice(p.as_ref());
+            fo.push(cv.len() as u32);
+        }
+        Mesh::from_vecs(n_vertices, cv, fo)
+    }
+
+    /// A copy that owns its arrays, for objects that outlive the caller's buffers.
+    pub fn into_owned(self) -> Mesh<'static> {
+        Mesh {
+            n_vertices: self.n_vertices,
+            corner_verts: Cow::Owned(self.corner_verts.into_owned()),
+            face_offsets: Cow::Owned(self.face_offsets.into_owned()),
+        }
+    }
+
+    /// `#V`.
+    #[inline]
+    pub fn n_vertices(&self) -> usize {
+        self.n_vertices
+    }
+    /// `#F`.
+    #[inline]
+    pub fn n_faces(&self) -> usize {
+        self.face_offsets.len() - 1
+    }
+    /// `#C`, the number of face corners.
+    #[inline]
+    pub fn n_corners(&self) -> usize {
+        self.corner_verts.len()
+    }
+    /// The vertex indices of face `f`, in order.
+    #[inline]
+    pub fn face(&self, f: usize) -> &[u32] {
+        &self.corner_verts[self.face_offsets[f] as usize..self.face_offsets[f + 1] as usize]
+    }
+    /// `#C` corner vertex indices.
+    #[inline]
+    pub fn corner_verts(&self) -> &[u32] {
+        &self.corner_verts
+    }
+    /// `#F + 1` offsets.
+    #[inline]
+    pub fn face_offsets(&self) -> &[u32] {
+        &self.face_offsets
+    }
+    /// Iterates the faces in order.
+    pub fn faces(&self) -> impl Iterator<Item = &[u32]> + '_ {
+        self.face_offsets.windows(2).map(move |w| &self.corner_verts[w[0] as usize..w[1] as usize])
+    }
+
+    /// How many faces have 3, 4 and more corners.
+    pub fn face_counts(&self) -> FaceCounts {
+        let mut c = FaceCounts::default();
+        for w in self.face_offsets.windows(2) {
+            match w[1] - w[0] {
+                3 => c.triangles += 1,
+                4 => c.quads += 1,
+                _ => c.ngons += 1,
+            }
+        }
+        c
+    }
+
+    /// A cheap fingerprint of the connectivity (FNV-1a over counts, offsets and corners).
+    /// Two meshes with the same vertex, face and corner counts but different faces get
+    /// different values with overwhelming probability; used to detect stale bindings.
+    pub fn connectivity_hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: u64| {
+            for b in x.to_le_bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        eat(self.n_vertices as u64);
+        eat(self.n_faces() as u64);
+        eat(self.n_corners() as u64);
+        for &o in self.face_offsets.iter() {
+            eat(o as u64);
+        }
+        for &v in self.corner_verts.iter() {
+            eat(v as u64);
+        }
+        h
+    }
+
+    fn check_repeated_vertices(&self) -> Result<()> {
+        let nf = self.n_faces();
+        let bad = (0..nf.div_ceil(VALIDATE_BLOCK)).into_par_iter().find_map_first(|b| {
+            let mut scratch: Vec<u32> = Vec::new();
+            (b * VALIDATE_BLOCK..((b + 1) * VALIDATE_BLOCK).min(nf)).find_map(|f| {
+                let face = self.face(f);
+                repeated_vertex(face, &mut scratch).map(|v| (f, v))
+            })
+        });
+        match bad {
+            Some((f, v)) => Err(Error::mesh(format!("face {f} uses vertex {v} more than once"))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Face-type census of a mesh.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaceCounts {
+    pub triangles: usize,
+    pub quads: usize,
+    pub ngons: usize,
+}
+
+fn check_offsets(face_offsets: &[i32], n_corners: usize) -> Result<()> {
+    let Some((&first, _)) = face_offsets.split_first() else {
+        return Err(Error::mesh("face_offsets is empty: it needs one entry per face plus a final one (at least [0])"));
+    };
+    if first != 0 {
+        return Err(Error::mesh(format!("face_offsets must start at 0, it starts at {first}")));
+    }
+    let last = *face_offsets.last().unwrap();
+    if last < 0 || last as usize != n_corners {
+        return Err(Error::mesh(format!(
+            "face_offsets ends at {last} but there are {n_corners} corners in corner_verts"
+        )));
+    }
+    if let Some(f) = face_offsets.par_windows(2).position_first(|w| (w[1] as i64) - (w[0] as i64) < 3) {
+        let n = face_offsets[f + 1] as i64 - face_offsets[f] as i64;
+        return Err(if n < 0 {
+            Error::mesh(format!("face_offsets decreases at face {f} ({} then {})", face_offsets[f], face_offsets[f + 1]))
+        } else {
+            Error::mesh(format!("face {f} has {n} corners (a face needs at least 3)"))
+        });
+    }
+    Ok(())
+}
+
+/// The face a corner belongs to (for error messages), by binary search in valid offsets.
+fn face_of_corner(face_offsets: &[i32], corner: usize) -> usize {
+    face_offsets.partition_point(|&o| o as usize <= corner).saturating_sub(1)
+}
+
+fn repeated_vertex(face: &[u32], scratch: &mut Vec<u32>) -> Option<u32> {
+    if face.len() <= 16 {
+        for (i, &a) in face.iter().enumerate() {
+            if face[i + 1..].contains(&a) {
+                return Some(a);
+            }
+        }
+        None
+    } else {
+        scratch.clear();
+        scratch.extend_from_slice(face);
+        scratch.sort_unstable();
+        scratch.windows(2).find(|w| w[0] == w[1]).map(|w| w[0])
+    }
+}
+
+/// Fails on the first vertex with a NaN or infinite coordinate.
+pub fn check_positions(positions: &[Vec3]) -> Result<()> {
+    match positions.par_iter().position_first(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+        Some(v) => {
+            let p = positions[v];
+            Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])))
+        }
+        None => Ok(()),
+    }
+}
+
+/// Checks that `positions` belongs to `mesh` and is finite.
+pub fn check_geometry(mesh: &Mesh, positions: &[Vec3]) -> Result<()> {
+    if positions.len() != mesh.n_vertices() {
+        return Err(Error::mesh(format!(
+            "{} positions given for a mesh of {} vertices",
+            positions.len(),
+            mesh.n_vertices()
+        )));
+    }
+    check_positions(positions)
+}

@@ -1,0 +1,289 @@
+//! Discrete Laplace–Beltrami operators on polygon meshes: each is a symmetric, negative
+//! semi-definite stiffness matrix `C` (`#V × #V`, rows summing to zero) and a lumped mass
+//! `M` (`#V`), so that `M⁻¹ C ≈ Δ`. Sign convention as libigl's `cotmatrix`: `C_ii ≤ 0`.
+//!
+//! | [`Kind`]   | triangles | quads and n-gons                                   | file          |
+//! |------------|-----------|-----------------------------------------------------|---------------|
+//! | `Tqlbo`    | cotangent | average of the fans from every corner (thesis 3-5)   | `tqlbo.rs`    |
+//! | `Cotan`    | cotangent | cotangent of the fan from the first corner           | `cotan.rs`    |
+//! | `Uniform`  | 1 per edge| 1 per edge                                           | `uniform.rs`  |
+//! | `Polygon`  | cotangent | virtual-vertex refinement (Bunge et al. 2020)        | `polygon.rs`  |
+//!
+//! Assembly is parallel over blocks of faces: each face's kernel fills a small dense local
+//! matrix, the kept pairs are copied out, and the fixed [`Pattern`] gathers them per entry.
+//! An [`Assembler`] keeps the pattern so that repeated assemblies on one topology (smoothing
+//! iterations, contraction steps) skip the symbolic work.
+//!
+//! Degenerate elements (zero-area faces, zero-length edges, coincident or collinear corners)
+//! contribute nothing instead of NaN or infinity; the test is relative to each triangle's own
+//! size ([`crate::geometry::DEGENERATE_TRIANGLE`]). A vertex all of whose faces are degenerate
+//! has an all-zero row and zero mass; algorithms treat it as fixed.
+
+mod cotan;
+mod local;
+mod mass;
+pub mod pattern;
+pub mod polygon;
+mod tqlbo;
+mod uniform;
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+pub use mass::MassKind;
+pub use pattern::{PairLayout, Pattern};
+
+use crate::error::{Error, Result};
+use crate::geometry::Vec3;
+use crate::mesh::{check_geometry, Mesh};
+use local::Local;
+use pattern::{split_mut_at, BLOCK};
+
+/// Which discrete Laplacian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// The thesis operator (TQLBO), extended to n-gons by averaging all fan triangulations.
+    Tqlbo,
+    /// Cotangent Laplacian of the fan triangulation from each face's first corner.
+    Cotan,
+    /// Uniform (umbrella / graph) Laplacian.
+    Uniform,
+    /// Bunge et al. 2020 virtual-vertex polygon Laplacian.
+    Polygon,
+}
+
+impl Kind {
+    /// All kinds, in documentation order.
+    pub const ALL: [Kind; 4] = [Kind::Tqlbo, Kind::Cotan, Kind::Uniform, Kind::Polygon];
+
+    /// Parses `"tqlbo"`, `"cotan"`, `"uniform"` or `"polygon"`.
+    pub fn parse(s: &str) -> Result<Kind> {
+        match s {
+            "tqlbo" => Ok(Kind::Tqlbo),
+            "cotan" => Ok(Kind::Cotan),
+            "uniform" => Ok(Kind::Uniform),
+            "polygon" => Ok(Kind::Polygon),
+            _ => Err(Error::param(format!(
+                "unknown Laplacian kind {s:?}: expected \"tqlbo\", \"cotan\", \"uniform\" or \"polygon\""
+            ))),
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Tqlbo => "tqlbo",
+            Kind::Cotan => "cotan",
+            Kind::Uniform => "uniform",
+            Kind::Polygon => "polygon",
+        }
+    }
+    /// The vertex pairs a face of this kind couples.
+    pub fn layout(self) -> PairLayout {
+        match self {
+            Kind::Tqlbo | Kind::Polygon => PairLayout::Complete,
+            Kind::Cotan => PairLayout::Fan,
+            Kind::Uniform => PairLayout::Edges,
+        }
+    }
+}
+
+/// An assembled operator: stiffness `C` on a shared [`Pattern`] and lumped mass `M`.
+#[derive(Debug, Clone)]
+pub struct Laplacian {
+    pattern: Arc<Pattern>,
+    values: Vec<f64>,
+    mass: Vec<f64>,
+}
+
+impl Laplacian {
+    /// `#V`.
+    pub fn n(&self) -> usize {
+        self.pattern.n()
+    }
+    /// The sparsity pattern (CSR = CSC, sorted, diagonal included).
+    pub fn pattern(&self) -> &Arc<Pattern> {
+        &self.pattern
+    }
+    /// The stiffness values, aligned with `pattern().col_idx()`.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+    /// Lumped mass per vertex.
+    pub fn mass(&self) -> &[f64] {
+        &self.mass
+    }
+    /// Diagonal of `C` (non-positive).
+    pub fn diagonal(&self) -> Vec<f64> {
+        self.pattern.diag().iter().map(|&d| self.values[d as usize]).collect()
+    }
+    /// Row weight sums `Σ_{j≠i} C_ij = −C_ii`, the denominators of the normalized operator.
+    pub fn weight_sums(&self) -> Vec<f64> {
+        self.pattern.diag().iter().map(|&d| -self.values[d as usize]).collect()
+    }
+    /// Values of the normalized operator `D⁻¹ C` (thesis eq. 3-7; diagonal −1, rows sum to 0,
+    /// not symmetric). Rows whose weight sum is not positive (isolated or fully degenerate
+    /// vertices) stay zero.
+    pub fn normalized_values(&self) -> Vec<f64> {
+        let p = &self.pattern;
+        let mut out = self.values.clone();
+        let rp = p.row_ptr();
+        let bounds: Vec<usize> = (0..=p.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(p.n())] as usize).collect();
+        split_mut_at(&mut out, &bounds).into_par_iter().enumerate().for_each(|(b, vals)| {
+            let e0 = bounds[b];
+            for r in b * BLOCK..((b + 1) * BLOCK).min(p.n()) {
+                let d = p.diag()[r] as usize;
+                let s = -self.values[d];
+                let inv = if s > 0.0 && s.is_finite() { 1.0 / s } else { 0.0 };
+                for e in rp[r] as usize..rp[r + 1] as usize {
+                    vals[e - e0] *= inv;
+                }
+            }
+        });
+        out
+    }
+    /// `y = C x` for one scalar field.
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        let p = &self.pattern;
+        let (rp, ci, v) = (p.row_ptr(), p.col_idx(), &self.values);
+        y.par_iter_mut().enumerate().with_min_len(BLOCK).for_each(|(r, yr)| {
+            let mut s = 0.0;
+            for e in rp[r] as usize..rp[r + 1] as usize {
+                s += v[e] * x[ci[e] as usize];
+            }
+            *yr = s;
+        });
+    }
+    /// `Y = C X` for a field of points.
+    pub fn mul_points(&self, x: &[Vec3], y: &mut [Vec3]) {
+        let p = &self.pattern;
+        let (rp, ci, v) = (p.row_ptr(), p.col_idx(), &self.values);
+        y.par_iter_mut().enumerate().with_min_len(BLOCK).for_each(|(r, yr)| {
+            let mut s = [0.0; 3];
+            for e in rp[r] as usize..rp[r + 1] as usize {
+                let xc = x[ci[e] as usize];
+                for k in 0..3 {
+                    s[k] += v[e] * xc[k];
+                }
+            }
+            *yr = s;
+        });
+    }
+    /// Row indices of every stored entry (COO), matching `pattern().col_idx()`.
+    pub fn coo_rows(&self) -> Vec<i32> {
+        let rp = self.pattern.row_ptr();
+        let mut rows = vec![0i32; self.pattern.nnz()];
+        let bounds: Vec<usize> =
+            (0..=self.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(self.n())] as usize).collect();
+        split_mut_at(&mut rows, &bounds).into_par_iter().enumerate().for_each(|(b, part)| {
+            let e0 = bounds[b];
+            for r in b * BLOCK..((b + 1) * BLOCK).min(self.n()) {
+                for e in rp[r] as usize..rp[r + 1] as usize {
+                    part[e - e0] = r as i32;
+                }
+            }
+        });
+        rows
+    }
+    /// Consumes the operator into its values and mass.
+    pub fn into_parts(self) -> (Arc<Pattern>, Vec<f64>, Vec<f64>) {
+        (self.pattern, self.values, self.mass)
+    }
+}
+
+/// Assembles one kind of operator repeatedly on one topology.
+#[derive(Debug, Clone)]
+pub struct Assembler {
+    kind: Kind,
+    pattern: Arc<Pattern>,
+    n_faces: usize,
+    n_corners: usize,
+}
+
+impl Assembler {
+    /// Builds the sparsity pattern of `kind` on `mesh`.
+    pub fn new(mesh: &Mesh, kind: Kind) -> Assembler {
+        Assembler {
+            kind,
+            pattern: Arc::new(Pattern::new(mesh, kind.layout())),
+            n_faces: mesh.n_faces(),
+            n_corners: mesh.n_corners(),
+        }
+    }
+
+    /// The operator kind.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+    /// The shared sparsity pattern.
+    pub fn pattern(&self) -> &Arc<Pattern> {
+        &self.pattern
+    }
+
+    /// Assembles `C` and `M` for `positions` (`#V`, finite) on the mesh the assembler was
+    /// built for.
+    pub fn assemble(&self, mesh: &Mesh, positions: &[Vec3], mass: MassKind) -> Result<Laplacian> {
+        check_geometry(mesh, positions)?;
+        if mesh.n_faces() != self.n_faces || mesh.n_corners() != self.n_corners || mesh.n_vertices() != self.pattern.n() {
+            return Err(Error::mesh(format!(
+                "the mesh changed since the operator was set up ({} vertices, {} faces, {} corners; now {}, {}, {})",
+                self.pattern.n(),
+                self.n_faces,
+                self.n_corners,
+                mesh.n_vertices(),
+                mesh.n_faces(),
+                mesh.n_corners()
+            )));
+        }
+        let nf = mesh.n_faces();
+        let kind = self.kind;
+        let layout = kind.layout();
+        let fp = self.pattern.face_pairs();
+        let fo = mesh.face_offsets();
+        let face_blocks: Vec<usize> = (0..=nf.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(nf)).collect();
+        let pair_bounds: Vec<usize> = face_blocks.iter().map(|&f| fp[f] as usize).collect();
+        let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| fo[f] as usize).collect();
+
+        let mut pair_w = vec![0.0f64; self.pattern.n_pairs()];
+        let mut corner_m = vec![0.0f64; mesh.n_corners()];
+        let pw_parts = split_mut_at(&mut pair_w, &pair_bounds);
+        let cm_parts = split_mut_at(&mut corner_m, &corner_bounds);
+        pw_parts.into_par_iter().zip(cm_parts).enumerate().for_each_init(Local::default, |l, (b, (pw, cm))| {
+            let mut k = 0usize;
+            let mut c = 0usize;
+            for f in face_blocks[b]..face_blocks[b + 1] {
+                let face = mesh.face(f);
+                l.load(face, positions);
+                match kind {
+                    Kind::Tqlbo => tqlbo::average_of_fans(l, mass),
+                    Kind::Cotan => cotan::fan(l, mass),
+                    Kind::Uniform => uniform::mass_only(l, mass),
+                    Kind::Polygon => polygon::virtual_refinement(l, mass),
+                }
+                if mass == MassKind::Barycentric {
+                    mass::barycentric(l);
+                }
+                let n = l.n;
+                layout.for_each(n, |a, bb| {
+                    pw[k] = l.w[a * n + bb];
+                    k += 1;
+                });
+                cm[c..c + n].copy_from_slice(&l.m);
+                c += n;
+            }
+        });
+
+        let mut values = vec![0.0f64; self.pattern.nnz()];
+        self.pattern.gather_values(&pair_w, kind == Kind::Uniform, &mut values);
+        drop(pair_w);
+        let mut m = vec![0.0f64; mesh.n_vertices()];
+        self.pattern.gather_corners(&corner_m, &mut m);
+        Ok(Laplacian { pattern: self.pattern.clone(), values, mass: m })
+    }
+}
+
+/// One-shot assembly of `kind` with lumped `mass` on `mesh` at `positions`.
+pub fn laplacian(mesh: &Mesh, positions: &[Vec3], kind: Kind, mass: MassKind) -> Result<Laplacian> {
+    check_geometry(mesh, positions)?;
+    Assembler::new(mesh, kind).assemble(mesh, positions, mass)
+}

@@ -10,9 +10,17 @@ mod operators;
 
 use pyo3::prelude::*;
 
+/// Test hook: panics inside core-style work, to prove panics surface as
+/// `tqlbo.InternalError` instead of aborting the interpreter (or Blender).
+#[pyfunction]
+fn _panic_for_test(py: Python<'_>) -> PyResult<()> {
+    error::run(py, || -> tqlbo::Result<()> { panic!("deliberate test panic") })
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     error::register(m)?;
     operators::register(m)?;
     Ok(())

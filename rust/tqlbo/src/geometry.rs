@@ -61,6 +61,11 @@ impl TriangleCotan {
     /// Cotangents of the triangle `(a, b, c)`. A degenerate triangle (zero area, collinear or
     /// coincident corners, up to [`DEGENERATE_TRIANGLE`]) gives [`TriangleCotan::ZERO`], so no
     /// NaN or infinity can leave this function for finite input.
+    ///
+    /// Areas are unsigned. (Signing the triangles of a concave polygon's fans against the
+    /// polygon's normal would make the operator exact on linear functions over concave planar
+    /// polygons, but on non-planar polygons it flips twisted triangles and the operator loses
+    /// negative semi-definiteness, which every solver here relies on.)
     #[inline]
     pub fn new(a: Vec3, b: Vec3, c: Vec3) -> TriangleCotan {
         let ab = sub(b, a);

@@ -13,12 +13,14 @@
 //! Modules:
 //! * [`mesh`] — validated connectivity;
 //! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen);
-//! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`.
+//! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`;
+//! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations.
 
 pub mod error;
 pub mod geometry;
 pub mod mesh;
 pub mod operators;
+pub mod solve;
 
 pub use error::{Error, Result};
 pub use geometry::Vec3;

@@ -5,8 +5,12 @@
 //! GIL, calls the core, and wraps the result in numpy arrays without copying it again.
 
 mod arrays;
+mod brush;
+mod deform;
 mod error;
 mod operators;
+mod skeleton;
+mod smooth;
 
 use pyo3::prelude::*;
 
@@ -23,5 +27,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     error::register(m)?;
     operators::register(m)?;
+    smooth::register(m)?;
+    deform::register(m)?;
+    skeleton::register(m)?;
+    brush::register(m)?;
     Ok(())
 }

@@ -14,8 +14,10 @@
 //! * [`mesh`] — validated connectivity;
 //! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen);
 //! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`;
+//! * [`algorithms`] — smoothing/enhance, deformation, skeleton extraction, the sculpt brush;
 //! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations.
 
+pub mod algorithms;
 pub mod error;
 pub mod geometry;
 pub mod mesh;

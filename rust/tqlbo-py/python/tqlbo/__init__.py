@@ -19,10 +19,17 @@ when a linear solve fails; :class:`InternalError` for bugs (caught Rust panics).
 
 from __future__ import annotations
 
-import numpy as np
-
 from . import _native
+from ._arrays import mesh_arrays as _mesh
 from ._native import Cancelled, InternalError, MeshError, SolverError
+from .brush import *  # noqa: F401,F403  (EnhanceBrush)
+from .brush import __all__ as _brush_all
+from .deform import *  # noqa: F401,F403  (DeformBinding)
+from .deform import __all__ as _deform_all
+from .skeleton import *  # noqa: F401,F403  (skeleton)
+from .skeleton import __all__ as _skeleton_all
+from .smooth import *  # noqa: F401,F403  (smooth)
+from .smooth import __all__ as _smooth_all
 
 __version__: str = _native.__version__
 
@@ -35,42 +42,16 @@ __all__ = [
     "InternalError",
     "KINDS",
     "MASSES",
+    *_smooth_all,
+    *_deform_all,
+    *_skeleton_all,
+    *_brush_all,
 ]
 
 #: Operator kinds accepted by :func:`laplacian` (and the algorithms' ``laplacian=`` option).
 KINDS = ("tqlbo", "cotan", "uniform", "polygon")
 #: Lumped mass kinds accepted by :func:`laplacian`.
 MASSES = ("ring", "barycentric", "voronoi")
-
-
-def _positions(a, name="positions"):
-    a = np.asarray(a)
-    if a.dtype != np.float32:
-        if not np.issubdtype(a.dtype, np.number):
-            raise MeshError(f"{name} must be a numeric (N, 3) array, got dtype {a.dtype}")
-        a = np.ascontiguousarray(a, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise MeshError(f"{name} must have shape (N, 3), got {a.shape}")
-    return a
-
-
-def _indices(a, name):
-    a = np.asarray(a)
-    if a.ndim != 1:
-        raise MeshError(f"{name} must be 1-D, got shape {a.shape}")
-    if a.dtype == np.int32:
-        return np.ascontiguousarray(a)
-    if not np.issubdtype(a.dtype, np.integer):
-        if a.size == 0:
-            return np.zeros(0, dtype=np.int32)
-        raise MeshError(f"{name} must hold integers, got dtype {a.dtype}")
-    if a.size and (a.min() < np.iinfo(np.int32).min or a.max() > np.iinfo(np.int32).max):
-        raise MeshError(f"{name} has values outside the int32 range")
-    return a.astype(np.int32)
-
-
-def _mesh(positions, corner_verts, face_offsets):
-    return _positions(positions), _indices(corner_verts, "corner_verts"), _indices(face_offsets, "face_offsets")
 
 
 def laplacian(positions, corner_verts, face_offsets, kind="tqlbo", normalized=False, mass="ring"):

@@ -1,0 +1,7 @@
+//! Binding of `tqlbo::algorithms::smooth`.
+
+use pyo3::prelude::*;
+
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}

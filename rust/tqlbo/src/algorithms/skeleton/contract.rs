@@ -92,7 +92,7 @@ impl Contractor {
         // more than 1e-6; below that it is flat (or open and degenerate): measure area instead.
         let use_volume = vol.abs() > 1e-6 * area.powf(1.5);
         let measure0 = if use_volume { vol.abs() } else { area };
-        let wl0 = opts.wl0.unwrap_or_else(|| 0.1 * (n_faces.max(1) as f64).sqrt());
+        let wl0 = opts.wl0.unwrap_or_else(|| default_wl0(n_faces));
         let plan = NormalPlan::new(assembler.pattern());
         let block = if opts.wd > 0.0 { Some(Arc::new(block_pattern(&plan.product))) } else { None };
         let stop = if measure0 > 0.0 && opts.max_iterations > 0 { None } else { Some(Stop::MaxIterations) };
@@ -123,6 +123,7 @@ impl Contractor {
         }
         let o = self.opts.clone();
         let n = self.pos.len();
+        let t0 = std::time::Instant::now();
         let lap = self.assembler.assemble(&self.mesh, &self.pos, MassKind::Ring)?;
         let wh: Vec<f64> = lap
             .mass()
@@ -141,8 +142,10 @@ impl Contractor {
         let (_, mut lv, _) = lap.into_parts();
         condition_rows(self.assembler.pattern(), &mut lv, &self.ref_sum, o.row_cap, o.kind);
         let mut ltl = vec![0.0; self.plan.product.nnz()];
+        let t1 = std::time::Instant::now();
         self.plan.compute(&lv, &mut ltl);
         drop(lv);
+        let t2 = std::time::Instant::now();
         let wl2 = self.wl * self.wl;
         let new_pos = if let Some(bp) = self.block.clone() {
             let normals = vertex_normals(&self.mesh, &self.pos);
@@ -179,6 +182,9 @@ impl Contractor {
             let b: Vec<Vec3> = self.pos.iter().zip(&wh).map(|(x, w)| [w * w * x[0], w * w * x[1], w * w * x[2]]).collect();
             self.solve_points(&a, &b)?
         };
+        if std::env::var_os("TQLBO_TIMING").is_some() {
+            eprintln!("iter {}: assemble {:.3}s, LtL {:.3}s, factor+solve {:.3}s", self.iteration, (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64());
+        }
         if let Some(v) = new_pos.iter().position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
             return Err(Error::solver(format!(
                 "contraction iteration {} produced a non-finite position at vertex {v}",
@@ -418,4 +424,13 @@ fn fill_block(p: &SymPattern, bp: &SymPattern, ltl: &[f64], wl2: f64, wh: &[f64]
 #[allow(dead_code)]
 fn face_area(corners: &[Vec3]) -> f64 {
     norm(polygon_vector_area(corners))
+}
+
+/// Default `W_L,0` for a component of `n_faces` faces at unit area: `10⁻³ / Ā` with `Ā = 1/F`
+/// the mean face area. A tube of radius `r` sampled with vertex area `A_v` first contracts by
+/// `1 / (1 + (W_L A_v / r²)²)`; with `W_L ∝ 1/Ā` that rate, and so the number of iterations,
+/// does not depend on the resolution. (Au's `1/(10√Ā)` agrees at F ≈ 10⁴ and loses about one
+/// iteration per factor 4 in faces beyond.)
+pub(crate) fn default_wl0(n_faces: usize) -> f64 {
+    1e-3 * n_faces.max(1) as f64
 }

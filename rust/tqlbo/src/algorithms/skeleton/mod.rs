@@ -353,12 +353,17 @@ impl Contraction {
             if !progress(report(Stage::Surgery, 0.0)) {
                 return Err(Error::Cancelled);
             }
+            let t0 = std::time::Instant::now();
             let tris = triangulate(&c.mesh, &c.orig);
             let g = surgery::collapse(c.orig.len(), &tris, &c.con.pos, opts.shape_weight, opts.sampling_weight);
+            let t1 = std::time::Instant::now();
             if !progress(report(Stage::Refinement, 0.5)) {
                 return Err(Error::Cancelled);
             }
             let (nodes, edges, node_of, pruned) = refine::embed(&c.orig, &tris, g, opts.refine, opts.prune);
+            if std::env::var_os("TQLBO_TIMING").is_some() {
+                eprintln!("surgery {:.3}s, refine {:.3}s", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
+            }
             let offset = sk.nodes.len() as u32;
             let (nv, ne) = (nodes.len(), edges.len());
             let graph_components = refine::count_components(nv, &edges);

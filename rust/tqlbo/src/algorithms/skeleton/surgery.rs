@@ -141,16 +141,25 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
             }
         }
     }
-    let has_face = |tri: &[[u32; 3]], alive: &[bool], vf: &[Vec<u32>], u: usize, w: u32| -> bool {
-        vf[u].iter().any(|&t| alive[t as usize] && tri[t as usize].contains(&w))
+    // Does the edge still bound a live face? (Scan the shorter face list.)
+    let has_face = |tri: &[[u32; 3]], alive: &[bool], vf: &[Vec<u32>], u: usize, w: usize| -> bool {
+        let (a, b) = if vf[u].len() <= vf[w].len() { (u, w as u32) } else { (w, u as u32) };
+        vf[a].iter().any(|&t| alive[t as usize] && tri[t as usize].contains(&b))
     };
-    let mut touched: Vec<u32> = Vec::new();
     while let Some(e) = heap.pop() {
         let (i, j) = (e.from as usize, e.to as usize);
-        if ver[i] != e.ver_from || ver[j] != e.ver_to || parent[i] != i as u32 || parent[j] != j as u32 {
+        if parent[i] != i as u32 || parent[j] != j as u32 {
+            continue; // an endpoint was merged: the edge lives on under its new name
+        }
+        if ver[i] != e.ver_from || ver[j] != e.ver_to {
+            // Lazy update: the cost changed since this entry was queued; re-queue it at its
+            // current cost if the edge still exists.
+            if adj[i].binary_search(&(j as u32)).is_ok() {
+                heap.push(entry(&q, &lsum, &ver, i, j));
+            }
             continue;
         }
-        if !has_face(&tri, &alive, &vf, i, e.to) {
+        if !has_face(&tri, &alive, &vf, i, j) {
             continue;
         }
         // Collapse i → j.
@@ -172,7 +181,10 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
                 vf[j].push(t);
             }
         }
-        vf[j].retain(|&t| alive[t as usize]);
+        // Drop dead faces from j's list now and then (amortised linear).
+        if vf[j].len() > 32 && vf[j].len().is_power_of_two() {
+            vf[j].retain(|&t| alive[t as usize]);
+        }
         let nbrs = std::mem::take(&mut adj[i]);
         for &k in &nbrs {
             let ku = k as usize;
@@ -198,19 +210,24 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
         for k in 0..10 {
             q[j][k] += qi[k];
         }
-        touched.clear();
-        touched.push(j as u32);
-        touched.extend(nbrs.iter().copied().filter(|&k| k as usize != j));
-        for &v in &touched {
-            lsum[v as usize] = len_sum(&adj, v as usize);
-            ver[v as usize] = ver[v as usize].wrapping_add(1);
-        }
-        for &v in &touched {
-            let vu = v as usize;
-            for &w in &adj[vu] {
-                heap.push(entry(&q, &lsum, &ver, vu, w as usize));
+        // Costs that changed: everything at j (its quadric) and at i's former neighbours
+        // (their edge lengths). Bump versions; stale entries are re-costed when popped.
+        lsum[j] = len_sum(&adj, j);
+        ver[j] = ver[j].wrapping_add(1);
+        for &k in &nbrs {
+            let ku = k as usize;
+            if ku != j {
+                lsum[ku] = len_sum(&adj, ku);
+                ver[ku] = ver[ku].wrapping_add(1);
             }
         }
+        // The edges (k, j) that replace (k, i) need an entry under their new name.
+        for &k in &nbrs {
+            if k as usize != j {
+                heap.push(entry(&q, &lsum, &ver, k as usize, j));
+            }
+        }
+        // Keep a stale entry for every other edge of a bumped vertex: they already have one.
     }
 
     // Roots are the nodes.

@@ -4,7 +4,7 @@
 //! Blender's `foreach_get` buffers), so here a wrong array is an error, never a silent copy —
 //! except float32 positions, which are widened to float64 once.
 
-use numpy::{PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::error::MeshError;

@@ -50,14 +50,6 @@ where
     }
 }
 
-/// Catches panics in code that must hold the GIL (callbacks).
-pub fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
-    match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(r) => r,
-        Err(payload) => Err(InternalError::new_err(format!("internal error in tqlbo: {}", panic_message(&payload)))),
-    }
-}
-
 fn panic_message(payload: &Box<dyn std::any::Any + Send>) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()

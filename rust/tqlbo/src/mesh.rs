@@ -176,6 +176,58 @@ impl<'a> Mesh<'a> {
     }
 }
 
+/// The undirected edges of a mesh's faces with the number of faces using each.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EdgeTable {
+    /// `(a, b)` with `a < b`, sorted.
+    pub edges: Vec<[u32; 2]>,
+    /// Faces per edge: 1 on a boundary, 2 inside a manifold, ≥ 3 on a non-manifold fan.
+    pub face_count: Vec<u32>,
+}
+
+impl EdgeTable {
+    /// Whether each vertex touches an edge that is not shared by exactly two faces
+    /// (a boundary or a non-manifold edge).
+    pub fn boundary_vertices(&self, n_vertices: usize) -> Vec<bool> {
+        let mut b = vec![false; n_vertices];
+        for (e, &c) in self.edges.iter().zip(&self.face_count) {
+            if c != 2 {
+                b[e[0] as usize] = true;
+                b[e[1] as usize] = true;
+            }
+        }
+        b
+    }
+}
+
+impl<'a> Mesh<'a> {
+    /// All face edges with their face counts (sorted; built by a parallel sort of the
+    /// corner pairs, O(#C log #C)).
+    pub fn edge_table(&self) -> EdgeTable {
+        let mut keys: Vec<u64> = Vec::with_capacity(self.n_corners());
+        for f in self.faces() {
+            let n = f.len();
+            for i in 0..n {
+                let (a, b) = (f[i], f[(i + 1) % n]);
+                let (a, b) = if a < b { (a, b) } else { (b, a) };
+                keys.push(((a as u64) << 32) | b as u64);
+            }
+        }
+        keys.par_sort_unstable();
+        let mut t = EdgeTable::default();
+        for k in keys {
+            let e = [(k >> 32) as u32, k as u32];
+            if t.edges.last() == Some(&e) {
+                *t.face_count.last_mut().unwrap() += 1;
+            } else {
+                t.edges.push(e);
+                t.face_count.push(1);
+            }
+        }
+        t
+    }
+}
+
 /// Face-type census of a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FaceCounts {

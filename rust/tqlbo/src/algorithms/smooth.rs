@@ -1,1 +1,739 @@
-//! Implicit Laplacian smoothing and Enhance/Inflate (thesis eq. 3-8, 4-2, 4-3).
+//! Implicit Laplacian smoothing and Enhance/Inflate (thesis ch. 3–4: eq. 3-7, 3-8, 4-2, 4-3).
+//!
+//! One iteration solves the implicit diffusion step
+//!
+//! ```text
+//!     (I − |λ| W L) V' = V,        V_new = V + sign(λ) (V' − V)
+//! ```
+//!
+//! with `L` the normalized operator `D⁻¹C` (eq. 3-7, `use_normalized`) or the area-weighted
+//! one `M⁻¹C`, `W` the per-vertex weights (a vertex group; weight 0 pins a vertex), and `λ`
+//! the signed `lambda_factor`: positive smooths, negative inflates / enhances (the step is
+//! taken backwards, away from the smoothed shape).
+//!
+//! **Boundary** vertices (on an edge used by one face, or by three or more) have no curvature
+//! to flow along; following eq. 4-3 they are smoothed as a 1-D curve: the inverse-edge-length
+//! weighted average of their boundary neighbours, with factor `2 |λ_border|` (and the sign of
+//! `lambda_border`). Interior rows couple to boundary vertices but not the other way round, so
+//! the system is block triangular: the boundary curve is solved first, then the interior with
+//! the new boundary as data. Both blocks are solved in symmetric positive definite form —
+//! each row multiplied by `D_i / (|λ| w_i)` (or `M_i / (|λ| w_i)`) gives `S − C` with
+//! `S = diag(D / (|λ| W))` — by faer's sparse Cholesky (symbolic analysis kept across
+//! iterations and across calls with the same free vertices) or by Jacobi-preconditioned CG.
+//!
+//! **Solver choice** (`Solver::Auto`): the Jacobi-scaled matrix has, by Gershgorin, a condition
+//! number at most `κ = 1 + 2 |λ| max_i(w_i D_i / S_i-part)` — `1 + 2|λ|` for the normalized
+//! operator. CG then needs about `½ √κ ln(2/tol)` iterations of one mat-vec each; a sparse
+//! Cholesky costs a (super-linear) factorisation. Auto picks CG when its estimated cost is
+//! below the factorisation's (big meshes, mild λ — the common "remove a bit of noise" case)
+//! and Cholesky otherwise (large |λ|, families of shapes, small meshes); CG that does not
+//! converge within three times its estimate falls back to Cholesky.
+//!
+//! **Iterations** rebuild the operator from the current positions (true curvature flow).
+//! Blender's built-in factors once and re-solves with new right-hand sides, so its repeats
+//! never update the curvature; `update_operator = false` reproduces that.
+//!
+//! **Volume preservation** rescales the moved vertices about the centroid of the original
+//! surface so the enclosed volume (signed volume of the cones from that centroid to every
+//! face) returns to its initial value. With every vertex free and every axis enabled that is
+//! the thesis's uniform scale by `(V0/V1)^⅓`; with pinned vertices or masked axes the scale
+//! factor is found exactly (the volume is a cubic in it) so the volume is still preserved and
+//! pinned vertices and masked coordinates stay bit-identical. On an open mesh the "volume" is
+//! that cone volume, which depends on the centroid: preservation then keeps the surface from
+//! shrinking towards the centroid on average, but is not a physical volume — prefer
+//! `lambda_border` and weights to control open meshes.
+//!
+//! **Differences from Blender's Laplacian Smooth** (MOD_laplaciansmooth.cc): Blender adds a
+//! corner triangle at every polygon corner (triangles count 3×, quads 2×, so mixed meshes are
+//! weighted 3:2 and lose linear precision — TQLBO averages each face with unit weight); it locks
+//! vertices next to edges shorter than, or corner triangles smaller than, an absolute 1e-5
+//! (6% of a 100k-vertex unit sphere is frozen; here nothing is locked by size — degenerate
+//! faces simply contribute nothing, and vertices left with no weight stay put); it moves loose
+//! vertices (they stay put here); its non-normalized mode is still divided by the weight sums
+//! and then by 4× the ring area (here it is the area-weighted Laplace–Beltrami operator
+//! `M⁻¹C`, whose step on the unit sphere has the closed form radius `1/(1 + 2|λ|)`); it
+//! classifies boundary edges by vertex edge/face counts (here: edges not shared by exactly
+//! two faces). On pure-triangle and pure-quad meshes with `use_normalized` the two agree.
+
+use std::sync::Arc;
+
+use faer::sparse::linalg::solvers::SymbolicLlt;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::{norm, sub, Vec3};
+use crate::mesh::{check_geometry, Mesh};
+use crate::operators::{Assembler, Kind, Laplacian, MassKind};
+use crate::solve::{pcg, Cholesky, SymMatrix, SymPattern};
+
+/// Largest |λ| accepted. Beyond it one step already projects the mesh onto its centroid
+/// (smoothing) or doubles it about it (inflation); nothing useful remains to control.
+pub const MAX_LAMBDA: f64 = 1e5;
+/// Largest number of iterations accepted in one call.
+pub const MAX_ITERATIONS: usize = 10_000;
+/// Relative residual at which CG stops.
+const CG_TOL: f64 = 1e-10;
+
+/// Linear solver selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// Cholesky or CG, by estimated cost (see the module docs).
+    Auto,
+    Cholesky,
+    ConjugateGradient,
+}
+
+impl Solver {
+    /// Parses `"auto"`, `"cholesky"` or `"cg"`.
+    pub fn parse(s: &str) -> Result<Solver> {
+        match s {
+            "auto" => Ok(Solver::Auto),
+            "cholesky" => Ok(Solver::Cholesky),
+            "cg" => Ok(Solver::ConjugateGradient),
+            _ => Err(Error::param(format!("unknown solver {s:?}: expected \"auto\", \"cholesky\" or \"cg\""))),
+        }
+    }
+}
+
+/// Parameters of [`Smoother::smooth`]. Defaults are Blender's Laplacian Smooth defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SmoothParams {
+    /// Signed diffusion factor: > 0 smooths, < 0 inflates / enhances.
+    pub lambda_factor: f64,
+    /// Signed factor of the boundary-curve smoothing (eq. 4-3); 0 keeps boundaries fixed.
+    pub lambda_border: f64,
+    /// Number of implicit steps.
+    pub iterations: usize,
+    /// `true`: normalized operator `D⁻¹C` (eq. 3-7); `false`: area-weighted `M⁻¹C`.
+    pub use_normalized: bool,
+    /// Rescale after every step so the enclosed volume stays the initial one.
+    pub use_volume_preserve: bool,
+    /// Which coordinates are written back.
+    pub axes: [bool; 3],
+    /// Rebuild the operator from the current positions at every iteration (`false`: keep
+    /// the first one, as Blender's built-in does).
+    pub update_operator: bool,
+    pub solver: Solver,
+    /// Lumped mass of the area-weighted operator (unused when normalized).
+    pub mass: MassKind,
+}
+
+impl Default for SmoothParams {
+    fn default() -> Self {
+        SmoothParams {
+            lambda_factor: 0.01,
+            lambda_border: 0.01,
+            iterations: 1,
+            use_normalized: true,
+            use_volume_preserve: true,
+            axes: [true; 3],
+            update_operator: true,
+            solver: Solver::Auto,
+            mass: MassKind::Voronoi,
+        }
+    }
+}
+
+impl SmoothParams {
+    fn validate(&self) -> Result<()> {
+        for (name, v) in [("lambda_factor", self.lambda_factor), ("lambda_border", self.lambda_border)] {
+            if !v.is_finite() {
+                return Err(Error::param(format!("{name} must be a finite number, got {v}")));
+            }
+            if v.abs() > MAX_LAMBDA {
+                return Err(Error::param(format!(
+                    "{name} = {v:e} is outside the supported range ±{MAX_LAMBDA:e}: one step at that \
+                     strength collapses the mesh onto its centroid (or doubles it); use a smaller \
+                     factor and more iterations"
+                )));
+            }
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return Err(Error::param(format!("iterations = {} is more than {MAX_ITERATIONS}", self.iterations)));
+        }
+        Ok(())
+    }
+}
+
+/// Progress of a running smooth: called before each iteration; return `false` to cancel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    pub iteration: usize,
+    pub iterations: usize,
+}
+
+/// What a smooth did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SmoothReport {
+    pub iterations: usize,
+    /// `"cholesky"`, `"cg"`, or `"none"` (nothing to solve).
+    pub solver: &'static str,
+    /// CG iterations summed over all solves.
+    pub cg_iterations: usize,
+    /// Vertices that could move (weight > 0, with faces, not degenerate).
+    pub free_vertices: usize,
+    /// Free vertices on a boundary or non-manifold edge.
+    pub boundary_vertices: usize,
+    /// Signed cone volume from the original centroid, before and after.
+    pub volume_before: f64,
+    pub volume_after: f64,
+}
+
+/// Smoothing state for one topology: the operator's pattern, boundary classification and the
+/// symbolic factorisations, reused across iterations and calls.
+pub struct Smoother {
+    mesh: Mesh<'static>,
+    assembler: Assembler,
+    is_boundary: Vec<bool>,
+    has_face: Vec<bool>,
+    /// Edges not shared by exactly two faces.
+    boundary_edges: Vec<[u32; 2]>,
+    interior_cache: Option<(Vec<u32>, Arc<Block>)>,
+}
+
+/// The free-vertex block of a symmetric system restricted from a larger pattern.
+struct Block {
+    /// Global vertex id of each unknown.
+    vertices: Vec<u32>,
+    /// Pattern of the block.
+    pattern: Arc<SymPattern>,
+    /// For each block entry, where its coefficient comes from (a Laplacian entry or an edge).
+    src: Vec<u32>,
+    /// Couplings to fixed vertices: (block row, global vertex, source).
+    coupling: Vec<(u32, u32, u32)>,
+    symbolic: std::sync::OnceLock<SymbolicLlt<u32>>,
+}
+
+impl Smoother {
+    /// Prepares smoothing of `mesh` with the operator `kind`.
+    pub fn new(mesh: Mesh<'_>, kind: Kind) -> Smoother {
+        let mesh = mesh.into_owned();
+        let assembler = Assembler::new(&mesh, kind);
+        let table = mesh.edge_table();
+        let is_boundary = table.boundary_vertices(mesh.n_vertices());
+        let boundary_edges =
+            table.edges.iter().zip(&table.face_count).filter(|(_, &c)| c != 2).map(|(e, _)| *e).collect();
+        let mut has_face = vec![false; mesh.n_vertices()];
+        for &v in mesh.corner_verts() {
+            has_face[v as usize] = true;
+        }
+        Smoother { mesh, assembler, is_boundary, has_face, boundary_edges, interior_cache: None }
+    }
+
+    /// The mesh being smoothed.
+    pub fn mesh(&self) -> &Mesh<'static> {
+        &self.mesh
+    }
+
+    /// Smooths (or inflates) `positions`. `weights` (`#V`, clamped to [0, 1]; `None` = all 1)
+    /// scale λ per vertex. Returns the new positions; `positions` is not modified.
+    pub fn smooth(
+        &mut self,
+        positions: &[Vec3],
+        weights: Option<&[f64]>,
+        params: &SmoothParams,
+        progress: &mut dyn FnMut(Progress) -> bool,
+    ) -> Result<(Vec<Vec3>, SmoothReport)> {
+        params.validate()?;
+        check_geometry(&self.mesh, positions)?;
+        let n = self.mesh.n_vertices();
+        if self.mesh.n_faces() == 0 {
+            return Err(Error::mesh("nothing to smooth: the mesh has no faces (only loose vertices or edges)"));
+        }
+        let w = clamp_weights(weights, n)?;
+        let lam = params.lambda_factor.abs();
+        let lam_b = params.lambda_border.abs();
+        let mut report = SmoothReport { solver: "none", ..Default::default() };
+        let mut x: Vec<Vec3> = positions.to_vec();
+        let centroid = face_centroid(&x, &self.has_face);
+        let v0 = signed_volume(&self.mesh, &x, centroid);
+        report.volume_before = v0;
+        report.volume_after = v0;
+        if params.iterations == 0 || (lam == 0.0 && lam_b == 0.0) || !params.axes.iter().any(|&a| a) {
+            return Ok((x, report));
+        }
+
+        // Free sets. Interior vertices need a positive weight and λ ≠ 0; boundary vertices
+        // a positive weight and λ_border ≠ 0. Degenerate ones are dropped per assembly.
+        let interior_free: Vec<bool> =
+            (0..n).map(|i| self.has_face[i] && !self.is_boundary[i] && w[i] > 0.0 && lam > 0.0).collect();
+        let boundary_free: Vec<bool> =
+            (0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0).collect();
+
+        let mass_kind = params.mass;
+        let mut op: Option<Laplacian> = None;
+        let mut chol: Option<Cholesky> = None;
+        let mut boundary_chol: Option<Cholesky> = None;
+        for it in 0..params.iterations {
+            if !progress(Progress { iteration: it, iterations: params.iterations }) {
+                return Err(Error::Cancelled);
+            }
+            let rebuild = params.update_operator || op.is_none();
+            if rebuild {
+                op = Some(self.assembler.assemble(&self.mesh, &x, mass_kind)?);
+            }
+            let l = op.as_ref().unwrap();
+            let b = x.clone();
+            let mut sol = b.clone();
+
+            // Stage 1: the boundary curve.
+            let mut b_free = boundary_free.clone();
+            let bsys = self.boundary_system(&b, &w, lam_b, &mut b_free);
+            if let Some((bblock, a, rhs)) = bsys {
+                report.boundary_vertices = bblock.vertices.len();
+                let mut y = rhs.clone();
+                if rebuild || boundary_chol.is_none() {
+                    boundary_chol = Some(Cholesky::new(&a)?);
+                }
+                boundary_chol.as_ref().unwrap().solve_points(&mut y);
+                for (k, &v) in bblock.vertices.iter().enumerate() {
+                    sol[v as usize] = y[k];
+                }
+            }
+
+            // Stage 2: the interior, with the solved boundary as data.
+            let (d, usable) = row_scale(l, params.use_normalized);
+            let mut i_free = interior_free.clone();
+            for i in 0..n {
+                if i_free[i] && !usable[i] {
+                    i_free[i] = false;
+                }
+            }
+            let block = self.interior_block(l, &i_free);
+            if !block.vertices.is_empty() {
+                let (a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
+                let choice = match params.solver {
+                    Solver::Auto => choose_solver(&a, params),
+                    s => s,
+                };
+                let mut y: Vec<Vec3> = block.vertices.iter().map(|&v| b[v as usize]).collect();
+                let mut solved = false;
+                if choice == Solver::ConjugateGradient {
+                    let budget = 3 * cg_estimate(&a).max(50);
+                    match pcg(&a, &rhs, &mut y, CG_TOL, budget) {
+                        Ok(r) => {
+                            report.cg_iterations += r.iterations;
+                            report.solver = "cg";
+                            solved = true;
+                        }
+                        Err(_) => y = block.vertices.iter().map(|&v| b[v as usize]).collect(),
+                    }
+                }
+                if !solved {
+                    if rebuild || chol.is_none() {
+                        let sym = match block.symbolic.get() {
+                            Some(s) => s.clone(),
+                            None => {
+                                let s = Cholesky::analyse(&a)?;
+                                let _ = block.symbolic.set(s.clone());
+                                s
+                            }
+                        };
+                        chol = Some(Cholesky::with_symbolic(sym, &a)?);
+                    }
+                    y = rhs;
+                    chol.as_ref().unwrap().solve_points(&mut y);
+                    report.solver = "cholesky";
+                }
+                for (k, &v) in block.vertices.iter().enumerate() {
+                    sol[v as usize] = y[k];
+                }
+            }
+            report.free_vertices = block.vertices.len() + report.boundary_vertices;
+
+            // Apply the step (signed), only on enabled axes; fixed vertices untouched.
+            let s_in = params.lambda_factor.signum();
+            let s_bd = params.lambda_border.signum();
+            let mut moved = vec![false; n];
+            for &v in &block.vertices {
+                moved[v as usize] = true;
+                step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
+            }
+            for i in 0..n {
+                if b_free[i] {
+                    moved[i] = true;
+                    step(&mut x[i], sol[i], s_bd, params.axes);
+                }
+            }
+            if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+                return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
+            }
+            if params.use_volume_preserve {
+                preserve_volume(&self.mesh, &mut x, &moved, &self.has_face, params.axes, centroid, v0);
+            }
+            report.iterations = it + 1;
+        }
+        report.volume_after = signed_volume(&self.mesh, &x, centroid);
+        Ok((x, report))
+    }
+
+    /// The interior block for a free mask (cached: families of shapes and repeated calls with
+    /// the same selection re-use its symbolic factorisation).
+    fn interior_block(&mut self, l: &Laplacian, free: &[bool]) -> Arc<Block> {
+        let key: Vec<u32> = (0..free.len()).filter(|&i| free[i]).map(|i| i as u32).collect();
+        if let Some((k, b)) = &self.interior_cache {
+            if *k == key {
+                return b.clone();
+            }
+        }
+        let block = Arc::new(build_interior_block(l, &key));
+        self.interior_cache = Some((key, block.clone()));
+        block
+    }
+
+    /// Symmetric form of the boundary-curve system, or `None` when nothing is free.
+    /// Clears `free` for boundary vertices left without usable edges.
+    fn boundary_system(&self, b: &[Vec3], w: &[f64], lam_b: f64, free: &mut [bool]) -> Option<(Block, SymMatrix, Vec<Vec3>)> {
+        if lam_b == 0.0 {
+            return None;
+        }
+        let n = b.len();
+        // Inverse edge lengths; zero-length edges carry no weight.
+        let inv: Vec<f64> = self
+            .boundary_edges
+            .iter()
+            .map(|e| {
+                let len = norm(sub(b[e[0] as usize], b[e[1] as usize]));
+                if len > 0.0 && (1.0 / len).is_finite() {
+                    1.0 / len
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut e_sum = vec![0.0; n];
+        for (e, &c) in self.boundary_edges.iter().zip(&inv) {
+            e_sum[e[0] as usize] += c;
+            e_sum[e[1] as usize] += c;
+        }
+        for i in 0..n {
+            if free[i] && !(e_sum[i] > 0.0) {
+                free[i] = false;
+            }
+        }
+        let vertices: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
+        if vertices.is_empty() {
+            return None;
+        }
+        let mut local = vec![u32::MAX; n];
+        for (k, &v) in vertices.iter().enumerate() {
+            local[v as usize] = k as u32;
+        }
+        let pairs: Vec<(u32, u32)> = self
+            .boundary_edges
+            .iter()
+            .zip(&inv)
+            .filter(|(e, &c)| c > 0.0 && local[e[0] as usize] != u32::MAX && local[e[1] as usize] != u32::MAX)
+            .map(|(e, _)| (local[e[0] as usize], local[e[1] as usize]))
+            .collect();
+        let (pattern, _) = SymPattern::from_pairs(vertices.len(), &pairs);
+        let pattern = Arc::new(pattern);
+        let mut a = SymMatrix::zeros(pattern.clone());
+        let mut rhs: Vec<Vec3> = vec![[0.0; 3]; vertices.len()];
+        for (k, &v) in vertices.iter().enumerate() {
+            let v = v as usize;
+            let s = e_sum[v] / (2.0 * lam_b * w[v]);
+            a.add_diag(k, s + e_sum[v]);
+            rhs[k] = [s * b[v][0], s * b[v][1], s * b[v][2]];
+        }
+        for (e, &c) in self.boundary_edges.iter().zip(&inv) {
+            if c == 0.0 {
+                continue;
+            }
+            let (i, j) = (e[0] as usize, e[1] as usize);
+            match (local[i], local[j]) {
+                (u32::MAX, u32::MAX) => {}
+                (li, u32::MAX) => add_rhs(&mut rhs[li as usize], c, b[j]),
+                (u32::MAX, lj) => add_rhs(&mut rhs[lj as usize], c, b[i]),
+                (li, lj) => {
+                    let p1 = pattern.find(li as usize, lj as usize).unwrap();
+                    let p2 = pattern.find(lj as usize, li as usize).unwrap();
+                    a.values[p1] -= c;
+                    a.values[p2] -= c;
+                }
+            }
+        }
+        let block = Block {
+            vertices,
+            pattern,
+            src: Vec::new(),
+            coupling: Vec::new(),
+            symbolic: std::sync::OnceLock::new(),
+        };
+        Some((block, a, rhs))
+    }
+}
+
+/// One-shot smoothing (see [`Smoother::smooth`]).
+pub fn smooth(
+    mesh: &Mesh,
+    positions: &[Vec3],
+    weights: Option<&[f64]>,
+    kind: Kind,
+    params: &SmoothParams,
+    progress: &mut dyn FnMut(Progress) -> bool,
+) -> Result<(Vec<Vec3>, SmoothReport)> {
+    params.validate()?;
+    check_geometry(mesh, positions)?;
+    Smoother::new(mesh.clone(), kind).smooth(positions, weights, params, progress)
+}
+
+fn clamp_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
+    match weights {
+        None => Ok(vec![1.0; n]),
+        Some(w) => {
+            if w.len() != n {
+                return Err(Error::param(format!("{} weights given for {n} vertices", w.len())));
+            }
+            if let Some(i) = w.iter().position(|x| x.is_nan()) {
+                return Err(Error::param(format!("the weight of vertex {i} is NaN")));
+            }
+            Ok(w.iter().map(|x| x.clamp(0.0, 1.0)).collect())
+        }
+    }
+}
+
+/// Row scale of the operator (`D` for normalized, `M` for area-weighted) and whether each row
+/// can move (positive, finite scale).
+fn row_scale(l: &Laplacian, normalized: bool) -> (Vec<f64>, Vec<bool>) {
+    let d = if normalized { l.weight_sums() } else { l.mass().to_vec() };
+    let usable = d.iter().zip(l.weight_sums()).map(|(&s, ws)| s > 0.0 && s.is_finite() && ws > 0.0).collect();
+    (d, usable)
+}
+
+fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
+    let p = l.pattern();
+    let n = p.n();
+    let mut local = vec![u32::MAX; n];
+    for (k, &v) in vertices.iter().enumerate() {
+        local[v as usize] = k as u32;
+    }
+    let (rp, ci) = (p.row_ptr(), p.col_idx());
+    // Per block row: entries kept (sorted, since local ids follow global order).
+    let rows: Vec<(Vec<u32>, Vec<u32>, Vec<(u32, u32, u32)>)> = vertices
+        .par_iter()
+        .enumerate()
+        .map(|(k, &v)| {
+            let mut cols = Vec::new();
+            let mut src = Vec::new();
+            let mut coup = Vec::new();
+            for e in rp[v as usize] as usize..rp[v as usize + 1] as usize {
+                let j = ci[e];
+                let lj = local[j as usize];
+                if lj != u32::MAX {
+                    cols.push(lj);
+                    src.push(e as u32);
+                } else {
+                    coup.push((k as u32, j, e as u32));
+                }
+            }
+            (cols, src, coup)
+        })
+        .collect();
+    let mut col_ptr = Vec::with_capacity(vertices.len() + 1);
+    col_ptr.push(0u32);
+    let mut row_idx = Vec::new();
+    let mut src = Vec::new();
+    let mut diag = Vec::with_capacity(vertices.len());
+    let mut coupling = Vec::new();
+    for (k, (cols, s, c)) in rows.into_iter().enumerate() {
+        let base = row_idx.len();
+        diag.push((base + cols.binary_search(&(k as u32)).expect("diagonal present")) as u32);
+        row_idx.extend(cols);
+        src.extend(s);
+        coupling.extend(c);
+        col_ptr.push(row_idx.len() as u32);
+    }
+    Block {
+        vertices: vertices.to_vec(),
+        pattern: Arc::new(SymPattern { n: vertices.len(), col_ptr, row_idx, diag }),
+        src,
+        coupling,
+        symbolic: std::sync::OnceLock::new(),
+    }
+}
+
+/// `(S − C_ff) y = S b_f + C_fp x_p` with `S = D / (|λ| w)`.
+fn interior_system(block: &Block, l: &Laplacian, d: &[f64], w: &[f64], lam: f64, b: &[Vec3], fixed: &[Vec3]) -> (SymMatrix, Vec<Vec3>) {
+    let c = l.values();
+    let mut a = SymMatrix::zeros(block.pattern.clone());
+    a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
+    let mut rhs: Vec<Vec3> = vec![[0.0; 3]; block.vertices.len()];
+    for (k, &v) in block.vertices.iter().enumerate() {
+        let v = v as usize;
+        let s = d[v] / (lam * w[v]);
+        a.add_diag(k, s);
+        rhs[k] = [s * b[v][0], s * b[v][1], s * b[v][2]];
+    }
+    for &(k, j, e) in &block.coupling {
+        add_rhs(&mut rhs[k as usize], c[e as usize], fixed[j as usize]);
+    }
+    (a, rhs)
+}
+
+#[inline]
+fn add_rhs(r: &mut Vec3, c: f64, x: Vec3) {
+    r[0] += c * x[0];
+    r[1] += c * x[1];
+    r[2] += c * x[2];
+}
+
+/// Estimated CG iterations for a Jacobi-preconditioned SPD matrix with nonnegative
+/// off-diagonal magnitudes bounded by Gershgorin.
+fn cg_estimate(a: &SymMatrix) -> usize {
+    let p = &*a.pattern;
+    let mut kappa: f64 = 1.0;
+    for i in 0..p.n {
+        let dgl = a.values[p.diag[i] as usize];
+        let off: f64 = (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize)
+            .filter(|&e| e != p.diag[i] as usize)
+            .map(|e| a.values[e].abs())
+            .sum();
+        let t = (off / dgl).min(0.999_999);
+        kappa = kappa.max((1.0 + t) / (1.0 - t));
+    }
+    (0.5 * kappa.sqrt() * (2.0 / CG_TOL).ln()).ceil() as usize
+}
+
+/// Auto solver choice: CG when its estimated cost is below a factorisation's.
+fn choose_solver(a: &SymMatrix, params: &SmoothParams) -> Solver {
+    let n = a.n();
+    if n < 20_000 {
+        return Solver::Cholesky;
+    }
+    let its = cg_estimate(a) as f64;
+    let nnz = a.pattern.nnz() as f64;
+    // Measured on this machine (2 cores): one CG iteration on 3 right-hand sides costs about
+    // 5 ns per stored entry; a Laplacian-like sparse Cholesky 0.2 s at 1e5 unknowns, growing
+    // like n^1.6. A kept factor is re-used across iterations when the operator is not updated.
+    let t_cg = its * 5e-9 * nnz;
+    let t_chol = 0.2 * (n as f64 / 1e5).powf(1.6);
+    let solves = if params.update_operator { 1.0 } else { params.iterations as f64 };
+    if t_cg * solves < t_chol + solves * 0.1 * t_chol.min(0.5) {
+        Solver::ConjugateGradient
+    } else {
+        Solver::Cholesky
+    }
+}
+
+#[inline]
+fn step(x: &mut Vec3, sol: Vec3, sign: f64, axes: [bool; 3]) {
+    for k in 0..3 {
+        if axes[k] {
+            x[k] += sign * (sol[k] - x[k]);
+        }
+    }
+}
+
+/// Mean of the vertices that belong to faces.
+fn face_centroid(x: &[Vec3], has_face: &[bool]) -> Vec3 {
+    let mut s = [0.0; 3];
+    let mut n = 0usize;
+    for (p, &h) in x.iter().zip(has_face) {
+        if h {
+            s = crate::geometry::add(s, *p);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        s
+    } else {
+        crate::geometry::scale(s, 1.0 / n as f64)
+    }
+}
+
+/// Signed volume of the cones from `c` over every face (fan-triangulated).
+pub fn signed_volume(mesh: &Mesh, x: &[Vec3], c: Vec3) -> f64 {
+    let fo = mesh.face_offsets();
+    (0..mesh.n_faces())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|f| {
+            let face = &mesh.corner_verts()[fo[f] as usize..fo[f + 1] as usize];
+            let a = sub(x[face[0] as usize], c);
+            let mut v = 0.0;
+            for k in 1..face.len() - 1 {
+                let p = sub(x[face[k] as usize], c);
+                let q = sub(x[face[k + 1] as usize], c);
+                v += crate::geometry::dot(a, crate::geometry::cross(p, q));
+            }
+            v / 6.0
+        })
+        .sum()
+}
+
+/// Scales the `moved` vertices about `c` on the enabled axes so the signed volume returns to
+/// `v0`. The volume as a function of the scale factor β is a cubic; it is sampled at four
+/// points and solved by safeguarded Newton from the uniform-scale guess `(v0/v1)^⅓`.
+fn preserve_volume(mesh: &Mesh, x: &mut [Vec3], moved: &[bool], has_face: &[bool], axes: [bool; 3], c: Vec3, v0: f64) {
+    let scaled = |beta: f64, x: &[Vec3]| -> Vec<Vec3> {
+        x.iter()
+            .zip(moved)
+            .map(|(p, &m)| {
+                if !m {
+                    return *p;
+                }
+                let mut q = *p;
+                for k in 0..3 {
+                    if axes[k] {
+                        q[k] = c[k] + beta * (p[k] - c[k]);
+                    }
+                }
+                q
+            })
+            .collect()
+    };
+    let v1 = signed_volume(mesh, x, c);
+    if !(v0.abs() > 0.0) || !(v1.abs() > 0.0) || v0.signum() != v1.signum() {
+        return;
+    }
+    let all_free = moved.iter().zip(has_face).all(|(&m, &h)| m || !h) && axes == [true; 3];
+    let guess = (v0 / v1).cbrt();
+    let beta = if all_free {
+        guess
+    } else {
+        // Cubic through four samples (Lagrange), then Newton.
+        let nodes = [0.0, 1.0, 2.0, -1.0];
+        let vals: Vec<f64> = nodes.iter().map(|&t| signed_volume(mesh, &scaled(t, x), c)).collect();
+        let poly = |t: f64| -> (f64, f64) {
+            let mut f = 0.0;
+            let mut df = 0.0;
+            for i in 0..4 {
+                let mut li = 1.0;
+                let mut dli = 0.0;
+                for j in 0..4 {
+                    if j != i {
+                        let den = nodes[i] - nodes[j];
+                        dli = dli * (t - nodes[j]) / den + li / den;
+                        li *= (t - nodes[j]) / den;
+                    }
+                }
+                f += vals[i] * li;
+                df += vals[i] * dli;
+            }
+            (f - v0, df)
+        };
+        let mut t = guess;
+        for _ in 0..50 {
+            let (f, df) = poly(t);
+            if df == 0.0 || !df.is_finite() {
+                break;
+            }
+            let nt = t - f / df;
+            if !nt.is_finite() || nt <= 0.0 {
+                t *= 0.5;
+                continue;
+            }
+            if (nt - t).abs() <= 1e-15 * t.abs() {
+                t = nt;
+                break;
+            }
+            t = nt;
+        }
+        t
+    };
+    if beta.is_finite() && beta > 0.0 {
+        let y = scaled(beta, x);
+        x.copy_from_slice(&y);
+    }
+}

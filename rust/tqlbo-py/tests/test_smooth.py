@@ -1,0 +1,106 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""tqlbo.smooth / tqlbo.Smoother: the Python contract. The numerics (closed form, volume,
+pinning, boundaries, solvers) are tested in rust/tqlbo/tests/smooth.rs and against Blender's
+own modifier in blender_tests/test_smooth.py."""
+import numpy as np
+import pytest
+
+import tqlbo
+from shapes import cube_sphere, load_obj
+
+
+@pytest.fixture(scope="module")
+def spot(models_dir):
+    (V, cv, fo), _ = load_obj(models_dir / "spot_quadrangulated.obj")
+    return V, cv, fo
+
+
+def test_returns_new_positions_and_leaves_inputs_alone(spot):
+    V, cv, fo = spot
+    before = V.copy()
+    out = tqlbo.smooth(V, cv, fo, lambda_factor=1.0)
+    assert out.shape == V.shape and out.dtype == np.float64
+    assert not np.shares_memory(out, V)
+    np.testing.assert_array_equal(V, before)
+    assert np.abs(out - V).max() > 1e-4
+
+
+def test_report(spot):
+    V, cv, fo = spot
+    out, rep = tqlbo.smooth(V, cv, fo, lambda_factor=-20, iterations=2, return_report=True)
+    assert rep["iterations"] == 2 and rep["solver"] in ("cholesky", "cg")
+    assert rep["free_vertices"] == len(V)
+    assert abs(rep["volume_after"] - rep["volume_before"]) <= 1e-9 * abs(rep["volume_before"])
+
+
+def test_float32_positions(spot):
+    V, cv, fo = spot
+    a = tqlbo.smooth(V, cv, fo, lambda_factor=1.0)
+    b = tqlbo.smooth(V.astype(np.float32), cv, fo, lambda_factor=1.0)
+    assert np.abs(a - b).max() < 1e-5
+
+
+def test_weights_and_invert(spot):
+    V, cv, fo = spot
+    w = (V[:, 0] > 0).astype(float)
+    a = tqlbo.smooth(V, cv, fo, lambda_factor=2.0, weights=w)
+    b = tqlbo.smooth(V, cv, fo, lambda_factor=2.0, weights=1 - w, invert_weights=True)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a[w == 0], V[w == 0])
+    assert np.abs(a[w == 1] - V[w == 1]).max() > 1e-4
+    with pytest.raises(ValueError, match="weights"):
+        tqlbo.smooth(V, cv, fo, weights=np.ones(3))
+
+
+def test_smoother_reuse_matches_one_shot(spot):
+    V, cv, fo = spot
+    s = tqlbo.Smoother(V, cv, fo)
+    assert s.n_vertices == len(V)
+    for lam in (0.5, -10.0, -40.0):
+        np.testing.assert_array_equal(s.smooth(V, lambda_factor=lam), tqlbo.smooth(V, cv, fo, lambda_factor=lam))
+
+
+def test_progress_can_cancel_and_exceptions_propagate(spot):
+    V, cv, fo = spot
+    calls = []
+
+    def stop_after_one(i, n):
+        calls.append((i, n))
+        return i < 1
+
+    with pytest.raises(tqlbo.Cancelled):
+        tqlbo.smooth(V, cv, fo, iterations=4, progress=stop_after_one)
+    assert calls == [(0, 4), (1, 4)]
+
+    def boom(i, n):
+        raise KeyError("from callback")
+
+    with pytest.raises(KeyError, match="from callback"):
+        tqlbo.smooth(V, cv, fo, iterations=2, progress=boom)
+    # None means "continue".
+    tqlbo.smooth(V, cv, fo, iterations=2, progress=lambda i, n: None)
+
+
+@pytest.mark.parametrize(
+    "kwargs,exc,needle",
+    [
+        (dict(lambda_factor=1e6), ValueError, "lambda_factor"),
+        (dict(lambda_factor=float("nan")), ValueError, "finite"),
+        (dict(solver="lu"), ValueError, "solver"),
+        (dict(laplacian="cot"), ValueError, "Laplacian kind"),
+        (dict(mass="area"), ValueError, "mass"),
+    ],
+)
+def test_bad_parameters(spot, kwargs, exc, needle):
+    V, cv, fo = spot
+    with pytest.raises(exc, match=needle):
+        tqlbo.smooth(V, cv, fo, **kwargs)
+
+
+def test_bad_meshes():
+    with pytest.raises(tqlbo.MeshError, match="no faces"):
+        tqlbo.smooth(np.zeros((3, 3)), [], [0])
+    V, cv, fo = cube_sphere(3)
+    V[4] = np.nan
+    with pytest.raises(tqlbo.MeshError, match="vertex 4"):
+        tqlbo.smooth(V, cv, fo)

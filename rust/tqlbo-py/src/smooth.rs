@@ -21,6 +21,7 @@ fn params(
     update_curvature: bool,
     solver: &str,
     mass: &str,
+    volume_reference: Option<([f64; 3], f64)>,
 ) -> tqlbo::Result<SmoothParams> {
     Ok(SmoothParams {
         lambda_factor,
@@ -32,6 +33,7 @@ fn params(
         update_operator: update_curvature,
         solver: Solver::parse(solver)?,
         mass: tqlbo::MassKind::parse(mass)?,
+        volume_reference,
     })
 }
 
@@ -42,6 +44,7 @@ fn report_dict<'py>(py: Python<'py>, r: &SmoothReport) -> PyResult<Bound<'py, Py
     d.set_item("cg_iterations", r.cg_iterations)?;
     d.set_item("free_vertices", r.free_vertices)?;
     d.set_item("boundary_vertices", r.boundary_vertices)?;
+    d.set_item("centroid", (r.centroid[0], r.centroid[1], r.centroid[2]))?;
     d.set_item("volume_before", r.volume_before)?;
     d.set_item("volume_after", r.volume_after)?;
     Ok(d)
@@ -89,7 +92,7 @@ fn run_smooth<'py>(
 /// update_curvature, solver, mass, progress) -> (positions, report)
 #[pyfunction]
 #[pyo3(signature = (positions, corner_verts, face_offsets, weights, lambda_factor, lambda_border, iterations,
-    use_volume_preserve, use_normalized, use_x, use_y, use_z, laplacian, update_curvature, solver, mass, progress))]
+    use_volume_preserve, use_normalized, use_x, use_y, use_z, laplacian, update_curvature, solver, mass, volume_reference, progress))]
 #[allow(clippy::too_many_arguments)]
 pub fn smooth<'py>(
     py: Python<'py>,
@@ -109,12 +112,13 @@ pub fn smooth<'py>(
     update_curvature: bool,
     solver: &str,
     mass: &str,
+    volume_reference: Option<([f64; 3], f64)>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Out<'py>> {
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
     let (p, cv, fo) = args.views();
     let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-    let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass)
+    let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass, volume_reference)
         .map_err(crate::error::to_py)?;
     let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
     let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
@@ -151,7 +155,7 @@ impl Smoother {
     }
 
     #[pyo3(signature = (positions, weights, lambda_factor, lambda_border, iterations, use_volume_preserve,
-        use_normalized, use_x, use_y, use_z, update_curvature, solver, mass, progress))]
+        use_normalized, use_x, use_y, use_z, update_curvature, solver, mass, volume_reference, progress))]
     #[allow(clippy::too_many_arguments)]
     fn smooth<'py>(
         &mut self,
@@ -169,12 +173,13 @@ impl Smoother {
         update_curvature: bool,
         solver: &str,
         mass: &str,
+        volume_reference: Option<([f64; 3], f64)>,
         progress: Option<Py<PyAny>>,
     ) -> PyResult<Out<'py>> {
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
         let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-        let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass)
+        let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass, volume_reference)
             .map_err(crate::error::to_py)?;
         run_smooth(py, &mut self.inner, p, weights, prm, progress)
     }

@@ -104,3 +104,16 @@ def test_bad_meshes():
     V[4] = np.nan
     with pytest.raises(tqlbo.MeshError, match="vertex 4"):
         tqlbo.smooth(V, cv, fo)
+
+
+def test_one_iteration_at_a_time_equals_a_multi_iteration_call(spot):
+    """What a cancellable modal operator does: iterate call by call, feeding back the volume
+    reference of the first call."""
+    V, cv, fo = spot
+    whole = tqlbo.smooth(V, cv, fo, lambda_factor=-15, iterations=3)
+    s = tqlbo.Smoother(V, cv, fo)
+    x, rep = s.smooth(V, lambda_factor=-15, iterations=1, return_report=True)
+    ref = (rep["centroid"], rep["volume_before"])
+    for _ in range(2):
+        x = s.smooth(x, lambda_factor=-15, iterations=1, volume_reference=ref)
+    assert np.abs(x - whole).max() <= 1e-12 * np.abs(V).max()

@@ -25,6 +25,13 @@ def _weights(weights, n, invert):
     return 1.0 - w if invert else w
 
 
+def _vref(ref):
+    if ref is None:
+        return None
+    c, v = ref
+    return (tuple(float(x) for x in c), float(v))
+
+
 _DOC_PARAMS = """
     Parameters
     ----------
@@ -58,12 +65,16 @@ _DOC_PARAMS = """
         estimated cost.
     mass : {"voronoi", "ring", "barycentric"}
         Mass of the area-weighted operator (ignored when normalized).
+    volume_reference : (centroid, volume) or None
+        Preserve this signed cone volume about this centroid instead of the input's (pass
+        ``report["centroid"], report["volume_before"]`` of the first call when running
+        iterations one call at a time).
     progress : callable or None
         ``progress(iteration, iterations)`` is called before each iteration; returning
         ``False`` cancels with :class:`tqlbo.Cancelled` (an exception it raises propagates).
     return_report : bool
         Also return a dict: iterations, solver, cg_iterations, free_vertices,
-        boundary_vertices, volume_before, volume_after.
+        boundary_vertices, centroid, volume_before, volume_after.
 
     Returns
     -------
@@ -90,6 +101,7 @@ def smooth(
     update_curvature=True,
     solver="auto",
     mass="voronoi",
+    volume_reference=None,
     progress=None,
     return_report=False,
 ):
@@ -98,7 +110,7 @@ def smooth(
         p, cv, fo, _weights(weights, len(p), invert_weights),
         float(lambda_factor), float(lambda_border), int(iterations),
         bool(use_volume_preserve), bool(use_normalized), bool(use_x), bool(use_y), bool(use_z),
-        str(laplacian), bool(update_curvature), str(solver), str(mass), progress,
+        str(laplacian), bool(update_curvature), str(solver), str(mass), _vref(volume_reference), progress,
     )
     return (out, report) if return_report else out
 
@@ -146,6 +158,7 @@ class Smoother:
         update_curvature=True,
         solver="auto",
         mass="voronoi",
+        volume_reference=None,
         progress=None,
         return_report=False,
     ):
@@ -154,7 +167,7 @@ class Smoother:
             p, _weights(weights, len(p), invert_weights),
             float(lambda_factor), float(lambda_border), int(iterations),
             bool(use_volume_preserve), bool(use_normalized), bool(use_x), bool(use_y), bool(use_z),
-            bool(update_curvature), str(solver), str(mass), progress,
+            bool(update_curvature), str(solver), str(mass), _vref(volume_reference), progress,
         )
         return (out, report) if return_report else out
 

@@ -116,6 +116,10 @@ pub struct SmoothParams {
     pub solver: Solver,
     /// Lumped mass of the area-weighted operator (unused when normalized).
     pub mass: MassKind,
+    /// Centroid and signed volume to preserve (default: those of the input positions). Lets a
+    /// caller run iterations one call at a time (a cancellable modal operator) and still
+    /// preserve the volume of the original shape about its original centroid.
+    pub volume_reference: Option<(Vec3, f64)>,
 }
 
 impl Default for SmoothParams {
@@ -130,6 +134,7 @@ impl Default for SmoothParams {
             update_operator: true,
             solver: Solver::Auto,
             mass: MassKind::Voronoi,
+            volume_reference: None,
         }
     }
 }
@@ -146,6 +151,11 @@ impl SmoothParams {
                      strength collapses the mesh onto its centroid (or doubles it); use a smaller \
                      factor and more iterations"
                 )));
+            }
+        }
+        if let Some((c, v)) = self.volume_reference {
+            if !(c.iter().all(|x| x.is_finite()) && v.is_finite()) {
+                return Err(Error::param("volume_reference must be a finite (centroid, volume) pair"));
             }
         }
         if self.iterations > MAX_ITERATIONS {
@@ -174,7 +184,9 @@ pub struct SmoothReport {
     pub free_vertices: usize,
     /// Free vertices on a boundary or non-manifold edge.
     pub boundary_vertices: usize,
-    /// Signed cone volume from the original centroid, before and after.
+    /// The centroid volumes are measured from (see `SmoothParams::volume_reference`).
+    pub centroid: Vec3,
+    /// Signed cone volume from the centroid, before (or the reference) and after.
     pub volume_before: f64,
     pub volume_after: f64,
 }
@@ -245,8 +257,14 @@ impl Smoother {
         let lam_b = params.lambda_border.abs();
         let mut report = SmoothReport { solver: "none", ..Default::default() };
         let mut x: Vec<Vec3> = positions.to_vec();
-        let centroid = face_centroid(&x, &self.has_face);
-        let v0 = signed_volume(&self.mesh, &x, centroid);
+        let (centroid, v0) = match params.volume_reference {
+            Some((c, v)) => (c, v),
+            None => {
+                let c = face_centroid(&x, &self.has_face);
+                (c, signed_volume(&self.mesh, &x, c))
+            }
+        };
+        report.centroid = centroid;
         report.volume_before = v0;
         report.volume_after = v0;
         if params.iterations == 0 || (lam == 0.0 && lam_b == 0.0) || !params.axes.iter().any(|&a| a) {

@@ -1,0 +1,36 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""TQ Laplacian — Laplacian mesh processing for triangle, quad and n-gon meshes.
+
+The add-on is split by role:
+
+* ``core/``      — no Blender UI: mesh <-> numpy (``mesh_io``), the native library (``native``),
+                   pre-flight checks shared by every operator (``checks``), operator diagnostics
+                   (``diagnose``).
+* ``operators/`` — one module per tool, each with its ``Operator`` classes.
+* ``ui/``        — menus (and later panels) that expose the operators.
+* ``preferences`` — the add-on preferences (``bl_idname = __package__``).
+
+This file only registers the parts, in the order of ``_parts`` (unregistering in reverse).
+A new tool adds its module to ``_parts`` — before ``menus`` — and an entry in ``ui/menus.py``.
+"""
+
+from . import preferences
+from .operators import check
+from .ui import menus
+
+# Classes a menu draws must exist before the menu is appended, so the UI comes last.
+_parts = (
+    preferences,
+    check,
+    menus,
+)
+
+
+def register():
+    for part in _parts:
+        part.register()
+
+
+def unregister():
+    for part in reversed(_parts):
+        part.unregister()

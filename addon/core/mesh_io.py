@@ -1,0 +1,137 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender mesh <-> flat numpy arrays, in the layout ``tqlbo`` takes.
+
+Data flows one way: Blender mesh -> numpy -> tqlbo (Rust) -> numpy -> Blender mesh. Nothing here
+keeps references to Blender data; every reader returns fresh, contiguous arrays.
+
+* ``positions``    (N, 3) float64, C-contiguous
+* ``corner_verts`` (C,)   int32, the vertex of every face corner, face after face
+* ``face_offsets`` (F+1,) int32, where each face starts in ``corner_verts`` (0 first, C last)
+
+These read ``Mesh`` data, which in Edit Mode lags behind the edit-mesh: call
+``obj.update_from_editmode()`` before reading there (see :func:`mesh_for_reading`). Positions
+written in Edit Mode are overwritten when the user leaves it; tools that write switch to
+Object Mode first.
+
+Speed, measured with bpy 5.0.1 on a 1000x1000 grid (1,002,001 vertices, 1M quads, 4M corners),
+best of 5 on this 2-core machine:
+
+* positions: ``attributes["position"].data.foreach_get("vector")`` into float32, then one
+  ``astype(float64)``: 3.6 ms. Into a float64 buffer directly: 70 ms (Blender converts value by
+  value). ``vertices.foreach_get("co")``: 26 ms into float32, 92 ms into float64.
+* corner vertices: ``attributes[".corner_vert"]`` "value": 1.6 ms; ``loops`` "vertex_index":
+  197 ms. Face starts: ``polygons`` "loop_start": 28 ms (no attribute holds them).
+* selection: ``attributes[".select_vert"]`` "value": < 0.1 ms; ``vertices`` "select": 104 ms.
+
+The fast attribute paths need a buffer of exactly the attribute's own type (float32 vectors,
+int32, bool); the slow paths are kept as fall-backs for meshes lacking the attribute.
+"""
+
+import numpy as np
+
+
+def mesh_for_reading(obj):
+    """The object's mesh, synced from the edit-mesh when the object is in Edit Mode."""
+    if obj.mode == 'EDIT':
+        obj.update_from_editmode()
+    return obj.data
+
+
+def read_positions(mesh):
+    """(N, 3) float64 C-contiguous vertex coordinates (object space)."""
+    n = len(mesh.vertices)
+    buf = np.empty(n * 3, dtype=np.float32)
+    attr = mesh.attributes.get("position")
+    if attr is not None and attr.domain == 'POINT' and attr.data_type == 'FLOAT_VECTOR':
+        attr.data.foreach_get("vector", buf)
+    else:
+        mesh.vertices.foreach_get("co", buf)
+    return buf.reshape(n, 3).astype(np.float64)
+
+
+def read_corner_verts(mesh):
+    """(C,) int32: the vertex of every face corner, face after face."""
+    buf = np.empty(len(mesh.loops), dtype=np.int32)
+    attr = mesh.attributes.get(".corner_vert")
+    if attr is not None and attr.data_type == 'INT':
+        attr.data.foreach_get("value", buf)
+    else:
+        mesh.loops.foreach_get("vertex_index", buf)
+    return buf
+
+
+def read_face_offsets(mesh):
+    """(F+1,) int32: where each face starts in ``corner_verts``, then the corner count."""
+    faces = len(mesh.polygons)
+    buf = np.empty(faces + 1, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", buf[:faces])
+    buf[faces] = len(mesh.loops)
+    return buf
+
+
+def read_mesh(mesh):
+    """``(positions, corner_verts, face_offsets)``, ready for ``tqlbo`` functions."""
+    return read_positions(mesh), read_corner_verts(mesh), read_face_offsets(mesh)
+
+
+def face_sizes(face_offsets):
+    """(F,) number of corners of every face."""
+    return np.diff(face_offsets)
+
+
+def count_faces_by_size(face_offsets):
+    """``(triangles, quads, ngons)`` counts (faces with more than four corners are n-gons)."""
+    sizes = face_sizes(face_offsets)
+    return int(np.count_nonzero(sizes == 3)), int(np.count_nonzero(sizes == 4)), int(np.count_nonzero(sizes > 4))
+
+
+def write_positions(mesh, positions):
+    """Set all vertex coordinates from an (N, 3) array and tag the mesh for update.
+
+    Raises ``ValueError`` — before touching the mesh — when the shape does not match or a
+    coordinate is not finite, so a failed computation can never leave a half-written mesh.
+    """
+    n = len(mesh.vertices)
+    positions = np.asarray(positions)
+    if positions.shape != (n, 3):
+        raise ValueError(f"positions have shape {positions.shape}, the mesh '{mesh.name}' needs ({n}, 3)")
+    flat = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1)
+    if not np.isfinite(flat).all():
+        bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
+        raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to mesh '{mesh.name}'")
+    attr = mesh.attributes.get("position")
+    if attr is not None and attr.domain == 'POINT' and attr.data_type == 'FLOAT_VECTOR':
+        attr.data.foreach_set("vector", flat)
+    else:
+        mesh.vertices.foreach_set("co", flat)
+    mesh.update()
+
+
+def vertex_group_weights(obj, group):
+    """(N,) float64 weights of a vertex group (name or index); 0 where a vertex is not in it.
+
+    Vertex groups are not generic attributes, so there is no ``foreach_get`` path: this walks
+    the vertices' group memberships in Python (about 0.7 s per million vertices). Raises
+    ``KeyError`` when the object has no such group.
+    """
+    vg = obj.vertex_groups[group]
+    mesh = obj.data
+    weights = np.zeros(len(mesh.vertices), dtype=np.float64)
+    index = vg.index
+    for v in mesh.vertices:
+        for g in v.groups:
+            if g.group == index:
+                weights[v.index] = g.weight
+                break
+    return weights
+
+
+def selected_vertices(mesh):
+    """(N,) bool: which vertices are selected (as of the last sync from Edit Mode)."""
+    buf = np.zeros(len(mesh.vertices), dtype=bool)
+    attr = mesh.attributes.get(".select_vert")
+    if attr is not None and attr.data_type == 'BOOLEAN':
+        attr.data.foreach_get("value", buf)
+    else:
+        mesh.vertices.foreach_get("select", buf)
+    return buf

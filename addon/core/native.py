@@ -1,0 +1,48 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The native library ``tqlbo``, imported on first use.
+
+The extension ships ``tqlbo`` as a wheel that Blender unpacks into its extensions'
+site-packages when the add-on is installed. Nothing imports it at registration time, so the
+add-on still registers (and can say what is wrong) when the wheel is missing or was built for
+another platform or Python.
+"""
+
+_module = None
+_error = None
+
+
+class NativeUnavailable(RuntimeError):
+    """``tqlbo`` cannot be imported; the message is meant for the report area."""
+
+
+def load():
+    """Return the ``tqlbo`` module, or raise :class:`NativeUnavailable` with a readable message."""
+    global _module, _error
+    if _module is None:
+        try:
+            import tqlbo
+        except ImportError as ex:
+            _error = (
+                "TQ Laplacian: the native library 'tqlbo' could not be loaded "
+                f"({type(ex).__name__}: {ex}). The extension supports Linux x86-64 with Python 3.11+; "
+                "reinstall it from the zip built for this platform"
+            )
+            raise NativeUnavailable(_error) from ex
+        _module = tqlbo
+    return _module
+
+
+def available():
+    """True when ``tqlbo`` imports (tries once)."""
+    try:
+        load()
+    except NativeUnavailable:
+        return False
+    return True
+
+
+def status():
+    """One line for the preferences: the library version or why it is missing."""
+    if available():
+        return f"Native library tqlbo {_module.__version__}"
+    return _error

@@ -1,0 +1,47 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "TQ Laplacian" submenu, in the 3D Viewport's Object menu (Object Mode) and Mesh menu
+(Edit Mode). A new tool adds one ``(idname, text, icon)`` line to ``ENTRIES``."""
+
+import bpy
+from bpy.types import Menu
+
+# Drawn in this order; an operator whose poll fails is shown greyed out with its reason.
+ENTRIES = (
+    ("object.tq_check_mesh", "Check Mesh", 'CHECKMARK'),
+)
+
+# Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian.
+PARENT_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
+
+
+class VIEW3D_MT_tq_laplacian(Menu):
+    bl_label = "TQ Laplacian"
+
+    def draw(self, context):
+        layout = self.layout
+        for idname, text, icon in ENTRIES:
+            layout.operator(idname, text=text, icon=icon)
+
+
+def menu_func(self, context):
+    self.layout.separator()
+    self.layout.menu(VIEW3D_MT_tq_laplacian.__name__)
+
+
+classes = (
+    VIEW3D_MT_tq_laplacian,
+)
+
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
+def register():
+    _register_classes()
+    for name in PARENT_MENUS:
+        getattr(bpy.types, name).append(menu_func)
+
+
+def unregister():
+    for name in PARENT_MENUS:
+        getattr(bpy.types, name).remove(menu_func)
+    _unregister_classes()

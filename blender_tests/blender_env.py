@@ -1,0 +1,139 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender (the ``bpy`` module) with an isolated user folder and the extension zip installed.
+
+Used by the tests (``conftest.py``) and the demo (``scripts/main_job.py``)::
+
+    from blender_env import start_blender
+    env = start_blender(zip_path)        # before anything imports bpy
+    bpy, tqlbo, addon = env.bpy, env.tqlbo, env.addon
+
+What it does, in order:
+
+1. Points ``BLENDER_USER_RESOURCES`` — and, so that a caller's environment cannot redirect part
+   of it, ``BLENDER_USER_CONFIG``/``_SCRIPTS``/``_EXTENSIONS``/``_DATAFILES`` — at one fresh
+   folder. Blender reads these once, when ``bpy`` is first imported, so this must come first.
+   Nothing of the user's own Blender set-up (preferences, add-ons, startup file) is seen, and
+   nothing is written outside the folder.
+2. Imports ``bpy``. The factory preferences already hold the local repository ``user_default``
+   (``<folder>/extensions/user_default``); installing from a file needs neither online access
+   nor a remote repository.
+3. Installs the zip exactly as a user would ("Install from Disk"):
+   ``bpy.ops.extensions.package_install_files(filepath=ZIP, repo="user_default",
+   enable_on_install=True)``. Blender unpacks the bundled wheel (no pip) into
+   ``<folder>/extensions/.local/lib/python3.11/site-packages`` and enables the add-on as
+   ``bl_ext.user_default.tq_laplacian``.
+4. Puts that site-packages folder ahead of the interpreter's own, as Blender itself does at
+   start-up (``addon_utils._initialize_extensions_site_packages``). When the folder is created
+   during the session — a first install — Blender only *appends* it to ``sys.path``, so a
+   ``tqlbo`` installed in the venv (the binding tests install one) would shadow the copy the
+   extension shipped. ``check_shipped_tqlbo`` then proves the imported ``tqlbo`` is the shipped one.
+
+Scene resets between tests must use ``bpy.ops.wm.read_homefile(use_empty=True)``:
+``read_factory_settings`` also resets the preferences and so disables the extension.
+"""
+
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+
+ADDON_ID = "tq_laplacian"
+REPO = "user_default"
+ADDON_MODULE = f"bl_ext.{REPO}.{ADDON_ID}"
+
+_USER_VARS = ("CONFIG", "SCRIPTS", "EXTENSIONS", "DATAFILES")
+
+
+class BlenderEnvError(RuntimeError):
+    pass
+
+
+@dataclass
+class BlenderEnv:
+    user_dir: str  # the isolated Blender user folder
+    zip_path: str
+    site_packages: str  # where Blender unpacked the bundled wheels
+    bpy: object
+    addon: object  # the add-on package, bl_ext.user_default.tq_laplacian
+    tqlbo: object  # the native library as the extension shipped it
+
+
+def isolate_user_folder(user_dir=None):
+    """Point Blender's user folders at ``user_dir`` (default: a new temp folder). Before ``import bpy``."""
+    if "bpy" in sys.modules:
+        raise BlenderEnvError("bpy is already imported: the Blender user folder can no longer be redirected")
+    user_dir = os.path.abspath(user_dir or tempfile.mkdtemp(prefix="tq-blender-user-"))
+    os.makedirs(user_dir, exist_ok=True)
+    os.environ["BLENDER_USER_RESOURCES"] = user_dir
+    for var in _USER_VARS:
+        os.environ[f"BLENDER_USER_{var}"] = os.path.join(user_dir, var.lower())
+    return user_dir
+
+
+def install_extension(bpy, zip_path):
+    """Install and enable the extension zip in the ``user_default`` repository; return its module."""
+    import addon_utils
+
+    zip_path = os.path.abspath(zip_path)
+    if not os.path.isfile(zip_path):
+        raise BlenderEnvError(f"extension zip not found: {zip_path}")
+    result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo=REPO, enable_on_install=True)
+    if result != {'FINISHED'}:
+        raise BlenderEnvError(f"installing {zip_path} returned {result}")
+    loaded_default, loaded_state = addon_utils.check(ADDON_MODULE)
+    if not (loaded_default and loaded_state) or ADDON_MODULE not in bpy.context.preferences.addons:
+        raise BlenderEnvError(
+            f"{ADDON_MODULE} is not enabled after installing {zip_path} "
+            f"(addon_utils.check -> {(loaded_default, loaded_state)}); see Blender's output above"
+        )
+    return sys.modules[ADDON_MODULE]
+
+
+def extension_site_packages(bpy):
+    """The folder Blender unpacks extensions' wheels into (for this Python version)."""
+    return os.path.join(
+        bpy.utils.user_resource('EXTENSIONS'),
+        ".local",
+        "lib",
+        "python{}.{}".format(*sys.version_info[:2]),
+        "site-packages",
+    )
+
+
+def prefer_extension_site_packages(site_packages):
+    """Move ``site_packages`` ahead of the interpreter's site-packages in ``sys.path``."""
+    import site
+
+    if not os.path.isdir(site_packages):
+        raise BlenderEnvError(f"{site_packages} does not exist: the extension's wheels were not unpacked")
+    builtin = set(site.getsitepackages())
+    while site_packages in sys.path:
+        sys.path.remove(site_packages)
+    index = next((i for i, p in enumerate(sys.path) if p in builtin), len(sys.path))
+    sys.path.insert(index, site_packages)
+
+
+def check_shipped_tqlbo(site_packages):
+    """Import ``tqlbo`` and make sure it is the copy unpacked from the extension's wheel."""
+    if "tqlbo" in sys.modules:
+        mod = sys.modules["tqlbo"]
+    else:
+        import tqlbo as mod
+    where = os.path.realpath(mod.__file__)
+    if not where.startswith(os.path.realpath(site_packages) + os.sep):
+        raise BlenderEnvError(f"tqlbo was imported from {where}, not from the extension's {site_packages}")
+    return mod
+
+
+def start_blender(zip_path, user_dir=None):
+    """Isolate, import bpy, install + enable the zip, import the shipped tqlbo. Once per process."""
+    user_dir = isolate_user_folder(user_dir)
+    import bpy
+
+    if os.path.realpath(bpy.utils.resource_path('USER')) != os.path.realpath(user_dir):
+        raise BlenderEnvError(f"Blender's user folder is {bpy.utils.resource_path('USER')}, not {user_dir}")
+    addon = install_extension(bpy, zip_path)
+    site_packages = extension_site_packages(bpy)
+    prefer_extension_site_packages(site_packages)
+    tqlbo = check_shipped_tqlbo(site_packages)
+    return BlenderEnv(user_dir, os.path.abspath(zip_path), site_packages, bpy, addon, tqlbo)

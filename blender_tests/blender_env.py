@@ -125,6 +125,22 @@ def check_shipped_tqlbo(site_packages):
     return mod
 
 
+def import_obj(path):
+    """Import an OBJ file with Blender's importer (n-gons kept); return the new object, made active."""
+    import bpy
+
+    before = set(bpy.data.objects)
+    if bpy.ops.wm.obj_import(filepath=path) != {'FINISHED'}:
+        raise BlenderEnvError(f"OBJ import of {path} failed")
+    new = [ob for ob in bpy.data.objects if ob not in before]
+    if len(new) != 1:
+        raise BlenderEnvError(f"importing {path} made {len(new)} objects, expected 1")
+    obj = new[0]
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    return obj
+
+
 def start_blender(zip_path, user_dir=None):
     """Isolate, import bpy, install + enable the zip, import the shipped tqlbo. Once per process."""
     user_dir = isolate_user_folder(user_dir)

@@ -9,6 +9,8 @@ import os
 
 import numpy as np
 
+import blender_env
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODELS_DIR = os.path.normpath(os.path.join(ROOT, "..", "shared", "models"))
 
@@ -32,17 +34,7 @@ MODEL_FILES = sorted(MANIFEST)
 
 def import_obj(name):
     """Import ``../shared/models/<name>`` with Blender's OBJ importer; return the new, active object."""
-    import bpy
-
-    path = os.path.join(MODELS_DIR, name)
-    before = set(bpy.data.objects)
-    assert bpy.ops.wm.obj_import(filepath=path) == {'FINISHED'}, f"OBJ import of {path} failed"
-    new = [ob for ob in bpy.data.objects if ob not in before]
-    assert len(new) == 1, f"importing {name} made {len(new)} objects, expected 1"
-    obj = new[0]
-    bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
-    return obj
+    return blender_env.import_obj(os.path.join(MODELS_DIR, name))
 
 
 def new_mesh_object(name, vertices=(), edges=(), faces=()):

@@ -33,11 +33,13 @@ ensure_venv() {
         "$PYTHON_BASE" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' ||
             die "$PYTHON_BASE is $("$PYTHON_BASE" --version 2>&1); bpy needs CPython 3.11 (set PYTHON=/path/to/python3.11)"
         log "creating $dir"
-        "$PYTHON_BASE" -m venv "$dir"
-        "$dir/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip
+        "$PYTHON_BASE" -m venv "$dir" || return 1
+        "$dir/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2 || return 1
     fi
     log "installing into $dir: $*"
-    "$dir/bin/python" -m pip install --quiet --disable-pip-version-check "$@"
+    # Explicit returns: callers may run this inside `if`, where `set -e` does not apply.
+    rm -f "$dir/.tq-stamp"
+    "$dir/bin/python" -m pip install --quiet --disable-pip-version-check "$@" >&2 || return 1
     printf '%s' "$key" >"$dir/.tq-stamp"
 }
 

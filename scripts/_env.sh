@@ -1,4 +1,4 @@
-# shellcheck shell=bash
+# shellcheck shell=bash disable=SC2034  # the variables are used by the scripts that source this
 # Sourced by the scripts in this folder: paths and the virtual-environment helpers.
 # Every path is derived from this file's location, never from the caller's cwd.
 

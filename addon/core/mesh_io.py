@@ -37,27 +37,28 @@ def mesh_for_reading(obj):
     return obj.data
 
 
+def _fill(buf, mesh, attribute, data_type, attribute_prop, items, item_prop):
+    """``foreach_get`` into ``buf`` from the generic attribute when the mesh has it with that
+    type (a plain copy), else from the per-element property (converted value by value)."""
+    attr = mesh.attributes.get(attribute)
+    if attr is not None and attr.data_type == data_type:
+        attr.data.foreach_get(attribute_prop, buf)
+    else:
+        items.foreach_get(item_prop, buf)
+    return buf
+
+
 def read_positions(mesh):
     """(N, 3) float64 C-contiguous vertex coordinates (object space)."""
     n = len(mesh.vertices)
-    buf = np.empty(n * 3, dtype=np.float32)
-    attr = mesh.attributes.get("position")
-    if attr is not None and attr.domain == 'POINT' and attr.data_type == 'FLOAT_VECTOR':
-        attr.data.foreach_get("vector", buf)
-    else:
-        mesh.vertices.foreach_get("co", buf)
+    buf = _fill(np.empty(n * 3, dtype=np.float32), mesh, "position", 'FLOAT_VECTOR', "vector", mesh.vertices, "co")
     return buf.reshape(n, 3).astype(np.float64)
 
 
 def read_corner_verts(mesh):
     """(C,) int32: the vertex of every face corner, face after face."""
     buf = np.empty(len(mesh.loops), dtype=np.int32)
-    attr = mesh.attributes.get(".corner_vert")
-    if attr is not None and attr.data_type == 'INT':
-        attr.data.foreach_get("value", buf)
-    else:
-        mesh.loops.foreach_get("vertex_index", buf)
-    return buf
+    return _fill(buf, mesh, ".corner_vert", 'INT', "value", mesh.loops, "vertex_index")
 
 
 def read_face_offsets(mesh):
@@ -100,7 +101,7 @@ def write_positions(mesh, positions):
         bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
         raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to mesh '{mesh.name}'")
     attr = mesh.attributes.get("position")
-    if attr is not None and attr.domain == 'POINT' and attr.data_type == 'FLOAT_VECTOR':
+    if attr is not None and attr.data_type == 'FLOAT_VECTOR':
         attr.data.foreach_set("vector", flat)
     else:
         mesh.vertices.foreach_set("co", flat)
@@ -128,10 +129,5 @@ def vertex_group_weights(obj, group):
 
 def selected_vertices(mesh):
     """(N,) bool: which vertices are selected (as of the last sync from Edit Mode)."""
-    buf = np.zeros(len(mesh.vertices), dtype=bool)
-    attr = mesh.attributes.get(".select_vert")
-    if attr is not None and attr.data_type == 'BOOLEAN':
-        attr.data.foreach_get("value", buf)
-    else:
-        mesh.vertices.foreach_get("select", buf)
-    return buf
+    buf = np.empty(len(mesh.vertices), dtype=bool)
+    return _fill(buf, mesh, ".select_vert", 'BOOLEAN', "value", mesh.vertices, "select")

@@ -2,6 +2,7 @@
 """object.tq_check_mesh on the shared models, and on bad input (which must leave the mesh alone)."""
 
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -124,3 +125,14 @@ def test_active_object_not_a_mesh(bpy):
     bpy.context.view_layer.objects.active = cam
     with pytest.raises(RuntimeError, match="'cam' is a camera, not a mesh"):
         bpy.ops.object.tq_check_mesh()
+
+
+def test_missing_native_library_is_reported(bpy, addon_module, monkeypatch):
+    """If tqlbo cannot be imported the operator says so (and registers and polls fine)."""
+    native = addon_module("core.native")
+    monkeypatch.setattr(native, "_module", None)
+    monkeypatch.setitem(sys.modules, "tqlbo", None)  # makes `import tqlbo` fail
+    obj = import_obj("spot_control_mesh.obj")
+    assert not native.available()
+    assert "could not be loaded" in native.status()
+    _expect_error(bpy, obj, r"^Error: TQ Laplacian: the native library 'tqlbo' could not be loaded")

@@ -16,12 +16,14 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 
 from . import preferences
 from .operators import check
+from .operators import skeleton
 from .ui import menus
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
     preferences,
     check,
+    skeleton,
     menus,
 )
 

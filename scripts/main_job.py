@@ -142,8 +142,166 @@ def section_operators(job, repeats=3):
     return [md, js]
 
 
+def section_skeleton(job, models=("camel.obj", "hand_lowres_open.obj")):
+    """Skeleton and armature of real models with the add-on's operators, rendered (Workbench)."""
+    bpy = job.bpy
+    out = os.path.join(job.out_dir, "skeleton")
+    os.makedirs(out, exist_ok=True)
+    rows = [["model", "faces", "seconds", "nodes", "ends", "junctions", "cycles", "bones", "report"]]
+    written = []
+    ok = True
+    for name in models:
+        if name not in job.model_files:
+            continue
+        obj = job.load_model(name)
+        faces = len(obj.data.polygons)
+        t = time.perf_counter()
+        try:
+            bpy.ops.object.tq_skeleton(parenting='SKELETON')
+            status = "FINISHED"
+        except RuntimeError as ex:
+            status = f"error: {ex}".strip()
+            ok = False
+        seconds = time.perf_counter() - t
+        sk = bpy.data.objects.get(f"{obj.name}.skeleton")
+        rig = bpy.data.objects.get(f"{obj.name}.rig")
+        if sk is None or rig is None:
+            rows.append([name, faces, f"{seconds:.2f}", "–", "–", "–", "–", "–", status])
+            ok = False
+            continue
+        deg = [0] * len(sk.data.vertices)
+        for e in sk.data.edges:
+            deg[e.vertices[0]] += 1
+            deg[e.vertices[1]] += 1
+        cycles = len(sk.data.edges) - len(sk.data.vertices) + 1
+        rows.append([name, faces, f"{seconds:.2f}", len(sk.data.vertices), deg.count(1), sum(d >= 3 for d in deg),
+                     cycles, len(rig.data.bones), status])
+        stem = os.path.splitext(name)[0]
+        written.append(_render_skeleton(job, obj, sk, rig, os.path.join(out, f"{stem}_skeleton.png")))
+        # The contraction after 2 iterations and at the end (thesis Fig. 6-5 b).
+        for it in (2, 30):
+            bpy.ops.object.select_all(action='DESELECT')
+            bpy.context.view_layer.objects.active = obj
+            bpy.ops.object.tq_skeleton_preview(iterations=it)
+            prev = bpy.data.objects[f"{obj.name}.contracted"]
+            written.append(_render_objects(job, [prev], obj, os.path.join(out, f"{stem}_contracted_{it}.png")))
+            bpy.data.objects.remove(prev)
+    table = _markdown(rows)
+    print("\n## Skeleton (object.tq_skeleton, parent with skeleton weights)\n")
+    print(table)
+    md = os.path.join(out, "skeleton.md")
+    with open(md, "w", encoding="utf-8") as fh:
+        fh.write(f"# Skeletons (tqlbo {job.tqlbo.__version__}, Blender {job.bpy.app.version_string})\n\n{table}\n")
+    job.manifest["skeleton_ok"] = ok
+    return [md] + written
+
+
+def _tube(bpy, name, segments, radius, color):
+    """A curve object of poly segments with a round bevel (edges and bones render as tubes)."""
+    cu = bpy.data.curves.new(name, 'CURVE')
+    cu.dimensions = '3D'
+    cu.bevel_depth = radius
+    cu.bevel_resolution = 2
+    for a, b in segments:
+        sp = cu.splines.new('POLY')
+        sp.points.add(1)
+        sp.points[0].co = (*a, 1.0)
+        sp.points[1].co = (*b, 1.0)
+    ob = bpy.data.objects.new(name, cu)
+    ob.color = color
+    bpy.context.collection.objects.link(ob)
+    return ob
+
+
+def _spheres(bpy, name, centers, radius, color):
+    """One mesh object of small spheres (the armature's joints)."""
+    import bmesh
+    from mathutils import Matrix
+
+    bm = bmesh.new()
+    for c in centers:
+        bmesh.ops.create_icosphere(bm, subdivisions=2, radius=radius, matrix=Matrix.Translation(c))
+    me = bpy.data.meshes.new(name)
+    bm.to_mesh(me)
+    bm.free()
+    ob = bpy.data.objects.new(name, me)
+    ob.color = color
+    bpy.context.collection.objects.link(ob)
+    return ob
+
+
+def _render_skeleton(job, obj, sk, rig, path):
+    bpy = job.bpy
+    import numpy as np
+
+    co = np.array([v.co[:] for v in obj.data.vertices])
+    size = float(np.linalg.norm(co.max(0) - co.min(0)))
+    mw = obj.matrix_world
+    nodes = [mw @ v.co for v in sk.data.vertices]
+    segs = [(tuple(nodes[e.vertices[0]]), tuple(nodes[e.vertices[1]])) for e in sk.data.edges]
+    tube = _tube(bpy, "skeleton_tube", segs, 0.004 * size, (0.9, 0.1, 0.05, 1.0))
+    joints = {tuple(round(c, 6) for c in rig.matrix_world @ p) for b in rig.data.bones for p in (b.head_local, b.tail_local)}
+    heads = _spheres(bpy, "bone_joints", joints, 0.012 * size, (0.1, 0.3, 0.95, 1.0))
+    try:
+        return _render_objects(job, [tube, heads], obj, path, xray=True)
+    finally:
+        for ob in (tube, heads):
+            bpy.data.objects.remove(ob)
+
+
+def _render_objects(job, extra, frame_obj, path, xray=False):
+    """Workbench render of the scene's visible objects, framed on ``frame_obj`` from the front."""
+    bpy = job.bpy
+    import numpy as np
+    from mathutils import Vector
+
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x, scene.render.resolution_y = 900, 700
+    scene.render.film_transparent = False
+    shading = scene.display.shading
+    shading.light = 'STUDIO'
+    shading.color_type = 'OBJECT'
+    shading.show_xray = xray
+    shading.xray_alpha = 0.35
+    frame_obj.color = (0.75, 0.75, 0.72, 1.0)
+    visible = set([frame_obj.name] + [o.name for o in extra])
+    for o in scene.objects:
+        o.hide_render = o.name not in visible
+    pts = np.array([tuple(frame_obj.matrix_world @ Vector(c)) for c in frame_obj.bound_box])
+    lo, hi = pts.min(0), pts.max(0)
+    center = (lo + hi) / 2
+    ext = hi - lo
+    cam_data = bpy.data.cameras.new("skeleton_cam")
+    cam_data.type = 'ORTHO'
+    cam = bpy.data.objects.new("skeleton_cam", cam_data)
+    scene.collection.objects.link(cam)
+    # Look along the smallest extent (the model's flattest side faces the camera).
+    axis = int(np.argmin(ext))
+    direction = np.zeros(3)
+    direction[axis] = -1.0
+    up = np.array([0.0, 0.0, 1.0]) if axis != 2 else np.array([0.0, 1.0, 0.0])
+    eye = center - direction * (2.0 * float(ext.max()) + 1.0)
+    cam.location = tuple(eye)
+    cam.rotation_euler = Vector(tuple(direction)).to_track_quat('-Z', 'Z' if axis != 2 else 'Y').to_euler()
+    others = [i for i in range(3) if i != axis]
+    cam_data.ortho_scale = 1.15 * float(max(ext[others]) * max(1.0, 900 / 700 if ext[others[0]] < ext[others[1]] else 1.0))
+    cam_data.clip_end = 10.0 * float(ext.max()) + 10.0
+    scene.camera = cam
+    scene.render.filepath = path
+    try:
+        bpy.ops.render.render(write_still=True)
+    finally:
+        bpy.data.objects.remove(cam)
+        for o in scene.objects:
+            o.hide_render = False
+    _ = up
+    return path
+
+
 SECTIONS = (
     section_operators,
+    section_skeleton,
 )
 
 

@@ -8,6 +8,8 @@ from bpy.types import Menu
 # Drawn in this order; an operator whose poll fails is shown greyed out with its reason.
 ENTRIES = (
     ("object.tq_check_mesh", "Check Mesh", 'CHECKMARK'),
+    ("object.tq_skeleton", "Skeleton", 'ARMATURE_DATA'),
+    ("object.tq_skeleton_preview", "Contraction Preview", 'MOD_SHRINKWRAP'),
 )
 
 # Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian.

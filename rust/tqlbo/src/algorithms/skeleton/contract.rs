@@ -25,10 +25,10 @@ use rayon::prelude::*;
 
 use super::{vertex_normals, Options, Stop};
 use crate::error::{Error, Result};
-use crate::geometry::{cross, dot, norm, polygon_vector_area, sub, Vec3};
+use crate::geometry::{cross, dot, norm, sub, Vec3};
 use crate::mesh::Mesh;
 use crate::operators::pattern::split_mut_at;
-use crate::operators::{Assembler, Kind, MassKind, Pattern};
+use crate::operators::{Assembler, MassKind, Pattern};
 use crate::solve::{Cholesky, SquarePlan, SymMatrix, SymPattern};
 
 const ROWS: usize = 1024;
@@ -123,7 +123,6 @@ impl Contractor {
         }
         let o = self.opts.clone();
         let n = self.pos.len();
-        let t0 = std::time::Instant::now();
         let lap = self.assembler.assemble(&self.mesh, &self.pos, MassKind::Ring)?;
         let wh: Vec<f64> = lap
             .mass()
@@ -140,12 +139,10 @@ impl Contractor {
             })
             .collect();
         let (_, mut lv, _) = lap.into_parts();
-        condition_rows(self.assembler.pattern(), &mut lv, &self.ref_sum, o.row_cap, o.kind);
+        condition_rows(self.assembler.pattern(), &mut lv, &self.ref_sum, o.row_cap);
         let mut ltl = vec![0.0; self.plan.product.nnz()];
-        let t1 = std::time::Instant::now();
         self.plan.compute(&lv, &mut ltl);
         drop(lv);
-        let t2 = std::time::Instant::now();
         let wl2 = self.wl * self.wl;
         let new_pos = if let Some(bp) = self.block.clone() {
             let normals = vertex_normals(&self.mesh, &self.pos);
@@ -182,9 +179,6 @@ impl Contractor {
             let b: Vec<Vec3> = self.pos.iter().zip(&wh).map(|(x, w)| [w * w * x[0], w * w * x[1], w * w * x[2]]).collect();
             self.solve_points(&a, &b)?
         };
-        if std::env::var_os("TQLBO_TIMING").is_some() {
-            eprintln!("iter {}: assemble {:.3}s, LtL {:.3}s, factor+solve {:.3}s", self.iteration, (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64());
-        }
         if let Some(v) = new_pos.iter().position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
             return Err(Error::solver(format!(
                 "contraction iteration {} produced a non-finite position at vertex {v}",
@@ -254,7 +248,7 @@ impl Contractor {
 /// exceeds `cap` × its reference sum is scaled down to that bound; a row with a non-positive
 /// weight sum (all faces degenerate, or obtuse angles dominating) becomes the umbrella row of
 /// its neighbours with the reference magnitude. Rows of `C` are non-positive on the diagonal.
-fn condition_rows(p: &Pattern, v: &mut [f64], ref_sum: &[f64], cap: f64, kind: Kind) {
+fn condition_rows(p: &Pattern, v: &mut [f64], ref_sum: &[f64], cap: f64) {
     let n = p.n();
     let rp = p.row_ptr();
     let bounds: Vec<usize> = (0..=n.div_ceil(ROWS)).map(|b| rp[(b * ROWS).min(n)] as usize).collect();
@@ -285,7 +279,6 @@ fn condition_rows(p: &Pattern, v: &mut [f64], ref_sum: &[f64], cap: f64, kind: K
             if !(sum > 1e-12 * r) {
                 // Umbrella row. (For quads under TQLBO the pattern also holds the diagonals;
                 // they count as neighbours, as in the uniform operator of the same pattern.)
-                let _ = kind;
                 let u = r / deg as f64;
                 for (k, x) in row.iter_mut().enumerate() {
                     *x = if k == dl { -r } else { u };
@@ -419,11 +412,6 @@ fn fill_block(p: &SymPattern, bp: &SymPattern, ltl: &[f64], wl2: f64, wh: &[f64]
         }
     });
     out
-}
-
-#[allow(dead_code)]
-fn face_area(corners: &[Vec3]) -> f64 {
-    norm(polygon_vector_area(corners))
 }
 
 /// Default `W_L,0` for a component of `n_faces` faces at unit area: `10⁻³ / Ā` with `Ā = 1/F`

@@ -52,7 +52,7 @@ mod refine;
 mod surgery;
 
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
+use crate::geometry::{add, norm, scale, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh};
 use crate::operators::Kind;
 
@@ -353,17 +353,12 @@ impl Contraction {
             if !progress(report(Stage::Surgery, 0.0)) {
                 return Err(Error::Cancelled);
             }
-            let t0 = std::time::Instant::now();
             let tris = triangulate(&c.mesh, &c.orig);
             let g = surgery::collapse(c.orig.len(), &tris, &c.con.pos, opts.shape_weight, opts.sampling_weight);
-            let t1 = std::time::Instant::now();
             if !progress(report(Stage::Refinement, 0.5)) {
                 return Err(Error::Cancelled);
             }
             let (nodes, edges, node_of, pruned) = refine::embed(&c.orig, &tris, g, opts.refine, opts.prune);
-            if std::env::var_os("TQLBO_TIMING").is_some() {
-                eprintln!("surgery {:.3}s, refine {:.3}s", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
-            }
             let offset = sk.nodes.len() as u32;
             let (nv, ne) = (nodes.len(), edges.len());
             let graph_components = refine::count_components(nv, &edges);
@@ -396,8 +391,7 @@ impl Contraction {
 
 impl Component {
     fn new(mesh: &Mesh, positions: &[Vec3], verts: Vec<u32>, faces: Vec<u32>, options: &Options) -> Result<Component> {
-        let mut local = vec![u32::MAX; 0];
-        local.resize(mesh.n_vertices(), u32::MAX);
+        let mut local = vec![u32::MAX; mesh.n_vertices()];
         for (k, &g) in verts.iter().enumerate() {
             local[g as usize] = k as u32;
         }
@@ -405,7 +399,7 @@ impl Component {
         let mut pos: Vec<Vec3> = verts.iter().map(|&g| positions[g as usize]).collect();
         let n_faces = polys.len();
         // Close boundary loops with a fan around a virtual centroid vertex.
-        let loops = boundary_loops(pos.len(), &polys);
+        let loops = boundary_loops(&polys);
         let holes = loops.len();
         for lp in loops {
             let c = scale(lp.iter().fold([0.0; 3], |s, &v| add(s, pos[v as usize])), 1.0 / lp.len() as f64);
@@ -482,7 +476,7 @@ fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
 
 /// Boundary loops of a polygon soup (edges used by exactly one face), each as the vertex
 /// sequence in the order of the fill faces (opposite to the faces that own the edges).
-fn boundary_loops(n: usize, polys: &[Vec<u32>]) -> Vec<Vec<u32>> {
+fn boundary_loops(polys: &[Vec<u32>]) -> Vec<Vec<u32>> {
     use std::collections::HashMap;
     let mut count: HashMap<(u32, u32), u32> = HashMap::new();
     for p in polys {
@@ -503,7 +497,6 @@ fn boundary_loops(n: usize, polys: &[Vec<u32>]) -> Vec<Vec<u32>> {
             }
         }
     }
-    let _ = n;
     let mut loops = Vec::new();
     let mut starts: Vec<u32> = next.keys().copied().collect();
     starts.sort_unstable();
@@ -571,15 +564,4 @@ pub(crate) fn vertex_normals(mesh: &Mesh, pos: &[Vec3]) -> Vec<Vec3> {
         }
     }
     nrm
-}
-
-#[allow(dead_code)]
-fn tri_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
-    cross(sub(b, a), sub(c, a))
-}
-
-#[allow(dead_code)]
-fn dist(a: Vec3, b: Vec3) -> f64 {
-    let d = sub(a, b);
-    dot(d, d).sqrt()
 }

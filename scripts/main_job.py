@@ -184,7 +184,7 @@ def section_skeleton(job, models=("camel.obj", "hand_lowres_open.obj")):
             bpy.context.view_layer.objects.active = obj
             bpy.ops.object.tq_skeleton_preview(iterations=it)
             prev = bpy.data.objects[f"{obj.name}.contracted"]
-            written.append(_render_objects(job, [prev], obj, os.path.join(out, f"{stem}_contracted_{it}.png")))
+            written.append(_render_objects(job, [prev], obj, os.path.join(out, f"{stem}_contracted_{it}.png"), show_frame=False))
             bpy.data.objects.remove(prev)
     table = _markdown(rows)
     print("\n## Skeleton (object.tq_skeleton, parent with skeleton weights)\n")
@@ -249,7 +249,7 @@ def _render_skeleton(job, obj, sk, rig, path):
             bpy.data.objects.remove(ob)
 
 
-def _render_objects(job, extra, frame_obj, path, xray=False):
+def _render_objects(job, extra, frame_obj, path, xray=False, show_frame=True):
     """Workbench render of the scene's visible objects, framed on ``frame_obj`` from the front."""
     bpy = job.bpy
     import numpy as np
@@ -265,7 +265,10 @@ def _render_objects(job, extra, frame_obj, path, xray=False):
     shading.show_xray = xray
     shading.xray_alpha = 0.35
     frame_obj.color = (0.75, 0.75, 0.72, 1.0)
-    visible = set([frame_obj.name] + [o.name for o in extra])
+    visible = set(([frame_obj.name] if show_frame else []) + [o.name for o in extra])
+    for o in extra:
+        if o.type == 'MESH' and o.name.endswith('.contracted'):
+            o.color = (0.8, 0.55, 0.3, 1.0)
     for o in scene.objects:
         o.hide_render = o.name not in visible
     pts = np.array([tuple(frame_obj.matrix_world @ Vector(c)) for c in frame_obj.bound_box])
@@ -276,16 +279,18 @@ def _render_objects(job, extra, frame_obj, path, xray=False):
     cam_data.type = 'ORTHO'
     cam = bpy.data.objects.new("skeleton_cam", cam_data)
     scene.collection.objects.link(cam)
-    # Look along the smallest extent (the model's flattest side faces the camera).
-    axis = int(np.argmin(ext))
+    # Look along the smallest horizontal extent (the model's side), up = +Z; from above if flat.
+    axis = 0 if ext[0] < ext[1] else 1
+    if ext[2] < 0.2 * min(ext[0], ext[1]):
+        axis = 2
     direction = np.zeros(3)
-    direction[axis] = -1.0
-    up = np.array([0.0, 0.0, 1.0]) if axis != 2 else np.array([0.0, 1.0, 0.0])
+    direction[axis] = 1.0  # camera looks along +axis
     eye = center - direction * (2.0 * float(ext.max()) + 1.0)
     cam.location = tuple(eye)
-    cam.rotation_euler = Vector(tuple(direction)).to_track_quat('-Z', 'Z' if axis != 2 else 'Y').to_euler()
-    others = [i for i in range(3) if i != axis]
-    cam_data.ortho_scale = 1.15 * float(max(ext[others]) * max(1.0, 900 / 700 if ext[others[0]] < ext[others[1]] else 1.0))
+    cam.rotation_euler = Vector(tuple(direction)).to_track_quat('-Z', 'Y').to_euler()
+    horizontal, vertical = ((1 - axis) if axis != 2 else 0), (2 if axis != 2 else 1)
+    aspect = scene.render.resolution_x / scene.render.resolution_y
+    cam_data.ortho_scale = 1.1 * float(max(ext[horizontal], ext[vertical] * aspect))
     cam_data.clip_end = 10.0 * float(ext.max()) + 10.0
     scene.camera = cam
     scene.render.filepath = path
@@ -295,7 +300,6 @@ def _render_objects(job, extra, frame_obj, path, xray=False):
         bpy.data.objects.remove(cam)
         for o in scene.objects:
             o.hide_render = False
-    _ = up
     return path
 
 

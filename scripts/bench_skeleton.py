@@ -363,16 +363,28 @@ def study():
                 rows.append([name, wd, refine, s.components[0]["iterations"], f"{sec:.2f} s", q["leaves"], q["junctions"],
                              q["cycles"], f"{100 * med:.2f}%" if med == med else "–", f"{100 * mx:.2f}%" if mx == mx else "–"])
                 print("  ", rows[-1], flush=True)
-    cost = [["shape", "shape_weight / sampling_weight", "nodes", "leaves", "junctions", "cycles", "median dev (r)", "max dev (r)", "extra"]]
-    for name, ((V, F), measure) in shapes.items():
-        fo = np.arange(0, 3 * len(F) + 1, 3, dtype=np.int32)
-        cv = F.astype(np.int32).ravel()
+    # Surgery weights: the synthetic shapes plus the real models; node spacing regularity
+    # (coefficient of variation of the edge lengths) matters for the bones built on it.
+    sys.path.insert(0, os.path.join(ROOT, "rust", "tqlbo-py", "tests"))
+    from shapes import load_obj
+
+    meshes = {name: (V, F.astype(np.int32).ravel(), np.arange(0, 3 * len(F) + 1, 3, dtype=np.int32), measure)
+              for name, ((V, F), measure) in shapes.items()}
+    models = os.path.join(ROOT, "..", "shared", "models")
+    for m in ("camel.obj", "hand_lowres_open.obj", "spot_quadrangulated.obj", "cactus.obj"):
+        (P, cv, fo), _ = load_obj(os.path.join(models, m))
+        meshes[m] = (P, cv, fo, None)
+    cost = [["shape", "w_a / w_b", "nodes", "ends", "junctions", "cycles", "edge length CV", "max/median edge",
+             "median dev (r)", "max dev (r)", "extra"]]
+    for name, (V, cv, fo, measure) in meshes.items():
         for wa, wb in ((1.0, 0.1), (0.1, 1.0), (1.0, 1.0)):
             s = tqlbo.skeleton(V, cv, fo, shape_weight=wa, sampling_weight=wb)
-            q = measure(s.nodes, s.edges)
+            q = measure(s.nodes, s.edges) if measure else graph_stats(s.nodes, s.edges)
+            L = np.linalg.norm(s.nodes[s.edges[:, 0]] - s.nodes[s.edges[:, 1]], axis=1)
             extra = f"cover {100 * q['cover_min']:.0f}%, end {q['end_max']:.3f}" if "cover_min" in q else ""
             med, mx = q.get("median", float("nan")), q.get("max", float("nan"))
             cost.append([name, f"{wa} / {wb}", q["nodes"], q["leaves"], q["junctions"], q["cycles"],
+                         f"{L.std() / L.mean():.2f}", f"{L.max() / np.median(L):.1f}",
                          f"{100 * med:.2f}%" if med == med else "–", f"{100 * mx:.2f}%" if mx == mx else "–", extra])
             print("  ", cost[-1], flush=True)
     return rows, cost

@@ -295,7 +295,7 @@ fn topo(s: &Skeleton) -> Topo {
 
 fn graph_components(n: usize, edges: &[[u32; 2]]) -> usize {
     let mut p: Vec<usize> = (0..n).collect();
-    fn find(p: &mut Vec<usize>, x: usize) -> usize {
+    fn find(p: &mut [usize], x: usize) -> usize {
         let mut r = x;
         while p[r] != r {
             r = p[r];

@@ -276,7 +276,10 @@ fn condition_rows(p: &Pattern, v: &mut [f64], ref_sum: &[f64], cap: f64) {
                 continue;
             }
             let r = ref_sum[i];
-            if !(sum > 1e-12 * r) {
+            // `!(a > b)` also catches NaN.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
+            let broken = !(sum > 1e-12 * r);
+            if broken {
                 // Umbrella row. (For quads under TQLBO the pattern also holds the diagonals;
                 // they count as neighbours, as in the uniform operator of the same pattern.)
                 let u = r / deg as f64;

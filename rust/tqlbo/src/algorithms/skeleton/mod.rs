@@ -364,7 +364,7 @@ impl Contraction {
             let graph_components = refine::count_components(nv, &edges);
             sk.nodes.extend(nodes.iter().map(|&p| c.to_world(p)));
             sk.edges.extend(edges.iter().map(|e| [e[0] + offset, e[1] + offset]));
-            sk.node_component.extend(std::iter::repeat_n(ci as u32, nv));
+            sk.node_component.extend(std::iter::repeat(ci as u32).take(nv));
             for (k, &g) in c.verts.iter().enumerate() {
                 sk.vertex_node[g as usize] = (node_of[k] + offset) as i32;
             }

@@ -724,3 +724,19 @@ fn debug_capsule_nodes() {
         eprintln!("node {i}: z {:.3} dev {:.1}% deg {} verts {}", p[2], 100.0 * d, deg[i], cnt[i]);
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The plane constraint (thesis eq. 6-3).
+
+#[test]
+fn plane_constraint_reduces_the_raw_shrink_and_keeps_the_refined_result() {
+    let (pos, mesh) = torus(128, 40, 1.0, 0.3, 1, 0);
+    let raw = |wd: f64| run(&pos, &mesh, &Options { wd, refine: false, prune: false, ..Options::default() });
+    let (plain, planes) = (raw(0.0), raw(2.0));
+    let shrink = |s: &Skeleton| circle_deviation(s, 0.3).0;
+    eprintln!("raw contraction, median distance from the core circle: W_D = 0 {:.2}% r, W_D = 2 {:.2}% r", 100.0 * shrink(&plain), 100.0 * shrink(&planes));
+    assert!(shrink(&planes) < 0.7 * shrink(&plain), "W_D = 2 should shrink the raw curve less");
+    let refined = run(&pos, &mesh, &Options { wd: 2.0, ..Options::default() });
+    let (med, max) = check_torus("torus, W_D = 2", &refined);
+    assert!(med <= 0.03 && max <= 0.10);
+}

@@ -105,8 +105,9 @@ def skeleton(positions, corner_verts, face_offsets, *, laplacian="tqlbo", wl0=No
     wd : float
         Plane constraint of thesis eq. 6-3, relative to ``W_H`` (0: off). With ``wd > 0`` the
         attraction is anisotropic (weak along each vertex's normal) and the solve couples
-        x, y, z (one ``3N × 3N`` system, ~3–4× slower). Our measurements: it does not improve
-        the result once nodes are refined (docs/skeleton.md).
+        x, y, z (conjugate gradients on the ``3N × 3N`` system, preconditioned by the uncoupled
+        factor; 1.4–4.6× slower). It reduces the inward shrink of the raw contraction, but does
+        not improve the result once nodes are refined (docs/skeleton.md).
     volume_ratio : float
         Stop when volume(t)/volume(0) ≤ this.
     max_iterations : int

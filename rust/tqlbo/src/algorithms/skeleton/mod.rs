@@ -39,8 +39,9 @@
 //!   on the 2-ring pattern, which never changes: the symbolic Cholesky analysis is done once
 //!   and only the numeric factorisation is redone per iteration, followed by one step of
 //!   iterative refinement. With `W_D > 0` the plane constraint couples the coordinates of a
-//!   vertex through a 3×3 block `W_D²(I − n nᵀ)`, and the same plan solves one `3n × 3n`
-//!   system instead.
+//!   vertex through a 3×3 block `W_D²(I − n nᵀ)`: the `3n × 3n` SPD system is solved by
+//!   conjugate gradients preconditioned with the `n × n` factor of
+//!   `W_L² LᵀL + diag(W_H² + W_D²)` (same pattern, same symbolic analysis).
 //! * **Open meshes are handled**: each boundary loop is closed virtually by a fan around an
 //!   extra vertex at the loop's centroid, which takes part in contraction and surgery and is
 //!   dropped from the output. The report counts the holes filled.

@@ -103,6 +103,13 @@ def test_quad_model_and_bone_names(bpy, run_op):
     assert "0 cycles" in reports[0]
 
 
+def test_invoke_without_a_window_runs_execute(bpy, run_op):
+    torus_object(bpy, "t4", 32, 12)
+    result, reports = run_op(lambda: bpy.ops.object.tq_skeleton('INVOKE_DEFAULT'))
+    assert result == {'FINISHED'} and "1 cycles" in reports[0], reports
+    assert "t4.rig" in bpy.data.objects
+
+
 def test_contraction_preview(bpy, run_op):
     obj = torus_object(bpy, "t2")
     before = snapshot(obj.data)

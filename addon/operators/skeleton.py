@@ -479,6 +479,8 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
     # -- modal (interactive): one iteration per timer tick, Esc cancels --
 
     def invoke(self, context, event):
+        if context.window is None:  # background (`blender -b`, scripts): no event loop to step in
+            return self.execute(context)
         prep = self._prepare(context)
         if isinstance(prep, str):
             self.report({'ERROR'}, prep)

@@ -698,33 +698,6 @@ fn stepping_gives_the_same_result_and_previews_contraction() {
     assert_eq!(few.components[0].iterations, 2);
 }
 
-#[test]
-#[ignore]
-fn debug_capsule_nodes() {
-    let (pos, mesh) = capsule(0.035);
-    let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-    let o = Options {
-        wl0: std::env::var("WL0").ok().and_then(|v| v.parse().ok()),
-        sl: env("SL", 2.0),
-        shape_weight: env("WA", 0.1),
-        sampling_weight: env("WB", 1.0),
-        wd: env("WD", 0.0),
-        row_cap: env("CAP", 1e3),
-        ..Options::default()
-    };
-    let s = run(&pos, &mesh, &o);
-    describe("capsule", &s);
-    let k = s.nodes.len();
-    let mut deg = vec![0usize; k];
-    let mut cnt = vec![0usize; k];
-    for e in &s.edges { deg[e[0] as usize] += 1; deg[e[1] as usize] += 1; }
-    for &n in &s.vertex_node { cnt[n as usize] += 1; }
-    for (i, p) in s.nodes.iter().enumerate() {
-        let d = (p[0] * p[0] + p[1] * p[1]).sqrt() / CAPSULE_R;
-        eprintln!("node {i}: z {:.3} dev {:.1}% deg {} verts {}", p[2], 100.0 * d, deg[i], cnt[i]);
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // The plane constraint (thesis eq. 6-3).
 

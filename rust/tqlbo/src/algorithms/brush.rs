@@ -1,1 +1,681 @@
-//! The Enhance sculpt brush: the normalized Laplacian of the vertices inside the brush sphere (thesis §3.5).
+//! The Enhance sculpt brush: the normalized Laplacian of the vertices inside the brush sphere
+//! (thesis §3.5), solved implicitly like the whole-mesh shape inflation (thesis §3.4.2).
+//!
+//! # What one dab does
+//!
+//! Given positions `V`, one or more sphere centres `u_c` (several for mirrored symmetric dabs),
+//! a radius `r`, a signed strength `λ` and a falloff `f`, the *free* vertices are those with
+//! `‖v_i − u_c‖ < r` for some centre. Each gets a weight `W_i = max_c f(‖v_i − u_c‖ / r)`, with
+//! `f(0) = 1` and `f(1) = 0`. Every other vertex — in particular the neighbours just outside
+//! the sphere — is a fixed (Dirichlet) boundary. The step is eq. 3-8 of the thesis restricted to
+//! the free vertices:
+//!
+//! ```text
+//! (I − |λ| W L) V' = V          L = D⁻¹C, the normalized operator (eq. 3-7), on the free rows
+//! V_new = V + sign(λ) (V' − V)  λ < 0 enhances / inflates, λ > 0 smooths
+//! ```
+//!
+//! where `C` is the stiffness of the operator kind (TQLBO by default) and `D_i = −C_ii` its
+//! weight sums. Multiplying row `i` by `D_i / W_i` gives the symmetric positive definite form
+//! that is actually solved (`I` = free vertices, `B` = fixed neighbours):
+//!
+//! ```text
+//! (diag(D/W) − |λ| C_II) V'_I = diag(D/W) V_I + |λ| C_IB V_B
+//! ```
+//!
+//! `−C_II` is a principal block of a positive semi-definite matrix and `D/W > 0`, so the system
+//! is SPD for every mesh and every `λ`; sparse Cholesky never needs a fallback.
+//!
+//! # Design decisions (measured by `scripts/bench_brush.py` and the Rust tests)
+//!
+//! * **Rim and falloff.** The falloff weight sits *inside* the implicit system, where the
+//!   thesis puts its vertex weights `W_p`. Row `i` reads `(D_i/W_i)(v'_i − v_i) = |λ| Σ_j
+//!   w_ij (v'_j − v'_i)`, so the displacement is `W_i · |λ| (L V')_i`: it is proportional to
+//!   the falloff and goes to zero smoothly (for a smooth falloff) at the rim; vertices at or
+//!   beyond the rim are not unknowns at all and stay bit-exactly where they were. No second
+//!   blend of the displacement is needed.
+//! * **The thesis's sculpting matrix.** Its printed form sets `L(i, j) = 0` for an outside
+//!   neighbour `j` while keeping the normalization by the full weight sum, which would pull the
+//!   rim rows toward the origin (the rows no longer sum to zero). The text says the outside
+//!   neighbours "must be included in the matrix so that every vertex has its neighbours": we
+//!   read that as a Dirichlet boundary and move their terms to the right-hand side, which is
+//!   the same system with the identity rows eliminated. Translation invariant, as it must be.
+//! * **Finding the vertices in the sphere.** A parallel scan over all positions (squared
+//!   distance to each centre) instead of a BVH or a BFS from the hit vertex. It is always
+//!   right — also for vertices the caller moved since the last dab, and for disconnected parts
+//!   inside the sphere (a BFS over the adjacency would miss them; Blender's own brushes affect
+//!   them too) — and it runs at memory speed: see the benchmark (well under a millisecond at
+//!   164k vertices). The rest of the dab is O(vertices in the sphere).
+//! * **Cached topology.** [`EnhanceBrush::new`] builds, once per topology, the vertex → face
+//!   map and the operator's neighbour pattern (each row's sorted neighbour list). A dab then
+//!   evaluates the per-face weights only for faces touching a free vertex, and scatters them
+//!   into the free rows found by binary search in the cached pattern. The local matrix is the
+//!   cached rows restricted to free columns; since free vertices are numbered in increasing
+//!   global order, the restriction stays sorted and needs no sort.
+//! * **Solver.** Sparse Cholesky (faer, AMD) on the free block, or Jacobi-PCG warm-started at
+//!   the current positions; [`BrushSolver::Auto`] picks by size (see
+//!   [`AUTO_PCG_ABOVE`]). When two consecutive dabs free exactly the same vertex set (a drag
+//!   that did not change the set, a repeated dab) the symbolic analysis is reused.
+//! * **Symmetry.** Mirrored dabs are one dab with several centres: one system over the union of
+//!   the spheres, `W_i` the largest falloff weight over the centres. Overlapping mirrored spheres
+//!   (a dab on the mirror plane) are therefore treated once, not twice, and on a mirror-symmetric
+//!   mesh the result is mirror-symmetric to rounding — which two sequential dabs are not.
+//! * **Vertices that cannot move.** A free vertex whose weight sum `D_i` is not positive (a loose
+//!   vertex, or one whose faces are all degenerate) is kept fixed: it gets an identity row, and
+//!   its couplings move to the right-hand side of its neighbours, so the pattern (and a kept
+//!   symbolic analysis) does not change.
+
+use std::time::Instant;
+
+use faer::sparse::linalg::solvers::SymbolicLlt;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::{dot, sub, TriangleCotan, Vec3};
+use crate::mesh::Mesh;
+use crate::operators::{Kind, PairLayout, Pattern};
+use crate::solve::{pcg, Cholesky, SymMatrix, SymPattern};
+
+/// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Falloff {
+    /// `1 − 3t² + 2t³` (smoothstep): zero slope at the centre and at the rim. The default.
+    #[default]
+    Smooth,
+    /// `√(1 − t²)`: a spherical cap, steep at the rim.
+    Sphere,
+    /// `√(1 − t)`.
+    Root,
+    /// `(1 − t)²`: concentrated at the centre.
+    Sharp,
+    /// `1 − t`.
+    Linear,
+    /// `1`: full strength up to the rim (the displacement does not fade; rim vertices still stay fixed).
+    Constant,
+}
+
+impl Falloff {
+    /// All falloffs, in documentation order.
+    pub const ALL: [Falloff; 6] =
+        [Falloff::Smooth, Falloff::Sphere, Falloff::Root, Falloff::Sharp, Falloff::Linear, Falloff::Constant];
+
+    /// Parses `"smooth"`, `"sphere"`, `"root"`, `"sharp"`, `"linear"` or `"constant"`.
+    pub fn parse(s: &str) -> Result<Falloff> {
+        Falloff::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
+            Error::param(format!(
+                "unknown falloff {s:?}: expected \"smooth\", \"sphere\", \"root\", \"sharp\", \"linear\" or \"constant\""
+            ))
+        })
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Falloff::Smooth => "smooth",
+            Falloff::Sphere => "sphere",
+            Falloff::Root => "root",
+            Falloff::Sharp => "sharp",
+            Falloff::Linear => "linear",
+            Falloff::Constant => "constant",
+        }
+    }
+    /// The weight at relative distance `t = d / r` (1 at 0, 0 from 1 on).
+    #[inline]
+    pub fn eval(self, t: f64) -> f64 {
+        if !(t < 1.0) {
+            return 0.0;
+        }
+        let t = t.max(0.0);
+        match self {
+            Falloff::Smooth => 1.0 - t * t * (3.0 - 2.0 * t),
+            Falloff::Sphere => (1.0 - t * t).sqrt(),
+            Falloff::Root => (1.0 - t).sqrt(),
+            Falloff::Sharp => (1.0 - t) * (1.0 - t),
+            Falloff::Linear => 1.0 - t,
+            Falloff::Constant => 1.0,
+        }
+    }
+}
+
+/// Which linear solver a dab uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BrushSolver {
+    /// Cholesky up to [`AUTO_PCG_ABOVE`] free vertices, PCG above.
+    #[default]
+    Auto,
+    /// Sparse Cholesky (exact to rounding).
+    Cholesky,
+    /// Jacobi-PCG from the current positions, relative residual [`PCG_TOLERANCE`].
+    Pcg,
+}
+
+impl BrushSolver {
+    /// Parses `"auto"`, `"cholesky"` or `"pcg"`.
+    pub fn parse(s: &str) -> Result<BrushSolver> {
+        match s {
+            "auto" => Ok(BrushSolver::Auto),
+            "cholesky" => Ok(BrushSolver::Cholesky),
+            "pcg" => Ok(BrushSolver::Pcg),
+            _ => Err(Error::param(format!("unknown solver {s:?}: expected \"auto\", \"cholesky\" or \"pcg\""))),
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            BrushSolver::Auto => "auto",
+            BrushSolver::Cholesky => "cholesky",
+            BrushSolver::Pcg => "pcg",
+        }
+    }
+}
+
+/// [`BrushSolver::Auto`] switches from Cholesky to PCG above this many free vertices
+/// (measured crossover, see `docs/brush.md`).
+pub const AUTO_PCG_ABOVE: usize = usize::MAX;
+/// Relative residual at which PCG stops (far below a float32 position's precision).
+pub const PCG_TOLERANCE: f64 = 1e-10;
+/// Largest accepted `|λ|`: beyond it the step has long saturated (the free region is replaced
+/// by the harmonic membrane of its rim, reflected for enhancement).
+pub const MAX_STRENGTH: f64 = 1e6;
+
+/// Parameters of one dab.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DabParams {
+    /// Sphere radius (> 0, finite), in the units of the positions.
+    pub radius: f64,
+    /// Signed strength `λ`: negative enhances / inflates, positive smooths, 0 does nothing.
+    pub strength: f64,
+    pub falloff: Falloff,
+    pub solver: BrushSolver,
+}
+
+impl Default for DabParams {
+    fn default() -> Self {
+        DabParams { radius: 1.0, strength: -DEFAULT_ENHANCE, falloff: Falloff::Smooth, solver: BrushSolver::Auto }
+    }
+}
+
+/// Default `|λ|` of the Blender tool (see `docs/brush.md` for the ranges an artist uses).
+pub const DEFAULT_ENHANCE: f64 = 10.0;
+
+/// Where one dab spent its time, and what it solved.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DabStats {
+    /// Free vertices (unknowns of the system).
+    pub free: usize,
+    /// Faces whose weights were evaluated.
+    pub faces: usize,
+    /// Stored entries of the free system.
+    pub nnz: usize,
+    /// PCG iterations (0 for Cholesky).
+    pub iterations: usize,
+    /// Whether Cholesky reused the previous dab's symbolic analysis.
+    pub reused_symbolic: bool,
+    /// True when the system was solved with PCG.
+    pub used_pcg: bool,
+    /// Seconds: finding the free vertices, assembling, solving.
+    pub t_find: f64,
+    pub t_assemble: f64,
+    pub t_solve: f64,
+}
+
+/// The result of a dab: the displaced vertices only.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Dab {
+    /// Indices of the vertices that moved (the free vertices), increasing.
+    pub indices: Vec<u32>,
+    /// Their new positions, aligned with `indices`.
+    pub positions: Vec<Vec3>,
+    pub stats: DabStats,
+}
+
+/// The brush for one topology: adjacency and operator pattern cached, dabs O(free vertices).
+#[derive(Debug)]
+pub struct EnhanceBrush {
+    mesh: Mesh<'static>,
+    kind: Kind,
+    layout: PairLayout,
+    /// Vertex → faces (CSR).
+    v2f_ptr: Vec<u32>,
+    v2f: Vec<u32>,
+    /// The operator's neighbour pattern (CSR, sorted, diagonal included).
+    row_ptr: Vec<u32>,
+    col_idx: Vec<u32>,
+    /// Scratch kept between dabs: global → local index (u32::MAX = not free), face stamps.
+    local: Vec<u32>,
+    face_stamp: Vec<u32>,
+    stamp: u32,
+    /// The last Cholesky analysis and the free set it was made for.
+    last_symbolic: Option<(Vec<u32>, SymbolicLlt<u32>)>,
+}
+
+const NOT_FREE: u32 = u32::MAX;
+/// Below this many faces a dab evaluates face weights on one thread.
+const PAR_FACES: usize = 4096;
+
+impl EnhanceBrush {
+    /// Caches the topology of `mesh` for brushing with operator `kind` (`Tqlbo`, `Cotan` or
+    /// `Uniform`; the virtual-vertex `Polygon` operator is not offered for the brush).
+    pub fn new(mesh: &Mesh, kind: Kind) -> Result<EnhanceBrush> {
+        if kind == Kind::Polygon {
+            return Err(Error::param(
+                "the brush supports the \"tqlbo\", \"cotan\" and \"uniform\" operators, not \"polygon\"",
+            ));
+        }
+        let mesh = mesh.clone().into_owned();
+        let n = mesh.n_vertices();
+        let nf = mesh.n_faces();
+        // Vertex → faces.
+        let mut v2f_ptr = vec![0u32; n + 1];
+        for &v in mesh.corner_verts() {
+            v2f_ptr[v as usize + 1] += 1;
+        }
+        for v in 0..n {
+            v2f_ptr[v + 1] += v2f_ptr[v];
+        }
+        let mut fill = v2f_ptr[..n].to_vec();
+        let mut v2f = vec![0u32; mesh.n_corners()];
+        for (f, face) in mesh.faces().enumerate() {
+            for &v in face {
+                v2f[fill[v as usize] as usize] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        drop(fill);
+        let layout = kind.layout();
+        let pattern = Pattern::new(&mesh, layout);
+        let row_ptr = pattern.row_ptr().to_vec();
+        let col_idx = pattern.col_idx().to_vec();
+        drop(pattern);
+        Ok(EnhanceBrush {
+            mesh,
+            kind,
+            layout,
+            v2f_ptr,
+            v2f,
+            row_ptr,
+            col_idx,
+            local: vec![NOT_FREE; n],
+            face_stamp: vec![0; nf],
+            stamp: 0,
+            last_symbolic: None,
+        })
+    }
+
+    /// `#V` of the cached topology.
+    pub fn n_vertices(&self) -> usize {
+        self.mesh.n_vertices()
+    }
+    /// The cached connectivity.
+    pub fn mesh(&self) -> &Mesh<'static> {
+        &self.mesh
+    }
+    /// The operator kind.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// The free vertices of a dab and their falloff weights (`W_i > 0`), in increasing order:
+    /// every vertex strictly inside one of the spheres (and with a positive weight).
+    pub fn free_vertices(positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
+        let r2 = radius * radius;
+        let inv_r = 1.0 / radius;
+        positions
+            .par_iter()
+            .enumerate()
+            .with_min_len(8192)
+            .filter_map(|(i, p)| {
+                let mut best = f64::INFINITY;
+                for c in centers {
+                    let d = sub(*p, *c);
+                    best = best.min(dot(d, d));
+                }
+                // `!(best < r2)` also rejects NaN positions, which then stay fixed.
+                if !(best < r2) {
+                    return None;
+                }
+                let w = falloff.eval(best.sqrt() * inv_r);
+                (w > 0.0).then_some((i as u32, w))
+            })
+            .collect()
+    }
+
+    /// One dab with sphere centre(s) `centers` (one, or the mirrored copies of a symmetric dab).
+    /// `positions` must have the cached topology's vertex count; only vertices inside a sphere
+    /// move, and the result lists exactly those. A dab that frees no vertex (it hits nothing,
+    /// or `strength` is 0) returns an empty result.
+    pub fn dab(&mut self, positions: &[Vec3], centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        let n = self.mesh.n_vertices();
+        if positions.len() != n {
+            return Err(Error::mesh(format!(
+                "{} positions given for a brush set up on a mesh of {n} vertices (the topology changed: make a new brush)",
+                positions.len()
+            )));
+        }
+        check_params(centers, params)?;
+        let t0 = Instant::now();
+        if params.strength == 0.0 || centers.is_empty() {
+            return Ok(Dab::default());
+        }
+        let free = Self::free_vertices(positions, centers, params.radius, params.falloff);
+        let t_find = t0.elapsed().as_secs_f64();
+        if free.is_empty() {
+            return Ok(Dab { stats: DabStats { t_find, ..Default::default() }, ..Default::default() });
+        }
+        let result = self.solve_free(positions, &free, params);
+        // Always reset the scratch, also after an error.
+        for &(v, _) in &free {
+            self.local[v as usize] = NOT_FREE;
+        }
+        let mut dab = result?;
+        dab.stats.t_find = t_find;
+        Ok(dab)
+    }
+
+    fn solve_free(&mut self, positions: &[Vec3], free: &[(u32, f64)], params: &DabParams) -> Result<Dab> {
+        let t0 = Instant::now();
+        let k = free.len();
+        for (l, &(v, _)) in free.iter().enumerate() {
+            self.local[v as usize] = l as u32;
+        }
+        // Faces touching a free vertex, each once.
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.face_stamp.iter_mut().for_each(|s| *s = 0);
+            self.stamp = 1;
+        }
+        let mut faces: Vec<u32> = Vec::new();
+        for &(v, _) in free {
+            for &f in &self.v2f[self.v2f_ptr[v as usize] as usize..self.v2f_ptr[v as usize + 1] as usize] {
+                if self.face_stamp[f as usize] != self.stamp {
+                    self.face_stamp[f as usize] = self.stamp;
+                    faces.push(f);
+                }
+            }
+        }
+        // Every corner of those faces enters the system: it must be finite.
+        for &f in &faces {
+            for &v in self.mesh.face(f as usize) {
+                let p = positions[v as usize];
+                if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                    return Err(Error::mesh(format!(
+                        "vertex {v} has a non-finite coordinate ({}, {}, {})",
+                        p[0], p[1], p[2]
+                    )));
+                }
+            }
+        }
+
+        // Per-face pair weights, in the layout's canonical order.
+        let layout = self.layout;
+        let kind = self.kind;
+        let mesh = &self.mesh;
+        let mut offsets = Vec::with_capacity(faces.len() + 1);
+        offsets.push(0usize);
+        for &f in &faces {
+            let c = layout.count(mesh.face(f as usize).len());
+            offsets.push(offsets.last().unwrap() + c);
+        }
+        let mut pair_w = vec![0.0f64; *offsets.last().unwrap()];
+        {
+            let eval = |f: u32, out: &mut [f64], scratch: &mut FaceScratch| {
+                let face = mesh.face(f as usize);
+                face_pair_weights(kind, layout, face, positions, scratch, out);
+            };
+            if faces.len() < PAR_FACES {
+                let mut scratch = FaceScratch::default();
+                let mut rest = &mut pair_w[..];
+                for (q, &f) in faces.iter().enumerate() {
+                    let (head, tail) = std::mem::take(&mut rest).split_at_mut(offsets[q + 1] - offsets[q]);
+                    eval(f, head, &mut scratch);
+                    rest = tail;
+                }
+            } else {
+                let chunk = 1024;
+                let bounds: Vec<usize> =
+                    (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
+                let parts = crate::operators::pattern::split_mut_at(&mut pair_w, &bounds);
+                parts.into_par_iter().enumerate().for_each_init(FaceScratch::default, |scratch, (b, part)| {
+                    let base = bounds[b];
+                    for q in b * chunk..((b + 1) * chunk).min(faces.len()) {
+                        eval(faces[q], &mut part[offsets[q] - base..offsets[q + 1] - base], scratch);
+                    }
+                });
+            }
+        }
+
+        // Local rows: each free vertex's cached pattern row; weights scattered by binary search.
+        let rp = &self.row_ptr;
+        let ci = &self.col_idx;
+        let mut lrow = Vec::with_capacity(k + 1);
+        lrow.push(0usize);
+        for &(v, _) in free {
+            let v = v as usize;
+            lrow.push(lrow.last().unwrap() + (rp[v + 1] - rp[v]) as usize);
+        }
+        let mut w_row = vec![0.0f64; *lrow.last().unwrap()];
+        let local = &self.local;
+        let add = |i: u32, j: u32, w: f64, w_row: &mut [f64]| {
+            let li = local[i as usize];
+            if li == NOT_FREE {
+                return;
+            }
+            let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
+            // The pattern holds every pair of every face: the search cannot fail.
+            if let Ok(pos) = ci[s..e].binary_search(&j) {
+                w_row[lrow[li as usize] + pos] += w;
+            }
+        };
+        for (q, &f) in faces.iter().enumerate() {
+            let face = mesh.face(f as usize);
+            let w = &pair_w[offsets[q]..offsets[q + 1]];
+            let mut p = 0;
+            layout.for_each(face.len(), |a, b| {
+                let (i, j) = (face[a], face[b]);
+                add(i, j, w[p], &mut w_row);
+                add(j, i, w[p], &mut w_row);
+                p += 1;
+            });
+        }
+        if kind == Kind::Uniform {
+            // The uniform Laplacian has weight 1 per edge, however many faces share it.
+            w_row.iter_mut().for_each(|w| *w = if *w > 0.0 { 1.0 } else { 0.0 });
+        }
+
+        // Weight sums and the fixed-free split.
+        let mut dsum = vec![0.0f64; k];
+        for li in 0..k {
+            let v = free[li].0 as usize;
+            let s: f64 = (lrow[li]..lrow[li + 1])
+                .filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v)
+                .map(|e| w_row[e])
+                .sum();
+            dsum[li] = s;
+        }
+        let movable: Vec<bool> = dsum.iter().map(|&d| d > 0.0 && d.is_finite()).collect();
+
+        // The SPD system (diag(D/W) − |λ| C_II) X = diag(D/W) V_I + |λ| C_IB V_B.
+        let lam = params.strength.abs();
+        let mut col_ptr = Vec::with_capacity(k + 1);
+        col_ptr.push(0u32);
+        let mut row_idx: Vec<u32> = Vec::with_capacity(w_row.len());
+        let mut diag = Vec::with_capacity(k);
+        let mut values: Vec<f64> = Vec::with_capacity(w_row.len());
+        let mut rhs = vec![[0.0f64; 3]; k];
+        for li in 0..k {
+            let (v, wv) = free[li];
+            let v = v as usize;
+            let base = rp[v] as usize;
+            let pv = positions[v];
+            let d_over_w = dsum[li] / wv;
+            let mut b = if movable[li] { [d_over_w * pv[0], d_over_w * pv[1], d_over_w * pv[2]] } else { pv };
+            for e in lrow[li]..lrow[li + 1] {
+                let j = ci[base + e - lrow[li]] as usize;
+                if j == v {
+                    diag.push(row_idx.len() as u32);
+                    row_idx.push(li as u32);
+                    values.push(if movable[li] { d_over_w + lam * dsum[li] } else { 1.0 });
+                    continue;
+                }
+                let lj = local[j];
+                let w = w_row[e];
+                if lj == NOT_FREE || !movable[lj as usize] {
+                    if movable[li] {
+                        let pj = positions[j];
+                        b = [b[0] + lam * w * pj[0], b[1] + lam * w * pj[1], b[2] + lam * w * pj[2]];
+                    }
+                    if lj != NOT_FREE {
+                        // Keep the entry (as zero) so the pattern only depends on the free set.
+                        row_idx.push(lj);
+                        values.push(0.0);
+                    }
+                } else {
+                    row_idx.push(lj);
+                    values.push(if movable[li] { -lam * w } else { 0.0 });
+                }
+            }
+            col_ptr.push(row_idx.len() as u32);
+            rhs[li] = b;
+        }
+        let nnz = values.len();
+        let pattern = std::sync::Arc::new(SymPattern { n: k, col_ptr, row_idx, diag });
+        let a = SymMatrix { pattern, values };
+        let t_assemble = t0.elapsed().as_secs_f64();
+
+        // Solve.
+        let t1 = Instant::now();
+        let use_pcg = match params.solver {
+            BrushSolver::Pcg => true,
+            BrushSolver::Cholesky => false,
+            BrushSolver::Auto => k > AUTO_PCG_ABOVE,
+        };
+        let mut x: Vec<Vec3> = free.iter().map(|&(v, _)| positions[v as usize]).collect();
+        let mut stats = DabStats { free: k, faces: faces.len(), nnz, used_pcg: use_pcg, ..Default::default() };
+        let free_ids: Vec<u32> = free.iter().map(|&(v, _)| v).collect();
+        if use_pcg {
+            let rep = pcg(&a, &rhs, &mut x, PCG_TOLERANCE, 20_000)?;
+            stats.iterations = rep.iterations;
+        } else {
+            let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
+            let chol = if reuse {
+                let sym = self.last_symbolic.as_ref().unwrap().1.clone();
+                Cholesky::with_symbolic(sym, &a)?
+            } else {
+                let sym = Cholesky::analyse(&a)?;
+                let c = Cholesky::with_symbolic(sym.clone(), &a)?;
+                self.last_symbolic = Some((free_ids.clone(), sym));
+                c
+            };
+            stats.reused_symbolic = reuse;
+            x.copy_from_slice(&rhs);
+            chol.solve_points(&mut x);
+        }
+        // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
+        let sign = params.strength.signum();
+        let mut out = Vec::with_capacity(k);
+        for li in 0..k {
+            let pv = positions[free[li].0 as usize];
+            if !movable[li] {
+                out.push(pv);
+                continue;
+            }
+            let xi = x[li];
+            let p = if sign > 0.0 {
+                xi
+            } else {
+                [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])]
+            };
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                return Err(Error::solver(format!("the brush solve gave a non-finite position at vertex {}", free[li].0)));
+            }
+            out.push(p);
+        }
+        stats.t_assemble = t_assemble;
+        stats.t_solve = t1.elapsed().as_secs_f64();
+        Ok(Dab { indices: free_ids, positions: out, stats })
+    }
+}
+
+fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {
+    if !(p.radius > 0.0 && p.radius.is_finite()) {
+        return Err(Error::param(format!("the brush radius must be positive and finite, got {}", p.radius)));
+    }
+    if !p.strength.is_finite() || p.strength.abs() > MAX_STRENGTH {
+        return Err(Error::param(format!(
+            "the brush strength must be finite and within ±{MAX_STRENGTH:e}, got {}",
+            p.strength
+        )));
+    }
+    if let Some(c) = centers.iter().find(|c| !(c[0].is_finite() && c[1].is_finite() && c[2].is_finite())) {
+        return Err(Error::param(format!("the brush centre must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
+    }
+    Ok(())
+}
+
+/// Scratch for one face's dense local weights.
+#[derive(Debug, Default)]
+struct FaceScratch {
+    x: Vec<Vec3>,
+    w: Vec<f64>,
+}
+
+impl FaceScratch {
+    #[inline]
+    fn add_triangle(&mut self, n: usize, i: usize, j: usize, k: usize, weight: f64) {
+        let t = TriangleCotan::new(self.x[i], self.x[j], self.x[k]);
+        let h = 0.5 * weight;
+        let mut add = |a: usize, b: usize, v: f64| {
+            let (a, b) = if a < b { (a, b) } else { (b, a) };
+            self.w[a * n + b] += v;
+        };
+        add(j, k, h * t.cot[0]);
+        add(i, k, h * t.cot[1]);
+        add(i, j, h * t.cot[2]);
+    }
+}
+
+/// The stiffness weights of one face for the pairs of `layout`, in its canonical order —
+/// the same per-face terms the global assembler (`operators`) sums, so a dab's rows equal the
+/// rows of the whole-mesh operator (tested).
+fn face_pair_weights(kind: Kind, layout: PairLayout, face: &[u32], positions: &[Vec3], s: &mut FaceScratch, out: &mut [f64]) {
+    let n = face.len();
+    s.x.clear();
+    s.x.extend(face.iter().map(|&v| positions[v as usize]));
+    s.w.clear();
+    s.w.resize(n * n, 0.0);
+    match kind {
+        Kind::Tqlbo | Kind::Polygon => match n {
+            3 => s.add_triangle(n, 0, 1, 2, 1.0),
+            4 => {
+                s.add_triangle(n, 0, 1, 2, 0.5);
+                s.add_triangle(n, 0, 2, 3, 0.5);
+                s.add_triangle(n, 0, 1, 3, 0.5);
+                s.add_triangle(n, 1, 2, 3, 0.5);
+            }
+            _ => {
+                let wt = 1.0 / n as f64;
+                for r in 0..n {
+                    for k in 1..n - 1 {
+                        s.add_triangle(n, r, (r + k) % n, (r + k + 1) % n, wt);
+                    }
+                }
+            }
+        },
+        Kind::Cotan => {
+            for k in 1..n - 1 {
+                s.add_triangle(n, 0, k, k + 1, 1.0);
+            }
+        }
+        Kind::Uniform => {
+            for a in 0..n {
+                let b = (a + 1) % n;
+                let (a, b) = if a < b { (a, b) } else { (b, a) };
+                s.w[a * n + b] = 1.0;
+            }
+        }
+    }
+    let mut p = 0;
+    layout.for_each(n, |a, b| {
+        out[p] = s.w[a * n + b];
+        p += 1;
+    });
+}

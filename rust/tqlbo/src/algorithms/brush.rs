@@ -67,14 +67,19 @@
 
 use std::time::Instant;
 
-use faer::sparse::linalg::solvers::SymbolicLlt;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, Mat, Par, Side};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{dot, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
 use crate::operators::{Kind, PairLayout, Pattern};
-use crate::solve::{pcg, Cholesky, SymMatrix, SymPattern};
+use crate::solve::{SymMatrix, SymPattern};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -139,12 +144,12 @@ impl Falloff {
 /// Which linear solver a dab uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BrushSolver {
-    /// Cholesky up to [`AUTO_PCG_ABOVE`] free vertices, PCG above.
+    /// PCG up to `|λ|` = [`AUTO_PCG_UP_TO`], Cholesky above.
     #[default]
     Auto,
     /// Sparse Cholesky (exact to rounding).
     Cholesky,
-    /// Jacobi-PCG from the current positions, relative residual [`PCG_TOLERANCE`].
+    /// Jacobi-PCG from the current positions, to [`PCG_TOLERANCE`] of the radius.
     Pcg,
 }
 
@@ -168,11 +173,16 @@ impl BrushSolver {
     }
 }
 
-/// [`BrushSolver::Auto`] switches from Cholesky to PCG above this many free vertices
-/// (measured crossover, see `docs/brush.md`).
-pub const AUTO_PCG_ABOVE: usize = usize::MAX;
-/// Relative residual at which PCG stops (far below a float32 position's precision).
-pub const PCG_TOLERANCE: f64 = 1e-10;
+/// [`BrushSolver::Auto`] uses PCG up to this `|λ|` and Cholesky above (PCG's iteration count
+/// grows like `√|λ|` until it saturates, Cholesky's cost does not depend on `λ`; measured
+/// crossover on brush-sized dabs, see `docs/brush.md`).
+pub const AUTO_PCG_UP_TO: f64 = 25.0;
+/// Cholesky uses the supernodal factorisation from this many free vertices on (simplicial
+/// below: measured faster on small dabs).
+const SUPERNODAL_FROM: usize = 1000;
+/// PCG stops when its error bound is below this fraction of the radius (far below a float32
+/// position's precision).
+pub const PCG_TOLERANCE: f64 = 1e-7;
 /// Largest accepted `|λ|`: beyond it the step has long saturated (the free region is replaced
 /// by the harmonic membrane of its rim, reflected for enhancement).
 pub const MAX_STRENGTH: f64 = 1e6;
@@ -240,17 +250,30 @@ pub struct EnhanceBrush {
     /// The operator's neighbour pattern (CSR, sorted, diagonal included).
     row_ptr: Vec<u32>,
     col_idx: Vec<u32>,
+    /// `#F + 1` offsets of each face's pairs, and for every pair `(i, j)` the position of `j`
+    /// within row `i` and of `i` within row `j` ([`NO_SLOT`] for rows longer than `u16`
+    /// allows: binary search then). Saves a search per scattered weight.
+    face_pairs: Vec<u32>,
+    pair_slot: Vec<[u16; 2]>,
     /// Scratch kept between dabs: global → local index (u32::MAX = not free), face stamps.
     local: Vec<u32>,
     face_stamp: Vec<u32>,
     stamp: u32,
     /// The last Cholesky analysis and the free set it was made for.
-    last_symbolic: Option<(Vec<u32>, SymbolicLlt<u32>)>,
+    last_symbolic: Option<(Vec<u32>, SymbolicCholesky<u32>)>,
 }
 
 const NOT_FREE: u32 = u32::MAX;
+const NO_SLOT: u16 = u16::MAX;
 /// Below this many faces a dab evaluates face weights on one thread.
 const PAR_FACES: usize = 4096;
+/// Below this many free vertices the solvers run on the calling thread: a rayon hand-off
+/// from a foreign (Python, Blender) thread costs tens of microseconds per parallel call.
+const PAR_ROWS: usize = 20_000;
+/// Below this many vertices the sphere scan runs on the calling thread.
+const PAR_SCAN: usize = 200_000;
+/// PCG iteration cap.
+const PCG_MAX_ITER: usize = 20_000;
 
 impl EnhanceBrush {
     /// Caches the topology of `mesh` for brushing with operator `kind` (`Tqlbo`, `Cotan` or
@@ -285,7 +308,25 @@ impl EnhanceBrush {
         let pattern = Pattern::new(&mesh, layout);
         let row_ptr = pattern.row_ptr().to_vec();
         let col_idx = pattern.col_idx().to_vec();
+        let face_pairs = pattern.face_pairs().to_vec();
         drop(pattern);
+        let slot = |i: u32, j: u32| -> u16 {
+            let (s, e) = (row_ptr[i as usize] as usize, row_ptr[i as usize + 1] as usize);
+            match col_idx[s..e].binary_search(&j) {
+                Ok(p) if p < NO_SLOT as usize => p as u16,
+                _ => NO_SLOT,
+            }
+        };
+        let pair_slot: Vec<[u16; 2]> = (0..nf)
+            .into_par_iter()
+            .with_min_len(4096)
+            .flat_map_iter(|f| {
+                let face = mesh.face(f);
+                let mut v = Vec::with_capacity(layout.count(face.len()));
+                layout.for_each(face.len(), |a, b| v.push([slot(face[a], face[b]), slot(face[b], face[a])]));
+                v
+            })
+            .collect();
         Ok(EnhanceBrush {
             mesh,
             kind,
@@ -294,6 +335,8 @@ impl EnhanceBrush {
             v2f,
             row_ptr,
             col_idx,
+            face_pairs,
+            pair_slot,
             local: vec![NOT_FREE; n],
             face_stamp: vec![0; nf],
             stamp: 0,
@@ -319,24 +362,24 @@ impl EnhanceBrush {
     pub fn free_vertices(positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
         let r2 = radius * radius;
         let inv_r = 1.0 / radius;
-        positions
-            .par_iter()
-            .enumerate()
-            .with_min_len(8192)
-            .filter_map(|(i, p)| {
-                let mut best = f64::INFINITY;
-                for c in centers {
-                    let d = sub(*p, *c);
-                    best = best.min(dot(d, d));
-                }
-                // `!(best < r2)` also rejects NaN positions, which then stay fixed.
-                if !(best < r2) {
-                    return None;
-                }
-                let w = falloff.eval(best.sqrt() * inv_r);
-                (w > 0.0).then_some((i as u32, w))
-            })
-            .collect()
+        let test = |(i, p): (usize, &Vec3)| {
+            let mut best = f64::INFINITY;
+            for c in centers {
+                let d = sub(*p, *c);
+                best = best.min(dot(d, d));
+            }
+            // `!(best < r2)` also rejects NaN positions, which then stay fixed.
+            if !(best < r2) {
+                return None;
+            }
+            let w = falloff.eval(best.sqrt() * inv_r);
+            (w > 0.0).then_some((i as u32, w))
+        };
+        if positions.len() < PAR_SCAN {
+            positions.iter().enumerate().filter_map(test).collect()
+        } else {
+            positions.par_iter().enumerate().with_min_len(65_536).filter_map(test).collect()
+        }
     }
 
     /// One dab with sphere centre(s) `centers` (one, or the mirrored copies of a symmetric dab).
@@ -454,25 +497,33 @@ impl EnhanceBrush {
         }
         let mut w_row = vec![0.0f64; *lrow.last().unwrap()];
         let local = &self.local;
-        let add = |i: u32, j: u32, w: f64, w_row: &mut [f64]| {
+        let add = |i: u32, j: u32, slot: u16, w: f64, w_row: &mut [f64]| {
             let li = local[i as usize];
             if li == NOT_FREE {
                 return;
             }
-            let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
-            // The pattern holds every pair of every face: the search cannot fail.
-            if let Ok(pos) = ci[s..e].binary_search(&j) {
-                w_row[lrow[li as usize] + pos] += w;
-            }
+            let pos = if slot != NO_SLOT {
+                slot as usize
+            } else {
+                let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
+                // The pattern holds every pair of every face: the search cannot fail.
+                match ci[s..e].binary_search(&j) {
+                    Ok(pos) => pos,
+                    Err(_) => return,
+                }
+            };
+            w_row[lrow[li as usize] + pos] += w;
         };
+        let slots = &self.pair_slot;
         for (q, &f) in faces.iter().enumerate() {
             let face = mesh.face(f as usize);
             let w = &pair_w[offsets[q]..offsets[q + 1]];
+            let sl = &slots[self.face_pairs[f as usize] as usize..self.face_pairs[f as usize + 1] as usize];
             let mut p = 0;
             layout.for_each(face.len(), |a, b| {
                 let (i, j) = (face[a], face[b]);
-                add(i, j, w[p], &mut w_row);
-                add(j, i, w[p], &mut w_row);
+                add(i, j, sl[p][0], w[p], &mut w_row);
+                add(j, i, sl[p][1], w[p], &mut w_row);
                 p += 1;
             });
         }
@@ -546,28 +597,29 @@ impl EnhanceBrush {
         let use_pcg = match params.solver {
             BrushSolver::Pcg => true,
             BrushSolver::Cholesky => false,
-            BrushSolver::Auto => k > AUTO_PCG_ABOVE,
+            BrushSolver::Auto => params.strength.abs() <= AUTO_PCG_UP_TO,
         };
         let mut x: Vec<Vec3> = free.iter().map(|&(v, _)| positions[v as usize]).collect();
         let mut stats = DabStats { free: k, faces: faces.len(), nnz, used_pcg: use_pcg, ..Default::default() };
         let free_ids: Vec<u32> = free.iter().map(|&(v, _)| v).collect();
         if use_pcg {
-            let rep = pcg(&a, &rhs, &mut x, PCG_TOLERANCE, 20_000)?;
-            stats.iterations = rep.iterations;
+            // Position corrections below PCG_TOLERANCE · r / (1 + |λ|) per row bound the
+            // error by about PCG_TOLERANCE · r (the Jacobi-scaled system's smallest
+            // eigenvalue is at least 1 / (1 + |λ|)).
+            let tol_abs = PCG_TOLERANCE * params.radius / (1.0 + lam);
+            stats.iterations = pcg_brush(&a, &rhs, &mut x, tol_abs, PCG_MAX_ITER, k > PAR_ROWS)?;
         } else {
             let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
-            let chol = if reuse {
-                let sym = self.last_symbolic.as_ref().unwrap().1.clone();
-                Cholesky::with_symbolic(sym, &a)?
-            } else {
-                let sym = Cholesky::analyse(&a)?;
-                let c = Cholesky::with_symbolic(sym.clone(), &a)?;
+            if !reuse {
+                let sym = factorize_symbolic_cholesky(a_view(&a).symbolic(), Side::Lower, SymmetricOrdering::Amd, symbolic_params(k))
+                    .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
                 self.last_symbolic = Some((free_ids.clone(), sym));
-                c
-            };
+            }
             stats.reused_symbolic = reuse;
+            let sym = &self.last_symbolic.as_ref().unwrap().1;
+            let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
             x.copy_from_slice(&rhs);
-            chol.solve_points(&mut x);
+            cholesky_solve(sym, &a, &mut x, par)?;
         }
         // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
         let sign = params.strength.signum();
@@ -593,6 +645,162 @@ impl EnhanceBrush {
         stats.t_solve = t1.elapsed().as_secs_f64();
         Ok(Dab { indices: free_ids, positions: out, stats })
     }
+}
+
+fn symbolic_params(k: usize) -> CholeskySymbolicParams<'static> {
+    let mut p: CholeskySymbolicParams<'static> = Default::default();
+    p.supernodal_flop_ratio_threshold =
+        if k >= SUPERNODAL_FROM { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
+    p
+}
+
+fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
+    let p = &*a.pattern;
+    // SAFETY-free checked constructor: columns sorted by construction (free vertices are
+    // numbered in increasing global order and the cached rows are sorted).
+    let sym = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
+    SparseColMatRef::new(sym, &a.values)
+}
+
+/// Numeric `LLᵀ` on a kept symbolic analysis and a solve for three columns, with an explicit
+/// parallelism (the high-level faer solver uses the global one, whose thread hand-offs cost
+/// more than a brush-sized factorisation).
+fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], par: Par) -> Result<()> {
+    let n = x.len();
+    let mut l_values = vec![0.0f64; sym.len_val()];
+    let req = sym
+        .factorize_numeric_llt_scratch::<f64>(par, Default::default())
+        .or(sym.solve_in_place_scratch::<f64>(3, par));
+    let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the brush factorisation"))?;
+    let stack = MemStack::new(&mut mem);
+    let llt = sym
+        .factorize_numeric_llt(&mut l_values, a_view(a), Side::Lower, LltRegularization::default(), par, stack, Default::default())
+        .map_err(|e| Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})")))?;
+    let mut m = Mat::<f64>::from_fn(n, 3, |i, k| x[i][k]);
+    llt.solve_in_place_with_conj(Conj::No, m.as_mut(), par, MemStack::new(&mut mem));
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
+    }
+    Ok(())
+}
+
+/// Jacobi-PCG for the brush system, three right-hand sides, warm-started at `x`.
+///
+/// Stops when every row's Jacobi-scaled residual `|r_i| / A_ii` — a position correction, in
+/// the units of the positions — is at most `tol_abs`. (A residual relative to `‖b‖`, as in
+/// `solve::pcg`, does not work here: rows with a tiny falloff weight have a huge diagonal
+/// `D/W` and dominate `‖b‖`, so it would stop before the rows that matter have moved.)
+/// Each iteration makes three passes over the rows, each one parallel call when `parallel`
+/// (a rayon hand-off from a foreign thread costs tens of microseconds: brush-sized systems
+/// run on the calling thread). Returns the iteration count.
+fn pcg_brush(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol_abs: f64, max_iter: usize, parallel: bool) -> Result<usize> {
+    let n = x.len();
+    let p = &*a.pattern;
+    let v = &a.values;
+    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
+    let row = |r: usize, x: &[Vec3]| -> Vec3 {
+        let mut s = [0.0; 3];
+        for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
+            let xc = x[p.row_idx[e] as usize];
+            let w = v[e];
+            s[0] += w * xc[0];
+            s[1] += w * xc[1];
+            s[2] += w * xc[2];
+        }
+        s
+    };
+    const CHUNK: usize = 4096;
+    let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
+    // r = b − A x, z = D⁻¹ r.
+    let mut r = vec![[0.0; 3]; n];
+    let mut z = vec![[0.0; 3]; n];
+    for i in 0..n {
+        let ax = row(i, x);
+        r[i] = [b[i][0] - ax[0], b[i][1] - ax[1], b[i][2] - ax[2]];
+        z[i] = [r[i][0] * inv_d[i], r[i][1] * inv_d[i], r[i][2] * inv_d[i]];
+    }
+    let zmax = |z: &[Vec3]| z.iter().fold(0.0f64, |m, zi| m.max(zi[0].abs()).max(zi[1].abs()).max(zi[2].abs()));
+    if zmax(&z) <= tol_abs {
+        return Ok(0);
+    }
+    let mut pd = z.clone();
+    let mut rz = z.iter().zip(&r).fold([0.0; 3], |s, (zi, ri)| add3(s, [zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]]));
+    let mut q = vec![[0.0; 3]; n];
+    for it in 1..=max_iter {
+        // q = A p and pᵀq.
+        let pq = if parallel {
+            q.par_chunks_mut(CHUNK)
+                .enumerate()
+                .map(|(c, qs)| {
+                    let mut s = [0.0; 3];
+                    for (k, qi) in qs.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        *qi = row(i, &pd);
+                        s = add3(s, [pd[i][0] * qi[0], pd[i][1] * qi[1], pd[i][2] * qi[2]]);
+                    }
+                    s
+                })
+                .reduce(|| [0.0; 3], add3)
+        } else {
+            let mut s = [0.0; 3];
+            for i in 0..n {
+                q[i] = row(i, &pd);
+                s = add3(s, [pd[i][0] * q[i][0], pd[i][1] * q[i][1], pd[i][2] * q[i][2]]);
+            }
+            s
+        };
+        let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
+        if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
+            return Err(Error::solver("conjugate gradients broke down: the brush system is not positive definite"));
+        }
+        // x += αp, r −= αq, z = D⁻¹r; rᵀz and max |z|.
+        let update = |i: usize, xi: &mut Vec3, ri: &mut Vec3, zi: &mut Vec3| -> ([f64; 3], f64) {
+            for k in 0..3 {
+                xi[k] += alpha[k] * pd[i][k];
+                ri[k] -= alpha[k] * q[i][k];
+                zi[k] = ri[k] * inv_d[i];
+            }
+            ([zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]], zi[0].abs().max(zi[1].abs()).max(zi[2].abs()))
+        };
+        let (rz_new, zm) = if parallel {
+            x.par_chunks_mut(CHUNK)
+                .zip(r.par_chunks_mut(CHUNK))
+                .zip(z.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, ((xs, rs), zs))| {
+                    let mut s = ([0.0; 3], 0.0f64);
+                    for k in 0..xs.len() {
+                        let (d, m) = update(c * CHUNK + k, &mut xs[k], &mut rs[k], &mut zs[k]);
+                        s = (add3(s.0, d), s.1.max(m));
+                    }
+                    s
+                })
+                .reduce(|| ([0.0; 3], 0.0), |a, b| (add3(a.0, b.0), a.1.max(b.1)))
+        } else {
+            let mut s = ([0.0; 3], 0.0f64);
+            for i in 0..n {
+                let (d, m) = update(i, &mut x[i], &mut r[i], &mut z[i]);
+                s = (add3(s.0, d), s.1.max(m));
+            }
+            s
+        };
+        if zm <= tol_abs {
+            return Ok(it);
+        }
+        let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
+        rz = rz_new;
+        let upd = |pi: &mut Vec3, zi: &Vec3| {
+            for k in 0..3 {
+                pi[k] = zi[k] + beta[k] * pi[k];
+            }
+        };
+        if parallel {
+            pd.par_chunks_mut(CHUNK).zip(z.par_chunks(CHUNK)).for_each(|(ps, zs)| ps.iter_mut().zip(zs).for_each(|(pi, zi)| upd(pi, zi)));
+        } else {
+            pd.iter_mut().zip(&z).for_each(|(pi, zi)| upd(pi, zi));
+        }
+    }
+    Err(Error::solver(format!("conjugate gradients did not converge in {max_iter} iterations")))
 }
 
 fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {

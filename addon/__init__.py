@@ -7,6 +7,7 @@ The add-on is split by role:
                    pre-flight checks shared by every operator (``checks``), operator diagnostics
                    (``diagnose``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes.
+* ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).
 * ``ui/``        — menus (and later panels) that expose the operators.
 * ``preferences`` — the add-on preferences (``bl_idname = __package__``).
 
@@ -16,12 +17,15 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 
 from . import preferences
 from .operators import check
+from .tools import brush_ops, brush_tool
 from .ui import menus
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
     preferences,
     check,
+    brush_ops,
+    brush_tool,
     menus,
 )
 

@@ -243,14 +243,15 @@ def test_drag_dot_session_restores_previous_preview(bpy, brush, tqlbo):
     base = positions(mesh)
     r = 0.08 * diag(base)
     a, b = base[1000].astype(float), base[6000].astype(float)
-    session = brush.DabSession(obj, tqlbo)
+    session = brush.DabSession(obj, tqlbo, interactive=True)  # as the modal: a stroke grid
     assert session.preview(a, r, -20.0) > 0
     at_a = positions(mesh)
     assert session.preview(b, r, -20.0) > 0
     at_b = positions(mesh)
     session.restore()
+    session.close()
     assert np.array_equal(positions(mesh), base)
-    # The preview at b shows exactly a single dab at b (the one at a was restored first).
+    # The preview at b shows exactly a single one-shot dab at b (the one at a was restored first).
     fresh = brush.DabSession(obj, tqlbo)
     fresh.preview(b, r, -20.0)
     assert np.array_equal(positions(mesh), at_b)

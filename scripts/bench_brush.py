@@ -14,7 +14,8 @@ For each model and dab size k (500 … 50,000 free vertices; the radius is the d
 k-th nearest vertex of a fixed centre vertex):
 
 * **core** — ``tqlbo.EnhanceBrush.dab`` alone (median of repeats), split into the sphere scan,
-  the assembly and the solve as the core reports them;
+  the assembly and the solve as the core reports them; and ``stroke_dab`` (the same dab on a
+  stroke's positions, found through the stroke grid instead of a scan — what the tool uses);
 * **drag** — what the Drag Dot tool does per mouse move, in Sculpt Mode: ``DabSession.preview``
   = core + restore the previous preview and write all positions (``foreach_set``) +
   ``mesh.update()``, then the depsgraph evaluation Blender runs before redrawing
@@ -32,6 +33,7 @@ import argparse
 import glob
 import json
 import os
+import shutil
 import statistics
 import sys
 import time
@@ -75,7 +77,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     zip_path = args.zip or max(glob.glob(os.path.join(ROOT, "dist", "tq_laplacian-*.zip")), key=os.path.getmtime)
     os.makedirs(args.out, exist_ok=True)
-    env = blender_env.start_blender(os.path.abspath(zip_path), os.path.join(args.out, "blender-user-bench"))
+    user_dir = os.path.join(args.out, "blender-user-bench")
+    shutil.rmtree(user_dir, ignore_errors=True)  # a fresh user folder: the zip's own wheel, not an older one
+    env = blender_env.start_blender(os.path.abspath(zip_path), user_dir)
     bpy, tqlbo = env.bpy, env.tqlbo
     import importlib
 
@@ -108,8 +112,10 @@ def main(argv=None):
         centre_vertex = n // 3
         c = base[centre_vertex]
         dist = np.sort(np.linalg.norm(base - c, axis=1))
-        session = brush_mod.DabSession(obj, tqlbo)  # caches the add-on's brush for this mesh
-        print(f"\n{label}: {n} vertices, {len(fo) - 1} faces; brush build {t_build * 1e3:.0f} ms")
+        session = brush_mod.DabSession(obj, tqlbo, interactive=True)  # as the modal: a stroke grid
+        t_stroke = session.timings["stroke"]
+        print(f"\n{label}: {n} vertices, {len(fo) - 1} faces; brush build {t_build * 1e3:.0f} ms, "
+              f"stroke grid {t_stroke * 1e3:.0f} ms")
         for k in SIZES:
             if k > n // 3:
                 continue
@@ -121,6 +127,15 @@ def main(argv=None):
                 stats.append(brush.stats)
 
             t_core = median_time(core, repeats)
+            sstats = []
+            brush.begin_stroke(base)
+
+            def core_stroke():
+                brush.stroke_dab(c, r, lam)
+                sstats.append(brush.stats)
+
+            t_core_stroke = median_time(core_stroke, repeats)
+            brush.end_stroke()
             free = stats[-1]["free"]
             med = {key: statistics.median(s[key] for s in stats) for key in ("t_find", "t_assemble", "t_solve")}
             drag_parts = []
@@ -146,6 +161,8 @@ def main(argv=None):
             opp = {key: statistics.median(p[key] for p in op_parts) for key in ("read", "topology", "core", "write", "update")}
             row = dict(
                 model=label, n=n, k=free, core_ms=t_core * 1e3, find_ms=med["t_find"] * 1e3,
+                stroke_core_ms=t_core_stroke * 1e3, stroke_find_ms=statistics.median(s["t_find"] for s in sstats) * 1e3,
+                stroke_grid_ms=t_stroke * 1e3,
                 assemble_ms=med["t_assemble"] * 1e3, solve_ms=med["t_solve"] * 1e3, solver=stats[-1]["solver"],
                 iterations=stats[-1]["iterations"], drag_ms=t_drag * 1e3,
                 drag_write_ms=dp["write"] * 1e3, drag_update_ms=(dp["update"] + dp["eval"]) * 1e3,
@@ -155,6 +172,7 @@ def main(argv=None):
             rows.append(row)
             print(
                 f"  k={free:6d}  core {row['core_ms']:7.2f} ms (find {row['find_ms']:.2f}, asm {row['assemble_ms']:.2f}, "
+                f"stroke core {row['stroke_core_ms']:.2f} find {row['stroke_find_ms']:.2f}, "
                 f"solve {row['solve_ms']:.2f} {row['solver']} {row['iterations']} it)  drag {row['drag_ms']:7.2f} ms "
                 f"(write {row['drag_write_ms']:.2f}, update {row['drag_update_ms']:.2f})  dab op {row['op_ms']:7.2f} ms "
                 f"(read {row['op_read_ms']:.2f}, topology {row['op_topology_ms']:.2f})",
@@ -173,14 +191,16 @@ def main(argv=None):
         f"Per-dab latency, strength λ = {lam:g} (solver 'auto'), median of {repeats}; load average at start "
         f"{load[0]:.1f} on 2 shared cores.",
         "",
-        "| model | vertices | dab vertices | core ms | scan / assemble / solve ms | solver (it) | drag event ms "
-        "| write / update+eval ms | dab op ms | read / topology check ms | vertices/s (drag) |",
-        "|---|---:|---:|---:|---|---|---:|---|---:|---|---:|",
+        "| model | vertices | dab vertices | core ms (scan) | scan / assemble / solve ms | solver (it) "
+        "| core ms (stroke grid) | grid query ms | drag event ms | write / update+eval ms | dab op ms "
+        "| read / topology check ms | vertices/s (drag) |",
+        "|---|---:|---:|---:|---|---|---:|---:|---:|---|---:|---|---:|",
     ]
     for r in rows:
         md.append(
             f"| {r['model']} | {r['n']:,} | {r['k']:,} | {r['core_ms']:.2f} | {r['find_ms']:.2f} / {r['assemble_ms']:.2f} / "
-            f"{r['solve_ms']:.2f} | {r['solver']} ({r['iterations']}) | {r['drag_ms']:.2f} | {r['drag_write_ms']:.2f} / "
+            f"{r['solve_ms']:.2f} | {r['solver']} ({r['iterations']}) | {r['stroke_core_ms']:.2f} | {r['stroke_find_ms']:.2f} "
+            f"| {r['drag_ms']:.2f} | {r['drag_write_ms']:.2f} / "
             f"{r['drag_update_ms']:.2f} | {r['op_ms']:.2f} | {r['op_read_ms']:.2f} / {r['op_topology_ms']:.2f} | "
             f"{r['k'] / (r['drag_ms'] / 1e3):,.0f} |"
         )
@@ -194,8 +214,9 @@ def main(argv=None):
         for k, d in by_k.items():
             cell = lambda key: f"{d[key]['ms']:.2f}" + (f" ({d[key]['it']})" if key[0] == "pcg" else "")  # noqa: E731
             md.append(f"| {k:,} | {cell(('cholesky', -10.0))} | {cell(('pcg', -10.0))} | {cell(('cholesky', -100.0))} | {cell(('pcg', -100.0))} |")
-    builds = {r["model"]: (r["n"], r["build_ms"]) for r in rows}
-    md += ["", "Brush set-up (once per topology): " + ", ".join(f"{m} {b:.0f} ms" for m, (n, b) in builds.items())]
+    builds = {r["model"]: (r["build_ms"], r["stroke_grid_ms"]) for r in rows}
+    md += ["", "Brush set-up (once per topology) and stroke grid (once per stroke, at the press): "
+           + ", ".join(f"{m} {b:.0f} ms / {g:.0f} ms" for m, (b, g) in builds.items())]
     text = "\n".join(md)
     print("\n" + text)
     with open(os.path.join(args.out, "bench_brush.md"), "w") as fh:
@@ -221,7 +242,7 @@ def plot(rows, path):
         rs = [r for r in rows if r["model"] == m]
         ks = [r["k"] for r in rs]
         label = f"{m} ({rs[0]['n'] / 1e3:.0f}k)"
-        ax.plot(ks, [r["core_ms"] for r in rs], "-o", color=colors[i], ms=3, label=f"{label} core")
+        ax.plot(ks, [r["stroke_core_ms"] for r in rs], "-o", color=colors[i], ms=3, label=f"{label} core")
         ax.plot(ks, [r["drag_ms"] for r in rs], "--s", color=colors[i], ms=3, label=f"{label} drag event")
     ax.plot([k for k, _ in THESIS], [t * 1e3 for _, t in THESIS], "k^", label="thesis (Fig. 3-11)")
     ax.axhline(16.7, color="grey", lw=0.8, ls=":")

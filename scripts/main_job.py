@@ -142,8 +142,124 @@ def section_operators(job, repeats=3):
     return [md, js]
 
 
+def section_brush(job, strength=-150.0):
+    """Enhance brush: one dab on the camel's front leg (thesis Fig. 3-10), rendered before and after,
+    next to the same added volume pushed along the normals (what Blender's Inflate brush does)."""
+    import numpy as np
+
+    bpy = job.bpy
+    brush = job.addon("tools.brush")
+    obj = job.load_model("camel.obj")
+    sub = obj.modifiers.new("Subdivision", 'SUBSURF')
+    sub.levels = 1
+    bpy.ops.object.modifier_apply(modifier=sub.name)  # 58,610 vertices, quads
+    bpy.ops.object.shade_smooth()
+    mesh = obj.data
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    base = brush.read_positions32(mesh)
+    world = base.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+    # The upper front leg (Blender's Z up, the camel along Y, head at -Y).
+    target = np.array([0.04, -0.03, -0.16])
+    centre = world[np.argmin(np.linalg.norm(world - target, axis=1))]
+    radius = 0.085
+    normals = np.empty(len(base) * 3, dtype=np.float32)
+    mesh.vertex_normals.foreach_get("vector", normals)
+    normals = normals.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T
+
+    bpy.ops.object.mode_set(mode='SCULPT')
+    t0 = time.perf_counter()
+    status = bpy.ops.sculpt.tq_enhance_dab(location=centre, radius=radius, strength=strength)
+    seconds = time.perf_counter() - t0
+    enhanced = brush.read_positions32(mesh)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    moved = int(np.count_nonzero(np.any(enhanced != base, axis=1)))
+
+    def volume(p):
+        cv = np.empty(len(mesh.loops), dtype=np.int32)
+        mesh.loops.foreach_get("vertex_index", cv)
+        fo = np.empty(len(mesh.polygons), dtype=np.int32)
+        mesh.polygons.foreach_get("loop_start", fo)
+        q = p.astype(np.float64)[cv].reshape(-1, 4, 3)  # all quads after subdivision
+        t1 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 1], q[:, 2]))
+        t2 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 2], q[:, 3]))
+        return abs((t1 + t2).sum()) / 6.0
+
+    dv = volume(enhanced) - volume(base)
+    # Normal inflation with the same falloff, scaled to add the same volume.
+    d = np.linalg.norm(world - centre, axis=1) / radius
+    w = np.where(d < 1, 1 - d * d * (3 - 2 * d), 0.0)
+    unit = base + (normals * w[:, None]) @ np.linalg.inv(m[:3, :3]).T * 1e-3
+    scale = dv / (volume(unit.astype(np.float32)) - volume(base)) * 1e-3
+    inflated = (base + (normals * (scale * w)[:, None]) @ np.linalg.inv(m[:3, :3]).T).astype(np.float32)
+
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.display.shading.light = 'STUDIO'
+    scene.display.shading.color_type = 'SINGLE'
+    scene.display.shading.single_color = (0.8, 0.72, 0.55)
+    scene.display.shading.show_cavity = True
+    scene.render.resolution_x, scene.render.resolution_y = 420, 560
+    scene.render.film_transparent = False
+    cam_data = bpy.data.cameras.new("BrushCam")
+    cam_data.type = 'ORTHO'
+    cam_data.ortho_scale = 0.34
+    cam = bpy.data.objects.new("BrushCam", cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = (1.0, centre[1], centre[2] - 0.03)
+    cam.rotation_euler = (np.pi / 2, 0.0, np.pi / 2)  # looking along -X at the leg's side
+    scene.camera = cam
+    frames = []
+    for label, p in (("original", base), ("normals", inflated), ("enhance", enhanced)):
+        mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(p).reshape(-1))
+        mesh.update()
+        path = os.path.join(job.out_dir, f"brush_{label}.png")
+        scene.render.filepath = path
+        bpy.ops.render.render(write_still=True)
+        frames.append(path)
+    mesh.attributes["position"].data.foreach_set("vector", base.reshape(-1))
+    mesh.update()
+    combined = os.path.join(job.out_dir, "brush_camel_leg.png")
+    _side_by_side(bpy, frames, combined)
+    summary = os.path.join(job.out_dir, "brush.md")
+    with open(summary, "w", encoding="utf-8") as fh:
+        fh.write(
+            f"Enhance dab on camel CC1 ({len(base):,} vertices): centre {tuple(np.round(centre, 3))}, radius {radius}, "
+            f"strength {strength}: {status}, {moved} vertices moved in {seconds * 1e3:.1f} ms "
+            f"(operator, includes reading and writing the mesh); added volume {dv:.3e} "
+            f"(the normal-inflation frame adds the same).\n"
+        )
+    print("\n## Enhance brush\n")
+    print(open(summary, encoding="utf-8").read())
+    job.manifest["brush_ok"] = status == {'FINISHED'} and moved > 0 and dv > 0
+    return frames + [combined, summary]
+
+
+def _side_by_side(bpy, paths, out):
+    """Concatenate equally sized PNG renders horizontally (Blender's image API, no PIL)."""
+    import numpy as np
+
+    imgs = []
+    for p in paths:
+        im = bpy.data.images.load(p)
+        w, h = im.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        im.pixels.foreach_get(px)
+        imgs.append(px.reshape(h, w, 4))
+        bpy.data.images.remove(im)
+    gap = np.ones((imgs[0].shape[0], 6, 4), dtype=np.float32)
+    row = np.concatenate([x for im in imgs for x in (im, gap)][:-1], axis=1)
+    h, w = row.shape[:2]
+    img = bpy.data.images.new("brush_side_by_side", w, h, alpha=True)
+    img.pixels.foreach_set(row.reshape(-1))
+    img.filepath_raw = out
+    img.file_format = 'PNG'
+    img.save()
+    bpy.data.images.remove(img)
+
+
 SECTIONS = (
     section_operators,
+    section_brush,
 )
 
 

@@ -131,7 +131,7 @@ def local_sphere(obj, location_world, radius_world):
 class DabSession:
     """One stroke on one mesh: base positions kept, previews applied on top of them."""
 
-    def __init__(self, obj, tqlbo):
+    def __init__(self, obj, tqlbo, interactive=False):
         t0 = time.perf_counter()
         self.obj = obj
         self.mesh = obj.data
@@ -143,13 +143,21 @@ class DabSession:
         self.work = self.base32.copy()
         self.prev = np.zeros(0, dtype=np.int32)
         self.axes = mirror_axes(self.mesh)
-        self.timings = {"read": t1 - t0, "topology": t2 - t1}
+        # A drag dabs many times on the same base positions: a stroke grid makes finding the
+        # vertices in the sphere O(sphere) instead of a scan (built once, linear in #V).
+        self.interactive = interactive
+        if interactive:
+            self.brush.begin_stroke(self.base64)
+        self.timings = {"read": t1 - t0, "topology": t2 - t1, "stroke": time.perf_counter() - t2}
 
     def preview(self, center_local, radius_local, strength, falloff='SMOOTH', use_symmetry=True):
         """Restore the previous preview, apply a dab at ``center_local``; returns moved count."""
         t0 = time.perf_counter()
         centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
-        idx, newp = self.brush.dab(self.base64, centres, radius_local, strength, falloff.lower())
+        if self.interactive:
+            idx, newp = self.brush.stroke_dab(centres, radius_local, strength, falloff.lower())
+        else:
+            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength, falloff.lower())
         t1 = time.perf_counter()
         if len(self.prev) == 0 and len(idx) == 0:
             self.timings.update(core=t1 - t0, write=0.0, update=0.0)
@@ -170,6 +178,11 @@ class DabSession:
         self.timings.update(core=t1 - t0, write=t3 - t1, update=t4 - t3)
         return len(idx)
 
+    def close(self):
+        """End the stroke (frees the stroke's copy of the positions and its grid)."""
+        if self.interactive and self.brush.in_stroke:
+            self.brush.end_stroke()
+
     def restore(self):
         """Put the base positions back (after a preview); no-op when nothing was previewed."""
         if len(self.prev):
@@ -183,7 +196,7 @@ def apply_dab(obj, location_world, radius_world, strength, falloff='SMOOTH', use
     from ..core import native
 
     tqlbo = tqlbo or native.load()
-    session = DabSession(obj, tqlbo)
+    session = DabSession(obj, tqlbo, interactive=False)
     center, radius = local_sphere(obj, location_world, radius_world)
     moved = session.preview(center, radius, strength, falloff, use_symmetry)
     return moved, session.timings

@@ -123,7 +123,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if event.ctrl:
             self._sign = -self._sign
         try:
-            self._session = DabSession(obj, tqlbo)
+            self._session = DabSession(obj, tqlbo, interactive=True)
             # Ray casts go against the surface as it was when the stroke started (object space),
             # not against the preview, so the dot follows the original surface.
             self._bvh = BVHTree.FromObject(obj, context.evaluated_depsgraph_get())
@@ -242,6 +242,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         return {'CANCELLED'}
 
     def _cleanup(self, context):
+        if self._session is not None:
+            self._session.close()
         if self._handle is not None:
             bpy.types.SpaceView3D.draw_handler_remove(self._handle, 'WINDOW')
             self._handle = None

@@ -96,6 +96,42 @@ impl EnhanceBrush {
         stats_dict(py, &self.stats)
     }
 
+    /// Starts a stroke on fixed positions (copied, with a grid for the sphere queries).
+    fn begin_stroke(&mut self, py: Python<'_>, positions: &Bound<'_, PyAny>) -> PyResult<()> {
+        let pos = Positions::extract(positions, "positions")?;
+        let p = pos.as_rows();
+        let inner = &mut self.inner;
+        run(py, || inner.begin_stroke(p))
+    }
+
+    /// Ends the stroke.
+    fn end_stroke(&mut self) {
+        self.inner.end_stroke();
+    }
+
+    /// Whether a stroke is active.
+    #[getter]
+    fn in_stroke(&self) -> bool {
+        self.inner.in_stroke()
+    }
+
+    #[pyo3(signature = (center, radius, strength, falloff, solver))]
+    fn stroke_dab<'py>(
+        &mut self,
+        py: Python<'py>,
+        center: &Bound<'py, PyAny>,
+        radius: f64,
+        strength: f64,
+        falloff: &str,
+        solver: &str,
+    ) -> PyResult<DabOut<'py>> {
+        let c = centers(center)?;
+        let params = dab_params(radius, strength, falloff, solver)?;
+        let inner = &mut self.inner;
+        let dab = run(py, || inner.stroke_dab(&c, &params))?;
+        self.finish(py, dab)
+    }
+
     #[pyo3(signature = (positions, center, radius, strength, falloff, solver))]
     #[allow(clippy::too_many_arguments)]
     fn dab<'py>(
@@ -111,14 +147,15 @@ impl EnhanceBrush {
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
         let c = centers(center)?;
-        let params = DabParams {
-            radius,
-            strength,
-            falloff: Falloff::parse(falloff).map_err(to_py)?,
-            solver: BrushSolver::parse(solver).map_err(to_py)?,
-        };
+        let params = dab_params(radius, strength, falloff, solver)?;
         let inner = &mut self.inner;
         let dab = run(py, || inner.dab(p, &c, &params))?;
+        self.finish(py, dab)
+    }
+}
+
+impl EnhanceBrush {
+    fn finish<'py>(&mut self, py: Python<'py>, dab: tqlbo::algorithms::brush::Dab) -> PyResult<DabOut<'py>> {
         self.stats = dab.stats;
         let k = dab.indices.len();
         let idx: Vec<i32> = dab.indices.iter().map(|&i| i as i32).collect();
@@ -126,6 +163,15 @@ impl EnhanceBrush {
         let out = flat.into_pyarray(py).reshape([k, 3])?;
         Ok((idx.into_pyarray(py), out))
     }
+}
+
+fn dab_params(radius: f64, strength: f64, falloff: &str, solver: &str) -> PyResult<DabParams> {
+    Ok(DabParams {
+        radius,
+        strength,
+        falloff: Falloff::parse(falloff).map_err(to_py)?,
+        solver: BrushSolver::parse(solver).map_err(to_py)?,
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

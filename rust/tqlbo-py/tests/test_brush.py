@@ -41,12 +41,15 @@ def test_dab_matches_libigl_reference(camel, lam):
     brush = tqlbo.EnhanceBrush(V, cv, fo)
     r = 0.1 * np.linalg.norm(V.max(0) - V.min(0))
     c = V[2500]
-    idx, newp = brush.dab(V, c, r, lam)
+    idx, newp = brush.dab(V, c, r, lam, solver="cholesky")
     ridx, rnew = reference(V, F, c, r, lam)
     np.testing.assert_array_equal(idx, ridx)
     moved = np.abs(newp - V[idx]).max()
     assert moved > 1e-4 * r
     assert np.abs(newp - rnew).max() < 1e-9 * r
+    # The default solver (PCG up to |λ| = 25) stops at a position error bound of 1e-7 r.
+    _, auto = brush.dab(V, c, r, lam)
+    assert np.abs(auto - rnew).max() < 1e-6 * r
     assert idx.dtype == np.int32 and newp.dtype == np.float64 and newp.shape == (len(idx), 3)
     s = brush.stats
     assert s["free"] == len(idx) and s["faces"] > 0 and s["solver"] in ("cholesky", "pcg")
@@ -119,3 +122,21 @@ def test_mixed_mesh_topology_hash_and_solvers():
     r_enh = np.linalg.norm(p1, axis=1).mean()
     _, ps = brush.dab(V, (0, 0, 1), 0.7, 20.0)
     assert r_enh > 1.0 > np.linalg.norm(ps, axis=1).mean()
+
+
+def test_stroke_dabs_equal_plain_dabs(camel):
+    V, cv, fo, _ = camel
+    V = V.astype(np.float32).astype(np.float64)
+    brush = tqlbo.EnhanceBrush(V, cv, fo)
+    with pytest.raises(ValueError, match="begin_stroke"):
+        brush.stroke_dab(V[0], 0.1, -5.0)
+    brush.begin_stroke(V)
+    assert brush.in_stroke
+    r = 0.06 * np.linalg.norm(V.max(0) - V.min(0))
+    for v in (0, 1234, 9000):
+        a = brush.dab(V, V[v], r, -15.0)
+        b = brush.stroke_dab(V[v], r, -15.0)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+    brush.end_stroke()
+    assert not brush.in_stroke

@@ -423,3 +423,34 @@ fn falloffs_are_one_at_the_centre_zero_at_the_rim_and_monotone() {
     }
     assert!(Falloff::parse("nope").is_err());
 }
+
+#[test]
+fn stroke_dabs_equal_plain_dabs_bit_for_bit() {
+    let (camel, camel_mesh) = model("camel.obj");
+    let (flat, flat_mesh, _) = planar_mixed_grid(40, 9); // one bounding-box axis has zero extent
+    let (sword, sword_mesh) = model("sword_quad_dominant.obj");
+    for (pos, mesh) in [(camel, camel_mesh), (flat, flat_mesh), (sword, sword_mesh)] {
+        let d = diag_len(&pos);
+        let mut brush = EnhanceBrush::new(&mesh, Kind::Tqlbo).unwrap();
+        assert!(brush.stroke_dab(&[pos[0]], &params(0.1 * d, -5.0)).is_err(), "no stroke yet");
+        brush.begin_stroke(&pos).unwrap();
+        let mut rng = Rng::new(11);
+        for t in 0..25 {
+            let v = (rng.uniform() * pos.len() as f64) as usize;
+            let r = d * [0.005, 0.03, 0.1, 0.4, 2.0][t % 5];
+            let off = [rng.range(-0.05, 0.05) * d, rng.range(-0.05, 0.05) * d, rng.range(-0.05, 0.05) * d];
+            let c = [pos[v][0] + off[0], pos[v][1] + off[1], pos[v][2] + off[2]];
+            let centers: Vec<Vec3> = if t % 3 == 0 { vec![c, [-c[0], c[1], c[2]]] } else { vec![c] };
+            let p = DabParams { radius: r, strength: -12.0, falloff: Falloff::ALL[t % 6], solver: BrushSolver::Auto };
+            let a = brush.dab(&pos, &centers, &p).unwrap();
+            let b = brush.stroke_dab(&centers, &p).unwrap();
+            assert_eq!(a.indices, b.indices, "trial {t}: free sets differ");
+            assert_eq!(a.positions, b.positions, "trial {t}");
+        }
+        // Far outside the grid: nothing.
+        assert!(brush.stroke_dab(&[[1e9, -1e9, 3e9]], &params(0.1 * d, -5.0)).unwrap().indices.is_empty());
+        brush.end_stroke();
+        assert!(!brush.in_stroke());
+        assert!(brush.begin_stroke(&pos[1..]).is_err());
+    }
+}

@@ -94,13 +94,28 @@ class EnhanceBrush:
         A dab that hits nothing returns empty arrays.
         """
         p = as_positions(positions)
-        c = np.asarray(center, dtype=np.float64)
-        if c.ndim == 1:
-            c = c.reshape(1, -1)
-        c = np.ascontiguousarray(c)
-        if c.ndim != 2 or c.shape[1] != 3:
-            raise ValueError(f"center must have shape (3,) or (m, 3), got {np.shape(center)}")
-        return self._native.dab(p, c, float(radius), float(strength), str(falloff), str(solver))
+        return self._native.dab(p, _centres(center), float(radius), float(strength), str(falloff), str(solver))
+
+    def begin_stroke(self, positions):
+        """Start a stroke: later :meth:`stroke_dab` calls dab on these positions (copied).
+
+        A Drag Dot drag dabs again and again on the positions it started from; the stroke keeps
+        them with a grid, so finding the vertices in the sphere costs time proportional to the
+        sphere instead of a scan of every vertex. Results equal :meth:`dab`'s bit for bit.
+        """
+        self._native.begin_stroke(as_positions(positions))
+
+    def stroke_dab(self, center, radius, strength, falloff="smooth", solver="auto"):
+        """:meth:`dab` on the positions given to :meth:`begin_stroke`; ``(indices, new_positions)``."""
+        return self._native.stroke_dab(_centres(center), float(radius), float(strength), str(falloff), str(solver))
+
+    def end_stroke(self):
+        """Free the stroke's copy of the positions and its grid."""
+        self._native.end_stroke()
+
+    @property
+    def in_stroke(self) -> bool:
+        return self._native.in_stroke
 
     def apply(self, positions, center, radius, strength, falloff="smooth", solver="auto"):
         """Like :meth:`dab`, but returns a new ``(N, 3)`` float64 array with the dab applied."""
@@ -108,3 +123,12 @@ class EnhanceBrush:
         out = np.array(positions, dtype=np.float64, copy=True)
         out[idx] = newp
         return out
+
+
+def _centres(center):
+    c = np.asarray(center, dtype=np.float64)
+    if c.ndim == 1:
+        c = c.reshape(1, -1)
+    if c.ndim != 2 or c.shape[1] != 3:
+        raise ValueError(f"center must have shape (3,) or (m, 3), got {np.shape(center)}")
+    return np.ascontiguousarray(c)

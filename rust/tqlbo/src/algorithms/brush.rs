@@ -261,6 +261,8 @@ pub struct EnhanceBrush {
     stamp: u32,
     /// The last Cholesky analysis and the free set it was made for.
     last_symbolic: Option<(Vec<u32>, SymbolicCholesky<u32>)>,
+    /// The active stroke's positions and their grid.
+    stroke: Option<(Vec<Vec3>, StrokeIndex)>,
 }
 
 const NOT_FREE: u32 = u32::MAX;
@@ -341,6 +343,7 @@ impl EnhanceBrush {
             face_stamp: vec![0; nf],
             stamp: 0,
             last_symbolic: None,
+            stroke: None,
         })
     }
 
@@ -360,25 +363,11 @@ impl EnhanceBrush {
     /// The free vertices of a dab and their falloff weights (`W_i > 0`), in increasing order:
     /// every vertex strictly inside one of the spheres (and with a positive weight).
     pub fn free_vertices(positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
-        let r2 = radius * radius;
-        let inv_r = 1.0 / radius;
-        let test = |(i, p): (usize, &Vec3)| {
-            let mut best = f64::INFINITY;
-            for c in centers {
-                let d = sub(*p, *c);
-                best = best.min(dot(d, d));
-            }
-            // `!(best < r2)` also rejects NaN positions, which then stay fixed.
-            if !(best < r2) {
-                return None;
-            }
-            let w = falloff.eval(best.sqrt() * inv_r);
-            (w > 0.0).then_some((i as u32, w))
-        };
+        let test = sphere_test(centers, radius, falloff);
         if positions.len() < PAR_SCAN {
-            positions.iter().enumerate().filter_map(test).collect()
+            positions.iter().enumerate().filter_map(|(i, p)| test(i, p)).collect()
         } else {
-            positions.par_iter().enumerate().with_min_len(65_536).filter_map(test).collect()
+            positions.par_iter().enumerate().with_min_len(65_536).filter_map(|(i, p)| test(i, p)).collect()
         }
     }
 
@@ -400,7 +389,49 @@ impl EnhanceBrush {
             return Ok(Dab::default());
         }
         let free = Self::free_vertices(positions, centers, params.radius, params.falloff);
-        let t_find = t0.elapsed().as_secs_f64();
+        self.dab_free(positions, free, params, t0.elapsed().as_secs_f64())
+    }
+
+    /// Starts a stroke: dabs on fixed positions (a Drag Dot drag always dabs on the positions the
+    /// stroke started from). Copies `positions` and builds a column grid over them (linear in
+    /// `#V`), so that [`EnhanceBrush::stroke_dab`] finds the vertices in the sphere in time
+    /// proportional to the sphere rather than to the mesh.
+    pub fn begin_stroke(&mut self, positions: &[Vec3]) -> Result<()> {
+        crate::mesh::check_geometry(&self.mesh, positions)?;
+        let index = StrokeIndex::new(positions);
+        self.stroke = Some((positions.to_vec(), index));
+        Ok(())
+    }
+
+    /// Ends the stroke (frees its copy of the positions and its grid).
+    pub fn end_stroke(&mut self) {
+        self.stroke = None;
+    }
+
+    /// Whether a stroke is active.
+    pub fn in_stroke(&self) -> bool {
+        self.stroke.is_some()
+    }
+
+    /// A dab on the positions of the active stroke; the same result as [`EnhanceBrush::dab`]
+    /// with those positions, bit for bit.
+    pub fn stroke_dab(&mut self, centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        check_params(centers, params)?;
+        let Some((positions, index)) = self.stroke.take() else {
+            return Err(Error::param("stroke_dab needs a stroke: call begin_stroke first"));
+        };
+        let t0 = Instant::now();
+        let result = if params.strength == 0.0 || centers.is_empty() {
+            Ok(Dab::default())
+        } else {
+            let free = index.free_vertices(&positions, centers, params.radius, params.falloff);
+            self.dab_free(&positions, free, params, t0.elapsed().as_secs_f64())
+        };
+        self.stroke = Some((positions, index));
+        result
+    }
+
+    fn dab_free(&mut self, positions: &[Vec3], free: Vec<(u32, f64)>, params: &DabParams, t_find: f64) -> Result<Dab> {
         if free.is_empty() {
             return Ok(Dab { stats: DabStats { t_find, ..Default::default() }, ..Default::default() });
         }
@@ -801,6 +832,137 @@ fn pcg_brush(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol_abs: f64, max_iter: 
         }
     }
     Err(Error::solver(format!("conjugate gradients did not converge in {max_iter} iterations")))
+}
+
+/// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
+/// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
+fn sphere_test(centers: &[Vec3], radius: f64, falloff: Falloff) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
+    let r2 = radius * radius;
+    let inv_r = 1.0 / radius;
+    move |i, p| {
+        let mut best = f64::INFINITY;
+        for c in centers {
+            let d = sub(*p, *c);
+            best = best.min(dot(d, d));
+        }
+        // `!(best < r2)` also rejects NaN positions, which then stay fixed.
+        if !(best < r2) {
+            return None;
+        }
+        let w = falloff.eval(best.sqrt() * inv_r);
+        (w > 0.0).then_some((i as u32, w))
+    }
+}
+
+/// A column grid over fixed positions: vertices bucketed by their cell in the plane of the two
+/// widest bounding-box axes, each column sorted by the third coordinate. A sphere query visits
+/// the columns under the sphere's square and, in each, the slice of the sphere's height.
+#[derive(Debug)]
+struct StrokeIndex {
+    /// The two grid axes and the sorted axis.
+    axes: [usize; 3],
+    origin: [f64; 2],
+    inv_cell: f64,
+    dims: [usize; 2],
+    col_start: Vec<u32>,
+    ids: Vec<u32>,
+    height: Vec<f64>,
+}
+
+/// Vertices per occupied column the grid aims at.
+const PER_COLUMN: f64 = 16.0;
+/// Largest grid side.
+const MAX_COLUMNS: usize = 4096;
+
+impl StrokeIndex {
+    fn new(positions: &[Vec3]) -> StrokeIndex {
+        let n = positions.len();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in positions {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let ext: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).collect();
+        let mut axes = [0usize, 1, 2];
+        axes.sort_by(|&a, &b| ext[b].partial_cmp(&ext[a]).unwrap_or(std::cmp::Ordering::Equal));
+        let (ea, eb) = (ext[axes[0]], ext[axes[1]]);
+        // A surface's vertices spread over roughly the projected area: aim at PER_COLUMN per cell.
+        let area = (ea * eb).max(ea * ea * 1e-6).max(f64::MIN_POSITIVE);
+        let mut cell = (area * PER_COLUMN / n.max(1) as f64).sqrt();
+        if !(cell > 0.0 && cell.is_finite()) {
+            cell = 1.0;
+        }
+        cell = cell.max(ea / MAX_COLUMNS as f64).max(eb / MAX_COLUMNS as f64);
+        let inv_cell = 1.0 / cell;
+        let dims = [((ea * inv_cell) as usize + 1).min(MAX_COLUMNS), ((eb * inv_cell) as usize + 1).min(MAX_COLUMNS)];
+        let origin = [lo[axes[0]], lo[axes[1]]];
+        let column = |p: &Vec3| -> usize {
+            let a = (((p[axes[0]] - origin[0]) * inv_cell) as usize).min(dims[0] - 1);
+            let b = (((p[axes[1]] - origin[1]) * inv_cell) as usize).min(dims[1] - 1);
+            a * dims[1] + b
+        };
+        let mut col_start = vec![0u32; dims[0] * dims[1] + 1];
+        for p in positions {
+            col_start[column(p) + 1] += 1;
+        }
+        for c in 0..dims[0] * dims[1] {
+            col_start[c + 1] += col_start[c];
+        }
+        let mut fill = col_start.clone();
+        let mut ids = vec![0u32; n];
+        for (i, p) in positions.iter().enumerate() {
+            let c = column(p);
+            ids[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        let h = axes[2];
+        for c in 0..dims[0] * dims[1] {
+            let col = &mut ids[col_start[c] as usize..col_start[c + 1] as usize];
+            col.sort_unstable_by(|&x, &y| positions[x as usize][h].total_cmp(&positions[y as usize][h]));
+        }
+        let height = ids.iter().map(|&i| positions[i as usize][h]).collect();
+        StrokeIndex { axes, origin, inv_cell, dims, col_start, ids, height }
+    }
+
+    /// The same set (and weights) as [`EnhanceBrush::free_vertices`] on the indexed positions.
+    fn free_vertices(&self, positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
+        let test = sphere_test(centers, radius, falloff);
+        let [a, b, h] = self.axes;
+        let cell_of = |x: f64, k: usize| -> usize {
+            let t = (x - self.origin[k]) * self.inv_cell;
+            if t <= 0.0 {
+                0
+            } else {
+                (t as usize).min(self.dims[k] - 1)
+            }
+        };
+        let mut cand: Vec<u32> = Vec::new();
+        for c in centers {
+            let (a0, a1) = (cell_of(c[a] - radius, 0), cell_of(c[a] + radius, 0));
+            let (b0, b1) = (cell_of(c[b] - radius, 1), cell_of(c[b] + radius, 1));
+            let (z0, z1) = (c[h] - radius, c[h] + radius);
+            for ia in a0..=a1 {
+                for ib in b0..=b1 {
+                    let col = ia * self.dims[1] + ib;
+                    let (s, e) = (self.col_start[col] as usize, self.col_start[col + 1] as usize);
+                    let hs = &self.height[s..e];
+                    let first = hs.partition_point(|&z| z < z0);
+                    let last = hs.partition_point(|&z| z <= z1);
+                    cand.extend_from_slice(&self.ids[s + first..s + last]);
+                }
+            }
+        }
+        if centers.len() > 1 {
+            cand.sort_unstable();
+            cand.dedup();
+        } else {
+            cand.sort_unstable();
+        }
+        cand.into_iter().filter_map(|i| test(i as usize, &positions[i as usize])).collect()
+    }
 }
 
 fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {

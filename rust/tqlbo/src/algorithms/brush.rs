@@ -40,22 +40,33 @@
 //!   neighbours "must be included in the matrix so that every vertex has its neighbours": we
 //!   read that as a Dirichlet boundary and move their terms to the right-hand side, which is
 //!   the same system with the identity rows eliminated. Translation invariant, as it must be.
-//! * **Finding the vertices in the sphere.** A parallel scan over all positions (squared
-//!   distance to each centre) instead of a BVH or a BFS from the hit vertex. It is always
-//!   right — also for vertices the caller moved since the last dab, and for disconnected parts
-//!   inside the sphere (a BFS over the adjacency would miss them; Blender's own brushes affect
-//!   them too) — and it runs at memory speed: see the benchmark (well under a millisecond at
-//!   164k vertices). The rest of the dab is O(vertices in the sphere).
+//! * **Finding the vertices in the sphere.** By distance, not by a BFS from the hit vertex over
+//!   the adjacency: a BFS would miss disconnected parts inside the sphere (eyes, teeth, loose
+//!   pieces), which Blender's own brushes do affect. Two ways, with identical results:
+//!   [`EnhanceBrush::dab`] scans every position (sequential below 200k vertices, parallel
+//!   above; measured 0.6 ms at 187k, 5–7 ms at 937k vertices on this 2-core machine) — always
+//!   right, also for positions the caller changed since the last dab; and a stroke
+//!   ([`EnhanceBrush::begin_stroke`] / [`EnhanceBrush::stroke_dab`]), which copies the positions
+//!   once and buckets them in a column grid, so each dab of a Drag Dot drag (which always dabs
+//!   on the positions the stroke started from) finds its vertices in time proportional to the
+//!   sphere. With a stroke, a dab costs O(vertices in the sphere) throughout.
 //! * **Cached topology.** [`EnhanceBrush::new`] builds, once per topology, the vertex → face
 //!   map and the operator's neighbour pattern (each row's sorted neighbour list). A dab then
 //!   evaluates the per-face weights only for faces touching a free vertex, and scatters them
 //!   into the free rows found by binary search in the cached pattern. The local matrix is the
 //!   cached rows restricted to free columns; since free vertices are numbered in increasing
 //!   global order, the restriction stays sorted and needs no sort.
-//! * **Solver.** Sparse Cholesky (faer, AMD) on the free block, or Jacobi-PCG warm-started at
-//!   the current positions; [`BrushSolver::Auto`] picks by size (see
-//!   [`AUTO_PCG_ABOVE`]). When two consecutive dabs free exactly the same vertex set (a drag
-//!   that did not change the set, a repeated dab) the symbolic analysis is reused.
+//! * **Solver.** Jacobi-PCG warm-started at the current positions, or sparse Cholesky (faer,
+//!   AMD; simplicial below 1k unknowns, supernodal above), both on the calling thread for
+//!   brush-sized systems (faer's high-level solver and `solve::pcg` hand every operation to
+//!   rayon, which from a foreign thread costs more than a 5k-vertex solve). Measured on a 187k
+//!   mesh: at λ = −10 PCG needs ~24 iterations and is 1.5–3.5× faster than Cholesky from 500 to
+//!   50k unknowns; at λ = −100 it needs 46–86 and Cholesky wins below ~20k. PCG's iterations
+//!   grow like √|λ| until they saturate, Cholesky's cost does not depend on λ, hence
+//!   [`BrushSolver::Auto`]: PCG up to |λ| = [`AUTO_PCG_UP_TO`], Cholesky above. PCG stops on a
+//!   per-row, Jacobi-scaled residual (a position correction bound of 1e-7 of the radius), not on
+//!   `‖r‖/‖b‖`, which the huge `D/W` rows near the rim would dominate. When two consecutive
+//!   Cholesky dabs free exactly the same vertex set the symbolic analysis is reused.
 //! * **Symmetry.** Mirrored dabs are one dab with several centres: one system over the union of
 //!   the spheres, `W_i` the largest falloff weight over the centres. Overlapping mirrored spheres
 //!   (a dab on the mirror plane) are therefore treated once, not twice, and on a mirror-symmetric

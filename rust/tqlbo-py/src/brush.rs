@@ -46,9 +46,8 @@ fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
         let a = a.as_array();
         return Ok(a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
     }
-    let v: Vec<f64> = obj
-        .extract()
-        .map_err(|_| PyValueError::new_err("center must be 3 numbers or an (m, 3) float64 array"))?;
+    let v: Vec<f64> =
+        obj.extract().map_err(|_| PyValueError::new_err("center must be 3 numbers or an (m, 3) float64 array"))?;
     if v.len() != 3 {
         return Err(PyValueError::new_err(format!("center must have 3 coordinates, got {}", v.len())));
     }
@@ -59,7 +58,13 @@ fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
 impl EnhanceBrush {
     #[new]
     #[pyo3(signature = (positions, corner_verts, face_offsets, laplacian))]
-    fn new(py: Python<'_>, positions: &Bound<'_, PyAny>, corner_verts: &Bound<'_, PyAny>, face_offsets: &Bound<'_, PyAny>, laplacian: &str) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        corner_verts: &Bound<'_, PyAny>,
+        face_offsets: &Bound<'_, PyAny>,
+        laplacian: &str,
+    ) -> PyResult<Self> {
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
         let kind = tqlbo::Kind::parse(laplacian).map_err(to_py)?;

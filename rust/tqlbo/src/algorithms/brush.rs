@@ -80,7 +80,9 @@ use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, Mat, Par, Side};
@@ -653,8 +655,13 @@ impl EnhanceBrush {
         } else {
             let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
             if !reuse {
-                let sym = factorize_symbolic_cholesky(a_view(&a).symbolic(), Side::Lower, SymmetricOrdering::Amd, symbolic_params(k))
-                    .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
+                let sym = factorize_symbolic_cholesky(
+                    a_view(&a).symbolic(),
+                    Side::Lower,
+                    SymmetricOrdering::Amd,
+                    symbolic_params(k),
+                )
+                .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
                 self.last_symbolic = Some((free_ids.clone(), sym));
             }
             stats.reused_symbolic = reuse;
@@ -679,7 +686,10 @@ impl EnhanceBrush {
                 [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])]
             };
             if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                return Err(Error::solver(format!("the brush solve gave a non-finite position at vertex {}", free[li].0)));
+                return Err(Error::solver(format!(
+                    "the brush solve gave a non-finite position at vertex {}",
+                    free[li].0
+                )));
             }
             out.push(p);
         }
@@ -691,8 +701,11 @@ impl EnhanceBrush {
 
 fn symbolic_params(k: usize) -> CholeskySymbolicParams<'static> {
     let mut p: CholeskySymbolicParams<'static> = Default::default();
-    p.supernodal_flop_ratio_threshold =
-        if k >= SUPERNODAL_FROM { SupernodalThreshold::FORCE_SUPERNODAL } else { SupernodalThreshold::FORCE_SIMPLICIAL };
+    p.supernodal_flop_ratio_threshold = if k >= SUPERNODAL_FROM {
+        SupernodalThreshold::FORCE_SUPERNODAL
+    } else {
+        SupernodalThreshold::FORCE_SIMPLICIAL
+    };
     p
 }
 
@@ -710,14 +723,23 @@ fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
 fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], par: Par) -> Result<()> {
     let n = x.len();
     let mut l_values = vec![0.0f64; sym.len_val()];
-    let req = sym
-        .factorize_numeric_llt_scratch::<f64>(par, Default::default())
-        .or(sym.solve_in_place_scratch::<f64>(3, par));
+    let req =
+        sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()).or(sym.solve_in_place_scratch::<f64>(3, par));
     let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the brush factorisation"))?;
     let stack = MemStack::new(&mut mem);
     let llt = sym
-        .factorize_numeric_llt(&mut l_values, a_view(a), Side::Lower, LltRegularization::default(), par, stack, Default::default())
-        .map_err(|e| Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})")))?;
+        .factorize_numeric_llt(
+            &mut l_values,
+            a_view(a),
+            Side::Lower,
+            LltRegularization::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|e| {
+            Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})"))
+        })?;
     let mut m = Mat::<f64>::from_fn(n, 3, |i, k| x[i][k]);
     llt.solve_in_place_with_conj(Conj::No, m.as_mut(), par, MemStack::new(&mut mem));
     for (i, xi) in x.iter_mut().enumerate() {
@@ -735,7 +757,14 @@ fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], pa
 /// Each iteration makes three passes over the rows, each one parallel call when `parallel`
 /// (a rayon hand-off from a foreign thread costs tens of microseconds: brush-sized systems
 /// run on the calling thread). Returns the iteration count.
-fn pcg_brush(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol_abs: f64, max_iter: usize, parallel: bool) -> Result<usize> {
+fn pcg_brush(
+    a: &SymMatrix,
+    b: &[Vec3],
+    x: &mut [Vec3],
+    tol_abs: f64,
+    max_iter: usize,
+    parallel: bool,
+) -> Result<usize> {
     let n = x.len();
     let p = &*a.pattern;
     let v = &a.values;
@@ -837,7 +866,9 @@ fn pcg_brush(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol_abs: f64, max_iter: 
             }
         };
         if parallel {
-            pd.par_chunks_mut(CHUNK).zip(z.par_chunks(CHUNK)).for_each(|(ps, zs)| ps.iter_mut().zip(zs).for_each(|(pi, zi)| upd(pi, zi)));
+            pd.par_chunks_mut(CHUNK)
+                .zip(z.par_chunks(CHUNK))
+                .for_each(|(ps, zs)| ps.iter_mut().zip(zs).for_each(|(pi, zi)| upd(pi, zi)));
         } else {
             pd.iter_mut().zip(&z).for_each(|(pi, zi)| upd(pi, zi));
         }
@@ -847,7 +878,11 @@ fn pcg_brush(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol_abs: f64, max_iter: 
 
 /// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
 /// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
-fn sphere_test(centers: &[Vec3], radius: f64, falloff: Falloff) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
+fn sphere_test(
+    centers: &[Vec3],
+    radius: f64,
+    falloff: Falloff,
+) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
     let r2 = radius * radius;
     let inv_r = 1.0 / radius;
     move |i, p| {
@@ -1017,7 +1052,14 @@ impl FaceScratch {
 /// The stiffness weights of one face for the pairs of `layout`, in its canonical order —
 /// the same per-face terms the global assembler (`operators`) sums, so a dab's rows equal the
 /// rows of the whole-mesh operator (tested).
-fn face_pair_weights(kind: Kind, layout: PairLayout, face: &[u32], positions: &[Vec3], s: &mut FaceScratch, out: &mut [f64]) {
+fn face_pair_weights(
+    kind: Kind,
+    layout: PairLayout,
+    face: &[u32],
+    positions: &[Vec3],
+    s: &mut FaceScratch,
+    out: &mut [f64],
+) {
     let n = face.len();
     s.x.clear();
     s.x.extend(face.iter().map(|&v| positions[v as usize]));

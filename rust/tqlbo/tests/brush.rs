@@ -4,6 +4,8 @@
 //! curvature; symmetric dabs mirror; planar regions are left alone (linear precision); n-gons,
 //! boundaries, non-manifold fans, loose and degenerate parts do not fail; bad input errors.
 
+#![allow(clippy::needless_range_loop)] // CSR loops read clearer with explicit ranges
+
 mod common;
 
 use common::*;

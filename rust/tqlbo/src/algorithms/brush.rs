@@ -136,10 +136,10 @@ impl Falloff {
             Falloff::Constant => "constant",
         }
     }
-    /// The weight at relative distance `t = d / r` (1 at 0, 0 from 1 on).
+    /// The weight at relative distance `t = d / r` (1 at 0, 0 from 1 on; 0 for NaN).
     #[inline]
     pub fn eval(self, t: f64) -> f64 {
-        if !(t < 1.0) {
+        if t.is_nan() || t >= 1.0 {
             return 0.0;
         }
         let t = t.max(0.0);
@@ -700,13 +700,14 @@ impl EnhanceBrush {
 }
 
 fn symbolic_params(k: usize) -> CholeskySymbolicParams<'static> {
-    let mut p: CholeskySymbolicParams<'static> = Default::default();
-    p.supernodal_flop_ratio_threshold = if k >= SUPERNODAL_FROM {
-        SupernodalThreshold::FORCE_SUPERNODAL
-    } else {
-        SupernodalThreshold::FORCE_SIMPLICIAL
-    };
-    p
+    CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: if k >= SUPERNODAL_FROM {
+            SupernodalThreshold::FORCE_SUPERNODAL
+        } else {
+            SupernodalThreshold::FORCE_SIMPLICIAL
+        },
+        ..Default::default()
+    }
 }
 
 fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
@@ -891,8 +892,8 @@ fn sphere_test(
             let d = sub(*p, *c);
             best = best.min(dot(d, d));
         }
-        // `!(best < r2)` also rejects NaN positions, which then stay fixed.
-        if !(best < r2) {
+        // NaN positions are rejected too, and then stay fixed.
+        if best.is_nan() || best >= r2 {
             return None;
         }
         let w = falloff.eval(best.sqrt() * inv_r);

@@ -368,6 +368,18 @@ fn pair_layouts_count_what_they_enumerate() {
             s.sort();
             s.dedup();
             assert_eq!(s.len(), pairs.len(), "{layout:?} n={n}: duplicate pair");
+            for (k, &(a, b)) in pairs.iter().enumerate() {
+                assert_eq!(layout.index(n, a, b), k, "{layout:?} n={n} ({a},{b})");
+            }
+            // partners(a) lists exactly the corners paired with a.
+            for a in 0..n {
+                let mut got = Vec::new();
+                layout.partners(n, a, |b| got.push(b));
+                got.sort();
+                let mut want: Vec<usize> = pairs.iter().filter_map(|&(x, y)| if x == a { Some(y) } else if y == a { Some(x) } else { None }).collect();
+                want.sort();
+                assert_eq!(got, want, "{layout:?} n={n} a={a}");
+            }
         }
     }
 }

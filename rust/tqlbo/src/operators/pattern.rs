@@ -38,6 +38,44 @@ impl PairLayout {
         }
     }
 
+    /// Position of local pair `(a, b)`, `a < b`, in [`PairLayout::for_each`]'s order.
+    #[inline]
+    pub fn index(self, n: usize, a: usize, b: usize) -> usize {
+        debug_assert!(a < b && b < n);
+        match self {
+            PairLayout::Complete => a * n - a * (a + 1) / 2 + (b - a - 1),
+            PairLayout::Edges | PairLayout::Fan => {
+                if b == a + 1 {
+                    a
+                } else if a == 0 && b == n - 1 {
+                    n - 1
+                } else {
+                    n + (b - 2)
+                }
+            }
+        }
+    }
+
+    /// Calls `f(b)` for every corner `b` that local corner `a` is paired with.
+    #[inline]
+    pub fn partners(self, n: usize, a: usize, mut f: impl FnMut(usize)) {
+        let prev = (a + n - 1) % n;
+        let next = (a + 1) % n;
+        match self {
+            PairLayout::Complete => (0..n).filter(|&b| b != a).for_each(f),
+            PairLayout::Fan if a == 0 => (1..n).for_each(f),
+            PairLayout::Edges | PairLayout::Fan => {
+                f(prev);
+                if next != prev {
+                    f(next);
+                }
+                if self == PairLayout::Fan && prev != 0 && next != 0 {
+                    f(0);
+                }
+            }
+        }
+    }
+
     /// Calls `f(a, b)` with `a < b` for each local pair, in the layout's canonical order.
     #[inline]
     pub fn for_each(self, n: usize, mut f: impl FnMut(usize, usize)) {
@@ -90,120 +128,135 @@ pub struct Pattern {
 }
 
 impl Pattern {
-    /// Builds the pattern of `mesh` for a layout. Cost: linear in the number of face pairs.
+    /// Builds the pattern of `mesh` for a layout.
+    ///
+    /// Row-parallel: every vertex walks its own corners (the vertex → corner map), lists the
+    /// partners its faces pair it with, sorts them and merges duplicates. A first pass counts,
+    /// a second writes into the now-known row ranges, so no global scatter or sort is needed.
+    /// Cost: linear in the number of face pairs.
     pub fn new(mesh: &Mesh, layout: PairLayout) -> Pattern {
         let n = mesh.n_vertices();
         let nf = mesh.n_faces();
+        let fo = mesh.face_offsets();
+        let cv = mesh.corner_verts();
 
         // Pairs per face.
         let mut face_pairs = Vec::with_capacity(nf + 1);
         face_pairs.push(0u32);
         let mut total = 0usize;
-        for face in mesh.faces() {
-            total += layout.count(face.len());
+        for w in fo.windows(2) {
+            total += layout.count((w[1] - w[0]) as usize);
             face_pairs.push(total as u32);
         }
+        assert!(2 * total < u32::MAX as usize, "more than 2e9 Laplacian entries");
 
-        // Counting sort of directed half-pairs by row.
-        let mut bucket_ptr = vec![0u32; n + 1];
-        for_each_pair(mesh, layout, |_, i, j| {
-            bucket_ptr[i as usize + 1] += 1;
-            bucket_ptr[j as usize + 1] += 1;
-        });
-        for r in 0..n {
-            bucket_ptr[r + 1] += bucket_ptr[r];
-        }
-        let mut fill: Vec<u32> = bucket_ptr[..n].to_vec();
-        let mut bucket: Vec<(u32, u32)> = vec![(0, 0); 2 * total];
-        for_each_pair(mesh, layout, |p, i, j| {
-            let (i, j) = (i as usize, j as usize);
-            bucket[fill[i] as usize] = (j as u32, p);
-            fill[i] += 1;
-            bucket[fill[j] as usize] = (i as u32, p);
-            fill[j] += 1;
-        });
-        drop(fill);
-
-        // Sort each row's bucket by column; count distinct columns (+1 for the diagonal).
-        let row_blocks: Vec<usize> = (0..=n.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(n)).collect();
-        let bucket_bounds: Vec<usize> = row_blocks.iter().map(|&r| bucket_ptr[r] as usize).collect();
-        let mut row_nnz = vec![0u32; n];
-        {
-            let bucket_parts = split_mut_at(&mut bucket, &bucket_bounds);
-            let nnz_parts = split_mut_at(&mut row_nnz, &row_blocks);
-            bucket_parts.into_par_iter().zip(nnz_parts).enumerate().for_each(|(b, (bk, nz))| {
-                let r0 = row_blocks[b];
-                let base = bucket_bounds[b];
-                for (k, nz) in nz.iter_mut().enumerate() {
-                    let r = r0 + k;
-                    let s = bucket_ptr[r] as usize - base;
-                    let e = bucket_ptr[r + 1] as usize - base;
-                    let row = &mut bk[s..e];
-                    row.sort_unstable_by_key(|&(c, _)| c);
-                    let distinct = row.windows(2).filter(|w| w[0].0 != w[1].0).count() + usize::from(!row.is_empty());
-                    *nz = distinct as u32 + 1;
+        // Corner → face.
+        let mut c2f = vec![0u32; cv.len()];
+        let face_blocks: Vec<usize> = (0..=nf.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(nf)).collect();
+        let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| fo[f] as usize).collect();
+        split_mut_at(&mut c2f, &corner_bounds).into_par_iter().enumerate().for_each(|(b, part)| {
+            let c0 = corner_bounds[b];
+            for f in face_blocks[b]..face_blocks[b + 1] {
+                for c in fo[f] as usize..fo[f + 1] as usize {
+                    part[c - c0] = f as u32;
                 }
-            });
-        }
+            }
+        });
+        let (v2c_ptr, v2c) = vertex_corners(mesh);
 
+        // The (column, pair) entries of row v, sorted by column.
+        let row_entries = |v: usize, out: &mut Vec<(u32, u32)>| {
+            out.clear();
+            for &c in &v2c[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
+                let f = c2f[c as usize] as usize;
+                let s = fo[f] as usize;
+                let k = fo[f + 1] as usize - s;
+                let a = c as usize - s;
+                layout.partners(k, a, |b| {
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    out.push((cv[s + b], face_pairs[f] + layout.index(k, lo, hi) as u32));
+                });
+            }
+            out.sort_unstable();
+        };
+
+        // Pass 1: entries (with duplicates) and distinct columns (+ the diagonal) per row.
+        let row_blocks: Vec<usize> = (0..=n.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(n)).collect();
+        let counts: Vec<(u32, u32)> = (0..n)
+            .into_par_iter()
+            .with_min_len(BLOCK)
+            .map_init(Vec::new, |buf, v| {
+                row_entries(v, buf);
+                let distinct = buf.windows(2).filter(|w| w[0].0 != w[1].0).count() + usize::from(!buf.is_empty());
+                (buf.len() as u32, distinct as u32 + 1)
+            })
+            .collect();
         let mut row_ptr = Vec::with_capacity(n + 1);
+        let mut gather_row = Vec::with_capacity(n + 1);
         row_ptr.push(0u32);
-        let mut acc = 0u64;
-        for &k in &row_nnz {
+        gather_row.push(0u32);
+        let (mut acc, mut gacc) = (0u64, 0u64);
+        for &(g, k) in &counts {
             acc += k as u64;
+            gacc += g as u64;
             row_ptr.push(acc as u32);
+            gather_row.push(gacc as u32);
         }
         assert!(acc < u32::MAX as u64, "more than 4e9 Laplacian entries");
+        drop(counts);
         let nnz = acc as usize;
 
-        // Fill columns, diagonal positions and gather offsets.
+        // Pass 2: columns, diagonal positions, gather offsets and gathered pair ids.
         let mut col_idx = vec![0u32; nnz];
         let mut gather_ptr = vec![0u32; nnz + 1];
+        let mut gather = vec![0u32; gacc as usize];
         let mut diag = vec![0u32; n];
         {
             let entry_bounds: Vec<usize> = row_blocks.iter().map(|&r| row_ptr[r] as usize).collect();
+            let gather_bounds: Vec<usize> = row_blocks.iter().map(|&r| gather_row[r] as usize).collect();
             let cols = split_mut_at(&mut col_idx, &entry_bounds);
             let gps = split_mut_at(&mut gather_ptr[..nnz], &entry_bounds);
-            let diags = split_mut_at(&mut diag, &row_blocks);
-            let bucket = &bucket;
-            let row_ptr = &row_ptr;
-            let bucket_ptr = &bucket_ptr;
-            cols.into_par_iter().zip(gps).zip(diags).enumerate().for_each(|(b, ((cols, gps), diags))| {
-                let r0 = row_blocks[b];
-                let e0 = row_ptr[r0] as usize;
-                let mut e = 0usize;
-                for (k, d) in diags.iter_mut().enumerate() {
-                    let r = r0 + k;
-                    let s = bucket_ptr[r] as usize;
-                    let t = bucket_ptr[r + 1] as usize;
-                    let mut q = s;
-                    let mut diag_done = false;
-                    while q < t || !diag_done {
-                        let next_col = if q < t { bucket[q].0 } else { u32::MAX };
-                        if !diag_done && (r as u32) < next_col {
-                            cols[e] = r as u32;
-                            gps[e] = q as u32; // empty range
-                            *d = (e0 + e) as u32;
-                            diag_done = true;
+            let gs = split_mut_at(&mut gather, &gather_bounds);
+            let ds = split_mut_at(&mut diag, &row_blocks);
+            let (row_ptr, gather_row) = (&row_ptr, &gather_row);
+            cols.into_par_iter().zip(gps).zip(gs.into_par_iter().zip(ds)).enumerate().for_each_init(
+                Vec::new,
+                |buf, (b, ((cols, gps), (gs, ds)))| {
+                    let (e0, g0) = (entry_bounds[b], gather_bounds[b]);
+                    for (k, d) in ds.iter_mut().enumerate() {
+                        let r = row_blocks[b] + k;
+                        row_entries(r, buf);
+                        let mut e = row_ptr[r] as usize - e0;
+                        let gbase = gather_row[r] as usize;
+                        let mut diag_done = false;
+                        let mut q = 0usize;
+                        loop {
+                            let next_col = if q < buf.len() { buf[q].0 } else { u32::MAX };
+                            if !diag_done && (r as u32) < next_col {
+                                cols[e] = r as u32;
+                                gps[e] = (gbase + q) as u32; // empty range
+                                *d = (e0 + e) as u32;
+                                diag_done = true;
+                                e += 1;
+                                continue;
+                            }
+                            if q == buf.len() {
+                                break;
+                            }
+                            cols[e] = next_col;
+                            gps[e] = (gbase + q) as u32;
+                            while q < buf.len() && buf[q].0 == next_col {
+                                gs[gbase + q - g0] = buf[q].1;
+                                q += 1;
+                            }
                             e += 1;
-                            continue;
                         }
-                        cols[e] = next_col;
-                        gps[e] = q as u32;
-                        while q < t && bucket[q].0 == next_col {
-                            q += 1;
-                        }
-                        e += 1;
                     }
-                }
-            });
+                },
+            );
         }
         // A diagonal entry starts where the next column group starts, so its range is empty.
-        gather_ptr[nnz] = bucket.len() as u32;
-        let gather: Vec<u32> = bucket.into_par_iter().map(|(_, p)| p).collect();
-
-        // Vertex → corner map.
-        let (v2c_ptr, v2c) = vertex_corners(mesh);
+        gather_ptr[nnz] = gacc as u32;
 
         Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c }
     }
@@ -290,17 +343,6 @@ impl Pattern {
     /// Number of faces around each vertex (`#V`).
     pub fn vertex_face_count(&self, v: usize) -> usize {
         (self.v2c_ptr[v + 1] - self.v2c_ptr[v]) as usize
-    }
-}
-
-/// Calls `f(pair_id, i, j)` for every face pair, with global vertex indices.
-fn for_each_pair(mesh: &Mesh, layout: PairLayout, mut f: impl FnMut(u32, u32, u32)) {
-    let mut p = 0u32;
-    for face in mesh.faces() {
-        layout.for_each(face.len(), |a, b| {
-            f(p, face[a], face[b]);
-            p += 1;
-        });
     }
 }
 

@@ -1,1 +1,1105 @@
-//! The Enhance sculpt brush: the normalized Laplacian of the vertices inside the brush sphere (thesis §3.5).
+//! The Enhance sculpt brush: the normalized Laplacian of the vertices inside the brush sphere
+//! (thesis §3.5), solved implicitly like the whole-mesh shape inflation (thesis §3.4.2).
+//!
+//! # What one dab does
+//!
+//! Given positions `V`, one or more sphere centres `u_c` (several for mirrored symmetric dabs),
+//! a radius `r`, a signed strength `λ` and a falloff `f`, the *free* vertices are those with
+//! `‖v_i − u_c‖ < r` for some centre. Each gets a weight `W_i = max_c f(‖v_i − u_c‖ / r)`, with
+//! `f(0) = 1` and `f(1) = 0`. Every other vertex — in particular the neighbours just outside
+//! the sphere — is a fixed (Dirichlet) boundary. The step is eq. 3-8 of the thesis restricted to
+//! the free vertices:
+//!
+//! ```text
+//! (I − |λ| W L) V' = V          L = D⁻¹C, the normalized operator (eq. 3-7), on the free rows
+//! V_new = V + sign(λ) (V' − V)  λ < 0 enhances / inflates, λ > 0 smooths
+//! ```
+//!
+//! where `C` is the stiffness of the operator kind (TQLBO by default) and `D_i = −C_ii` its
+//! weight sums. Multiplying row `i` by `D_i / W_i` gives the symmetric positive definite form
+//! that is actually solved (`I` = free vertices, `B` = fixed neighbours):
+//!
+//! ```text
+//! (diag(D/W) − |λ| C_II) V'_I = diag(D/W) V_I + |λ| C_IB V_B
+//! ```
+//!
+//! `−C_II` is a principal block of a positive semi-definite matrix and `D/W > 0`, so the system
+//! is SPD for every mesh and every `λ`; sparse Cholesky never needs a fallback.
+//!
+//! # Design decisions (measured by `scripts/bench_brush.py` and the Rust tests)
+//!
+//! * **Rim and falloff.** The falloff weight sits *inside* the implicit system, where the
+//!   thesis puts its vertex weights `W_p`. Row `i` reads `(D_i/W_i)(v'_i − v_i) = |λ| Σ_j
+//!   w_ij (v'_j − v'_i)`, so the displacement is `W_i · |λ| (L V')_i`: it is proportional to
+//!   the falloff and goes to zero smoothly (for a smooth falloff) at the rim; vertices at or
+//!   beyond the rim are not unknowns at all and stay bit-exactly where they were. No second
+//!   blend of the displacement is needed.
+//! * **The thesis's sculpting matrix.** Its printed form sets `L(i, j) = 0` for an outside
+//!   neighbour `j` while keeping the normalization by the full weight sum, which would pull the
+//!   rim rows toward the origin (the rows no longer sum to zero). The text says the outside
+//!   neighbours "must be included in the matrix so that every vertex has its neighbours": we
+//!   read that as a Dirichlet boundary and move their terms to the right-hand side, which is
+//!   the same system with the identity rows eliminated. Translation invariant, as it must be.
+//! * **Finding the vertices in the sphere.** By distance, not by a BFS from the hit vertex over
+//!   the adjacency: a BFS would miss disconnected parts inside the sphere (eyes, teeth, loose
+//!   pieces), which Blender's own brushes do affect. Two ways, with identical results:
+//!   [`EnhanceBrush::dab`] scans every position (sequential below 200k vertices, parallel
+//!   above; measured 0.6 ms at 187k, 5–7 ms at 937k vertices on this 2-core machine) — always
+//!   right, also for positions the caller changed since the last dab; and a stroke
+//!   ([`EnhanceBrush::begin_stroke`] / [`EnhanceBrush::stroke_dab`]), which copies the positions
+//!   once and buckets them in a column grid, so each dab of a Drag Dot drag (which always dabs
+//!   on the positions the stroke started from) finds its vertices in time proportional to the
+//!   sphere. With a stroke, a dab costs O(vertices in the sphere) throughout.
+//! * **Cached topology.** [`EnhanceBrush::new`] builds, once per topology, the vertex → face
+//!   map and the operator's neighbour pattern (each row's sorted neighbour list). A dab then
+//!   evaluates the per-face weights only for faces touching a free vertex, and scatters them
+//!   into the free rows found by binary search in the cached pattern. The local matrix is the
+//!   cached rows restricted to free columns; since free vertices are numbered in increasing
+//!   global order, the restriction stays sorted and needs no sort.
+//! * **Solver.** Jacobi-PCG warm-started at the current positions, or sparse Cholesky (faer,
+//!   AMD; simplicial below 1k unknowns, supernodal above), both on the calling thread for
+//!   brush-sized systems (faer's high-level solver and `solve::pcg` hand every operation to
+//!   rayon, which from a foreign thread costs more than a 5k-vertex solve). Measured on a 187k
+//!   mesh: at λ = −10 PCG needs ~24 iterations and is 1.5–3.5× faster than Cholesky from 500 to
+//!   50k unknowns; at λ = −100 it needs 46–86 and Cholesky wins below ~20k. PCG's iterations
+//!   grow like √|λ| until they saturate, Cholesky's cost does not depend on λ, hence
+//!   [`BrushSolver::Auto`]: PCG up to |λ| = [`AUTO_PCG_UP_TO`], Cholesky above. PCG stops on a
+//!   per-row, Jacobi-scaled residual (a position correction bound of 1e-7 of the radius), not on
+//!   `‖r‖/‖b‖`, which the huge `D/W` rows near the rim would dominate. When two consecutive
+//!   Cholesky dabs free exactly the same vertex set the symbolic analysis is reused.
+//! * **Symmetry.** Mirrored dabs are one dab with several centres: one system over the union of
+//!   the spheres, `W_i` the largest falloff weight over the centres. Overlapping mirrored spheres
+//!   (a dab on the mirror plane) are therefore treated once, not twice, and on a mirror-symmetric
+//!   mesh the result is mirror-symmetric to rounding — which two sequential dabs are not.
+//! * **Vertices that cannot move.** A free vertex whose weight sum `D_i` is not positive (a loose
+//!   vertex, or one whose faces are all degenerate) is kept fixed: it gets an identity row, and
+//!   its couplings move to the right-hand side of its neighbours, so the pattern (and a kept
+//!   symbolic analysis) does not change.
+
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, Mat, Par, Side};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::{dot, sub, TriangleCotan, Vec3};
+use crate::mesh::Mesh;
+use crate::operators::{Kind, PairLayout, Pattern};
+use crate::solve::{SymMatrix, SymPattern};
+
+/// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Falloff {
+    /// `1 − 3t² + 2t³` (smoothstep): zero slope at the centre and at the rim. The default.
+    #[default]
+    Smooth,
+    /// `√(1 − t²)`: a spherical cap, steep at the rim.
+    Sphere,
+    /// `√(1 − t)`.
+    Root,
+    /// `(1 − t)²`: concentrated at the centre.
+    Sharp,
+    /// `1 − t`.
+    Linear,
+    /// `1`: full strength up to the rim (the displacement does not fade; rim vertices still stay fixed).
+    Constant,
+}
+
+impl Falloff {
+    /// All falloffs, in documentation order.
+    pub const ALL: [Falloff; 6] =
+        [Falloff::Smooth, Falloff::Sphere, Falloff::Root, Falloff::Sharp, Falloff::Linear, Falloff::Constant];
+
+    /// Parses `"smooth"`, `"sphere"`, `"root"`, `"sharp"`, `"linear"` or `"constant"`.
+    pub fn parse(s: &str) -> Result<Falloff> {
+        Falloff::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
+            Error::param(format!(
+                "unknown falloff {s:?}: expected \"smooth\", \"sphere\", \"root\", \"sharp\", \"linear\" or \"constant\""
+            ))
+        })
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Falloff::Smooth => "smooth",
+            Falloff::Sphere => "sphere",
+            Falloff::Root => "root",
+            Falloff::Sharp => "sharp",
+            Falloff::Linear => "linear",
+            Falloff::Constant => "constant",
+        }
+    }
+    /// The weight at relative distance `t = d / r` (1 at 0, 0 from 1 on; 0 for NaN).
+    #[inline]
+    pub fn eval(self, t: f64) -> f64 {
+        if t.is_nan() || t >= 1.0 {
+            return 0.0;
+        }
+        let t = t.max(0.0);
+        match self {
+            Falloff::Smooth => 1.0 - t * t * (3.0 - 2.0 * t),
+            Falloff::Sphere => (1.0 - t * t).sqrt(),
+            Falloff::Root => (1.0 - t).sqrt(),
+            Falloff::Sharp => (1.0 - t) * (1.0 - t),
+            Falloff::Linear => 1.0 - t,
+            Falloff::Constant => 1.0,
+        }
+    }
+}
+
+/// Which linear solver a dab uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BrushSolver {
+    /// PCG up to `|λ|` = [`AUTO_PCG_UP_TO`], Cholesky above.
+    #[default]
+    Auto,
+    /// Sparse Cholesky (exact to rounding).
+    Cholesky,
+    /// Jacobi-PCG from the current positions, to [`PCG_TOLERANCE`] of the radius.
+    Pcg,
+}
+
+impl BrushSolver {
+    /// Parses `"auto"`, `"cholesky"` or `"pcg"`.
+    pub fn parse(s: &str) -> Result<BrushSolver> {
+        match s {
+            "auto" => Ok(BrushSolver::Auto),
+            "cholesky" => Ok(BrushSolver::Cholesky),
+            "pcg" => Ok(BrushSolver::Pcg),
+            _ => Err(Error::param(format!("unknown solver {s:?}: expected \"auto\", \"cholesky\" or \"pcg\""))),
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            BrushSolver::Auto => "auto",
+            BrushSolver::Cholesky => "cholesky",
+            BrushSolver::Pcg => "pcg",
+        }
+    }
+}
+
+/// [`BrushSolver::Auto`] uses PCG up to this `|λ|` and Cholesky above (PCG's iteration count
+/// grows like `√|λ|` until it saturates, Cholesky's cost does not depend on `λ`; measured
+/// crossover on brush-sized dabs, see `docs/brush.md`).
+pub const AUTO_PCG_UP_TO: f64 = 25.0;
+/// Cholesky uses the supernodal factorisation from this many free vertices on (simplicial
+/// below: measured faster on small dabs).
+const SUPERNODAL_FROM: usize = 1000;
+/// PCG stops when its error bound is below this fraction of the radius (far below a float32
+/// position's precision).
+pub const PCG_TOLERANCE: f64 = 1e-7;
+/// Largest accepted `|λ|`: beyond it the step has long saturated (the free region is replaced
+/// by the harmonic membrane of its rim, reflected for enhancement).
+pub const MAX_STRENGTH: f64 = 1e6;
+
+/// Parameters of one dab.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DabParams {
+    /// Sphere radius (> 0, finite), in the units of the positions.
+    pub radius: f64,
+    /// Signed strength `λ`: negative enhances / inflates, positive smooths, 0 does nothing.
+    pub strength: f64,
+    pub falloff: Falloff,
+    pub solver: BrushSolver,
+}
+
+impl Default for DabParams {
+    fn default() -> Self {
+        DabParams { radius: 1.0, strength: -DEFAULT_ENHANCE, falloff: Falloff::Smooth, solver: BrushSolver::Auto }
+    }
+}
+
+/// Default `|λ|` of the Blender tool (see `docs/brush.md` for the ranges an artist uses).
+pub const DEFAULT_ENHANCE: f64 = 10.0;
+
+/// Where one dab spent its time, and what it solved.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DabStats {
+    /// Free vertices (unknowns of the system).
+    pub free: usize,
+    /// Faces whose weights were evaluated.
+    pub faces: usize,
+    /// Stored entries of the free system.
+    pub nnz: usize,
+    /// PCG iterations (0 for Cholesky).
+    pub iterations: usize,
+    /// Whether Cholesky reused the previous dab's symbolic analysis.
+    pub reused_symbolic: bool,
+    /// True when the system was solved with PCG.
+    pub used_pcg: bool,
+    /// Seconds: finding the free vertices, assembling, solving.
+    pub t_find: f64,
+    pub t_assemble: f64,
+    pub t_solve: f64,
+}
+
+/// The result of a dab: the displaced vertices only.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Dab {
+    /// Indices of the vertices that moved (the free vertices), increasing.
+    pub indices: Vec<u32>,
+    /// Their new positions, aligned with `indices`.
+    pub positions: Vec<Vec3>,
+    pub stats: DabStats,
+}
+
+/// The brush for one topology: adjacency and operator pattern cached, dabs O(free vertices).
+#[derive(Debug)]
+pub struct EnhanceBrush {
+    mesh: Mesh<'static>,
+    kind: Kind,
+    layout: PairLayout,
+    /// Vertex → faces (CSR).
+    v2f_ptr: Vec<u32>,
+    v2f: Vec<u32>,
+    /// The operator's neighbour pattern (CSR, sorted, diagonal included).
+    row_ptr: Vec<u32>,
+    col_idx: Vec<u32>,
+    /// `#F + 1` offsets of each face's pairs, and for every pair `(i, j)` the position of `j`
+    /// within row `i` and of `i` within row `j` ([`NO_SLOT`] for rows longer than `u16`
+    /// allows: binary search then). Saves a search per scattered weight.
+    face_pairs: Vec<u32>,
+    pair_slot: Vec<[u16; 2]>,
+    /// Scratch kept between dabs: global → local index (u32::MAX = not free), face stamps.
+    local: Vec<u32>,
+    face_stamp: Vec<u32>,
+    stamp: u32,
+    /// The last Cholesky analysis and the free set it was made for.
+    last_symbolic: Option<(Vec<u32>, SymbolicCholesky<u32>)>,
+    /// The active stroke's positions and their grid.
+    stroke: Option<(Vec<Vec3>, StrokeIndex)>,
+}
+
+const NOT_FREE: u32 = u32::MAX;
+const NO_SLOT: u16 = u16::MAX;
+/// Below this many faces a dab evaluates face weights on one thread.
+const PAR_FACES: usize = 4096;
+/// Below this many free vertices the solvers run on the calling thread: a rayon hand-off
+/// from a foreign (Python, Blender) thread costs tens of microseconds per parallel call.
+const PAR_ROWS: usize = 20_000;
+/// Below this many vertices the sphere scan runs on the calling thread.
+const PAR_SCAN: usize = 200_000;
+/// PCG iteration cap.
+const PCG_MAX_ITER: usize = 20_000;
+
+impl EnhanceBrush {
+    /// Caches the topology of `mesh` for brushing with operator `kind` (`Tqlbo`, `Cotan` or
+    /// `Uniform`; the virtual-vertex `Polygon` operator is not offered for the brush).
+    pub fn new(mesh: &Mesh, kind: Kind) -> Result<EnhanceBrush> {
+        if kind == Kind::Polygon {
+            return Err(Error::param(
+                "the brush supports the \"tqlbo\", \"cotan\" and \"uniform\" operators, not \"polygon\"",
+            ));
+        }
+        let mesh = mesh.clone().into_owned();
+        let n = mesh.n_vertices();
+        let nf = mesh.n_faces();
+        // Vertex → faces.
+        let mut v2f_ptr = vec![0u32; n + 1];
+        for &v in mesh.corner_verts() {
+            v2f_ptr[v as usize + 1] += 1;
+        }
+        for v in 0..n {
+            v2f_ptr[v + 1] += v2f_ptr[v];
+        }
+        let mut fill = v2f_ptr[..n].to_vec();
+        let mut v2f = vec![0u32; mesh.n_corners()];
+        for (f, face) in mesh.faces().enumerate() {
+            for &v in face {
+                v2f[fill[v as usize] as usize] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        drop(fill);
+        let layout = kind.layout();
+        let pattern = Pattern::new(&mesh, layout);
+        let row_ptr = pattern.row_ptr().to_vec();
+        let col_idx = pattern.col_idx().to_vec();
+        let face_pairs = pattern.face_pairs().to_vec();
+        drop(pattern);
+        let slot = |i: u32, j: u32| -> u16 {
+            let (s, e) = (row_ptr[i as usize] as usize, row_ptr[i as usize + 1] as usize);
+            match col_idx[s..e].binary_search(&j) {
+                Ok(p) if p < NO_SLOT as usize => p as u16,
+                _ => NO_SLOT,
+            }
+        };
+        let pair_slot: Vec<[u16; 2]> = (0..nf)
+            .into_par_iter()
+            .with_min_len(4096)
+            .flat_map_iter(|f| {
+                let face = mesh.face(f);
+                let mut v = Vec::with_capacity(layout.count(face.len()));
+                layout.for_each(face.len(), |a, b| v.push([slot(face[a], face[b]), slot(face[b], face[a])]));
+                v
+            })
+            .collect();
+        Ok(EnhanceBrush {
+            mesh,
+            kind,
+            layout,
+            v2f_ptr,
+            v2f,
+            row_ptr,
+            col_idx,
+            face_pairs,
+            pair_slot,
+            local: vec![NOT_FREE; n],
+            face_stamp: vec![0; nf],
+            stamp: 0,
+            last_symbolic: None,
+            stroke: None,
+        })
+    }
+
+    /// `#V` of the cached topology.
+    pub fn n_vertices(&self) -> usize {
+        self.mesh.n_vertices()
+    }
+    /// The cached connectivity.
+    pub fn mesh(&self) -> &Mesh<'static> {
+        &self.mesh
+    }
+    /// The operator kind.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// The free vertices of a dab and their falloff weights (`W_i > 0`), in increasing order:
+    /// every vertex strictly inside one of the spheres (and with a positive weight).
+    pub fn free_vertices(positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
+        let test = sphere_test(centers, radius, falloff);
+        if positions.len() < PAR_SCAN {
+            positions.iter().enumerate().filter_map(|(i, p)| test(i, p)).collect()
+        } else {
+            positions.par_iter().enumerate().with_min_len(65_536).filter_map(|(i, p)| test(i, p)).collect()
+        }
+    }
+
+    /// One dab with sphere centre(s) `centers` (one, or the mirrored copies of a symmetric dab).
+    /// `positions` must have the cached topology's vertex count; only vertices inside a sphere
+    /// move, and the result lists exactly those. A dab that frees no vertex (it hits nothing,
+    /// or `strength` is 0) returns an empty result.
+    pub fn dab(&mut self, positions: &[Vec3], centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        let n = self.mesh.n_vertices();
+        if positions.len() != n {
+            return Err(Error::mesh(format!(
+                "{} positions given for a brush set up on a mesh of {n} vertices (the topology changed: make a new brush)",
+                positions.len()
+            )));
+        }
+        check_params(centers, params)?;
+        let t0 = Instant::now();
+        if params.strength == 0.0 || centers.is_empty() {
+            return Ok(Dab::default());
+        }
+        let free = Self::free_vertices(positions, centers, params.radius, params.falloff);
+        self.dab_free(positions, free, params, t0.elapsed().as_secs_f64())
+    }
+
+    /// Starts a stroke: dabs on fixed positions (a Drag Dot drag always dabs on the positions the
+    /// stroke started from). Copies `positions` and builds a column grid over them (linear in
+    /// `#V`), so that [`EnhanceBrush::stroke_dab`] finds the vertices in the sphere in time
+    /// proportional to the sphere rather than to the mesh.
+    pub fn begin_stroke(&mut self, positions: &[Vec3]) -> Result<()> {
+        crate::mesh::check_geometry(&self.mesh, positions)?;
+        let index = StrokeIndex::new(positions);
+        self.stroke = Some((positions.to_vec(), index));
+        Ok(())
+    }
+
+    /// Ends the stroke (frees its copy of the positions and its grid).
+    pub fn end_stroke(&mut self) {
+        self.stroke = None;
+    }
+
+    /// Whether a stroke is active.
+    pub fn in_stroke(&self) -> bool {
+        self.stroke.is_some()
+    }
+
+    /// A dab on the positions of the active stroke; the same result as [`EnhanceBrush::dab`]
+    /// with those positions, bit for bit.
+    pub fn stroke_dab(&mut self, centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        check_params(centers, params)?;
+        let Some((positions, index)) = self.stroke.take() else {
+            return Err(Error::param("stroke_dab needs a stroke: call begin_stroke first"));
+        };
+        let t0 = Instant::now();
+        let result = if params.strength == 0.0 || centers.is_empty() {
+            Ok(Dab::default())
+        } else {
+            let free = index.free_vertices(&positions, centers, params.radius, params.falloff);
+            self.dab_free(&positions, free, params, t0.elapsed().as_secs_f64())
+        };
+        self.stroke = Some((positions, index));
+        result
+    }
+
+    fn dab_free(&mut self, positions: &[Vec3], free: Vec<(u32, f64)>, params: &DabParams, t_find: f64) -> Result<Dab> {
+        if free.is_empty() {
+            return Ok(Dab { stats: DabStats { t_find, ..Default::default() }, ..Default::default() });
+        }
+        let result = self.solve_free(positions, &free, params);
+        // Always reset the scratch, also after an error.
+        for &(v, _) in &free {
+            self.local[v as usize] = NOT_FREE;
+        }
+        let mut dab = result?;
+        dab.stats.t_find = t_find;
+        Ok(dab)
+    }
+
+    fn solve_free(&mut self, positions: &[Vec3], free: &[(u32, f64)], params: &DabParams) -> Result<Dab> {
+        let t0 = Instant::now();
+        let k = free.len();
+        for (l, &(v, _)) in free.iter().enumerate() {
+            self.local[v as usize] = l as u32;
+        }
+        // Faces touching a free vertex, each once.
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.face_stamp.iter_mut().for_each(|s| *s = 0);
+            self.stamp = 1;
+        }
+        let mut faces: Vec<u32> = Vec::new();
+        for &(v, _) in free {
+            for &f in &self.v2f[self.v2f_ptr[v as usize] as usize..self.v2f_ptr[v as usize + 1] as usize] {
+                if self.face_stamp[f as usize] != self.stamp {
+                    self.face_stamp[f as usize] = self.stamp;
+                    faces.push(f);
+                }
+            }
+        }
+        // Every corner of those faces enters the system: it must be finite.
+        for &f in &faces {
+            for &v in self.mesh.face(f as usize) {
+                let p = positions[v as usize];
+                if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                    return Err(Error::mesh(format!(
+                        "vertex {v} has a non-finite coordinate ({}, {}, {})",
+                        p[0], p[1], p[2]
+                    )));
+                }
+            }
+        }
+
+        // Per-face pair weights, in the layout's canonical order.
+        let layout = self.layout;
+        let kind = self.kind;
+        let mesh = &self.mesh;
+        let mut offsets = Vec::with_capacity(faces.len() + 1);
+        offsets.push(0usize);
+        for &f in &faces {
+            let c = layout.count(mesh.face(f as usize).len());
+            offsets.push(offsets.last().unwrap() + c);
+        }
+        let mut pair_w = vec![0.0f64; *offsets.last().unwrap()];
+        {
+            let eval = |f: u32, out: &mut [f64], scratch: &mut FaceScratch| {
+                let face = mesh.face(f as usize);
+                face_pair_weights(kind, layout, face, positions, scratch, out);
+            };
+            if faces.len() < PAR_FACES {
+                let mut scratch = FaceScratch::default();
+                let mut rest = &mut pair_w[..];
+                for (q, &f) in faces.iter().enumerate() {
+                    let (head, tail) = std::mem::take(&mut rest).split_at_mut(offsets[q + 1] - offsets[q]);
+                    eval(f, head, &mut scratch);
+                    rest = tail;
+                }
+            } else {
+                let chunk = 1024;
+                let bounds: Vec<usize> =
+                    (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
+                let parts = crate::operators::pattern::split_mut_at(&mut pair_w, &bounds);
+                parts.into_par_iter().enumerate().for_each_init(FaceScratch::default, |scratch, (b, part)| {
+                    let base = bounds[b];
+                    for q in b * chunk..((b + 1) * chunk).min(faces.len()) {
+                        eval(faces[q], &mut part[offsets[q] - base..offsets[q + 1] - base], scratch);
+                    }
+                });
+            }
+        }
+
+        // Local rows: each free vertex's cached pattern row; weights scattered by binary search.
+        let rp = &self.row_ptr;
+        let ci = &self.col_idx;
+        let mut lrow = Vec::with_capacity(k + 1);
+        lrow.push(0usize);
+        for &(v, _) in free {
+            let v = v as usize;
+            lrow.push(lrow.last().unwrap() + (rp[v + 1] - rp[v]) as usize);
+        }
+        let mut w_row = vec![0.0f64; *lrow.last().unwrap()];
+        let local = &self.local;
+        let add = |i: u32, j: u32, slot: u16, w: f64, w_row: &mut [f64]| {
+            let li = local[i as usize];
+            if li == NOT_FREE {
+                return;
+            }
+            let pos = if slot != NO_SLOT {
+                slot as usize
+            } else {
+                let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
+                // The pattern holds every pair of every face: the search cannot fail.
+                match ci[s..e].binary_search(&j) {
+                    Ok(pos) => pos,
+                    Err(_) => return,
+                }
+            };
+            w_row[lrow[li as usize] + pos] += w;
+        };
+        let slots = &self.pair_slot;
+        for (q, &f) in faces.iter().enumerate() {
+            let face = mesh.face(f as usize);
+            let w = &pair_w[offsets[q]..offsets[q + 1]];
+            let sl = &slots[self.face_pairs[f as usize] as usize..self.face_pairs[f as usize + 1] as usize];
+            let mut p = 0;
+            layout.for_each(face.len(), |a, b| {
+                let (i, j) = (face[a], face[b]);
+                add(i, j, sl[p][0], w[p], &mut w_row);
+                add(j, i, sl[p][1], w[p], &mut w_row);
+                p += 1;
+            });
+        }
+        if kind == Kind::Uniform {
+            // The uniform Laplacian has weight 1 per edge, however many faces share it.
+            w_row.iter_mut().for_each(|w| *w = if *w > 0.0 { 1.0 } else { 0.0 });
+        }
+
+        // Weight sums and the fixed-free split.
+        let mut dsum = vec![0.0f64; k];
+        for li in 0..k {
+            let v = free[li].0 as usize;
+            let s: f64 = (lrow[li]..lrow[li + 1])
+                .filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v)
+                .map(|e| w_row[e])
+                .sum();
+            dsum[li] = s;
+        }
+        let movable: Vec<bool> = dsum.iter().map(|&d| d > 0.0 && d.is_finite()).collect();
+
+        // The SPD system (diag(D/W) − |λ| C_II) X = diag(D/W) V_I + |λ| C_IB V_B.
+        let lam = params.strength.abs();
+        let mut col_ptr = Vec::with_capacity(k + 1);
+        col_ptr.push(0u32);
+        let mut row_idx: Vec<u32> = Vec::with_capacity(w_row.len());
+        let mut diag = Vec::with_capacity(k);
+        let mut values: Vec<f64> = Vec::with_capacity(w_row.len());
+        let mut rhs = vec![[0.0f64; 3]; k];
+        for li in 0..k {
+            let (v, wv) = free[li];
+            let v = v as usize;
+            let base = rp[v] as usize;
+            let pv = positions[v];
+            let d_over_w = dsum[li] / wv;
+            let mut b = if movable[li] { [d_over_w * pv[0], d_over_w * pv[1], d_over_w * pv[2]] } else { pv };
+            for e in lrow[li]..lrow[li + 1] {
+                let j = ci[base + e - lrow[li]] as usize;
+                if j == v {
+                    diag.push(row_idx.len() as u32);
+                    row_idx.push(li as u32);
+                    values.push(if movable[li] { d_over_w + lam * dsum[li] } else { 1.0 });
+                    continue;
+                }
+                let lj = local[j];
+                let w = w_row[e];
+                if lj == NOT_FREE || !movable[lj as usize] {
+                    if movable[li] {
+                        let pj = positions[j];
+                        b = [b[0] + lam * w * pj[0], b[1] + lam * w * pj[1], b[2] + lam * w * pj[2]];
+                    }
+                    if lj != NOT_FREE {
+                        // Keep the entry (as zero) so the pattern only depends on the free set.
+                        row_idx.push(lj);
+                        values.push(0.0);
+                    }
+                } else {
+                    row_idx.push(lj);
+                    values.push(if movable[li] { -lam * w } else { 0.0 });
+                }
+            }
+            col_ptr.push(row_idx.len() as u32);
+            rhs[li] = b;
+        }
+        let nnz = values.len();
+        let pattern = std::sync::Arc::new(SymPattern { n: k, col_ptr, row_idx, diag });
+        let a = SymMatrix { pattern, values };
+        let t_assemble = t0.elapsed().as_secs_f64();
+
+        // Solve.
+        let t1 = Instant::now();
+        let use_pcg = match params.solver {
+            BrushSolver::Pcg => true,
+            BrushSolver::Cholesky => false,
+            BrushSolver::Auto => params.strength.abs() <= AUTO_PCG_UP_TO,
+        };
+        let mut x: Vec<Vec3> = free.iter().map(|&(v, _)| positions[v as usize]).collect();
+        let mut stats = DabStats { free: k, faces: faces.len(), nnz, used_pcg: use_pcg, ..Default::default() };
+        let free_ids: Vec<u32> = free.iter().map(|&(v, _)| v).collect();
+        if use_pcg {
+            // Position corrections below PCG_TOLERANCE · r / (1 + |λ|) per row bound the
+            // error by about PCG_TOLERANCE · r (the Jacobi-scaled system's smallest
+            // eigenvalue is at least 1 / (1 + |λ|)).
+            let tol_abs = PCG_TOLERANCE * params.radius / (1.0 + lam);
+            stats.iterations = pcg_brush(&a, &rhs, &mut x, tol_abs, PCG_MAX_ITER, k > PAR_ROWS)?;
+        } else {
+            let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
+            if !reuse {
+                let sym = factorize_symbolic_cholesky(
+                    a_view(&a).symbolic(),
+                    Side::Lower,
+                    SymmetricOrdering::Amd,
+                    symbolic_params(k),
+                )
+                .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
+                self.last_symbolic = Some((free_ids.clone(), sym));
+            }
+            stats.reused_symbolic = reuse;
+            let sym = &self.last_symbolic.as_ref().unwrap().1;
+            let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
+            x.copy_from_slice(&rhs);
+            cholesky_solve(sym, &a, &mut x, par)?;
+        }
+        // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
+        let sign = params.strength.signum();
+        let mut out = Vec::with_capacity(k);
+        for li in 0..k {
+            let pv = positions[free[li].0 as usize];
+            if !movable[li] {
+                out.push(pv);
+                continue;
+            }
+            let xi = x[li];
+            let p = if sign > 0.0 {
+                xi
+            } else {
+                [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])]
+            };
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                return Err(Error::solver(format!(
+                    "the brush solve gave a non-finite position at vertex {}",
+                    free[li].0
+                )));
+            }
+            out.push(p);
+        }
+        stats.t_assemble = t_assemble;
+        stats.t_solve = t1.elapsed().as_secs_f64();
+        Ok(Dab { indices: free_ids, positions: out, stats })
+    }
+}
+
+fn symbolic_params(k: usize) -> CholeskySymbolicParams<'static> {
+    CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: if k >= SUPERNODAL_FROM {
+            SupernodalThreshold::FORCE_SUPERNODAL
+        } else {
+            SupernodalThreshold::FORCE_SIMPLICIAL
+        },
+        ..Default::default()
+    }
+}
+
+fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
+    let p = &*a.pattern;
+    // SAFETY-free checked constructor: columns sorted by construction (free vertices are
+    // numbered in increasing global order and the cached rows are sorted).
+    let sym = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
+    SparseColMatRef::new(sym, &a.values)
+}
+
+/// Numeric `LLᵀ` on a kept symbolic analysis and a solve for three columns, with an explicit
+/// parallelism (the high-level faer solver uses the global one, whose thread hand-offs cost
+/// more than a brush-sized factorisation).
+fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], par: Par) -> Result<()> {
+    let n = x.len();
+    let mut l_values = vec![0.0f64; sym.len_val()];
+    let req =
+        sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()).or(sym.solve_in_place_scratch::<f64>(3, par));
+    let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the brush factorisation"))?;
+    let stack = MemStack::new(&mut mem);
+    let llt = sym
+        .factorize_numeric_llt(
+            &mut l_values,
+            a_view(a),
+            Side::Lower,
+            LltRegularization::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .map_err(|e| {
+            Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})"))
+        })?;
+    let mut m = Mat::<f64>::from_fn(n, 3, |i, k| x[i][k]);
+    llt.solve_in_place_with_conj(Conj::No, m.as_mut(), par, MemStack::new(&mut mem));
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
+    }
+    Ok(())
+}
+
+/// Jacobi-PCG for the brush system, three right-hand sides, warm-started at `x`.
+///
+/// Stops when every row's Jacobi-scaled residual `|r_i| / A_ii` — a position correction, in
+/// the units of the positions — is at most `tol_abs`. (A residual relative to `‖b‖`, as in
+/// `solve::pcg`, does not work here: rows with a tiny falloff weight have a huge diagonal
+/// `D/W` and dominate `‖b‖`, so it would stop before the rows that matter have moved.)
+/// Each iteration makes three passes over the rows, each one parallel call when `parallel`
+/// (a rayon hand-off from a foreign thread costs tens of microseconds: brush-sized systems
+/// run on the calling thread). Returns the iteration count.
+fn pcg_brush(
+    a: &SymMatrix,
+    b: &[Vec3],
+    x: &mut [Vec3],
+    tol_abs: f64,
+    max_iter: usize,
+    parallel: bool,
+) -> Result<usize> {
+    let n = x.len();
+    let p = &*a.pattern;
+    let v = &a.values;
+    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
+    let row = |r: usize, x: &[Vec3]| -> Vec3 {
+        let mut s = [0.0; 3];
+        for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
+            let xc = x[p.row_idx[e] as usize];
+            let w = v[e];
+            s[0] += w * xc[0];
+            s[1] += w * xc[1];
+            s[2] += w * xc[2];
+        }
+        s
+    };
+    const CHUNK: usize = 4096;
+    let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
+    // r = b − A x, z = D⁻¹ r.
+    let mut r = vec![[0.0; 3]; n];
+    let mut z = vec![[0.0; 3]; n];
+    for i in 0..n {
+        let ax = row(i, x);
+        r[i] = [b[i][0] - ax[0], b[i][1] - ax[1], b[i][2] - ax[2]];
+        z[i] = [r[i][0] * inv_d[i], r[i][1] * inv_d[i], r[i][2] * inv_d[i]];
+    }
+    let zmax = |z: &[Vec3]| z.iter().fold(0.0f64, |m, zi| m.max(zi[0].abs()).max(zi[1].abs()).max(zi[2].abs()));
+    if zmax(&z) <= tol_abs {
+        return Ok(0);
+    }
+    let mut pd = z.clone();
+    let mut rz = z.iter().zip(&r).fold([0.0; 3], |s, (zi, ri)| add3(s, [zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]]));
+    let mut q = vec![[0.0; 3]; n];
+    for it in 1..=max_iter {
+        // q = A p and pᵀq.
+        let pq = if parallel {
+            q.par_chunks_mut(CHUNK)
+                .enumerate()
+                .map(|(c, qs)| {
+                    let mut s = [0.0; 3];
+                    for (k, qi) in qs.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        *qi = row(i, &pd);
+                        s = add3(s, [pd[i][0] * qi[0], pd[i][1] * qi[1], pd[i][2] * qi[2]]);
+                    }
+                    s
+                })
+                .reduce(|| [0.0; 3], add3)
+        } else {
+            let mut s = [0.0; 3];
+            for i in 0..n {
+                q[i] = row(i, &pd);
+                s = add3(s, [pd[i][0] * q[i][0], pd[i][1] * q[i][1], pd[i][2] * q[i][2]]);
+            }
+            s
+        };
+        let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
+        if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
+            return Err(Error::solver("conjugate gradients broke down: the brush system is not positive definite"));
+        }
+        // x += αp, r −= αq, z = D⁻¹r; rᵀz and max |z|.
+        let update = |i: usize, xi: &mut Vec3, ri: &mut Vec3, zi: &mut Vec3| -> ([f64; 3], f64) {
+            for k in 0..3 {
+                xi[k] += alpha[k] * pd[i][k];
+                ri[k] -= alpha[k] * q[i][k];
+                zi[k] = ri[k] * inv_d[i];
+            }
+            ([zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]], zi[0].abs().max(zi[1].abs()).max(zi[2].abs()))
+        };
+        let (rz_new, zm) = if parallel {
+            x.par_chunks_mut(CHUNK)
+                .zip(r.par_chunks_mut(CHUNK))
+                .zip(z.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, ((xs, rs), zs))| {
+                    let mut s = ([0.0; 3], 0.0f64);
+                    for k in 0..xs.len() {
+                        let (d, m) = update(c * CHUNK + k, &mut xs[k], &mut rs[k], &mut zs[k]);
+                        s = (add3(s.0, d), s.1.max(m));
+                    }
+                    s
+                })
+                .reduce(|| ([0.0; 3], 0.0), |a, b| (add3(a.0, b.0), a.1.max(b.1)))
+        } else {
+            let mut s = ([0.0; 3], 0.0f64);
+            for i in 0..n {
+                let (d, m) = update(i, &mut x[i], &mut r[i], &mut z[i]);
+                s = (add3(s.0, d), s.1.max(m));
+            }
+            s
+        };
+        if zm <= tol_abs {
+            return Ok(it);
+        }
+        let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
+        rz = rz_new;
+        let upd = |pi: &mut Vec3, zi: &Vec3| {
+            for k in 0..3 {
+                pi[k] = zi[k] + beta[k] * pi[k];
+            }
+        };
+        if parallel {
+            pd.par_chunks_mut(CHUNK)
+                .zip(z.par_chunks(CHUNK))
+                .for_each(|(ps, zs)| ps.iter_mut().zip(zs).for_each(|(pi, zi)| upd(pi, zi)));
+        } else {
+            pd.iter_mut().zip(&z).for_each(|(pi, zi)| upd(pi, zi));
+        }
+    }
+    Err(Error::solver(format!("conjugate gradients did not converge in {max_iter} iterations")))
+}
+
+/// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
+/// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
+fn sphere_test(
+    centers: &[Vec3],
+    radius: f64,
+    falloff: Falloff,
+) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
+    let r2 = radius * radius;
+    let inv_r = 1.0 / radius;
+    move |i, p| {
+        let mut best = f64::INFINITY;
+        for c in centers {
+            let d = sub(*p, *c);
+            best = best.min(dot(d, d));
+        }
+        // NaN positions are rejected too, and then stay fixed.
+        if best.is_nan() || best >= r2 {
+            return None;
+        }
+        let w = falloff.eval(best.sqrt() * inv_r);
+        (w > 0.0).then_some((i as u32, w))
+    }
+}
+
+/// A column grid over fixed positions: vertices bucketed by their cell in the plane of the two
+/// widest bounding-box axes, each column sorted by the third coordinate. A sphere query visits
+/// the columns under the sphere's square and, in each, the slice of the sphere's height.
+#[derive(Debug)]
+struct StrokeIndex {
+    /// The two grid axes and the sorted axis.
+    axes: [usize; 3],
+    origin: [f64; 2],
+    inv_cell: f64,
+    dims: [usize; 2],
+    col_start: Vec<u32>,
+    ids: Vec<u32>,
+    height: Vec<f64>,
+}
+
+/// Vertices per occupied column the grid aims at.
+const PER_COLUMN: f64 = 16.0;
+/// Largest grid side.
+const MAX_COLUMNS: usize = 4096;
+
+impl StrokeIndex {
+    fn new(positions: &[Vec3]) -> StrokeIndex {
+        let n = positions.len();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in positions {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let ext: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).collect();
+        let mut axes = [0usize, 1, 2];
+        axes.sort_by(|&a, &b| ext[b].partial_cmp(&ext[a]).unwrap_or(std::cmp::Ordering::Equal));
+        let (ea, eb) = (ext[axes[0]], ext[axes[1]]);
+        // A surface's vertices spread over roughly the projected area: aim at PER_COLUMN per cell.
+        let area = (ea * eb).max(ea * ea * 1e-6).max(f64::MIN_POSITIVE);
+        let mut cell = (area * PER_COLUMN / n.max(1) as f64).sqrt();
+        if !(cell > 0.0 && cell.is_finite()) {
+            cell = 1.0;
+        }
+        cell = cell.max(ea / MAX_COLUMNS as f64).max(eb / MAX_COLUMNS as f64);
+        let inv_cell = 1.0 / cell;
+        let dims = [((ea * inv_cell) as usize + 1).min(MAX_COLUMNS), ((eb * inv_cell) as usize + 1).min(MAX_COLUMNS)];
+        let origin = [lo[axes[0]], lo[axes[1]]];
+        let column = |p: &Vec3| -> usize {
+            let a = (((p[axes[0]] - origin[0]) * inv_cell) as usize).min(dims[0] - 1);
+            let b = (((p[axes[1]] - origin[1]) * inv_cell) as usize).min(dims[1] - 1);
+            a * dims[1] + b
+        };
+        let mut col_start = vec![0u32; dims[0] * dims[1] + 1];
+        for p in positions {
+            col_start[column(p) + 1] += 1;
+        }
+        for c in 0..dims[0] * dims[1] {
+            col_start[c + 1] += col_start[c];
+        }
+        let mut fill = col_start.clone();
+        let mut ids = vec![0u32; n];
+        for (i, p) in positions.iter().enumerate() {
+            let c = column(p);
+            ids[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        let h = axes[2];
+        for c in 0..dims[0] * dims[1] {
+            let col = &mut ids[col_start[c] as usize..col_start[c + 1] as usize];
+            col.sort_unstable_by(|&x, &y| positions[x as usize][h].total_cmp(&positions[y as usize][h]));
+        }
+        let height = ids.iter().map(|&i| positions[i as usize][h]).collect();
+        StrokeIndex { axes, origin, inv_cell, dims, col_start, ids, height }
+    }
+
+    /// The same set (and weights) as [`EnhanceBrush::free_vertices`] on the indexed positions.
+    fn free_vertices(&self, positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
+        let test = sphere_test(centers, radius, falloff);
+        let [a, b, h] = self.axes;
+        let cell_of = |x: f64, k: usize| -> usize {
+            let t = (x - self.origin[k]) * self.inv_cell;
+            if t <= 0.0 {
+                0
+            } else {
+                (t as usize).min(self.dims[k] - 1)
+            }
+        };
+        let mut cand: Vec<u32> = Vec::new();
+        for c in centers {
+            let (a0, a1) = (cell_of(c[a] - radius, 0), cell_of(c[a] + radius, 0));
+            let (b0, b1) = (cell_of(c[b] - radius, 1), cell_of(c[b] + radius, 1));
+            let (z0, z1) = (c[h] - radius, c[h] + radius);
+            for ia in a0..=a1 {
+                for ib in b0..=b1 {
+                    let col = ia * self.dims[1] + ib;
+                    let (s, e) = (self.col_start[col] as usize, self.col_start[col + 1] as usize);
+                    let hs = &self.height[s..e];
+                    let first = hs.partition_point(|&z| z < z0);
+                    let last = hs.partition_point(|&z| z <= z1);
+                    cand.extend_from_slice(&self.ids[s + first..s + last]);
+                }
+            }
+        }
+        if centers.len() > 1 {
+            cand.sort_unstable();
+            cand.dedup();
+        } else {
+            cand.sort_unstable();
+        }
+        cand.into_iter().filter_map(|i| test(i as usize, &positions[i as usize])).collect()
+    }
+}
+
+fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {
+    if !(p.radius > 0.0 && p.radius.is_finite()) {
+        return Err(Error::param(format!("the brush radius must be positive and finite, got {}", p.radius)));
+    }
+    if !p.strength.is_finite() || p.strength.abs() > MAX_STRENGTH {
+        return Err(Error::param(format!(
+            "the brush strength must be finite and within ±{MAX_STRENGTH:e}, got {}",
+            p.strength
+        )));
+    }
+    if let Some(c) = centers.iter().find(|c| !(c[0].is_finite() && c[1].is_finite() && c[2].is_finite())) {
+        return Err(Error::param(format!("the brush centre must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
+    }
+    Ok(())
+}
+
+/// Scratch for one face's dense local weights.
+#[derive(Debug, Default)]
+struct FaceScratch {
+    x: Vec<Vec3>,
+    w: Vec<f64>,
+}
+
+impl FaceScratch {
+    #[inline]
+    fn add_triangle(&mut self, n: usize, i: usize, j: usize, k: usize, weight: f64) {
+        let t = TriangleCotan::new(self.x[i], self.x[j], self.x[k]);
+        let h = 0.5 * weight;
+        let mut add = |a: usize, b: usize, v: f64| {
+            let (a, b) = if a < b { (a, b) } else { (b, a) };
+            self.w[a * n + b] += v;
+        };
+        add(j, k, h * t.cot[0]);
+        add(i, k, h * t.cot[1]);
+        add(i, j, h * t.cot[2]);
+    }
+}
+
+/// The stiffness weights of one face for the pairs of `layout`, in its canonical order —
+/// the same per-face terms the global assembler (`operators`) sums, so a dab's rows equal the
+/// rows of the whole-mesh operator (tested).
+fn face_pair_weights(
+    kind: Kind,
+    layout: PairLayout,
+    face: &[u32],
+    positions: &[Vec3],
+    s: &mut FaceScratch,
+    out: &mut [f64],
+) {
+    let n = face.len();
+    s.x.clear();
+    s.x.extend(face.iter().map(|&v| positions[v as usize]));
+    s.w.clear();
+    s.w.resize(n * n, 0.0);
+    match kind {
+        Kind::Tqlbo | Kind::Polygon => match n {
+            3 => s.add_triangle(n, 0, 1, 2, 1.0),
+            4 => {
+                s.add_triangle(n, 0, 1, 2, 0.5);
+                s.add_triangle(n, 0, 2, 3, 0.5);
+                s.add_triangle(n, 0, 1, 3, 0.5);
+                s.add_triangle(n, 1, 2, 3, 0.5);
+            }
+            _ => {
+                let wt = 1.0 / n as f64;
+                for r in 0..n {
+                    for k in 1..n - 1 {
+                        s.add_triangle(n, r, (r + k) % n, (r + k + 1) % n, wt);
+                    }
+                }
+            }
+        },
+        Kind::Cotan => {
+            for k in 1..n - 1 {
+                s.add_triangle(n, 0, k, k + 1, 1.0);
+            }
+        }
+        Kind::Uniform => {
+            for a in 0..n {
+                let b = (a + 1) % n;
+                let (a, b) = if a < b { (a, b) } else { (b, a) };
+                s.w[a * n + b] = 1.0;
+            }
+        }
+    }
+    let mut p = 0;
+    layout.for_each(n, |a, b| {
+        out[p] = s.w[a * n + b];
+        p += 1;
+    });
+}

@@ -94,8 +94,9 @@ def skeleton(positions, corner_verts, face_offsets, *, laplacian="tqlbo", wl0=No
     laplacian : {"tqlbo", "cotan", "uniform", "polygon"}
         Operator (stiffness, no area normalisation; see :func:`tqlbo.laplacian`).
     wl0 : float or None
-        Initial contraction weight ``W_L``; ``None``: ``sqrt(F) / 10`` for ``F`` faces (Au's
-        ``1 / (10 sqrt(mean face area))`` at unit total area).
+        Initial contraction weight ``W_L`` (a pure number: each component is scaled to unit
+        area first); ``None``: ``1e-3 * F`` for ``F`` faces, i.e. ``1e-3 / mean face area``,
+        which makes the number of iterations independent of the resolution.
     sl : float
         Growth of ``W_L`` per iteration (``S_L``, ≥ 1).
     wh0 : float

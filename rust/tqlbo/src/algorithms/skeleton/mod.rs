@@ -27,10 +27,11 @@
 //! * **Scale independence.** Every component is translated to its centroid and scaled to unit
 //!   surface area before contraction (and back afterwards). `W_L`, `W_H`, `W_D` are then pure
 //!   numbers and the result does not depend on the model's units or position — exactly, not
-//!   approximately. The default `W_L,0` is Au's own code's `1/(10·√Ā)` with `Ā` the mean face
-//!   area in these units, i.e. `√F / 10` for `F` faces; skeletor's `10⁻³·√Ā` (in the mesh's own
-//!   units) is neither scale-free nor fast: on a unit-area mesh it wastes ~15 iterations
-//!   before anything moves. See docs/skeleton.md for the measurements.
+//!   approximately. The default `W_L,0 = 10⁻³/Ā` (`Ā` the mean face area in these units, i.e.
+//!   `10⁻³·F` for `F` faces) keeps the first iteration's contraction rate, and so the number of
+//!   iterations, independent of the resolution; it equals Au's own code's `1/(10·√Ā)` at
+//!   F ≈ 10⁴. Skeletor's `10⁻³·√Ā` (in the mesh's own units) is neither scale-free nor fast: on
+//!   a unit-area mesh it wastes ~15 iterations before anything moves. See docs/skeleton.md.
 //! * **Degenerate faces.** The operators give 0 instead of a NaN cotangent; a row whose weight
 //!   sum exceeds [`Options::row_cap`] times its initial value is rescaled to that bound; a row
 //!   with a non-positive or non-finite weight sum is replaced by the umbrella row with its
@@ -87,7 +88,7 @@ impl Stop {
 pub struct Options {
     /// Operator recomputed each iteration (default [`Kind::Tqlbo`]).
     pub kind: Kind,
-    /// Initial contraction weight `W_L,0`; `None`: `√F / 10` (Au's `1/(10√Ā)` at unit area).
+    /// Initial contraction weight `W_L,0`; `None`: `10⁻³·F` for `F` faces (`10⁻³/Ā` at unit area).
     pub wl0: Option<f64>,
     /// Growth of `W_L` per iteration, `S_L` (default 2).
     pub sl: f64,

@@ -151,7 +151,7 @@ impl Smoother {
     /// Number of vertices.
     #[getter]
     fn n_vertices(&self) -> usize {
-        self.inner.mesh().n_vertices()
+        self.inner.n_vertices()
     }
 
     #[pyo3(signature = (positions, weights, lambda_factor, lambda_border, iterations, use_volume_preserve,

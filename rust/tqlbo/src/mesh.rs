@@ -45,7 +45,7 @@ impl<'a> Mesh<'a> {
             return Err(Error::mesh(format!("{n_vertices} vertices is more than this build supports")));
         }
         check_offsets(face_offsets, corner_verts.len())?;
-        if let Some(c) = corner_verts.par_iter().position_first(|&v| v < 0 || v as usize >= n_vertices) {
+        if let Some(c) = first_position(corner_verts, |&v| v < 0 || v as usize >= n_vertices) {
             let face = face_of_corner(face_offsets, c);
             return Err(Error::mesh(format!(
                 "face {face} uses vertex {} but the mesh has {n_vertices} vertices (corner {c})",
@@ -162,14 +162,14 @@ impl<'a> Mesh<'a> {
 
     fn check_repeated_vertices(&self) -> Result<()> {
         let nf = self.n_faces();
-        let bad = (0..nf.div_ceil(VALIDATE_BLOCK)).into_par_iter().find_map_first(|b| {
+        let scan = |range: std::ops::Range<usize>| {
             let mut scratch: Vec<u32> = Vec::new();
-            (b * VALIDATE_BLOCK..((b + 1) * VALIDATE_BLOCK).min(nf)).find_map(|f| {
-                let face = self.face(f);
-                repeated_vertex(face, &mut scratch).map(|v| (f, v))
-            })
-        });
-        match bad {
+            range.into_iter().find_map(|f| repeated_vertex(self.face(f), &mut scratch).map(|v| (f, v)))
+        };
+        let any = (0..nf.div_ceil(VALIDATE_BLOCK))
+            .into_par_iter()
+            .any(|b| scan(b * VALIDATE_BLOCK..((b + 1) * VALIDATE_BLOCK).min(nf)).is_some());
+        match if any { scan(0..nf) } else { None } {
             Some((f, v)) => Err(Error::mesh(format!("face {f} uses vertex {v} more than once"))),
             None => Ok(()),
         }
@@ -228,6 +228,107 @@ impl<'a> Mesh<'a> {
     }
 }
 
+/// A renumbering of a mesh's vertices and faces (see [`Mesh::locality_order`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Reordering {
+    /// `old_of_new[i]` is the original index of new vertex `i`.
+    pub vertex_old_of_new: Vec<u32>,
+    /// `new_of_old[v]` is the new index of original vertex `v`.
+    pub vertex_new_of_old: Vec<u32>,
+    /// `face_old_of_new[f]` is the original index of new face `f`.
+    pub face_old_of_new: Vec<u32>,
+}
+
+impl Reordering {
+    /// Per-vertex data in the new order.
+    pub fn to_new<T: Copy + Send + Sync>(&self, old: &[T]) -> Vec<T> {
+        self.vertex_old_of_new.par_iter().map(|&o| old[o as usize]).collect()
+    }
+    /// Per-vertex data back in the original order.
+    pub fn to_old<T: Copy + Send + Sync>(&self, new: &[T]) -> Vec<T> {
+        self.vertex_new_of_old.par_iter().map(|&n| new[n as usize]).collect()
+    }
+}
+
+impl<'a> Mesh<'a> {
+    /// A vertex and face order with memory locality: breadth-first over the faces, component
+    /// by component (loose vertices last). Meshes straight out of Blender's subdivision number
+    /// neighbouring vertices far apart (a face's corners are ~500k indices apart at 1.4M
+    /// vertices), which makes every per-face and per-row pass wait on memory; in this order
+    /// neighbours are close and assembly, pattern construction and mat-vecs run ~2× faster.
+    /// Depends on connectivity only.
+    pub fn locality_order(&self) -> Reordering {
+        let n = self.n_vertices;
+        let nf = self.n_faces();
+        let cv = self.corner_verts();
+        let fo = self.face_offsets();
+        let mut v2c_ptr = vec![0u32; n + 1];
+        for &v in cv {
+            v2c_ptr[v as usize + 1] += 1;
+        }
+        for v in 0..n {
+            v2c_ptr[v + 1] += v2c_ptr[v];
+        }
+        let mut fill = v2c_ptr[..n].to_vec();
+        let mut v2f = vec![0u32; cv.len()];
+        for f in 0..nf {
+            for c in fo[f] as usize..fo[f + 1] as usize {
+                let v = cv[c] as usize;
+                v2f[fill[v] as usize] = f as u32;
+                fill[v] += 1;
+            }
+        }
+        drop(fill);
+        let mut seen = vec![false; n];
+        let mut face_done = vec![false; nf];
+        let mut order: Vec<u32> = Vec::with_capacity(n);
+        let mut faces: Vec<u32> = Vec::with_capacity(nf);
+        let mut head = 0usize;
+        for seed in 0..n {
+            if seen[seed] || v2c_ptr[seed] == v2c_ptr[seed + 1] {
+                continue;
+            }
+            seen[seed] = true;
+            order.push(seed as u32);
+            while head < order.len() {
+                let v = order[head] as usize;
+                head += 1;
+                for &f in &v2f[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
+                    if face_done[f as usize] {
+                        continue;
+                    }
+                    face_done[f as usize] = true;
+                    faces.push(f);
+                    for &w in self.face(f as usize) {
+                        if !seen[w as usize] {
+                            seen[w as usize] = true;
+                            order.push(w);
+                        }
+                    }
+                }
+            }
+        }
+        order.extend((0..n as u32).filter(|&v| !seen[v as usize]));
+        let mut new_of_old = vec![0u32; n];
+        for (i, &o) in order.iter().enumerate() {
+            new_of_old[o as usize] = i as u32;
+        }
+        Reordering { vertex_old_of_new: order, vertex_new_of_old: new_of_old, face_old_of_new: faces }
+    }
+
+    /// The same mesh renumbered by `r` (faces in the new order, each keeping its corner order).
+    pub fn reordered(&self, r: &Reordering) -> Mesh<'static> {
+        let mut cv = Vec::with_capacity(self.n_corners());
+        let mut fo = Vec::with_capacity(self.n_faces() + 1);
+        fo.push(0u32);
+        for &f in &r.face_old_of_new {
+            cv.extend(self.face(f as usize).iter().map(|&v| r.vertex_new_of_old[v as usize]));
+            fo.push(cv.len() as u32);
+        }
+        Mesh { n_vertices: self.n_vertices, corner_verts: Cow::Owned(cv), face_offsets: Cow::Owned(fo) }
+    }
+}
+
 /// Face-type census of a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FaceCounts {
@@ -249,7 +350,9 @@ fn check_offsets(face_offsets: &[i32], n_corners: usize) -> Result<()> {
             "face_offsets ends at {last} but there are {n_corners} corners in corner_verts"
         )));
     }
-    if let Some(f) = face_offsets.par_windows(2).position_first(|w| (w[1] as i64) - (w[0] as i64) < 3) {
+    let short = |w: &[i32]| (w[1] as i64) - (w[0] as i64) < 3;
+    if face_offsets.par_windows(2).any(short) {
+        let f = face_offsets.windows(2).position(short).unwrap();
         let n = face_offsets[f + 1] as i64 - face_offsets[f] as i64;
         return Err(if n < 0 {
             Error::mesh(format!("face_offsets decreases at face {f} ({} then {})", face_offsets[f], face_offsets[f + 1]))
@@ -258,6 +361,16 @@ fn check_offsets(face_offsets: &[i32], n_corners: usize) -> Result<()> {
         });
     }
     Ok(())
+}
+
+/// The first index where `bad` holds. A parallel `any` first (rayon's `position_first` is
+/// ~10× slower on millions of items), then a sequential search only when something is wrong.
+fn first_position<T: Sync>(items: &[T], bad: impl Fn(&T) -> bool + Sync) -> Option<usize> {
+    if items.par_iter().any(&bad) {
+        items.iter().position(bad)
+    } else {
+        None
+    }
 }
 
 /// The face a corner belongs to (for error messages), by binary search in valid offsets.
@@ -283,7 +396,7 @@ fn repeated_vertex(face: &[u32], scratch: &mut Vec<u32>) -> Option<u32> {
 
 /// Fails on the first vertex with a NaN or infinite coordinate.
 pub fn check_positions(positions: &[Vec3]) -> Result<()> {
-    match positions.par_iter().position_first(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+    match first_position(positions, |p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
         Some(v) => {
             let p = positions[v];
             Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])))

@@ -7,8 +7,8 @@
 //!   `Llt::try_new_with_symbolic`), which is what iterations, contraction steps and brush
 //!   dabs need.
 //! * [`pcg`] — Jacobi-preconditioned conjugate gradients on three right-hand sides at once,
-//!   parallel mat-vecs; cheaper than a factorisation for mild, well-conditioned systems
-//!   (`I + λL` with moderate λ), and memory-light.
+//!   three fused row passes per iteration, parallel for big systems; cheaper than a
+//!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
 //! * [`SquarePlan`] — `Cᵀ diag(d) C` for least-squares normal equations, with the product's
 //!   pattern computed once.
 //!
@@ -233,69 +233,196 @@ fn numeric(symbolic: &SymbolicLlt<u32>, a: &SymMatrix) -> Result<Llt<u32, f64>> 
     })
 }
 
+/// When [`pcg`] stops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PcgStop {
+    /// Every row's Jacobi-scaled residual `|r_i| / A_ii` — the correction Jacobi would apply to
+    /// that unknown, in the unknowns' own units — is at most this. For the SPD systems of
+    /// implicit Laplacian steps, `(S − |λ|C)`, the error is then at most about `(1 + |λ|)`
+    /// times it. Robust where a norm-wise test is not: rows with a tiny vertex weight have a
+    /// huge diagonal and would dominate `‖b‖`, stopping CG before the rows that matter moved.
+    JacobiCorrection(f64),
+    /// `‖b − A x‖ / ‖b‖` at most this, per column.
+    RelativeResidual(f64),
+}
+
+/// Options of [`pcg`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PcgOptions {
+    pub stop: PcgStop,
+    pub max_iter: usize,
+    /// Run the row passes on rayon's pool. Hand-offs to the pool cost tens of microseconds
+    /// from a foreign thread (Blender's), so small systems are faster on the calling thread.
+    pub parallel: bool,
+}
+
+impl PcgOptions {
+    /// Parallel above this many rows.
+    pub const PARALLEL_ROWS: usize = 20_000;
+
+    /// `stop` with `max_iter`, parallel when the system has more than [`Self::PARALLEL_ROWS`] rows.
+    pub fn new(stop: PcgStop, max_iter: usize, rows: usize) -> PcgOptions {
+        PcgOptions { stop, max_iter, parallel: rows > Self::PARALLEL_ROWS }
+    }
+}
+
 /// Outcome of [`pcg`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PcgReport {
     pub iterations: usize,
-    /// Largest relative residual `‖b − A x‖ / ‖b‖` over the three columns.
+    /// Largest `|r_i| / A_ii` at the end.
+    pub jacobi_correction: f64,
+    /// Largest relative residual `‖b − A x‖ / ‖b‖` over the three columns at the end.
     pub relative_residual: f64,
 }
 
-/// Jacobi-preconditioned CG for `A X = B` (three columns), starting from the given `x`.
+/// Jacobi-preconditioned CG for `A X = B` (three columns), warm-started at the given `x`.
 ///
-/// `A` must be symmetric positive definite with a positive diagonal. Stops when every column's
-/// relative residual is below `tol`; fails with [`Error::Solver`] after `max_iter`.
-pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], tol: f64, max_iter: usize) -> Result<PcgReport> {
-    let n = a.n();
-    let inv_d: Vec<f64> = a.diagonal().iter().map(|&d| if d > 0.0 { 1.0 / d } else { 1.0 }).collect();
+/// `A` must be symmetric positive definite with a positive diagonal. Each iteration makes
+/// three fused passes over the rows — `q = A p` with `pᵀq`; `x += αp, r −= αq, z = D⁻¹r`
+/// with `rᵀz`, `‖r‖²` and the largest Jacobi correction; `p = z + βp` — which matters more
+/// than flops on big meshes, where every pass is a trip through memory. Fails with
+/// [`Error::Solver`] on breakdown (not positive definite) or after `max_iter` iterations.
+pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Result<PcgReport> {
+    const CHUNK: usize = 4096;
+    let n = x.len();
+    let p = &*a.pattern;
+    let v = &a.values;
+    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
+    let row = |r: usize, x: &[Vec3]| -> Vec3 {
+        let mut s = [0.0; 3];
+        for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
+            let xc = x[p.row_idx[e] as usize];
+            let w = v[e];
+            s[0] += w * xc[0];
+            s[1] += w * xc[1];
+            s[2] += w * xc[2];
+        }
+        s
+    };
+    let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
+    let mul3 = |s: Vec3, t: Vec3| [s[0] * t[0], s[1] * t[1], s[2] * t[2]];
+    let bn = col_norms(b);
+    let done = |zmax: f64, rr: [f64; 3]| -> bool {
+        match opts.stop {
+            PcgStop::JacobiCorrection(t) => zmax <= t,
+            PcgStop::RelativeResidual(t) => (0..3).all(|k| rr[k].sqrt() <= t * bn[k].max(f64::MIN_POSITIVE)),
+        }
+    };
+    let report = |it: usize, zmax: f64, rr: [f64; 3]| PcgReport {
+        iterations: it,
+        jacobi_correction: zmax,
+        relative_residual: (0..3).map(|k| rr[k].sqrt() / bn[k].max(f64::MIN_POSITIVE)).fold(0.0, f64::max),
+    };
+    // r = b − A x, z = D⁻¹ r (all row-local, so chunks write disjoint ranges).
     let mut r = vec![[0.0; 3]; n];
-    a.mul_points(x, &mut r);
-    r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = [bi[0] - ri[0], bi[1] - ri[1], bi[2] - ri[2]]);
-    let bnorm = col_norms(b);
-    let target: [f64; 3] = std::array::from_fn(|k| tol * bnorm[k].max(f64::MIN_POSITIVE));
-    let mut z: Vec<Vec3> = r.par_iter().zip(inv_d.par_iter()).map(|(ri, d)| [ri[0] * d, ri[1] * d, ri[2] * d]).collect();
-    let mut p = z.clone();
-    let mut rz = col_dots(&r, &z);
-    let mut q = vec![[0.0; 3]; n];
-    let mut it = 0;
-    loop {
-        let rn = col_norms(&r);
-        if (0..3).all(|k| rn[k] <= target[k]) {
-            let rel = (0..3).map(|k| if bnorm[k] > 0.0 { rn[k] / bnorm[k] } else { rn[k] }).fold(0.0, f64::max);
-            return Ok(PcgReport { iterations: it, relative_residual: rel });
-        }
-        if it >= max_iter {
-            return Err(Error::solver(format!(
-                "conjugate gradients did not converge in {max_iter} iterations (relative residual {:.1e})",
-                (0..3).map(|k| rn[k] / bnorm[k].max(f64::MIN_POSITIVE)).fold(0.0, f64::max)
-            )));
-        }
-        a.mul_points(&p, &mut q);
-        let pq = col_dots(&p, &q);
-        let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
-        if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
-            return Err(Error::solver("conjugate gradients broke down: the system is not positive definite"));
-        }
-        x.par_iter_mut()
-            .zip(r.par_iter_mut())
-            .zip(p.par_iter().zip(q.par_iter()))
-            .for_each(|((xi, ri), (pi, qi))| {
-                for k in 0..3 {
-                    xi[k] += alpha[k] * pi[k];
-                    ri[k] -= alpha[k] * qi[k];
-                }
-            });
-        z.par_iter_mut().zip(r.par_iter()).zip(inv_d.par_iter()).for_each(|((zi, ri), d)| *zi = [ri[0] * d, ri[1] * d, ri[2] * d]);
-        let rz_new = col_dots(&r, &z);
-        let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
-        rz = rz_new;
-        p.par_iter_mut().zip(z.par_iter()).for_each(|(pi, zi)| {
-            for k in 0..3 {
-                pi[k] = zi[k] + beta[k] * pi[k];
+    let mut z = vec![[0.0; 3]; n];
+    {
+        let xs = &*x;
+        let init = |rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
+            let mut acc = ([0.0; 3], [0.0; 3], 0.0f64);
+            for k in 0..rs.len() {
+                let i = base + k;
+                let ax = row(i, xs);
+                rs[k] = [b[i][0] - ax[0], b[i][1] - ax[1], b[i][2] - ax[2]];
+                zs[k] = [rs[k][0] * inv_d[i], rs[k][1] * inv_d[i], rs[k][2] * inv_d[i]];
+                acc.0 = add3(acc.0, mul3(zs[k], rs[k]));
+                acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
+                acc.2 = acc.2.max(zs[k][0].abs()).max(zs[k][1].abs()).max(zs[k][2].abs());
             }
-        });
-        it += 1;
+            acc
+        };
+        let (rz, rr, zm) = if opts.parallel {
+            r.par_chunks_mut(CHUNK)
+                .zip(z.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, (rs, zs))| init(rs, zs, c * CHUNK))
+                .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
+        } else {
+            init(&mut r, &mut z, 0)
+        };
+        if done(zm, rr) {
+            return Ok(report(0, zm, rr));
+        }
+        let mut pd = z.clone();
+        let mut rz = rz;
+        let mut q = vec![[0.0; 3]; n];
+        for it in 1..=opts.max_iter {
+            // q = A p and pᵀq.
+            let pq = {
+                let pd = &pd;
+                if opts.parallel {
+                    q.par_chunks_mut(CHUNK)
+                        .enumerate()
+                        .map(|(c, qs)| {
+                            let mut s = [0.0; 3];
+                            for (k, qi) in qs.iter_mut().enumerate() {
+                                let i = c * CHUNK + k;
+                                *qi = row(i, pd);
+                                s = add3(s, mul3(pd[i], *qi));
+                            }
+                            s
+                        })
+                        .reduce(|| [0.0; 3], add3)
+                } else {
+                    let mut s = [0.0; 3];
+                    for i in 0..n {
+                        q[i] = row(i, pd);
+                        s = add3(s, mul3(pd[i], q[i]));
+                    }
+                    s
+                }
+            };
+            let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
+            if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
+                return Err(Error::solver("conjugate gradients broke down: the system is not positive definite"));
+            }
+            // x += αp, r −= αq, z = D⁻¹r; rᵀz, ‖r‖², max |z|.
+            let upd = |xs: &mut [Vec3], rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
+                let mut acc = ([0.0; 3], [0.0; 3], 0.0f64);
+                for k in 0..xs.len() {
+                    let i = base + k;
+                    for c in 0..3 {
+                        xs[k][c] += alpha[c] * pd[i][c];
+                        rs[k][c] -= alpha[c] * q[i][c];
+                        zs[k][c] = rs[k][c] * inv_d[i];
+                    }
+                    acc.0 = add3(acc.0, mul3(zs[k], rs[k]));
+                    acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
+                    acc.2 = acc.2.max(zs[k][0].abs()).max(zs[k][1].abs()).max(zs[k][2].abs());
+                }
+                acc
+            };
+            let (rz_new, rr, zm) = if opts.parallel {
+                x.par_chunks_mut(CHUNK)
+                    .zip(r.par_chunks_mut(CHUNK))
+                    .zip(z.par_chunks_mut(CHUNK))
+                    .enumerate()
+                    .map(|(c, ((xs, rs), zs))| upd(xs, rs, zs, c * CHUNK))
+                    .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
+            } else {
+                upd(x, &mut r, &mut z, 0)
+            };
+            if done(zm, rr) {
+                return Ok(report(it, zm, rr));
+            }
+            let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
+            rz = rz_new;
+            let upd_p = |ps: &mut [Vec3], zs: &[Vec3]| {
+                for (pi, zi) in ps.iter_mut().zip(zs) {
+                    for k in 0..3 {
+                        pi[k] = zi[k] + beta[k] * pi[k];
+                    }
+                }
+            };
+            if opts.parallel {
+                pd.par_chunks_mut(CHUNK).zip(z.par_chunks(CHUNK)).for_each(|(ps, zs)| upd_p(ps, zs));
+            } else {
+                upd_p(&mut pd, &z);
+            }
+        }
     }
+    Err(Error::solver(format!("conjugate gradients did not converge in {} iterations", opts.max_iter)))
 }
 
 fn col_dots(a: &[Vec3], b: &[Vec3]) -> [f64; 3] {

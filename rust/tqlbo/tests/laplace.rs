@@ -456,3 +456,28 @@ mod soups {
         }
     }
 }
+
+#[test]
+fn the_pattern_knows_each_edges_face_count() {
+    for path in model_paths() {
+        let (pos, mesh) = load_obj(&path);
+        let table = mesh.edge_table();
+        for kind in Kind::ALL {
+            let l = laplacian(&mesh, &pos, kind, MassKind::Ring).unwrap();
+            let p = l.pattern();
+            let mut from_pattern: Vec<([u32; 2], u32)> = Vec::new();
+            for r in 0..p.n() {
+                for e in p.row_ptr()[r] as usize..p.row_ptr()[r + 1] as usize {
+                    let c = p.col_idx()[e];
+                    if (r as u32) < c && p.edge_faces()[e] > 0 {
+                        from_pattern.push(([r as u32, c], p.edge_faces()[e] as u32));
+                    }
+                }
+            }
+            let from_table: Vec<([u32; 2], u32)> = table.edges.iter().cloned().zip(table.face_count.iter().cloned()).collect();
+            assert_eq!(from_pattern, from_table, "{path:?} {kind:?}");
+            let open: Vec<[u32; 2]> = from_table.iter().filter(|(_, c)| *c != 2).map(|(e, _)| *e).collect();
+            assert_eq!(p.open_edges(), open);
+        }
+    }
+}

@@ -58,14 +58,16 @@
 //!   global order, the restriction stays sorted and needs no sort.
 //! * **Solver.** Jacobi-PCG warm-started at the current positions, or sparse Cholesky (faer,
 //!   AMD; simplicial below 1k unknowns, supernodal above), both on the calling thread for
-//!   brush-sized systems (faer's high-level solver and `solve::pcg` hand every operation to
-//!   rayon, which from a foreign thread costs more than a 5k-vertex solve). Measured on a 187k
+//!   brush-sized systems (faer's high-level solver, and `solve::pcg` unless told otherwise,
+//!   hand every operation to rayon, which from a foreign thread costs more than a 5k-vertex
+//!   solve). Measured on a 187k
 //!   mesh: at λ = −10 PCG needs ~24 iterations and is 1.5–3.5× faster than Cholesky from 500 to
 //!   50k unknowns; at λ = −100 it needs 46–86 and Cholesky wins below ~20k. PCG's iterations
 //!   grow like √|λ| until they saturate, Cholesky's cost does not depend on λ, hence
 //!   [`BrushSolver::Auto`]: PCG up to |λ| = [`AUTO_PCG_UP_TO`], Cholesky above. PCG stops on a
-//!   per-row, Jacobi-scaled residual (a position correction bound of 1e-7 of the radius), not on
-//!   `‖r‖/‖b‖`, which the huge `D/W` rows near the rim would dominate. When two consecutive
+//!   per-row, Jacobi-scaled residual (`solve::PcgStop::JacobiCorrection`, a position correction
+//!   bound of 1e-7 of the radius), not on `‖r‖/‖b‖`, which the huge `D/W` rows near the rim
+//!   would dominate. When two consecutive
 //!   Cholesky dabs free exactly the same vertex set the symbolic analysis is reused.
 //! * **Symmetry.** Mirrored dabs are one dab with several centres: one system over the union of
 //!   the spheres, `W_i` the largest falloff weight over the centres. Overlapping mirrored spheres
@@ -92,7 +94,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{dot, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
 use crate::operators::{Kind, PairLayout, Pattern};
-use crate::solve::{SymMatrix, SymPattern};
+use crate::solve::{pcg, PcgOptions, PcgStop, SymMatrix, SymPattern};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -651,7 +653,8 @@ impl EnhanceBrush {
             // error by about PCG_TOLERANCE · r (the Jacobi-scaled system's smallest
             // eigenvalue is at least 1 / (1 + |λ|)).
             let tol_abs = PCG_TOLERANCE * params.radius / (1.0 + lam);
-            stats.iterations = pcg_brush(&a, &rhs, &mut x, tol_abs, PCG_MAX_ITER, k > PAR_ROWS)?;
+            let opts = PcgOptions { stop: PcgStop::JacobiCorrection(tol_abs), max_iter: PCG_MAX_ITER, parallel: k > PAR_ROWS };
+            stats.iterations = pcg(&a, &rhs, &mut x, opts)?.iterations;
         } else {
             let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
             if !reuse {
@@ -747,134 +750,6 @@ fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], pa
         *xi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
     }
     Ok(())
-}
-
-/// Jacobi-PCG for the brush system, three right-hand sides, warm-started at `x`.
-///
-/// Stops when every row's Jacobi-scaled residual `|r_i| / A_ii` — a position correction, in
-/// the units of the positions — is at most `tol_abs`. (A residual relative to `‖b‖`, as in
-/// `solve::pcg`, does not work here: rows with a tiny falloff weight have a huge diagonal
-/// `D/W` and dominate `‖b‖`, so it would stop before the rows that matter have moved.)
-/// Each iteration makes three passes over the rows, each one parallel call when `parallel`
-/// (a rayon hand-off from a foreign thread costs tens of microseconds: brush-sized systems
-/// run on the calling thread). Returns the iteration count.
-fn pcg_brush(
-    a: &SymMatrix,
-    b: &[Vec3],
-    x: &mut [Vec3],
-    tol_abs: f64,
-    max_iter: usize,
-    parallel: bool,
-) -> Result<usize> {
-    let n = x.len();
-    let p = &*a.pattern;
-    let v = &a.values;
-    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
-    let row = |r: usize, x: &[Vec3]| -> Vec3 {
-        let mut s = [0.0; 3];
-        for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
-            let xc = x[p.row_idx[e] as usize];
-            let w = v[e];
-            s[0] += w * xc[0];
-            s[1] += w * xc[1];
-            s[2] += w * xc[2];
-        }
-        s
-    };
-    const CHUNK: usize = 4096;
-    let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
-    // r = b − A x, z = D⁻¹ r.
-    let mut r = vec![[0.0; 3]; n];
-    let mut z = vec![[0.0; 3]; n];
-    for i in 0..n {
-        let ax = row(i, x);
-        r[i] = [b[i][0] - ax[0], b[i][1] - ax[1], b[i][2] - ax[2]];
-        z[i] = [r[i][0] * inv_d[i], r[i][1] * inv_d[i], r[i][2] * inv_d[i]];
-    }
-    let zmax = |z: &[Vec3]| z.iter().fold(0.0f64, |m, zi| m.max(zi[0].abs()).max(zi[1].abs()).max(zi[2].abs()));
-    if zmax(&z) <= tol_abs {
-        return Ok(0);
-    }
-    let mut pd = z.clone();
-    let mut rz = z.iter().zip(&r).fold([0.0; 3], |s, (zi, ri)| add3(s, [zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]]));
-    let mut q = vec![[0.0; 3]; n];
-    for it in 1..=max_iter {
-        // q = A p and pᵀq.
-        let pq = if parallel {
-            q.par_chunks_mut(CHUNK)
-                .enumerate()
-                .map(|(c, qs)| {
-                    let mut s = [0.0; 3];
-                    for (k, qi) in qs.iter_mut().enumerate() {
-                        let i = c * CHUNK + k;
-                        *qi = row(i, &pd);
-                        s = add3(s, [pd[i][0] * qi[0], pd[i][1] * qi[1], pd[i][2] * qi[2]]);
-                    }
-                    s
-                })
-                .reduce(|| [0.0; 3], add3)
-        } else {
-            let mut s = [0.0; 3];
-            for i in 0..n {
-                q[i] = row(i, &pd);
-                s = add3(s, [pd[i][0] * q[i][0], pd[i][1] * q[i][1], pd[i][2] * q[i][2]]);
-            }
-            s
-        };
-        let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
-        if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
-            return Err(Error::solver("conjugate gradients broke down: the brush system is not positive definite"));
-        }
-        // x += αp, r −= αq, z = D⁻¹r; rᵀz and max |z|.
-        let update = |i: usize, xi: &mut Vec3, ri: &mut Vec3, zi: &mut Vec3| -> ([f64; 3], f64) {
-            for k in 0..3 {
-                xi[k] += alpha[k] * pd[i][k];
-                ri[k] -= alpha[k] * q[i][k];
-                zi[k] = ri[k] * inv_d[i];
-            }
-            ([zi[0] * ri[0], zi[1] * ri[1], zi[2] * ri[2]], zi[0].abs().max(zi[1].abs()).max(zi[2].abs()))
-        };
-        let (rz_new, zm) = if parallel {
-            x.par_chunks_mut(CHUNK)
-                .zip(r.par_chunks_mut(CHUNK))
-                .zip(z.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, ((xs, rs), zs))| {
-                    let mut s = ([0.0; 3], 0.0f64);
-                    for k in 0..xs.len() {
-                        let (d, m) = update(c * CHUNK + k, &mut xs[k], &mut rs[k], &mut zs[k]);
-                        s = (add3(s.0, d), s.1.max(m));
-                    }
-                    s
-                })
-                .reduce(|| ([0.0; 3], 0.0), |a, b| (add3(a.0, b.0), a.1.max(b.1)))
-        } else {
-            let mut s = ([0.0; 3], 0.0f64);
-            for i in 0..n {
-                let (d, m) = update(i, &mut x[i], &mut r[i], &mut z[i]);
-                s = (add3(s.0, d), s.1.max(m));
-            }
-            s
-        };
-        if zm <= tol_abs {
-            return Ok(it);
-        }
-        let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
-        rz = rz_new;
-        let upd = |pi: &mut Vec3, zi: &Vec3| {
-            for k in 0..3 {
-                pi[k] = zi[k] + beta[k] * pi[k];
-            }
-        };
-        if parallel {
-            pd.par_chunks_mut(CHUNK)
-                .zip(z.par_chunks(CHUNK))
-                .for_each(|(ps, zs)| ps.iter_mut().zip(zs).for_each(|(pi, zi)| upd(pi, zi)));
-        } else {
-            pd.iter_mut().zip(&z).for_each(|(pi, zi)| upd(pi, zi));
-        }
-    }
-    Err(Error::solver(format!("conjugate gradients did not converge in {max_iter} iterations")))
 }
 
 /// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):

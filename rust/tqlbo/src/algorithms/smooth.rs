@@ -62,17 +62,25 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
-use crate::mesh::{check_geometry, Mesh};
+use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
-use crate::solve::{pcg, Cholesky, SymMatrix, SymPattern};
+use crate::operators::pattern::split_mut_at;
+use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
+
+/// Rows per parallel task.
+const ROWS_PER_TASK: usize = 4096;
+
+/// Meshes with at least this many vertices are renumbered for locality before smoothing.
+const REORDER_MIN_VERTICES: usize = 50_000;
 
 /// Largest |λ| accepted. Beyond it one step already projects the mesh onto its centroid
 /// (smoothing) or doubles it about it (inflation); nothing useful remains to control.
 pub const MAX_LAMBDA: f64 = 1e5;
 /// Largest number of iterations accepted in one call.
 pub const MAX_ITERATIONS: usize = 10_000;
-/// Relative residual at which CG stops.
-const CG_TOL: f64 = 1e-10;
+/// CG stops when its position error is about this fraction of the mesh's bounding-box
+/// diagonal (float32 positions in Blender resolve 6e-8 of it).
+const CG_TOL: f64 = 1e-9;
 
 /// Linear solver selection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -194,13 +202,17 @@ pub struct SmoothReport {
 /// Smoothing state for one topology: the operator's pattern, boundary classification and the
 /// symbolic factorisations, reused across iterations and calls.
 pub struct Smoother {
+    /// The mesh, renumbered for memory locality when large (see [`Mesh::locality_order`]).
     mesh: Mesh<'static>,
+    reorder: Option<Reordering>,
     assembler: Assembler,
     is_boundary: Vec<bool>,
     has_face: Vec<bool>,
     /// Edges not shared by exactly two faces.
     boundary_edges: Vec<[u32; 2]>,
     interior_cache: Option<(Vec<u32>, Arc<Block>)>,
+    /// Bounding-box diagonal of the positions being smoothed (CG's stopping scale).
+    scale: f64,
 }
 
 /// The free-vertex block of a symmetric system restricted from a larger pattern.
@@ -219,22 +231,27 @@ struct Block {
 impl Smoother {
     /// Prepares smoothing of `mesh` with the operator `kind`.
     pub fn new(mesh: Mesh<'_>, kind: Kind) -> Smoother {
-        let mesh = mesh.into_owned();
+        let (mesh, reorder) = if mesh.n_vertices() >= REORDER_MIN_VERTICES {
+            let r = mesh.locality_order();
+            (mesh.reordered(&r), Some(r))
+        } else {
+            (mesh.into_owned(), None)
+        };
         let assembler = Assembler::new(&mesh, kind);
-        let table = mesh.edge_table();
-        let is_boundary = table.boundary_vertices(mesh.n_vertices());
-        let boundary_edges =
-            table.edges.iter().zip(&table.face_count).filter(|(_, &c)| c != 2).map(|(e, _)| *e).collect();
-        let mut has_face = vec![false; mesh.n_vertices()];
-        for &v in mesh.corner_verts() {
-            has_face[v as usize] = true;
+        let n = mesh.n_vertices();
+        let boundary_edges = assembler.pattern().open_edges();
+        let mut is_boundary = vec![false; n];
+        for e in &boundary_edges {
+            is_boundary[e[0] as usize] = true;
+            is_boundary[e[1] as usize] = true;
         }
-        Smoother { mesh, assembler, is_boundary, has_face, boundary_edges, interior_cache: None }
+        let has_face: Vec<bool> = (0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0).collect();
+        Smoother { mesh, reorder, assembler, is_boundary, has_face, boundary_edges, interior_cache: None, scale: 1.0 }
     }
 
-    /// The mesh being smoothed.
-    pub fn mesh(&self) -> &Mesh<'static> {
-        &self.mesh
+    /// Number of vertices.
+    pub fn n_vertices(&self) -> usize {
+        self.mesh.n_vertices()
     }
 
     /// Smooths (or inflates) `positions`. `weights` (`#V`, clamped to [0, 1]; `None` = all 1)
@@ -248,7 +265,33 @@ impl Smoother {
     ) -> Result<(Vec<Vec3>, SmoothReport)> {
         params.validate()?;
         check_geometry(&self.mesh, positions)?;
+        if let Some(w) = weights {
+            if w.len() != positions.len() {
+                return Err(Error::param(format!("{} weights given for {} vertices", w.len(), positions.len())));
+            }
+        }
+        match self.reorder.take() {
+            None => self.smooth_in_order(positions, weights, params, progress),
+            Some(r) => {
+                let p = r.to_new(positions);
+                let w = weights.map(|w| r.to_new(w));
+                let out = self.smooth_in_order(&p, w.as_deref(), params, progress);
+                let out = out.map(|(x, rep)| (r.to_old(&x), rep));
+                self.reorder = Some(r);
+                out
+            }
+        }
+    }
+
+    fn smooth_in_order(
+        &mut self,
+        positions: &[Vec3],
+        weights: Option<&[f64]>,
+        params: &SmoothParams,
+        progress: &mut dyn FnMut(Progress) -> bool,
+    ) -> Result<(Vec<Vec3>, SmoothReport)> {
         let n = self.mesh.n_vertices();
+        self.scale = crate::geometry::bbox_diagonal(positions).max(f64::MIN_POSITIVE);
         if self.mesh.n_faces() == 0 {
             return Err(Error::mesh("nothing to smooth: the mesh has no faces (only loose vertices or edges)"));
         }
@@ -328,7 +371,9 @@ impl Smoother {
                 let mut solved = false;
                 if choice == Solver::ConjugateGradient {
                     let budget = 3 * cg_estimate(&a).max(50);
-                    match pcg(&a, &rhs, &mut y, CG_TOL, budget) {
+                    // Position error ≲ CG_TOL × the mesh's size (see `PcgStop::JacobiCorrection`).
+                    let tol = CG_TOL * self.scale / (1.0 + lam);
+                    match pcg(&a, &rhs, &mut y, PcgOptions::new(PcgStop::JacobiCorrection(tol), budget, a.n())) {
                         Ok(r) => {
                             report.cg_iterations += r.iterations;
                             report.solver = "cg";
@@ -522,49 +567,69 @@ fn row_scale(l: &Laplacian, normalized: bool) -> (Vec<f64>, Vec<bool>) {
 fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
     let p = l.pattern();
     let n = p.n();
+    let m = vertices.len();
     let mut local = vec![u32::MAX; n];
     for (k, &v) in vertices.iter().enumerate() {
         local[v as usize] = k as u32;
     }
     let (rp, ci) = (p.row_ptr(), p.col_idx());
-    // Per block row: entries kept (sorted, since local ids follow global order).
-    let rows: Vec<(Vec<u32>, Vec<u32>, Vec<(u32, u32, u32)>)> = vertices
+    // Pass 1: kept entries and couplings per block row.
+    let counts: Vec<(u32, u32)> = vertices
         .par_iter()
-        .enumerate()
-        .map(|(k, &v)| {
-            let mut cols = Vec::new();
-            let mut src = Vec::new();
-            let mut coup = Vec::new();
-            for e in rp[v as usize] as usize..rp[v as usize + 1] as usize {
-                let j = ci[e];
-                let lj = local[j as usize];
-                if lj != u32::MAX {
-                    cols.push(lj);
-                    src.push(e as u32);
-                } else {
-                    coup.push((k as u32, j, e as u32));
-                }
-            }
-            (cols, src, coup)
+        .with_min_len(ROWS_PER_TASK)
+        .map(|&v| {
+            let (s, e) = (rp[v as usize] as usize, rp[v as usize + 1] as usize);
+            let kept = ci[s..e].iter().filter(|&&j| local[j as usize] != u32::MAX).count() as u32;
+            (kept, (e - s) as u32 - kept)
         })
         .collect();
-    let mut col_ptr = Vec::with_capacity(vertices.len() + 1);
+    let mut col_ptr = Vec::with_capacity(m + 1);
+    let mut coup_ptr = Vec::with_capacity(m + 1);
     col_ptr.push(0u32);
-    let mut row_idx = Vec::new();
-    let mut src = Vec::new();
-    let mut diag = Vec::with_capacity(vertices.len());
-    let mut coupling = Vec::new();
-    for (k, (cols, s, c)) in rows.into_iter().enumerate() {
-        let base = row_idx.len();
-        diag.push((base + cols.binary_search(&(k as u32)).expect("diagonal present")) as u32);
-        row_idx.extend(cols);
-        src.extend(s);
-        coupling.extend(c);
-        col_ptr.push(row_idx.len() as u32);
+    coup_ptr.push(0usize);
+    for &(k, c) in &counts {
+        col_ptr.push(col_ptr.last().unwrap() + k);
+        coup_ptr.push(coup_ptr.last().unwrap() + c as usize);
     }
+    let nnz = *col_ptr.last().unwrap() as usize;
+    let mut row_idx = vec![0u32; nnz];
+    let mut src = vec![0u32; nnz];
+    let mut diag = vec![0u32; m];
+    let mut coupling = vec![(0u32, 0u32, 0u32); *coup_ptr.last().unwrap()];
+    // Pass 2: fill, in parallel blocks of rows (local ids follow global order, so rows stay sorted).
+    let rows: Vec<usize> = (0..=m.div_ceil(ROWS_PER_TASK)).map(|b| (b * ROWS_PER_TASK).min(m)).collect();
+    let eb: Vec<usize> = rows.iter().map(|&r| col_ptr[r] as usize).collect();
+    let cb: Vec<usize> = rows.iter().map(|&r| coup_ptr[r]).collect();
+    let parts = split_mut_at(&mut row_idx, &eb)
+        .into_iter()
+        .zip(split_mut_at(&mut src, &eb))
+        .zip(split_mut_at(&mut diag, &rows).into_iter().zip(split_mut_at(&mut coupling, &cb)))
+        .collect::<Vec<_>>();
+    parts.into_par_iter().enumerate().for_each(|(b, ((ri, sr), (dg, cp)))| {
+        let (mut e, mut c) = (0usize, 0usize);
+        for (kk, d) in dg.iter_mut().enumerate() {
+            let k = rows[b] + kk;
+            let v = vertices[k] as usize;
+            for q in rp[v] as usize..rp[v + 1] as usize {
+                let j = ci[q];
+                let lj = local[j as usize];
+                if lj != u32::MAX {
+                    if lj as usize == k {
+                        *d = (eb[b] + e) as u32;
+                    }
+                    ri[e] = lj;
+                    sr[e] = q as u32;
+                    e += 1;
+                } else {
+                    cp[c] = (k as u32, j, q as u32);
+                    c += 1;
+                }
+            }
+        }
+    });
     Block {
         vertices: vertices.to_vec(),
-        pattern: Arc::new(SymPattern { n: vertices.len(), col_ptr, row_idx, diag }),
+        pattern: Arc::new(SymPattern { n: m, col_ptr, row_idx, diag }),
         src,
         coupling,
         symbolic: std::sync::OnceLock::new(),

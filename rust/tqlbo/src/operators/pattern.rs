@@ -125,7 +125,13 @@ pub struct Pattern {
     /// Vertex → corners map (`#V + 1` offsets and corner ids), to sum per-corner masses.
     v2c_ptr: Vec<u32>,
     v2c: Vec<u32>,
+    /// For each entry, how many faces have it as an edge (0 for a diagonal pair or the
+    /// diagonal entry; 1 on a boundary, 2 inside a manifold, ≥ 3 non-manifold; saturating).
+    edge_faces: Vec<u8>,
 }
+
+/// Marks a gathered pair as a polygon edge (as opposed to a diagonal) during construction.
+const EDGE_BIT: u32 = 1 << 31;
 
 impl Pattern {
     /// Builds the pattern of `mesh` for a layout.
@@ -148,7 +154,7 @@ impl Pattern {
             total += layout.count((w[1] - w[0]) as usize);
             face_pairs.push(total as u32);
         }
-        assert!(2 * total < u32::MAX as usize, "more than 2e9 Laplacian entries");
+        assert!(2 * total < EDGE_BIT as usize, "more than 2e9 Laplacian entries");
 
         // Corner → face.
         let mut c2f = vec![0u32; cv.len()];
@@ -174,7 +180,8 @@ impl Pattern {
                 let a = c as usize - s;
                 layout.partners(k, a, |b| {
                     let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                    out.push((cv[s + b], face_pairs[f] + layout.index(k, lo, hi) as u32));
+                    let edge = if hi == lo + 1 || (lo == 0 && hi == k - 1) { EDGE_BIT } else { 0 };
+                    out.push((cv[s + b], (face_pairs[f] + layout.index(k, lo, hi) as u32) | edge));
                 });
             }
             out.sort_unstable();
@@ -211,6 +218,7 @@ impl Pattern {
         let mut gather_ptr = vec![0u32; nnz + 1];
         let mut gather = vec![0u32; gacc as usize];
         let mut diag = vec![0u32; n];
+        let mut edge_faces = vec![0u8; nnz];
         {
             let entry_bounds: Vec<usize> = row_blocks.iter().map(|&r| row_ptr[r] as usize).collect();
             let gather_bounds: Vec<usize> = row_blocks.iter().map(|&r| gather_row[r] as usize).collect();
@@ -218,10 +226,11 @@ impl Pattern {
             let gps = split_mut_at(&mut gather_ptr[..nnz], &entry_bounds);
             let gs = split_mut_at(&mut gather, &gather_bounds);
             let ds = split_mut_at(&mut diag, &row_blocks);
+            let efs = split_mut_at(&mut edge_faces, &entry_bounds);
             let (row_ptr, gather_row) = (&row_ptr, &gather_row);
-            cols.into_par_iter().zip(gps).zip(gs.into_par_iter().zip(ds)).enumerate().for_each_init(
+            cols.into_par_iter().zip(gps).zip(gs.into_par_iter().zip(ds).zip(efs)).enumerate().for_each_init(
                 Vec::new,
-                |buf, (b, ((cols, gps), (gs, ds)))| {
+                |buf, (b, ((cols, gps), ((gs, ds), efs)))| {
                     let (e0, g0) = (entry_bounds[b], gather_bounds[b]);
                     for (k, d) in ds.iter_mut().enumerate() {
                         let r = row_blocks[b] + k;
@@ -245,10 +254,15 @@ impl Pattern {
                             }
                             cols[e] = next_col;
                             gps[e] = (gbase + q) as u32;
+                            let mut edges = 0u8;
                             while q < buf.len() && buf[q].0 == next_col {
-                                gs[gbase + q - g0] = buf[q].1;
+                                gs[gbase + q - g0] = buf[q].1 & !EDGE_BIT;
+                                if buf[q].1 & EDGE_BIT != 0 {
+                                    edges = edges.saturating_add(1);
+                                }
                                 q += 1;
                             }
+                            efs[e] = edges;
                             e += 1;
                         }
                     }
@@ -258,7 +272,7 @@ impl Pattern {
         // A diagonal entry starts where the next column group starts, so its range is empty.
         gather_ptr[nnz] = gacc as u32;
 
-        Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c }
+        Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces }
     }
 
     /// `#V`.
@@ -338,6 +352,29 @@ impl Pattern {
                 *o = self.v2c[s..t].iter().map(|&c| corner_values[c as usize]).sum();
             }
         });
+    }
+
+    /// For each entry (aligned with `col_idx`), the number of faces using it as an edge:
+    /// 0 for a diagonal pair and the diagonal, 1 on a boundary, 2 in a manifold, ≥ 3 on a
+    /// non-manifold fan (saturating at 255).
+    pub fn edge_faces(&self) -> &[u8] {
+        &self.edge_faces
+    }
+
+    /// Edges used by a number of faces other than two (boundary and non-manifold edges),
+    /// each once as `(a, b)` with `a < b`.
+    pub fn open_edges(&self) -> Vec<[u32; 2]> {
+        let mut out = Vec::new();
+        for r in 0..self.n {
+            for e in self.row_ptr[r] as usize..self.row_ptr[r + 1] as usize {
+                let c = self.col_idx[e];
+                let k = self.edge_faces[e];
+                if (r as u32) < c && k != 0 && k != 2 {
+                    out.push([r as u32, c]);
+                }
+            }
+        }
+        out
     }
 
     /// Number of faces around each vertex (`#V`).

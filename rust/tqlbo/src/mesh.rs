@@ -251,6 +251,44 @@ impl Reordering {
 }
 
 impl<'a> Mesh<'a> {
+    /// Vertex → corner map: `(ptr, corners)` with the corners of vertex `v` at
+    /// `corners[ptr[v]..ptr[v + 1]]`, in increasing order (a counting sort of `corner_verts`).
+    pub fn vertex_corners(&self) -> (Vec<u32>, Vec<u32>) {
+        let n = self.n_vertices;
+        let cv = self.corner_verts();
+        let mut ptr = vec![0u32; n + 1];
+        for &v in cv {
+            ptr[v as usize + 1] += 1;
+        }
+        for v in 0..n {
+            ptr[v + 1] += ptr[v];
+        }
+        let mut fill = ptr[..n].to_vec();
+        let mut out = vec![0u32; cv.len()];
+        for (c, &v) in cv.iter().enumerate() {
+            out[fill[v as usize] as usize] = c as u32;
+            fill[v as usize] += 1;
+        }
+        (ptr, out)
+    }
+
+    /// Corner → face map (`#C`).
+    pub fn corner_faces(&self) -> Vec<u32> {
+        let fo = self.face_offsets();
+        let mut c2f = vec![0u32; self.n_corners()];
+        c2f.par_chunks_mut(VALIDATE_BLOCK).enumerate().for_each(|(b, part)| {
+            let c0 = b * VALIDATE_BLOCK;
+            let mut f = fo.partition_point(|&o| o as usize <= c0) - 1;
+            for (k, out) in part.iter_mut().enumerate() {
+                while fo[f + 1] as usize <= c0 + k {
+                    f += 1;
+                }
+                *out = f as u32;
+            }
+        });
+        c2f
+    }
+
     /// A vertex and face order with memory locality: breadth-first over the faces, component
     /// by component (loose vertices last). Meshes straight out of Blender's subdivision number
     /// neighbouring vertices far apart (a face's corners are ~500k indices apart at 1.4M
@@ -260,25 +298,8 @@ impl<'a> Mesh<'a> {
     pub fn locality_order(&self) -> Reordering {
         let n = self.n_vertices;
         let nf = self.n_faces();
-        let cv = self.corner_verts();
-        let fo = self.face_offsets();
-        let mut v2c_ptr = vec![0u32; n + 1];
-        for &v in cv {
-            v2c_ptr[v as usize + 1] += 1;
-        }
-        for v in 0..n {
-            v2c_ptr[v + 1] += v2c_ptr[v];
-        }
-        let mut fill = v2c_ptr[..n].to_vec();
-        let mut v2f = vec![0u32; cv.len()];
-        for f in 0..nf {
-            for c in fo[f] as usize..fo[f + 1] as usize {
-                let v = cv[c] as usize;
-                v2f[fill[v] as usize] = f as u32;
-                fill[v] += 1;
-            }
-        }
-        drop(fill);
+        let (v2c_ptr, v2c) = self.vertex_corners();
+        let c2f = self.corner_faces();
         let mut seen = vec![false; n];
         let mut face_done = vec![false; nf];
         let mut order: Vec<u32> = Vec::with_capacity(n);
@@ -293,7 +314,8 @@ impl<'a> Mesh<'a> {
             while head < order.len() {
                 let v = order[head] as usize;
                 head += 1;
-                for &f in &v2f[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
+                for &c in &v2c[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
+                    let f = c2f[c as usize];
                     if face_done[f as usize] {
                         continue;
                     }

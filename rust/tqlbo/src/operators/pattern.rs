@@ -156,19 +156,8 @@ impl Pattern {
         }
         assert!(2 * total < EDGE_BIT as usize, "more than 2e9 Laplacian entries");
 
-        // Corner → face.
-        let mut c2f = vec![0u32; cv.len()];
-        let face_blocks: Vec<usize> = (0..=nf.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(nf)).collect();
-        let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| fo[f] as usize).collect();
-        split_mut_at(&mut c2f, &corner_bounds).into_par_iter().enumerate().for_each(|(b, part)| {
-            let c0 = corner_bounds[b];
-            for f in face_blocks[b]..face_blocks[b + 1] {
-                for c in fo[f] as usize..fo[f + 1] as usize {
-                    part[c - c0] = f as u32;
-                }
-            }
-        });
-        let (v2c_ptr, v2c) = vertex_corners(mesh);
+        let c2f = mesh.corner_faces();
+        let (v2c_ptr, v2c) = mesh.vertex_corners();
 
         // The (column, pair) entries of row v, sorted by column.
         let row_entries = |v: usize, out: &mut Vec<(u32, u32)>| {
@@ -381,25 +370,6 @@ impl Pattern {
     pub fn vertex_face_count(&self, v: usize) -> usize {
         (self.v2c_ptr[v + 1] - self.v2c_ptr[v]) as usize
     }
-}
-
-fn vertex_corners(mesh: &Mesh) -> (Vec<u32>, Vec<u32>) {
-    let n = mesh.n_vertices();
-    let cv = mesh.corner_verts();
-    let mut ptr = vec![0u32; n + 1];
-    for &v in cv {
-        ptr[v as usize + 1] += 1;
-    }
-    for v in 0..n {
-        ptr[v + 1] += ptr[v];
-    }
-    let mut fill = ptr[..n].to_vec();
-    let mut out = vec![0u32; cv.len()];
-    for (c, &v) in cv.iter().enumerate() {
-        out[fill[v as usize] as usize] = c as u32;
-        fill[v as usize] += 1;
-    }
-    (ptr, out)
 }
 
 /// Splits `slice` into the consecutive parts `bounds[k]..bounds[k + 1]` (bounds start at 0 and

@@ -15,13 +15,22 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 """
 
 from . import preferences
+from . import properties
 from .operators import check
+from .operators import family, smooth
+from .operators import stack as stack_operators
 from .ui import menus
+from .ui import stack_panel
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
     preferences,
     check,
+    smooth,
+    family,
+    properties,  # the TQ modifier stack's data (and its handlers)
+    stack_operators,
+    stack_panel,
     menus,
 )
 

@@ -8,10 +8,14 @@ from bpy.types import Menu
 # Drawn in this order; an operator whose poll fails is shown greyed out with its reason.
 ENTRIES = (
     ("object.tq_check_mesh", "Check Mesh", 'CHECKMARK'),
+    ("object.tq_smooth", "Smooth", 'MOD_SMOOTH'),
+    ("object.tq_enhance", "Enhance", 'MOD_CAST'),
+    ("object.tq_shape_family", "Family of Shapes", 'SHAPEKEY_DATA'),
 )
 
-# Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian.
-PARENT_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
+# Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian
+# and Vertex > TQ Laplacian.
+PARENT_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh", "VIEW3D_MT_edit_mesh_vertices")
 
 
 class VIEW3D_MT_tq_laplacian(Menu):

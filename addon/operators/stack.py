@@ -1,0 +1,241 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators editing an object's TQ modifier stack: add, remove, move, apply, apply all, update.
+
+The stack itself (shape-key carrier, evaluation, handlers) is ``core/stack.py``. Every operator
+here changes data, so all have ``{'REGISTER', 'UNDO'}``; each evaluates the stack at once (an
+explicit action should show its result immediately; parameter edits are debounced instead).
+"""
+
+import bpy
+from bpy.props import EnumProperty, IntProperty
+from bpy.types import Operator
+
+from ..core import checks
+from ..properties import KIND_ITEMS
+
+# Defaults a new modifier gets, by kind (the PropertyGroup's defaults are Smooth's).
+KIND_DEFAULTS = {
+    'SMOOTH': dict(lambda_factor=0.5, lambda_border=0.0, use_volume_preserve=True),
+    'ENHANCE': dict(lambda_factor=-30.0, lambda_border=0.0, use_volume_preserve=True),
+}
+
+
+def _poll_stack(cls, context, need_modifier=True):
+    if not checks.poll_active_mesh(cls, context, modes=('OBJECT',)):
+        return False
+    if need_modifier and not context.active_object.tq_smooth_stack.modifiers:
+        cls.poll_message_set("The object has no TQ modifiers")
+        return False
+    return True
+
+
+def _index(stack, index):
+    return stack.active_index if index < 0 else index
+
+
+def _check_index(self, stack, index):
+    if not 0 <= index < len(stack.modifiers):
+        self.report({'ERROR'}, f"No TQ modifier at index {index} (the stack has {len(stack.modifiers)})")
+        return False
+    return True
+
+
+def _report_stack(self, obj):
+    st = obj.tq_smooth_stack
+    if st.status_level == 'ERROR' and st.status:
+        self.report({'WARNING'}, st.status)
+
+
+class OBJECT_OT_tq_stack_add(Operator):
+    """Add a Smooth or Enhance modifier to the active object's TQ stack"""
+
+    bl_idname = "object.tq_stack_add"
+    bl_label = "Add TQ Modifier"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    kind: EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH')
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context, need_modifier=False)
+
+    def execute(self, context):
+        from ..core import stack
+
+        obj = context.active_object
+        if (problem := stack.carrier_problem(obj)) is not None:
+            self.report({'ERROR'}, problem)
+            return {'CANCELLED'}
+        st = obj.tq_smooth_stack
+        label = dict((k, name) for k, name, *_ in KIND_ITEMS)[self.kind]
+        names = {m.name for m in st.modifiers}
+        name, i = label, 0
+        while name in names:
+            i += 1
+            name = f"{label}.{i:03d}"
+        stack._busy[0] = True  # no evaluation per assignment below
+        try:
+            mod = st.modifiers.add()
+            mod.name = name
+            mod.kind = self.kind
+            for key, value in KIND_DEFAULTS[self.kind].items():
+                setattr(mod, key, value)
+        finally:
+            stack._busy[0] = False
+        st.active_index = len(st.modifiers) - 1
+        stack.evaluate(obj)
+        _report_stack(self, obj)
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_stack_remove(Operator):
+    """Remove a TQ modifier (the base shape is kept; the result is recomputed without it)"""
+
+    bl_idname = "object.tq_stack_remove"
+    bl_label = "Remove TQ Modifier"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    index: IntProperty(name="Index", description="Modifier to remove (-1: the active one)", default=-1)
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context)
+
+    def execute(self, context):
+        from ..core import stack
+
+        obj = context.active_object
+        st = obj.tq_smooth_stack
+        index = _index(st, self.index)
+        if not _check_index(self, st, index):
+            return {'CANCELLED'}
+        name = stack.remove_modifier(obj, index)
+        self.report({'INFO'}, f"Removed TQ modifier '{name}'")
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_stack_move(Operator):
+    """Move the active TQ modifier up or down the stack"""
+
+    bl_idname = "object.tq_stack_move"
+    bl_label = "Move TQ Modifier"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    direction: EnumProperty(items=(('UP', "Up", ""), ('DOWN', "Down", "")), default='UP')
+    index: IntProperty(name="Index", description="Modifier to move (-1: the active one)", default=-1)
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context)
+
+    def execute(self, context):
+        from ..core import stack
+
+        obj = context.active_object
+        st = obj.tq_smooth_stack
+        index = _index(st, self.index)
+        if not _check_index(self, st, index):
+            return {'CANCELLED'}
+        to = index - 1 if self.direction == 'UP' else index + 1
+        if not 0 <= to < len(st.modifiers):
+            return {'CANCELLED'}
+        st.modifiers.move(index, to)
+        st.active_index = to
+        stack.evaluate(obj)
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_stack_apply(Operator):
+    """Apply a TQ modifier: bake it into the base shape and remove it from the stack"""
+
+    bl_idname = "object.tq_stack_apply"
+    bl_label = "Apply TQ Modifier"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    index: IntProperty(name="Index", description="Modifier to apply (-1: the active one)", default=-1)
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context)
+
+    def execute(self, context):
+        from ..core import native, smoothing, stack
+
+        obj = context.active_object
+        st = obj.tq_smooth_stack
+        index = _index(st, self.index)
+        if not _check_index(self, st, index):
+            return {'CANCELLED'}
+        try:
+            level, message = stack.apply_modifier(obj, index)
+        except native.NativeUnavailable as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        except (smoothing.SmoothError,) + smoothing.native_errors(native.load()) as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        self.report(level, message)
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_stack_apply_all(Operator):
+    """Apply the whole TQ stack: bake its result into the base shape and remove it"""
+
+    bl_idname = "object.tq_stack_apply_all"
+    bl_label = "Apply TQ Stack"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context)
+
+    def execute(self, context):
+        from ..core import native, smoothing, stack
+
+        obj = context.active_object
+        try:
+            level, message = stack.apply_all(obj)
+        except native.NativeUnavailable as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        except (smoothing.SmoothError,) + smoothing.native_errors(native.load()) as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        self.report(level, message)
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_stack_update(Operator):
+    """Re-evaluate the TQ stack now (after changing vertex-group weights by script, for example)"""
+
+    bl_idname = "object.tq_stack_update"
+    bl_label = "Update TQ Stack"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_stack(cls, context)
+
+    def execute(self, context):
+        from ..core import stack
+
+        obj = context.active_object
+        stack.drop_cache(obj)
+        if not stack.evaluate(obj):
+            self.report({'ERROR'}, obj.tq_smooth_stack.status or "The TQ stack could not be evaluated")
+            return {'CANCELLED'}
+        st = obj.tq_smooth_stack
+        self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}")
+        return {'FINISHED'}
+
+
+classes = (
+    OBJECT_OT_tq_stack_add,
+    OBJECT_OT_tq_stack_remove,
+    OBJECT_OT_tq_stack_move,
+    OBJECT_OT_tq_stack_apply,
+    OBJECT_OT_tq_stack_apply_all,
+    OBJECT_OT_tq_stack_update,
+)
+
+register, unregister = bpy.utils.register_classes_factory(classes)

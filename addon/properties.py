@@ -1,0 +1,86 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Data saved in .blend files: the TQ modifier stack of an object (``Object.tq_smooth_stack``).
+
+The design (a shape key carrying the result, signatures, handlers) is documented in
+``core/stack.py``; this module only declares the PropertyGroups and registers the handlers.
+Changing any parameter of a modifier requests a (debounced) re-evaluation of its object.
+"""
+
+import bpy
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.types import PropertyGroup
+
+from .operators.smooth import parameter_properties
+
+KIND_ITEMS = (
+    ('SMOOTH', "Smooth", "Laplacian smoothing (positive λ)", 'MOD_SMOOTH', 0),
+    ('ENHANCE', "Enhance", "Enhance / inflate (negative λ)", 'MOD_CAST', 1),
+)
+KIND_ICONS = {'SMOOTH': 'MOD_SMOOTH', 'ENHANCE': 'MOD_CAST'}
+
+
+def _changed(self, context):
+    from .core import stack
+
+    stack.request_update(self.id_data)
+
+
+def _modifier_properties():
+    # Not animatable: the stack is evaluated on parameter changes, not on frame changes.
+    props = parameter_properties(update=_changed, options=set())
+    props.update(
+        kind=EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH', options=set()),
+        show_viewport=BoolProperty(name="Show in Viewport", description="Use this modifier in the stack's result",
+                                   default=True, update=_changed, options=set()),
+        show_expanded=BoolProperty(name="Expanded", default=True, options=set()),
+        error=StringProperty(name="Error", description="Why the last evaluation of this modifier failed",
+                             options=set()),
+    )
+    return props
+
+
+class TQ_SmoothStackModifier(PropertyGroup):
+    """One Smooth / Enhance step of an object's TQ stack (``name`` is its label)."""
+
+    __annotations__ = _modifier_properties()
+
+
+class TQ_SmoothStack(PropertyGroup):
+    """An object's TQ modifier stack and the state of its last evaluation."""
+
+    modifiers: CollectionProperty(type=TQ_SmoothStackModifier)
+    active_index: IntProperty(name="Active Modifier", default=0, options=set())
+    result_key: StringProperty(name="Result Key", description="Shape key holding the stack's result",
+                               default="", options=set())
+    created_basis: BoolProperty(description="The Basis key was created by the stack (removed with it)",
+                                default=False, options=set())
+    signature: StringProperty(description="Hash of the base, topology and parameters of the last evaluation",
+                              default="", options=set())
+    topology: StringProperty(description="Counts and connectivity hash at the last evaluation", default="",
+                             options=set())
+    status: StringProperty(name="Status", default="", options=set())
+    status_level: StringProperty(default='INFO', options=set())
+
+
+classes = (
+    TQ_SmoothStackModifier,
+    TQ_SmoothStack,
+)
+
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(classes)
+
+
+def register():
+    from .core import stack
+
+    _register_classes()
+    bpy.types.Object.tq_smooth_stack = PointerProperty(type=TQ_SmoothStack)
+    stack.register_handlers()
+
+
+def unregister():
+    from .core import stack
+
+    stack.unregister_handlers()
+    del bpy.types.Object.tq_smooth_stack
+    _unregister_classes()

@@ -258,16 +258,26 @@ def write_target(target, positions):
 
 
 def edge_face_counts(mesh):
-    """(E,) number of faces using each edge, and the (E, 2) edge vertices."""
+    """(E,) number of faces using each edge."""
     corner_edge = np.empty(len(mesh.loops), dtype=np.int32)
     attr = mesh.attributes.get(".corner_edge")
     if attr is not None and attr.data_type == 'INT':
         attr.data.foreach_get("value", corner_edge)
     else:
         mesh.loops.foreach_get("edge_index", corner_edge)
-    edges = np.empty(len(mesh.edges) * 2, dtype=np.int32)
-    mesh.edges.foreach_get("vertices", edges)
-    return np.bincount(corner_edge, minlength=len(mesh.edges)), edges.reshape(-1, 2)
+    return np.bincount(corner_edge, minlength=len(mesh.edges))
+
+
+def edge_vertices(mesh):
+    """(E, 2) int32 vertices of every edge (the ``.edge_verts`` attribute: 3 ms per 3M edges;
+    ``edges`` "vertices": 340 ms)."""
+    buf = np.empty(len(mesh.edges) * 2, dtype=np.int32)
+    attr = mesh.attributes.get(".edge_verts")
+    if attr is not None and attr.data_type == 'INT32_2D':
+        attr.data.foreach_get("value", buf)
+    else:
+        mesh.edges.foreach_get("vertices", buf)
+    return buf.reshape(-1, 2)
 
 
 def face_areas(positions, corner_verts, face_offsets):
@@ -295,13 +305,15 @@ class MeshFacts:
     zero_area_faces: int = None  # computed on demand (costs a pass over the faces)
 
 
-def mesh_facts(target, with_areas=False):
-    counts, edges = edge_face_counts(target.obj.data)
-    boundary = np.zeros(target.n, dtype=bool)
-    boundary[edges[counts != 2].reshape(-1)] = True
+def mesh_facts(target, with_areas=False, with_boundary=False):
+    mesh = target.obj.data
+    counts = edge_face_counts(mesh)
     has_face = np.bincount(target.corner_verts, minlength=target.n) > 0
-    boundary &= has_face
-    facts = MeshFacts(int(np.count_nonzero(counts > 2)), boundary, int(np.count_nonzero(~has_face)), has_face)
+    facts = MeshFacts(int(np.count_nonzero(counts > 2)), None, int(np.count_nonzero(~has_face)), has_face)
+    if with_boundary:
+        boundary = np.zeros(target.n, dtype=bool)
+        boundary[edge_vertices(mesh)[counts != 2].reshape(-1)] = True
+        facts.boundary_vertices = boundary & has_face
     if with_areas:
         facts.zero_area_faces = int(np.count_nonzero(face_areas(target.positions, target.corner_verts,
                                                                  target.face_offsets) == 0.0))
@@ -316,7 +328,7 @@ def nothing_to_smooth(target, params):
         return head + "Lambda and Border are both 0"
     if not (params["use_x"] or params["use_y"] or params["use_z"]):
         return head + "X, Y and Z are all disabled"
-    facts = mesh_facts(target, with_areas=True)
+    facts = mesh_facts(target, with_areas=True, with_boundary=True)
     w = np.ones(target.n) if target.weights is None else target.weights
     candidates = (w > 0) & facts.has_face
     if not candidates.any():

@@ -142,8 +142,271 @@ def section_operators(job, repeats=3):
     return [md, js]
 
 
+# --- smoothing (issue 3): noisy scan, camel Enhance family, mixed-mesh before/after ----------
+
+SMOOTH_IMAGE_WIDTH = 1600  # out/*.png; docs/images/ gets SMOOTH_DOC_WIDTH wide copies
+SMOOTH_DOC_WIDTH = 800
+SMOOTH_COLORS = {"before": (0.70, 0.71, 0.74, 1.0), "ours": (0.82, 0.63, 0.45, 1.0),
+                 "blender": (0.55, 0.68, 0.86, 1.0), "label": (0.12, 0.12, 0.12, 1.0)}
+
+
+def _sm_view(azimuth, elevation):
+    """Unit vector from the scene towards the camera, and the camera's right vector."""
+    import math
+
+    import mathutils
+
+    a, e = math.radians(azimuth), math.radians(elevation)
+    view = mathutils.Vector((math.cos(e) * math.sin(a), -math.cos(e) * math.cos(a), math.sin(e)))
+    right = mathutils.Vector((math.cos(a), math.sin(a), 0.0))
+    return view, right
+
+
+def _sm_points(job, ob):
+    """World coordinates of an object's evaluated vertices (text: its bounding box)."""
+    import numpy as np
+
+    dg = job.bpy.context.evaluated_depsgraph_get()
+    ev = ob.evaluated_get(dg)
+    if ob.type == 'MESH':
+        co = np.empty(len(ev.data.vertices) * 3)
+        ev.data.vertices.foreach_get("co", co)
+    else:
+        co = np.array([c[:] for c in ev.bound_box], dtype=np.float64)
+    M = np.array(ob.matrix_world)
+    return co.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3]
+
+
+def _sm_row(job, objects, labels, azimuth, elevation, gap=0.12):
+    """Place ``objects`` side by side across the view (left to right) with a text label under
+    each; returns the labels' objects."""
+    import math
+
+    import numpy as np
+
+    bpy = job.bpy
+    view, right = _sm_view(azimuth, elevation)
+    r = np.array(right)
+    pts = [_sm_points(job, ob) for ob in objects]
+    widths = [float(np.ptp(p @ r)) for p in pts]
+    height = max(float(np.ptp(p[:, 2])) for p in pts)
+    floor = min(float(p[:, 2].min()) for p in pts)
+    step = max(widths) * (1.0 + gap)
+    out = []
+    for k, (ob, p) in enumerate(zip(objects, pts)):
+        shift = k * step - float((p @ r).min()) - widths[k] / 2  # centre of object k at k·step
+        ob.location += right * shift
+        if labels:
+            curve = bpy.data.curves.new(f"label {labels[k]}", 'FONT')
+            curve.body = labels[k]
+            curve.size = 0.07 * height
+            curve.align_x = 'CENTER'
+            text = bpy.data.objects.new(f"label {labels[k]}", curve)
+            bpy.context.scene.collection.objects.link(text)
+            q = p + np.array(right * shift)
+            base = q.mean(axis=0)
+            text.location = (base[0], base[1], floor - 0.13 * height)
+            text.location += view * (0.6 * float(np.ptp(q @ np.array(view))))
+            text.rotation_euler = (math.radians(90.0 - elevation), 0.0, math.radians(azimuth))
+            text.color = SMOOTH_COLORS["label"]
+            out.append(text)
+    return out
+
+
+def _sm_render(job, objects, path, azimuth=-30.0, elevation=15.0, width=SMOOTH_IMAGE_WIDTH, doc_copy=None):
+    """Workbench render of ``objects`` (studio light, cavity, smooth shading, object colours)
+    through an orthographic camera framed around them, flattened onto white; the image's
+    height follows the content. ``doc_copy``: also a SMOOTH_DOC_WIDTH wide copy in docs/images/."""
+    import mathutils
+    import numpy as np
+
+    bpy = job.bpy
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    shading = scene.display.shading
+    shading.light = 'STUDIO'
+    shading.color_type = 'OBJECT'
+    shading.show_cavity = True
+    shading.cavity_type = 'WORLD'
+    scene.render.film_transparent = True
+    scene.render.image_settings.file_format = 'PNG'
+    scene.render.image_settings.color_mode = 'RGBA'
+    for cam in [o for o in bpy.data.objects if o.type == 'CAMERA']:
+        bpy.data.objects.remove(cam)
+    cam = bpy.data.objects.new("TQ camera", bpy.data.cameras.new("TQ camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.data.type = 'ORTHO'
+    view, _ = _sm_view(azimuth, elevation)
+    rot = view.to_track_quat('Z', 'Y')
+    R = np.array(rot.to_matrix())
+    for ob in objects:
+        if ob.type == 'MESH' and hasattr(ob.data, "shade_smooth"):
+            ob.data.shade_smooth()
+    P = np.vstack([_sm_points(job, ob) for ob in objects])
+    local = P @ R  # camera axes: x right, y up, z towards the viewer
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    ext_x, ext_y, depth = (float(v) for v in (hi - lo))
+    margin = 1.06
+    height = int(round(width * min(max(ext_y / ext_x, 0.2), 1.5)))
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    cam.data.ortho_scale = margin * max(ext_x, ext_y * width / height)
+    cam.location = mathutils.Vector(R @ ((lo + hi) / 2)) + view * (depth + 1.0)
+    cam.rotation_euler = rot.to_euler()
+    cam.data.clip_start = 0.01
+    cam.data.clip_end = 2 * depth + 2.0
+    scene.render.filepath = path
+    bpy.ops.render.render(write_still=True)
+    # Flatten onto white (the Workbench background depends on world settings that vary by version).
+    img = bpy.data.images.load(path, check_existing=False)
+    px = np.empty(len(img.pixels), dtype=np.float32)
+    img.pixels.foreach_get(px)
+    px = px.reshape(-1, 4)
+    alpha = px[:, 3:4]
+    px[:, :3] = px[:, :3] * alpha + (1.0 - alpha)
+    px[:, 3] = 1.0
+    img.pixels.foreach_set(px.ravel())
+    img.filepath_raw = path
+    img.file_format = 'PNG'
+    img.save()
+    written = [path]
+    if doc_copy:
+        docs = os.path.join(ROOT, "docs", "images")
+        os.makedirs(docs, exist_ok=True)
+        small = img.copy()
+        small.scale(SMOOTH_DOC_WIDTH, int(round(SMOOTH_DOC_WIDTH * height / width)))
+        small.filepath_raw = os.path.join(docs, doc_copy)
+        small.file_format = 'PNG'
+        small.save()  # (save_render would apply the view transform a second time)
+        bpy.data.images.remove(small)
+        written.append(os.path.join(docs, doc_copy))
+    bpy.data.images.remove(img)
+    return written
+
+
+def _sm_copy(job, obj, name, color):
+    dup = obj.copy()
+    dup.data = obj.data.copy()
+    dup.name = name
+    dup.color = color
+    job.bpy.context.scene.collection.objects.link(dup)
+    return dup
+
+
+def _sm_activate(job, obj):
+    bpy = job.bpy
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(False)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+
+
+def section_smooth_scan(job, model="spot_quadrangulated.obj", noise=0.25, lambda_factor=1.0, iterations=2):
+    """A noisy scan: a real model with Gaussian noise of ``noise`` × its mean edge length in every
+    coordinate, smoothed by the operator; before / after render, and the error to the clean
+    model along its normals."""
+    import numpy as np
+
+    mesh_io = job.addon("core.mesh_io")
+    obj = job.load_model(model)
+    clean, cv, fo = mesh_io.read_mesh(obj.data)
+    nxt = np.arange(len(cv)) + 1
+    nxt[fo[1:] - 1] = fo[:-1]
+    edge = float(np.linalg.norm(clean[cv] - clean[cv[nxt]], axis=1).mean())
+    normals = np.empty(len(clean) * 3, dtype=np.float32)
+    obj.data.vertex_normals.foreach_get("vector", normals)
+    normals = normals.reshape(-1, 3).astype(np.float64)
+    original = _sm_copy(job, obj, "original", SMOOTH_COLORS["before"])
+    mesh_io.write_positions(obj.data, clean + np.random.default_rng(7).normal(0.0, noise * edge, clean.shape))
+    obj.color = SMOOTH_COLORS["before"]
+    after = _sm_copy(job, obj, "smoothed", SMOOTH_COLORS["ours"])
+    _sm_activate(job, after)
+    t0 = time.perf_counter()
+    result = job.bpy.ops.object.tq_smooth(lambda_factor=lambda_factor, iterations=iterations)
+    seconds = time.perf_counter() - t0
+
+    def normal_rms(x):
+        return float(np.sqrt(np.mean(np.einsum("ij,ij->i", x - clean, normals) ** 2)))
+
+    err_noisy = normal_rms(mesh_io.read_positions(obj.data))
+    err_smooth = normal_rms(mesh_io.read_positions(after.data))
+    print(f"\n## Smoothing a noisy scan ({model}, noise σ = {noise:g} × mean edge {edge:.4g})\n")
+    print(f"object.tq_smooth λ = {lambda_factor:g}, {iterations} iterations: {sorted(result)[0]} in {seconds:.3f} s; "
+          f"RMS distance to the clean model along its normals {err_noisy:.4g} → {err_smooth:.4g} "
+          f"({err_smooth / err_noisy:.2f}×)")
+    azimuth, elevation = -55.0, 10.0
+    row = [original, obj, after]
+    labels = _sm_row(job, row, ["original", f"noise σ = {noise:g} × edge",
+                                f"TQ Smooth λ = {lambda_factor:g}, ×{iterations}"], azimuth, elevation)
+    paths = _sm_render(job, row + labels, os.path.join(job.out_dir, "smooth_scan.png"), azimuth, elevation,
+                       doc_copy="smooth_scan.png")
+    job.manifest["smooth_scan_ok"] = result == {'FINISHED'} and err_smooth < err_noisy
+    return paths
+
+
+def section_enhance_family(job, lambdas=(0.0, -30.0, -100.0, -400.0)):
+    """The camel's Enhance family (thesis Fig. 3-8): λ = 0, −30, −100, −400 side by side, volume
+    preserved (the operator's default)."""
+    bpy = job.bpy
+    base = job.load_model("camel.obj")
+    base.color = SMOOTH_COLORS["before"]
+    objs, rows = [base], []
+    for lam in lambdas[1:]:
+        ob = _sm_copy(job, base, f"camel {lam:g}", SMOOTH_COLORS["ours"])
+        _sm_activate(job, ob)
+        t0 = time.perf_counter()
+        res = bpy.ops.object.tq_enhance(lambda_factor=lam)
+        rows.append([f"{lam:g}", sorted(res)[0], f"{time.perf_counter() - t0:.3f}"])
+        objs.append(ob)
+    print("\n## Enhance family of the camel (thesis Fig. 3-8), volume preserved\n")
+    print(_markdown([["λ", "object.tq_enhance", "seconds"]] + rows))
+    azimuth, elevation = -90.0, 6.0
+    labels = _sm_row(job, objs, [f"λ = {lam:g}" for lam in lambdas], azimuth, elevation, gap=0.02)
+    paths = _sm_render(job, objs + labels, os.path.join(job.out_dir, "enhance_camel_family.png"), azimuth, elevation,
+                       doc_copy="enhance_camel_family.png")
+    job.manifest["enhance_family_ok"] = all(r[1] == "FINISHED" for r in rows)
+    return paths
+
+
+def section_smooth_mixed(job, model="mixed_faring_hybrid_open.obj", lambda_factor=2.0, lambda_border=1.0,
+                         iterations=2):
+    """Before / after on a mixed triangle / quad / n-gon model with open, jagged rims (Border
+    smooths them as curves), next to Blender's own Laplacian Smooth with the same parameters."""
+    bpy = job.bpy
+    mesh_io = job.addon("core.mesh_io")
+    obj = job.load_model(model)
+    _, _, fo = mesh_io.read_mesh(obj.data)
+    obj.color = SMOOTH_COLORS["before"]
+    ours = _sm_copy(job, obj, "ours", SMOOTH_COLORS["ours"])
+    theirs = _sm_copy(job, obj, "blender", SMOOTH_COLORS["blender"])
+    params = dict(lambda_factor=lambda_factor, lambda_border=lambda_border, iterations=iterations,
+                  use_volume_preserve=False)
+    _sm_activate(job, ours)
+    t0 = time.perf_counter()
+    result = bpy.ops.object.tq_smooth(**params)
+    seconds = time.perf_counter() - t0
+    mod = theirs.modifiers.new("Laplacian Smooth", 'LAPLACIANSMOOTH')
+    for k, v in params.items():
+        setattr(mod, k, v)
+    tris, quads, ngons = mesh_io.count_faces_by_size(fo)
+    print(f"\n## Mixed mesh ({model}: {tris} triangles, {quads} quads, {ngons} n-gons, open)\n")
+    print(f"object.tq_smooth {params}: {sorted(result)[0]} in {seconds:.3f} s "
+          "(left: original, middle: ours, right: Blender's Laplacian Smooth, same parameters)")
+    azimuth, elevation = 0.0, 12.0
+    labels = _sm_row(job, [obj, ours, theirs], ["original", "TQ Smooth", "Blender Laplacian Smooth"], azimuth,
+                     elevation)
+    paths = _sm_render(job, [obj, ours, theirs] + labels, os.path.join(job.out_dir, "smooth_mixed.png"), azimuth,
+                       elevation, doc_copy="smooth_mixed.png")
+    job.manifest["smooth_mixed_ok"] = result == {'FINISHED'}
+    return paths
+
+
 SECTIONS = (
     section_operators,
+    section_smooth_scan,
+    section_enhance_family,
+    section_smooth_mixed,
 )
 
 

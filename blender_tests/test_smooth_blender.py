@@ -19,8 +19,6 @@ Blender's solver), both through ``tqlbo.smooth`` on mesh_io arrays and through
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from smooth_support import (
     add_noise,
@@ -169,18 +167,18 @@ def _corner_weight_reference(p, faces, lam, tri_weight, quad_weight):
     """One normalized implicit step, (1 + λ) x'_i − λ Σ_j (W_ij / Σ_j W_ij) x'_j = x_i, with
     W the cotangent weights (cot/2 per triangle) of the triangles a face is made of: a
     triangle itself with ``tri_weight``; a quad's four corner triangles — its two
-    triangulations — with ``quad_weight`` each."""
+    triangulations — with ``quad_weight`` each. Dense numpy (the alternative bpy venvs have no
+    scipy; a few hundred vertices here)."""
     n = len(p)
-    rows, cols, vals = [], [], []
+    W = np.zeros((n, n))
 
     def add_triangle(t, alpha):
         for k in range(3):
             i, j, o = t[(k + 1) % 3], t[(k + 2) % 3], t[k]
             u, v = p[i] - p[o], p[j] - p[o]
             cot = np.dot(u, v) / np.linalg.norm(np.cross(u, v))
-            rows.extend((i, j))
-            cols.extend((j, i))
-            vals.extend((alpha * cot / 2,) * 2)
+            W[i, j] += alpha * cot / 2
+            W[j, i] += alpha * cot / 2
 
     for f in faces:
         if len(f) == 3:
@@ -189,10 +187,9 @@ def _corner_weight_reference(p, faces, lam, tri_weight, quad_weight):
             a, b, c, d = f
             for t in ((a, b, c), (a, c, d), (b, c, d), (b, d, a)):
                 add_triangle(t, quad_weight)
-    W = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
-    D = np.asarray(W.sum(axis=1)).ravel()
-    A = (1 + lam) * sp.identity(n) - lam * sp.diags(1 / D) @ W
-    return np.column_stack([spla.spsolve(A.tocsc(), p[:, k]) for k in range(3)])
+    D = W.sum(axis=1)
+    A = (1 + lam) * np.eye(n) - lam * W / D[:, None]
+    return np.linalg.solve(A, p)
 
 
 def test_mixed_meshes_differ_as_documented(bpy, tqlbo, mesh_io):

@@ -11,7 +11,8 @@ same after 1, 2, 3 levels of Blender's own Catmull-Clark (a SUBSURF modifier app
 volume preservation on, all axes (ours: the TQLBO operator, the default).
 
 * ours: wall time of the whole operator call ``bpy.ops.object.tq_smooth(...)`` — reading the
-  mesh into numpy, the Rust call, writing back, the report — then the same steps timed one by
+  mesh into numpy, the Rust call, writing back, the report — on a fresh topology, and once more
+  on the kept topology (what a redo-panel tweak costs); then the same steps timed one by
   one (read, topology setup = ``tqlbo.Smoother``, smoothing = assembly + solve + volume,
   write-back) to show where the time goes; plus ``tqlbo.laplacian`` alone (assembly).
 * Blender: wall time of evaluating the object with a LAPLACIANSMOOTH modifier through the
@@ -60,10 +61,25 @@ def rss_kb(field="VmRSS"):
     return 0
 
 
+def _malloc_trim():
+    """Give freed heap back to the OS, so memory freed by an earlier run is not silently reused
+    (which would hide part of the next run's peak)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 class PeakMemory:
     """Peak RSS above the starting RSS during a ``with`` block, in MB."""
 
     def __enter__(self):
+        import gc
+
+        gc.collect()
+        _malloc_trim()
         with open("/proc/self/clear_refs", "w") as fh:
             fh.write("5")  # resets VmHWM to the current RSS
         self.base = rss_kb()
@@ -169,13 +185,15 @@ def blender_modifier(bpy, obj):
 
 
 def markdown(rows):
-    head = ["mesh", "vertices", "faces", "scale", "ours (operator) s", "Blender s", "speed-up", "ours peak MB",
+    head = ["mesh", "vertices", "faces", "scale", "ours (operator) s", "ours again s", "Blender s", "speed-up",
+            "ours peak MB",
             "Blender peak MB", "max |ours − Blender| / diag"]
     out = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for r in rows:
         b = r.get("blender_s")
         out.append("| " + " | ".join([
             r["mesh"], f"{r['vertices']:,}", f"{r['faces']:,}", f"{r['scale']:g}", f"{r['ours_s']:.3f}",
+            f"{r['ours_again_s']:.3f}",
             f"{b:.2f}" if b is not None else "—",
             f"{b / r['ours_s']:.0f}×" if b is not None else "—",
             f"{r['ours_mb']:.0f}", f"{r['blender_mb']:.0f}" if b is not None else "—",
@@ -234,14 +252,20 @@ def main(argv=None):
             print(f"\n## {name}: {n:,} vertices, {f:,} faces, scaled ×{scale:g}", flush=True)
             original = read32(mesh).copy()
             diag = float(np.linalg.norm(original.max(0) - original.min(0)))
+            smoothing.forget_kept()
             t_ours, mb_ours = ours_operator(bpy, obj)
             ours = read32(mesh).copy()
-            print(f"ours: {t_ours:.3f} s, peak +{mb_ours:.0f} MB", flush=True)
+            write32(mesh, original)
+            t_again, _ = ours_operator(bpy, obj)  # a redo-panel tweak: the topology is kept
+            assert read32(mesh).tobytes() == ours.tobytes()
+            smoothing.forget_kept()
+            print(f"ours: {t_ours:.3f} s, peak +{mb_ours:.0f} MB; again on the kept topology {t_again:.3f} s", flush=True)
             write32(mesh, original)
             phases = ours_phases(bpy, tqlbo, smoothing, mesh_io, obj)
             print("ours by phase: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                                 for k, v in phases.items()), flush=True)
-            row = dict(mesh=name, vertices=n, faces=f, scale=scale, ours_s=t_ours, ours_mb=mb_ours, phases=phases)
+            row = dict(mesh=name, vertices=n, faces=f, scale=scale, ours_s=t_ours, ours_again_s=t_again, ours_mb=mb_ours,
+                       phases=phases)
             if n <= args.skip_blender_above:
                 write32(mesh, original)
                 t_b, mb_b, theirs = blender_modifier(bpy, obj)

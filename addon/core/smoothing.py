@@ -29,8 +29,9 @@ Errors meant for the report area are :class:`SmoothError`; ``tqlbo`` raises ``Me
 ``InternalError`` — :func:`native_errors` lists them for ``except`` clauses.
 """
 
+import hashlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -362,6 +363,41 @@ def warnings_for(target, report):
     return notes
 
 
+# --- kept topology ---------------------------------------------------------------------------
+
+# The last tqlbo.Smoother the operators built, by (object, operator kind): a redo-panel tweak or
+# a second run on the same topology skips the topology setup (pattern, edge table, Cholesky
+# analysis) — about a quarter of the time of a first run on big meshes. One entry only, so at
+# most one mesh's structure stays in memory; dropped when a file is loaded.
+_kept = {}
+
+
+def topology_signature(mesh, corner_verts, face_offsets):
+    """Counts and a hash of the connectivity: equal signatures mean the same topology."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(memoryview(np.ascontiguousarray(corner_verts)))
+    h.update(memoryview(np.ascontiguousarray(face_offsets)))
+    counts = f"{len(mesh.vertices)}v {len(mesh.edges)}e {len(mesh.polygons)}f {len(mesh.loops)}c"
+    return counts + " " + h.hexdigest()
+
+
+def kept_smoother(tqlbo, target, laplacian):
+    """A Smoother for ``target``'s topology: the kept one when the topology is unchanged."""
+    key = (target.obj.session_uid, laplacian)
+    signature = topology_signature(target.obj.data, target.corner_verts, target.face_offsets)
+    hit = _kept.get(key)
+    if hit is not None and hit[0] == signature:
+        return hit[1]
+    _kept.clear()
+    smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets, laplacian=laplacian)
+    _kept[key] = (signature, smoother)
+    return smoother
+
+
+def forget_kept():
+    _kept.clear()
+
+
 # --- one smoothing run, step by step ----------------------------------------------------------
 
 
@@ -387,8 +423,7 @@ class SmoothTask:
         self.seconds = 0.0
         self._ref = None
         t0 = time.perf_counter()
-        self.smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets,
-                                       laplacian=self.params["laplacian"])
+        self.smoother = kept_smoother(tqlbo, target, self.params["laplacian"])
         self.seconds += time.perf_counter() - t0
 
     @property

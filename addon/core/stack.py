@@ -59,7 +59,7 @@ RESULT_KEY = "TQ Result"
 RESULT_SLIDER = (-1.0, 2.0)
 DEBOUNCE = 0.15  # seconds a parameter must rest before the stack is evaluated
 SYNC_IN_BACKGROUND = True  # evaluate at once when there is no UI (no timers run headless)
-CACHE_SIZE = 8
+CACHE_SIZE = 4
 
 _dirty = set()  # names of objects waiting for the timer
 _last_request = [0.0]
@@ -153,9 +153,7 @@ def _digest(*buffers):
     return h.hexdigest()
 
 
-def topology_signature(mesh, corner_verts, face_offsets):
-    counts = f"{len(mesh.vertices)}v {len(mesh.edges)}e {len(mesh.polygons)}f {len(mesh.loops)}c"
-    return counts + " " + _digest(corner_verts, face_offsets)
+topology_signature = smoothing.topology_signature
 
 
 def describe_topology(signature):
@@ -434,6 +432,7 @@ def on_depsgraph_update(scene, depsgraph):
 
 @persistent
 def on_load_post(*_args):
+    smoothing.forget_kept()
     _cache.clear()
     _modes.clear()
     _dirty.clear()
@@ -473,3 +472,4 @@ def unregister_handlers():
         bpy.app.timers.unregister(flush)
     _dirty.clear()
     _cache.clear()
+    smoothing.forget_kept()

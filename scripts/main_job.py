@@ -216,7 +216,8 @@ def _sm_row(job, objects, labels, azimuth, elevation, gap=0.12):
 def _sm_render(job, objects, path, azimuth=-30.0, elevation=15.0, width=SMOOTH_IMAGE_WIDTH, doc_copy=None):
     """Workbench render of ``objects`` (studio light, cavity, smooth shading, object colours)
     through an orthographic camera framed around them, flattened onto white; the image's
-    height follows the content. ``doc_copy``: also a SMOOTH_DOC_WIDTH wide copy in docs/images/."""
+    height follows the content. ``doc_copy``: also a SMOOTH_DOC_WIDTH wide copy with that name in
+    ``<out>/docs-images/`` (the ones worth showing are copied by hand into docs/images/)."""
     import mathutils
     import numpy as np
 
@@ -272,7 +273,7 @@ def _sm_render(job, objects, path, azimuth=-30.0, elevation=15.0, width=SMOOTH_I
     img.save()
     written = [path]
     if doc_copy:
-        docs = os.path.join(ROOT, "docs", "images")
+        docs = os.path.join(job.out_dir, "docs-images")
         os.makedirs(docs, exist_ok=True)
         small = img.copy()
         small.scale(SMOOTH_DOC_WIDTH, int(round(SMOOTH_DOC_WIDTH * height / width)))

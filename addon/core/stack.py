@@ -329,7 +329,14 @@ def flush():
     for name in names:
         obj = bpy.data.objects.get(name)
         if obj is not None and has_stack(obj):
-            evaluate(obj)
+            try:
+                evaluate(obj)
+            except Exception as ex:  # a bug must not stop the other objects' updates
+                obj.tq_smooth_stack.status = f"Internal error while evaluating: {type(ex).__name__}: {ex}"
+                obj.tq_smooth_stack.status_level = 'ERROR'
+                import traceback
+
+                traceback.print_exc()
     return None
 
 

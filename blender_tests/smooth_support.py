@@ -236,3 +236,18 @@ def mean_edge_length(p, corner_verts, face_offsets):
     """Mean length of the face sides (interior edges counted twice)."""
     nxt = next_corner(face_offsets)
     return float(np.linalg.norm(p[corner_verts] - p[corner_verts[nxt]], axis=1).mean())
+
+
+def assert_same_computation(a, b, ulps=2):
+    """Two separate runs of the same smoothing, as float32, agree to a couple of float32 ulps.
+
+    tqlbo is not bit-reproducible from run to run on meshes with more than ~4096 faces: its
+    parallel reductions (the volume, CG dot products) sum in a scheduling-dependent order, so the
+    float64 results differ in the last bits and, rarely, a float32 rounding flips. Smaller meshes
+    (one chunk) are compared bit-exactly elsewhere."""
+    a = np.asarray(a, dtype=np.float32)
+    b = np.asarray(b, dtype=np.float32)
+    assert a.shape == b.shape
+    tol = ulps * np.spacing(np.maximum(np.abs(a), np.abs(b)))
+    bad = np.abs(a.astype(np.float64) - b.astype(np.float64)) > tol
+    assert not bad.any(), f"{int(bad.sum())} coordinates differ by more than {ulps} float32 ulps"

@@ -5,7 +5,7 @@ Catmull-Clark subdivision with the vertex groups carried through it."""
 import numpy as np
 import pytest
 
-from smooth_support import positions32, set_group, topology
+from smooth_support import assert_same_computation, positions32, set_group, topology
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
 
@@ -59,7 +59,7 @@ def test_keys_names_and_members(bpy, tqlbo, run_op):
     assert _key(obj, "TQ λ=0.0").tobytes() == base.tobytes(), "λ = 0 is the base shape"
     for lam in (-5.0, -100.0, -240.0):
         expect = tqlbo.smooth(base.astype(np.float64), cv, fo, lambda_factor=lam, lambda_border=0.0)
-        np.testing.assert_array_equal(_key(obj, f"TQ λ={lam:.1f}"), expect.astype(np.float32))
+        assert_same_computation(_key(obj, f"TQ λ={lam:.1f}"), expect)  # the camel: 19.5k faces
     # Inflation grows monotonically with |λ| (measured as the distance from the base).
     dist = [np.abs(_key(obj, n) - base).max() for n in names[1:]]
     assert all(b > a for a, b in zip(dist[1:], dist[2:]))

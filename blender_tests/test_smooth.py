@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from smooth_support import (
+    assert_same_computation,
     cone_volume,
     noisy_icosphere,
     noisy_quad_cube,
@@ -66,7 +67,7 @@ def test_volume_preservation_to_1e_9_and_to_float32_round_off_once_written(bpy, 
     # ... and what it writes.
     assert bpy.ops.object.tq_smooth(**params) == {'FINISHED'}
     written = positions(obj.data)
-    np.testing.assert_array_equal(written.astype(np.float32), computed.astype(np.float32))
+    assert_same_computation(written, computed)  # two runs on the camel (19.5k faces)
     bound = F32_EPS * volume_gradient_bound(computed, cv, fo)
     err = abs(cone_volume(written, cv, fo) - v0)
     assert err <= bound, (err / abs(v0), bound / abs(v0))

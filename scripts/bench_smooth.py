@@ -257,7 +257,8 @@ def main(argv=None):
             ours = read32(mesh).copy()
             write32(mesh, original)
             t_again, _ = ours_operator(bpy, obj)  # a redo-panel tweak: the topology is kept
-            assert read32(mesh).tobytes() == ours.tobytes()
+            # Same result (to round-off: tqlbo's parallel sums are not bit-reproducible run to run).
+            assert np.abs(read32(mesh) - ours).max() <= 1e-6 * diag
             smoothing.forget_kept()
             print(f"ours: {t_ours:.3f} s, peak +{mb_ours:.0f} MB; again on the kept topology {t_again:.3f} s", flush=True)
             write32(mesh, original)

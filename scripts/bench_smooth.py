@@ -187,7 +187,7 @@ def blender_modifier(bpy, obj):
 def markdown(rows):
     head = ["mesh", "vertices", "faces", "scale", "ours (operator) s", "ours again s", "Blender s", "speed-up",
             "ours peak MB",
-            "Blender peak MB", "max |ours − Blender| / diag"]
+            "Blender peak MB", "max difference / diagonal"]
     out = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
     for r in rows:
         b = r.get("blender_s")

@@ -8,18 +8,20 @@ The add-on is split by role:
                    (``diagnose``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes.
 * ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).
-* ``ui/``        — menus (and later panels) that expose the operators.
+* ``ui/``        — menus and panels that expose the operators (the TQ modifier stack panel).
+* ``properties`` — data stored in the .blend: the TQ modifier stack's parameters, and the
+                   handlers that re-evaluate it.
 * ``preferences`` — the add-on preferences (``bl_idname = __package__``).
 
 This file only registers the parts, in the order of ``_parts`` (unregistering in reverse).
 A new tool adds its module to ``_parts`` — before ``menus`` — and an entry in ``ui/menus.py``.
 """
 
-from . import preferences
-from .operators import check
-from .operators import skeleton
+from . import preferences, properties
+from .operators import check, family, skeleton, smooth
+from .operators import stack as stack_operators
 from .tools import brush_ops, brush_tool
-from .ui import menus
+from .ui import menus, stack_panel
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
@@ -28,6 +30,11 @@ _parts = (
     skeleton,
     brush_ops,
     brush_tool,
+    smooth,
+    family,
+    properties,  # the TQ modifier stack's data (and its handlers)
+    stack_operators,
+    stack_panel,
     menus,
 )
 

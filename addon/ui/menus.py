@@ -10,10 +10,14 @@ ENTRIES = (
     ("object.tq_check_mesh", "Check Mesh", 'CHECKMARK'),
     ("object.tq_skeleton", "Skeleton", 'ARMATURE_DATA'),
     ("object.tq_skeleton_preview", "Contraction Preview", 'MOD_SHRINKWRAP'),
+    ("object.tq_smooth", "Smooth", 'MOD_SMOOTH'),
+    ("object.tq_enhance", "Enhance", 'MOD_CAST'),
+    ("object.tq_shape_family", "Family of Shapes", 'SHAPEKEY_DATA'),
 )
 
-# Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian.
-PARENT_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh")
+# Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian
+# and Vertex > TQ Laplacian.
+PARENT_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh", "VIEW3D_MT_edit_mesh_vertices")
 
 
 class VIEW3D_MT_tq_laplacian(Menu):

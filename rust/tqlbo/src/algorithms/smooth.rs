@@ -71,7 +71,7 @@ use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
 const ROWS_PER_TASK: usize = 4096;
 
 /// Meshes with at least this many vertices are renumbered for locality before smoothing.
-const REORDER_MIN_VERTICES: usize = 50_000;
+const REORDER_MIN_VERTICES: usize = 200_000;
 
 /// Largest |λ| accepted. Beyond it one step already projects the mesh onto its centroid
 /// (smoothing) or doubles it about it (inflation); nothing useful remains to control.
@@ -221,7 +221,8 @@ struct Block {
     vertices: Vec<u32>,
     /// Pattern of the block.
     pattern: Arc<SymPattern>,
-    /// For each block entry, where its coefficient comes from (a Laplacian entry or an edge).
+    /// For each block entry, where its coefficient comes from (a Laplacian entry or an edge);
+    /// empty when the block is the whole Laplacian (entry `e` comes from entry `e`).
     src: Vec<u32>,
     /// Couplings to fixed vertices: (block row, global vertex, source).
     coupling: Vec<(u32, u32, u32)>,
@@ -568,6 +569,16 @@ fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
     let p = l.pattern();
     let n = p.n();
     let m = vertices.len();
+    if m == n {
+        // Every vertex is free (the common whole-mesh case): the block is the Laplacian itself.
+        return Block {
+            vertices: vertices.to_vec(),
+            pattern: p.sym_pattern(),
+            src: Vec::new(),
+            coupling: Vec::new(),
+            symbolic: std::sync::OnceLock::new(),
+        };
+    }
     let mut local = vec![u32::MAX; n];
     for (k, &v) in vertices.iter().enumerate() {
         local[v as usize] = k as u32;
@@ -640,7 +651,11 @@ fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
 fn interior_system(block: &Block, l: &Laplacian, d: &[f64], w: &[f64], lam: f64, b: &[Vec3], fixed: &[Vec3]) -> (SymMatrix, Vec<Vec3>) {
     let c = l.values();
     let mut a = SymMatrix::zeros(block.pattern.clone());
-    a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
+    if block.src.is_empty() {
+        a.values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
+    } else {
+        a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
+    }
     let mut rhs: Vec<Vec3> = vec![[0.0; 3]; block.vertices.len()];
     for (k, &v) in block.vertices.iter().enumerate() {
         let v = v as usize;

@@ -128,6 +128,8 @@ pub struct Pattern {
     /// For each entry, how many faces have it as an edge (0 for a diagonal pair or the
     /// diagonal entry; 1 on a boundary, 2 inside a manifold, ≥ 3 non-manifold; saturating).
     edge_faces: Vec<u8>,
+    /// The same structure as a solver pattern, made on first use.
+    sym: std::sync::OnceLock<std::sync::Arc<crate::solve::SymPattern>>,
 }
 
 /// Marks a gathered pair as a polygon edge (as opposed to a diagonal) during construction.
@@ -261,7 +263,7 @@ impl Pattern {
         // A diagonal entry starts where the next column group starts, so its range is empty.
         gather_ptr[nnz] = gacc as u32;
 
-        Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces }
+        Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces, sym: Default::default() }
     }
 
     /// `#V`.
@@ -364,6 +366,11 @@ impl Pattern {
             }
         }
         out
+    }
+
+    /// The pattern as a solver pattern (shared, built once), for systems `S + s·C` on all rows.
+    pub fn sym_pattern(&self) -> std::sync::Arc<crate::solve::SymPattern> {
+        self.sym.get_or_init(|| std::sync::Arc::new(crate::solve::SymPattern::from_laplacian(self))).clone()
     }
 
     /// Number of faces around each vertex (`#V`).

@@ -1,1 +1,2244 @@
-//! Laplacian deformation: bind once, re-solve for moved anchors (thesis ch. 5, eq. 5-2).
+//! Laplacian deformation: bind once, re-solve for moved anchors (thesis ch. 5, eq. 5-2;
+//! Sorkine et al. 2004; Blender's LAPLACIANDEFORM modifier by the thesis author).
+//!
+//! # The problem
+//!
+//! A [`Binding`] is built from rest positions `x₀` (`#V × 3`), the connectivity and one weight
+//! per vertex (a vertex group: weight `> 0` makes the vertex an *anchor*). It records the
+//! differential coordinates `δ = L x₀` and factors the least-squares system of eq. 5-2
+//!
+//! ```text
+//!     [ w_l √D L ]        [ w_l √D R(δ) ]
+//!     [   W_c    ]  X  ≈  [   W_c C     ]          (#V + #anchors rows, #V × 3 unknowns)
+//! ```
+//!
+//! once. [`Binding::solve`] takes the anchors' new positions `C` and re-uses the factor: a
+//! pose costs a pair of triangular solves per iteration, never a factorisation (Blender's
+//! modifier refactors the whole system every time an anchor moves). Between iterations each
+//! `δᵢ` is rotated by a rotation `Rᵢ` estimated from the previous solution, so details turn
+//! with the surface instead of staying aligned with the world axes.
+//!
+//! # Choices and why
+//!
+//! * **Which `L`.** The stiffness `C` of the selected operator (TQLBO by default), no mass:
+//!   `Cᵢ·x` is the *integrated* mean-curvature normal, in units of length like the anchor rows,
+//!   so the balance between Laplacian and soft-anchor rows does not depend on the model's scale,
+//!   and tiny or zero-area vertices cannot blow up a row (`M⁻¹C` divides by the vertex area).
+//!   Row weighting is a family `D = diag(d)`: [`RowWeighting::Stiffness`] (`d = 1`, Blender's
+//!   choice) or [`RowWeighting::Area`] (`dᵢ = M̄ / Mᵢ`, which makes `Σ dᵢ |(Cx)ᵢ − δᵢ|²` the
+//!   mesh-independent `∫|Δx − Δx₀|² dA` scaled to length units; use it on meshes whose density
+//!   varies a lot). `M⁻¹C` itself would be `dᵢ = (M̄/Mᵢ)²`: it over-weights dense regions and is
+//!   not offered.
+//! * **Normal equations + Cholesky**, with a sparse QR fallback. `AᵀA = w_l² Cᵀ D C (+ W_c²)` is
+//!   symmetric positive definite when every connected part has an anchor; LLᵀ is 2–3× cheaper
+//!   than QR and its solves are two triangular sweeps. Squaring the condition number is the
+//!   price: at bind a solve is checked on a known answer (`K z = b`, pseudo-random `z`) and if the
+//!   relative error exceeds [`ACCURACY_LIMIT`] (or Cholesky fails) the binding switches to the QR
+//!   of `A` itself ([`Method`] says which one was used).
+//! * **Displacements, not positions.** The unknown is `u = X − x₀ − t̄`, where `t̄` is the mean
+//!   anchor displacement, so the right-hand side is exactly zero for a pure translation or an
+//!   unchanged pose: those come out exact to rounding (≤ 1e-15 relative), independent of the
+//!   system's conditioning.
+//! * **Hard anchors** (default, [`AnchorMode::Hard`]) are eliminated: only the free block
+//!   `(Cᵀ D C)_FF` is factored (smaller, and anchors land exactly where the artist put them).
+//!   **Soft anchors** ([`AnchorMode::Soft`]) are weighted rows `s·wᵥ (xᵥ − cᵥ)` as in the
+//!   thesis and in Blender (Blender uses `s = 1` and ignores the weight's value).
+//! * **Rotations.** Two estimators, both giving a rotation `Rᵢ` per vertex from the previous
+//!   solution ([`Rotation`]):
+//!   - [`Rotation::TangentEdge`] — Blender's: a frame from the vertex normal and the neighbour
+//!     edge that is "most tangent" at rest, rebuilt on the deformed surface;
+//!   - [`Rotation::BestFit`] — the local step of as-rigid-as-possible (Sorkine & Alexa 2007):
+//!     `Rᵢ = argmax tr(Rᵀ Sᵢ)` over rotations, `Sᵢ = Σⱼ eᵢⱼ e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|² + nᵢ n⁰ᵢᵀ`, from the
+//!     polar decomposition of the 3×3 covariance (proper rotation, determinant fixed).
+//!   The default is [`Rotation::BestFit`]: it uses every one-ring edge instead of one, so it is
+//!   not thrown off by a single short or skewed edge, and in the tests (`tests/deform.rs`,
+//!   `rotation_estimators_compared`) it converges faster on rigid rotations and keeps the
+//!   differential coordinates better on the cactus bend; the numbers are in `docs/deform.md`.
+//! * **Degenerate and loose vertices.** A vertex without faces that is not an anchor stays where
+//!   it was. A vertex all of whose faces are degenerate has an empty Laplacian row: it is not an
+//!   unknown but *follows* its neighbours (moves by the mean displacement of its already placed
+//!   neighbours, in breadth-first order).
+//! * **Errors before work.** No anchors, every vertex an anchor, a connected part without an
+//!   anchor, non-finite data or wrong lengths are [`Error`]s with counts and a vertex to look at;
+//!   nothing is factored then.
+//!
+//! The binding is `Send + Sync` (the factor is plain data) and never changes after it is built;
+//! [`Binding::solve`] takes `&self`, so one binding can serve several threads.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use faer::linalg::solvers::SolveLstsq;
+use faer::sparse::linalg::solvers::{Qr, SymbolicQr};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::Mat;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
+use crate::mesh::{check_geometry, check_positions, Mesh};
+use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
+use crate::solve::{SquarePlan, SymMatrix, SymPattern};
+
+/// Factors with fewer entries are solved serially (the parallel sweep does not pay).
+const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
+
+/// Largest relative error of the bind-time check solve before the QR fallback is used.
+pub const ACCURACY_LIMIT: f64 = 1e-6;
+
+/// Rotation guidance is skipped when the anchors form more connected groups than this.
+pub const MAX_GUIDANCE_GROUPS: usize = 12;
+
+/// Number of previous iterates Anderson acceleration combines.
+const ANDERSON_MEMORY: usize = 5;
+
+/// Rows per parallel task.
+const CHUNK: usize = 1024;
+
+const NONE: u32 = u32::MAX;
+
+/// A 3×3 matrix, row-major (`m[row][col]`).
+pub type Mat3 = [[f64; 3]; 3];
+
+const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// How anchors enter the system.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnchorMode {
+    /// Anchors are exactly at their targets (eliminated unknowns).
+    Hard,
+    /// Anchors are least-squares rows of weight `strength · weight`.
+    Soft { strength: f64 },
+}
+
+/// How each differential coordinate is rotated between iterations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rotation {
+    /// No rotation (iterations then change nothing).
+    None,
+    /// Blender's frame from the normal and the "most tangent" rest edge.
+    TangentEdge,
+    /// Per-vertex best-fit rotation of the one-ring (ARAP local step).
+    BestFit,
+}
+
+impl Rotation {
+    /// Parses `"none"`, `"tangent_edge"` or `"best_fit"`.
+    pub fn parse(s: &str) -> Result<Rotation> {
+        match s {
+            "none" => Ok(Rotation::None),
+            "tangent_edge" => Ok(Rotation::TangentEdge),
+            "best_fit" => Ok(Rotation::BestFit),
+            _ => Err(Error::param(format!("unknown rotation {s:?}: expected \"best_fit\", \"tangent_edge\" or \"none\""))),
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Rotation::None => "none",
+            Rotation::TangentEdge => "tangent_edge",
+            Rotation::BestFit => "best_fit",
+        }
+    }
+}
+
+/// Weights of the Laplacian rows (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowWeighting {
+    /// `d = 1`: rows of the stiffness matrix (Blender).
+    Stiffness,
+    /// `dᵢ = M̄ / Mᵢ`: the area-consistent energy `∫|Δx − Δx₀|² dA`.
+    Area,
+}
+
+impl RowWeighting {
+    /// Parses `"stiffness"` or `"area"`.
+    pub fn parse(s: &str) -> Result<RowWeighting> {
+        match s {
+            "stiffness" => Ok(RowWeighting::Stiffness),
+            "area" => Ok(RowWeighting::Area),
+            _ => Err(Error::param(format!("unknown row weighting {s:?}: expected \"stiffness\" or \"area\""))),
+        }
+    }
+}
+
+/// Which factorisation to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverChoice {
+    /// Cholesky of the normal equations, QR if that is inaccurate.
+    Auto,
+    /// Cholesky only (fails instead of falling back).
+    Cholesky,
+    /// Sparse QR of the least-squares matrix.
+    Qr,
+}
+
+impl SolverChoice {
+    /// Parses `"auto"`, `"cholesky"` or `"qr"`.
+    pub fn parse(s: &str) -> Result<SolverChoice> {
+        match s {
+            "auto" => Ok(SolverChoice::Auto),
+            "cholesky" => Ok(SolverChoice::Cholesky),
+            "qr" => Ok(SolverChoice::Qr),
+            _ => Err(Error::param(format!("unknown solver {s:?}: expected \"auto\", \"cholesky\" or \"qr\""))),
+        }
+    }
+}
+
+/// The factorisation a binding uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    Cholesky,
+    Qr,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Cholesky => "cholesky",
+            Method::Qr => "qr",
+        }
+    }
+}
+
+/// Options of [`Binding::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    /// The Laplacian (default [`Kind::Tqlbo`]).
+    pub kind: Kind,
+    /// Hard (default) or soft anchors.
+    pub anchors: AnchorMode,
+    /// `w_l`, the weight of the Laplacian rows against soft anchors (default 1).
+    pub laplacian_weight: f64,
+    /// The rotation estimator (default [`Rotation::BestFit`]).
+    pub rotation: Rotation,
+    /// Row weighting (default [`RowWeighting::Stiffness`]).
+    pub weighting: RowWeighting,
+    /// Factorisation (default [`SolverChoice::Auto`]).
+    pub solver: SolverChoice,
+    /// Anderson acceleration of the rotation iterations (default on).
+    pub accelerate: bool,
+    /// Start the rotations from the anchor groups' rigid fits (default on).
+    pub guidance: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            kind: Kind::Tqlbo,
+            anchors: AnchorMode::Hard,
+            laplacian_weight: 1.0,
+            rotation: Rotation::BestFit,
+            weighting: RowWeighting::Stiffness,
+            solver: SolverChoice::Auto,
+            accelerate: true,
+            guidance: true,
+        }
+    }
+}
+
+/// What happened at bind (for reports and benchmarks).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BindInfo {
+    pub method: Method,
+    /// Number of unknown vertices (rows of the factored matrix).
+    pub unknowns: usize,
+    /// Stored entries of the normal matrix `AᵀA` (0 with a forced QR).
+    pub matrix_nnz: usize,
+    /// Entries of the Cholesky factor (0 when Cholesky was not attempted).
+    pub factor_nnz: usize,
+    /// Relative error of the bind-time check solve of the Cholesky factor (NaN if it failed).
+    pub check_error: f64,
+    /// Anchor groups used for rotation guidance (0: none).
+    pub anchor_groups: usize,
+    /// Wall time of the bind phases: operator and rest data, normal matrix, factorisation
+    /// (ordering + numeric; QR when used), check solve.
+    pub seconds: [f64; 4],
+}
+
+/// Role of each vertex in the system.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Anchor,
+    Free,
+    Follower,
+    Loose,
+}
+
+enum Factor {
+    /// Only between the struct's construction and [`Binding::factorise`].
+    Pending,
+    Cholesky(Llt),
+    Qr(Qr<u32, f64>),
+}
+
+/// A bound mesh: rest data and a kept factorisation. See the module documentation.
+pub struct Binding {
+    opts: Options,
+    n: usize,
+    n_faces: usize,
+    n_corners: usize,
+    hash: u64,
+    rest: Vec<Vec3>,
+    corner_verts: Vec<u32>,
+    face_offsets: Vec<u32>,
+    anchors: Vec<u32>,
+    anchor_w: Vec<f64>,
+    roles: Vec<Role>,
+    /// Vertex → unknown index (or NONE); unknown → vertex.
+    unknown_of: Vec<u32>,
+    unknowns: Vec<u32>,
+    /// Followers in placement order, each with the neighbours it averages.
+    follow_order: Vec<u32>,
+    follow_ptr: Vec<u32>,
+    follow_src: Vec<u32>,
+    /// The operator `C` (pattern and values) and the row weights `w_l² dᵢ`.
+    lap: Arc<Pattern>,
+    lap_values: Vec<f64>,
+    row_w: Vec<f64>,
+    /// Soft anchor row weights squared (`(s wᵥ)²`), per anchor.
+    soft_w2: Vec<f64>,
+    delta: Vec<Vec3>,
+    /// Edge neighbours (CSR) for rotations.
+    nb_ptr: Vec<u32>,
+    nb_idx: Vec<u32>,
+    /// Vertex → faces (CSR) for normals.
+    vf_ptr: Vec<u32>,
+    vf_idx: Vec<u32>,
+    rest_normals: Vec<Vec3>,
+    /// Tangent-edge estimator: the chosen neighbour and the rest frame (columns n, t, n×t).
+    tangent_nb: Vec<u32>,
+    rest_frames: Vec<Mat3>,
+    factor: Factor,
+    /// Rotation guidance from the anchor groups (None: too many groups or disabled).
+    guidance: Option<Guidance>,
+    info: BindInfo,
+}
+
+/// Anchor groups and their biharmonic weights (see [`Binding::build_guidance`]).
+struct Guidance {
+    n_groups: usize,
+    /// Anchor indices (into `Binding::anchors`) of each group, CSR.
+    member_ptr: Vec<u32>,
+    members: Vec<u32>,
+    /// `#V × n_groups`, row-major.
+    weights: Vec<f64>,
+}
+
+// The factor holds only owned plain data (Vec, Arc); keep the guarantee checked.
+const _: () = {
+    const fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<Binding>();
+};
+
+impl std::fmt::Debug for Binding {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Binding")
+            .field("vertices", &self.n)
+            .field("faces", &self.n_faces)
+            .field("anchors", &self.anchors.len())
+            .field("options", &self.opts)
+            .field("info", &self.info)
+            .finish()
+    }
+}
+
+impl Binding {
+    /// Binds `mesh` at rest positions `positions` with one anchor weight per vertex
+    /// (`> 0`: anchor). Fails with a clear message (and does no factorisation) when there is
+    /// no anchor, every vertex is an anchor, or a connected part has no anchor.
+    pub fn new(mesh: &Mesh, positions: &[Vec3], anchor_weights: &[f64], opts: Options) -> Result<Binding> {
+        check_geometry(mesh, positions)?;
+        let n = mesh.n_vertices();
+        if anchor_weights.len() != n {
+            return Err(Error::param(format!("{} anchor weights given for a mesh of {n} vertices", anchor_weights.len())));
+        }
+        if let Some(v) = anchor_weights.iter().position(|w| !w.is_finite()) {
+            return Err(Error::param(format!("anchor weight of vertex {v} is not finite ({})", anchor_weights[v])));
+        }
+        if !(opts.laplacian_weight.is_finite() && opts.laplacian_weight > 0.0) {
+            return Err(Error::param(format!("laplacian_weight must be positive and finite, got {}", opts.laplacian_weight)));
+        }
+        if let AnchorMode::Soft { strength } = opts.anchors {
+            if !(strength.is_finite() && strength > 0.0) {
+                return Err(Error::param(format!("soft anchor strength must be positive and finite, got {strength}")));
+            }
+        }
+        let anchors: Vec<u32> = (0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0).collect();
+        if anchors.is_empty() {
+            return Err(Error::param(
+                "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
+            ));
+        }
+        let n_faces = mesh.n_faces();
+        if n_faces == 0 {
+            return Err(Error::mesh("the mesh has no faces: nothing to deform"));
+        }
+
+        // Operator, its row weights and the differential coordinates.
+        let clock = std::time::Instant::now();
+        let asm = Assembler::new(mesh, opts.kind);
+        let lap = asm.assemble(mesh, positions, MassKind::Ring)?;
+        let (pattern, lap_values, mass) = lap.into_parts();
+        let mut delta = vec![[0.0; 3]; n];
+        mul_points(&pattern, &lap_values, positions, &mut delta);
+
+        // Roles.
+        let mut has_face = vec![false; n];
+        for &v in mesh.corner_verts() {
+            has_face[v as usize] = true;
+        }
+        let diag = pattern.diag();
+        let row_scale: Vec<f64> = (0..n).map(|v| -lap_values[diag[v] as usize]).collect();
+        let roles: Vec<Role> = (0..n)
+            .map(|v| {
+                if anchor_weights[v] > 0.0 {
+                    Role::Anchor
+                } else if !has_face[v] {
+                    Role::Loose
+                } else if row_scale[v] > 0.0 {
+                    Role::Free
+                } else {
+                    Role::Follower
+                }
+            })
+            .collect();
+        let n_free = roles.iter().filter(|&&r| r == Role::Free).count();
+        let n_follow = roles.iter().filter(|&&r| r == Role::Follower).count();
+        if n_free + n_follow == 0 {
+            return Err(Error::param(format!(
+                "every vertex with faces is an anchor ({} anchors of {n} vertices): nothing is left to deform; \
+                 remove some vertices from the anchor group",
+                anchors.len()
+            )));
+        }
+        check_components(&pattern, &lap_values, &roles, &row_scale)?;
+        let (follow_order, follow_ptr, follow_src) = follower_order(mesh, &roles)?;
+
+        // Row weights.
+        let wl2 = opts.laplacian_weight * opts.laplacian_weight;
+        let row_w: Vec<f64> = match opts.weighting {
+            RowWeighting::Stiffness => vec![wl2; n],
+            RowWeighting::Area => {
+                let active: Vec<f64> = mass.iter().copied().filter(|&m| m > 0.0).collect();
+                let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
+                mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }).collect()
+            }
+        };
+
+        // Unknowns.
+        let is_unknown = |r: Role| match opts.anchors {
+            AnchorMode::Hard => r == Role::Free,
+            AnchorMode::Soft { .. } => r == Role::Free || r == Role::Anchor,
+        };
+        let mut unknown_of = vec![NONE; n];
+        let mut unknowns = Vec::new();
+        for v in 0..n {
+            if is_unknown(roles[v]) {
+                unknown_of[v] = unknowns.len() as u32;
+                unknowns.push(v as u32);
+            }
+        }
+        let anchor_w: Vec<f64> = anchors.iter().map(|&a| anchor_weights[a as usize]).collect();
+        let soft_w2: Vec<f64> = match opts.anchors {
+            AnchorMode::Hard => Vec::new(),
+            AnchorMode::Soft { strength } => anchor_w.iter().map(|w| (strength * w).powi(2)).collect(),
+        };
+
+        // Rotation data.
+        let edges = Pattern::new(mesh, PairLayout::Edges);
+        let (nb_ptr, nb_idx) = neighbours(&edges);
+        drop(edges);
+        let (vf_ptr, vf_idx) = vertex_faces(mesh);
+        let corner_verts = mesh.corner_verts().to_vec();
+        let face_offsets = mesh.face_offsets().to_vec();
+        let rest_normals = vertex_normals(&corner_verts, &face_offsets, &vf_ptr, &vf_idx, positions);
+        let (tangent_nb, rest_frames) = if opts.rotation == Rotation::TangentEdge {
+            tangent_frames(positions, &rest_normals, &nb_ptr, &nb_idx)
+        } else {
+            (Vec::new(), Vec::new())
+        };
+
+        let mut b = Binding {
+            opts,
+            n,
+            n_faces,
+            n_corners: mesh.n_corners(),
+            hash: mesh.connectivity_hash(),
+            rest: positions.to_vec(),
+            corner_verts,
+            face_offsets,
+            anchors,
+            anchor_w,
+            roles,
+            unknown_of,
+            unknowns,
+            follow_order,
+            follow_ptr,
+            follow_src,
+            lap: pattern,
+            lap_values,
+            row_w,
+            soft_w2,
+            delta,
+            nb_ptr,
+            nb_idx,
+            vf_ptr,
+            vf_idx,
+            rest_normals,
+            tangent_nb,
+            rest_frames,
+            factor: Factor::Pending,
+            guidance: None,
+            info: BindInfo { method: Method::Qr, unknowns: 0, matrix_nnz: 0, factor_nnz: 0, check_error: f64::NAN, anchor_groups: 0, seconds: [0.0; 4] },
+        };
+        b.info.unknowns = b.unknowns.len();
+        b.info.seconds[0] = clock.elapsed().as_secs_f64();
+        b.factorise()?;
+        if b.opts.rotation != Rotation::None && b.opts.guidance {
+            let clock = std::time::Instant::now();
+            b.build_guidance();
+            b.info.seconds[3] += clock.elapsed().as_secs_f64();
+        }
+        b.info.anchor_groups = b.guidance.as_ref().map_or(0, |g| g.n_groups);
+        Ok(b)
+    }
+
+    fn factorise(&mut self) -> Result<()> {
+        let choice = self.opts.solver;
+        if choice != SolverChoice::Qr {
+            let clock = std::time::Instant::now();
+            let k = self.normal_matrix();
+            self.info.matrix_nnz = k.values.len();
+            self.info.seconds[1] = clock.elapsed().as_secs_f64();
+            let clock = std::time::Instant::now();
+            let llt = Llt::new(&k);
+            self.info.seconds[2] = clock.elapsed().as_secs_f64();
+            match llt {
+                Ok(ch) => {
+                    self.info.factor_nnz = ch.factor_nnz();
+                    let clock = std::time::Instant::now();
+                    let err = check_solve(&k, &ch);
+                    self.info.seconds[3] = clock.elapsed().as_secs_f64();
+                    self.info.check_error = err;
+                    if err <= ACCURACY_LIMIT || choice == SolverChoice::Cholesky {
+                        self.factor = Factor::Cholesky(ch);
+                        self.info.method = Method::Cholesky;
+                        return Ok(());
+                    }
+                }
+                Err(e) => {
+                    if choice == SolverChoice::Cholesky {
+                        return Err(e);
+                    }
+                }
+            }
+        }
+        let clock = std::time::Instant::now();
+        let a = self.lstsq_matrix()?;
+        let sym = SymbolicQr::try_new(a.symbolic()).map_err(|e| Error::solver(format!("sparse QR analysis failed: {e:?}")))?;
+        let qr = Qr::try_new_with_symbolic(sym, a.as_ref()).map_err(|e| Error::solver(format!("sparse QR failed: {e:?}")))?;
+        self.factor = Factor::Qr(qr);
+        self.info.method = Method::Qr;
+        self.info.seconds[2] += clock.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`.
+    fn normal_matrix(&self) -> SymMatrix {
+        let full_pat = Arc::new(SymPattern::from_laplacian(&self.lap));
+        let plan = SquarePlan::new(full_pat);
+        let mut full = vec![0.0; plan.product.nnz()];
+        plan.compute(&self.lap_values, Some(&self.row_w), &mut full);
+        let pr = &*plan.product;
+        // Restrict to the unknowns.
+        let nu = self.unknowns.len();
+        let cols: Vec<(Vec<u32>, Vec<f64>)> = self
+            .unknowns
+            .par_iter()
+            .map(|&v| {
+                let v = v as usize;
+                let mut idx = Vec::new();
+                let mut val = Vec::new();
+                for e in pr.col_ptr[v] as usize..pr.col_ptr[v + 1] as usize {
+                    let u = self.unknown_of[pr.row_idx[e] as usize];
+                    if u != NONE {
+                        idx.push(u);
+                        val.push(full[e]);
+                    }
+                }
+                (idx, val)
+            })
+            .collect();
+        drop(full);
+        let mut col_ptr = Vec::with_capacity(nu + 1);
+        col_ptr.push(0u32);
+        let total: usize = cols.iter().map(|c| c.0.len()).sum();
+        let mut row_idx = Vec::with_capacity(total);
+        let mut values = Vec::with_capacity(total);
+        let mut diag = Vec::with_capacity(nu);
+        for (j, (idx, val)) in cols.into_iter().enumerate() {
+            // Unknown numbering is monotone in the vertex numbering, so rows stay sorted.
+            let d = idx.binary_search(&(j as u32)).expect("diagonal present");
+            diag.push((row_idx.len() + d) as u32);
+            row_idx.extend(idx);
+            values.extend(val);
+            col_ptr.push(row_idx.len() as u32);
+        }
+        let mut k = SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values };
+        if let AnchorMode::Soft { .. } = self.opts.anchors {
+            for (a, &v) in self.anchors.iter().enumerate() {
+                let u = self.unknown_of[v as usize];
+                if u != NONE {
+                    k.add_diag(u as usize, self.soft_w2[a]);
+                }
+            }
+        }
+        k
+    }
+
+    /// `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`, CSC.
+    fn lstsq_matrix(&self) -> Result<SparseColMat<u32, f64>> {
+        let p = &*self.lap;
+        let (rp, ci) = (p.row_ptr(), p.col_idx());
+        let sq: Vec<f64> = self.row_w.iter().map(|w| w.sqrt()).collect();
+        let mut trip = Vec::new();
+        for (u, &v) in self.unknowns.iter().enumerate() {
+            let v = v as usize;
+            // Column v of C = row v (symmetric).
+            for e in rp[v] as usize..rp[v + 1] as usize {
+                let i = ci[e] as usize;
+                let val = self.lap_values[e] * sq[i];
+                if val != 0.0 {
+                    trip.push(Triplet::new(i as u32, u as u32, val));
+                }
+            }
+        }
+        let mut nrows = self.n;
+        if let AnchorMode::Soft { .. } = self.opts.anchors {
+            for (a, &v) in self.anchors.iter().enumerate() {
+                let u = self.unknown_of[v as usize];
+                trip.push(Triplet::new((self.n + a) as u32, u, self.soft_w2[a].sqrt()));
+            }
+            nrows += self.anchors.len();
+        }
+        SparseColMat::try_new_from_triplets(nrows, self.unknowns.len(), &trip)
+            .map_err(|e| Error::solver(format!("could not build the least-squares matrix: {e:?}")))
+    }
+
+    /// `#V`.
+    pub fn n_vertices(&self) -> usize {
+        self.n
+    }
+    /// `#F`.
+    pub fn n_faces(&self) -> usize {
+        self.n_faces
+    }
+    /// `#C`.
+    pub fn n_corners(&self) -> usize {
+        self.n_corners
+    }
+    /// [`Mesh::connectivity_hash`] of the bound mesh.
+    pub fn connectivity_hash(&self) -> u64 {
+        self.hash
+    }
+    /// The anchor vertices, ascending.
+    pub fn anchors(&self) -> &[u32] {
+        &self.anchors
+    }
+    /// The rest positions.
+    pub fn rest_positions(&self) -> &[Vec3] {
+        &self.rest
+    }
+    /// The differential coordinates `δ = C x₀` (rest).
+    pub fn differential_coordinates(&self) -> &[Vec3] {
+        &self.delta
+    }
+    /// The options the binding was built with.
+    pub fn options(&self) -> &Options {
+        &self.opts
+    }
+    /// Bind-time facts.
+    pub fn info(&self) -> &BindInfo {
+        &self.info
+    }
+
+    /// Checks that `mesh` is the bound topology (vertex, face and corner counts and the
+    /// connectivity hash); the message names what changed.
+    pub fn check_topology(&self, mesh: &Mesh) -> Result<()> {
+        let (n, f, c, h) = (mesh.n_vertices(), mesh.n_faces(), mesh.n_corners(), mesh.connectivity_hash());
+        if n == self.n && f == self.n_faces && c == self.n_corners && h == self.hash {
+            return Ok(());
+        }
+        let mut what = Vec::new();
+        if n != self.n {
+            what.push(format!("vertices {} → {n}", self.n));
+        }
+        if f != self.n_faces {
+            what.push(format!("faces {} → {f}", self.n_faces));
+        }
+        if c != self.n_corners {
+            what.push(format!("corners {} → {c}", self.n_corners));
+        }
+        if what.is_empty() {
+            what.push(format!("same counts ({n} vertices, {f} faces, {c} corners) but different faces (connectivity hash {:016x} → {h:016x})", self.hash));
+        }
+        Err(Error::mesh(format!("the mesh topology changed since bind ({}); bind again", what.join(", "))))
+    }
+
+    /// Positions of the whole mesh for new anchor positions (`#anchors`, in the order of
+    /// [`Binding::anchors`]), with `iterations` rotation updates after the first solve.
+    pub fn solve(&self, targets: &[Vec3], iterations: usize) -> Result<Vec<Vec3>> {
+        self.solve_from(targets, iterations, None)
+    }
+
+    /// Like [`Binding::solve`], but when `guess` (`#V` positions, e.g. the previous pose) is
+    /// given the first solve already uses rotations estimated from it: in an interactive
+    /// session one solve per update then refines the pose continuously.
+    pub fn solve_from(&self, targets: &[Vec3], iterations: usize, guess: Option<&[Vec3]>) -> Result<Vec<Vec3>> {
+        let na = self.anchors.len();
+        if targets.len() != na {
+            return Err(Error::param(format!("{} anchor positions given for {na} anchors", targets.len())));
+        }
+        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
+        if let Some(g) = guess {
+            if g.len() != self.n {
+                return Err(Error::param(format!("guess has {} positions for a mesh of {} vertices", g.len(), self.n)));
+            }
+            check_positions(g).map_err(|e| Error::param(format!("guess: {e}")))?;
+        }
+        if iterations > 1000 {
+            return Err(Error::param(format!("iterations must be at most 1000, got {iterations}")));
+        }
+
+        // Anchor displacements and their weighted mean.
+        let disp: Vec<Vec3> = self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])).collect();
+        let wsum: f64 = self.anchor_w.iter().sum();
+        let mut tbar = [0.0; 3];
+        for (d, w) in disp.iter().zip(&self.anchor_w) {
+            tbar = add(tbar, scale(*d, *w));
+        }
+        tbar = scale(tbar, 1.0 / wsum);
+        let rel: Vec<Vec3> = disp.iter().map(|d| sub(*d, tbar)).collect();
+
+        // g = −C_·A û_A (hard anchors' contribution to every row), computed once.
+        let g = self.anchor_rows(&rel);
+
+        let mut rho = vec![[0.0; 3]; self.n];
+        let rotate = self.opts.rotation != Rotation::None;
+        // First solve: rotations from the guess, else blended from the anchor groups' rigid
+        // fits, else none.
+        if rotate {
+            match guess {
+                Some(cur) => self.rotated_change(cur, &mut rho),
+                None => {
+                    if let Some(rot) = self.guided_rotations(targets) {
+                        rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
+                            let d = self.delta[i];
+                            *r = sub(mat_vec(&rot[i], d), d);
+                        });
+                    }
+                }
+            }
+        }
+        let mut u = self.solve_displacement(&rho, &g, &rel);
+        if !rotate || iterations == 0 {
+            return Ok(self.assemble(&u, tbar, targets));
+        }
+        // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
+        let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
+        let mut last = u.clone();
+        for _ in 0..iterations {
+            let x = self.assemble(&u, tbar, targets);
+            self.rotated_change(&x, &mut rho);
+            let v = self.solve_displacement(&rho, &g, &rel);
+            let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
+            last = v;
+            u = match next {
+                Some(w) => bytemuck::cast_slice(&w).to_vec(),
+                None => last.clone(),
+            };
+        }
+        Ok(self.assemble(&last, tbar, targets))
+    }
+
+    /// `g = −C_·A û_A`: the hard anchors' displacement moved to the right-hand side (zero for
+    /// soft anchors, whose targets enter through their own rows).
+    fn anchor_rows(&self, rel: &[Vec3]) -> Vec<Vec3> {
+        let mut g = vec![[0.0; 3]; self.n];
+        if self.opts.anchors == AnchorMode::Hard {
+            let mut ua = vec![[0.0; 3]; self.n];
+            for (&a, r) in self.anchors.iter().zip(rel) {
+                ua[a as usize] = *r;
+            }
+            mul_points(&self.lap, &self.lap_values, &ua, &mut g);
+            g.par_iter_mut().for_each(|x| *x = scale(*x, -1.0));
+        }
+        g
+    }
+
+    /// Initial per-vertex rotations: each anchor group's best rigid fit (Kabsch) blended with
+    /// the groups' biharmonic weights (rotation guidance in the spirit of Zayer et al. 2005).
+    /// `None` when there is no guidance or every group fit is the identity.
+    fn guided_rotations(&self, targets: &[Vec3]) -> Option<Vec<Mat3>> {
+        let gd = self.guidance.as_ref()?;
+        let ng = gd.n_groups;
+        // Kabsch fit of a set of anchors (weighted, about their centroids); None when the set
+        // does not determine a rotation (fewer than three non-collinear anchors).
+        let fit = |members: &mut dyn Iterator<Item = usize>| -> Option<Mat3> {
+            let members: Vec<usize> = members.collect();
+            let (mut c0, mut c1, mut wsum) = ([0.0; 3], [0.0; 3], 0.0);
+            for &a in &members {
+                let w = self.anchor_w[a];
+                c0 = add(c0, scale(self.rest[self.anchors[a] as usize], w));
+                c1 = add(c1, scale(targets[a], w));
+                wsum += w;
+            }
+            let (c0, c1) = (scale(c0, 1.0 / wsum), scale(c1, 1.0 / wsum));
+            let mut cov = [[0.0; 3]; 3];
+            let mut spread = [[0.0; 3]; 3];
+            for &a in &members {
+                let w = self.anchor_w[a];
+                let e0 = sub(self.rest[self.anchors[a] as usize], c0);
+                add_outer(&mut cov, scale(sub(targets[a], c1), w), e0);
+                add_outer(&mut spread, scale(e0, w), e0);
+            }
+            // The rest configuration must span a plane at least.
+            let (ev, _) = sym3_eigen(spread);
+            if !(ev[1] > 1e-12 * ev[2]) {
+                return None;
+            }
+            Some(best_rotation(&cov))
+        };
+        let global = fit(&mut (0..self.anchors.len())).unwrap_or(IDENTITY);
+        let fits: Vec<Mat3> = (0..ng)
+            .map(|g| {
+                let members = &gd.members[gd.member_ptr[g] as usize..gd.member_ptr[g + 1] as usize];
+                fit(&mut members.iter().map(|&a| a as usize)).unwrap_or(global)
+            })
+            .collect();
+        let moved = fits.iter().any(|r| (0..3).any(|i| (0..3).any(|j| (r[i][j] - IDENTITY[i][j]).abs() > 1e-12)));
+        if !moved {
+            return None;
+        }
+        let rot = (0..self.n)
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|v| {
+                let w = &gd.weights[v * ng..(v + 1) * ng];
+                let mut m = [[0.0; 3]; 3];
+                for (g, &wg) in w.iter().enumerate() {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            m[i][j] += wg * fits[g][i][j];
+                        }
+                    }
+                }
+                best_rotation(&m)
+            })
+            .collect();
+        Some(rot)
+    }
+
+    /// Anchor groups (connected sets of anchors) and their biharmonic weights: for each group
+    /// the solution of the system with that group's anchors displaced by 1 and the others by 0
+    /// (three groups per solve). The weights sum to 1 at every vertex.
+    fn build_guidance(&mut self) {
+        let na = self.anchors.len();
+        let mut anchor_index = vec![NONE; self.n];
+        for (a, &v) in self.anchors.iter().enumerate() {
+            anchor_index[v as usize] = a as u32;
+        }
+        let mut group = vec![NONE; na];
+        let mut ng = 0usize;
+        let mut stack = Vec::new();
+        for a0 in 0..na {
+            if group[a0] != NONE {
+                continue;
+            }
+            group[a0] = ng as u32;
+            stack.push(a0);
+            while let Some(a) = stack.pop() {
+                let v = self.anchors[a] as usize;
+                for &w in &self.nb_idx[self.nb_ptr[v] as usize..self.nb_ptr[v + 1] as usize] {
+                    let b = anchor_index[w as usize];
+                    if b != NONE && group[b as usize] == NONE {
+                        group[b as usize] = ng as u32;
+                        stack.push(b as usize);
+                    }
+                }
+            }
+            ng += 1;
+            if ng > MAX_GUIDANCE_GROUPS {
+                return;
+            }
+        }
+        let mut member_ptr = vec![0u32; ng + 1];
+        for &g in &group {
+            member_ptr[g as usize + 1] += 1;
+        }
+        for g in 0..ng {
+            member_ptr[g + 1] += member_ptr[g];
+        }
+        let mut fill = member_ptr[..ng].to_vec();
+        let mut members = vec![0u32; na];
+        for (a, &g) in group.iter().enumerate() {
+            members[fill[g as usize] as usize] = a as u32;
+            fill[g as usize] += 1;
+        }
+        let mut weights = vec![0.0; self.n * ng];
+        for (a, &g) in group.iter().enumerate() {
+            weights[self.anchors[a] as usize * ng + g as usize] = 1.0;
+        }
+        let zero = vec![[0.0; 3]; self.n];
+        for g0 in (0..ng).step_by(3) {
+            let rel: Vec<Vec3> = group.iter().map(|&g| std::array::from_fn(|k| if g as usize == g0 + k { 1.0 } else { 0.0 })).collect();
+            let rows = self.anchor_rows(&rel);
+            let u = self.solve_displacement(&zero, &rows, &rel);
+            for (k, &v) in self.unknowns.iter().enumerate() {
+                for c in 0..3 {
+                    if g0 + c < ng {
+                        weights[v as usize * ng + g0 + c] = u[k][c];
+                    }
+                }
+            }
+        }
+        self.guidance = Some(Guidance { n_groups: ng, member_ptr, members, weights });
+    }
+
+    /// One linear solve for the displacement of the unknowns given `ρ = Rδ − δ`.
+    fn solve_displacement(&self, rho: &[Vec3], g: &[Vec3], rel: &[Vec3]) -> Vec<Vec3> {
+        // r = D (ρ + g) per row.
+        let r: Vec<Vec3> = rho.par_iter().zip(g.par_iter()).zip(self.row_w.par_iter()).map(|((a, b), w)| scale(add(*a, *b), *w)).collect();
+        match &self.factor {
+            Factor::Pending => unreachable!("a Binding is only handed out once factorised"),
+            Factor::Cholesky(ch) => {
+                // b = (C r)_U (+ soft anchors).
+                let mut cr = vec![[0.0; 3]; self.n];
+                mul_points(&self.lap, &self.lap_values, &r, &mut cr);
+                let mut b: Vec<Vec3> = self.unknowns.par_iter().map(|&v| cr[v as usize]).collect();
+                if let AnchorMode::Soft { .. } = self.opts.anchors {
+                    for (a, &v) in self.anchors.iter().enumerate() {
+                        let u = self.unknown_of[v as usize] as usize;
+                        b[u] = add(b[u], scale(rel[a], self.soft_w2[a]));
+                    }
+                }
+                ch.solve_points(&mut b);
+                b
+            }
+            Factor::Qr(qr) => {
+                // Right-hand side rows: √w (ρ + g) / and √(soft) û_A.
+                let na = if self.soft_w2.is_empty() { 0 } else { self.anchors.len() };
+                let rows = self.n + na;
+                let mut m = Mat::<f64>::zeros(rows, 3);
+                for i in 0..self.n {
+                    let s = self.row_w[i].sqrt();
+                    let v = add(rho[i], g[i]);
+                    for k in 0..3 {
+                        m[(i, k)] = s * v[k];
+                    }
+                }
+                for a in 0..na {
+                    let s = self.soft_w2[a].sqrt();
+                    for k in 0..3 {
+                        m[(self.n + a, k)] = s * rel[a][k];
+                    }
+                }
+                qr.solve_lstsq_in_place(m.as_mut());
+                (0..self.unknowns.len()).map(|u| [m[(u, 0)], m[(u, 1)], m[(u, 2)]]).collect()
+            }
+        }
+    }
+
+    /// Full positions from the unknowns' displacement `u`.
+    fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Vec<Vec3> {
+        let mut x: Vec<Vec3> = self.rest.clone();
+        x.par_iter_mut().zip(self.unknown_of.par_iter()).zip(self.roles.par_iter()).for_each(|((xv, &uv), &role)| {
+            if uv != NONE {
+                *xv = add(add(*xv, tbar), u[uv as usize]);
+            } else if role == Role::Follower {
+                *xv = add(*xv, tbar);
+            }
+        });
+        if self.opts.anchors == AnchorMode::Hard {
+            for (&a, t) in self.anchors.iter().zip(targets) {
+                x[a as usize] = *t;
+            }
+        }
+        // Followers: mean displacement of their placed neighbours, in order.
+        for (k, &v) in self.follow_order.iter().enumerate() {
+            let src = &self.follow_src[self.follow_ptr[k] as usize..self.follow_ptr[k + 1] as usize];
+            let mut d = [0.0; 3];
+            for &s in src {
+                d = add(d, sub(x[s as usize], self.rest[s as usize]));
+            }
+            x[v as usize] = add(self.rest[v as usize], scale(d, 1.0 / src.len() as f64));
+        }
+        x
+    }
+
+    /// `ρᵢ = Rᵢ δᵢ − δᵢ` with rotations estimated from the current positions.
+    fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) {
+        let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+        rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
+            let d = self.delta[i];
+            *r = sub(mat_vec(&self.rotation_at(i, cur, &normals), d), d);
+        });
+    }
+
+    /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
+    pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
+        let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+        (0..self.n).into_par_iter().with_min_len(CHUNK).map(|i| self.rotation_at(i, cur, &normals)).collect()
+    }
+
+    #[inline]
+    fn rotation_at(&self, i: usize, cur: &[Vec3], normals: &[Vec3]) -> Mat3 {
+        match self.opts.rotation {
+            Rotation::None => IDENTITY,
+            Rotation::TangentEdge => {
+                let k = self.tangent_nb[i];
+                if k == NONE {
+                    return IDENTITY;
+                }
+                match frame(normals[i], sub(cur[k as usize], cur[i])) {
+                    Some(f) => mat_mul_bt(&f, &self.rest_frames[i]),
+                    None => IDENTITY,
+                }
+            }
+            Rotation::BestFit => {
+                let (s, e) = (self.nb_ptr[i] as usize, self.nb_ptr[i + 1] as usize);
+                if s == e {
+                    return IDENTITY;
+                }
+                let mut cov = outer(normals[i], self.rest_normals[i]);
+                let (xi, x0i) = (cur[i], self.rest[i]);
+                for &j in &self.nb_idx[s..e] {
+                    let e0 = sub(self.rest[j as usize], x0i);
+                    let l2 = norm2(e0);
+                    if l2 > 0.0 {
+                        add_outer(&mut cov, scale(sub(cur[j as usize], xi), 1.0 / l2), e0);
+                    }
+                }
+                best_rotation(&cov)
+            }
+        }
+    }
+}
+
+/// Relative error (max norm) of a solve with a known pseudo-random answer.
+fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
+    let n = k.n();
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let z: Vec<Vec3> = (0..n).map(|_| [next(), next(), next()]).collect();
+    let mut b = vec![[0.0; 3]; n];
+    k.mul_points(&z, &mut b);
+    ch.solve_points(&mut b);
+    let err = b.iter().zip(&z).fold(0.0f64, |m, (x, y)| m.max(norm(sub(*x, *y))));
+    let top = z.iter().fold(0.0f64, |m, y| m.max(norm(*y)));
+    if err.is_finite() {
+        err / top
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Every part of the operator's graph that contains a free vertex must contain an anchor.
+fn check_components(p: &Pattern, values: &[f64], roles: &[Role], row_scale: &[f64]) -> Result<()> {
+    let n = p.n();
+    let (rp, ci) = (p.row_ptr(), p.col_idx());
+    let mut comp = vec![NONE; n];
+    let mut queue = VecDeque::new();
+    let mut bad_parts = 0usize;
+    let mut bad_vertices = 0usize;
+    let mut example = None;
+    let mut n_comp = 0u32;
+    for s in 0..n {
+        if comp[s] != NONE || !matches!(roles[s], Role::Free | Role::Anchor) {
+            continue;
+        }
+        comp[s] = n_comp;
+        queue.push_back(s);
+        let (mut size, mut has_anchor, mut has_free) = (0usize, false, false);
+        while let Some(v) = queue.pop_front() {
+            size += 1;
+            has_anchor |= roles[v] == Role::Anchor;
+            has_free |= roles[v] == Role::Free;
+            for e in rp[v] as usize..rp[v + 1] as usize {
+                let w = ci[e] as usize;
+                if w == v || comp[w] != NONE || !matches!(roles[w], Role::Free | Role::Anchor) {
+                    continue;
+                }
+                // Couplings at rounding level (e.g. the diagonals of a perfect square) do not count.
+                if values[e].abs() > 1e-12 * row_scale[v].max(row_scale[w]) {
+                    comp[w] = n_comp;
+                    queue.push_back(w);
+                }
+            }
+        }
+        if has_free && !has_anchor {
+            bad_parts += 1;
+            bad_vertices += size;
+            example.get_or_insert((s, size));
+        }
+        n_comp += 1;
+    }
+    if let Some((v, size)) = example {
+        let parts = if bad_parts == 1 {
+            format!("a connected part of {size} vertices (the one containing vertex {v}) has no anchor")
+        } else {
+            format!("{bad_parts} connected parts ({bad_vertices} vertices; one contains vertex {v}) have no anchor")
+        };
+        return Err(Error::param(format!(
+            "{parts}: every connected part needs at least one anchor vertex, otherwise its position is undetermined"
+        )));
+    }
+    Ok(())
+}
+
+/// Breadth-first placement order of the followers (zero-row vertices with faces): each averages
+/// the displacement of its already placed edge neighbours.
+fn follower_order(mesh: &Mesh, roles: &[Role]) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
+    let n = roles.len();
+    let pending: Vec<usize> = (0..n).filter(|&v| roles[v] == Role::Follower).collect();
+    if pending.is_empty() {
+        return Ok((Vec::new(), vec![0], Vec::new()));
+    }
+    let edges = Pattern::new(mesh, PairLayout::Edges);
+    let (ptr, idx) = neighbours(&edges);
+    let mut placed: Vec<bool> = roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)).collect();
+    let mut order = Vec::new();
+    let mut fptr = vec![0u32];
+    let mut src = Vec::new();
+    let mut frontier: Vec<usize> = pending.clone();
+    loop {
+        let mut next = Vec::new();
+        let mut layer = Vec::new();
+        for &v in &frontier {
+            let nb: Vec<u32> = idx[ptr[v] as usize..ptr[v + 1] as usize].iter().copied().filter(|&w| placed[w as usize]).collect();
+            if nb.is_empty() {
+                next.push(v);
+            } else {
+                layer.push((v, nb));
+            }
+        }
+        if layer.is_empty() {
+            if let Some(&v) = next.first() {
+                return Err(Error::param(format!(
+                    "{} vertices (e.g. vertex {v}) touch only degenerate (zero-area) faces and are not connected to any anchor",
+                    next.len()
+                )));
+            }
+            break;
+        }
+        for (v, nb) in layer {
+            placed[v] = true;
+            order.push(v as u32);
+            src.extend(nb);
+            fptr.push(src.len() as u32);
+        }
+        if next.is_empty() {
+            break;
+        }
+        frontier = next;
+    }
+    Ok((order, fptr, src))
+}
+
+/// Off-diagonal neighbours per row of a pattern (CSR).
+fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
+    let (rp, ci, d) = (p.row_ptr(), p.col_idx(), p.diag());
+    let mut ptr = Vec::with_capacity(p.n() + 1);
+    ptr.push(0u32);
+    let mut idx = Vec::with_capacity(p.nnz() - p.n());
+    for v in 0..p.n() {
+        for e in rp[v] as usize..rp[v + 1] as usize {
+            if e != d[v] as usize {
+                idx.push(ci[e]);
+            }
+        }
+        ptr.push(idx.len() as u32);
+    }
+    (ptr, idx)
+}
+
+fn vertex_faces(mesh: &Mesh) -> (Vec<u32>, Vec<u32>) {
+    let n = mesh.n_vertices();
+    let mut ptr = vec![0u32; n + 1];
+    for &v in mesh.corner_verts() {
+        ptr[v as usize + 1] += 1;
+    }
+    for v in 0..n {
+        ptr[v + 1] += ptr[v];
+    }
+    let mut fill = ptr[..n].to_vec();
+    let mut idx = vec![0u32; mesh.n_corners()];
+    for (f, face) in mesh.faces().enumerate() {
+        for &v in face {
+            idx[fill[v as usize] as usize] = f as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    (ptr, idx)
+}
+
+/// Unit vertex normals: the sum of the incident faces' vector areas, normalised (zero when the
+/// sum vanishes).
+fn vertex_normals(cv: &[u32], fo: &[u32], vf_ptr: &[u32], vf_idx: &[u32], x: &[Vec3]) -> Vec<Vec3> {
+    let nf = fo.len() - 1;
+    let face_n: Vec<Vec3> = (0..nf)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|f| {
+            let face = &cv[fo[f] as usize..fo[f + 1] as usize];
+            let o = x[face[0] as usize];
+            let mut s = [0.0; 3];
+            for k in 1..face.len() - 1 {
+                s = add(s, cross(sub(x[face[k] as usize], o), sub(x[face[k + 1] as usize], o)));
+            }
+            s
+        })
+        .collect();
+    (0..x.len())
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|v| {
+            let mut s = [0.0; 3];
+            for &f in &vf_idx[vf_ptr[v] as usize..vf_ptr[v + 1] as usize] {
+                s = add(s, face_n[f as usize]);
+            }
+            let l = norm(s);
+            if l > 0.0 {
+                scale(s, 1.0 / l)
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect()
+}
+
+/// The orthonormal frame (columns `n`, `t`, `n × t`) of a normal and an edge projected into
+/// the tangent plane; `None` when either degenerates.
+fn frame(n: Vec3, edge: Vec3) -> Option<Mat3> {
+    if norm2(n) == 0.0 {
+        return None;
+    }
+    let t = sub(edge, scale(n, dot(edge, n)));
+    let l = norm(t);
+    if !(l > 1e-12 * norm(edge)) {
+        return None;
+    }
+    let t = scale(t, 1.0 / l);
+    let b = cross(n, t);
+    Some([[n[0], t[0], b[0]], [n[1], t[1], b[1]], [n[2], t[2], b[2]]])
+}
+
+/// Blender's choice: per vertex the neighbour whose edge is most orthogonal to the normal.
+fn tangent_frames(x: &[Vec3], normals: &[Vec3], nb_ptr: &[u32], nb_idx: &[u32]) -> (Vec<u32>, Vec<Mat3>) {
+    (0..x.len())
+        .into_par_iter()
+        .map(|i| {
+            let mut best = (NONE, f64::INFINITY);
+            for &j in &nb_idx[nb_ptr[i] as usize..nb_ptr[i + 1] as usize] {
+                let e = sub(x[j as usize], x[i]);
+                let l = norm(e);
+                if l > 0.0 {
+                    let c = (dot(e, normals[i]) / l).abs();
+                    if c < best.1 {
+                        best = (j, c);
+                    }
+                }
+            }
+            match (best.0, best.0 != NONE) {
+                (j, true) => match frame(normals[i], sub(x[j as usize], x[i])) {
+                    Some(f) => (j, f),
+                    None => (NONE, IDENTITY),
+                },
+                _ => (NONE, IDENTITY),
+            }
+        })
+        .unzip()
+}
+
+#[inline]
+fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
+    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+}
+
+/// `A Bᵀ`.
+#[inline]
+fn mat_mul_bt(a: &Mat3, b: &Mat3) -> Mat3 {
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = dot(a[i], b[j]);
+        }
+    }
+    r
+}
+
+#[inline]
+fn outer(a: Vec3, b: Vec3) -> Mat3 {
+    [scale(b, a[0]), scale(b, a[1]), scale(b, a[2])]
+}
+
+#[inline]
+fn add_outer(m: &mut Mat3, a: Vec3, b: Vec3) {
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i][j] += a[i] * b[j];
+        }
+    }
+}
+
+/// The proper rotation `R` maximising `tr(Rᵀ S)` (the rotation part of the polar
+/// decomposition of `S`, with the determinant fixed to +1 as in Kabsch's algorithm). `S` maps
+/// rest to deformed (`S = Σ e eᵀ₀`), so `R e₀ ≈ e`. Identity when `S` has rank below 2.
+pub fn best_rotation(s: &Mat3) -> Mat3 {
+    polar_newton(s).unwrap_or_else(|| best_rotation_svd(s))
+}
+
+/// The orthogonal polar factor of `S` by Newton's iteration `X ← ½(γX + γ⁻¹X⁻ᵀ)` with
+/// Higham's Frobenius scaling `γ`; quadratic convergence, typically 4–6 steps of a 3×3
+/// cofactor matrix, several times cheaper than a 3×3 eigen-decomposition. `None` when
+/// `det S ≤ 0` (the polar factor would be a reflection) or the iteration stalls; the caller then
+/// uses the SVD route with the determinant fixed.
+fn polar_newton(s: &Mat3) -> Option<Mat3> {
+    let fro = |m: &Mat3| m.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+    let scale0 = fro(s);
+    if !(scale0 > 0.0 && scale0.is_finite()) {
+        return None;
+    }
+    let mut x = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for c in 0..3 {
+            x[r][c] = s[r][c] / scale0;
+        }
+    }
+    for it in 0..20 {
+        // Cofactor matrix: cof(X) = det(X) X⁻ᵀ.
+        let cof = [cross(x[1], x[2]), cross(x[2], x[0]), cross(x[0], x[1])];
+        let det = dot(x[0], cof[0]);
+        if !(det > 1e-30) {
+            return None;
+        }
+        let inv_det = 1.0 / det;
+        let g = if it < 4 { (fro(&cof) * inv_det.abs() / fro(&x)).sqrt() } else { 1.0 };
+        let (a, b) = (0.5 * g, 0.5 * inv_det / g);
+        let mut next = [[0.0; 3]; 3];
+        let mut diff = 0.0;
+        for r in 0..3 {
+            for c in 0..3 {
+                next[r][c] = a * x[r][c] + b * cof[r][c];
+                diff += (next[r][c] - x[r][c]).powi(2);
+            }
+        }
+        x = next;
+        if diff < 1e-18 {
+            return Some(x);
+        }
+    }
+    None
+}
+
+/// [`best_rotation`] through the eigen-decomposition of `SᵀS` (handles rank 2 and reflections).
+fn best_rotation_svd(s: &Mat3) -> Mat3 {
+    // SᵀS = V Σ² Vᵀ; uₖ = S vₖ / σₖ for the two largest; the third axes are cross products, so
+    // both frames are right-handed and R = U Vᵀ is a rotation.
+    let mut sts = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            sts[i][j] = s[0][i] * s[0][j] + s[1][i] * s[1][j] + s[2][i] * s[2][j];
+        }
+    }
+    let (vals, vecs) = sym3_eigen(sts);
+    if !(vals[2] > 0.0) || !(vals[1] > 1e-20 * vals[2]) {
+        return IDENTITY;
+    }
+    let va = [vecs[0][2], vecs[1][2], vecs[2][2]];
+    let vb0 = [vecs[0][1], vecs[1][1], vecs[2][1]];
+    let vb = normalize(sub(vb0, scale(va, dot(vb0, va))));
+    let vc = cross(va, vb);
+    let ua = normalize(mat_vec(s, va));
+    let ub0 = mat_vec(s, vb);
+    let ub = normalize(sub(ub0, scale(ua, dot(ub0, ua))));
+    let uc = cross(ua, ub);
+    let mut r = outer(ua, va);
+    add_outer(&mut r, ub, vb);
+    add_outer(&mut r, uc, vc);
+    if r.iter().flatten().all(|x| x.is_finite()) {
+        r
+    } else {
+        IDENTITY
+    }
+}
+
+#[inline]
+fn normalize(v: Vec3) -> Vec3 {
+    let l = norm(v);
+    if l > 0.0 {
+        scale(v, 1.0 / l)
+    } else {
+        v
+    }
+}
+
+/// `Y = C X` on a Laplacian pattern.
+fn mul_points(p: &Pattern, values: &[f64], x: &[Vec3], y: &mut [Vec3]) {
+    let (rp, ci) = (p.row_ptr(), p.col_idx());
+    y.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(r, yr)| {
+        let mut s = [0.0; 3];
+        for e in rp[r] as usize..rp[r + 1] as usize {
+            let xc = x[ci[e] as usize];
+            let a = values[e];
+            s[0] += a * xc[0];
+            s[1] += a * xc[1];
+            s[2] += a * xc[2];
+        }
+        *yr = s;
+    });
+}
+
+/// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point iteration `u ← Φ(u)`:
+/// the next iterate combines the last `m` values of `Φ` so that the combined residual
+/// `Φ(u) − u` is smallest in the least-squares sense. A plain step is taken (and the history
+/// dropped) when the residual grows.
+struct Anderson {
+    m: usize,
+    /// Differences of residuals and of `Φ` values, newest last.
+    df: VecDeque<Vec<f64>>,
+    dg: VecDeque<Vec<f64>>,
+    prev: Option<(Vec<f64>, Vec<f64>)>,
+    best: f64,
+}
+
+impl Anderson {
+    fn new(m: usize, _len: usize) -> Anderson {
+        Anderson { m, df: VecDeque::new(), dg: VecDeque::new(), prev: None, best: f64::INFINITY }
+    }
+
+    /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
+    fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
+        let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
+        let fnorm = f.par_iter().map(|x| x * x).sum::<f64>().sqrt();
+        if let Some((pf, pg)) = self.prev.take() {
+            if fnorm > 2.0 * self.best {
+                // Diverging: restart from the plain step.
+                self.df.clear();
+                self.dg.clear();
+            } else {
+                self.df.push_back(f.par_iter().zip(pf.par_iter()).map(|(a, b)| a - b).collect());
+                self.dg.push_back(g.par_iter().zip(pg.par_iter()).map(|(a, b)| a - b).collect());
+                if self.df.len() > self.m {
+                    self.df.pop_front();
+                    self.dg.pop_front();
+                }
+            }
+        }
+        self.best = self.best.min(fnorm);
+        self.prev = Some((f.clone(), g.to_vec()));
+        let k = self.df.len();
+        if k == 0 {
+            return None;
+        }
+        // Normal equations of min ‖f − ΔF γ‖ (k ≤ m, tiny), Tikhonov-regularised.
+        let mut a = vec![vec![0.0; k]; k];
+        let mut rhs = vec![0.0; k];
+        for i in 0..k {
+            for j in 0..=i {
+                let v: f64 = self.df[i].par_iter().zip(self.df[j].par_iter()).map(|(x, y)| x * y).sum();
+                a[i][j] = v;
+                a[j][i] = v;
+            }
+            rhs[i] = self.df[i].par_iter().zip(f.par_iter()).map(|(x, y)| x * y).sum();
+        }
+        let tr: f64 = (0..k).map(|i| a[i][i]).sum();
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] += 1e-10 * tr + f64::MIN_POSITIVE;
+        }
+        let gamma = dense_spd_solve(a, rhs)?;
+        let mut out = g.to_vec();
+        for (i, gi) in gamma.iter().enumerate() {
+            let dg = &self.dg[i];
+            out.par_iter_mut().zip(dg.par_iter()).for_each(|(o, d)| *o -= gi * d);
+        }
+        if out.iter().all(|x| x.is_finite()) {
+            Some(out)
+        } else {
+            self.df.clear();
+            self.dg.clear();
+            None
+        }
+    }
+}
+
+/// Solves a small dense SPD system by Cholesky (`None` if not positive definite).
+fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for j in 0..n {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if !(d > 0.0) {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in j + 1..n {
+            let mut v = a[i][j];
+            for k in 0..j {
+                v -= a[i][k] * a[j][k];
+            }
+            a[i][j] = v / d;
+        }
+    }
+    for i in 0..n {
+        for k in 0..i {
+            b[i] -= a[i][k] * b[k];
+        }
+        b[i] /= a[i][i];
+    }
+    for i in (0..n).rev() {
+        for k in i + 1..n {
+            b[i] -= a[k][i] * b[k];
+        }
+        b[i] /= a[i][i];
+    }
+    Some(b)
+}
+
+/// Sparse `LLᵀ` of the normal matrix with our own (tree-parallel) triangular solves.
+///
+/// faer computes the fill-reducing ordering (AMD) and the supernodal numeric factor. The solves
+/// are ours: a pose needs `K⁻¹` applied to three columns, and faer's solve runs one supernode
+/// after the other on one thread. Here the supernodal elimination tree is cut into independent
+/// subtrees (balanced by their number of factor entries) that are swept in parallel; only the
+/// few supernodes above the cut (the top separators) run serially. Each supernode is handled
+/// like faer does (dense triangular block, then the off-diagonal block as a product into a
+/// contiguous buffer that is scattered once), with the right-hand side stored as points.
+struct Llt {
+    values: Vec<f64>,
+    /// `fwd[i]` = original index of permuted row `i`; `inv` its inverse.
+    fwd: Vec<u32>,
+    inv: Vec<u32>,
+    sn: Vec<Supernode>,
+    /// Off-diagonal row indices of all supernodes.
+    rows: Vec<u32>,
+    max_rows: usize,
+    max_cols: usize,
+    plan: TreePlan,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Supernode {
+    /// First column and number of columns.
+    col: u32,
+    nc: u32,
+    /// Range of its off-diagonal rows in `Llt::rows`.
+    r0: u32,
+    r1: u32,
+    /// Offset of its column-major block (`nc + rows` × `nc`) in `Llt::values`.
+    val: usize,
+}
+
+/// Independent subtrees of the supernodal tree, grouped into one bin per thread.
+#[derive(Debug, Clone, Default)]
+struct TreePlan {
+    /// Per bin, its subtrees as (range of `order`, column range).
+    bins: Vec<Vec<Subtree>>,
+    /// `0, 1, …, #supernodes − 1` (subtrees are contiguous ranges of it).
+    order: Vec<u32>,
+    /// Supernodes processed serially, ascending: above the cut, or all of them.
+    top: Vec<u32>,
+    /// Columns of the top supernodes, ascending, and the compact index of each column (NONE
+    /// when not a top column).
+    top_cols: Vec<u32>,
+    top_of: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Subtree {
+    s0: u32,
+    s1: u32,
+    c0: u32,
+    c1: u32,
+}
+
+/// Per-thread buffers of a sweep.
+struct Scratch {
+    t: [Vec<f64>; 3],
+    d: [Vec<f64>; 3],
+}
+
+impl Scratch {
+    fn new(m: usize, nc: usize) -> Scratch {
+        Scratch { t: [vec![0.0; m], vec![0.0; m], vec![0.0; m]], d: [vec![0.0; nc], vec![0.0; nc], vec![0.0; nc]] }
+    }
+}
+
+impl Llt {
+    fn new(k: &SymMatrix) -> Result<Llt> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering};
+        use faer::sparse::linalg::SupernodalThreshold;
+        let a = k.as_faer();
+        let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL, ..Default::default() };
+        let symbolic = factorize_symbolic_cholesky(a.symbolic(), faer::Side::Lower, SymmetricOrdering::Amd, params)
+            .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
+        let mut values = Vec::new();
+        values.try_reserve_exact(symbolic.len_val()).map_err(|_| Error::solver("out of memory for the Cholesky factor"))?;
+        values.resize(symbolic.len_val(), 0.0);
+        let par = faer::get_global_parallelism();
+        let mut mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
+            .map_err(|_| Error::solver("out of memory for the Cholesky workspace"))?;
+        symbolic
+            .factorize_numeric_llt(&mut values, a, faer::Side::Lower, Default::default(), par, MemStack::new(&mut mem), Default::default())
+            .map_err(|e| Error::solver(format!("the deformation system is not positive definite (sparse Cholesky failed: {e:?})")))?;
+        drop(mem);
+        let n = k.n();
+        let (fwd, inv) = match symbolic.perm() {
+            Some(p) => {
+                let (f, i) = p.arrays();
+                (f.iter().map(|&x| x as u32).collect(), i.iter().map(|&x| x as u32).collect())
+            }
+            None => ((0..n as u32).collect(), (0..n as u32).collect()),
+        };
+        let SymbolicCholeskyRaw::Supernodal(sym) = symbolic.raw() else {
+            return Err(Error::solver("internal: expected a supernodal factorisation"));
+        };
+        let ns = sym.n_supernodes();
+        let mut sn = Vec::with_capacity(ns);
+        let mut rows = Vec::new();
+        let mut max_rows = 0;
+        let mut max_cols = 0;
+        for s in 0..ns {
+            let pat = sym.supernode(s).pattern();
+            let (b, e) = (sym.supernode_begin()[s], sym.supernode_end()[s]);
+            let r0 = rows.len() as u32;
+            rows.extend_from_slice(pat);
+            max_rows = max_rows.max(pat.len());
+            max_cols = max_cols.max((e - b) as usize);
+            sn.push(Supernode { col: b, nc: e - b, r0, r1: rows.len() as u32, val: sym.col_ptr_for_val()[s] as usize });
+        }
+        let plan = TreePlan::new(&sn, &rows, n, rayon::current_num_threads(), PARALLEL_MIN_ENTRIES);
+        Ok(Llt { values, fwd, inv, sn, rows, max_rows, max_cols, plan })
+    }
+
+    fn factor_nnz(&self) -> usize {
+        self.values.len()
+    }
+
+    /// Solves `K X = B` for a point field, in place.
+    fn solve_points(&self, b: &mut [Vec3]) {
+        let n = b.len();
+        let mut x: Vec<Vec3> = self.fwd.par_iter().with_min_len(4 * CHUNK).map(|&i| b[i as usize]).collect();
+        let plan = &self.plan;
+        let scratch = || Scratch::new(self.max_rows, self.max_cols);
+        if plan.bins.is_empty() {
+            let mut sc = scratch();
+            self.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
+            self.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
+        } else {
+            let nt = plan.top_cols.len();
+            // Forward: subtrees in parallel (their updates of top rows into private buffers).
+            let bufs: Vec<Vec<Vec3>> = self
+                .split(&mut x)
+                .into_par_iter()
+                .map(|parts| {
+                    let mut buf = vec![[0.0; 3]; nt];
+                    let mut sc = scratch();
+                    for (st, xs) in parts {
+                        self.forward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &mut buf, &plan.top_of, &mut sc);
+                    }
+                    buf
+                })
+                .collect();
+            for buf in &bufs {
+                for (t, &c) in plan.top_cols.iter().enumerate() {
+                    x[c as usize] = add(x[c as usize], buf[t]);
+                }
+            }
+            // Top supernodes, serially, both sweeps.
+            let mut sc = scratch();
+            self.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
+            self.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
+            // Backward: subtrees in parallel, reading the finished top rows.
+            let top_x: Vec<Vec3> = plan.top_cols.iter().map(|&c| x[c as usize]).collect();
+            self.split(&mut x).into_par_iter().for_each(|parts| {
+                let mut sc = scratch();
+                for (st, xs) in parts {
+                    self.backward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &top_x, &plan.top_of, &mut sc);
+                }
+            });
+        }
+        b.par_iter_mut().with_min_len(4 * CHUNK).zip(self.inv.par_iter()).for_each(|(bj, &i)| *bj = x[i as usize]);
+    }
+
+    /// Splits `x` into the column ranges of each bin's subtrees.
+    fn split<'x>(&self, x: &'x mut [Vec3]) -> Vec<Vec<(Subtree, &'x mut [Vec3])>> {
+        let mut all: Vec<(usize, Subtree)> = self.plan.bins.iter().enumerate().flat_map(|(b, v)| v.iter().map(move |&st| (b, st))).collect();
+        all.sort_by_key(|(_, st)| st.c0);
+        let mut out: Vec<Vec<(Subtree, &'x mut [Vec3])>> = (0..self.plan.bins.len()).map(|_| Vec::new()).collect();
+        let mut rest = x;
+        let mut at = 0usize;
+        for (b, st) in all {
+            let (_, tail) = std::mem::take(&mut rest).split_at_mut(st.c0 as usize - at);
+            let (mine, tail) = tail.split_at_mut((st.c1 - st.c0) as usize);
+            out[b].push((st, mine));
+            rest = tail;
+            at = st.c1 as usize;
+        }
+        out
+    }
+
+    /// Forward sweeps of the supernodes `sns` (ascending) on `xs` = columns `c0..c1`; updates of
+    /// rows at or past `c1` (top rows) go to `tb` through `top_of`.
+    #[allow(clippy::too_many_arguments)]
+    fn forward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports the features the function is compiled for.
+                return unsafe { self.forward_avx512(sns, xs, c0, c1, tb, top_of, sc) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: as above.
+                return unsafe { self.forward_avx2(sns, xs, c0, c1, tb, top_of, sc) };
+            }
+        }
+        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
+    }
+
+    /// Backward sweeps of `sns` (descending order is applied here); rows at or past `c1` are
+    /// read from `tx` (the compact top rows).
+    #[allow(clippy::too_many_arguments)]
+    fn backward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports the features the function is compiled for.
+                return unsafe { self.backward_avx512(sns, xs, c0, c1, tx, top_of, sc) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: as above.
+                return unsafe { self.backward_avx2(sns, xs, c0, c1, tx, top_of, sc) };
+            }
+        }
+        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn forward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
+        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
+        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn backward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
+        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn backward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
+        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn forward_generic(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
+        for &s in sns {
+            let sn = self.sn[s as usize];
+            let nc = sn.nc as usize;
+            let pat = &self.rows[sn.r0 as usize..sn.r1 as usize];
+            let m = pat.len();
+            let nr = nc + m;
+            let vals = &self.values[sn.val..sn.val + nr * nc];
+            let first = (sn.col - c0) as usize;
+            let [d0, d1, d2] = &mut sc.d;
+            let (d0, d1, d2) = (&mut d0[..nc], &mut d1[..nc], &mut d2[..nc]);
+            for (j, x) in xs[first..first + nc].iter().enumerate() {
+                d0[j] = x[0];
+                d1[j] = x[1];
+                d2[j] = x[2];
+            }
+            // Diagonal block: L₁₁ y = x_top (column axpys).
+            for j in 0..nc {
+                let col = &vals[j * nr..j * nr + nc];
+                let inv = 1.0 / col[j];
+                let y = [d0[j] * inv, d1[j] * inv, d2[j] * inv];
+                d0[j] = y[0];
+                d1[j] = y[1];
+                d2[j] = y[2];
+                axpy3(&col[j + 1..], y, &mut d0[j + 1..], &mut d1[j + 1..], &mut d2[j + 1..]);
+            }
+            for (j, x) in xs[first..first + nc].iter_mut().enumerate() {
+                *x = [d0[j], d1[j], d2[j]];
+            }
+            if m == 0 {
+                continue;
+            }
+            // Off-diagonal block: t = L₂₁ y, four columns at a time.
+            let [t0, t1, t2] = &mut sc.t;
+            let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
+            t0.fill(0.0);
+            t1.fill(0.0);
+            t2.fill(0.0);
+            let mut j = 0;
+            while j + 4 <= nc {
+                let l = [
+                    &vals[j * nr + nc..(j + 1) * nr],
+                    &vals[(j + 1) * nr + nc..(j + 2) * nr],
+                    &vals[(j + 2) * nr + nc..(j + 3) * nr],
+                    &vals[(j + 3) * nr + nc..(j + 4) * nr],
+                ];
+                let y = [[d0[j], d0[j + 1], d0[j + 2], d0[j + 3]], [d1[j], d1[j + 1], d1[j + 2], d1[j + 3]], [d2[j], d2[j + 1], d2[j + 2], d2[j + 3]]];
+                gemv3x4(l, y, t0, t1, t2);
+                j += 4;
+            }
+            while j < nc {
+                axpy3(&vals[j * nr + nc..(j + 1) * nr], [-d0[j], -d1[j], -d2[j]], t0, t1, t2);
+                j += 1;
+            }
+            for (idx, &p) in pat.iter().enumerate() {
+                let dst = if p < c1 { &mut xs[(p - c0) as usize] } else { &mut tb[top_of[p as usize] as usize] };
+                dst[0] -= t0[idx];
+                dst[1] -= t1[idx];
+                dst[2] -= t2[idx];
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn backward_generic(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
+        for &s in sns.iter().rev() {
+            let sn = self.sn[s as usize];
+            let nc = sn.nc as usize;
+            let pat = &self.rows[sn.r0 as usize..sn.r1 as usize];
+            let m = pat.len();
+            let nr = nc + m;
+            let vals = &self.values[sn.val..sn.val + nr * nc];
+            let first = (sn.col - c0) as usize;
+            let [d0, d1, d2] = &mut sc.d;
+            let (d0, d1, d2) = (&mut d0[..nc], &mut d1[..nc], &mut d2[..nc]);
+            for (j, x) in xs[first..first + nc].iter().enumerate() {
+                d0[j] = x[0];
+                d1[j] = x[1];
+                d2[j] = x[2];
+            }
+            if m > 0 {
+                let [t0, t1, t2] = &mut sc.t;
+                let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
+                for (idx, &p) in pat.iter().enumerate() {
+                    let v = if p < c1 { xs[(p - c0) as usize] } else { tx[top_of[p as usize] as usize] };
+                    t0[idx] = v[0];
+                    t1[idx] = v[1];
+                    t2[idx] = v[2];
+                }
+                // x_top −= L₂₁ᵀ t, four columns at a time.
+                let mut j = 0;
+                while j + 4 <= nc {
+                    let l = [
+                        &vals[j * nr + nc..(j + 1) * nr],
+                        &vals[(j + 1) * nr + nc..(j + 2) * nr],
+                        &vals[(j + 2) * nr + nc..(j + 3) * nr],
+                        &vals[(j + 3) * nr + nc..(j + 4) * nr],
+                    ];
+                    let acc = dot3x4(l, t0, t1, t2);
+                    for q in 0..4 {
+                        d0[j + q] -= acc[q][0];
+                        d1[j + q] -= acc[q][1];
+                        d2[j + q] -= acc[q][2];
+                    }
+                    j += 4;
+                }
+                while j < nc {
+                    let acc = dot3(&vals[j * nr + nc..(j + 1) * nr], t0, t1, t2);
+                    d0[j] -= acc[0];
+                    d1[j] -= acc[1];
+                    d2[j] -= acc[2];
+                    j += 1;
+                }
+            }
+            // Diagonal block: L₁₁ᵀ y = x_top (column dots).
+            for j in (0..nc).rev() {
+                let col = &vals[j * nr..j * nr + nc];
+                let acc = dot3(&col[j + 1..], &d0[j + 1..], &d1[j + 1..], &d2[j + 1..]);
+                let inv = 1.0 / col[j];
+                d0[j] = (d0[j] - acc[0]) * inv;
+                d1[j] = (d1[j] - acc[1]) * inv;
+                d2[j] = (d2[j] - acc[2]) * inv;
+            }
+            for (j, x) in xs[first..first + nc].iter_mut().enumerate() {
+                *x = [d0[j], d1[j], d2[j]];
+            }
+        }
+    }
+}
+
+/// `t_k −= l · y_k` for the three coordinates.
+#[inline(always)]
+fn axpy3(l: &[f64], y: Vec3, t0: &mut [f64], t1: &mut [f64], t2: &mut [f64]) {
+    let m = l.len();
+    let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
+    for i in 0..m {
+        t0[i] -= l[i] * y[0];
+        t1[i] -= l[i] * y[1];
+        t2[i] -= l[i] * y[2];
+    }
+}
+
+/// Lanes of the unrolled reductions (independent partial sums the compiler can vectorise).
+const LANES: usize = 8;
+
+/// `(l·t0, l·t1, l·t2)`.
+#[inline(always)]
+fn dot3(l: &[f64], t0: &[f64], t1: &[f64], t2: &[f64]) -> Vec3 {
+    let m = l.len();
+    let (t0, t1, t2) = (&t0[..m], &t1[..m], &t2[..m]);
+    let (mut a0, mut a1, mut a2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    let full = m - m % LANES;
+    for i in (0..full).step_by(LANES) {
+        let lc: &[f64; LANES] = l[i..i + LANES].try_into().unwrap();
+        let u0: &[f64; LANES] = t0[i..i + LANES].try_into().unwrap();
+        let u1: &[f64; LANES] = t1[i..i + LANES].try_into().unwrap();
+        let u2: &[f64; LANES] = t2[i..i + LANES].try_into().unwrap();
+        for k in 0..LANES {
+            a0[k] += lc[k] * u0[k];
+            a1[k] += lc[k] * u1[k];
+            a2[k] += lc[k] * u2[k];
+        }
+    }
+    let mut out = [hsum(&a0), hsum(&a1), hsum(&a2)];
+    for i in full..m {
+        out[0] += l[i] * t0[i];
+        out[1] += l[i] * t1[i];
+        out[2] += l[i] * t2[i];
+    }
+    out
+}
+
+#[inline(always)]
+fn hsum(a: &[f64; LANES]) -> f64 {
+    ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]))
+}
+
+/// [`dot3`] for four columns at once (the right-hand side is loaded once).
+#[inline(always)]
+fn dot3x4(l: [&[f64]; 4], t0: &[f64], t1: &[f64], t2: &[f64]) -> [Vec3; 4] {
+    let m = t0.len();
+    let (t1, t2) = (&t1[..m], &t2[..m]);
+    let l = [&l[0][..m], &l[1][..m], &l[2][..m], &l[3][..m]];
+    let mut acc = [[0.0f64; LANES]; 12];
+    let full = m - m % LANES;
+    for i in (0..full).step_by(LANES) {
+        let u0: &[f64; LANES] = t0[i..i + LANES].try_into().unwrap();
+        let u1: &[f64; LANES] = t1[i..i + LANES].try_into().unwrap();
+        let u2: &[f64; LANES] = t2[i..i + LANES].try_into().unwrap();
+        for q in 0..4 {
+            let lc: &[f64; LANES] = l[q][i..i + LANES].try_into().unwrap();
+            for k in 0..LANES {
+                acc[3 * q][k] += lc[k] * u0[k];
+                acc[3 * q + 1][k] += lc[k] * u1[k];
+                acc[3 * q + 2][k] += lc[k] * u2[k];
+            }
+        }
+    }
+    let mut out = [[0.0; 3]; 4];
+    for q in 0..4 {
+        out[q] = [hsum(&acc[3 * q]), hsum(&acc[3 * q + 1]), hsum(&acc[3 * q + 2])];
+        for i in full..m {
+            out[q][0] += l[q][i] * t0[i];
+            out[q][1] += l[q][i] * t1[i];
+            out[q][2] += l[q][i] * t2[i];
+        }
+    }
+    out
+}
+
+/// `t_k += Σ_q l_q · y_k[q]` for four columns (forward off-diagonal product).
+#[inline(always)]
+fn gemv3x4(l: [&[f64]; 4], y: [[f64; 4]; 3], t0: &mut [f64], t1: &mut [f64], t2: &mut [f64]) {
+    let m = t0.len();
+    let (t1, t2) = (&mut t1[..m], &mut t2[..m]);
+    let l = [&l[0][..m], &l[1][..m], &l[2][..m], &l[3][..m]];
+    let full = m - m % LANES;
+    for i in (0..full).step_by(LANES) {
+        let l0: &[f64; LANES] = l[0][i..i + LANES].try_into().unwrap();
+        let l1: &[f64; LANES] = l[1][i..i + LANES].try_into().unwrap();
+        let l2: &[f64; LANES] = l[2][i..i + LANES].try_into().unwrap();
+        let l3: &[f64; LANES] = l[3][i..i + LANES].try_into().unwrap();
+        let u0: &mut [f64; LANES] = (&mut t0[i..i + LANES]).try_into().unwrap();
+        for k in 0..LANES {
+            u0[k] += l0[k] * y[0][0] + l1[k] * y[0][1] + l2[k] * y[0][2] + l3[k] * y[0][3];
+        }
+        let u1: &mut [f64; LANES] = (&mut t1[i..i + LANES]).try_into().unwrap();
+        for k in 0..LANES {
+            u1[k] += l0[k] * y[1][0] + l1[k] * y[1][1] + l2[k] * y[1][2] + l3[k] * y[1][3];
+        }
+        let u2: &mut [f64; LANES] = (&mut t2[i..i + LANES]).try_into().unwrap();
+        for k in 0..LANES {
+            u2[k] += l0[k] * y[2][0] + l1[k] * y[2][1] + l2[k] * y[2][2] + l3[k] * y[2][3];
+        }
+    }
+    for i in full..m {
+        let (a, b, c, d) = (l[0][i], l[1][i], l[2][i], l[3][i]);
+        t0[i] += a * y[0][0] + b * y[0][1] + c * y[0][2] + d * y[0][3];
+        t1[i] += a * y[1][0] + b * y[1][1] + c * y[1][2] + d * y[1][3];
+        t2[i] += a * y[2][0] + b * y[2][1] + c * y[2][2] + d * y[2][3];
+    }
+}
+
+impl TreePlan {
+    /// Cuts the supernodal tree into subtrees for `threads` workers (serial plan when that does
+    /// not pay: one thread, a small factor, or a numbering that is not a postorder).
+    fn new(sn: &[Supernode], rows: &[u32], n: usize, threads: usize, min_entries: u64) -> TreePlan {
+        let ns = sn.len();
+        let work: Vec<u64> = sn.iter().map(|s| s.nc as u64 * (s.nc as u64 + (s.r1 - s.r0) as u64)).collect();
+        let total: u64 = work.iter().sum();
+        let serial = TreePlan { top_of: vec![NONE; n], top: (0..ns as u32).collect(), ..Default::default() };
+        if threads < 2 || total < min_entries {
+            return serial;
+        }
+        let mut sn_of_col = vec![0u32; n];
+        for (s, x) in sn.iter().enumerate() {
+            sn_of_col[x.col as usize..(x.col + x.nc) as usize].iter_mut().for_each(|c| *c = s as u32);
+        }
+        let mut parent = vec![NONE; ns];
+        let mut children: Vec<Vec<u32>> = vec![Vec::new(); ns];
+        for (s, x) in sn.iter().enumerate() {
+            if x.r1 > x.r0 {
+                let p = sn_of_col[rows[x.r0 as usize] as usize];
+                parent[s] = p;
+                children[p as usize].push(s as u32);
+            }
+        }
+        // Subtree work and first descendant; a postorder has contiguous subtrees.
+        let mut sub = work.clone();
+        let mut first: Vec<u32> = (0..ns as u32).collect();
+        let mut count = vec![1u32; ns];
+        for s in 0..ns {
+            let p = parent[s];
+            if p != NONE {
+                if (p as usize) <= s {
+                    return serial;
+                }
+                let p = p as usize;
+                sub[p] += sub[s];
+                first[p] = first[p].min(first[s]);
+                count[p] += count[s];
+            }
+        }
+        if (0..ns).any(|s| s as u32 - first[s] + 1 != count[s]) {
+            return serial;
+        }
+        // Greedy cut: split the heaviest subtree until all are small or the top gets heavy.
+        let mut roots: Vec<u32> = (0..ns as u32).filter(|&s| parent[s as usize] == NONE).collect();
+        let mut top = Vec::new();
+        let mut top_work = 0u64;
+        let target = total / (4 * threads as u64);
+        loop {
+            let Some((i, &r)) = roots.iter().enumerate().max_by_key(|(_, &r)| sub[r as usize]) else { break };
+            if sub[r as usize] <= target || top_work + work[r as usize] > total / 5 {
+                break;
+            }
+            roots.swap_remove(i);
+            top.push(r);
+            top_work += work[r as usize];
+            roots.extend_from_slice(&children[r as usize]);
+        }
+        if top.is_empty() && roots.len() < 2 {
+            return serial;
+        }
+        // Longest-processing-time assignment of subtrees to bins.
+        roots.sort_by_key(|&r| std::cmp::Reverse(sub[r as usize]));
+        let mut bins: Vec<Vec<Subtree>> = vec![Vec::new(); threads];
+        let mut load = vec![0u64; threads];
+        for r in roots {
+            let b = (0..threads).min_by_key(|&b| load[b]).unwrap();
+            load[b] += sub[r as usize];
+            let s0 = first[r as usize];
+            let c0 = sn[s0 as usize].col;
+            let c1 = sn[r as usize].col + sn[r as usize].nc;
+            bins[b].push(Subtree { s0, s1: r + 1, c0, c1 });
+        }
+        bins.retain(|b| !b.is_empty());
+        top.sort_unstable();
+        let mut top_cols = Vec::new();
+        for &s in &top {
+            let x = sn[s as usize];
+            top_cols.extend(x.col..x.col + x.nc);
+        }
+        top_cols.sort_unstable();
+        let mut top_of = vec![NONE; n];
+        for (t, &c) in top_cols.iter().enumerate() {
+            top_of[c as usize] = t as u32;
+        }
+        TreePlan { bins, order: (0..ns as u32).collect(), top, top_cols, top_of }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rot(axis: Vec3, angle: f64) -> Mat3 {
+        let a = normalize(axis);
+        let (s, c) = angle.sin_cos();
+        let k = [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]];
+        let mut r = IDENTITY;
+        for i in 0..3 {
+            for j in 0..3 {
+                let kk: f64 = (0..3).map(|m| k[i][m] * k[m][j]).sum();
+                r[i][j] += s * k[i][j] + (1.0 - c) * kk;
+            }
+        }
+        r
+    }
+
+    /// `(L² + εI)` of an `m × m` grid graph Laplacian: SPD, 2-ring pattern like the real system.
+    fn grid_bilaplacian(m: usize) -> SymMatrix {
+        let n = m * m;
+        let id = |i: usize, j: usize| i * m + j;
+        let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        for i in 0..m {
+            for j in 0..m {
+                let mut nb = Vec::new();
+                if i > 0 { nb.push(id(i - 1, j)); }
+                if i + 1 < m { nb.push(id(i + 1, j)); }
+                if j > 0 { nb.push(id(i, j - 1)); }
+                if j + 1 < m { nb.push(id(i, j + 1)); }
+                lap[id(i, j)].push((id(i, j), -(nb.len() as f64)));
+                for w in nb { lap[id(i, j)].push((w, 1.0)); }
+            }
+        }
+        let mut dense = std::collections::BTreeMap::new();
+        for r in 0..n {
+            for &(k, a) in &lap[r] {
+                for &(c, b) in &lap[k] {
+                    *dense.entry((c, r)).or_insert(0.0) += a * b;
+                }
+            }
+            *dense.entry((r, r)).or_insert(0.0) += 1e-3;
+        }
+        let pairs: Vec<(u32, u32)> = dense.keys().filter(|(i, j)| i < j).map(|&(i, j)| (i as u32, j as u32)).collect();
+        let (pat, _) = SymPattern::from_pairs(n, &pairs);
+        let pat = Arc::new(pat);
+        let mut k = SymMatrix::zeros(pat.clone());
+        for (&(i, j), &v) in &dense {
+            let e = pat.find(i, j).unwrap();
+            k.values[e] = v;
+        }
+        k
+    }
+
+    #[test]
+    fn tree_parallel_solve_matches_faer() {
+        use faer::linalg::solvers::Solve;
+        let k = grid_bilaplacian(60);
+        let n = k.n();
+        let b: Vec<Vec3> = (0..n).map(|i| [(i % 7) as f64 - 3.0, (i % 3) as f64, ((i * 13) % 11) as f64 * 0.1]).collect();
+        let reference = {
+            let llt = faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(
+                faer::sparse::linalg::solvers::SymbolicLlt::try_new(k.as_faer().symbolic(), faer::Side::Lower).unwrap(),
+                k.as_faer(),
+                faer::Side::Lower,
+            )
+            .unwrap();
+            let mut m = Mat::<f64>::from_fn(n, 3, |i, j| b[i][j]);
+            llt.solve_in_place(m.as_mut());
+            m
+        };
+        let mut llt = Llt::new(&k).unwrap();
+        for threads in [1, 2, 3, 8] {
+            llt.plan = TreePlan::new(&llt.sn, &llt.rows, n, threads, 0);
+            if threads > 1 {
+                assert!(!llt.plan.bins.is_empty(), "no parallel plan for {threads} threads");
+                assert!(llt.plan.top.len() < llt.sn.len());
+            }
+            let mut x = b.clone();
+            llt.solve_points(&mut x);
+            let top = (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| reference[(i, c)].abs()).fold(0.0, f64::max);
+            let err = (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| (x[i][c] - reference[(i, c)]).abs()).fold(0.0, f64::max);
+            assert!(err <= 1e-10 * top, "{threads} threads: error {err:e} (top {top:e})");
+        }
+    }
+
+    #[test]
+    fn newton_polar_matches_the_svd_route() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let r = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
+            // A rotation times a random SPD stretch.
+            let a = [[rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()]];
+            let mut p = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    p[i][j] = (0..3).map(|k| a[k][i] * a[k][j]).sum::<f64>() + if i == j { 0.3 } else { 0.0 };
+                }
+            }
+            let mut s = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    s[i][j] = (0..3).map(|k| r[i][k] * p[k][j]).sum();
+                }
+            }
+            let newton = polar_newton(&s).expect("det > 0");
+            let svd = best_rotation_svd(&s);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((newton[i][j] - r[i][j]).abs() < 1e-9, "{newton:?} vs {r:?}");
+                    assert!((svd[i][j] - r[i][j]).abs() < 1e-9, "{svd:?} vs {r:?}");
+                }
+            }
+        }
+        // A reflection: Newton declines, the SVD route returns a proper rotation.
+        let refl = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
+        assert!(polar_newton(&refl).is_none());
+    }
+
+    #[test]
+    fn best_rotation_recovers_rotations_even_from_planar_rings() {
+        let r = rot([0.3, -1.0, 0.5], 2.4);
+        // Planar edge set (rank 2 covariance) and a full one.
+        for edges in [vec![[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [-1.0, -1.0, 0.0]], vec![[1.0, 0.2, 0.1], [0.0, 1.0, 0.3], [0.2, 0.1, 1.0]]] {
+            let mut s = [[0.0; 3]; 3];
+            for e in &edges {
+                add_outer(&mut s, mat_vec(&r, *e), *e);
+            }
+            let got = best_rotation(&s);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((got[i][j] - r[i][j]).abs() < 1e-12, "{got:?} vs {r:?}");
+                }
+            }
+        }
+        // A reflection-only covariance still yields a proper rotation.
+        let s = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.5]];
+        let got = best_rotation(&s);
+        let det = dot(got[0], cross(got[1], got[2]));
+        assert!((det - 1.0).abs() < 1e-12);
+    }
+}

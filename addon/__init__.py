@@ -15,13 +15,21 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 """
 
 from . import preferences
+from .deform import handlers as deform_handlers
+from .deform import props as deform_props
 from .operators import check
+from .operators import deform
+from .ui import deform as deform_ui
 from .ui import menus
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
     preferences,
     check,
+    deform_props,
+    deform,
+    deform_ui,
+    deform_handlers,
     menus,
 )
 

@@ -8,6 +8,10 @@ from bpy.types import Menu
 # Drawn in this order; an operator whose poll fails is shown greyed out with its reason.
 ENTRIES = (
     ("object.tq_check_mesh", "Check Mesh", 'CHECKMARK'),
+    ("object.tq_deform_bind", "Bind Deform", 'LINKED'),
+    ("object.tq_deform_update", "Update Deform Pose", 'FILE_REFRESH'),
+    ("object.tq_deform_bake", "Bake Deform Pose", 'SHAPEKEY_DATA'),
+    ("object.tq_deform_unbind", "Unbind Deform", 'UNLINKED'),
 )
 
 # Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian.

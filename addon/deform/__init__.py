@@ -1,0 +1,23 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Laplacian Deform in Blender: bind once, pose live.
+
+Python cannot add a modifier type, so the deformation is a *bound mesh* plus handlers:
+
+* ``props``    — the per-object settings and bind record (``Object.tq_deform``, saved in the
+                 .blend) and the handle list;
+* ``session``  — the worker: bind / unbind / bake, the in-memory cache of native bindings
+                 (rebuilt from the saved rest data on first use after loading a file or an undo),
+                 the two live paths (Edit Mode anchors, handle empties) and the topology checks;
+* ``handlers`` — ``depsgraph_update_post``, ``frame_change_post``, ``load_post`` and
+                 ``undo_post``/``redo_post`` hooks and the idle "settle" timer.
+
+Per-vertex rest data lives on the mesh as attributes (saved with the file):
+
+==================== ======== ====================================================
+``tq_deform_rest``   FLOAT3   rest positions the binding was built from
+``tq_deform_weight`` FLOAT    anchor weights (the vertex group at bind time)
+``tq_deform_handle`` INT      for anchors: index of the handle that drives it, else -1
+``tq_deform_base``   FLOAT3   anchor positions the handles move from (rest at bind,
+                              re-based after an Edit Mode session)
+==================== ======== ====================================================
+"""

@@ -1,0 +1,179 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Laplacian Deform operators: Bind, Unbind, Update Pose, Bake Pose.
+
+Thin: each ``execute`` checks the context, calls ``deform.session`` (imported lazily) and turns
+its ``DeformError`` into an error report with ``{'CANCELLED'}`` — the object is then unchanged.
+Posing itself is live (``deform.handlers``); *Update Pose* is the same solve behind
+``execute()``, for scripts, headless runs and when *Live* is off.
+"""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.types import Operator
+
+from ..core import checks
+from ..deform.props import ANCHOR_ITEMS, LAPLACIAN_ITEMS, ROTATION_ITEMS
+
+
+def _poll_bound(cls, context, modes=('OBJECT',), bound=True):
+    if not checks.poll_active_mesh(cls, context, modes):
+        return False
+    if bound and not context.active_object.tq_deform.bound:
+        cls.poll_message_set("The active object is not bound (Bind it first)")
+        return False
+    return True
+
+
+def _vertex_groups(self, context):
+    obj = context.active_object
+    groups = obj.vertex_groups if obj is not None else ()
+    return [(g.name, g.name, f"Anchors: the vertices of '{g.name}' with weight > 0") for g in groups] or [
+        ('', "(no vertex groups)", "Add a vertex group with the anchor vertices")]
+
+
+class OBJECT_OT_tq_deform_bind(Operator):
+    """Bind the mesh for Laplacian deformation: the vertices of the vertex group are the anchors;
+    moving them (in Edit Mode or with the handles) poses the rest of the mesh"""
+
+    bl_idname = "object.tq_deform_bind"
+    bl_label = "TQ Laplacian: Bind Deform"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    vertex_group: StringProperty(
+        name="Anchors", description="Vertex group of the anchors (weight > 0); empty: the active group",
+        options={'SKIP_SAVE'})
+    iterations: IntProperty(name="Iterations", default=2, min=0, max=50,
+                            description="Rotation updates after the first solve of each pose")
+    rotation: EnumProperty(name="Rotation", items=ROTATION_ITEMS, default='best_fit')
+    anchors: EnumProperty(name="Anchor Mode", items=ANCHOR_ITEMS, default='hard')
+    laplacian: EnumProperty(name="Laplacian", items=LAPLACIAN_ITEMS, default='tqlbo')
+    handles: BoolProperty(
+        name="Create Handles", default=True,
+        description="An empty per connected group of anchors: move, rotate or animate it (or parent it to a bone) "
+                    "to pose the mesh in Object Mode")
+
+    @classmethod
+    def poll(cls, context):
+        if not checks.poll_active_mesh(cls, context, ('OBJECT',)):
+            return False
+        if len(context.active_object.vertex_groups) == 0:
+            cls.poll_message_set("Add a vertex group with the anchor vertices first")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        obj = context.active_object
+        if not self.vertex_group:
+            self.vertex_group = obj.tq_deform.vertex_group or (obj.vertex_groups.active.name if obj.vertex_groups.active else "")
+        return self.execute(context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop_search(self, "vertex_group", context.active_object, "vertex_groups")
+        for name in ("iterations", "rotation", "anchors", "laplacian", "handles"):
+            layout.prop(self, name)
+
+    def execute(self, context):
+        from ..deform import handlers, session
+
+        obj = context.active_object
+        group = self.vertex_group or (obj.vertex_groups.active.name if obj.vertex_groups.active else "")
+        try:
+            message = session.bind(obj, group, iterations=self.iterations, rotation=self.rotation,
+                                   anchors=self.anchors, laplacian=self.laplacian, handles=self.handles)
+        except session.DeformError as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        handlers.mark_dirty()
+        self.report({'INFO'}, message)
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_deform_unbind(Operator):
+    """Remove the Laplacian Deform binding (and its handles)"""
+
+    bl_idname = "object.tq_deform_unbind"
+    bl_label = "TQ Laplacian: Unbind Deform"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    restore: BoolProperty(name="Restore Rest Shape", default=True,
+                          description="Put the mesh back in the shape it had when it was bound")
+    delete_handles: BoolProperty(name="Delete Handles", default=True)
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_bound(cls, context)
+
+    def execute(self, context):
+        from ..deform import handlers, session
+
+        obj = context.active_object
+        session.unbind(obj, restore=self.restore, delete_handles=self.delete_handles)
+        handlers.mark_dirty()
+        self.report({'INFO'}, f"Unbound '{obj.name}'" + (" (rest shape restored)" if self.restore else ""))
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_deform_update(Operator):
+    """Solve the pose now from the current anchors (Edit Mode) or handles, with the full iteration count"""
+
+    bl_idname = "object.tq_deform_update"
+    bl_label = "TQ Laplacian: Update Pose"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_bound(cls, context, modes=('OBJECT', 'EDIT'))
+
+    def execute(self, context):
+        from ..deform import session
+
+        obj = context.active_object
+        try:
+            ms = session.update(obj, context.evaluated_depsgraph_get(), live=False, force=True)
+        except session.DeformError as ex:
+            session.set_error(obj, str(ex))
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        t = session.timings(obj)
+        self.report({'INFO'}, f"Posed '{obj.name}': solve {ms:.1f} ms ({t.get('iterations')} iterations), "
+                              f"write {t.get('write_ms', 0):.1f} ms")
+        return {'FINISHED'}
+
+
+class OBJECT_OT_tq_deform_bake(Operator):
+    """Store the current pose as a shape key (over a Basis holding the rest shape) and unbind"""
+
+    bl_idname = "object.tq_deform_bake"
+    bl_label = "TQ Laplacian: Bake Pose to Shape Key"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    name: StringProperty(name="Shape Key", default="Pose")
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_bound(cls, context)
+
+    def execute(self, context):
+        from ..deform import handlers, session
+
+        obj = context.active_object
+        try:
+            message = session.bake(obj, self.name or "Pose")
+        except session.DeformError as ex:
+            self.report({'ERROR'}, str(ex))
+            return {'CANCELLED'}
+        handlers.mark_dirty()
+        self.report({'INFO'}, message)
+        return {'FINISHED'}
+
+
+classes = (
+    OBJECT_OT_tq_deform_bind,
+    OBJECT_OT_tq_deform_unbind,
+    OBJECT_OT_tq_deform_update,
+    OBJECT_OT_tq_deform_bake,
+)
+
+register, unregister = bpy.utils.register_classes_factory(classes)

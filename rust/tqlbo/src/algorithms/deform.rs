@@ -302,6 +302,9 @@ pub struct Binding {
     /// Edge neighbours (CSR) for rotations.
     nb_ptr: Vec<u32>,
     nb_idx: Vec<u32>,
+    /// Rest edge of each neighbour entry divided by its squared length (`e⁰/|e⁰|²`, zero for
+    /// zero-length edges): the best-fit covariance is `Σ (xⱼ − xᵢ) ⊗ this`.
+    nb_w: Vec<Vec3>,
     /// Vertex → faces (CSR) for normals.
     vf_ptr: Vec<u32>,
     vf_idx: Vec<u32>,
@@ -448,6 +451,21 @@ impl Binding {
         // Rotation data.
         let edges = Pattern::new(mesh, PairLayout::Edges);
         let (nb_ptr, nb_idx) = neighbours(&edges);
+        let nb_w: Vec<Vec3> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                let (nb_idx, positions) = (&nb_idx, positions);
+                (nb_ptr[i] as usize..nb_ptr[i + 1] as usize).map(move |e| {
+                    let e0 = sub(positions[nb_idx[e] as usize], positions[i]);
+                    let l2 = norm2(e0);
+                    if l2 > 0.0 {
+                        scale(e0, 1.0 / l2)
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+            })
+            .collect();
         drop(edges);
         let (vf_ptr, vf_idx) = vertex_faces(mesh);
         let corner_verts = mesh.corner_verts().to_vec();
@@ -483,6 +501,7 @@ impl Binding {
             delta,
             nb_ptr,
             nb_idx,
+            nb_w,
             vf_ptr,
             vf_idx,
             rest_normals,
@@ -821,12 +840,12 @@ impl Binding {
         if !moved {
             return None;
         }
-        let rot = (0..self.n)
-            .into_par_iter()
-            .with_min_len(CHUNK)
-            .map(|v| {
+        let mut rot = vec![IDENTITY; self.n];
+        rot.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
+            for (k, m) in part.iter_mut().enumerate() {
+                let v = c * POLAR_CHUNK + k;
                 let w = &gd.weights[v * ng..(v + 1) * ng];
-                let mut m = [[0.0; 3]; 3];
+                *m = [[0.0; 3]; 3];
                 for (g, &wg) in w.iter().enumerate() {
                     for i in 0..3 {
                         for j in 0..3 {
@@ -834,9 +853,9 @@ impl Binding {
                         }
                     }
                 }
-                best_rotation(&m)
-            })
-            .collect();
+            }
+            polar_in_place(part);
+        });
         Some(rot)
     }
 
@@ -979,17 +998,43 @@ impl Binding {
 
     /// `ρᵢ = Rᵢ δᵢ − δᵢ` with rotations estimated from the current positions.
     fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) {
-        let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
-        rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
-            let d = self.delta[i];
-            *r = sub(mat_vec(&self.rotation_at(i, cur, &normals), d), d);
+        let rot = self.rotations(cur);
+        rho.par_iter_mut().zip(rot.par_iter()).zip(self.delta.par_iter()).with_min_len(CHUNK).for_each(|((r, m), &d)| {
+            *r = sub(mat_vec(m, d), d);
         });
     }
 
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
     pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
         let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+        if self.opts.rotation == Rotation::BestFit {
+            // Covariances first, then their polar factors four at a time (vectorised).
+            let mut out = vec![IDENTITY; self.n];
+            out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
+                let i0 = c * POLAR_CHUNK;
+                for (k, m) in part.iter_mut().enumerate() {
+                    *m = self.covariance(i0 + k, cur, &normals);
+                }
+                polar_in_place(part);
+            });
+            return out;
+        }
         (0..self.n).into_par_iter().with_min_len(CHUNK).map(|i| self.rotation_at(i, cur, &normals)).collect()
+    }
+
+    /// The best-fit covariance `Sᵢ = nᵢ n⁰ᵢᵀ + Σⱼ (xⱼ − xᵢ) e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|²` (zero without neighbours).
+    #[inline]
+    fn covariance(&self, i: usize, cur: &[Vec3], normals: &[Vec3]) -> Mat3 {
+        let (s, e) = (self.nb_ptr[i] as usize, self.nb_ptr[i + 1] as usize);
+        if s == e {
+            return [[0.0; 3]; 3];
+        }
+        let mut cov = outer(normals[i], self.rest_normals[i]);
+        let xi = cur[i];
+        for (&j, &w) in self.nb_idx[s..e].iter().zip(&self.nb_w[s..e]) {
+            add_outer(&mut cov, sub(cur[j as usize], xi), w);
+        }
+        cov
     }
 
     #[inline]
@@ -1007,20 +1052,12 @@ impl Binding {
                 }
             }
             Rotation::BestFit => {
-                let (s, e) = (self.nb_ptr[i] as usize, self.nb_ptr[i + 1] as usize);
-                if s == e {
-                    return IDENTITY;
+                let cov = self.covariance(i, cur, normals);
+                if cov.iter().flatten().all(|&x| x == 0.0) {
+                    IDENTITY
+                } else {
+                    best_rotation(&cov)
                 }
-                let mut cov = outer(normals[i], self.rest_normals[i]);
-                let (xi, x0i) = (cur[i], self.rest[i]);
-                for &j in &self.nb_idx[s..e] {
-                    let e0 = sub(self.rest[j as usize], x0i);
-                    let l2 = norm2(e0);
-                    if l2 > 0.0 {
-                        add_outer(&mut cov, scale(sub(cur[j as usize], xi), 1.0 / l2), e0);
-                    }
-                }
-                best_rotation(&cov)
             }
         }
     }
@@ -1340,12 +1377,140 @@ fn polar_newton(s: &Mat3) -> Option<Mat3> {
             }
         }
         x = next;
-        if diff < 1e-18 {
+        if diff < 1e-16 {
             return Some(x);
         }
     }
     None
 }
+
+/// Vertices per parallel task of the vectorised polar decompositions.
+const POLAR_CHUNK: usize = 512;
+
+/// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
+fn polar_in_place(part: &mut [Mat3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            return unsafe { polar_in_place_avx512(part) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: as above.
+            return unsafe { polar_in_place_avx2(part) };
+        }
+    }
+    polar_in_place_generic(part)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn polar_in_place_avx512(part: &mut [Mat3]) {
+    polar_in_place_generic(part)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn polar_in_place_avx2(part: &mut [Mat3]) {
+    polar_in_place_generic(part)
+}
+
+/// Lanes of the vectorised polar decomposition.
+const PL: usize = 8;
+
+#[inline(always)]
+fn polar_in_place_generic(part: &mut [Mat3]) {
+    for group in part.chunks_mut(PL) {
+        let n = group.len();
+        // Element-major, lane-minor: x[e][l] is element e (row-major) of matrix l.
+        let mut x = [[0.0f64; PL]; 9];
+        for (l, m) in group.iter().enumerate() {
+            for e in 0..9 {
+                x[e][l] = m[e / 3][e % 3];
+            }
+        }
+        for l in n..PL {
+            for e in 0..9 {
+                x[e][l] = if e % 4 == 0 { 1.0 } else { 0.0 };
+            }
+        }
+        let mut ok = [true; PL];
+        let mut fro = [0.0f64; PL];
+        for l in 0..PL {
+            fro[l] = (0..9).map(|e| x[e][l] * x[e][l]).sum::<f64>().sqrt();
+            if !(fro[l] > 0.0 && fro[l].is_finite()) {
+                ok[l] = false;
+                fro[l] = 1.0;
+            }
+        }
+        for e in 0..9 {
+            for l in 0..PL {
+                x[e][l] /= fro[l];
+            }
+        }
+        // Scaled Newton X ← ½(γX + γ⁻¹X⁻ᵀ), a fixed number of steps for every lane.
+        for it in 0..POLAR_STEPS {
+            let mut c = [[0.0f64; PL]; 9];
+            for l in 0..PL {
+                c[0][l] = x[4][l] * x[8][l] - x[5][l] * x[7][l];
+                c[1][l] = x[5][l] * x[6][l] - x[3][l] * x[8][l];
+                c[2][l] = x[3][l] * x[7][l] - x[4][l] * x[6][l];
+                c[3][l] = x[7][l] * x[2][l] - x[8][l] * x[1][l];
+                c[4][l] = x[8][l] * x[0][l] - x[6][l] * x[2][l];
+                c[5][l] = x[6][l] * x[1][l] - x[7][l] * x[0][l];
+                c[6][l] = x[1][l] * x[5][l] - x[2][l] * x[4][l];
+                c[7][l] = x[2][l] * x[3][l] - x[0][l] * x[5][l];
+                c[8][l] = x[0][l] * x[4][l] - x[1][l] * x[3][l];
+            }
+            let mut a = [0.0f64; PL];
+            let mut b = [0.0f64; PL];
+            for l in 0..PL {
+                let det = x[0][l] * c[0][l] + x[1][l] * c[1][l] + x[2][l] * c[2][l];
+                if !(det > 1e-30) {
+                    ok[l] = false;
+                }
+                let inv = 1.0 / if det > 1e-30 { det } else { 1.0 };
+                let g = if it < 4 {
+                    let fx: f64 = (0..9).map(|e| x[e][l] * x[e][l]).sum();
+                    let fc: f64 = (0..9).map(|e| c[e][l] * c[e][l]).sum();
+                    (fc.sqrt() * inv / fx.sqrt()).sqrt()
+                } else {
+                    1.0
+                };
+                a[l] = 0.5 * g;
+                b[l] = 0.5 * inv / g;
+            }
+            for e in 0..9 {
+                for l in 0..PL {
+                    x[e][l] = a[l] * x[e][l] + b[l] * c[e][l];
+                }
+            }
+        }
+        for (l, m) in group.iter_mut().enumerate() {
+            let r: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| x[3 * i + j][l]));
+            // Converged means orthogonal to rounding; otherwise (reflection, rank < 3, or slow
+            // convergence) the careful scalar route.
+            let mut err = 0.0f64;
+            for i in 0..3 {
+                for j in 0..3 {
+                    let d = dot(r[i], r[j]) - if i == j { 1.0 } else { 0.0 };
+                    err = err.max(d.abs());
+                }
+            }
+            *m = if ok[l] && err < 1e-10 && r.iter().flatten().all(|v| v.is_finite()) {
+                r
+            } else if m.iter().flatten().all(|&v| v == 0.0) {
+                IDENTITY
+            } else {
+                best_rotation(m)
+            };
+        }
+    }
+}
+
+/// Newton steps of the vectorised polar decomposition (quadratic convergence: enough for
+/// condition numbers up to ~1e4; lanes that are not orthogonal afterwards are redone).
+const POLAR_STEPS: usize = 8;
 
 /// [`best_rotation`] through the eigen-decomposition of `SᵀS` (handles rank 2 and reflections).
 fn best_rotation_svd(s: &Mat3) -> Mat3 {
@@ -2217,6 +2382,35 @@ mod tests {
         // A reflection: Newton declines, the SVD route returns a proper rotation.
         let refl = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
         assert!(polar_newton(&refl).is_none());
+    }
+
+    #[test]
+    fn vectorised_polar_matches_the_scalar_one() {
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        // Random matrices (some with negative determinant), a planar (rank 2) one, a zero one,
+        // an ill-conditioned one; 37 of them so the last lane group is partial.
+        let mut mats: Vec<Mat3> = (0..34).map(|_| std::array::from_fn(|_| std::array::from_fn(|_| rnd()))).collect();
+        mats.push([[1.0, 0.2, 0.0], [0.1, 1.0, 0.0], [0.0, 0.0, 0.0]]);
+        mats.push([[0.0; 3]; 3]);
+        mats.push([[1.0, 0.0, 0.0], [0.0, 1e-5, 0.0], [0.0, 0.0, 1.0]]);
+        let mut got = mats.clone();
+        polar_in_place(&mut got);
+        for (m, r) in mats.iter().zip(&got) {
+            let expect = if m.iter().flatten().all(|&v| v == 0.0) { IDENTITY } else { best_rotation(m) };
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((r[i][j] - expect[i][j]).abs() < 1e-8, "{m:?}: {r:?} vs {expect:?}");
+                }
+            }
+            let det = dot(r[0], cross(r[1], r[2]));
+            assert!((det - 1.0).abs() < 1e-9);
+        }
     }
 
     #[test]

@@ -50,6 +50,11 @@ class TQDeformSettings(PropertyGroup):
     live: BoolProperty(
         name="Live", default=True,
         description="Follow moved anchors and handles as they move (off: only with Update Pose)")
+    live_solve: EnumProperty(
+        name="Live Solve", default='FAST',
+        items=(('FAST', "Fast", "One solve per update, started from the previous pose; the full iterations once "
+                "the motion stops"),
+               ('FULL', "Full", "All iterations from scratch on every update (slower, independent of the history)")))
 
     # Bind record (written by Bind, read when the binding is rebuilt after loading a file).
     bound: BoolProperty(name="Bound", default=False, options={'HIDDEN'})

@@ -85,6 +85,7 @@ class Session:
         self.edit_verified = 0.0  # time of the last full topology check in Edit Mode
         self.mode = None
         self.timings = {}
+        self.edit_cache = None  # (bmesh, anchor BMVerts, free BMVerts) of the current Edit Mode session
 
 
 _sessions = {}
@@ -570,6 +571,8 @@ def _plan(st, s, how):
     """Iterations and warm start. ``live``: one solve from the previous pose (while dragging);
     ``settle``: the full count from the previous pose; ``full``: the full count from scratch
     (deterministic: the result does not depend on the history)."""
+    if how == 'live' and st.live_solve == 'FULL':
+        return st.iterations, None
     if how == 'live' and s.last is not None:
         return 0, s.last
     if how == 'settle' and s.last is not None:
@@ -602,14 +605,15 @@ def _update_edit(obj, s, now, how, force):
     if s.mode != 'EDIT':
         s.mode = 'EDIT'
         s.edit_verified = 0.0  # a new Edit Mode session: check the topology before the first solve
+        s.edit_cache = None
     mesh = obj.data
     bm = bmesh.from_edit_mesh(mesh)
     n, f = len(bm.verts), len(bm.faces)
     if n != st.n_vertices or f != st.n_faces:
         raise DeformError(topology_message(st, n, f, st.n_corners))
-    bm.verts.ensure_lookup_table()
-    verts = bm.verts
-    targets = np.array([verts[i].co[:] for i in s.anchor_list], dtype=np.float64).reshape(-1, 3)
+    anchor_verts, free_verts = _edit_verts(s, bm)
+    targets = np.fromiter((c for v in anchor_verts for c in v.co), dtype=np.float64, count=3 * len(anchor_verts))
+    targets = targets.reshape(-1, 3)
     key = targets.tobytes()
     if key == s.key and not force:
         return None
@@ -620,12 +624,33 @@ def _update_edit(obj, s, now, how, force):
     t0 = time.perf_counter()
     x = _solve(s, targets, iterations, guess)
     t1 = time.perf_counter()
-    for i, co in zip(s.free_list, x[s.free].tolist()):
-        verts[i].co = co
+    # A flat list and triples: nested ``tolist()`` would make ~N small lists and wake the
+    # garbage collector (measured 3x slower at 90k vertices).
+    flat = iter(x[s.free].ravel().tolist())
+    for v, a, b, c in zip(free_verts, flat, flat, flat):
+        v.co = (a, b, c)
     bmesh.update_edit_mesh(mesh, loop_triangles=True, destructive=False)
     t2 = time.perf_counter()
     _finish(obj, s, key, x, now, how, t1 - t0, t2 - t1, iterations)
     return (t1 - t0) * 1e3
+
+
+def _edit_verts(s, bm):
+    """The edit-mesh's anchor and free ``BMVert`` lists, cached for the edit session (looking
+    vertices up by index every update costs more than the write itself)."""
+    cache = s.edit_cache
+    if cache is not None and cache[0] is bm and bm.is_valid:
+        try:
+            cache[1][0].co  # raises ReferenceError if the edit-mesh was rebuilt (undo in Edit Mode)
+            return cache[1], cache[2]
+        except (ReferenceError, IndexError):
+            pass
+    bm.verts.ensure_lookup_table()
+    verts = bm.verts
+    anchors = [verts[i] for i in s.anchor_list]
+    free = [verts[i] for i in s.free_list]
+    s.edit_cache = (bm, anchors, free)
+    return anchors, free
 
 
 def settle(obj):

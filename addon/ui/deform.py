@@ -33,6 +33,9 @@ class DATA_PT_tq_deform(Panel):
         col.label(text=f"{st.rotation.replace('_', ' ').title()} rotations, {st.anchors} anchors, {st.laplacian}")
         col.prop(st, "iterations")
         col.prop(st, "live")
+        sub = col.column()
+        sub.active = st.live
+        sub.prop(st, "live_solve")
         if len(st.handles):
             box = layout.box()
             box.label(text=f"Handles ({len(st.handles)})")

@@ -17,11 +17,13 @@ changes the input first).
 
 Ours, through the add-on as an artist uses it: bind = ``object.tq_deform_bind`` (reads the mesh
 and the vertex group, factors, records the rest data, creates the handles); pose = moving the
-far-end handle and ``object.tq_deform_update`` (full iterations, from scratch) — with 1 iteration
-like Blender's default and with our default 2; live = one depsgraph update with the handler's
-warm-started single solve (what a drag costs per step); Edit Mode = anchors moved in the
-edit-mesh and one depsgraph update (handler: read anchors, solve, write the edit-mesh). The
-native solve alone (``DeformBinding.solve``) is listed too.
+far-end handle, ``view_layer.update()`` and reading the evaluated positions, with the handler set
+to solve all iterations from scratch (Live Solve "Full") — 1 iteration like Blender's default,
+and our default 2; the same pose through the *Update Pose* operator (which adds Blender's undo
+step); live = one depsgraph update in the default Live Solve "Fast" (one warm-started solve:
+what a drag costs per step); Edit Mode = anchors moved in the edit-mesh and one depsgraph update
+(the handler reads the anchors, solves, writes the edit-mesh). The native solve alone
+(``DeformBinding.solve``) is listed too.
 
 Every timing is the best of ``--repeats`` (each with a new pose), process CPU time (all threads)
 and wall time. The machine is shared: wall times include waiting for a core.
@@ -95,7 +97,7 @@ def setup_anchors(obj):
     return p, anchors, far, side
 
 
-def bench_blender(bpy, obj, p, far, side, repeats):
+def bench_blender(bpy, obj, p, anchors, far, side, repeats):
     mesh = obj.data
     mod = obj.modifiers.new("LaplacianDeform", 'LAPLACIANDEFORM')
     mod.vertex_group = "anchors"
@@ -116,10 +118,17 @@ def bench_blender(bpy, obj, p, far, side, repeats):
             ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
             x = positions(ev)
         poses.append(c)
-    moved = float(np.abs(x - p).max())
+    mod_bound = mod.is_bind
+    # The modifier's own report: Blender keeps the input when its solver fails ("The system did
+    # not find a solution"), so check that the non-anchor vertices moved.
+    free = np.ones(len(p), dtype=bool)
+    free[anchors] = False
+    moved = float(np.abs(x[free] - p[free]).max())
+    exec_time = float(getattr(mod, "execution_time", float("nan")))
     obj.modifiers.remove(mod)
     set_positions(mesh, p)
-    return {"bind": (bind.cpu, bind.wall), "pose": best(poses), "moved": moved}
+    return {"bind": (bind.cpu, bind.wall), "pose": best(poses), "free_moved": moved, "execution_time": exec_time,
+            "is_bind": bool(mod_bound)}
 
 
 def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
@@ -135,16 +144,29 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
     handle = st.handles[k].target
     start = handle.location.copy()
     out = {"bind": (bind.cpu, bind.wall), "info": {k2: info[k2] for k2 in ("method", "unknowns", "factor_nnz", "seconds")}}
+    # Pose: a handle moved, one depsgraph update; the handler solves with all iterations from
+    # scratch (Live Solve "Full"), like Blender re-evaluating its modifier.
+    st.live_solve = 'FULL'
     for its in (1, 2):
         st.iterations = its
         clocks = []
         for r in range(repeats):
             handle.location = start + __import__("mathutils").Vector((side * (1.0 + 0.1 * r)).tolist())
             with Clock() as c:
-                assert bpy.ops.object.tq_deform_update() == {'FINISHED'}
+                bpy.context.view_layer.update()
+                positions(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data)
             clocks.append(c)
         out[f"pose_it{its}"] = best(clocks)
-    # Live: one depsgraph update after a small handle move (the handler's warm-started solve).
+    # The same through the Update Pose operator (adds Blender's undo step).
+    clocks = []
+    for r in range(repeats):
+        handle.location = start + __import__("mathutils").Vector((side * (1.2 + 0.1 * r)).tolist())
+        with Clock() as c:
+            assert bpy.ops.object.tq_deform_update() == {'FINISHED'}
+        clocks.append(c)
+    out["operator_it2"] = best(clocks)
+    st.live_solve = 'FAST'
+    # Live (Fast): one depsgraph update after a small handle move (one warm-started solve).
     clocks = []
     for r in range(repeats):
         handle.location.z += 0.002 * np.ptp(p[:, 0])
@@ -227,20 +249,26 @@ def main(argv=None):
         row["ours"] = bench_ours(bpy, tqlbo, obj, p, anchors, far, side, args.repeats, addon)
         print("  ours:", json.dumps(row["ours"]), flush=True)
         if n <= args.blender_max_vertices:
-            row["blender"] = bench_blender(bpy, obj, p, far, side, args.repeats)
+            row["blender"] = bench_blender(bpy, obj, p, anchors, far, side, args.repeats)
             print("  blender:", json.dumps(row["blender"]), flush=True)
         row["maxrss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
         rows.append(row)
 
     head = ["mesh", "vertices", "anchors", "Blender bind", "Blender pose (1 it)", "ours bind", "ours pose (1 it)",
-            "ours pose (2 it)", "ours live step", "ours Edit Mode step", "native solve (1 it)", "per pose vs Blender (CPU / wall)"]
+            "ours pose (2 it)", "ours Update Pose op (2 it)", "ours live step", "ours Edit Mode step", "native solve (1 it)",
+            "per pose vs Blender, 1 it (CPU / wall)"]
     table = [head]
     for r in rows:
         o, b = r["ours"], r.get("blender")
         ratio = (f"{b['pose'][0] / o['pose_it1'][0]:.0f}× / {b['pose'][1] / o['pose_it1'][1]:.0f}×" if b else "—")
-        table.append([r["mesh"], r["vertices"], r["anchors"], fmt(b["bind"]) if b else "not run",
-                      fmt(b["pose"]) if b else "not run", fmt(o["bind"]), fmt(o["pose_it1"]), fmt(o["pose_it2"]),
-                      fmt(o["live"]), fmt(o["edit"]), fmt(o["native_it1"]), ratio])
+        if b and b["free_moved"] < 1e-9:
+            b = dict(b, bind=b["bind"], pose=b["pose"])
+            failed = " (no solution: mesh unchanged)"
+        else:
+            failed = ""
+        table.append([r["mesh"], r["vertices"], r["anchors"], (fmt(b["bind"]) + failed) if b else "not run",
+                      (fmt(b["pose"]) + failed) if b else "not run", fmt(o["bind"]), fmt(o["pose_it1"]), fmt(o["pose_it2"]),
+                      fmt(o["operator_it2"]), fmt(o["live"]), fmt(o["edit"]), fmt(o["native_it1"]), ratio])
     md = "\n".join(["| " + " | ".join(str(c) for c in row) + " |" for row in table[:1]]
                    + ["|" + "---|" * len(head)]
                    + ["| " + " | ".join(str(c) for c in row) + " |" for row in table[1:]])

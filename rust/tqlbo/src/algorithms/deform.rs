@@ -48,12 +48,33 @@
 //!   - [`Rotation::TangentEdge`] — Blender's: a frame from the vertex normal and the neighbour
 //!     edge that is "most tangent" at rest, rebuilt on the deformed surface;
 //!   - [`Rotation::BestFit`] — the local step of as-rigid-as-possible (Sorkine & Alexa 2007):
-//!     `Rᵢ = argmax tr(Rᵀ Sᵢ)` over rotations, `Sᵢ = Σⱼ eᵢⱼ e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|² + nᵢ n⁰ᵢᵀ`, from the
-//!     polar decomposition of the 3×3 covariance (proper rotation, determinant fixed).
-//!   The default is [`Rotation::BestFit`]: it uses every one-ring edge instead of one, so it is
-//!   not thrown off by a single short or skewed edge, and in the tests (`tests/deform.rs`,
-//!   `rotation_estimators_compared`) it converges faster on rigid rotations and keeps the
-//!   differential coordinates better on the cactus bend; the numbers are in `docs/deform.md`.
+//!     `Rᵢ = argmax tr(Rᵀ Sᵢ)` over rotations, `Sᵢ = Σⱼ eᵢⱼ e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|² + nᵢ n⁰ᵢᵀ`, the
+//!     rotation factor of the polar decomposition of the 3×3 covariance (scaled Newton
+//!     iteration, eight matrices at a time in SIMD lanes; the eigen route with the determinant
+//!     fixed for reflections and rank-2 rings).
+//!
+//!   The default is [`Rotation::BestFit`], chosen by `rotation_estimators_compared` in
+//!   `tests/deform.rs`: the two agree within ~1 % on a clean bend (cactus, 70°: |δ| change
+//!   0.0549 vs 0.0555) and on rigid rotations, and the best fit is better where one edge is a
+//!   poor witness of its ring's rotation — a jittered cactus (0.0205 vs 0.0211) and a strongly
+//!   sheared in-plane bend of a polygon patch (corner angles change 0.166 vs 0.183 rad). It
+//!   costs ~65 ns more per vertex and iteration.
+//! * **Starting the iterations well.** The plain iteration "solve, rotate δ, solve" converges
+//!   slowly (linearly, ~0.97 per step for a rigid 69° turn of the cactus; Blender runs one or a
+//!   few steps). Two measures, both default:
+//!   - *rotation guidance*: each connected group of anchors gets its rigid best fit (Kabsch),
+//!     and the first solve already rotates every `δᵢ` by the blend of the group rotations with
+//!     the groups' biharmonic weights (computed once at bind with the kept factor; in the
+//!     spirit of Zayer et al. 2005, "Harmonic guidance"). Rigid motions of the anchors then come
+//!     out exact without any iteration, also on open meshes where the iteration stalls;
+//!   - *Anderson acceleration* (memory 5) of the fixed-point iteration on the displacements:
+//!     16 iterations reach 1.4e-4 of the diagonal where plain iterations stay at 1.4e-2.
+//!   [`Binding::solve_from`] also takes a previous pose as a warm start: an interactive session
+//!   re-solves once per update and converges over a few updates.
+//! * **Our own triangular solves.** faer computes the AMD ordering and the supernodal numeric
+//!   factor; the solves with three right-hand sides are ours (`Llt`): the supernodal tree is
+//!   cut into independent subtrees swept in parallel, and the per-supernode kernels work on the
+//!   three coordinates at once with AVX-512/AVX2 dispatch. A pose is never refactored.
 //! * **Degenerate and loose vertices.** A vertex without faces that is not an anchor stays where
 //!   it was. A vertex all of whose faces are degenerate has an empty Laplacian row: it is not an
 //!   unknown but *follows* its neighbours (moves by the mean displacement of its already placed
@@ -78,7 +99,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
-use crate::solve::{SquarePlan, SymMatrix, SymPattern};
+use crate::solve::{SymMatrix, SymPattern};
 
 /// Factors with fewer entries are solved serially (the parallel sweep does not pay).
 const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
@@ -563,41 +584,65 @@ impl Binding {
         Ok(())
     }
 
-    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`.
+    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`, built
+    /// directly (Gustavson's row-by-row product restricted to the unknowns, one dense
+    /// accumulator per parallel block): column `j` (vertex `v`) is `Σ_k C_kv d_k C_k·` over the
+    /// rows `k` of `C` that touch `v`.
     fn normal_matrix(&self) -> SymMatrix {
-        let full_pat = Arc::new(SymPattern::from_laplacian(&self.lap));
-        let plan = SquarePlan::new(full_pat);
-        let mut full = vec![0.0; plan.product.nnz()];
-        plan.compute(&self.lap_values, Some(&self.row_w), &mut full);
-        let pr = &*plan.product;
-        // Restrict to the unknowns.
+        let p = &*self.lap;
+        let (rp, ci, vals) = (p.row_ptr(), p.col_idx(), &self.lap_values);
         let nu = self.unknowns.len();
-        let cols: Vec<(Vec<u32>, Vec<f64>)> = self
+        const BLOCK: usize = 4096;
+        let blocks: Vec<Vec<(Vec<u32>, Vec<f64>)>> = self
             .unknowns
-            .par_iter()
-            .map(|&v| {
-                let v = v as usize;
-                let mut idx = Vec::new();
-                let mut val = Vec::new();
-                for e in pr.col_ptr[v] as usize..pr.col_ptr[v + 1] as usize {
-                    let u = self.unknown_of[pr.row_idx[e] as usize];
-                    if u != NONE {
-                        idx.push(u);
-                        val.push(full[e]);
-                    }
-                }
-                (idx, val)
+            .par_chunks(BLOCK)
+            .enumerate()
+            .map(|(b, vs)| {
+                let mut acc = vec![0.0f64; nu];
+                let mut mark = vec![u32::MAX; nu];
+                let mut list: Vec<u32> = Vec::new();
+                vs.iter()
+                    .enumerate()
+                    .map(|(q, &v)| {
+                        let j = (b * BLOCK + q) as u32;
+                        list.clear();
+                        mark[j as usize] = j;
+                        acc[j as usize] = 0.0;
+                        list.push(j);
+                        let v = v as usize;
+                        for e in rp[v] as usize..rp[v + 1] as usize {
+                            let k = ci[e] as usize;
+                            let a = vals[e] * self.row_w[k];
+                            if a == 0.0 {
+                                continue;
+                            }
+                            for f in rp[k] as usize..rp[k + 1] as usize {
+                                let u = self.unknown_of[ci[f] as usize];
+                                if u == NONE {
+                                    continue;
+                                }
+                                if mark[u as usize] != j {
+                                    mark[u as usize] = j;
+                                    acc[u as usize] = 0.0;
+                                    list.push(u);
+                                }
+                                acc[u as usize] += a * vals[f];
+                            }
+                        }
+                        list.sort_unstable();
+                        let values = list.iter().map(|&u| acc[u as usize]).collect();
+                        (list.clone(), values)
+                    })
+                    .collect()
             })
             .collect();
-        drop(full);
+        let total: usize = blocks.iter().flatten().map(|c| c.0.len()).sum();
         let mut col_ptr = Vec::with_capacity(nu + 1);
         col_ptr.push(0u32);
-        let total: usize = cols.iter().map(|c| c.0.len()).sum();
         let mut row_idx = Vec::with_capacity(total);
         let mut values = Vec::with_capacity(total);
         let mut diag = Vec::with_capacity(nu);
-        for (j, (idx, val)) in cols.into_iter().enumerate() {
-            // Unknown numbering is monotone in the vertex numbering, so rows stay sorted.
+        for (j, (idx, val)) in blocks.into_iter().flatten().enumerate() {
             let d = idx.binary_search(&(j as u32)).expect("diagonal present");
             diag.push((row_idx.len() + d) as u32);
             row_idx.extend(idx);
@@ -1679,7 +1724,8 @@ fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
     Some(b)
 }
 
-/// Sparse `LLᵀ` of the normal matrix with our own (tree-parallel) triangular solves.
+/// Sparse `LLᵀ` of the normal matrix with our own (tree-parallel) triangular solves (see the
+/// module documentation).
 ///
 /// faer computes the fill-reducing ordering (AMD) and the supernodal numeric factor. The solves
 /// are ours: a pose needs `K⁻¹` applied to three columns, and faer's solve runs one supernode

@@ -7,6 +7,7 @@ The add-on is split by role:
                    pre-flight checks shared by every operator (``checks``), operator diagnostics
                    (``diagnose``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes.
+* ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).
 * ``ui/``        — menus (and later panels) that expose the operators.
 * ``preferences`` — the add-on preferences (``bl_idname = __package__``).
 
@@ -19,6 +20,8 @@ from .deform import handlers as deform_handlers
 from .deform import props as deform_props
 from .operators import check
 from .operators import deform
+from .operators import skeleton
+from .tools import brush_ops, brush_tool
 from .ui import deform as deform_ui
 from .ui import menus
 
@@ -26,6 +29,9 @@ from .ui import menus
 _parts = (
     preferences,
     check,
+    skeleton,
+    brush_ops,
+    brush_tool,
     deform_props,
     deform,
     deform_ui,

@@ -142,6 +142,280 @@ def section_operators(job, repeats=3):
     return [md, js]
 
 
+def section_skeleton(job, models=("camel.obj", "hand_lowres_open.obj")):
+    """Skeleton and armature of real models with the add-on's operators, rendered (Workbench)."""
+    bpy = job.bpy
+    out = os.path.join(job.out_dir, "skeleton")
+    os.makedirs(out, exist_ok=True)
+    rows = [["model", "faces", "seconds", "nodes", "ends", "junctions", "cycles", "bones", "report"]]
+    written = []
+    ok = True
+    for name in models:
+        if name not in job.model_files:
+            continue
+        obj = job.load_model(name)
+        faces = len(obj.data.polygons)
+        t = time.perf_counter()
+        try:
+            bpy.ops.object.tq_skeleton(parenting='SKELETON')
+            status = "FINISHED"
+        except RuntimeError as ex:
+            status = f"error: {ex}".strip()
+            ok = False
+        seconds = time.perf_counter() - t
+        sk = bpy.data.objects.get(f"{obj.name}.skeleton")
+        rig = bpy.data.objects.get(f"{obj.name}.rig")
+        if sk is None or rig is None:
+            rows.append([name, faces, f"{seconds:.2f}", "–", "–", "–", "–", "–", status])
+            ok = False
+            continue
+        deg = [0] * len(sk.data.vertices)
+        for e in sk.data.edges:
+            deg[e.vertices[0]] += 1
+            deg[e.vertices[1]] += 1
+        cycles = len(sk.data.edges) - len(sk.data.vertices) + 1
+        rows.append([name, faces, f"{seconds:.2f}", len(sk.data.vertices), deg.count(1), sum(d >= 3 for d in deg),
+                     cycles, len(rig.data.bones), status])
+        stem = os.path.splitext(name)[0]
+        written.append(_render_skeleton(job, obj, sk, rig, os.path.join(out, f"{stem}_skeleton.png")))
+        # The contraction after 2 iterations and at the end (thesis Fig. 6-5 b).
+        for it in (2, 30):
+            bpy.ops.object.select_all(action='DESELECT')
+            bpy.context.view_layer.objects.active = obj
+            bpy.ops.object.tq_skeleton_preview(iterations=it)
+            prev = bpy.data.objects[f"{obj.name}.contracted"]
+            written.append(_render_objects(job, [prev], obj, os.path.join(out, f"{stem}_contracted_{it}.png"), show_frame=False))
+            bpy.data.objects.remove(prev)
+    table = _markdown(rows)
+    print("\n## Skeleton (object.tq_skeleton, parent with skeleton weights)\n")
+    print(table)
+    md = os.path.join(out, "skeleton.md")
+    with open(md, "w", encoding="utf-8") as fh:
+        fh.write(f"# Skeletons (tqlbo {job.tqlbo.__version__}, Blender {job.bpy.app.version_string})\n\n{table}\n")
+    job.manifest["skeleton_ok"] = ok
+    return [md] + written
+
+
+def _tube(bpy, name, segments, radius, color):
+    """A curve object of poly segments with a round bevel (edges and bones render as tubes)."""
+    cu = bpy.data.curves.new(name, 'CURVE')
+    cu.dimensions = '3D'
+    cu.bevel_depth = radius
+    cu.bevel_resolution = 2
+    for a, b in segments:
+        sp = cu.splines.new('POLY')
+        sp.points.add(1)
+        sp.points[0].co = (*a, 1.0)
+        sp.points[1].co = (*b, 1.0)
+    ob = bpy.data.objects.new(name, cu)
+    ob.color = color
+    bpy.context.collection.objects.link(ob)
+    return ob
+
+
+def _spheres(bpy, name, centers, radius, color):
+    """One mesh object of small spheres (the armature's joints)."""
+    import bmesh
+    from mathutils import Matrix
+
+    bm = bmesh.new()
+    for c in centers:
+        bmesh.ops.create_icosphere(bm, subdivisions=2, radius=radius, matrix=Matrix.Translation(c))
+    me = bpy.data.meshes.new(name)
+    bm.to_mesh(me)
+    bm.free()
+    ob = bpy.data.objects.new(name, me)
+    ob.color = color
+    bpy.context.collection.objects.link(ob)
+    return ob
+
+
+def _render_skeleton(job, obj, sk, rig, path):
+    bpy = job.bpy
+    import numpy as np
+
+    co = np.array([v.co[:] for v in obj.data.vertices])
+    size = float(np.linalg.norm(co.max(0) - co.min(0)))
+    mw = obj.matrix_world
+    nodes = [mw @ v.co for v in sk.data.vertices]
+    segs = [(tuple(nodes[e.vertices[0]]), tuple(nodes[e.vertices[1]])) for e in sk.data.edges]
+    tube = _tube(bpy, "skeleton_tube", segs, 0.004 * size, (0.9, 0.1, 0.05, 1.0))
+    joints = {tuple(round(c, 6) for c in rig.matrix_world @ p) for b in rig.data.bones for p in (b.head_local, b.tail_local)}
+    heads = _spheres(bpy, "bone_joints", joints, 0.012 * size, (0.1, 0.3, 0.95, 1.0))
+    try:
+        return _render_objects(job, [tube, heads], obj, path, xray=True)
+    finally:
+        for ob in (tube, heads):
+            bpy.data.objects.remove(ob)
+
+
+def _render_objects(job, extra, frame_obj, path, xray=False, show_frame=True):
+    """Workbench render of the scene's visible objects, framed on ``frame_obj`` from the front."""
+    bpy = job.bpy
+    import numpy as np
+    from mathutils import Vector
+
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x, scene.render.resolution_y = 900, 700
+    scene.render.film_transparent = False
+    shading = scene.display.shading
+    shading.light = 'STUDIO'
+    shading.color_type = 'OBJECT'
+    shading.show_xray = xray
+    shading.xray_alpha = 0.35
+    frame_obj.color = (0.75, 0.75, 0.72, 1.0)
+    visible = set(([frame_obj.name] if show_frame else []) + [o.name for o in extra])
+    for o in extra:
+        if o.type == 'MESH' and o.name.endswith('.contracted'):
+            o.color = (0.8, 0.55, 0.3, 1.0)
+    for o in scene.objects:
+        o.hide_render = o.name not in visible
+    pts = np.array([tuple(frame_obj.matrix_world @ Vector(c)) for c in frame_obj.bound_box])
+    lo, hi = pts.min(0), pts.max(0)
+    center = (lo + hi) / 2
+    ext = hi - lo
+    cam_data = bpy.data.cameras.new("skeleton_cam")
+    cam_data.type = 'ORTHO'
+    cam = bpy.data.objects.new("skeleton_cam", cam_data)
+    scene.collection.objects.link(cam)
+    # Look along the smallest horizontal extent (the model's side), up = +Z; from above if flat.
+    axis = 0 if ext[0] < ext[1] else 1
+    if ext[2] < 0.2 * min(ext[0], ext[1]):
+        axis = 2
+    direction = np.zeros(3)
+    direction[axis] = 1.0  # camera looks along +axis
+    eye = center - direction * (2.0 * float(ext.max()) + 1.0)
+    cam.location = tuple(eye)
+    cam.rotation_euler = Vector(tuple(direction)).to_track_quat('-Z', 'Y').to_euler()
+    horizontal, vertical = ((1 - axis) if axis != 2 else 0), (2 if axis != 2 else 1)
+    aspect = scene.render.resolution_x / scene.render.resolution_y
+    cam_data.ortho_scale = 1.1 * float(max(ext[horizontal], ext[vertical] * aspect))
+    cam_data.clip_end = 10.0 * float(ext.max()) + 10.0
+    scene.camera = cam
+    scene.render.filepath = path
+    try:
+        bpy.ops.render.render(write_still=True)
+    finally:
+        bpy.data.objects.remove(cam)
+        for o in scene.objects:
+            o.hide_render = False
+    return path
+
+
+def section_brush(job, strength=-150.0):
+    """Enhance brush: one dab on the camel's front leg (thesis Fig. 3-10), rendered before and after,
+    next to the same added volume pushed along the normals (what Blender's Inflate brush does)."""
+    import numpy as np
+
+    bpy = job.bpy
+    brush = job.addon("tools.brush")
+    obj = job.load_model("camel.obj")
+    sub = obj.modifiers.new("Subdivision", 'SUBSURF')
+    sub.levels = 1
+    bpy.ops.object.modifier_apply(modifier=sub.name)  # 58,610 vertices, quads
+    bpy.ops.object.shade_smooth()
+    mesh = obj.data
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    base = brush.read_positions32(mesh)
+    world = base.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+    # The upper front leg (Blender's Z up, the camel along Y, head at -Y).
+    target = np.array([0.04, -0.03, -0.16])
+    centre = world[np.argmin(np.linalg.norm(world - target, axis=1))]
+    radius = 0.085
+    normals = np.empty(len(base) * 3, dtype=np.float32)
+    mesh.vertex_normals.foreach_get("vector", normals)
+    normals = normals.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T
+
+    bpy.ops.object.mode_set(mode='SCULPT')
+    t0 = time.perf_counter()
+    status = bpy.ops.sculpt.tq_enhance_dab(location=centre, radius=radius, strength=strength)
+    seconds = time.perf_counter() - t0
+    enhanced = brush.read_positions32(mesh)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    moved = int(np.count_nonzero(np.any(enhanced != base, axis=1)))
+
+    def volume(p):
+        cv = np.empty(len(mesh.loops), dtype=np.int32)
+        mesh.loops.foreach_get("vertex_index", cv)
+        fo = np.empty(len(mesh.polygons), dtype=np.int32)
+        mesh.polygons.foreach_get("loop_start", fo)
+        q = p.astype(np.float64)[cv].reshape(-1, 4, 3)  # all quads after subdivision
+        t1 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 1], q[:, 2]))
+        t2 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 2], q[:, 3]))
+        return abs((t1 + t2).sum()) / 6.0
+
+    dv = volume(enhanced) - volume(base)
+    # Normal inflation with the same falloff, scaled to add the same volume.
+    d = np.linalg.norm(world - centre, axis=1) / radius
+    w = np.where(d < 1, 1 - d * d * (3 - 2 * d), 0.0)
+    unit = base + (normals * w[:, None]) @ np.linalg.inv(m[:3, :3]).T * 1e-3
+    scale = dv / (volume(unit.astype(np.float32)) - volume(base)) * 1e-3
+    inflated = (base + (normals * (scale * w)[:, None]) @ np.linalg.inv(m[:3, :3]).T).astype(np.float32)
+
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.display.shading.light = 'STUDIO'
+    scene.display.shading.color_type = 'SINGLE'
+    scene.display.shading.single_color = (0.8, 0.72, 0.55)
+    scene.display.shading.show_cavity = True
+    scene.render.resolution_x, scene.render.resolution_y = 420, 560
+    scene.render.film_transparent = False
+    cam_data = bpy.data.cameras.new("BrushCam")
+    cam_data.type = 'ORTHO'
+    cam_data.ortho_scale = 0.34
+    cam = bpy.data.objects.new("BrushCam", cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = (1.0, centre[1], centre[2] - 0.03)
+    cam.rotation_euler = (np.pi / 2, 0.0, np.pi / 2)  # looking along -X at the leg's side
+    scene.camera = cam
+    frames = []
+    for label, p in (("original", base), ("normals", inflated), ("enhance", enhanced)):
+        mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(p).reshape(-1))
+        mesh.update()
+        path = os.path.join(job.out_dir, f"brush_{label}.png")
+        scene.render.filepath = path
+        bpy.ops.render.render(write_still=True)
+        frames.append(path)
+    mesh.attributes["position"].data.foreach_set("vector", base.reshape(-1))
+    mesh.update()
+    combined = os.path.join(job.out_dir, "brush_camel_leg.png")
+    _side_by_side(bpy, frames, combined)
+    summary = os.path.join(job.out_dir, "brush.md")
+    with open(summary, "w", encoding="utf-8") as fh:
+        fh.write(
+            f"Enhance dab on camel CC1 ({len(base):,} vertices): centre {tuple(np.round(centre, 3))}, radius {radius}, "
+            f"strength {strength}: {status}, {moved} vertices moved in {seconds * 1e3:.1f} ms "
+            f"(operator, includes reading and writing the mesh); added volume {dv:.3e} "
+            f"(the normal-inflation frame adds the same).\n"
+        )
+    print("\n## Enhance brush\n")
+    print(open(summary, encoding="utf-8").read())
+    job.manifest["brush_ok"] = status == {'FINISHED'} and moved > 0 and dv > 0
+    return frames + [combined, summary]
+
+
+def _side_by_side(bpy, paths, out):
+    """Concatenate equally sized PNG renders horizontally (Blender's image API, no PIL)."""
+    import numpy as np
+
+    imgs = []
+    for p in paths:
+        im = bpy.data.images.load(p)
+        w, h = im.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        im.pixels.foreach_get(px)
+        imgs.append(px.reshape(h, w, 4))
+        bpy.data.images.remove(im)
+    gap = np.ones((imgs[0].shape[0], 6, 4), dtype=np.float32)
+    row = np.concatenate([x for im in imgs for x in (im, gap)][:-1], axis=1)
+    h, w = row.shape[:2]
+    img = bpy.data.images.new("brush_side_by_side", w, h, alpha=True)
+    img.pixels.foreach_set(row.reshape(-1))
+    img.filepath_raw = out
+    img.file_format = 'PNG'
+    img.save()
+    bpy.data.images.remove(img)
 def section_deform(job):
     """Laplacian Deform: pose two real models through the add-on (Bind, move a handle, Update
     Pose) and render each before and after — the cactus of thesis Fig. 5-5 (the right arm turned
@@ -285,6 +559,8 @@ def _deform_delta_change(tqlbo, rest, x, cv, fo, free):
 
 SECTIONS = (
     section_operators,
+    section_skeleton,
+    section_brush,
     section_deform,
 )
 

@@ -262,8 +262,8 @@ def main(argv=None):
         o, b = r["ours"], r.get("blender")
         ratio = (f"{b['pose'][0] / o['pose_it1'][0]:.0f}× / {b['pose'][1] / o['pose_it1'][1]:.0f}×" if b else "—")
         if b and b["free_moved"] < 1e-9:
-            b = dict(b, bind=b["bind"], pose=b["pose"])
             failed = " (no solution: mesh unchanged)"
+            ratio = "— (Blender fails)"
         else:
             failed = ""
         table.append([r["mesh"], r["vertices"], r["anchors"], (fmt(b["bind"]) + failed) if b else "not run",

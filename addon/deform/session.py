@@ -218,8 +218,8 @@ def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard'
         unbind(obj, restore=False, delete_handles=True)
     groups = anchor_groups(mesh, weights > 0) if handles else []
     if len(groups) > MAX_HANDLES:
-        groups = []
         handle_note = f"; {len(groups)} anchor groups are too many for handles (max {MAX_HANDLES}), none created"
+        groups = []
     else:
         handle_note = f", {len(groups)} handles" if handles else ""
     handle_of = np.full(len(positions), -1, dtype=np.int32)

@@ -69,6 +69,7 @@
 //!     out exact without any iteration, also on open meshes where the iteration stalls;
 //!   - *Anderson acceleration* (memory 5) of the fixed-point iteration on the displacements:
 //!     16 iterations reach 1.4e-4 of the diagonal where plain iterations stay at 1.4e-2.
+//!
 //!   [`Binding::solve_from`] also takes a previous pose as a warm start: an interactive session
 //!   re-solves once per update and converges over a few updates.
 //! * **Our own triangular solves.** faer computes the AMD ordering and the supernodal numeric
@@ -85,6 +86,10 @@
 //!
 //! The binding is `Send + Sync` (the factor is plain data) and never changes after it is built;
 //! [`Binding::solve`] takes `&self`, so one binding can serve several threads.
+
+// Index loops mirror the formulas (3×3 blocks, CSR rows, SIMD lanes), and `!(x > y)` is how
+// NaN is treated as a failure throughout.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -1817,7 +1822,7 @@ impl Llt {
         let (fwd, inv) = match symbolic.perm() {
             Some(p) => {
                 let (f, i) = p.arrays();
-                (f.iter().map(|&x| x as u32).collect(), i.iter().map(|&x| x as u32).collect())
+                (f.to_vec(), i.to_vec())
             }
             None => ((0..n as u32).collect(), (0..n as u32).collect()),
         };
@@ -2264,8 +2269,7 @@ impl TreePlan {
         let mut top = Vec::new();
         let mut top_work = 0u64;
         let target = total / (4 * threads as u64);
-        loop {
-            let Some((i, &r)) = roots.iter().enumerate().max_by_key(|(_, &r)| sub[r as usize]) else { break };
+        while let Some((i, &r)) = roots.iter().enumerate().max_by_key(|(_, &r)| sub[r as usize]) {
             if sub[r as usize] <= target || top_work + work[r as usize] > total / 5 {
                 break;
             }

@@ -7,6 +7,8 @@ The add-on is split by role:
                    pre-flight checks shared by every operator (``checks``), operator diagnostics
                    (``diagnose``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes.
+* ``deform/``    — Laplacian Deform's live session: the bind's stored data (``props``) and the
+                   handlers that re-solve when anchors or handles move.
 * ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).
 * ``ui/``        — menus and panels that expose the operators (the TQ modifier stack panel).
 * ``properties`` — data stored in the .blend: the TQ modifier stack's parameters, and the
@@ -18,9 +20,12 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 """
 
 from . import preferences, properties
-from .operators import check, family, skeleton, smooth
+from .deform import handlers as deform_handlers
+from .deform import props as deform_props
+from .operators import check, deform, family, skeleton, smooth
 from .operators import stack as stack_operators
 from .tools import brush_ops, brush_tool
+from .ui import deform as deform_ui
 from .ui import menus, stack_panel
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
@@ -35,6 +40,10 @@ _parts = (
     properties,  # the TQ modifier stack's data (and its handlers)
     stack_operators,
     stack_panel,
+    deform_props,
+    deform,
+    deform_ui,
+    deform_handlers,
     menus,
 )
 

@@ -13,6 +13,10 @@ ENTRIES = (
     ("object.tq_smooth", "Smooth", 'MOD_SMOOTH'),
     ("object.tq_enhance", "Enhance", 'MOD_CAST'),
     ("object.tq_shape_family", "Family of Shapes", 'SHAPEKEY_DATA'),
+    ("object.tq_deform_bind", "Bind Deform", 'LINKED'),
+    ("object.tq_deform_update", "Update Deform Pose", 'FILE_REFRESH'),
+    ("object.tq_deform_bake", "Bake Deform Pose", 'SHAPEKEY_DATA'),
+    ("object.tq_deform_unbind", "Unbind Deform", 'UNLINKED'),
 )
 
 # Menus the submenu is appended to: Object > TQ Laplacian and (Edit Mode) Mesh > TQ Laplacian

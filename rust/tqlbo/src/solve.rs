@@ -302,7 +302,14 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     };
     let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
     let mul3 = |s: Vec3, t: Vec3| [s[0] * t[0], s[1] * t[1], s[2] * t[2]];
-    let bn = col_norms(b);
+    let bn = if opts.parallel {
+        col_norms(b)
+    } else {
+        let d = b.iter().fold([0.0; 3], |s, x| add3(s, mul3(*x, *x)));
+        [d[0].sqrt(), d[1].sqrt(), d[2].sqrt()]
+    };
+    // ‖r‖² is only needed every iteration for the norm-wise test.
+    let track_rr = matches!(opts.stop, PcgStop::RelativeResidual(_));
     let done = |zmax: f64, rr: [f64; 3]| -> bool {
         match opts.stop {
             PcgStop::JacobiCorrection(t) => zmax <= t,
@@ -388,7 +395,9 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                         zs[k][c] = rs[k][c] * inv_d[i];
                     }
                     acc.0 = add3(acc.0, mul3(zs[k], rs[k]));
-                    acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
+                    if track_rr {
+                        acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
+                    }
                     acc.2 = acc.2.max(zs[k][0].abs()).max(zs[k][1].abs()).max(zs[k][2].abs());
                 }
                 acc
@@ -404,6 +413,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 upd(x, &mut r, &mut z, 0)
             };
             if done(zm, rr) {
+                let rr = if track_rr { rr } else { r.iter().fold([0.0; 3], |s, x| add3(s, mul3(*x, *x))) };
                 return Ok(report(it, zm, rr));
             }
             let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });

@@ -253,6 +253,18 @@ impl Assembler {
             let mut c = 0usize;
             for f in face_blocks[b]..face_blocks[b + 1] {
                 let face = mesh.face(f);
+                if kind == Kind::Tqlbo && face.len() <= 4 {
+                    let p = |i: usize| positions[face[i] as usize];
+                    let n = face.len();
+                    if n == 3 {
+                        tqlbo::triangle_into([p(0), p(1), p(2)], mass, &mut pw[k..k + 3], &mut cm[c..c + 3]);
+                    } else {
+                        tqlbo::quad_into([p(0), p(1), p(2), p(3)], mass, &mut pw[k..k + 6], &mut cm[c..c + 4]);
+                    }
+                    k += layout.count(n);
+                    c += n;
+                    continue;
+                }
                 l.load(face, positions);
                 match kind {
                     Kind::Tqlbo => tqlbo::average_of_fans(l, mass),

@@ -178,30 +178,37 @@ impl Pattern {
             out.sort_unstable();
         };
 
-        // Pass 1: entries (with duplicates) and distinct columns (+ the diagonal) per row.
+        // Pass 1, per block of rows: the sorted entries of every row (kept for pass 2), and per
+        // row the number of entries (with duplicates) and of distinct columns (+ the diagonal).
         let row_blocks: Vec<usize> = (0..=n.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(n)).collect();
-        let counts: Vec<(u32, u32)> = (0..n)
+        let blocks: Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>)> = (0..row_blocks.len() - 1)
             .into_par_iter()
-            .with_min_len(BLOCK)
-            .map_init(Vec::new, |buf, v| {
-                row_entries(v, buf);
-                let distinct = buf.windows(2).filter(|w| w[0].0 != w[1].0).count() + usize::from(!buf.is_empty());
-                (buf.len() as u32, distinct as u32 + 1)
+            .map(|b| {
+                let mut buf = Vec::new();
+                let mut ents = Vec::new();
+                let mut counts = Vec::with_capacity(row_blocks[b + 1] - row_blocks[b]);
+                for v in row_blocks[b]..row_blocks[b + 1] {
+                    row_entries(v, &mut buf);
+                    let distinct = buf.windows(2).filter(|w| w[0].0 != w[1].0).count() + usize::from(!buf.is_empty());
+                    counts.push((buf.len() as u32, distinct as u32 + 1));
+                    ents.extend_from_slice(&buf);
+                }
+                (ents, counts)
             })
             .collect();
+        let counts = blocks.iter().flat_map(|(_, c)| c.iter().copied());
         let mut row_ptr = Vec::with_capacity(n + 1);
         let mut gather_row = Vec::with_capacity(n + 1);
         row_ptr.push(0u32);
         gather_row.push(0u32);
         let (mut acc, mut gacc) = (0u64, 0u64);
-        for &(g, k) in &counts {
+        for (g, k) in counts {
             acc += k as u64;
             gacc += g as u64;
             row_ptr.push(acc as u32);
             gather_row.push(gacc as u32);
         }
         assert!(acc < u32::MAX as u64, "more than 4e9 Laplacian entries");
-        drop(counts);
         let nnz = acc as usize;
 
         // Pass 2: columns, diagonal positions, gather offsets and gathered pair ids.
@@ -219,15 +226,14 @@ impl Pattern {
             let ds = split_mut_at(&mut diag, &row_blocks);
             let efs = split_mut_at(&mut edge_faces, &entry_bounds);
             let (row_ptr, gather_row) = (&row_ptr, &gather_row);
-            cols.into_par_iter().zip(gps).zip(gs.into_par_iter().zip(ds).zip(efs)).enumerate().for_each_init(
-                Vec::new,
-                |buf, (b, ((cols, gps), ((gs, ds), efs)))| {
+            cols.into_par_iter().zip(gps).zip(gs.into_par_iter().zip(ds).zip(efs)).zip(blocks.par_iter()).enumerate().for_each(
+                |(b, (((cols, gps), ((gs, ds), efs)), (ents, _)))| {
                     let (e0, g0) = (entry_bounds[b], gather_bounds[b]);
                     for (k, d) in ds.iter_mut().enumerate() {
                         let r = row_blocks[b] + k;
-                        row_entries(r, buf);
-                        let mut e = row_ptr[r] as usize - e0;
                         let gbase = gather_row[r] as usize;
+                        let buf = &ents[gbase - g0..gather_row[r + 1] as usize - g0];
+                        let mut e = row_ptr[r] as usize - e0;
                         let mut diag_done = false;
                         let mut q = 0usize;
                         loop {

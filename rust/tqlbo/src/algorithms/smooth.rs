@@ -79,8 +79,9 @@ pub const MAX_LAMBDA: f64 = 1e5;
 /// Largest number of iterations accepted in one call.
 pub const MAX_ITERATIONS: usize = 10_000;
 /// CG stops when its position error is about this fraction of the mesh's bounding-box
-/// diagonal (float32 positions in Blender resolve 6e-8 of it).
-const CG_TOL: f64 = 1e-9;
+/// diagonal: below what Blender's float32 positions resolve (6e-8 of a coordinate, ~3e-8 of
+/// the diagonal for a centred mesh).
+const CG_TOL: f64 = 1e-8;
 
 /// Linear solver selection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -279,9 +279,10 @@ pub struct PcgReport {
 /// Jacobi-preconditioned CG for `A X = B` (three columns), warm-started at the given `x`.
 ///
 /// `A` must be symmetric positive definite with a positive diagonal. Each iteration makes
-/// three fused passes over the rows — `q = A p` with `pᵀq`; `x += αp, r −= αq, z = D⁻¹r`
-/// with `rᵀz`, `‖r‖²` and the largest Jacobi correction; `p = z + βp` — which matters more
-/// than flops on big meshes, where every pass is a trip through memory. Fails with
+/// two fused passes over the rows — `x += αp, r −= αq, z = D⁻¹r` with `rᵀz` and the largest
+/// Jacobi correction; then `p = z + βp` and `q = A p = A z + βq` (the recurrence of
+/// Chronopoulos & Gear, so `p` needs no pass of its own) with `pᵀq` — which matters more than
+/// flops on big meshes, where every pass is a trip through memory. Fails with
 /// [`Error::Solver`] on breakdown (not positive definite) or after `max_iter` iterations.
 pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Result<PcgReport> {
     const CHUNK: usize = 4096;
@@ -351,40 +352,42 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         if done(zm, rr) {
             return Ok(report(0, zm, rr));
         }
-        let mut pd = z.clone();
         let mut rz = rz;
+        let mut pd = vec![[0.0; 3]; n];
         let mut q = vec![[0.0; 3]; n];
-        for it in 1..=opts.max_iter {
-            // q = A p and pᵀq.
-            let pq = {
-                let pd = &pd;
-                if opts.parallel {
-                    q.par_chunks_mut(CHUNK)
-                        .enumerate()
-                        .map(|(c, qs)| {
-                            let mut s = [0.0; 3];
-                            for (k, qi) in qs.iter_mut().enumerate() {
-                                let i = c * CHUNK + k;
-                                *qi = row(i, pd);
-                                s = add3(s, mul3(pd[i], *qi));
-                            }
-                            s
-                        })
-                        .reduce(|| [0.0; 3], add3)
-                } else {
-                    let mut s = [0.0; 3];
-                    for i in 0..n {
-                        q[i] = row(i, pd);
-                        s = add3(s, mul3(pd[i], q[i]));
+        // p = z + βp and q = A p = A z + β q in one pass (q's recurrence spares the separate
+        // update of p before the mat-vec); returns pᵀq. With β = 0 it starts the iteration.
+        let step_pq = |pd: &mut [Vec3], q: &mut [Vec3], z: &[Vec3], beta: [f64; 3]| -> [f64; 3] {
+            let one = |ps: &mut [Vec3], qs: &mut [Vec3], base: usize| -> [f64; 3] {
+                let mut s = [0.0; 3];
+                for k in 0..ps.len() {
+                    let i = base + k;
+                    let az = row(i, z);
+                    for c in 0..3 {
+                        ps[k][c] = z[i][c] + beta[c] * ps[k][c];
+                        qs[k][c] = az[c] + beta[c] * qs[k][c];
                     }
-                    s
+                    s = add3(s, mul3(ps[k], qs[k]));
                 }
+                s
             };
+            if opts.parallel {
+                pd.par_chunks_mut(CHUNK)
+                    .zip(q.par_chunks_mut(CHUNK))
+                    .enumerate()
+                    .map(|(c, (ps, qs))| one(ps, qs, c * CHUNK))
+                    .reduce(|| [0.0; 3], add3)
+            } else {
+                one(pd, q, 0)
+            }
+        };
+        let mut pq = step_pq(&mut pd, &mut q, &z, [0.0; 3]);
+        for it in 1..=opts.max_iter {
             let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
             if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
                 return Err(Error::solver("conjugate gradients broke down: the system is not positive definite"));
             }
-            // x += αp, r −= αq, z = D⁻¹r; rᵀz, ‖r‖², max |z|.
+            // x += αp, r −= αq, z = D⁻¹r; rᵀz, ‖r‖² (if tracked), max |z|.
             let upd = |xs: &mut [Vec3], rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
                 let mut acc = ([0.0; 3], [0.0; 3], 0.0f64);
                 for k in 0..xs.len() {
@@ -418,18 +421,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
             }
             let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
             rz = rz_new;
-            let upd_p = |ps: &mut [Vec3], zs: &[Vec3]| {
-                for (pi, zi) in ps.iter_mut().zip(zs) {
-                    for k in 0..3 {
-                        pi[k] = zi[k] + beta[k] * pi[k];
-                    }
-                }
-            };
-            if opts.parallel {
-                pd.par_chunks_mut(CHUNK).zip(z.par_chunks(CHUNK)).for_each(|(ps, zs)| upd_p(ps, zs));
-            } else {
-                upd_p(&mut pd, &z);
-            }
+            pq = step_pq(&mut pd, &mut q, &z, beta);
         }
     }
     Err(Error::solver(format!("conjugate gradients did not converge in {} iterations", opts.max_iter)))

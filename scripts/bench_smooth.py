@@ -25,10 +25,13 @@ volume preservation on, all axes (ours: the TQLBO operator, the default).
   results (the sword's 348 triangles among quads make them differ slightly, see docs/smooth.md).
 * memory: the peak resident set size during the run minus the resident size before it
   (``VmHWM`` after resetting it through ``/proc/self/clear_refs``, so the peak is exact and no
-  sampling thread is needed — Blender's evaluation holds the GIL).
+  sampling thread is needed — Blender's evaluation holds the GIL). The probe first returns
+  freed heap to the OS (``malloc_trim``), so the measured run also pays for faulting in fresh
+  pages (~15 ms at 90k vertices): ours is timed in separate runs without the probe, and its
+  memory in one extra run. Blender's single run carries the probe (< 1% of its time).
 
-Blender's solver grows like n^1.4 (5 s at 30k, 77 s at 100k here): the ~358k level takes
-several minutes; ``--skip-blender-above N`` skips it above N vertices for quick runs.
+Blender's solver grows like n^1.4 (0.7 s at 22k, 6 s at 90k, 34 s at 358k on this elongated
+model); ``--skip-blender-above N`` skips it above N vertices for quick runs.
 Writes ``<out>/bench_smooth.md`` and ``<out>/bench_smooth.json``.
 """
 
@@ -137,11 +140,18 @@ def write32(mesh, p):
     mesh.update()
 
 
-def ours_operator(bpy, obj):
-    with PeakMemory() as mem:
+def ours_operator(bpy, obj, measure_memory=False):
+    """Wall time of one operator call (or, with ``measure_memory``, its peak memory: the probe
+    returns freed heap to the OS first, so that run also pays for faulting in fresh pages and
+    is not used for the time)."""
+    if not measure_memory:
         t, result = timed(lambda: bpy.ops.object.tq_smooth(**PARAMS))
+        assert result == {'FINISHED'}, result
+        return t, None
+    with PeakMemory() as mem:
+        _, result = timed(lambda: bpy.ops.object.tq_smooth(**PARAMS))
     assert result == {'FINISHED'}, result
-    return t, mem.peak_mb
+    return None, mem.peak_mb
 
 
 def ours_phases(bpy, tqlbo, smoothing, mesh_io, obj):
@@ -256,11 +266,13 @@ def main(argv=None):
             original = read32(mesh).copy()
             diag = float(np.linalg.norm(original.max(0) - original.min(0)))
             firsts, agains, mb_ours = [], [], None
+            smoothing.forget_kept()
+            _, mb_ours = ours_operator(bpy, obj, measure_memory=True)  # peak memory of a first call
+            write32(mesh, original)
             for _ in range(args.repeat):  # best of: the machine is shared
                 smoothing.forget_kept()
-                t, mb = ours_operator(bpy, obj)
+                t, _ = ours_operator(bpy, obj)
                 firsts.append(t)
-                mb_ours = mb if mb_ours is None else mb_ours  # the first run's peak
                 ours = read32(mesh).copy()
                 write32(mesh, original)
                 t, _ = ours_operator(bpy, obj)  # a redo-panel tweak: the topology is kept

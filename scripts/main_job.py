@@ -309,7 +309,7 @@ def section_brush(job, strength=-150.0):
     import numpy as np
 
     bpy = job.bpy
-    brush = job.addon("tools.brush")
+    mesh_io = job.addon("core.mesh_io")
     obj = job.load_model("camel.obj")
     sub = obj.modifiers.new("Subdivision", 'SUBSURF')
     sub.levels = 1
@@ -317,7 +317,7 @@ def section_brush(job, strength=-150.0):
     bpy.ops.object.shade_smooth()
     mesh = obj.data
     m = np.array(obj.matrix_world, dtype=np.float64)
-    base = brush.read_positions32(mesh)
+    base = mesh_io.read_positions32(mesh)
     world = base.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
     # The upper front leg (Blender's Z up, the camel along Y, head at -Y).
     target = np.array([0.04, -0.03, -0.16])
@@ -331,7 +331,7 @@ def section_brush(job, strength=-150.0):
     t0 = time.perf_counter()
     status = bpy.ops.sculpt.tq_enhance_dab(location=centre, radius=radius, strength=strength)
     seconds = time.perf_counter() - t0
-    enhanced = brush.read_positions32(mesh)
+    enhanced = mesh_io.read_positions32(mesh)
     bpy.ops.object.mode_set(mode='OBJECT')
     moved = int(np.count_nonzero(np.any(enhanced != base, axis=1)))
 

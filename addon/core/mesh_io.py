@@ -48,11 +48,16 @@ def _fill(buf, mesh, attribute, data_type, attribute_prop, items, item_prop):
     return buf
 
 
-def read_positions(mesh):
-    """(N, 3) float64 C-contiguous vertex coordinates (object space)."""
+def read_positions32(mesh):
+    """(N, 3) float32 vertex coordinates: the attribute's own type, a plain copy."""
     n = len(mesh.vertices)
     buf = _fill(np.empty(n * 3, dtype=np.float32), mesh, "position", 'FLOAT_VECTOR', "vector", mesh.vertices, "co")
-    return buf.reshape(n, 3).astype(np.float64)
+    return buf.reshape(n, 3)
+
+
+def read_positions(mesh):
+    """(N, 3) float64 C-contiguous vertex coordinates (object space)."""
+    return read_positions32(mesh).astype(np.float64)
 
 
 def read_corner_verts(mesh):
@@ -100,6 +105,13 @@ def write_positions(mesh, positions):
     if not np.isfinite(flat).all():
         bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
         raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to mesh '{mesh.name}'")
+    write_positions32(mesh, flat)
+
+
+def write_positions32(mesh, positions32):
+    """Write all coordinates from float32 data already known to be finite (a plain copy), and
+    tag the mesh for update. :func:`write_positions` is the checked entry point."""
+    flat = np.ascontiguousarray(positions32, dtype=np.float32).reshape(-1)
     attr = mesh.attributes.get("position")
     if attr is not None and attr.data_type == 'FLOAT_VECTOR':
         attr.data.foreach_set("vector", flat)

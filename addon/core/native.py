@@ -32,6 +32,16 @@ def load():
     return _module
 
 
+def load_or_report(operator):
+    """``tqlbo`` for an operator's ``execute``/``invoke``, or ``None`` after reporting why it is
+    missing (the operator then returns ``{'CANCELLED'}``)."""
+    try:
+        return load()
+    except NativeUnavailable as ex:
+        operator.report({'ERROR'}, str(ex))
+        return None
+
+
 def available():
     """True when ``tqlbo`` imports (tries once)."""
     try:

@@ -176,14 +176,7 @@ class Inputs:
         if key is not None:
             self.base32 = smoothing.read_key_f32(key.reference_key)
         else:
-            n = len(mesh.vertices)
-            buf = np.empty(n * 3, dtype=np.float32)
-            attr = mesh.attributes.get("position")
-            if attr is not None and attr.data_type == 'FLOAT_VECTOR':
-                attr.data.foreach_get("vector", buf)
-            else:
-                mesh.vertices.foreach_get("co", buf)
-            self.base32 = buf.reshape(n, 3)
+            self.base32 = mesh_io.read_positions32(mesh)
         self.corner_verts = mesh_io.read_corner_verts(mesh)
         self.face_offsets = mesh_io.read_face_offsets(mesh)
         self.topology = topology_signature(mesh, self.corner_verts, self.face_offsets)

@@ -567,10 +567,7 @@ class OBJECT_OT_tq_skeleton_preview(Operator):
         if (message := checks.mesh_problem(mesh)) is not None:
             self.report({'ERROR'}, message)
             return {'CANCELLED'}
-        try:
-            tqlbo = native.load()
-        except native.NativeUnavailable as ex:
-            self.report({'ERROR'}, str(ex))
+        if (tqlbo := native.load_or_report(self)) is None:
             return {'CANCELLED'}
         positions, corner_verts, face_offsets = mesh_io.read_mesh(mesh)
         try:

@@ -33,6 +33,7 @@ import zlib
 import numpy as np
 
 from ..core import checks
+from ..core.mesh_io import read_positions32, write_positions32
 
 # mesh pointer -> (fingerprint, tqlbo.EnhanceBrush)
 _BRUSHES = {}
@@ -49,29 +50,6 @@ def sculpt_problem(obj):
     if getattr(obj, "use_dynamic_topology_sculpting", False):
         return "The Enhance brush does not work with Dynamic Topology: turn it off"
     return None
-
-
-def read_positions32(mesh):
-    """(N, 3) float32 positions (the attribute's own type: a plain copy)."""
-    n = len(mesh.vertices)
-    buf = np.empty(n * 3, dtype=np.float32)
-    attr = mesh.attributes.get("position")
-    if attr is not None and attr.data_type == 'FLOAT_VECTOR':
-        attr.data.foreach_get("vector", buf)
-    else:
-        mesh.vertices.foreach_get("co", buf)
-    return buf.reshape(n, 3)
-
-
-def write_positions32(mesh, positions32):
-    """Write all positions (float32, finite) and tag the mesh for update."""
-    flat = positions32.reshape(-1)
-    attr = mesh.attributes.get("position")
-    if attr is not None and attr.data_type == 'FLOAT_VECTOR':
-        attr.data.foreach_set("vector", flat)
-    else:
-        mesh.vertices.foreach_set("co", flat)
-    mesh.update()
 
 
 def topology_fingerprint(mesh):

@@ -64,7 +64,8 @@ class SCULPT_OT_tq_enhance_dab(Operator):
         import numpy as np
 
         from ..core import native
-        from .brush import apply_dab, read_positions32, sculpt_problem, write_positions32
+        from ..core.mesh_io import read_positions32, write_positions32
+        from .brush import apply_dab, sculpt_problem
 
         obj = context.active_object
         if (msg := sculpt_problem(obj)) is not None:
@@ -73,10 +74,7 @@ class SCULPT_OT_tq_enhance_dab(Operator):
         if not self.radius > 0.0:
             self.report({'ERROR'}, "The brush radius must be positive")
             return {'CANCELLED'}
-        try:
-            tqlbo = native.load()
-        except native.NativeUnavailable as ex:
-            self.report({'ERROR'}, str(ex))
+        if (tqlbo := native.load_or_report(self)) is None:
             return {'CANCELLED'}
         before = None
         try:

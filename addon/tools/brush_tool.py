@@ -106,10 +106,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if (msg := sculpt_problem(obj)) is not None:
             self.report({'ERROR'}, msg)
             return {'CANCELLED'}
-        try:
-            tqlbo = native.load()
-        except native.NativeUnavailable as ex:
-            self.report({'ERROR'}, str(ex))
+        if (tqlbo := native.load_or_report(self)) is None:
             return {'CANCELLED'}
         self._obj = obj
         self._session = None

@@ -194,8 +194,8 @@ pub fn sym3_pinv_apply(m: [[f64; 3]; 3], b: Vec3, rel_tol: f64) -> Vec3 {
     out
 }
 
-/// Length of the diagonal of the axis-aligned bounding box (0 for no points).
-pub fn bbox_diagonal(positions: &[Vec3]) -> f64 {
+/// Axis-aligned bounding box `(lo, hi)` (infinities for no points).
+pub fn bbox(positions: &[Vec3]) -> (Vec3, Vec3) {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for p in positions {
@@ -204,6 +204,12 @@ pub fn bbox_diagonal(positions: &[Vec3]) -> f64 {
             hi[k] = hi[k].max(p[k]);
         }
     }
+    (lo, hi)
+}
+
+/// Length of the diagonal of the axis-aligned bounding box (0 for no points).
+pub fn bbox_diagonal(positions: &[Vec3]) -> f64 {
+    let (lo, hi) = bbox(positions);
     if positions.is_empty() {
         0.0
     } else {

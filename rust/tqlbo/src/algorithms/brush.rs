@@ -799,14 +799,7 @@ const MAX_COLUMNS: usize = 4096;
 impl StrokeIndex {
     fn new(positions: &[Vec3]) -> StrokeIndex {
         let n = positions.len();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in positions {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (lo, hi) = crate::geometry::bbox(positions);
         let ext: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).collect();
         let mut axes = [0usize, 1, 2];
         axes.sort_by(|&a, &b| ext[b].partial_cmp(&ext[a]).unwrap_or(std::cmp::Ordering::Equal));

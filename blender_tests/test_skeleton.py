@@ -126,7 +126,7 @@ def test_contraction_preview(bpy, run_op):
 
 def test_two_objects_components(bpy, run_op):
     # Two separate tori in one mesh: two components, two cycles, two chains.
-    obj = torus_object(bpy, "double")
+    torus_object(bpy, "double")
     bpy.ops.object.mode_set(mode='EDIT')
     bpy.ops.mesh.select_all(action='SELECT')
     bpy.ops.mesh.duplicate_move(TRANSFORM_OT_translate={"value": (4.0, 0.0, 0.0)})

@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 
 from smooth_support import (
-    add_noise,
     blender_smooth,
     chords,
     cube_sphere,

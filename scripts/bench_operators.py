@@ -70,7 +70,7 @@ def main():
         if len(Fl) <= args.max_faces:
             meshes.append((f"camel, Loop ×{level}", np.ascontiguousarray(Vl), np.ascontiguousarray(Fl)))
 
-    header = f"| mesh | faces | vertices | libigl | tqlbo | ratio | cotan | ratio | polygon | ratio |"
+    header = "| mesh | faces | vertices | libigl | tqlbo | ratio | cotan | ratio | polygon | ratio |"
     print(header)
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, Vm, Fm in meshes:

@@ -683,7 +683,6 @@ def section_deform(job):
     from mathutils import Matrix, Vector
 
     bpy = job.bpy
-    session = job.addon("deform.session")
     written, rows = [], []
     # Regions, pivots and axes in the OBJ files' frame (y up): the importer keeps the vertex
     # coordinates and rotates the object, so the object's rotation is cleared for the renders.

@@ -46,6 +46,22 @@ def _report_stack(self, obj):
         self.report({'WARNING'}, st.status)
 
 
+def _apply_reporting(operator, apply):
+    """Run an apply function returning ``(level, message)``; report it, or report the error
+    (missing native library, nothing to smooth, a tqlbo error) and cancel."""
+    from ..core import native, smoothing
+
+    if (tqlbo := native.load_or_report(operator)) is None:
+        return {'CANCELLED'}
+    try:
+        level, message = apply()
+    except (smoothing.SmoothError,) + smoothing.native_errors(tqlbo) as ex:
+        operator.report({'ERROR'}, str(ex))
+        return {'CANCELLED'}
+    operator.report(level, message)
+    return {'FINISHED'}
+
+
 class OBJECT_OT_tq_stack_add(Operator):
     """Add a Smooth or Enhance modifier to the active object's TQ stack"""
 
@@ -159,23 +175,14 @@ class OBJECT_OT_tq_stack_apply(Operator):
         return _poll_stack(cls, context)
 
     def execute(self, context):
-        from ..core import native, smoothing, stack
+        from ..core import stack
 
         obj = context.active_object
         st = obj.tq_smooth_stack
         index = _index(st, self.index)
         if not _check_index(self, st, index):
             return {'CANCELLED'}
-        try:
-            level, message = stack.apply_modifier(obj, index)
-        except native.NativeUnavailable as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        except (smoothing.SmoothError,) + smoothing.native_errors(native.load()) as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        self.report(level, message)
-        return {'FINISHED'}
+        return _apply_reporting(self, lambda: stack.apply_modifier(obj, index))
 
 
 class OBJECT_OT_tq_stack_apply_all(Operator):
@@ -190,19 +197,10 @@ class OBJECT_OT_tq_stack_apply_all(Operator):
         return _poll_stack(cls, context)
 
     def execute(self, context):
-        from ..core import native, smoothing, stack
+        from ..core import stack
 
         obj = context.active_object
-        try:
-            level, message = stack.apply_all(obj)
-        except native.NativeUnavailable as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        except (smoothing.SmoothError,) + smoothing.native_errors(native.load()) as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        self.report(level, message)
-        return {'FINISHED'}
+        return _apply_reporting(self, lambda: stack.apply_all(obj))
 
 
 class OBJECT_OT_tq_stack_update(Operator):

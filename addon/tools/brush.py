@@ -143,7 +143,6 @@ class DabSession:
         self.work[self.prev] = self.base32[self.prev]
         self.work[idx] = newp
         self.prev = idx
-        t2 = time.perf_counter()
         flat = self.work.reshape(-1)
         attr = self.mesh.attributes.get("position")
         if attr is not None and attr.data_type == 'FLOAT_VECTOR':

@@ -30,6 +30,22 @@ What it does, in order:
 
 Scene resets between tests must use ``bpy.ops.wm.read_homefile(use_empty=True)``:
 ``read_factory_settings`` also resets the preferences and so disables the extension.
+
+Leaving: :func:`shutdown` disables the extension (its ``unregister`` removes every class,
+handler and timer) and reports whether the interpreter's own exit is safe. It is not, in the
+``bpy`` *module* before 5.0, whenever a ``PropertyGroup`` with an ``update=`` callback was ever
+registered — ten lines of plain ``bpy`` reproduce it, no add-on needed::
+
+    class G(bpy.types.PropertyGroup):
+        b: bpy.props.BoolProperty(update=lambda self, context: None)
+    bpy.utils.register_class(G)
+    # bpy 4.5.15: the process hangs at exit (unless G is unregistered first)
+    bpy.utils.unregister_class(G)
+    # bpy 4.2.23: it still segfaults at exit
+    # bpy 5.0.1: exits cleanly either way
+
+The Blender *application* (``blender -b``) is unaffected. Callers that must exit with a status
+(pytest, the demo) end with :func:`exit_process` on those versions.
 """
 
 import os
@@ -153,3 +169,22 @@ def start_blender(zip_path, user_dir=None):
     prefer_extension_site_packages(site_packages)
     tqlbo = check_shipped_tqlbo(site_packages)
     return BlenderEnv(user_dir, os.path.abspath(zip_path), site_packages, bpy, addon, tqlbo)
+
+
+def shutdown(bpy):
+    """Disable the extension (unregistering all it registered). Returns True when the interpreter
+    may then exit normally, False when this ``bpy`` module crashes or hangs in its own exit (see
+    the module docstring) and the caller should use :func:`exit_process`."""
+    import addon_utils
+
+    if ADDON_MODULE in bpy.context.preferences.addons:
+        addon_utils.disable(ADDON_MODULE, default_set=True)
+    return bpy.app.version >= (5, 0, 0)
+
+
+def exit_process(status):
+    """Flush and leave now, skipping the interpreter's exit handlers (bpy < 5.0's exit bug)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(status))
+

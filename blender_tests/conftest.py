@@ -47,9 +47,34 @@ def _extension_zip():
 def blender():
     """The isolated Blender with the extension zip installed and enabled (a BlenderEnv)."""
     try:
-        return blender_env.start_blender(_extension_zip(), USER_DIR)
+        env = blender_env.start_blender(_extension_zip(), USER_DIR)
     except blender_env.BlenderEnvError as ex:
         pytest.exit(f"could not install the extension: {ex}", 3)
+    yield env
+    # Unregistering must work (an add-on that cannot be disabled is a bug) and leaves nothing
+    # behind: every TQ class, handler and timer is gone.
+    global _EXIT_IS_SAFE
+    _EXIT_IS_SAFE = blender_env.shutdown(env.bpy)
+    leftovers = _registered_leftovers(env.bpy)
+    assert not leftovers, f"still registered after disabling the extension: {leftovers}"
+
+
+def _registered_leftovers(bpy):
+    handlers = [
+        f"{name}:{fn.__module__}.{fn.__name__}"
+        for name in dir(bpy.app.handlers)
+        if not name.startswith("_") and isinstance(getattr(bpy.app.handlers, name), list)
+        for fn in getattr(bpy.app.handlers, name)
+        if getattr(fn, "__module__", "").startswith(blender_env.ADDON_MODULE)
+    ]
+    classes = [name for name in dir(bpy.types) if name.startswith(("TQ", "OBJECT_OT_tq", "SCULPT_OT_tq", "DATA_PT_tq"))]
+    props = [name for name in ("tq_smooth_stack", "tq_deform") if hasattr(bpy.types.Object, name)]
+    return handlers + classes + props
+
+
+# False once the session has used a bpy module whose own exit crashes (see blender_env).
+_EXIT_IS_SAFE = True
+_EXIT_STATUS = 0
 
 
 @pytest.fixture(scope="session")
@@ -103,6 +128,13 @@ def pytest_report_header(config):
     return [f"blender user folder: {USER_DIR}", f"models: {MODELS_DIR} ({len(MODEL_FILES)} files)"]
 
 
+def pytest_sessionfinish(session, exitstatus):
+    global _EXIT_STATUS
+    _EXIT_STATUS = exitstatus
+
+
 def pytest_unconfigure(config):
     if _OWN_USER_DIR:
         shutil.rmtree(USER_DIR, ignore_errors=True)
+    if not _EXIT_IS_SAFE:
+        blender_env.exit_process(_EXIT_STATUS)

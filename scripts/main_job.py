@@ -874,7 +874,10 @@ def main(argv=None):
     for path in written:
         print(f"  {path}")
     print(f"  {user_dir}  (the isolated Blender user folder with the installed extension)")
-    return 0 if all(v for k, v in job.manifest.items() if k.endswith("_ok")) else 1
+    status = 0 if all(v for k, v in job.manifest.items() if k.endswith("_ok")) else 1
+    if not blender_env.shutdown(env.bpy):
+        blender_env.exit_process(status)  # this bpy module crashes in its own exit
+    return status
 
 
 if __name__ == "__main__":

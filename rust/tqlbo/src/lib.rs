@@ -15,13 +15,15 @@
 //! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen);
 //! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`;
 //! * [`algorithms`] — smoothing/enhance, deformation, skeleton extraction, the sculpt brush;
-//! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations.
+//! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations;
+//! * [`scratch`] — large work buffers kept between calls (page faults cost a third of a solve).
 
 pub mod algorithms;
 pub mod error;
 pub mod geometry;
 pub mod mesh;
 pub mod operators;
+pub mod scratch;
 pub mod solve;
 
 pub use error::{Error, Result};

@@ -7,8 +7,9 @@
 //!   `Llt::try_new_with_symbolic`), which is what iterations, contraction steps and brush
 //!   dabs need.
 //! * [`pcg`] — Jacobi-preconditioned conjugate gradients on three right-hand sides at once,
-//!   three fused row passes per iteration, parallel for big systems; cheaper than a
+//!   two fused row passes per iteration, parallel for big systems; cheaper than a
 //!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
+//!   Its work vectors are kept between calls ([`crate::scratch`]).
 //! * [`SquarePlan`] — `Cᵀ diag(d) C` for least-squares normal equations, with the product's
 //!   pattern computed once.
 //!
@@ -276,6 +277,24 @@ pub struct PcgReport {
     pub relative_residual: f64,
 }
 
+/// `pcg`'s four work vectors (r, z, p, q), zeroed, kept between calls ([`crate::scratch`]):
+/// handed back on drop, whatever the exit path.
+struct PcgWork {
+    v: [Vec<Vec3>; 4],
+}
+
+impl PcgWork {
+    fn take(n: usize) -> PcgWork {
+        PcgWork { v: std::array::from_fn(|_| crate::scratch::take_vec3(n)) }
+    }
+}
+
+impl Drop for PcgWork {
+    fn drop(&mut self) {
+        self.v.iter_mut().for_each(|v| crate::scratch::keep_vec3(std::mem::take(v)));
+    }
+}
+
 /// Jacobi-preconditioned CG for `A X = B` (three columns), warm-started at the given `x`.
 ///
 /// `A` must be symmetric positive definite with a positive diagonal. Each iteration makes
@@ -322,9 +341,9 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         jacobi_correction: zmax,
         relative_residual: (0..3).map(|k| rr[k].sqrt() / bn[k].max(f64::MIN_POSITIVE)).fold(0.0, f64::max),
     };
+    let mut work = PcgWork::take(n);
+    let [r, z, pd, q] = &mut work.v;
     // r = b − A x, z = D⁻¹ r (all row-local, so chunks write disjoint ranges).
-    let mut r = vec![[0.0; 3]; n];
-    let mut z = vec![[0.0; 3]; n];
     {
         let xs = &*x;
         let init = |rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
@@ -347,14 +366,12 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 .map(|(c, (rs, zs))| init(rs, zs, c * CHUNK))
                 .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
         } else {
-            init(&mut r, &mut z, 0)
+            init(r, z, 0)
         };
         if done(zm, rr) {
             return Ok(report(0, zm, rr));
         }
         let mut rz = rz;
-        let mut pd = vec![[0.0; 3]; n];
-        let mut q = vec![[0.0; 3]; n];
         // p = z + βp and q = A p = A z + β q in one pass (q's recurrence spares the separate
         // update of p before the mat-vec); returns pᵀq. With β = 0 it starts the iteration.
         let step_pq = |pd: &mut [Vec3], q: &mut [Vec3], z: &[Vec3], beta: [f64; 3]| -> [f64; 3] {
@@ -381,7 +398,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 one(pd, q, 0)
             }
         };
-        let mut pq = step_pq(&mut pd, &mut q, &z, [0.0; 3]);
+        let mut pq = step_pq(pd, q, z, [0.0; 3]);
         for it in 1..=opts.max_iter {
             let alpha: [f64; 3] = std::array::from_fn(|k| if pq[k] > 0.0 { rz[k] / pq[k] } else { 0.0 });
             if (0..3).any(|k| !alpha[k].is_finite() || pq[k] < 0.0) {
@@ -413,7 +430,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                     .map(|(c, ((xs, rs), zs))| upd(xs, rs, zs, c * CHUNK))
                     .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
             } else {
-                upd(x, &mut r, &mut z, 0)
+                upd(x, r, z, 0)
             };
             if done(zm, rr) {
                 let rr = if track_rr { rr } else { r.iter().fold([0.0; 3], |s, x| add3(s, mul3(*x, *x))) };
@@ -421,7 +438,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
             }
             let beta: [f64; 3] = std::array::from_fn(|k| if rz[k] != 0.0 { rz_new[k] / rz[k] } else { 0.0 });
             rz = rz_new;
-            pq = step_pq(&mut pd, &mut q, &z, beta);
+            pq = step_pq(pd, q, z, beta);
         }
     }
     Err(Error::solver(format!("conjugate gradients did not converge in {} iterations", opts.max_iter)))

@@ -65,6 +65,7 @@ use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::operators::pattern::split_mut_at;
+use crate::scratch;
 use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
 
 /// Rows per parallel task.
@@ -336,8 +337,11 @@ impl Smoother {
                 op = Some(self.assembler.assemble(&self.mesh, &x, mass_kind)?);
             }
             let l = op.as_ref().unwrap();
-            let b = x.clone();
-            let mut sol = b.clone();
+            // Work buffers come from (and go back to) `scratch`: no page faults per call.
+            let mut b = scratch::take_vec3(n);
+            b.copy_from_slice(&x);
+            let mut sol = scratch::take_vec3(n);
+            sol.copy_from_slice(&x);
 
             // Stage 1: the boundary curve.
             let mut b_free = boundary_free.clone();
@@ -364,24 +368,26 @@ impl Smoother {
             }
             let block = self.interior_block(l, &i_free);
             if !block.vertices.is_empty() {
-                let (a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
+                let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
                 let choice = match params.solver {
                     Solver::Auto => choose_solver(&a, params),
                     s => s,
                 };
-                let mut y: Vec<Vec3> = block.vertices.iter().map(|&v| b[v as usize]).collect();
+                let mut y = scratch::take_vec3(block.vertices.len());
+                y.iter_mut().zip(&block.vertices).for_each(|(yk, &v)| *yk = b[v as usize]);
+                let mut rhs = Some(rhs);
                 let mut solved = false;
                 if choice == Solver::ConjugateGradient {
                     let budget = 3 * cg_estimate(&a).max(50);
                     // Position error ≲ CG_TOL × the mesh's size (see `PcgStop::JacobiCorrection`).
                     let tol = CG_TOL * self.scale / (1.0 + lam);
-                    match pcg(&a, &rhs, &mut y, PcgOptions::new(PcgStop::JacobiCorrection(tol), budget, a.n())) {
+                    match pcg(&a, rhs.as_ref().unwrap(), &mut y, PcgOptions::new(PcgStop::JacobiCorrection(tol), budget, a.n())) {
                         Ok(r) => {
                             report.cg_iterations += r.iterations;
                             report.solver = "cg";
                             solved = true;
                         }
-                        Err(_) => y = block.vertices.iter().map(|&v| b[v as usize]).collect(),
+                        Err(_) => y.iter_mut().zip(&block.vertices).for_each(|(yk, &v)| *yk = b[v as usize]),
                     }
                 }
                 if !solved {
@@ -396,13 +402,16 @@ impl Smoother {
                         };
                         chol = Some(Cholesky::with_symbolic(sym, &a)?);
                     }
-                    y = rhs;
+                    scratch::keep_vec3(std::mem::replace(&mut y, rhs.take().unwrap()));
                     chol.as_ref().unwrap().solve_points(&mut y);
                     report.solver = "cholesky";
                 }
                 for (k, &v) in block.vertices.iter().enumerate() {
                     sol[v as usize] = y[k];
                 }
+                scratch::keep_vec3(y);
+                rhs.map(scratch::keep_vec3);
+                scratch::keep_f64(std::mem::take(&mut a.values));
             }
             report.free_vertices = block.vertices.len() + report.boundary_vertices;
 
@@ -423,6 +432,8 @@ impl Smoother {
             if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
                 return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
             }
+            scratch::keep_vec3(b);
+            scratch::keep_vec3(sol);
             if params.use_volume_preserve {
                 preserve_volume(&self.mesh, &mut x, &moved, &self.has_face, params.axes, centroid, v0);
             }
@@ -651,13 +662,13 @@ fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
 /// `(S − C_ff) y = S b_f + C_fp x_p` with `S = D / (|λ| w)`.
 fn interior_system(block: &Block, l: &Laplacian, d: &[f64], w: &[f64], lam: f64, b: &[Vec3], fixed: &[Vec3]) -> (SymMatrix, Vec<Vec3>) {
     let c = l.values();
-    let mut a = SymMatrix::zeros(block.pattern.clone());
+    let mut a = SymMatrix { pattern: block.pattern.clone(), values: scratch::take_f64(block.pattern.nnz()) };
     if block.src.is_empty() {
         a.values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
     } else {
         a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
     }
-    let mut rhs: Vec<Vec3> = vec![[0.0; 3]; block.vertices.len()];
+    let mut rhs = scratch::take_vec3(block.vertices.len());
     for (k, &v) in block.vertices.iter().enumerate() {
         let v = v as usize;
         let s = d[v] / (lam * w[v]);

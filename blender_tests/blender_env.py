@@ -187,4 +187,3 @@ def exit_process(status):
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(int(status))
-

@@ -30,6 +30,10 @@ USER_DIR = blender_env.isolate_user_folder(
 
 # --- Blender session -------------------------------------------------------------------------
 
+# False once the session has used a bpy module whose own exit crashes (see blender_env).
+_EXIT_IS_SAFE = True
+_EXIT_STATUS = 0
+
 
 def _extension_zip():
     zip_path = os.environ.get("TQ_EXTENSION_ZIP")
@@ -70,11 +74,6 @@ def _registered_leftovers(bpy):
     classes = [name for name in dir(bpy.types) if name.startswith(("TQ", "OBJECT_OT_tq", "SCULPT_OT_tq", "DATA_PT_tq"))]
     props = [name for name in ("tq_smooth_stack", "tq_deform") if hasattr(bpy.types.Object, name)]
     return handlers + classes + props
-
-
-# False once the session has used a bpy module whose own exit crashes (see blender_env).
-_EXIT_IS_SAFE = True
-_EXIT_STATUS = 0
 
 
 @pytest.fixture(scope="session")

@@ -37,10 +37,9 @@ impl<T: Copy + Default> Pool<T> {
     fn take(&self, n: usize) -> Vec<T> {
         let kept = {
             let mut bufs = self.bufs.lock().unwrap_or_else(|e| e.into_inner());
-            // The smallest buffer that fits; else the largest (it grows once).
+            // The smallest kept buffer that fits (growing a smaller one would copy it).
             let fit = (0..bufs.len()).filter(|&i| bufs[i].capacity() >= n).min_by_key(|&i| bufs[i].capacity());
-            let pick = fit.or_else(|| (0..bufs.len()).max_by_key(|&i| bufs[i].capacity()));
-            pick.map(|i| bufs.swap_remove(i))
+            fit.map(|i| bufs.swap_remove(i))
         };
         let mut v = kept.unwrap_or_default();
         v.clear();

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use tqlbo::algorithms::smooth::{signed_volume, smooth, Progress, SmoothParams, Smoother, Solver};
-use tqlbo::geometry::norm;
+use tqlbo::geometry::{norm, sub};
 use tqlbo::{Error, Kind, Mesh, Vec3};
 
 fn no_progress() -> impl FnMut(Progress) -> bool {
@@ -248,5 +248,31 @@ fn every_operator_kind_smooths_every_model() {
             assert!(d > 0.0 && d < diag, "{path:?} {kind:?}: max displacement {d}");
             assert!(rep.free_vertices > 0);
         }
+    }
+}
+
+#[test]
+fn kept_work_buffers_do_not_leak_between_calls() {
+    // CG's vectors and the system's values are re-used across calls (`tqlbo::scratch`): a call
+    // after one on a bigger, different mesh (buffers left holding its numbers) must give the
+    // same result as the first call, on both solvers (to rounding: rayon's reductions may
+    // associate differently from run to run).
+    let noisy = |(mut p, m): (Vec<Vec3>, Mesh<'static>)| {
+        p.iter_mut().enumerate().for_each(|(i, q)| q[0] += 0.01 * ((i * 7919 % 101) as f64 / 101.0 - 0.5));
+        (p, m)
+    };
+    let (small, small_mesh) = noisy(cube_sphere(100, Split::Quads)); // > 20k rows: CG under Auto
+    let (big, big_mesh) = noisy(cube_sphere(140, Split::RandomHalf(3)));
+    for solver in [Solver::ConjugateGradient, Solver::Cholesky] {
+        let params = SmoothParams { lambda_factor: 0.7, solver, ..Default::default() };
+        let run = |pos: &[Vec3], mesh: &Mesh| smooth(mesh, pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap().0;
+        let first = run(&small, &small_mesh);
+        let other = run(&big, &big_mesh);
+        assert!(other.iter().all(|p| p.iter().all(|c| c.is_finite())));
+        let again = run(&small, &small_mesh);
+        let diff = first.iter().zip(&again).map(|(a, b)| norm(sub(*a, *b))).fold(0.0, f64::max);
+        assert!(diff <= 1e-12, "{solver:?}: a re-used buffer changed the result by {diff:e}");
+        let moved = first.iter().zip(&small).map(|(a, b)| norm(sub(*a, *b))).fold(0.0, f64::max);
+        assert!(moved > 1e-3, "{solver:?}: nothing moved ({moved:e})");
     }
 }

@@ -410,7 +410,9 @@ impl Smoother {
                     sol[v as usize] = y[k];
                 }
                 scratch::keep_vec3(y);
-                rhs.map(scratch::keep_vec3);
+                if let Some(rhs) = rhs {
+                    scratch::keep_vec3(rhs);
+                }
                 scratch::keep_f64(std::mem::take(&mut a.values));
             }
             report.free_vertices = block.vertices.len() + report.boundary_vertices;

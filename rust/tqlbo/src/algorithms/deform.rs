@@ -833,15 +833,23 @@ impl Binding {
 
     /// `g = −C_·A û_A`: the hard anchors' displacement moved to the right-hand side (zero for
     /// soft anchors, whose targets enter through their own rows).
+    ///
+    /// Scattered from the anchors' own rows (`C` is symmetric, so column `a` is row `a`): the
+    /// work is the anchors' entries only, not a product with the whole matrix.
     fn anchor_rows(&self, rel: &[Vec3]) -> Vec<Vec3> {
         let mut g = vec![[0.0; 3]; self.n];
         if self.opts.anchors == AnchorMode::Hard {
-            let mut ua = vec![[0.0; 3]; self.n];
+            let (rp, ci) = (self.lap.row_ptr(), self.lap.col_idx());
             for (&a, r) in self.anchors.iter().zip(rel) {
-                ua[a as usize] = *r;
+                let a = a as usize;
+                for e in rp[a] as usize..rp[a + 1] as usize {
+                    let c = self.lap_values[e];
+                    let gk = &mut g[ci[e] as usize];
+                    gk[0] -= c * r[0];
+                    gk[1] -= c * r[1];
+                    gk[2] -= c * r[2];
+                }
             }
-            mul_points(&self.lap, &self.lap_values, &ua, &mut g);
-            g.par_iter_mut().for_each(|x| *x = scale(*x, -1.0));
         }
         g
     }
@@ -1048,6 +1056,20 @@ impl Binding {
 
     /// `ρᵢ = Rᵢ δᵢ − δᵢ` with rotations estimated from the current positions.
     fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) {
+        if self.opts.rotation == Rotation::BestFit {
+            // As `rotations`, but each chunk's rotations are used at once (no `#V` matrices).
+            let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+            rho.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
+                let i0 = c * POLAR_CHUNK;
+                let mut rot: Vec<Mat3> = (0..part.len()).map(|k| self.covariance(i0 + k, cur, &normals)).collect();
+                polar_in_place(&mut rot);
+                for (k, (r, m)) in part.iter_mut().zip(&rot).enumerate() {
+                    let d = self.delta[i0 + k];
+                    *r = sub(mat_vec(m, d), d);
+                }
+            });
+            return;
+        }
         let rot = self.rotations(cur);
         rho.par_iter_mut().zip(rot.par_iter()).zip(self.delta.par_iter()).with_min_len(CHUNK).for_each(|((r, m), &d)| {
             *r = sub(mat_vec(m, d), d);
@@ -1530,10 +1552,19 @@ fn polar_in_place_generic(part: &mut [Mat3]) {
                 a[l] = 0.5 * g;
                 b[l] = 0.5 * inv / g;
             }
+            let mut change = [0.0f64; PL];
             for e in 0..9 {
                 for l in 0..PL {
-                    x[e][l] = a[l] * x[e][l] + b[l] * c[e][l];
+                    let next = a[l] * x[e][l] + b[l] * c[e][l];
+                    change[l] += (next - x[e][l]) * (next - x[e][l]);
+                    x[e][l] = next;
                 }
+            }
+            // Quadratic convergence: a step that changed every lane by < 1e-12 left them
+            // orthogonal to rounding (checked below anyway). Near-rigid one-rings — the usual
+            // case — get there in 4–5 of the POLAR_STEPS.
+            if change.iter().all(|&d| d < 1e-24) {
+                break;
             }
         }
         for (l, m) in group.iter_mut().enumerate() {
@@ -1558,8 +1589,8 @@ fn polar_in_place_generic(part: &mut [Mat3]) {
     }
 }
 
-/// Newton steps of the vectorised polar decomposition (quadratic convergence: enough for
-/// condition numbers up to ~1e4; lanes that are not orthogonal afterwards are redone).
+/// Newton steps at most of the vectorised polar decomposition (quadratic convergence: enough
+/// for condition numbers up to ~1e4; lanes that are not orthogonal afterwards are redone).
 const POLAR_STEPS: usize = 8;
 
 /// [`best_rotation`] through the eigen-decomposition of `SᵀS` (handles rank 2 and reflections).

@@ -1061,8 +1061,8 @@ impl Binding {
             let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
             rho.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
                 let i0 = c * POLAR_CHUNK;
-                let mut rot: Vec<Mat3> = (0..part.len()).map(|k| self.covariance(i0 + k, cur, &normals)).collect();
-                polar_in_place(&mut rot);
+                let mut rot = vec![IDENTITY; part.len()];
+                self.best_fit_rotations(i0, &mut rot, cur, &normals);
                 for (k, (r, m)) in part.iter_mut().zip(&rot).enumerate() {
                     let d = self.delta[i0 + k];
                     *r = sub(mat_vec(m, d), d);
@@ -1082,16 +1082,19 @@ impl Binding {
         if self.opts.rotation == Rotation::BestFit {
             // Covariances first, then their polar factors four at a time (vectorised).
             let mut out = vec![IDENTITY; self.n];
-            out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
-                let i0 = c * POLAR_CHUNK;
-                for (k, m) in part.iter_mut().enumerate() {
-                    *m = self.covariance(i0 + k, cur, &normals);
-                }
-                polar_in_place(part);
-            });
+            out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| self.best_fit_rotations(c * POLAR_CHUNK, part, cur, &normals));
             return out;
         }
         (0..self.n).into_par_iter().with_min_len(CHUNK).map(|i| self.rotation_at(i, cur, &normals)).collect()
+    }
+
+    /// Best-fit rotations of the vertices `i0..i0 + out.len()`: their covariances, then the
+    /// polar factors, vectorised over the chunk.
+    fn best_fit_rotations(&self, i0: usize, out: &mut [Mat3], cur: &[Vec3], normals: &[Vec3]) {
+        for (k, m) in out.iter_mut().enumerate() {
+            *m = self.covariance(i0 + k, cur, normals);
+        }
+        polar_in_place(out);
     }
 
     /// The best-fit covariance `Sᵢ = nᵢ n⁰ᵢᵀ + Σⱼ (xⱼ − xᵢ) e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|²` (zero without neighbours).

@@ -166,6 +166,25 @@ fn cholesky_and_conjugate_gradients_agree() {
 }
 
 #[test]
+fn auto_solver_uses_cg_for_mild_steps_even_where_rows_are_not_diagonally_dominant() {
+    // The sword's obtuse corners give negative cotangent weights: for |λ| ≥ 10 many of its
+    // rows are not diagonally dominant, the Gershgorin bound on CG's iterations says nothing,
+    // and `Auto` used to fall back to Cholesky (15× slower than CG at 90k vertices). The
+    // spectral estimate keeps CG for mild steps, and still factors for stiff ones.
+    let (pos, mesh) = load_obj(&models_dir().join("sword_quad_dominant.obj"));
+    let diag = tqlbo::geometry::bbox_diagonal(&pos);
+    for (lambda, expect) in [(1.0, "cg"), (10.0, "cg"), (-20.0, "cg"), (1000.0, "cholesky")] {
+        let params = SmoothParams { lambda_factor: lambda, ..Default::default() };
+        let (a, ra) = smooth(&mesh, &pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
+        assert_eq!(ra.solver, expect, "λ = {lambda}");
+        let chol = SmoothParams { solver: Solver::Cholesky, ..params.clone() };
+        let (b, _) = smooth(&mesh, &pos, None, Kind::Tqlbo, &chol, &mut no_progress()).unwrap();
+        let d = a.iter().zip(&b).map(|(p, q)| norm(sub(*p, *q))).fold(0.0, f64::max);
+        assert!(d <= 1e-7 * diag, "λ = {lambda}: auto and Cholesky differ by {d:e}");
+    }
+}
+
+#[test]
 fn updating_the_operator_matters_only_after_the_first_iteration() {
     let (pos, mesh) = load_obj(&models_dir().join("hand_lowres_open.obj"));
     let p1 = SmoothParams { lambda_factor: 3.0, iterations: 1, ..Default::default() };

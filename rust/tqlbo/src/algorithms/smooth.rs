@@ -369,8 +369,9 @@ impl Smoother {
             let block = self.interior_block(l, &i_free);
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
+                let cg_its = cg_estimate(&a);
                 let choice = match params.solver {
-                    Solver::Auto => choose_solver(&a, params),
+                    Solver::Auto => choose_solver(&a, cg_its, params),
                     s => s,
                 };
                 let mut y = scratch::take_vec3(block.vertices.len());
@@ -378,7 +379,7 @@ impl Smoother {
                 let mut rhs = Some(rhs);
                 let mut solved = false;
                 if choice == Solver::ConjugateGradient {
-                    let budget = 3 * cg_estimate(&a).max(50);
+                    let budget = 3 * cg_its.max(50);
                     // Position error ≲ CG_TOL × the mesh's size (see `PcgStop::JacobiCorrection`).
                     let tol = CG_TOL * self.scale / (1.0 + lam);
                     match pcg(&a, rhs.as_ref().unwrap(), &mut y, PcgOptions::new(PcgStop::JacobiCorrection(tol), budget, a.n())) {
@@ -690,8 +691,11 @@ fn add_rhs(r: &mut Vec3, c: f64, x: Vec3) {
     r[2] += c * x[2];
 }
 
-/// Estimated CG iterations for a Jacobi-preconditioned SPD matrix with nonnegative
-/// off-diagonal magnitudes bounded by Gershgorin.
+/// Estimated CG iterations for `A` with Jacobi preconditioning: `½ √κ ln(2/tol)`, κ the
+/// condition number of `D⁻¹A`. Gershgorin bounds κ when every row is diagonally dominant. The
+/// negative cotangent weights of obtuse corners leave some rows not dominant — on real quad
+/// meshes, whose TQLBO rows include both diagonals, most of them once |λ| > 1 — and the bound
+/// then says nothing; κ is estimated instead ([`spectral_kappa`]).
 fn cg_estimate(a: &SymMatrix) -> usize {
     let p = &*a.pattern;
     let mut kappa: f64 = 1.0;
@@ -701,25 +705,66 @@ fn cg_estimate(a: &SymMatrix) -> usize {
             .filter(|&e| e != p.diag[i] as usize)
             .map(|e| a.values[e].abs())
             .sum();
-        let t = (off / dgl).min(0.999_999);
+        let t = off / dgl;
+        if !(t < 0.99) {
+            kappa = spectral_kappa(a);
+            break;
+        }
         kappa = kappa.max((1.0 + t) / (1.0 - t));
     }
     (0.5 * kappa.sqrt() * (2.0 / CG_TOL).ln()).ceil() as usize
 }
 
+/// κ(D⁻¹A) estimated from both ends of the spectrum: λ_min by the Rayleigh quotient of the
+/// constant vector (the smoothest mode, the one a diffusion step damps least — exact for a
+/// normalized step on a whole mesh, where the constant is the eigenvector), λ_max by eight power
+/// iterations from a fixed pseudo-random start (a lower bound). Checked against scipy's `eigsh`
+/// on the camel and the sword for λ = 1 … 100: λ_min exact, κ within 13 % (low). Costs ten
+/// mat-vecs, about one CG iteration's worth of three.
+fn spectral_kappa(a: &SymMatrix) -> f64 {
+    let n = a.n();
+    let d: Vec<f64> = a.pattern.diag.iter().map(|&e| a.values[e as usize]).collect();
+    let mut y = vec![0.0; n];
+    a.mul(&vec![1.0; n], &mut y);
+    let lmin = y.iter().sum::<f64>() / d.iter().sum::<f64>();
+    // Deterministic ±1 start (a multiplicative hash of the index).
+    let mut x: Vec<f64> = (0..n).map(|i| if (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 63 == 0 { 1.0 } else { -1.0 }).collect();
+    let mut lmax: f64 = 0.0;
+    for _ in 0..8 {
+        a.mul(&x, &mut y);
+        let xay: f64 = x.par_iter().zip(&y).map(|(a, b)| a * b).sum();
+        let xdx: f64 = x.par_iter().zip(&d).map(|(a, b)| a * a * b).sum();
+        lmax = lmax.max(xay / xdx);
+        let scale = y.iter().zip(&d).map(|(v, di)| (v / di).abs()).fold(0.0, f64::max);
+        if !(scale > 0.0 && scale.is_finite()) {
+            break;
+        }
+        x.par_iter_mut().zip(&y).zip(&d).for_each(|((xi, v), di)| *xi = v / di / scale);
+    }
+    if lmin > 0.0 && lmax.is_finite() {
+        (lmax / lmin).max(1.0)
+    } else {
+        1e12
+    }
+}
+
 /// Auto solver choice: CG when its estimated cost is below a factorisation's.
-fn choose_solver(a: &SymMatrix, params: &SmoothParams) -> Solver {
+fn choose_solver(a: &SymMatrix, cg_its: usize, params: &SmoothParams) -> Solver {
     let n = a.n();
     if n < 20_000 {
         return Solver::Cholesky;
     }
-    let its = cg_estimate(a) as f64;
+    let its = cg_its as f64;
     let nnz = a.pattern.nnz() as f64;
-    // Measured on this machine (2 cores): one CG iteration on 3 right-hand sides costs about
-    // 5 ns per stored entry; a Laplacian-like sparse Cholesky 0.2 s at 1e5 unknowns, growing
-    // like n^1.6. A kept factor is re-used across iterations when the operator is not updated.
-    let t_cg = its * 5e-9 * nnz;
-    let t_chol = 0.2 * (n as f64 / 1e5).powf(1.6);
+    // Measured on this machine (2 cores, 2026-12-12, the fused two-pass PCG): one CG iteration
+    // on 3 right-hand sides costs 0.7–1.4 ns per stored entry (1.4 at 10k vertices, 0.8 at 90k);
+    // the numeric Cholesky factorisation and solve of these systems 7.5 ms at 10k, 22 ms at 22k
+    // and ~0.3 s at 1e5 (quad meshes, whose TQLBO rows have 17 entries), about n^1.7. The
+    // iteration estimate is ~1.5× pessimistic (17 for 11 at λ = 1), which keeps the choice on
+    // the safe side near break-even. A kept factor is re-used across iterations when the
+    // operator is not updated.
+    let t_cg = its * 1.2e-9 * nnz;
+    let t_chol = 0.3 * (n as f64 / 1e5).powf(1.7);
     let solves = if params.update_operator { 1.0 } else { params.iterations as f64 };
     if t_cg * solves < t_chol + solves * 0.1 * t_chol.min(0.5) {
         Solver::ConjugateGradient

@@ -369,9 +369,12 @@ impl Smoother {
             let block = self.interior_block(l, &i_free);
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
-                let cg_its = cg_estimate(&a);
+                // CG's iteration estimate, computed only if it is needed (at most once).
+                let estimate = std::cell::OnceCell::new();
+                let cg_its = || *estimate.get_or_init(|| cg_estimate(&a));
                 let choice = match params.solver {
-                    Solver::Auto => choose_solver(&a, cg_its, params),
+                    Solver::Auto if a.n() < AUTO_CHOLESKY_BELOW => Solver::Cholesky,
+                    Solver::Auto => choose_solver(&a, cg_its(), params),
                     s => s,
                 };
                 let mut y = scratch::take_vec3(block.vertices.len());
@@ -379,7 +382,7 @@ impl Smoother {
                 let mut rhs = Some(rhs);
                 let mut solved = false;
                 if choice == Solver::ConjugateGradient {
-                    let budget = 3 * cg_its.max(50);
+                    let budget = 3 * cg_its().max(50);
                     // Position error ≲ CG_TOL × the mesh's size (see `PcgStop::JacobiCorrection`).
                     let tol = CG_TOL * self.scale / (1.0 + lam);
                     match pcg(&a, rhs.as_ref().unwrap(), &mut y, PcgOptions::new(PcgStop::JacobiCorrection(tol), budget, a.n())) {
@@ -748,12 +751,12 @@ fn spectral_kappa(a: &SymMatrix) -> f64 {
     }
 }
 
+/// Below this many unknowns `Auto` factors (a few milliseconds either way).
+const AUTO_CHOLESKY_BELOW: usize = 20_000;
+
 /// Auto solver choice: CG when its estimated cost is below a factorisation's.
 fn choose_solver(a: &SymMatrix, cg_its: usize, params: &SmoothParams) -> Solver {
     let n = a.n();
-    if n < 20_000 {
-        return Solver::Cholesky;
-    }
     let its = cg_its as f64;
     let nnz = a.pattern.nnz() as f64;
     // Measured on this machine (2 cores, 2026-12-12, the fused two-pass PCG): one CG iteration

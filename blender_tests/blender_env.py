@@ -53,6 +53,8 @@ import sys
 import tempfile
 from dataclasses import dataclass
 
+import numpy as np
+
 ADDON_ID = "tq_laplacian"
 REPO = "user_default"
 ADDON_MODULE = f"bl_ext.{REPO}.{ADDON_ID}"
@@ -139,6 +141,29 @@ def check_shipped_tqlbo(site_packages):
     if not where.startswith(os.path.realpath(site_packages) + os.sep):
         raise BlenderEnvError(f"tqlbo was imported from {where}, not from the extension's {site_packages}")
     return mod
+
+
+def read_positions(mesh, dtype=np.float64):
+    """(N, 3) vertex coordinates of a mesh in ``dtype`` (exact copies of the stored float32)."""
+    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", buf)
+    return buf.reshape(-1, 3).astype(dtype, copy=False)
+
+
+def write_positions(mesh, p):
+    """Store (N, 3) coordinates (as float32) and tag the mesh for an update."""
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(p, dtype=np.float32).reshape(-1))
+    mesh.update()
+
+
+def read_topology(mesh):
+    """``(corner_verts, face_offsets)`` int32 arrays in Blender's layout (offsets: faces + 1)."""
+    cv = np.empty(len(mesh.loops), dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", cv)
+    fo = np.empty(len(mesh.polygons) + 1, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", fo[:-1])
+    fo[-1] = len(mesh.loops)
+    return cv, fo
 
 
 def import_obj(path):

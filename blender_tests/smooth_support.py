@@ -6,6 +6,7 @@ Test meshes are sized so that no edge is shorter than, and no corner triangle sm
 1e-5 — Blender's Laplacian Smooth locks vertices below that absolute threshold.
 """
 
+import blender_env
 import numpy as np
 
 from support import new_mesh_object
@@ -15,31 +16,14 @@ BLENDER_PARAMS = ("lambda_factor", "lambda_border", "iterations", "use_volume_pr
                   "use_x", "use_y", "use_z", "vertex_group", "invert_vertex_group")
 
 
-def positions(mesh):
-    """(N, 3) float64 vertex coordinates of a mesh (exact copies of the stored float32)."""
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", buf)
-    return buf.reshape(-1, 3).astype(np.float64)
+# Mesh arrays: the helpers every Blender-side script shares (blender_env).
+positions = blender_env.read_positions
+set_positions = blender_env.write_positions
+topology = blender_env.read_topology
 
 
 def positions32(mesh):
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", buf)
-    return buf.reshape(-1, 3)
-
-
-def set_positions(mesh, p):
-    mesh.vertices.foreach_set("co", np.ascontiguousarray(p, dtype=np.float32).reshape(-1))
-    mesh.update()
-
-
-def topology(mesh):
-    cv = np.empty(len(mesh.loops), dtype=np.int32)
-    mesh.loops.foreach_get("vertex_index", cv)
-    fo = np.empty(len(mesh.polygons) + 1, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_start", fo[:-1])
-    fo[-1] = len(mesh.loops)
-    return cv, fo
+    return blender_env.read_positions(mesh, np.float32)
 
 
 def diag(p):

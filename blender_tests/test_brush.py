@@ -12,6 +12,7 @@ reported and leaves the mesh alone; the tool is registered for Sculpt Mode.
 import numpy as np
 import pytest
 
+from blender_env import read_positions, read_topology
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
 
@@ -21,9 +22,7 @@ def brush(addon_module):
 
 
 def positions(mesh):
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.attributes["position"].data.foreach_get("vector", buf)
-    return buf.reshape(-1, 3)
+    return read_positions(mesh, np.float32)
 
 
 def sculpt(bpy, obj):
@@ -94,11 +93,7 @@ def test_dab_moves_only_inside_matches_core_and_keeps_rim(bpy, run_op, tqlbo, br
     assert moved.sum() > 100
     assert not moved[d >= r].any(), "a vertex at or beyond the rim moved"
     # Exactly the core's dab, rounded to float32 once.
-    cv = np.empty(len(mesh.loops), dtype=np.int32)
-    mesh.loops.foreach_get("vertex_index", cv)
-    fo = np.zeros(len(mesh.polygons) + 1, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_start", fo[:-1])
-    fo[-1] = len(cv)
+    cv, fo = read_topology(mesh)
     # What the operator dabs with: its float32 properties, moved into object space.
     c_local, r_local = brush.local_sphere(obj, world(obj, c).astype(np.float32), float(np.float32(r)))
     ref = tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, -20.0).astype(np.float32)

@@ -8,24 +8,11 @@ import os
 import numpy as np
 import pytest
 
+from blender_env import read_positions as positions
+from blender_env import read_topology as corner_arrays
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
 F32 = 2e-6  # positions go through Blender's float32 storage
-
-
-def positions(mesh):
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", buf)
-    return buf.reshape(-1, 3).astype(np.float64)
-
-
-def corner_arrays(mesh):
-    cv = np.empty(len(mesh.loops), dtype=np.int32)
-    mesh.loops.foreach_get("vertex_index", cv)
-    fo = np.empty(len(mesh.polygons) + 1, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_start", fo[:-1])
-    fo[-1] = len(mesh.loops)
-    return cv, fo
 
 
 def add_caps_group(obj, frac=0.1, name="anchors"):

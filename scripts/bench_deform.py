@@ -75,14 +75,10 @@ def load(bpy, models, name, levels):
 
 
 def positions(mesh):
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", buf)
-    return buf.reshape(-1, 3)
+    return blender_env.read_positions(mesh, np.float32)
 
 
-def set_positions(mesh, p):
-    mesh.vertices.foreach_set("co", np.ascontiguousarray(p, dtype=np.float32).reshape(-1))
-    mesh.update()
+set_positions = blender_env.write_positions
 
 
 def setup_anchors(obj):

@@ -112,12 +112,8 @@ def subdivided(bpy, obj, levels):
 
 def blender_scale(mesh):
     """The power of ten that puts the mesh's smallest corner triangle and edge at ≥ 1e-3."""
-    p = read32(mesh).astype(np.float64)
-    cv = np.empty(len(mesh.loops), dtype=np.int32)
-    mesh.attributes[".corner_vert"].data.foreach_get("value", cv)
-    fo = np.empty(len(mesh.polygons) + 1, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_start", fo[:-1])
-    fo[-1] = len(cv)
+    p = blender_env.read_positions(mesh)
+    cv, fo = blender_env.read_topology(mesh)
     nxt = np.arange(len(cv)) + 1
     nxt[fo[1:] - 1] = fo[:-1]
     prv = np.empty_like(nxt)
@@ -130,14 +126,10 @@ def blender_scale(mesh):
 
 
 def read32(mesh):
-    buf = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.attributes["position"].data.foreach_get("vector", buf)
-    return buf.reshape(-1, 3)
+    return blender_env.read_positions(mesh, np.float32)
 
 
-def write32(mesh, p):
-    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(p, dtype=np.float32).ravel())
-    mesh.update()
+write32 = blender_env.write_positions
 
 
 def ours_operator(bpy, obj, measure_memory=False):

@@ -336,10 +336,7 @@ def section_brush(job, strength=-150.0):
     moved = int(np.count_nonzero(np.any(enhanced != base, axis=1)))
 
     def volume(p):
-        cv = np.empty(len(mesh.loops), dtype=np.int32)
-        mesh.loops.foreach_get("vertex_index", cv)
-        fo = np.empty(len(mesh.polygons), dtype=np.int32)
-        mesh.polygons.foreach_get("loop_start", fo)
+        cv, _ = blender_env.read_topology(mesh)
         q = p.astype(np.float64)[cv].reshape(-1, 4, 3)  # all quads after subdivision
         t1 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 1], q[:, 2]))
         t2 = np.einsum("ij,ij->i", q[:, 0], np.cross(q[:, 2], q[:, 3]))

@@ -341,21 +341,30 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         jacobi_correction: zmax,
         relative_residual: (0..3).map(|k| rr[k].sqrt() / bn[k].max(f64::MIN_POSITIVE)).fold(0.0, f64::max),
     };
+    // Per-chunk sums of the row passes: rᵀz, ‖r‖², max |z|; `accumulate` adds one row.
+    type Sums = ([f64; 3], [f64; 3], f64);
+    const NO_SUMS: Sums = ([0.0; 3], [0.0; 3], 0.0);
+    let merge = |a: Sums, b: Sums| -> Sums { (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)) };
+    let accumulate = |acc: &mut Sums, r: Vec3, z: Vec3, with_rr: bool| {
+        acc.0 = add3(acc.0, mul3(z, r));
+        if with_rr {
+            acc.1 = add3(acc.1, mul3(r, r));
+        }
+        acc.2 = acc.2.max(z[0].abs()).max(z[1].abs()).max(z[2].abs());
+    };
     let mut work = PcgWork::take(n);
     let [r, z, pd, q] = &mut work.v;
     // r = b − A x, z = D⁻¹ r (all row-local, so chunks write disjoint ranges).
     {
         let xs = &*x;
-        let init = |rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
-            let mut acc = ([0.0; 3], [0.0; 3], 0.0f64);
+        let init = |rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> Sums {
+            let mut acc = NO_SUMS;
             for k in 0..rs.len() {
                 let i = base + k;
                 let ax = row(i, xs);
                 rs[k] = [b[i][0] - ax[0], b[i][1] - ax[1], b[i][2] - ax[2]];
                 zs[k] = [rs[k][0] * inv_d[i], rs[k][1] * inv_d[i], rs[k][2] * inv_d[i]];
-                acc.0 = add3(acc.0, mul3(zs[k], rs[k]));
-                acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
-                acc.2 = acc.2.max(zs[k][0].abs()).max(zs[k][1].abs()).max(zs[k][2].abs());
+                accumulate(&mut acc, rs[k], zs[k], true);
             }
             acc
         };
@@ -364,7 +373,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 .zip(z.par_chunks_mut(CHUNK))
                 .enumerate()
                 .map(|(c, (rs, zs))| init(rs, zs, c * CHUNK))
-                .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
+                .reduce(|| NO_SUMS, merge)
         } else {
             init(r, z, 0)
         };
@@ -405,8 +414,8 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 return Err(Error::solver("conjugate gradients broke down: the system is not positive definite"));
             }
             // x += αp, r −= αq, z = D⁻¹r; rᵀz, ‖r‖² (if tracked), max |z|.
-            let upd = |xs: &mut [Vec3], rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> ([f64; 3], [f64; 3], f64) {
-                let mut acc = ([0.0; 3], [0.0; 3], 0.0f64);
+            let upd = |xs: &mut [Vec3], rs: &mut [Vec3], zs: &mut [Vec3], base: usize| -> Sums {
+                let mut acc = NO_SUMS;
                 for k in 0..xs.len() {
                     let i = base + k;
                     for c in 0..3 {
@@ -414,11 +423,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                         rs[k][c] -= alpha[c] * q[i][c];
                         zs[k][c] = rs[k][c] * inv_d[i];
                     }
-                    acc.0 = add3(acc.0, mul3(zs[k], rs[k]));
-                    if track_rr {
-                        acc.1 = add3(acc.1, mul3(rs[k], rs[k]));
-                    }
-                    acc.2 = acc.2.max(zs[k][0].abs()).max(zs[k][1].abs()).max(zs[k][2].abs());
+                    accumulate(&mut acc, rs[k], zs[k], track_rr);
                 }
                 acc
             };
@@ -428,7 +433,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                     .zip(z.par_chunks_mut(CHUNK))
                     .enumerate()
                     .map(|(c, ((xs, rs), zs))| upd(xs, rs, zs, c * CHUNK))
-                    .reduce(|| ([0.0; 3], [0.0; 3], 0.0), |a, b| (add3(a.0, b.0), add3(a.1, b.1), a.2.max(b.2)))
+                    .reduce(|| NO_SUMS, merge)
             } else {
                 upd(x, r, z, 0)
             };

@@ -24,6 +24,21 @@ def _poll_bound(cls, context, modes=('OBJECT',), bound=True):
     return True
 
 
+def _run_reporting(op, call):
+    """Run a ``deform.session`` call that returns a message: report it (and tell the handlers),
+    or report its ``DeformError`` and cancel."""
+    from ..deform import handlers, session
+
+    try:
+        message = call()
+    except session.DeformError as ex:
+        op.report({'ERROR'}, str(ex))
+        return {'CANCELLED'}
+    handlers.mark_dirty()
+    op.report({'INFO'}, message)
+    return {'FINISHED'}
+
+
 def _vertex_groups(self, context):
     obj = context.active_object
     groups = obj.vertex_groups if obj is not None else ()
@@ -75,19 +90,13 @@ class OBJECT_OT_tq_deform_bind(Operator):
             layout.prop(self, name)
 
     def execute(self, context):
-        from ..deform import handlers, session
+        from ..deform import session
 
         obj = context.active_object
         group = self.vertex_group or (obj.vertex_groups.active.name if obj.vertex_groups.active else "")
-        try:
-            message = session.bind(obj, group, iterations=self.iterations, rotation=self.rotation,
-                                   anchors=self.anchors, laplacian=self.laplacian, handles=self.handles)
-        except session.DeformError as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        handlers.mark_dirty()
-        self.report({'INFO'}, message)
-        return {'FINISHED'}
+        return _run_reporting(self, lambda: session.bind(
+            obj, group, iterations=self.iterations, rotation=self.rotation, anchors=self.anchors,
+            laplacian=self.laplacian, handles=self.handles))
 
 
 class OBJECT_OT_tq_deform_unbind(Operator):
@@ -156,17 +165,10 @@ class OBJECT_OT_tq_deform_bake(Operator):
         return _poll_bound(cls, context)
 
     def execute(self, context):
-        from ..deform import handlers, session
+        from ..deform import session
 
         obj = context.active_object
-        try:
-            message = session.bake(obj, self.name or "Pose")
-        except session.DeformError as ex:
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        handlers.mark_dirty()
-        self.report({'INFO'}, message)
-        return {'FINISHED'}
+        return _run_reporting(self, lambda: session.bake(obj, self.name or "Pose"))
 
 
 classes = (

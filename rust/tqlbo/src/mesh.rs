@@ -438,3 +438,41 @@ pub fn check_geometry(mesh: &Mesh, positions: &[Vec3]) -> Result<()> {
     }
     check_positions(positions)
 }
+
+/// Disjoint sets over `0..n` (union–find with path compression), for connected components.
+pub(crate) struct DisjointSets {
+    parent: Vec<u32>,
+}
+
+impl DisjointSets {
+    pub(crate) fn new(n: usize) -> DisjointSets {
+        DisjointSets { parent: (0..n as u32).collect() }
+    }
+
+    /// The root of `x`'s set.
+    pub(crate) fn find(&mut self, x: u32) -> u32 {
+        let p = &mut self.parent;
+        let mut r = x;
+        while p[r as usize] != r {
+            r = p[r as usize];
+        }
+        let mut y = x;
+        while p[y as usize] != r {
+            let next = p[y as usize];
+            p[y as usize] = r;
+            y = next;
+        }
+        r
+    }
+
+    /// Joins the sets of `a` and `b` (the smaller root stays the root); whether they were apart.
+    pub(crate) fn union(&mut self, a: u32, b: u32) -> bool {
+        let (a, b) = (self.find(a), self.find(b));
+        if a == b {
+            return false;
+        }
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        self.parent[hi as usize] = lo;
+        true
+    }
+}

@@ -430,30 +430,12 @@ impl Component {
 /// of their smallest vertex. Loose vertices belong to none.
 fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
     let n = mesh.n_vertices();
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(p: &mut [u32], x: u32) -> u32 {
-        let mut r = x;
-        while p[r as usize] != r {
-            r = p[r as usize];
-        }
-        let mut y = x;
-        while p[y as usize] != r {
-            let nx = p[y as usize];
-            p[y as usize] = r;
-            y = nx;
-        }
-        r
-    }
+    let mut sets = crate::mesh::DisjointSets::new(n);
     let mut used = vec![false; n];
     for f in mesh.faces() {
-        let a = find(&mut parent, f[0]);
         for &v in f {
             used[v as usize] = true;
-            let b = find(&mut parent, v);
-            if a != b {
-                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                parent[hi as usize] = lo;
-            }
+            sets.union(f[0], v);
         }
     }
     let mut comp_of = vec![u32::MAX; n];
@@ -462,7 +444,7 @@ fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
         if !used[v as usize] {
             continue;
         }
-        let r = find(&mut parent, v) as usize;
+        let r = sets.find(v) as usize;
         if comp_of[r] == u32::MAX {
             comp_of[r] = out.len() as u32;
             out.push((Vec::new(), Vec::new()));
@@ -470,7 +452,7 @@ fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
         out[comp_of[r] as usize].0.push(v);
     }
     for (f, face) in mesh.faces().enumerate() {
-        let r = find(&mut parent, face[0]) as usize;
+        let r = sets.find(face[0]) as usize;
         out[comp_of[r] as usize].1.push(f as u32);
     }
     out
@@ -566,4 +548,22 @@ pub(crate) fn vertex_normals(mesh: &Mesh, pos: &[Vec3]) -> Vec<Vec3> {
         }
     }
     nrm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_face_is_one_component_whatever_its_corner_order() {
+        // Corners in decreasing order: the union–find this replaced linked 5 → 3, then 5 → 1
+        // (5 no longer a root), and left vertex 3 a component of its own.
+        let mesh = Mesh::from_polygons(6, &[[5u32, 3, 1]]).unwrap();
+        let parts = split_components(&mesh);
+        assert_eq!(parts.len(), 1);
+        assert_eq!(parts[0].0, vec![1, 3, 5]);
+        let two = Mesh::from_polygons(6, &[[5u32, 3, 1], [4, 2, 0]]).unwrap();
+        assert_eq!(split_components(&two).len(), 2);
+        assert_eq!(refine::count_components(6, &[[5, 3], [3, 1], [4, 0]]), 3);
+    }
 }

@@ -368,27 +368,6 @@ fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> 
 
 /// Connected components of a graph on `n` nodes.
 pub(crate) fn count_components(n: usize, edges: &[[u32; 2]]) -> usize {
-    let mut p: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], x: usize) -> usize {
-        let mut r = x;
-        while p[r] != r {
-            r = p[r];
-        }
-        let mut y = x;
-        while p[y] != r {
-            let nx = p[y];
-            p[y] = r;
-            y = nx;
-        }
-        r
-    }
-    let mut c = n;
-    for e in edges {
-        let (a, b) = (find(&mut p, e[0] as usize), find(&mut p, e[1] as usize));
-        if a != b {
-            p[a] = b;
-            c -= 1;
-        }
-    }
-    c
+    let mut sets = crate::mesh::DisjointSets::new(n);
+    n - edges.iter().filter(|e| sets.union(e[0], e[1])).count()
 }

@@ -1,4 +1,5 @@
 # shellcheck shell=bash disable=SC2034  # the variables are used by the scripts that source this
+# SPDX-License-Identifier: GPL-3.0-or-later
 # Sourced by the scripts in this folder: paths and the virtual-environment helpers.
 # Every path is derived from this file's location, never from the caller's cwd.
 

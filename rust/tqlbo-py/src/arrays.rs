@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! numpy arrays in: shape and dtype checks with clear messages, zero-copy where possible.
 //!
 //! The Python package normalises dtypes and contiguity before calling in (a no-op for
@@ -50,9 +51,7 @@ fn check_rows(shape: &[usize], name: &str) -> PyResult<()> {
 
 /// A contiguous 1-D int32 array.
 pub fn indices<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<PyReadonlyArray1<'py, i32>> {
-    let a = obj
-        .extract::<PyReadonlyArray1<'py, i32>>()
-        .map_err(|_| MeshError::new_err(format!("{name} must be a 1-D int32 array")))?;
+    let a = obj.extract::<PyReadonlyArray1<'py, i32>>().map_err(|_| MeshError::new_err(format!("{name} must be a 1-D int32 array")))?;
     if !a.is_c_contiguous() {
         return Err(MeshError::new_err(format!("{name} must be contiguous")));
     }

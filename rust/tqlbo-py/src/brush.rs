@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::algorithms::brush`: `tqlbo._native.EnhanceBrush`.
 //!
 //! The Python wrapper (`python/tqlbo/brush.py`) documents the API; here the arrays are checked,
@@ -46,8 +47,7 @@ fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
         let a = a.as_array();
         return Ok(a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
     }
-    let v: Vec<f64> =
-        obj.extract().map_err(|_| PyValueError::new_err("center must be 3 numbers or an (m, 3) float64 array"))?;
+    let v: Vec<f64> = obj.extract().map_err(|_| PyValueError::new_err("center must be 3 numbers or an (m, 3) float64 array"))?;
     if v.len() != 3 {
         return Err(PyValueError::new_err(format!("center must have 3 coordinates, got {}", v.len())));
     }
@@ -171,12 +171,7 @@ impl EnhanceBrush {
 }
 
 fn dab_params(radius: f64, strength: f64, falloff: &str, solver: &str) -> PyResult<DabParams> {
-    Ok(DabParams {
-        radius,
-        strength,
-        falloff: Falloff::parse(falloff).map_err(to_py)?,
-        solver: BrushSolver::parse(solver).map_err(to_py)?,
-    })
+    Ok(DabParams { radius, strength, falloff: Falloff::parse(falloff).map_err(to_py)?, solver: BrushSolver::parse(solver).map_err(to_py)? })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::algorithms::deform`: the `DeformBinding` class.
 //!
 //! The class holds the core `Binding` (rest data and the kept factorisation) and never
@@ -109,7 +110,11 @@ impl DeformBinding {
         let rows = p.as_rows();
         let b = &self.inner;
         if rows.len() != b.n_vertices() {
-            return Err(to_py(tqlbo::Error::InvalidMesh(format!("{} positions given for a mesh of {} vertices", rows.len(), b.n_vertices()))));
+            return Err(to_py(tqlbo::Error::InvalidMesh(format!(
+                "{} positions given for a mesh of {} vertices",
+                rows.len(),
+                b.n_vertices()
+            ))));
         }
         let r = run(py, || Ok(b.rotations(rows)))?;
         let n = r.len();
@@ -120,7 +125,13 @@ impl DeformBinding {
 
     /// check_topology(n_vertices, corner_verts, face_offsets): raises MeshError naming what
     /// changed (counts, or the connectivity hash when the counts agree).
-    fn check_topology(&self, py: Python<'_>, n_vertices: usize, corner_verts: &Bound<'_, PyAny>, face_offsets: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn check_topology(
+        &self,
+        py: Python<'_>,
+        n_vertices: usize,
+        corner_verts: &Bound<'_, PyAny>,
+        face_offsets: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let cv: PyReadonlyArray1<'_, i32> = indices(corner_verts, "corner_verts")?;
         let fo: PyReadonlyArray1<'_, i32> = indices(face_offsets, "face_offsets")?;
         let (cv, fo) = (cv.as_slice().expect("checked contiguous"), fo.as_slice().expect("checked contiguous"));

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Core errors → Python exceptions, all in one place.
 //!
 //! | core `Error`        | Python                                   |

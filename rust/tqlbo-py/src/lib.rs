@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! `tqlbo._native`: the thin pyo3 layer over the `tqlbo` core.
 //!
 //! One file per core module (`operators.rs`, …), array handling in `arrays.rs`, every error

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::operators`.
 
 use numpy::{IntoPyArray, PyArray1};

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::algorithms::skeleton`: `skeleton(...)` in one call (with an optional
 //! progress callback) and `Contraction`, the same pipeline one iteration at a time.
 
@@ -83,7 +84,8 @@ fn points(py: Python<'_>, p: Vec<[f64; 3]>) -> PyResult<Bound<'_, PyArray2<f64>>
 fn output(py: Python<'_>, s: sk::Skeleton) -> PyResult<Out<'_>> {
     let ne = s.edges.len();
     let edges: Vec<i32> = s.edges.iter().flat_map(|e| [e[0] as i32, e[1] as i32]).collect();
-    let edges = Array2::from_shape_vec((ne, 2), edges).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?.into_pyarray(py);
+    let edges =
+        Array2::from_shape_vec((ne, 2), edges).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?.into_pyarray(py);
     let comps = PyList::empty(py);
     for c in &s.components {
         let d = PyDict::new(py);
@@ -134,7 +136,22 @@ pub fn skeleton<'py>(
     prune: bool,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Out<'py>> {
-    let o = options(kind, wl0, sl, wh0, wl_max, wh_max, wd, volume_ratio, max_iterations, row_cap, shape_weight, sampling_weight, refine, prune)?;
+    let o = options(
+        kind,
+        wl0,
+        sl,
+        wh0,
+        wl_max,
+        wh_max,
+        wd,
+        volume_ratio,
+        max_iterations,
+        row_cap,
+        shape_weight,
+        sampling_weight,
+        refine,
+        prune,
+    )?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
     let (p, cv, fo) = args.views();
     // An exception raised by the callback cancels the core and is re-raised as it was.
@@ -146,7 +163,7 @@ pub fn skeleton<'py>(
             Python::attach(|py| {
                 let r = progress_dict(py, &pr).and_then(|d| f.bind(py).call1((d,)));
                 match r {
-                    Ok(v) => !(v.is_instance_of::<pyo3::types::PyBool>() && !v.is_truthy().unwrap_or(true)),
+                    Ok(v) => !v.is_instance_of::<pyo3::types::PyBool>() || v.is_truthy().unwrap_or(true),
                     Err(e) => {
                         callback_error = Some(e);
                         false
@@ -201,7 +218,22 @@ impl Contraction {
         refine: bool,
         prune: bool,
     ) -> PyResult<Self> {
-        let o = options(kind, wl0, sl, wh0, wl_max, wh_max, wd, volume_ratio, max_iterations, row_cap, shape_weight, sampling_weight, refine, prune)?;
+        let o = options(
+            kind,
+            wl0,
+            sl,
+            wh0,
+            wl_max,
+            wh_max,
+            wd,
+            volume_ratio,
+            max_iterations,
+            row_cap,
+            shape_weight,
+            sampling_weight,
+            refine,
+            prune,
+        )?;
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
         let inner = run(py, || {

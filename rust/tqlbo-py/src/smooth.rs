@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::algorithms::smooth`: `smooth(...)` and the reusable `Smoother`.
 
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray1};
@@ -118,8 +119,19 @@ pub fn smooth<'py>(
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
     let (p, cv, fo) = args.views();
     let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-    let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass, volume_reference)
-        .map_err(crate::error::to_py)?;
+    let prm = params(
+        lambda_factor,
+        lambda_border,
+        iterations,
+        use_volume_preserve,
+        use_normalized,
+        (use_x, use_y, use_z),
+        update_curvature,
+        solver,
+        mass,
+        volume_reference,
+    )
+    .map_err(crate::error::to_py)?;
     let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
     let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
     let mut smoother = run(py, || Ok(CoreSmoother::new(mesh, kind)))?;
@@ -136,7 +148,13 @@ pub struct Smoother {
 impl Smoother {
     #[new]
     #[pyo3(signature = (positions, corner_verts, face_offsets, laplacian))]
-    fn new(py: Python<'_>, positions: &Bound<'_, PyAny>, corner_verts: &Bound<'_, PyAny>, face_offsets: &Bound<'_, PyAny>, laplacian: &str) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        corner_verts: &Bound<'_, PyAny>,
+        face_offsets: &Bound<'_, PyAny>,
+        laplacian: &str,
+    ) -> PyResult<Self> {
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
         let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
@@ -179,8 +197,19 @@ impl Smoother {
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
         let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-        let prm = params(lambda_factor, lambda_border, iterations, use_volume_preserve, use_normalized, (use_x, use_y, use_z), update_curvature, solver, mass, volume_reference)
-            .map_err(crate::error::to_py)?;
+        let prm = params(
+            lambda_factor,
+            lambda_border,
+            iterations,
+            use_volume_preserve,
+            use_normalized,
+            (use_x, use_y, use_z),
+            update_curvature,
+            solver,
+            mass,
+            volume_reference,
+        )
+        .map_err(crate::error::to_py)?;
         run_smooth(py, &mut self.inner, p, weights, prm, progress)
     }
 }

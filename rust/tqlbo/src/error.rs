@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The one error type of the core.
 //!
 //! Few kinds, each with a message written for the artist who will read it in Blender's report

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Small fixed-size geometry: 3-vectors, the per-triangle cotangent kernel, triangle masses and
 //! a symmetric 3×3 eigensolver.
 //!
@@ -78,11 +79,7 @@ impl TriangleCotan {
             return TriangleCotan::ZERO;
         }
         let inv = 1.0 / dbl;
-        TriangleCotan {
-            cot: [dot(ab, ac) * inv, -dot(ab, bc) * inv, dot(ac, bc) * inv],
-            area: 0.5 * dbl,
-            l2,
-        }
+        TriangleCotan { cot: [dot(ab, ac) * inv, -dot(ab, bc) * inv, dot(ac, bc) * inv], area: 0.5 * dbl, l2 }
     }
 
     /// Mixed Voronoi areas of the three corners (Meyer, Desbrun, Schröder, Barr 2003): the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! # tqlbo — Laplacian mesh processing for triangle, quad and polygon meshes
 //!
 //! The core of TQ Laplacian: pure Rust, no Python. It implements the adapted Laplace–Beltrami

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Polygon-mesh connectivity in Blender's own layout, validated once.
 //!
 //! A mesh is `#V` vertices and `#F` faces given as two flat index arrays, exactly what
@@ -368,9 +369,7 @@ fn check_offsets(face_offsets: &[i32], n_corners: usize) -> Result<()> {
     }
     let last = *face_offsets.last().unwrap();
     if last < 0 || last as usize != n_corners {
-        return Err(Error::mesh(format!(
-            "face_offsets ends at {last} but there are {n_corners} corners in corner_verts"
-        )));
+        return Err(Error::mesh(format!("face_offsets ends at {last} but there are {n_corners} corners in corner_verts")));
     }
     let short = |w: &[i32]| (w[1] as i64) - (w[0] as i64) < 3;
     if face_offsets.par_windows(2).any(short) {
@@ -430,11 +429,7 @@ pub fn check_positions(positions: &[Vec3]) -> Result<()> {
 /// Checks that `positions` belongs to `mesh` and is finite.
 pub fn check_geometry(mesh: &Mesh, positions: &[Vec3]) -> Result<()> {
     if positions.len() != mesh.n_vertices() {
-        return Err(Error::mesh(format!(
-            "{} positions given for a mesh of {} vertices",
-            positions.len(),
-            mesh.n_vertices()
-        )));
+        return Err(Error::mesh(format!("{} positions given for a mesh of {} vertices", positions.len(), mesh.n_vertices())));
     }
     check_positions(positions)
 }

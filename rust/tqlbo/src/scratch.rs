@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Large work buffers kept between calls, for the hot paths that allocate per solve.
 //!
 //! glibc hands a freed multi-megabyte buffer back to the kernel (an `mmap`ed chunk, or the top

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Sparse symmetric linear algebra on faer: the matrices and solvers every algorithm shares.
 //!
 //! * [`SymMatrix`] — a symmetric matrix in full CSC storage (= CSR), sorted, on a shared

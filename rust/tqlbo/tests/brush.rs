@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The Enhance brush (thesis §3.5): a dab equals the thesis step (eq. 3-8) with the whole-mesh
 //! operator restricted to the sphere; only vertices inside the sphere move; rim vertices stay
 //! exactly fixed and the displacement fades to zero; inflation adds volume, smoothing removes
@@ -29,11 +30,7 @@ fn apply(pos: &[Vec3], dab: &tqlbo::algorithms::brush::Dab) -> Vec<Vec3> {
 
 fn volume(pos: &[Vec3], mesh: &Mesh) -> f64 {
     mesh.faces()
-        .map(|f| {
-            (1..f.len() - 1)
-                .map(|k| dot(pos[f[0] as usize], cross(pos[f[k] as usize], pos[f[k + 1] as usize])) / 6.0)
-                .sum::<f64>()
-        })
+        .map(|f| (1..f.len() - 1).map(|k| dot(pos[f[0] as usize], cross(pos[f[k] as usize], pos[f[k + 1] as usize])) / 6.0).sum::<f64>())
         .sum()
 }
 
@@ -110,9 +107,7 @@ fn max_diff(a: &[Vec3], b: &[Vec3]) -> f64 {
 #[test]
 fn dab_equals_the_thesis_step_with_the_whole_mesh_operator() {
     // Triangles (camel), quads (spot), tri/quad/n-gon with a boundary (mixed faring).
-    for (name, vid) in
-        [("camel.obj", 1234usize), ("spot_quadrangulated.obj", 700), ("mixed_faring_hybrid_open.obj", 900)]
-    {
+    for (name, vid) in [("camel.obj", 1234usize), ("spot_quadrangulated.obj", 700), ("mixed_faring_hybrid_open.obj", 900)] {
         let (pos, mesh) = model(name);
         let r = 0.08 * diag_len(&pos);
         for kind in [Kind::Tqlbo, Kind::Cotan, Kind::Uniform] {
@@ -127,10 +122,7 @@ fn dab_equals_the_thesis_step_with_the_whole_mesh_operator() {
                 let moved = max_diff(&dab.positions, &ri.iter().map(|&i| pos[i as usize]).collect::<Vec<_>>());
                 let err = max_diff(&dab.positions, &rp);
                 assert!(moved > 1e-4 * r, "{name} {kind:?} λ={strength}: nothing moved ({moved:e})");
-                assert!(
-                    err < 1e-9 * r,
-                    "{name} {kind:?} λ={strength}: differs from the reference by {err:e} (moved {moved:e})"
-                );
+                assert!(err < 1e-9 * r, "{name} {kind:?} λ={strength}: differs from the reference by {err:e} (moved {moved:e})");
             }
         }
     }
@@ -143,9 +135,7 @@ fn only_vertices_inside_move_rim_fixed_displacement_fades() {
     let c = pos[4321];
     let mut brush = EnhanceBrush::new(&mesh, Kind::Tqlbo).unwrap();
     for falloff in [Falloff::Smooth, Falloff::Sphere, Falloff::Linear, Falloff::Sharp, Falloff::Root] {
-        let dab = brush
-            .dab(&pos, &[c], &DabParams { radius: r, strength: -30.0, falloff, solver: BrushSolver::Auto })
-            .unwrap();
+        let dab = brush.dab(&pos, &[c], &DabParams { radius: r, strength: -30.0, falloff, solver: BrushSolver::Auto }).unwrap();
         let new = apply(&pos, &dab);
         let mut max_disp: f64 = 0.0;
         let mut rim_disp: f64 = 0.0;
@@ -403,8 +393,7 @@ fn bad_input_is_an_error_not_a_panic() {
     assert!(brush.dab(&pos[1..], &c, &params(1.0, -1.0)).is_err());
     assert!(EnhanceBrush::new(&mesh, Kind::Polygon).is_err());
     // A NaN far from the dab does not matter; one inside (or next to) it is named.
-    let far =
-        (0..pos.len()).max_by(|&a, &b| norm(sub(pos[a], c[0])).partial_cmp(&norm(sub(pos[b], c[0]))).unwrap()).unwrap();
+    let far = (0..pos.len()).max_by(|&a, &b| norm(sub(pos[a], c[0])).partial_cmp(&norm(sub(pos[b], c[0]))).unwrap()).unwrap();
     let r = 0.15 * diag_len(&pos);
     pos[far] = [f64::NAN; 3];
     assert!(brush.dab(&pos, &c, &params(r, -5.0)).is_ok());

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Laplacian deformation (thesis ch. 5): invariants that must hold exactly (translation, the
 //! unchanged pose), the rigid-rotation fixed point of the rotation iterations, the cactus bend
 //! of thesis Fig. 5-5 against linear interpolation, the two rotation estimators compared, the
@@ -118,7 +119,15 @@ fn unmoved_anchors_leave_the_mesh_unchanged() {
 }
 
 /// Max distance to the rigidly rotated mesh (relative to the diagonal) after `iterations`.
-fn rigid_rotation_error(name: &str, axis: usize, estimator: Rotation, accelerate: bool, guidance: bool, angle: f64, iterations: usize) -> f64 {
+fn rigid_rotation_error(
+    name: &str,
+    axis: usize,
+    estimator: Rotation,
+    accelerate: bool,
+    guidance: bool,
+    angle: f64,
+    iterations: usize,
+) -> f64 {
     let (pos, mesh) = model(name);
     let diag = bbox_diagonal(&pos);
     let w = end_caps(&pos, axis, 0.1);
@@ -206,7 +215,11 @@ fn linear_interpolation(pos: &[Vec3], w: &[f64], moved: &[bool], pivot: Vec3, r:
         .enumerate()
         .map(|(v, &p)| {
             let t = if w[v] > 0.0 {
-                if moved[v] { 1.0 } else { 0.0 }
+                if moved[v] {
+                    1.0
+                } else {
+                    0.0
+                }
             } else {
                 let (df, dm) = (nearest(p, false), nearest(p, true));
                 df / (df + dm)
@@ -284,7 +297,10 @@ fn rotation_estimators_compared() {
     assert!((te - bf).abs() < 0.05 * te.max(bf), "clean bend: {te} vs {bf}");
     // Noisy cactus (every coordinate jittered by up to 2 % of the height).
     let mut rng = Rng::new(5);
-    let noisy: Vec<Vec3> = pos.iter().map(|p| [p[0] + 0.02 * rng.range(-1.0, 1.0), p[1] + 0.02 * rng.range(-1.0, 1.0), p[2] + 0.02 * rng.range(-1.0, 1.0)]).collect();
+    let noisy: Vec<Vec3> = pos
+        .iter()
+        .map(|p| [p[0] + 0.02 * rng.range(-1.0, 1.0), p[1] + 0.02 * rng.range(-1.0, 1.0), p[2] + 0.02 * rng.range(-1.0, 1.0)])
+        .collect();
     let d = |est| bend(&noisy, est, &|x| delta_magnitude_error(&mesh, &noisy, x, &free));
     let (te, bf) = (d(Rotation::TangentEdge), d(Rotation::BestFit));
     row("noisy cactus bend 70°, |δ| change", te, bf);
@@ -320,7 +336,7 @@ fn errors_are_clear_and_nothing_is_factored() {
     assert!(matches!(e, Error::InvalidParameter(_)) && msg(e.clone()).contains("no anchors"), "{e}");
     let e = Binding::new(&mesh, &pos, &vec![1.0; n], Options::default()).unwrap_err();
     assert!(msg(e.clone()).contains("every vertex") && msg(e.clone()).contains("620 anchors"), "{e}");
-    let e = Binding::new(&mesh, &pos, &vec![1.0; 3], Options::default()).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &[1.0; 3], Options::default()).unwrap_err();
     assert!(msg(e.clone()).contains("3 anchor weights") && msg(e).contains("620 vertices"));
     let mut w = vec![0.0; n];
     w[0] = f64::NAN;
@@ -440,7 +456,7 @@ fn loose_and_degenerate_vertices() {
     let w = end_caps(&pos[..n as usize], 1, 0.1).into_iter().chain([0.0, 0.0]).collect::<Vec<f64>>();
     let bnd = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
     let t = targets(&bnd, |p| add(p, [0.0, 0.0, 0.1]));
-    let shift: Vec<Vec3> = t.iter().map(|p| p.clone()).collect();
+    let shift: Vec<Vec3> = t.to_vec();
     let mut t2 = shift.clone();
     // Move only the upper cap to make the displacement non-uniform.
     for (i, &av) in bnd.anchors().iter().enumerate() {

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Invariants of the operators (pmp `laplace_test.cpp`, libigl `cotmatrix.cpp` tests):
 //! symmetry, zero row sums, negative semi-definiteness, one zero eigenvalue per closed
 //! component, linear precision on planar mixed meshes, independence of the starting corner,
@@ -281,12 +282,12 @@ fn degenerate_elements_give_finite_entries() {
     ];
     let faces: Vec<Vec<u32>> = vec![
         vec![0, 1, 5, 4],
-        vec![1, 2, 5],      // zero-area (1 == 2)
+        vec![1, 2, 5], // zero-area (1 == 2)
         vec![2, 3, 6, 5],
-        vec![3, 7, 8, 9],   // zero-area quad, collinear corners
-        vec![9, 10, 11],    // collinear triangle (up to 1e-300)
-        vec![0, 4, 13],     // duplicate vertices, zero area
-        vec![4, 5, 14],     // needle (1e-17 off the line)
+        vec![3, 7, 8, 9],     // zero-area quad, collinear corners
+        vec![9, 10, 11],      // collinear triangle (up to 1e-300)
+        vec![0, 4, 13],       // duplicate vertices, zero area
+        vec![4, 5, 14],       // needle (1e-17 off the line)
         vec![7, 8, 9, 10, 3], // zero-area pentagon
     ];
     let mesh = Mesh::from_polygons(pos.len(), &faces).unwrap();
@@ -319,9 +320,7 @@ fn invalid_input_is_an_error_naming_the_culprit() {
     let e = Mesh::new(4, &[0, 1, -2], &[0, 3]).unwrap_err().to_string();
     assert!(e.contains("-2"), "{e}");
     let mesh = Mesh::new(3, &[0, 1, 2], &[0, 3]).unwrap();
-    let e = laplacian(&mesh, &[[0.0; 3], [1.0, f64::NAN, 0.0], [0.0, 1.0, 0.0]], Kind::Tqlbo, MassKind::Ring)
-        .unwrap_err()
-        .to_string();
+    let e = laplacian(&mesh, &[[0.0; 3], [1.0, f64::NAN, 0.0], [0.0, 1.0, 0.0]], Kind::Tqlbo, MassKind::Ring).unwrap_err().to_string();
     assert!(e.contains("vertex 1") && e.contains("non-finite"), "{e}");
     let e = laplacian(&mesh, &[[0.0; 3]; 2], Kind::Tqlbo, MassKind::Ring).unwrap_err().to_string();
     assert!(e.contains("2 positions"), "{e}");
@@ -376,7 +375,18 @@ fn pair_layouts_count_what_they_enumerate() {
                 let mut got = Vec::new();
                 layout.partners(n, a, |b| got.push(b));
                 got.sort();
-                let mut want: Vec<usize> = pairs.iter().filter_map(|&(x, y)| if x == a { Some(y) } else if y == a { Some(x) } else { None }).collect();
+                let mut want: Vec<usize> = pairs
+                    .iter()
+                    .filter_map(|&(x, y)| {
+                        if x == a {
+                            Some(y)
+                        } else if y == a {
+                            Some(x)
+                        } else {
+                            None
+                        }
+                    })
+                    .collect();
                 want.sort();
                 assert_eq!(got, want, "{layout:?} n={n} a={a}");
             }
@@ -413,8 +423,7 @@ mod soups {
                 1 => -1e12f64..1e12,
             ];
             let pos = proptest::collection::vec([coord.clone(), coord.clone(), coord], n);
-            let face = proptest::collection::btree_set(0..n as u32, 3..=n.min(8))
-                .prop_shuffle_vec();
+            let face = proptest::collection::btree_set(0..n as u32, 3..=n.min(8)).prop_shuffle_vec();
             (pos, proptest::collection::vec(face, 0..30))
         })
     }

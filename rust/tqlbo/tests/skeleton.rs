@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Skeleton extraction: the acceptance tests of the skeleton issue (T1–T8) on meshes generated
 //! here — a parametric torus (triangles, quads, mixed), a marching-tetrahedra capsule and
 //! stick figure, a capsule of 2.0 × 0.02 slivers, two fused tori — plus the real models,
@@ -80,14 +81,20 @@ fn implicit(f: &dyn Fn(Vec3) -> f64, lo: Vec3, hi: Vec3, h: f64) -> (Vec<Vec3>, 
             for i in 0..nx - 1 {
                 let corner = |c: usize| (i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
                 for tet in TETS {
-                    let ids: Vec<usize> = tet.iter().map(|&c| {
-                        let (a, b, d) = corner(c);
-                        gid(a, b, d)
-                    }).collect();
-                    let ps: Vec<Vec3> = tet.iter().map(|&c| {
-                        let (a, b, d) = corner(c);
-                        gp(a, b, d)
-                    }).collect();
+                    let ids: Vec<usize> = tet
+                        .iter()
+                        .map(|&c| {
+                            let (a, b, d) = corner(c);
+                            gid(a, b, d)
+                        })
+                        .collect();
+                    let ps: Vec<Vec3> = tet
+                        .iter()
+                        .map(|&c| {
+                            let (a, b, d) = corner(c);
+                            gp(a, b, d)
+                        })
+                        .collect();
                     let fs: Vec<f64> = ids.iter().map(|&g| val[g]).collect();
                     let inside: Vec<usize> = (0..4).filter(|&q| fs[q] < 0.0).collect();
                     let outside: Vec<usize> = (0..4).filter(|&q| fs[q] >= 0.0).collect();
@@ -504,7 +511,9 @@ fn rotate(p: Vec3, axis: Vec3, angle: f64) -> Vec3 {
 /// Symmetric Hausdorff distance between two node sets.
 fn hausdorff(a: &[Vec3], b: &[Vec3]) -> f64 {
     let one = |a: &[Vec3], b: &[Vec3]| {
-        a.iter().map(|p| b.iter().map(|q| tqlbo::geometry::norm(tqlbo::geometry::sub(*p, *q))).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max)
+        a.iter()
+            .map(|p| b.iter().map(|q| tqlbo::geometry::norm(tqlbo::geometry::sub(*p, *q))).fold(f64::INFINITY, f64::min))
+            .fold(0.0, f64::max)
     };
     one(a, b).max(one(b, a))
 }
@@ -515,18 +524,33 @@ fn t4_rotations_and_scale_give_the_same_skeleton() {
     let o = Options::default();
     let base = run(&pos, &mesh, &o);
     let t0 = topo(&base);
-    let cases: [(Vec3, f64, f64); 4] = [([1.0, 0.0, 0.0], 0.7, 1.0), ([0.3, 1.0, -0.2], 2.1, 1.0), ([1.0, 1.0, 1.0], -1.3, 1.0), ([0.0, 0.0, 1.0], 0.0, 10.0)];
+    let cases: [(Vec3, f64, f64); 4] =
+        [([1.0, 0.0, 0.0], 0.7, 1.0), ([0.3, 1.0, -0.2], 2.1, 1.0), ([1.0, 1.0, 1.0], -1.3, 1.0), ([0.0, 0.0, 1.0], 0.0, 10.0)];
     for (axis, angle, sc) in cases {
         let p2: Vec<Vec3> = pos.iter().map(|&p| rotate([p[0] * sc, p[1] * sc, p[2] * sc], axis, angle)).collect();
         let s = run(&p2, &mesh, &o);
         let t = topo(&s);
-        assert_eq!((t.leaves, t.junctions > 0, t.cycle_rank), (t0.leaves, t0.junctions > 0, t0.cycle_rank), "rotation {axis:?} {angle}, scale {sc}: topology changed");
-        let back: Vec<Vec3> = s.nodes.iter().map(|&p| {
-            let q = rotate(p, axis, -angle);
-            [q[0] / sc, q[1] / sc, q[2] / sc]
-        }).collect();
+        assert_eq!(
+            (t.leaves, t.junctions > 0, t.cycle_rank),
+            (t0.leaves, t0.junctions > 0, t0.cycle_rank),
+            "rotation {axis:?} {angle}, scale {sc}: topology changed"
+        );
+        let back: Vec<Vec3> = s
+            .nodes
+            .iter()
+            .map(|&p| {
+                let q = rotate(p, axis, -angle);
+                [q[0] / sc, q[1] / sc, q[2] / sc]
+            })
+            .collect();
         let h = hausdorff(&back, &base.nodes);
-        eprintln!("rotation {axis:?} {angle}, scale {sc}: {} nodes vs {}, Hausdorff {:.4} = {:.1}% r", s.nodes.len(), base.nodes.len(), h, 100.0 * h / STICK_R);
+        eprintln!(
+            "rotation {axis:?} {angle}, scale {sc}: {} nodes vs {}, Hausdorff {:.4} = {:.1}% r",
+            s.nodes.len(),
+            base.nodes.len(),
+            h,
+            100.0 * h / STICK_R
+        );
         assert!(h <= 0.1 * STICK_R, "node positions differ by {h:.4} > 10% r");
     }
 }
@@ -707,7 +731,11 @@ fn plane_constraint_reduces_the_raw_shrink_and_keeps_the_refined_result() {
     let raw = |wd: f64| run(&pos, &mesh, &Options { wd, refine: false, prune: false, ..Options::default() });
     let (plain, planes) = (raw(0.0), raw(2.0));
     let shrink = |s: &Skeleton| circle_deviation(s, 0.3).0;
-    eprintln!("raw contraction, median distance from the core circle: W_D = 0 {:.2}% r, W_D = 2 {:.2}% r", 100.0 * shrink(&plain), 100.0 * shrink(&planes));
+    eprintln!(
+        "raw contraction, median distance from the core circle: W_D = 0 {:.2}% r, W_D = 2 {:.2}% r",
+        100.0 * shrink(&plain),
+        100.0 * shrink(&planes)
+    );
     assert!(shrink(&planes) < 0.7 * shrink(&plain), "W_D = 2 should shrink the raw curve less");
     let refined = run(&pos, &mesh, &Options { wd: 2.0, ..Options::default() });
     let (med, max) = check_torus("torus, W_D = 2", &refined);

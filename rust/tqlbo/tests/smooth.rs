@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Smoothing and Enhance/Inflate: the closed form on the sphere, volume behaviour, pinning and
 //! axis masks, boundaries, solvers, cancellation and bad parameters. The comparison with
 //! Blender's own LAPLACIANSMOOTH modifier lives in blender_tests/test_smooth.py.
@@ -24,12 +25,7 @@ fn one_area_weighted_step_on_the_unit_sphere_has_radius_one_over_one_plus_two_t(
             let (pos, mesh) = cube_sphere(n, split);
             let mut w: f64 = 0.0;
             for t in [0.05, 0.5, 2.0] {
-                let params = SmoothParams {
-                    lambda_factor: t,
-                    use_normalized: false,
-                    use_volume_preserve: false,
-                    ..Default::default()
-                };
+                let params = SmoothParams { lambda_factor: t, use_normalized: false, use_volume_preserve: false, ..Default::default() };
                 let (x, _) = smooth(&mesh, &pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
                 let expect = 1.0 / (1.0 + 2.0 * t);
                 let r: Vec<f64> = x.iter().map(|p| norm(*p)).collect();
@@ -155,8 +151,11 @@ fn cholesky_and_conjugate_gradients_agree() {
     let diag = tqlbo::geometry::bbox_diagonal(&pos);
     for lambda in [0.5, -20.0] {
         let base = SmoothParams { lambda_factor: lambda, iterations: 2, ..Default::default() };
-        let (a, ra) = smooth(&mesh, &pos, None, Kind::Tqlbo, &SmoothParams { solver: Solver::Cholesky, ..base.clone() }, &mut no_progress()).unwrap();
-        let (b, rb) = smooth(&mesh, &pos, None, Kind::Tqlbo, &SmoothParams { solver: Solver::ConjugateGradient, ..base.clone() }, &mut no_progress()).unwrap();
+        let (a, ra) =
+            smooth(&mesh, &pos, None, Kind::Tqlbo, &SmoothParams { solver: Solver::Cholesky, ..base.clone() }, &mut no_progress()).unwrap();
+        let (b, rb) =
+            smooth(&mesh, &pos, None, Kind::Tqlbo, &SmoothParams { solver: Solver::ConjugateGradient, ..base.clone() }, &mut no_progress())
+                .unwrap();
         assert_eq!(ra.solver, "cholesky");
         assert_eq!(rb.solver, "cg");
         assert!(rb.cg_iterations > 0);

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The Enhance sculpt brush: the normalized Laplacian of the vertices inside the brush sphere
 //! (thesis §3.5), solved implicitly like the whole-mesh shape inflation (thesis §3.4.2).
 //!
@@ -82,9 +83,7 @@ use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
-};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, Mat, Par, Side};
@@ -116,15 +115,12 @@ pub enum Falloff {
 
 impl Falloff {
     /// All falloffs, in documentation order.
-    pub const ALL: [Falloff; 6] =
-        [Falloff::Smooth, Falloff::Sphere, Falloff::Root, Falloff::Sharp, Falloff::Linear, Falloff::Constant];
+    pub const ALL: [Falloff; 6] = [Falloff::Smooth, Falloff::Sphere, Falloff::Root, Falloff::Sharp, Falloff::Linear, Falloff::Constant];
 
     /// Parses `"smooth"`, `"sphere"`, `"root"`, `"sharp"`, `"linear"` or `"constant"`.
     pub fn parse(s: &str) -> Result<Falloff> {
         Falloff::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
-            Error::param(format!(
-                "unknown falloff {s:?}: expected \"smooth\", \"sphere\", \"root\", \"sharp\", \"linear\" or \"constant\""
-            ))
+            Error::param(format!("unknown falloff {s:?}: expected \"smooth\", \"sphere\", \"root\", \"sharp\", \"linear\" or \"constant\""))
         })
     }
     /// The name `parse` accepts.
@@ -297,9 +293,7 @@ impl EnhanceBrush {
     /// `Uniform`; the virtual-vertex `Polygon` operator is not offered for the brush).
     pub fn new(mesh: &Mesh, kind: Kind) -> Result<EnhanceBrush> {
         if kind == Kind::Polygon {
-            return Err(Error::param(
-                "the brush supports the \"tqlbo\", \"cotan\" and \"uniform\" operators, not \"polygon\"",
-            ));
+            return Err(Error::param("the brush supports the \"tqlbo\", \"cotan\" and \"uniform\" operators, not \"polygon\""));
         }
         let mesh = mesh.clone().into_owned();
         let n = mesh.n_vertices();
@@ -486,10 +480,7 @@ impl EnhanceBrush {
             for &v in self.mesh.face(f as usize) {
                 let p = positions[v as usize];
                 if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                    return Err(Error::mesh(format!(
-                        "vertex {v} has a non-finite coordinate ({}, {}, {})",
-                        p[0], p[1], p[2]
-                    )));
+                    return Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])));
                 }
             }
         }
@@ -520,8 +511,7 @@ impl EnhanceBrush {
                 }
             } else {
                 let chunk = 1024;
-                let bounds: Vec<usize> =
-                    (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
+                let bounds: Vec<usize> = (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
                 let parts = crate::operators::pattern::split_mut_at(&mut pair_w, &bounds);
                 parts.into_par_iter().enumerate().for_each_init(FaceScratch::default, |scratch, (b, part)| {
                     let base = bounds[b];
@@ -582,10 +572,7 @@ impl EnhanceBrush {
         let mut dsum = vec![0.0f64; k];
         for li in 0..k {
             let v = free[li].0 as usize;
-            let s: f64 = (lrow[li]..lrow[li + 1])
-                .filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v)
-                .map(|e| w_row[e])
-                .sum();
+            let s: f64 = (lrow[li]..lrow[li + 1]).filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v).map(|e| w_row[e]).sum();
             dsum[li] = s;
         }
         let movable: Vec<bool> = dsum.iter().map(|&d| d > 0.0 && d.is_finite()).collect();
@@ -658,13 +645,8 @@ impl EnhanceBrush {
         } else {
             let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
             if !reuse {
-                let sym = factorize_symbolic_cholesky(
-                    a_view(&a).symbolic(),
-                    Side::Lower,
-                    SymmetricOrdering::Amd,
-                    symbolic_params(k),
-                )
-                .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
+                let sym = factorize_symbolic_cholesky(a_view(&a).symbolic(), Side::Lower, SymmetricOrdering::Amd, symbolic_params(k))
+                    .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
                 self.last_symbolic = Some((free_ids.clone(), sym));
             }
             stats.reused_symbolic = reuse;
@@ -683,16 +665,9 @@ impl EnhanceBrush {
                 continue;
             }
             let xi = x[li];
-            let p = if sign > 0.0 {
-                xi
-            } else {
-                [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])]
-            };
+            let p = if sign > 0.0 { xi } else { [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])] };
             if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                return Err(Error::solver(format!(
-                    "the brush solve gave a non-finite position at vertex {}",
-                    free[li].0
-                )));
+                return Err(Error::solver(format!("the brush solve gave a non-finite position at vertex {}", free[li].0)));
             }
             out.push(p);
         }
@@ -727,23 +702,12 @@ fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
 fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], par: Par) -> Result<()> {
     let n = x.len();
     let mut l_values = vec![0.0f64; sym.len_val()];
-    let req =
-        sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()).or(sym.solve_in_place_scratch::<f64>(3, par));
+    let req = sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()).or(sym.solve_in_place_scratch::<f64>(3, par));
     let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the brush factorisation"))?;
     let stack = MemStack::new(&mut mem);
     let llt = sym
-        .factorize_numeric_llt(
-            &mut l_values,
-            a_view(a),
-            Side::Lower,
-            LltRegularization::default(),
-            par,
-            stack,
-            Default::default(),
-        )
-        .map_err(|e| {
-            Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})"))
-        })?;
+        .factorize_numeric_llt(&mut l_values, a_view(a), Side::Lower, LltRegularization::default(), par, stack, Default::default())
+        .map_err(|e| Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})")))?;
     let mut m = Mat::<f64>::from_fn(n, 3, |i, k| x[i][k]);
     llt.solve_in_place_with_conj(Conj::No, m.as_mut(), par, MemStack::new(&mut mem));
     for (i, xi) in x.iter_mut().enumerate() {
@@ -754,11 +718,7 @@ fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], pa
 
 /// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
 /// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
-fn sphere_test(
-    centers: &[Vec3],
-    radius: f64,
-    falloff: Falloff,
-) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
+fn sphere_test(centers: &[Vec3], radius: f64, falloff: Falloff) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
     let r2 = radius * radius;
     let inv_r = 1.0 / radius;
     move |i, p| {
@@ -885,10 +845,7 @@ fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {
         return Err(Error::param(format!("the brush radius must be positive and finite, got {}", p.radius)));
     }
     if !p.strength.is_finite() || p.strength.abs() > MAX_STRENGTH {
-        return Err(Error::param(format!(
-            "the brush strength must be finite and within ±{MAX_STRENGTH:e}, got {}",
-            p.strength
-        )));
+        return Err(Error::param(format!("the brush strength must be finite and within ±{MAX_STRENGTH:e}, got {}", p.strength)));
     }
     if let Some(c) = centers.iter().find(|c| !(c[0].is_finite() && c[1].is_finite() && c[2].is_finite())) {
         return Err(Error::param(format!("the brush centre must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
@@ -921,14 +878,7 @@ impl FaceScratch {
 /// The stiffness weights of one face for the pairs of `layout`, in its canonical order —
 /// the same per-face terms the global assembler (`operators`) sums, so a dab's rows equal the
 /// rows of the whole-mesh operator (tested).
-fn face_pair_weights(
-    kind: Kind,
-    layout: PairLayout,
-    face: &[u32],
-    positions: &[Vec3],
-    s: &mut FaceScratch,
-    out: &mut [f64],
-) {
+fn face_pair_weights(kind: Kind, layout: PairLayout, face: &[u32], positions: &[Vec3], s: &mut FaceScratch, out: &mut [f64]) {
     let n = face.len();
     s.x.clear();
     s.x.extend(face.iter().map(|&v| positions[v as usize]));

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Laplacian deformation: bind once, re-solve for moved anchors (thesis ch. 5, eq. 5-2;
 //! Sorkine et al. 2004; Blender's LAPLACIANDEFORM modifier by the thesis author).
 //!
@@ -535,7 +536,15 @@ impl Binding {
             rest_frames,
             factor: Factor::Pending,
             guidance: None,
-            info: BindInfo { method: Method::Qr, unknowns: 0, matrix_nnz: 0, factor_nnz: 0, check_error: f64::NAN, anchor_groups: 0, seconds: [0.0; 4] },
+            info: BindInfo {
+                method: Method::Qr,
+                unknowns: 0,
+                matrix_nnz: 0,
+                factor_nnz: 0,
+                check_error: f64::NAN,
+                anchor_groups: 0,
+                seconds: [0.0; 4],
+            },
         };
         b.info.unknowns = b.unknowns.len();
         b.info.seconds[0] = clock.elapsed().as_secs_f64();
@@ -750,7 +759,10 @@ impl Binding {
             what.push(format!("corners {} → {c}", self.n_corners));
         }
         if what.is_empty() {
-            what.push(format!("same counts ({n} vertices, {f} faces, {c} corners) but different faces (connectivity hash {:016x} → {h:016x})", self.hash));
+            what.push(format!(
+                "same counts ({n} vertices, {f} faces, {c} corners) but different faces (connectivity hash {:016x} → {h:016x})",
+                self.hash
+            ));
         }
         Err(Error::mesh(format!("the mesh topology changed since bind ({}); bind again", what.join(", "))))
     }
@@ -1839,7 +1851,8 @@ impl Llt {
         use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering};
         use faer::sparse::linalg::SupernodalThreshold;
         let a = k.as_faer();
-        let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL, ..Default::default() };
+        let params =
+            CholeskySymbolicParams { supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL, ..Default::default() };
         let symbolic = factorize_symbolic_cholesky(a.symbolic(), faer::Side::Lower, SymmetricOrdering::Amd, params)
             .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
         let mut values = Vec::new();
@@ -1933,7 +1946,8 @@ impl Llt {
 
     /// Splits `x` into the column ranges of each bin's subtrees.
     fn split<'x>(&self, x: &'x mut [Vec3]) -> Vec<Vec<(Subtree, &'x mut [Vec3])>> {
-        let mut all: Vec<(usize, Subtree)> = self.plan.bins.iter().enumerate().flat_map(|(b, v)| v.iter().map(move |&st| (b, st))).collect();
+        let mut all: Vec<(usize, Subtree)> =
+            self.plan.bins.iter().enumerate().flat_map(|(b, v)| v.iter().map(move |&st| (b, st))).collect();
         all.sort_by_key(|(_, st)| st.c0);
         let mut out: Vec<Vec<(Subtree, &'x mut [Vec3])>> = (0..self.plan.bins.len()).map(|_| Vec::new()).collect();
         let mut rest = x;
@@ -2057,7 +2071,11 @@ impl Llt {
                     &vals[(j + 2) * nr + nc..(j + 3) * nr],
                     &vals[(j + 3) * nr + nc..(j + 4) * nr],
                 ];
-                let y = [[d0[j], d0[j + 1], d0[j + 2], d0[j + 3]], [d1[j], d1[j + 1], d1[j + 2], d1[j + 3]], [d2[j], d2[j + 1], d2[j + 2], d2[j + 3]]];
+                let y = [
+                    [d0[j], d0[j + 1], d0[j + 2], d0[j + 3]],
+                    [d1[j], d1[j + 1], d1[j + 2], d1[j + 3]],
+                    [d2[j], d2[j + 1], d2[j + 2], d2[j + 3]],
+                ];
                 gemv3x4(l, y, t0, t1, t2);
                 j += 4;
             }
@@ -2369,12 +2387,22 @@ mod tests {
         for i in 0..m {
             for j in 0..m {
                 let mut nb = Vec::new();
-                if i > 0 { nb.push(id(i - 1, j)); }
-                if i + 1 < m { nb.push(id(i + 1, j)); }
-                if j > 0 { nb.push(id(i, j - 1)); }
-                if j + 1 < m { nb.push(id(i, j + 1)); }
+                if i > 0 {
+                    nb.push(id(i - 1, j));
+                }
+                if i + 1 < m {
+                    nb.push(id(i + 1, j));
+                }
+                if j > 0 {
+                    nb.push(id(i, j - 1));
+                }
+                if j + 1 < m {
+                    nb.push(id(i, j + 1));
+                }
                 lap[id(i, j)].push((id(i, j), -(nb.len() as f64)));
-                for w in nb { lap[id(i, j)].push((w, 1.0)); }
+                for w in nb {
+                    lap[id(i, j)].push((w, 1.0));
+                }
             }
         }
         let mut dense = std::collections::BTreeMap::new();
@@ -2424,7 +2452,8 @@ mod tests {
             let mut x = b.clone();
             llt.solve_points(&mut x);
             let top = (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| reference[(i, c)].abs()).fold(0.0, f64::max);
-            let err = (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| (x[i][c] - reference[(i, c)]).abs()).fold(0.0, f64::max);
+            let err =
+                (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| (x[i][c] - reference[(i, c)]).abs()).fold(0.0, f64::max);
             assert!(err <= 1e-10 * top, "{threads} threads: error {err:e} (top {top:e})");
         }
     }

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The tools built on the operators. One module per tool; each takes a [`crate::Mesh`] and
 //! positions and returns new positions (or a skeleton), never touching its inputs.
 //!

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Implicit Laplacian smoothing and Enhance/Inflate (thesis ch. 3–4: eq. 3-7, 3-8, 4-2, 4-3).
 //!
 //! One iteration solves the implicit diffusion step
@@ -63,8 +64,8 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh, Reordering};
-use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::operators::pattern::split_mut_at;
+use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
 use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
 
@@ -319,10 +320,8 @@ impl Smoother {
 
         // Free sets. Interior vertices need a positive weight and λ ≠ 0; boundary vertices
         // a positive weight and λ_border ≠ 0. Degenerate ones are dropped per assembly.
-        let interior_free: Vec<bool> =
-            (0..n).map(|i| self.has_face[i] && !self.is_boundary[i] && w[i] > 0.0 && lam > 0.0).collect();
-        let boundary_free: Vec<bool> =
-            (0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0).collect();
+        let interior_free: Vec<bool> = (0..n).map(|i| self.has_face[i] && !self.is_boundary[i] && w[i] > 0.0 && lam > 0.0).collect();
+        let boundary_free: Vec<bool> = (0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0).collect();
 
         let mass_kind = params.mass;
         let mut op: Option<Laplacian> = None;
@@ -535,13 +534,7 @@ impl Smoother {
                 }
             }
         }
-        let block = Block {
-            vertices,
-            pattern,
-            src: Vec::new(),
-            coupling: Vec::new(),
-            symbolic: std::sync::OnceLock::new(),
-        };
+        let block = Block { vertices, pattern, src: Vec::new(), coupling: Vec::new(), symbolic: std::sync::OnceLock::new() };
         Some((block, a, rhs))
     }
 }
@@ -704,10 +697,8 @@ fn cg_estimate(a: &SymMatrix) -> usize {
     let mut kappa: f64 = 1.0;
     for i in 0..p.n {
         let dgl = a.values[p.diag[i] as usize];
-        let off: f64 = (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize)
-            .filter(|&e| e != p.diag[i] as usize)
-            .map(|e| a.values[e].abs())
-            .sum();
+        let off: f64 =
+            (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != p.diag[i] as usize).map(|e| a.values[e].abs()).sum();
         let t = off / dgl;
         if !(t < 0.99) {
             kappa = spectral_kappa(a);

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The cotangent Laplacian of a fan triangulation (Pinkall & Polthier 1993; Desbrun et al. 1999).
 //!
 //! A triangle `(a, b, c)` adds `½ cot θ_c` to the weight of edge `ab` (and likewise for the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The dense per-face scratch every operator kernel writes into.
 //!
 //! A kernel sees one face at a time: its `n` corner positions, and it accumulates the face's

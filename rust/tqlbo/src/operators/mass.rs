@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Lumped mass choices.
 //!
 //! * `Ring` — the thesis's ring area (eq. 3-4), divided by 3 so masses sum to the surface area:
@@ -26,9 +27,7 @@ impl MassKind {
             "ring" => Ok(MassKind::Ring),
             "barycentric" => Ok(MassKind::Barycentric),
             "voronoi" => Ok(MassKind::Voronoi),
-            _ => Err(crate::Error::param(format!(
-                "unknown mass {s:?}: expected \"ring\", \"barycentric\" or \"voronoi\""
-            ))),
+            _ => Err(crate::Error::param(format!("unknown mass {s:?}: expected \"ring\", \"barycentric\" or \"voronoi\""))),
         }
     }
     /// The name `parse` accepts.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Discrete Laplace–Beltrami operators on polygon meshes: each is a symmetric, negative
 //! semi-definite stiffness matrix `C` (`#V × #V`, rows summing to zero) and a lumped mass
 //! `M` (`#V`), so that `M⁻¹ C ≈ Δ`. Sign convention as libigl's `cotmatrix`: `C_ii ≤ 0`.
@@ -64,9 +65,7 @@ impl Kind {
             "cotan" => Ok(Kind::Cotan),
             "uniform" => Ok(Kind::Uniform),
             "polygon" => Ok(Kind::Polygon),
-            _ => Err(Error::param(format!(
-                "unknown Laplacian kind {s:?}: expected \"tqlbo\", \"cotan\", \"uniform\" or \"polygon\""
-            ))),
+            _ => Err(Error::param(format!("unknown Laplacian kind {s:?}: expected \"tqlbo\", \"cotan\", \"uniform\" or \"polygon\""))),
         }
     }
     /// The name `parse` accepts.
@@ -173,8 +172,7 @@ impl Laplacian {
     pub fn coo_rows(&self) -> Vec<i32> {
         let rp = self.pattern.row_ptr();
         let mut rows = vec![0i32; self.pattern.nnz()];
-        let bounds: Vec<usize> =
-            (0..=self.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(self.n())] as usize).collect();
+        let bounds: Vec<usize> = (0..=self.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(self.n())] as usize).collect();
         split_mut_at(&mut rows, &bounds).into_par_iter().enumerate().for_each(|(b, part)| {
             let e0 = bounds[b];
             for r in b * BLOCK..((b + 1) * BLOCK).min(self.n()) {
@@ -203,12 +201,7 @@ pub struct Assembler {
 impl Assembler {
     /// Builds the sparsity pattern of `kind` on `mesh`.
     pub fn new(mesh: &Mesh, kind: Kind) -> Assembler {
-        Assembler {
-            kind,
-            pattern: Arc::new(Pattern::new(mesh, kind.layout())),
-            n_faces: mesh.n_faces(),
-            n_corners: mesh.n_corners(),
-        }
+        Assembler { kind, pattern: Arc::new(Pattern::new(mesh, kind.layout())), n_faces: mesh.n_faces(), n_corners: mesh.n_corners() }
     }
 
     /// The operator kind.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The sparsity pattern of a Laplacian and the maps that fill it, built from connectivity only.
 //!
 //! Assembly is split the way faer splits symbolic from numeric factorisation: the pattern
@@ -105,6 +106,10 @@ impl PairLayout {
 /// Blocks of this many rows / faces are the unit of parallel work.
 pub(crate) const BLOCK: usize = 2048;
 
+/// One block of rows after pass 1: the sorted entries of all its rows, one after the other, and
+/// per row `(entries with duplicates, distinct columns + the diagonal)`.
+type RowBlock = (Vec<(u32, u32)>, Vec<(u32, u32)>);
+
 /// Sparsity pattern of a symmetric `#V × #V` Laplacian plus the gather maps that fill it.
 #[derive(Debug, Clone)]
 pub struct Pattern {
@@ -181,7 +186,7 @@ impl Pattern {
         // Pass 1, per block of rows: the sorted entries of every row (kept for pass 2), and per
         // row the number of entries (with duplicates) and of distinct columns (+ the diagonal).
         let row_blocks: Vec<usize> = (0..=n.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(n)).collect();
-        let blocks: Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>)> = (0..row_blocks.len() - 1)
+        let blocks: Vec<RowBlock> = (0..row_blocks.len() - 1)
             .into_par_iter()
             .map(|b| {
                 let mut buf = Vec::new();

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The polygon Laplacian of Bunge, Herholz, Kazhdan & Botsch, "Polygon Laplacian Made Simple"
 //! (Eurographics 2020), as in libigl's `cotmatrix(V, I, C)` and pmp-library.
 //!

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! TQLBO, the triangle–quad Laplace–Beltrami operator of Pinzón & Romero (SIBGRAPI 2013;
 //! thesis eq. 3-4 to 3-6), extended to n-gons.
 //!

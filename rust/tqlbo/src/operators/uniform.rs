@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! The uniform ("umbrella", graph) Laplacian: `C_ij = 1` for every edge `ij`, `C_ii = −deg(i)`.
 //!
 //! It ignores geometry: on irregular meshes it moves vertices tangentially (it also regularises

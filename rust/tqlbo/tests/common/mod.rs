@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Shapes and models shared by the integration tests: generated meshes with known answers and
 //! the real models of ../shared/models.
 #![allow(dead_code)]
@@ -70,7 +71,12 @@ pub fn cube_sphere(n: usize, split: Split) -> (Vec<Vec3>, Mesh<'static>) {
                         p[v_ax] = b;
                         p
                     };
-                    let mut q = [vid(mk(i, j), &mut pos), vid(mk(i + 1, j), &mut pos), vid(mk(i + 1, j + 1), &mut pos), vid(mk(i, j + 1), &mut pos)];
+                    let mut q = [
+                        vid(mk(i, j), &mut pos),
+                        vid(mk(i + 1, j), &mut pos),
+                        vid(mk(i + 1, j + 1), &mut pos),
+                        vid(mk(i, j + 1), &mut pos),
+                    ];
                     if side == 0 {
                         q.reverse();
                     }
@@ -215,7 +221,7 @@ pub fn dense(l: &tqlbo::Laplacian) -> Vec<Vec<f64>> {
 pub fn components(mesh: &Mesh) -> usize {
     let n = mesh.n_vertices();
     let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut Vec<usize>, x: usize) -> usize {
+    fn find(p: &mut [usize], x: usize) -> usize {
         let mut r = x;
         while p[r] != r {
             r = p[r];

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Iterative Laplacian contraction (thesis eq. 6-1 and 6-3; Au et al. 2008 §3).
 //!
 //! Each iteration solves, in least squares,
@@ -133,7 +134,13 @@ impl Contractor {
             .zip(&self.area0)
             .map(|(&m, &a0)| {
                 let a = 3.0 * m;
-                let w = if a > 0.0 && a0 > 0.0 { o.wh0 * (a0 / a).sqrt() } else if a0 > 0.0 { o.wh_max } else { o.wh0 };
+                let w = if a > 0.0 && a0 > 0.0 {
+                    o.wh0 * (a0 / a).sqrt()
+                } else if a0 > 0.0 {
+                    o.wh_max
+                } else {
+                    o.wh0
+                };
                 if w.is_finite() {
                     w.min(o.wh_max)
                 } else {
@@ -279,14 +286,20 @@ impl Contractor {
                 break;
             }
             let alpha = rz / pq;
-            x.par_iter_mut().zip(p.par_iter()).for_each(|(xi, pi)| *xi = [xi[0] + alpha * pi[0], xi[1] + alpha * pi[1], xi[2] + alpha * pi[2]]);
-            r.par_iter_mut().zip(q.par_iter()).for_each(|(ri, qi)| *ri = [ri[0] - alpha * qi[0], ri[1] - alpha * qi[1], ri[2] - alpha * qi[2]]);
+            x.par_iter_mut()
+                .zip(p.par_iter())
+                .for_each(|(xi, pi)| *xi = [xi[0] + alpha * pi[0], xi[1] + alpha * pi[1], xi[2] + alpha * pi[2]]);
+            r.par_iter_mut()
+                .zip(q.par_iter())
+                .for_each(|(ri, qi)| *ri = [ri[0] - alpha * qi[0], ri[1] - alpha * qi[1], ri[2] - alpha * qi[2]]);
             z.copy_from_slice(&r);
             chol.solve_points(&mut z);
             let rz_new = fdot(&r, &z);
             let beta = rz_new / rz;
             rz = rz_new;
-            p.par_iter_mut().zip(z.par_iter()).for_each(|(pi, zi)| *pi = [zi[0] + beta * pi[0], zi[1] + beta * pi[1], zi[2] + beta * pi[2]]);
+            p.par_iter_mut()
+                .zip(z.par_iter())
+                .for_each(|(pi, zi)| *pi = [zi[0] + beta * pi[0], zi[1] + beta * pi[1], zi[2] + beta * pi[2]]);
         }
         let rel = fdot(&r, &r).sqrt() / bnorm;
         if rel <= 1e-6 {

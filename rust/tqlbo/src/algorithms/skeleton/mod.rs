@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Skeleton extraction by Laplacian contraction (thesis ch. 6; Au, Tai, Chu, Cohen-Or, Lee,
 //! "Skeleton extraction by mesh contraction", SIGGRAPH 2008), for triangle, quad and mixed
 //! polygon meshes.

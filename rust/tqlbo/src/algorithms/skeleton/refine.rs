@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Embedding refinement and pruning.
 //!
 //! Contraction pulls a tube to a curve that is close to, but not on, its axis (a torus's core
@@ -171,7 +172,8 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
     let k = fallback.len();
     let mut va = vec![0.0; orig.len()];
     for t in tris {
-        let a = 0.5 * norm(crate::geometry::cross(sub(orig[t[1] as usize], orig[t[0] as usize]), sub(orig[t[2] as usize], orig[t[0] as usize])));
+        let a = 0.5
+            * norm(crate::geometry::cross(sub(orig[t[1] as usize], orig[t[0] as usize]), sub(orig[t[2] as usize], orig[t[0] as usize])));
         for &v in t {
             va[v as usize] += a / 3.0;
         }

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
 //! Connectivity surgery (Au et al. 2008 §4.1): half-edge collapses of the contracted mesh,
 //! cheapest first, until no face is left.
 //!
@@ -68,24 +69,18 @@ fn edge_quadric(vi: Vec3, vj: Vec3) -> Quadric {
     // |p − v|² − (a·(p − v))² = pᵀ(I − aaᵀ)p + 2 pᵀ(a(a·v) − v) + |v|² − (a·v)².
     let b = [a[0] * av - vi[0], a[1] * av - vi[1], a[2] * av - vi[2]];
     let c = vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2] - av * av;
-    [
-        1.0 - a[0] * a[0],
-        -a[0] * a[1],
-        -a[0] * a[2],
-        b[0],
-        1.0 - a[1] * a[1],
-        -a[1] * a[2],
-        b[1],
-        1.0 - a[2] * a[2],
-        b[2],
-        c,
-    ]
+    [1.0 - a[0] * a[0], -a[0] * a[1], -a[0] * a[2], b[0], 1.0 - a[1] * a[1], -a[1] * a[2], b[1], 1.0 - a[2] * a[2], b[2], c]
 }
 
 #[inline]
 fn eval(q: &Quadric, p: Vec3) -> f64 {
     let [x, y, z] = p;
-    q[0] * x * x + q[4] * y * y + q[7] * z * z + 2.0 * (q[1] * x * y + q[2] * x * z + q[5] * y * z) + 2.0 * (q[3] * x + q[6] * y + q[8] * z) + q[9]
+    q[0] * x * x
+        + q[4] * y * y
+        + q[7] * z * z
+        + 2.0 * (q[1] * x * y + q[2] * x * z + q[5] * y * z)
+        + 2.0 * (q[3] * x + q[6] * y + q[8] * z)
+        + q[9]
 }
 
 /// Collapses edges of the triangle complex `tris` over `n` vertices at positions `pos` until

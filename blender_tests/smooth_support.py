@@ -8,7 +8,6 @@ Test meshes are sized so that no edge is shorter than, and no corner triangle sm
 
 import blender_env
 import numpy as np
-
 from support import new_mesh_object
 
 # Parameters both Blender's LAPLACIANSMOOTH and our operators take, by the same names.
@@ -63,7 +62,7 @@ def grid_cube(n):
     quads = []
 
     def vid(p):
-        key = tuple(int(round(c)) for c in p)
+        key = tuple(round(c) for c in p)
         if key not in verts:
             verts[key] = len(verts)
         return verts[key]

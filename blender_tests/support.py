@@ -7,9 +7,8 @@ Nothing here imports bpy at module level (conftest must redirect Blender's user 
 import csv
 import os
 
-import numpy as np
-
 import blender_env
+import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODELS_DIR = os.path.normpath(os.path.join(ROOT, "..", "shared", "models"))

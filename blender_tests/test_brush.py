@@ -11,7 +11,6 @@ reported and leaves the mesh alone; the tool is registered for Sculpt Mode.
 
 import numpy as np
 import pytest
-
 from blender_env import read_positions, read_topology
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
@@ -213,7 +212,7 @@ def test_dab_that_hits_nothing_does_nothing(bpy):
 
 def test_bad_input_is_reported_and_leaves_the_mesh(bpy):
     obj = import_obj("spot_control_mesh.obj")
-    with pytest.raises(RuntimeError, match="Sculpt Mode|Not available"):
+    with pytest.raises(RuntimeError, match=r"Sculpt Mode|Not available"):
         bpy.ops.sculpt.tq_enhance_dab(location=(0, 0, 0), radius=1.0)
     sculpt(bpy, obj)
     before = snapshot(obj.data)

@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from support import MANIFEST, MODEL_FILES, assert_unchanged, import_obj, new_mesh_object, snapshot
 
 SUMMARY = re.compile(

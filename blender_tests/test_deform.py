@@ -7,7 +7,6 @@ import os
 
 import numpy as np
 import pytest
-
 from blender_env import read_positions as positions
 from blender_env import read_topology as corner_arrays
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot

@@ -30,7 +30,7 @@ def test_asymmetry(diagnose):
 
 def test_row_sum_error(diagnose):
     C = np.array([[-2.0, 1.0, 1.0], [1.0, -1.0, 0.0], [1.0, 0.0, -1.0]])
-    rows, cols, values = _coo(C)
+    rows, _cols, values = _coo(C)
     assert diagnose.row_sum_error(rows, values, 3) == 0.0
     values = values.copy()
     values[0] += 0.4  # C_00 = -1.6: row 0 sums to 0.4, its magnitudes to 3.6

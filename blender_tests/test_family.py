@@ -2,9 +2,10 @@
 """object.tq_shape_family (thesis §3.6): shape keys per λ, optionally after Blender's own
 Catmull-Clark subdivision with the vertex groups carried through it."""
 
+import itertools
+
 import numpy as np
 import pytest
-
 from smooth_support import assert_same_computation, positions32, set_group, topology
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
@@ -62,7 +63,7 @@ def test_keys_names_and_members(bpy, tqlbo, run_op):
         assert_same_computation(_key(obj, f"TQ λ={lam:.1f}"), expect)  # the camel: 19.5k faces
     # Inflation grows monotonically with |λ| (measured as the distance from the base).
     dist = [np.abs(_key(obj, n) - base).max() for n in names[1:]]
-    assert all(b > a for a, b in zip(dist[1:], dist[2:]))
+    assert all(b > a for a, b in itertools.pairwise(dist))
 
 
 def test_running_again_overwrites_the_keys(bpy):

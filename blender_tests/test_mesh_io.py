@@ -4,7 +4,6 @@ per-element API, MANIFEST.tsv, and tqlbo's invariants."""
 
 import numpy as np
 import pytest
-
 from support import MANIFEST, MODEL_FILES, assert_unchanged, import_obj, new_mesh_object, snapshot
 
 
@@ -44,7 +43,7 @@ def test_laplacian_of_read_mesh(bpy, mesh_io, diagnose, tqlbo, model):
     positions, corner_verts, face_offsets = mesh_io.read_mesh(import_obj(model).data)
     n = len(positions)
     for kind in tqlbo.KINDS:
-        rows, cols, values, mass = tqlbo.laplacian(positions, corner_verts, face_offsets, kind=kind)
+        rows, _cols, values, mass = tqlbo.laplacian(positions, corner_verts, face_offsets, kind=kind)
         sums = np.bincount(rows, weights=values, minlength=n)
         scale = np.bincount(rows, weights=np.abs(values), minlength=n)
         assert np.all(np.abs(sums) <= 1e-10 * np.maximum(scale, 1e-300)), f"{kind}: rows do not sum to 0"

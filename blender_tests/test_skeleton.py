@@ -8,7 +8,6 @@ import re
 
 import numpy as np
 import pytest
-
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
 

@@ -5,7 +5,6 @@ The comparison with Blender's own modifier is in test_smooth_blender.py."""
 
 import numpy as np
 import pytest
-
 from smooth_support import (
     assert_same_computation,
     cone_volume,

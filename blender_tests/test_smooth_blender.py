@@ -19,9 +19,9 @@ Blender's solver), both through ``tqlbo.smooth`` on mesh_io arrays and through
 
 import numpy as np
 import pytest
-
 from smooth_support import (
     blender_smooth,
+    bumpy,
     chords,
     cube_sphere,
     diag,
@@ -29,7 +29,6 @@ from smooth_support import (
     grid_cube,
     grid_quads,
     grid_triangles,
-    bumpy,
     mean_edge_length,
     noisy_icosphere,
     noisy_quad_cube,

@@ -5,10 +5,8 @@ code run against a recording layout that checks every property and operator it i
 
 import numpy as np
 import pytest
-
 from smooth_support import positions32
 from support import assert_unchanged, import_obj, snapshot
-
 
 # --- a recording layout ------------------------------------------------------------------------
 

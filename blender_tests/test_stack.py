@@ -11,7 +11,6 @@ import os
 
 import numpy as np
 import pytest
-
 from smooth_support import noisy_quad_cube, positions32, set_group, topology
 from support import import_obj, new_mesh_object
 

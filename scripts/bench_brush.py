@@ -184,7 +184,7 @@ def main(argv=None):
                         t = median_time(lambda: brush.dab(base, c, r, s_lam, solver=solver), max(3, repeats // 2))
                         solver_rows.append(dict(k=free, solver=solver, strength=s_lam, ms=t * 1e3, it=brush.stats["iterations"]))
         bpy.ops.object.mode_set(mode='OBJECT')
-        del brush, session
+        brush = session = None  # free this model's brush before the next one is built
         brush_mod.clear_cache()
 
     md = [
@@ -213,7 +213,8 @@ def main(argv=None):
             by_k.setdefault(s["k"], {})[(s["solver"], s["strength"])] = s
         for k, d in by_k.items():
             cell = lambda key: f"{d[key]['ms']:.2f}" + (f" ({d[key]['it']})" if key[0] == "pcg" else "")  # noqa: E731
-            md.append(f"| {k:,} | {cell(('cholesky', -10.0))} | {cell(('pcg', -10.0))} | {cell(('cholesky', -100.0))} | {cell(('pcg', -100.0))} |")
+            cells = " | ".join(cell((solver, s)) for s in (-10.0, -100.0) for solver in ("cholesky", "pcg"))
+            md.append(f"| {k:,} | {cells} |")
     builds = {r["model"]: (r["build_ms"], r["stroke_grid_ms"]) for r in rows}
     md += ["", "Brush set-up (once per topology) and stroke grid (once per stroke, at the press): "
            + ", ".join(f"{m} {b:.0f} ms / {g:.0f} ms" for m, (b, g) in builds.items())]

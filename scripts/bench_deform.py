@@ -164,7 +164,7 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
     st.live_solve = 'FAST'
     # Live (Fast): one depsgraph update after a small handle move (one warm-started solve).
     clocks = []
-    for r in range(repeats):
+    for _ in range(repeats):
         handle.location.z += 0.002 * np.ptp(p[:, 0])
         with Clock() as c:
             bpy.context.view_layer.update()

@@ -46,7 +46,8 @@ def torus_quads(nu, nv):
     u, v = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     th, ph = 2 * np.pi * u / nu, 2 * np.pi * v / nv
     V = np.stack([(1 + 0.3 * np.cos(ph)) * np.cos(th), (1 + 0.3 * np.cos(ph)) * np.sin(th), 0.3 * np.sin(ph)], -1).reshape(-1, 3)
-    idx = lambda a, b: (a % nu) * nv + (b % nv)
+    def idx(a, b):
+        return (a % nu) * nv + (b % nv)
     F = np.stack([idx(u, v), idx(u + 1, v), idx(u + 1, v + 1), idx(u, v + 1)], -1).reshape(-1, 4)
     return V, F
 
@@ -61,7 +62,8 @@ def main():
     import tqlbo
 
     threads = os.cpu_count()
-    print(f"# Operator assembly, best of {args.repeat} (wall seconds), {threads} cores, tqlbo {tqlbo.__version__}, libigl (igl.cotmatrix + igl.massmatrix VORONOI)")
+    print(f"# Operator assembly, best of {args.repeat} (wall seconds), {threads} cores, tqlbo {tqlbo.__version__}, "
+          "libigl (igl.cotmatrix + igl.massmatrix VORONOI)")
     V, polys = load_obj(MODELS / "camel.obj")
     F = np.array(polys, dtype=np.int64)
     meshes = []

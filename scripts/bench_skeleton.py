@@ -134,10 +134,10 @@ def run_pygel(V, F):
 
 
 TOOLS = {
-    "tqlbo": lambda V, F: run_tqlbo(V, F),
+    "tqlbo": run_tqlbo,
     "skeletor (edge collapse)": lambda V, F: run_skeletor(V, F, "edge_collapse"),
     "skeletor (vertex clusters)": lambda V, F: run_skeletor(V, F, "vertex_clusters"),
-    "pygel3d MSLS": lambda V, F: run_pygel(V, F),
+    "pygel3d MSLS": run_pygel,
 }
 
 
@@ -191,7 +191,7 @@ def graph_stats(nodes, edges):
     used = deg > 0
     return {
         "nodes": int(k),
-        "edges": int(len(edges)),
+        "edges": len(edges),
         "leaves": int((deg == 1).sum()),
         "junctions": int((deg >= 3).sum()),
         "components": int(comps - (~used).sum()) if k else 0,
@@ -288,7 +288,7 @@ def speed(sizes, timeout, tools):
         V, F = torus_grid(*TORUS_SIZES[size])
         row = [f"{len(F)}"]
         for tool in tools:
-            status, sec, nodes, edges, extra = timed(tool, V, F, timeout)
+            status, sec, _nodes, _edges, extra = timed(tool, V, F, timeout)
             data[(size, tool)] = {"status": status, "seconds": sec, **extra}
             cell = fmt_time(status, sec, timeout)
             if "contract_s" in extra:

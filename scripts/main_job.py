@@ -520,7 +520,7 @@ def _sm_render(job, objects, path, azimuth=-30.0, elevation=15.0, width=SMOOTH_I
     lo, hi = local.min(axis=0), local.max(axis=0)
     ext_x, ext_y, depth = (float(v) for v in (hi - lo))
     margin = 1.06
-    height = int(round(width * min(max(ext_y / ext_x, 0.2), 1.5)))
+    height = round(width * min(max(ext_y / ext_x, 0.2), 1.5))
     scene.render.resolution_x, scene.render.resolution_y = width, height
     scene.render.resolution_percentage = 100
     cam.data.ortho_scale = margin * max(ext_x, ext_y * width / height)
@@ -547,7 +547,7 @@ def _sm_render(job, objects, path, azimuth=-30.0, elevation=15.0, width=SMOOTH_I
         docs = os.path.join(job.out_dir, "docs-images")
         os.makedirs(docs, exist_ok=True)
         small = img.copy()
-        small.scale(SMOOTH_DOC_WIDTH, int(round(SMOOTH_DOC_WIDTH * height / width)))
+        small.scale(SMOOTH_DOC_WIDTH, round(SMOOTH_DOC_WIDTH * height / width))
         small.filepath_raw = os.path.join(docs, doc_copy)
         small.file_format = 'PNG'
         small.save()  # (save_render would apply the view transform a second time)
@@ -712,8 +712,8 @@ def section_deform(job):
         mesh.attributes["tq_deform_handle"].data.foreach_get("value", handle_of)
         k = int(np.bincount(handle_of[moved]).argmax())
         handle = obj.tq_deform.handles[k].target
-        pivot = Vector(pivot)
-        turn = Matrix.Translation(pivot) @ Matrix.Rotation(np.radians(degrees), 4, Vector(axis)) @ Matrix.Translation(-pivot)
+        centre = Vector(pivot)
+        turn = Matrix.Translation(centre) @ Matrix.Rotation(np.radians(degrees), 4, Vector(axis)) @ Matrix.Translation(-centre)
         handle.matrix_basis = turn @ handle.matrix_basis
         t0 = time.perf_counter()
         assert bpy.ops.object.tq_deform_update() == {'FINISHED'}

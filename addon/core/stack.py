@@ -48,9 +48,8 @@ Limits (by design of a shape-key carrier):
 import hashlib
 import time
 
-import numpy as np
-
 import bpy
+import numpy as np
 from bpy.app.handlers import persistent
 
 from . import checks, mesh_io, smoothing

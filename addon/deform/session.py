@@ -482,7 +482,7 @@ def _handle_transforms(obj, depsgraph):
 
 
 def _extent(obj):
-    return max(max(obj.dimensions) / max(max(obj.scale), 1e-30), 1e-30)
+    return max(max(obj.dimensions) / max(*obj.scale, 1e-30), 1e-30)
 
 
 def _handle_targets(s, transforms):
@@ -641,7 +641,7 @@ def _edit_verts(s, bm):
     cache = s.edit_cache
     if cache is not None and cache[0] is bm and bm.is_valid:
         try:
-            cache[1][0].co  # raises ReferenceError if the edit-mesh was rebuilt (undo in Edit Mode)
+            _ = cache[1][0].co  # raises ReferenceError if the edit-mesh was rebuilt (undo in Edit Mode)
             return cache[1], cache[2]
         except (ReferenceError, IndexError):
             pass

@@ -32,7 +32,8 @@ LAPLACIANS = (
 
 PARENTING = (
     ('NONE', "None", "Do not parent the mesh"),
-    ('SKELETON', "Skeleton Regions", "Parent with weights from the skeleton's vertex → node map (each vertex follows the bones of its node)"),
+    ('SKELETON', "Skeleton Regions",
+     "Parent with weights from the skeleton's vertex → node map (each vertex follows the bones of its node)"),
     ('AUTO', "Automatic Weights", "Parent with Blender's automatic (bone heat) weights"),
 )
 
@@ -176,7 +177,7 @@ def bone_chains(nodes, edges, bone_length):
         seg = np.linalg.norm(np.diff(nodes[path], axis=0), axis=1)
         arc = np.concatenate([[0.0], np.cumsum(seg)])
         total = arc[-1]
-        k = max(1, int(round(total / bone_length))) if bone_length > 0 else len(path) - 1
+        k = max(1, round(total / bone_length)) if bone_length > 0 else len(path) - 1
         k = min(k, len(path) - 1)
         splits = [0]
         for q in range(1, k):
@@ -340,7 +341,8 @@ class _SkeletonProps:
     sl: FloatProperty(name="Contraction Growth", default=2.0, min=1.0, max=10.0,
                       description="Factor S_L by which the contraction weight grows every iteration")
     wd: FloatProperty(name="Normal Constraint", default=0.0, min=0.0, max=100.0,
-                      description="Weight of the thesis's plane constraint (eq. 6-3): vertices prefer to move along their normals. 0 = off (measured not to help once nodes are centred)")
+                      description="Weight of the thesis's plane constraint (eq. 6-3): vertices prefer to move along "
+                                  "their normals. 0 = off (measured not to help once nodes are centred)")
     shape_weight: FloatProperty(name="Shape Cost", default=0.1, min=0.0, max=10.0,
                                 description="Surgery: weight of the shape cost (distance to the incident edge lines)")
     sampling_weight: FloatProperty(name="Sampling Cost", default=1.0, min=0.0, max=10.0,
@@ -357,7 +359,8 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     create_mesh: BoolProperty(name="Skeleton Mesh", default=True, description="Create an edge-mesh object of the skeleton")
-    create_armature: BoolProperty(name="Armature", default=True, description="Create an armature whose bones follow the skeleton's branches")
+    create_armature: BoolProperty(name="Armature", default=True,
+                                  description="Create an armature whose bones follow the skeleton's branches")
     bone_length: FloatProperty(name="Bone Length", default=0.08, min=0.0, max=1.0, subtype='FACTOR',
                                description="Target bone length as a fraction of the object's size (0: one bone per skeleton edge)")
     parenting: EnumProperty(name="Parent Mesh", items=PARENTING, default='NONE',

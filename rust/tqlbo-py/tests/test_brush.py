@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-
 import tqlbo
 from shapes import cube_sphere, load_obj
 

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
-
 import tqlbo
 from shapes import cube_sphere, flat, load_obj
 
@@ -142,8 +141,8 @@ def test_normalized_divides_rows_by_weight_sums(quad_mesh):
 
 def test_float32_and_int64_inputs_are_accepted(quad_mesh):
     V, cv, fo = quad_mesh
-    L64, m64 = operator(V, cv, fo)
-    L32, m32 = operator(V.astype(np.float32), cv.astype(np.int64), fo.astype(np.int64))
+    L64, _m64 = operator(V, cv, fo)
+    L32, _m32 = operator(V.astype(np.float32), cv.astype(np.int64), fo.astype(np.int64))
     assert rel(L32, L64) < 1e-5
     Lt, _ = operator(V.tolist(), cv.tolist(), fo.tolist())  # plain lists too
     assert rel(Lt, L64) == 0.0
@@ -179,9 +178,9 @@ def test_bad_parameters_raise_value_error(quad_mesh):
 
 
 def test_empty_and_faceless_meshes():
-    rows, cols, values, mass = tqlbo.laplacian(np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(1, np.int32))
+    rows, _cols, values, mass = tqlbo.laplacian(np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(1, np.int32))
     assert len(rows) == len(values) == len(mass) == 0
-    rows, cols, values, mass = tqlbo.laplacian(np.ones((3, 3)), [], [0])
+    rows, _cols, values, mass = tqlbo.laplacian(np.ones((3, 3)), [], [0])
     assert list(values) == [0.0, 0.0, 0.0] and list(mass) == [0.0, 0.0, 0.0]
 
 

@@ -4,9 +4,10 @@ progress and cancellation, stepping), on generated shapes and the real models. T
 tests on marching-cubes shapes (T1–T8) are in the Rust suite, rust/tqlbo/tests/skeleton.rs; the
 comparison with skeletor and pygel3d is scripts/bench_skeleton.py.
 """
+import itertools
+
 import numpy as np
 import pytest
-
 import tqlbo
 from shapes import flat, load_obj
 
@@ -75,7 +76,7 @@ def test_contracted_preview_after_n_iterations_shrinks_monotonically():
         job.step()
         spread.append(thickness(job.positions()))
         assert 0.0 <= job.progress()["fraction"] <= 1.0
-    assert all(b <= a + 1e-12 for a, b in zip(spread, spread[1:])), spread
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(spread)), spread
     assert spread[-1] < 0.05 * spread[0]
     s = job.finish()
     assert topology(s)["cycles"] == 1

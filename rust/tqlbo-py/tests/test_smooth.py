@@ -4,7 +4,6 @@ pinning, boundaries, solvers) are tested in rust/tqlbo/tests/smooth.rs and again
 own modifier in blender_tests/test_smooth.py."""
 import numpy as np
 import pytest
-
 import tqlbo
 from shapes import cube_sphere, load_obj
 
@@ -27,7 +26,7 @@ def test_returns_new_positions_and_leaves_inputs_alone(spot):
 
 def test_report(spot):
     V, cv, fo = spot
-    out, rep = tqlbo.smooth(V, cv, fo, lambda_factor=-20, iterations=2, return_report=True)
+    _out, rep = tqlbo.smooth(V, cv, fo, lambda_factor=-20, iterations=2, return_report=True)
     assert rep["iterations"] == 2 and rep["solver"] in ("cholesky", "cg")
     assert rep["free_vertices"] == len(V)
     assert abs(rep["volume_after"] - rep["volume_before"]) <= 1e-9 * abs(rep["volume_before"])

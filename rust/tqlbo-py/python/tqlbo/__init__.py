@@ -22,18 +22,18 @@ from __future__ import annotations
 from . import _native
 from ._arrays import mesh_arrays as _mesh
 from ._native import Cancelled, InternalError, MeshError, SolverError
-from .brush import *  # noqa: F401,F403  (EnhanceBrush)
+from .brush import *  # noqa: F403  (EnhanceBrush)
 from .brush import __all__ as _brush_all
-from .deform import *  # noqa: F401,F403  (DeformBinding)
+from .deform import *  # noqa: F403  (DeformBinding)
 from .deform import __all__ as _deform_all
-from .skeleton import *  # noqa: F401,F403  (skeleton)
+from .skeleton import *  # noqa: F403  (skeleton)
 from .skeleton import __all__ as _skeleton_all
-from .smooth import *  # noqa: F401,F403  (smooth)
+from .smooth import *  # noqa: F403  (smooth)
 from .smooth import __all__ as _smooth_all
 
 __version__: str = _native.__version__
 
-__all__ = [
+__all__ = [  # noqa: PLE0604  (the submodules' lists are spliced in)
     "__version__",
     "laplacian",
     "MeshError",

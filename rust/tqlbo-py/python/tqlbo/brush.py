@@ -15,7 +15,7 @@ import numpy as np
 from . import _native
 from ._arrays import as_positions, mesh_arrays
 
-__all__ = ["EnhanceBrush", "FALLOFFS", "BRUSH_SOLVERS"]
+__all__ = ["BRUSH_SOLVERS", "FALLOFFS", "EnhanceBrush"]
 
 #: Falloff curves accepted by :meth:`EnhanceBrush.dab` (``t`` = distance / radius).
 FALLOFFS = ("smooth", "sphere", "root", "sharp", "linear", "constant")

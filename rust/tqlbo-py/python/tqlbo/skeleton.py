@@ -14,7 +14,7 @@ import numpy as np
 from . import _native
 from ._arrays import mesh_arrays as _mesh
 
-__all__ = ["skeleton", "Skeleton", "SkeletonContraction"]
+__all__ = ["Skeleton", "SkeletonContraction", "skeleton"]
 
 
 @dataclass

@@ -13,7 +13,7 @@ import numpy as np
 from . import _native
 from ._arrays import as_positions, mesh_arrays
 
-__all__ = ["smooth", "Smoother"]
+__all__ = ["Smoother", "smooth"]
 
 
 def _weights(weights, n, invert):

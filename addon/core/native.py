@@ -11,6 +11,19 @@ _module = None
 _error = None
 
 
+def errors(tqlbo):
+    """The exceptions ``tqlbo`` raises for bad input or a failed solve, for ``except`` clauses:
+    ``MeshError`` (a ``ValueError``, naming the face or vertex), ``SolverError``,
+    ``InternalError`` (a caught Rust panic) and ``ValueError`` (a bad parameter). Operators
+    report them and cancel; nothing else is caught (a bug must show its traceback)."""
+    # LEAD-MERGE: tqlbo.Error — once the binding's base class is merged, this is
+    # ``(tqlbo.Error, ValueError)`` and the fallback below goes.
+    base = getattr(tqlbo, "Error", None)
+    if base is not None:
+        return (base, ValueError)
+    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError)
+
+
 class NativeUnavailable(RuntimeError):
     """``tqlbo`` cannot be imported; the message is meant for the report area."""
 

@@ -24,9 +24,8 @@ Nothing is written before the last step has succeeded (``finish``), so a cancell
 run leaves the mesh exactly as it was. A modal operator calls ``step`` from a timer; ``execute``
 and headless scripts call ``run``.
 
-Errors meant for the report area are :class:`SmoothError`; ``tqlbo`` raises ``MeshError``
-(bad mesh, naming the vertex), ``ValueError`` (bad parameter), ``SolverError`` and
-``InternalError`` — :func:`native_errors` lists them for ``except`` clauses.
+Errors meant for the report area are :class:`SmoothError`; those ``tqlbo`` raises are listed
+by ``core/native.py``'s :func:`errors`.
 """
 
 import hashlib
@@ -63,12 +62,6 @@ LAPLACIAN_ITEMS = (
 
 class SmoothError(Exception):
     """A problem with the input, worded for the report area."""
-
-
-def native_errors(tqlbo):
-    """The exceptions ``tqlbo`` raises for bad input or failed solves (``MeshError`` is a
-    ``ValueError``)."""
-    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError)
 
 
 def params_of(owner, **overrides):

@@ -52,7 +52,7 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import checks, mesh_io, smoothing
+from . import checks, mesh_io, native, smoothing
 
 RESULT_KEY = "TQ Result"
 RESULT_SLIDER = (-1.0, 2.0)
@@ -223,7 +223,7 @@ def compute(obj, tqlbo, inputs, only=None):
     run just that modifier index (enabled or not)."""
     x = inputs.base32.astype(np.float64)
     errors = {}
-    errs = (smoothing.SmoothError,) + smoothing.native_errors(tqlbo)
+    errs = (smoothing.SmoothError, *native.errors(tqlbo))
     for i, mod in enumerate(obj.tq_smooth_stack.modifiers):
         if only is not None and i != only:
             continue
@@ -244,8 +244,6 @@ def _set(owner, name, value):
 
 def evaluate(obj):
     """Recompute the result key of ``obj``'s stack now. Returns True when it was written."""
-    from . import native
-
     stack = obj.tq_smooth_stack
     if not stack.modifiers:
         return False
@@ -343,8 +341,6 @@ def pending():
 def apply_modifier(obj, index):
     """Bake modifier ``index`` into the base shape, remove it and re-evaluate the rest.
     Returns ``(level, message)``; raises SmoothError / tqlbo's errors (nothing changed)."""
-    from . import native
-
     tqlbo = native.load()
     stack = obj.tq_smooth_stack
     mod = stack.modifiers[index]
@@ -369,8 +365,6 @@ def apply_modifier(obj, index):
 
 def apply_all(obj):
     """Bake the whole (enabled) stack into the base shape and remove it."""
-    from . import native
-
     tqlbo = native.load()
     stack = obj.tq_smooth_stack
     inputs = Inputs(obj)

@@ -209,7 +209,7 @@ def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard'
     try:
         binding = tqlbo.DeformBinding(positions, corner_verts, face_offsets, weights,
                                       laplacian=laplacian, anchors=anchors, rotation=rotation)
-    except (ValueError, tqlbo.SolverError, tqlbo.InternalError) as ex:
+    except native.errors(tqlbo) as ex:
         raise DeformError(f"Mesh '{mesh.name}': {ex}") from ex
     seconds = time.perf_counter() - t0
 
@@ -395,7 +395,7 @@ def session(obj):
     base = _read_attr(mesh, ATTR_BASE, 'FLOAT_VECTOR')
     try:
         binding = tqlbo.DeformBinding(rest, corner_verts, face_offsets, weights, **_options(st))
-    except (ValueError, tqlbo.SolverError, tqlbo.InternalError) as ex:
+    except native.errors(tqlbo) as ex:
         raise DeformError(f"Mesh '{mesh.name}': rebuilding the binding failed: {ex}") from ex
     if (m := topology_message(st, len(positions), len(face_offsets) - 1, len(corner_verts),
                               _hex(binding.connectivity_hash))) is not None:
@@ -584,7 +584,7 @@ def _solve(s, targets, iterations, guess):
     tqlbo = native.load()
     try:
         return s.binding.solve(targets, iterations=iterations, guess=guess)
-    except (ValueError, tqlbo.SolverError, tqlbo.InternalError) as ex:
+    except native.errors(tqlbo) as ex:
         raise DeformError(f"Laplacian Deform: {ex}") from ex
 
 

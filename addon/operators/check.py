@@ -34,7 +34,7 @@ class OBJECT_OT_tq_check_mesh(Operator):
         try:
             positions, corner_verts, face_offsets = mesh_io.read_mesh(mesh)
             results = diagnose.assess(tqlbo, positions, corner_verts, face_offsets)
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError) as ex:
+        except native.errors(tqlbo) as ex:
             self.report({'ERROR'}, f"Mesh '{mesh.name}': {ex}")
             return {'CANCELLED'}
 

@@ -38,15 +38,13 @@ class TaskOperator:
 
     def task_errors(self):
         """Exceptions that mean bad input or a failed solve (reported, never raised)."""
-        from ..core import smoothing
+        from ..core import native, smoothing
 
         try:
-            from ..core import native
-
-            errors = smoothing.native_errors(native.load())
-        except Exception:  # the native library is missing: make_task reports it
+            errors = native.errors(native.load())
+        except native.NativeUnavailable:  # make_task reports it
             errors = (ValueError,)
-        return (smoothing.SmoothError,) + errors
+        return (smoothing.SmoothError, *errors)
 
     # --- shared -------------------------------------------------------------------------------
 

@@ -21,7 +21,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 from bpy.types import Operator
 
-from ..core import checks
+from ..core import checks, native
 
 LAPLACIANS = (
     ('tqlbo', "TQLBO", "Thesis operator: cotangent on triangles, averaged triangulations on quads and n-gons"),
@@ -394,7 +394,7 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
 
     def _prepare(self, context):
         """(obj, arrays, tqlbo) or a report message."""
-        from ..core import mesh_io, native
+        from ..core import mesh_io
 
         obj = context.active_object
         mesh = mesh_io.mesh_for_reading(obj)
@@ -472,7 +472,7 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
 
         try:
             sk = tqlbo.skeleton(positions, corner_verts, face_offsets, progress=progress, **_skeleton_options(self))
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             return self._fail(obj, tqlbo, ex)
         finally:
             wm.progress_end()
@@ -491,7 +491,7 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
         obj, arrays, tqlbo = prep
         try:
             self._job = tqlbo.SkeletonContraction(*arrays, **_skeleton_options(self))
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             return self._fail(obj, tqlbo, ex)
         self._obj_name, self._positions, self._tqlbo = obj.name, arrays[0], tqlbo
         wm = context.window_manager
@@ -532,7 +532,7 @@ class OBJECT_OT_tq_skeleton(_SkeletonProps, Operator):
                 return {'RUNNING_MODAL'}
             self._status(context, "surgery and refinement")
             sk = self._job.finish()
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             self._end(context)
             return self._fail(obj, tqlbo, ex)
         self._end(context)
@@ -563,7 +563,7 @@ class OBJECT_OT_tq_skeleton_preview(Operator):
         return checks.poll_active_mesh(cls, context)
 
     def execute(self, context):
-        from ..core import mesh_io, native
+        from ..core import mesh_io
 
         obj = context.active_object
         mesh = mesh_io.mesh_for_reading(obj)
@@ -580,7 +580,7 @@ class OBJECT_OT_tq_skeleton_preview(Operator):
                 job.step()
             contracted = job.positions()
             info = job.progress()
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             self.report({'ERROR'}, f"Mesh '{mesh.name}': {ex}")
             return {'CANCELLED'}
         if obj.mode != 'OBJECT':

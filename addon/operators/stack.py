@@ -55,7 +55,7 @@ def _apply_reporting(operator, apply):
         return {'CANCELLED'}
     try:
         level, message = apply()
-    except (smoothing.SmoothError,) + smoothing.native_errors(tqlbo) as ex:
+    except (smoothing.SmoothError, *native.errors(tqlbo)) as ex:
         operator.report({'ERROR'}, str(ex))
         return {'CANCELLED'}
     operator.report(level, message)

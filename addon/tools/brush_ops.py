@@ -80,7 +80,7 @@ class SCULPT_OT_tq_enhance_dab(Operator):
         try:
             before = read_positions32(obj.data)
             moved, _ = apply_dab(obj, self.location, self.radius, self.strength, self.falloff, self.use_symmetry, tqlbo)
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             if before is not None and not np.array_equal(read_positions32(obj.data), before):
                 write_positions32(obj.data, before)
             self.report({'ERROR'}, f"Enhance dab on '{obj.name}': {ex}")

@@ -3,14 +3,16 @@
 
 The add-on is split by role:
 
-* ``core/``      — no Blender UI: mesh <-> numpy (``mesh_io``), the native library (``native``),
-                   pre-flight checks shared by every operator (``checks``), operator diagnostics
-                   (``diagnose``).
+* ``core/``      — no Blender UI: mesh <-> numpy (``mesh_io``), the native library and the
+                   exceptions it raises (``native``), the enum items and parameter schemas
+                   every part shares (``schema``), pre-flight checks (``checks``), operator
+                   diagnostics (``diagnose``), the tools' workers (``smoothing``, ``stack``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes.
 * ``deform/``    — Laplacian Deform's live session: the bind's stored data (``props``) and the
                    handlers that re-solve when anchors or handles move.
 * ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).
-* ``ui/``        — menus and panels that expose the operators (the TQ modifier stack panel).
+* ``ui/``        — menus and panels that expose the operators (the TQ modifier stack panel), and
+                   the drawing they share with the operators' redo panels (``layout``).
 * ``properties`` — data stored in the .blend: the TQ modifier stack's parameters, and the
                    handlers that re-evaluate it.
 * ``preferences`` — the add-on preferences (``bl_idname = __package__``).

@@ -10,13 +10,7 @@ import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
 from bpy.types import PropertyGroup
 
-from .operators.smooth import parameter_properties
-
-KIND_ITEMS = (
-    ('SMOOTH', "Smooth", "Laplacian smoothing (positive λ)", 'MOD_SMOOTH', 0),
-    ('ENHANCE', "Enhance", "Enhance / inflate (negative λ)", 'MOD_CAST', 1),
-)
-KIND_ICONS = {'SMOOTH': 'MOD_SMOOTH', 'ENHANCE': 'MOD_CAST'}
+from .core.schema import KIND_ITEMS, parameter_properties
 
 
 def _changed(self, context):

@@ -1,2 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Blender-independent helpers (except mesh_io and checks, which read bpy data): no UI, no registration."""
+"""The add-on's lower layer: data, workers and helpers, no UI and no operator classes.
+
+Modules here import only each other (``blender_tests/test_addon_layout.py`` checks it);
+operators, ``properties.py``, ``deform/`` and ``ui/`` import them. ``schema`` declares the
+properties everyone shares; ``mesh_io``, ``checks``, ``smoothing`` and ``stack`` read or write
+Blender data; ``native`` and ``diagnose`` do not touch ``bpy``.
+"""

@@ -35,29 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import mesh_io
-
-# Parameters passed to tqlbo as they are (names follow Blender's Laplacian Smooth modifier).
-SOLVER_PARAMETERS = (
-    "lambda_factor",
-    "lambda_border",
-    "iterations",
-    "use_volume_preserve",
-    "use_normalized",
-    "use_x",
-    "use_y",
-    "use_z",
-    "update_curvature",
-)
-# Every parameter of one smoothing step (operator properties and stack modifier properties).
-PARAMETERS = SOLVER_PARAMETERS + ("laplacian", "vertex_group", "invert_vertex_group")
-
-LAPLACIAN_ITEMS = (
-    ('tqlbo', "TQLBO", "Triangle/quad Laplace-Beltrami operator: every face counts once, quads as the mean of "
-     "their two triangulations (thesis ch. 3)"),
-    ('cotan', "Cotangent", "Cotangent Laplacian of a fan triangulation of every face"),
-    ('uniform', "Uniform", "Graph (umbrella) Laplacian: every neighbour weighs the same"),
-    ('polygon', "Polygon", "Polygon Laplacian of Bunge et al. (virtual vertex per face)"),
-)
+from .schema import PARAMETERS, SOLVER_PARAMETERS
 
 
 class SmoothError(Exception):

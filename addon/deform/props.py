@@ -13,22 +13,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
-ROTATION_ITEMS = (
-    ('best_fit', "Best Fit", "Rotate each differential coordinate by the rotation that best maps its rest one-ring "
-     "onto the posed one (as-rigid-as-possible local step)"),
-    ('tangent_edge', "Tangent Edge", "Blender's Laplacian Deform: a frame from the normal and the most tangent edge"),
-    ('none', "None", "Keep the differential coordinates fixed in world space (no rotation)"),
-)
-ANCHOR_ITEMS = (
-    ('hard', "Hard", "Anchors stay exactly where you put them"),
-    ('soft', "Soft", "Anchors are least-squares constraints weighted by their vertex-group weight (like Blender's modifier)"),
-)
-LAPLACIAN_ITEMS = (
-    ('tqlbo', "TQLBO", "The thesis operator: cotangent on triangles, averaged fans on quads and n-gons"),
-    ('cotan', "Cotangent", "Cotangent weights of each face's fan from its first corner"),
-    ('uniform', "Uniform", "One per edge"),
-    ('polygon', "Polygon", "Bunge et al. 2020 polygon Laplacian"),
-)
+from ..core.schema import deform_properties
 
 
 class TQDeformHandle(PropertyGroup):
@@ -38,36 +23,37 @@ class TQDeformHandle(PropertyGroup):
     rest_matrix: FloatVectorProperty(size=16, name="Rest Matrix", options={'HIDDEN'})
 
 
+def _settings_properties():
+    return dict(
+        # Settings (used at bind; iterations also live), the Bind operator's (core/schema.py).
+        vertex_group=StringProperty(name="Anchors", description="Vertex group of the anchor vertices (weight > 0)"),
+        **deform_properties(),
+        live=BoolProperty(
+            name="Live", default=True,
+            description="Follow moved anchors and handles as they move (off: only with Update Pose)"),
+        live_solve=EnumProperty(
+            name="Live Solve", default='FAST',
+            items=(('FAST', "Fast", "One solve per update, started from the previous pose; the full iterations once "
+                    "the motion stops"),
+                   ('FULL', "Full", "All iterations from scratch on every update (slower, independent of the history)"))),
+        # Bind record (written by Bind, read when the binding is rebuilt after loading a file).
+        bound=BoolProperty(name="Bound", default=False, options={'HIDDEN'}),
+        n_vertices=IntProperty(options={'HIDDEN'}),
+        n_faces=IntProperty(options={'HIDDEN'}),
+        n_corners=IntProperty(options={'HIDDEN'}),
+        connectivity_hash=StringProperty(options={'HIDDEN'}, description="64-bit hash of the faces at bind (hex)"),
+        n_anchors=IntProperty(options={'HIDDEN'}),
+        handles=CollectionProperty(type=TQDeformHandle),
+        # Last outcome of a live update, shown in the panel (handlers cannot report).
+        status=StringProperty(name="Status", options={'SKIP_SAVE'}),
+        status_is_error=BoolProperty(options={'SKIP_SAVE'}),
+    )
+
+
 class TQDeformSettings(PropertyGroup):
-    # Settings (used at bind; iterations also live).
-    vertex_group: StringProperty(name="Anchors", description="Vertex group of the anchor vertices (weight > 0)")
-    iterations: IntProperty(
-        name="Iterations", default=2, min=0, max=50,
-        description="Rotation updates after the first solve (each costs one more solve)")
-    rotation: EnumProperty(name="Rotation", items=ROTATION_ITEMS, default='best_fit')
-    anchors: EnumProperty(name="Anchor Mode", items=ANCHOR_ITEMS, default='hard')
-    laplacian: EnumProperty(name="Laplacian", items=LAPLACIAN_ITEMS, default='tqlbo')
-    live: BoolProperty(
-        name="Live", default=True,
-        description="Follow moved anchors and handles as they move (off: only with Update Pose)")
-    live_solve: EnumProperty(
-        name="Live Solve", default='FAST',
-        items=(('FAST', "Fast", "One solve per update, started from the previous pose; the full iterations once "
-                "the motion stops"),
-               ('FULL', "Full", "All iterations from scratch on every update (slower, independent of the history)")))
+    """Laplacian Deform's settings and bind record of one object (``Object.tq_deform``)."""
 
-    # Bind record (written by Bind, read when the binding is rebuilt after loading a file).
-    bound: BoolProperty(name="Bound", default=False, options={'HIDDEN'})
-    n_vertices: IntProperty(options={'HIDDEN'})
-    n_faces: IntProperty(options={'HIDDEN'})
-    n_corners: IntProperty(options={'HIDDEN'})
-    connectivity_hash: StringProperty(options={'HIDDEN'}, description="64-bit hash of the faces at bind (hex)")
-    n_anchors: IntProperty(options={'HIDDEN'})
-    handles: CollectionProperty(type=TQDeformHandle)
-
-    # Last outcome of a live update, shown in the panel (handlers cannot report).
-    status: StringProperty(name="Status", options={'SKIP_SAVE'})
-    status_is_error: BoolProperty(options={'SKIP_SAVE'})
+    __annotations__ = _settings_properties()
 
 
 classes = (

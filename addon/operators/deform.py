@@ -8,11 +8,11 @@ Posing itself is live (``deform.handlers``); *Update Pose* is the same solve beh
 """
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, StringProperty
 from bpy.types import Operator
 
 from ..core import checks
-from ..deform.props import ANCHOR_ITEMS, LAPLACIAN_ITEMS, ROTATION_ITEMS
+from ..core.schema import deform_properties
 
 
 def _poll_bound(cls, context, modes=('OBJECT',), bound=True):
@@ -54,18 +54,17 @@ class OBJECT_OT_tq_deform_bind(Operator):
     bl_label = "TQ Laplacian: Bind Deform"
     bl_options = {'REGISTER', 'UNDO'}
 
-    vertex_group: StringProperty(
-        name="Anchors", description="Vertex group of the anchors (weight > 0); empty: the active group",
-        options={'SKIP_SAVE'})
-    iterations: IntProperty(name="Iterations", default=2, min=0, max=50,
-                            description="Rotation updates after the first solve of each pose")
-    rotation: EnumProperty(name="Rotation", items=ROTATION_ITEMS, default='best_fit')
-    anchors: EnumProperty(name="Anchor Mode", items=ANCHOR_ITEMS, default='hard')
-    laplacian: EnumProperty(name="Laplacian", items=LAPLACIAN_ITEMS, default='tqlbo')
-    handles: BoolProperty(
-        name="Create Handles", default=True,
-        description="An empty per connected group of anchors: move, rotate or animate it (or parent it to a bone) "
-                    "to pose the mesh in Object Mode")
+    # The settings the object stores (core/schema.py), plus what only binding needs.
+    __annotations__ = dict(
+        vertex_group=StringProperty(
+            name="Anchors", description="Vertex group of the anchors (weight > 0); empty: the active group",
+            options={'SKIP_SAVE'}),
+        **deform_properties(),
+        handles=BoolProperty(
+            name="Create Handles", default=True,
+            description="An empty per connected group of anchors: move, rotate or animate it (or parent it to a "
+                        "bone) to pose the mesh in Object Mode"),
+    )
 
     @classmethod
     def poll(cls, context):

@@ -14,12 +14,13 @@ when every member has been computed, so cancelling (Esc) or an error leaves it u
 """
 
 import bpy
-from bpy.props import BoolProperty, FloatProperty, IntProperty
+from bpy.props import BoolProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks
+from ..core.schema import lambda_property, parameter_properties
+from ..ui.layout import draw_parameters
 from .modal import TaskOperator
-from .smooth import LAMBDA_HARD, LAMBDA_SOFT, draw_parameters, parameter_properties
 
 MAX_LEVELS = 6
 MAX_STEPS = 1000
@@ -34,10 +35,8 @@ def _family_properties():
             "interpolated)", default=False),
         levels=IntProperty(name="Levels", description="Catmull-Clark subdivision levels", default=1, min=1,
                            max=MAX_LEVELS, soft_max=4),
-        lambda_start=FloatProperty(name="λ Start", description="λ of the first shape key", default=0.0,
-                                   min=-LAMBDA_HARD, max=LAMBDA_HARD, soft_min=-LAMBDA_SOFT, soft_max=LAMBDA_SOFT),
-        lambda_end=FloatProperty(name="λ End", description="λ of the last shape key", default=-240.0,
-                                 min=-LAMBDA_HARD, max=LAMBDA_HARD, soft_min=-LAMBDA_SOFT, soft_max=LAMBDA_SOFT),
+        lambda_start=lambda_property("λ Start", "λ of the first shape key", 0.0),
+        lambda_end=lambda_property("λ End", "λ of the last shape key", -240.0),
         steps=IntProperty(name="Steps", description="Number of equal λ steps from start to end (steps + 1 "
                           "shape keys)", default=48, min=1, max=MAX_STEPS, soft_max=100),
     )

@@ -22,13 +22,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks, native
-
-LAPLACIANS = (
-    ('tqlbo', "TQLBO", "Thesis operator: cotangent on triangles, averaged triangulations on quads and n-gons"),
-    ('cotan', "Cotangent", "Cotangent Laplacian of each polygon's fan triangulation"),
-    ('uniform', "Uniform", "Umbrella operator (1 per edge): robust on very bad meshes, less centred"),
-    ('polygon', "Polygon", "Bunge et al. 2020 virtual-vertex polygon Laplacian"),
-)
+from ..core.schema import laplacian_property
 
 PARENTING = (
     ('NONE', "None", "Do not parent the mesh"),
@@ -332,8 +326,7 @@ def bbox_diagonal(positions):
 
 
 class _SkeletonProps:
-    laplacian: EnumProperty(name="Laplacian", items=LAPLACIANS, default='tqlbo',
-                            description="Operator used for the contraction, recomputed every iteration")
+    laplacian: laplacian_property("Operator used for the contraction, recomputed every iteration")
     max_iterations: IntProperty(name="Max Iterations", default=30, min=1, max=200,
                                 description="Stop contracting after this many iterations")
     volume_ratio: FloatProperty(name="Volume Ratio", default=1e-5, min=0.0, max=0.5, precision=6, step=1,
@@ -554,7 +547,7 @@ class OBJECT_OT_tq_skeleton_preview(Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     iterations: IntProperty(name="Iterations", default=3, min=0, max=200, description="Contraction iterations to preview")
-    laplacian: EnumProperty(name="Laplacian", items=LAPLACIANS, default='tqlbo')
+    laplacian: laplacian_property("Operator used for the contraction, recomputed every iteration")
     sl: FloatProperty(name="Contraction Growth", default=2.0, min=1.0, max=10.0)
     wd: FloatProperty(name="Normal Constraint", default=0.0, min=0.0, max=100.0)
 

@@ -11,13 +11,7 @@ from bpy.props import EnumProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks
-from ..properties import KIND_ITEMS
-
-# Defaults a new modifier gets, by kind (the PropertyGroup's defaults are Smooth's).
-KIND_DEFAULTS = {
-    'SMOOTH': dict(lambda_factor=0.5, lambda_border=0.0, use_volume_preserve=True),
-    'ENHANCE': dict(lambda_factor=-30.0, lambda_border=0.0, use_volume_preserve=True),
-}
+from ..core.schema import KIND_DEFAULTS, KIND_ITEMS  # a new modifier gets its kind's defaults
 
 
 def _poll_stack(cls, context, need_modifier=True):

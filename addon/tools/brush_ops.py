@@ -10,19 +10,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProp
 from bpy.types import Operator
 
 from ..core import checks
-
-# Kept here (not imported from tools/brush.py) so that registering needs no numpy.
-FALLOFF_ITEMS = (
-    ('SMOOTH', "Smooth", "1 − 3t² + 2t³: fades to zero with zero slope at the rim"),
-    ('SPHERE', "Sphere", "√(1 − t²): a spherical cap"),
-    ('ROOT', "Root", "√(1 − t)"),
-    ('SHARP', "Sharp", "(1 − t)²: concentrated at the centre"),
-    ('LINEAR', "Linear", "1 − t"),
-    ('CONSTANT', "Constant", "Full strength up to the rim (rim vertices still stay fixed)"),
-)
-
-#: Default |λ| of a dab; see docs/brush.md for the ranges.
-DEFAULT_STRENGTH = 10.0
+from ..core.schema import DEFAULT_STRENGTH, FALLOFF_ITEMS  # not tools/brush.py: registering needs no numpy
 
 
 def poll_sculpt(cls, context):

@@ -23,7 +23,8 @@ import mathutils
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 from bpy.types import Operator, WorkSpaceTool
 
-from .brush_ops import DEFAULT_STRENGTH, FALLOFF_ITEMS, poll_sculpt
+from ..core.schema import DEFAULT_STRENGTH, FALLOFF_ITEMS
+from .brush_ops import poll_sculpt
 
 TOOL_IDNAME = "tq_laplacian.enhance_brush"
 

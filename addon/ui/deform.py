@@ -4,18 +4,13 @@
 import bpy
 from bpy.types import Panel
 
+from .layout import MeshPropertiesPanel
 
-class DATA_PT_tq_deform(Panel):
+
+class DATA_PT_tq_deform(MeshPropertiesPanel, Panel):
     bl_label = "TQ Laplacian Deform"
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
     bl_context = "data"
     bl_options = {'DEFAULT_CLOSED'}
-
-    @classmethod
-    def poll(cls, context):
-        obj = context.object
-        return obj is not None and obj.type == 'MESH'
 
     def draw(self, context):
         layout = self.layout

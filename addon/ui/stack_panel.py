@@ -6,8 +6,8 @@ Apply, and the result (blend slider, status, Update, Apply All). See ``core/stac
 import bpy
 from bpy.types import Panel, UIList
 
-from ..operators.smooth import draw_parameters
-from ..properties import KIND_ICONS
+from ..core.schema import KIND_ICONS
+from .layout import MeshPropertiesPanel, draw_parameters
 
 
 class TQ_UL_smooth_stack(UIList):
@@ -25,16 +25,9 @@ class TQ_UL_smooth_stack(UIList):
                  icon='RESTRICT_VIEW_OFF' if item.show_viewport else 'RESTRICT_VIEW_ON')
 
 
-class DATA_PT_tq_smooth_stack(Panel):
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
+class DATA_PT_tq_smooth_stack(MeshPropertiesPanel, Panel):
     bl_context = 'modifier'
     bl_label = "TQ Laplacian Stack"
-
-    @classmethod
-    def poll(cls, context):
-        ob = context.object
-        return ob is not None and ob.type == 'MESH'
 
     def draw(self, context):
         layout = self.layout

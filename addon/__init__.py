@@ -22,6 +22,7 @@ A new tool adds its module to ``_parts`` — before ``menus`` — and an entry i
 """
 
 from . import preferences, properties
+from .core import cache
 from .deform import handlers as deform_handlers
 from .deform import props as deform_props
 from .operators import check, deform, family, skeleton, smooth
@@ -32,6 +33,7 @@ from .ui import menus, stack_panel
 
 # Classes a menu draws must exist before the menu is appended, so the UI comes last.
 _parts = (
+    cache,  # first: its load_post handler clears the kept native objects before the others run
     preferences,
     check,
     skeleton,

@@ -250,18 +250,19 @@ def test_cancel_leaves_the_mesh_unchanged(bpy, tqlbo, smoothing):
     assert_unchanged(before, obj.data)  # ... but nothing written
 
 
-def test_the_topology_is_kept_between_runs(bpy, tqlbo, smoothing):
+def test_the_topology_is_kept_between_runs(bpy, tqlbo, addon_module):
     """A second run (a redo-panel tweak) on the same topology reuses the Smoother; a topology
     change builds a new one; results always equal a fresh tqlbo.smooth."""
     import bmesh
 
+    kept = addon_module("core.cache").smoothers
     obj = import_obj("spot_quadrangulated.obj")
     assert bpy.ops.object.tq_smooth(lambda_factor=1.0) == {'FINISHED'}
-    first = next(iter(smoothing._kept.values()))[1]
+    first = kept.values()[-1]
     p1 = positions(obj.data)
     cv, fo = topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=-5.0) == {'FINISHED'}
-    assert next(iter(smoothing._kept.values()))[1] is first
+    assert kept.values()[-1] is first
     np.testing.assert_array_equal(positions32(obj.data),
                                   tqlbo.smooth(p1, cv, fo, lambda_factor=-5.0, lambda_border=0.0).astype(np.float32))
     bpy.ops.object.mode_set(mode='EDIT')
@@ -273,7 +274,7 @@ def test_the_topology_is_kept_between_runs(bpy, tqlbo, smoothing):
     p2 = positions(obj.data)
     cv, fo = topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=1.0) == {'FINISHED'}
-    assert next(iter(smoothing._kept.values()))[1] is not first
+    assert kept.values()[-1] is not first and first not in kept.values()
     np.testing.assert_array_equal(positions32(obj.data),
                                   tqlbo.smooth(p2, cv, fo, lambda_factor=1.0, lambda_border=0.0).astype(np.float32))
 

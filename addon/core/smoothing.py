@@ -18,8 +18,9 @@ Where the coordinates come from and go to (:class:`Target`)
       selection, the undo step and the rest of the edit session stay as they were.
 
 Long runs are split into steps (:class:`SmoothTask`: one iteration per step, each solved by
-one kept :class:`tqlbo.Smoother`, the volume reference of the first step passed to the next so
-the result equals one multi-iteration call; :class:`FamilyTask`: one family member per step).
+one kept :class:`tqlbo.Smoother` (``core/cache.py``), the volume reference of the first step
+passed to the next so the result equals one multi-iteration call; :class:`FamilyTask`: one
+family member per step).
 Nothing is written before the last step has succeeded (``finish``), so a cancelled or failed
 run leaves the mesh exactly as it was. A modal operator calls ``step`` from a timer; ``execute``
 and headless scripts call ``run``.
@@ -28,13 +29,12 @@ Errors meant for the report area are :class:`SmoothError`; those ``tqlbo`` raise
 by ``core/native.py``'s :func:`errors`.
 """
 
-import hashlib
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import mesh_io
+from . import cache, mesh_io
 from .schema import PARAMETERS, SOLVER_PARAMETERS
 
 
@@ -336,37 +336,17 @@ def warnings_for(target, report):
 
 # --- kept topology ---------------------------------------------------------------------------
 
-# The last tqlbo.Smoother the operators built, by (object, operator kind): a redo-panel tweak or
-# a second run on the same topology skips the topology setup (pattern, edge table, Cholesky
-# analysis) — about a quarter of the time of a first run on big meshes. One entry only, so at
-# most one mesh's structure stays in memory; dropped when a file is loaded.
-_kept = {}
-
-
-def topology_signature(mesh, corner_verts, face_offsets):
-    """Counts and a hash of the connectivity: equal signatures mean the same topology."""
-    h = hashlib.blake2b(digest_size=16)
-    h.update(memoryview(np.ascontiguousarray(corner_verts)))
-    h.update(memoryview(np.ascontiguousarray(face_offsets)))
-    counts = f"{len(mesh.vertices)}v {len(mesh.edges)}e {len(mesh.polygons)}f {len(mesh.loops)}c"
-    return counts + " " + h.hexdigest()
-
 
 def kept_smoother(tqlbo, target, laplacian):
-    """A Smoother for ``target``'s topology: the kept one when the topology is unchanged."""
-    key = (target.obj.session_uid, laplacian)
-    signature = topology_signature(target.obj.data, target.corner_verts, target.face_offsets)
-    hit = _kept.get(key)
-    if hit is not None and hit[0] == signature:
-        return hit[1]
-    _kept.clear()
-    smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets, laplacian=laplacian)
-    _kept[key] = (signature, smoother)
-    return smoother
+    """A Smoother for ``target``'s topology: the kept one (``core/cache.py``) when the topology
+    is unchanged, so a redo-panel tweak or a second run skips the topology setup."""
+    return cache.smoother(tqlbo, target.obj.data, target.positions, target.corner_verts, target.face_offsets,
+                          laplacian)
 
 
 def forget_kept():
-    _kept.clear()
+    """Drop every kept Smoother (benchmarks time first runs with it)."""
+    cache.smoothers.clear()
 
 
 # --- one smoothing run, step by step ----------------------------------------------------------
@@ -545,8 +525,7 @@ class FamilyTask:
             target.obj = source
             self.target = target
             self.kw = solver_kwargs(self.params)
-            self.smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets,
-                                           laplacian=self.params["laplacian"])
+            self.smoother = kept_smoother(tqlbo, target, self.params["laplacian"])
         except BaseException:
             self.cancel()
             raise
@@ -617,5 +596,6 @@ class FamilyTask:
         self.smoother = None
         self.members = []
         if self.tmp is not None:
+            cache.drop_mesh(self.tmp.data)  # the subdivided copy is thrown away
             remove_temporary(self.tmp)
             self.tmp = None

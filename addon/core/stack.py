@@ -29,7 +29,7 @@ evaluates:
   same for every object of a loaded file. All handlers are ``@persistent``.
 * **Topology changes** (Edit Mode: extrude, delete, dissolve…): Blender carries both keys over
   to the new topology; the signature differs, the kept ``tqlbo.Smoother`` for the old topology
-  is dropped, the stack is re-evaluated on the new mesh and the status line says so.
+  is dropped (``core/cache.py``), the stack is re-evaluated on the new mesh and the status line says so.
 
 Limits (by design of a shape-key carrier):
 
@@ -52,17 +52,15 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from . import checks, mesh_io, native, smoothing
+from . import cache, checks, mesh_io, native, smoothing
 
 RESULT_KEY = "TQ Result"
 RESULT_SLIDER = (-1.0, 2.0)
 DEBOUNCE = 0.15  # seconds a parameter must rest before the stack is evaluated
 SYNC_IN_BACKGROUND = True  # evaluate at once when there is no UI (no timers run headless)
-CACHE_SIZE = 4
 
 _dirty = set()  # names of objects waiting for the timer
 _last_request = [0.0]
-_cache = {}  # (session_uid, laplacian) -> (topology signature, tqlbo.Smoother)
 _modes = {}  # session_uid -> mode seen at the last depsgraph update
 _busy = [False]  # inside evaluate(): handlers ignore the updates it causes
 
@@ -133,13 +131,7 @@ def remove_carrier(obj):
     stack.signature = ""
     stack.topology = ""
     stack.status = ""
-    drop_cache(obj)
-
-
-def drop_cache(obj):
-    uid = obj.session_uid
-    for k in [k for k in _cache if k[0] == uid]:
-        del _cache[k]
+    cache.drop_mesh(obj.data)
 
 
 # --- signature --------------------------------------------------------------------------------
@@ -152,7 +144,7 @@ def _digest(*buffers):
     return h.hexdigest()
 
 
-topology_signature = smoothing.topology_signature
+topology_signature = cache.topology_signature
 
 
 def describe_topology(signature):
@@ -195,26 +187,14 @@ def is_stale(obj):
 # --- evaluation -------------------------------------------------------------------------------
 
 
-def _smoother(tqlbo, obj, topology, laplacian, base, inputs):
-    k = (obj.session_uid, laplacian)
-    hit = _cache.get(k)
-    if hit is not None and hit[0] == topology:
-        return hit[1]
-    s = tqlbo.Smoother(base, inputs.corner_verts, inputs.face_offsets, laplacian=laplacian)
-    _cache.pop(k, None)
-    while len(_cache) >= CACHE_SIZE:
-        _cache.pop(next(iter(_cache)))
-    _cache[k] = (topology, s)
-    return s
-
-
 def run_modifier(tqlbo, obj, mod, positions, inputs):
     """One modifier on ``positions`` (float64); raises SmoothError / tqlbo's errors."""
     params = smoothing.params_of(mod)
     weights = None
     if mod.vertex_group:
         weights = smoothing.group_weights(obj, mod.vertex_group, mod.invert_vertex_group)
-    smoother = _smoother(tqlbo, obj, inputs.topology, mod.laplacian, positions, inputs)
+    smoother = cache.smoother(tqlbo, obj.data, positions, inputs.corner_verts, inputs.face_offsets, mod.laplacian,
+                              signature=inputs.topology)
     return smoother.smooth(positions, weights=weights, **smoothing.solver_kwargs(params))
 
 
@@ -267,7 +247,7 @@ def evaluate(obj):
         inputs = Inputs(obj)
         notes = []
         if stack.topology and stack.topology != inputs.topology:
-            drop_cache(obj)
+            cache.drop_mesh(obj.data)
             notes.append(f"topology changed ({describe_topology(stack.topology)} → "
                          f"{describe_topology(inputs.topology)}): re-evaluated on the new mesh")
         mesh_problem = checks.mesh_problem(obj.data)
@@ -425,8 +405,7 @@ def on_depsgraph_update(scene, depsgraph):
 
 @persistent
 def on_load_post(*_args):
-    smoothing.forget_kept()
-    _cache.clear()
+    # The kept Smoothers are cleared by core/cache.py's own load_post handler, which runs first.
     _modes.clear()
     _dirty.clear()
     for ob in _stack_objects():
@@ -464,5 +443,3 @@ def unregister_handlers():
     if bpy.app.timers.is_registered(flush):
         bpy.app.timers.unregister(flush)
     _dirty.clear()
-    _cache.clear()
-    smoothing.forget_kept()

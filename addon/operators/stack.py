@@ -209,10 +209,10 @@ class OBJECT_OT_tq_stack_update(Operator):
         return _poll_stack(cls, context)
 
     def execute(self, context):
-        from ..core import stack
+        from ..core import cache, stack
 
         obj = context.active_object
-        stack.drop_cache(obj)
+        cache.drop_mesh(obj.data)
         if not stack.evaluate(obj):
             self.report({'ERROR'}, obj.tq_smooth_stack.status or "The TQ stack could not be evaluated")
             return {'CANCELLED'}

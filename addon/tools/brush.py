@@ -32,11 +32,12 @@ import zlib
 
 import numpy as np
 
-from ..core import checks
+from ..core import cache, checks
 from ..core.mesh_io import read_positions32, write_positions32
 
-# mesh pointer -> (fingerprint, tqlbo.EnhanceBrush)
-_BRUSHES = {}
+# mesh pointer -> (fingerprint, tqlbo.EnhanceBrush); one mesh at a time: a 1M-vertex brush holds
+# ~100 MB. The policy of every native cache (core/cache.py), cleared on file load too.
+_BRUSHES = cache.register_cache(cache.Kept(max_entries=1))
 
 
 def sculpt_problem(obj):
@@ -66,12 +67,10 @@ def brush_for(mesh, positions64, tqlbo):
 
     key = mesh.as_pointer()
     fp = topology_fingerprint(mesh)
-    entry = _BRUSHES.get(key)
-    if entry is not None and entry[0] == fp:
-        return entry[1]
-    brush = tqlbo.EnhanceBrush(positions64, mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh))
-    _BRUSHES.clear()  # one mesh at a time: a 1M-vertex brush holds ~100 MB
-    _BRUSHES[key] = (fp, brush)
+    brush = _BRUSHES.get(key, fp)
+    if brush is None:
+        brush = tqlbo.EnhanceBrush(positions64, mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh))
+        _BRUSHES.put(key, fp, brush, len(positions64))
     return brush
 
 

@@ -83,19 +83,4 @@ classes = (
     SCULPT_OT_tq_enhance_dab,
 )
 
-_register, _unregister = bpy.utils.register_classes_factory(classes)
-
-
-def register():
-    _register()
-
-
-def unregister():
-    import sys
-
-    worker = sys.modules.get(__package__ + ".brush")
-    if worker is not None:
-        worker.clear_cache()
-    _unregister()
-
-
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -1,13 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """object.tq_skeleton and object.tq_skeleton_preview inside Blender: the edge mesh, the armature
 (bone chains along branches, cycles cut and reported), parenting with skeleton or automatic
-weights, the contraction preview, and bad input (error report, mesh unchanged)."""
+weights, the contraction preview, the modal run on the common task runner (stand-in events:
+steps, progress, input blocked, Esc and Blender's cancel leaving everything as it was), and bad
+input (error report, mesh unchanged)."""
 
 import math
 import re
 
 import numpy as np
 import pytest
+from modal_support import Context, Event, modal_operator
 from support import assert_unchanged, import_obj, new_mesh_object, snapshot
 
 
@@ -174,3 +177,123 @@ def test_menu_lists_the_skeleton_operators(bpy, addon_module):
     menus = addon_module("ui.menus")
     ids = [e[0] for e in menus.ENTRIES]
     assert "object.tq_skeleton" in ids and "object.tq_skeleton_preview" in ids
+
+
+# --- the modal run (operators/modal.py's runner, driven with stand-in events) -------------------
+
+
+def _skeleton_modal(bpy, addon_module, monkeypatch, **params):
+    op_cls = addon_module("operators.skeleton").OBJECT_OT_tq_skeleton
+    return modal_operator(bpy, addon_module, monkeypatch, op_cls, "object.tq_skeleton", **params)
+
+
+def _scene_counts(bpy):
+    return len(bpy.data.objects), len(bpy.data.meshes), len(bpy.data.armatures)
+
+
+def _skeleton_nodes(bpy, name):
+    sk = bpy.data.objects[name].data
+    co = np.empty(len(sk.vertices) * 3, dtype=np.float32)
+    sk.vertices.foreach_get("co", co)
+    edges = np.empty(len(sk.edges) * 2, dtype=np.int32)
+    sk.edges.foreach_get("vertices", edges)
+    return co, edges
+
+
+def test_modal_skeleton_steps_blocks_input_and_equals_execute(bpy, addon_module, monkeypatch, run_op):
+    obj = torus_object(bpy, "tm", 48, 16)
+    before, counts = snapshot(obj.data), _scene_counts(bpy)
+    op = _skeleton_modal(bpy, addon_module, monkeypatch, parenting='SKELETON')
+    ctx = Context(bpy)
+    assert op.invoke(ctx, Event('NONE')) == {'RUNNING_MODAL'}
+    wm = ctx.window_manager
+    assert ("progress_begin", 0, 31) in wm.calls and ("modal_handler_add",) in wm.calls
+    assert ctx.workspace.texts[-1] == "Skeleton of 'tm': starting — Esc to cancel"
+    # Input is swallowed (the old skeleton modal passed it through: the mesh could be edited).
+    for kind in ('MOUSEMOVE', 'LEFTMOUSE', 'G', 'TAB'):
+        assert op.modal(ctx, Event(kind, value='PRESS')) == {'RUNNING_MODAL'}
+    assert op.modal(ctx, Event('TIMER', object())) == {'RUNNING_MODAL'}  # another operator's timer
+    assert wm.progress() == []
+    ticks = 0
+    while (result := op.modal(ctx, Event('TIMER', wm.timer))) == {'RUNNING_MODAL'}:
+        ticks += 1
+        assert _scene_counts(bpy) == counts, "nothing is created before the last step"
+        assert_unchanged(before, obj.data)
+        assert ctx.workspace.texts[-1].startswith(("Skeleton of 'tm': contraction iteration",
+                                                   "Skeleton of 'tm': surgery and refinement"))
+    assert result == {'FINISHED'}, op.reports
+    progress = wm.progress()
+    assert progress == sorted(progress) and progress[-1] == 31 and len(progress) == ticks + 1
+    assert ticks >= 3 and any(t.startswith("Skeleton of 'tm': surgery") for t in ctx.workspace.texts if t)
+    assert ("progress_end",) in wm.calls and ("timer_remove",) in wm.calls and ctx.workspace.texts[-1] is None
+    level, message = op.reports[-1]
+    assert level == {'INFO'} and message.startswith("'tm': 1 component") and "1 cycles" in message
+    assert _scene_counts(bpy) == (counts[0] + 2, counts[1] + 1, counts[2] + 1)
+    assert bpy.data.objects["tm"].parent == bpy.data.objects["tm.rig"]
+    assert_unchanged(before, obj.data)
+    # execute() (headless, scripts, the redo panel): the same steps, the same skeleton and report.
+    bpy.data.objects.remove(bpy.data.objects["tm.rig"])
+    modal_nodes = _skeleton_nodes(bpy, "tm.skeleton")
+    bpy.data.objects.remove(bpy.data.objects["tm.skeleton"])
+    obj.modifiers.clear()
+    obj.parent = None
+    result, reports = run_op(bpy.ops.object.tq_skeleton, parenting='SKELETON')
+    assert result == {'FINISHED'}
+    executed_nodes = _skeleton_nodes(bpy, "tm.skeleton.001")
+    assert all(np.array_equal(a, b) for a, b in zip(modal_nodes, executed_nodes))
+    assert reports[0].split(" | ")[:3] == ("Info: " + message).split(" | ")[:3]
+
+
+def test_modal_skeleton_escape_leaves_everything_as_it_was(bpy, addon_module, monkeypatch):
+    obj = import_obj("hand_lowres_open.obj")
+    before, counts = snapshot(obj.data), _scene_counts(bpy)
+    groups, modifiers = len(obj.vertex_groups), len(obj.modifiers)
+    op = _skeleton_modal(bpy, addon_module, monkeypatch, parenting='SKELETON')
+    ctx = Context(bpy)
+    assert op.invoke(ctx, Event('NONE')) == {'RUNNING_MODAL'}
+    timer = ctx.window_manager.timer
+    for _ in range(2):
+        assert op.modal(ctx, Event('TIMER', timer)) == {'RUNNING_MODAL'}
+    assert op.modal(ctx, Event('ESC', value='PRESS')) == {'CANCELLED'}
+    assert op.reports[-1] == ({'INFO'}, "Cancelled after 2 of 31 steps; nothing was changed")
+    assert ("progress_end",) in ctx.window_manager.calls and ctx.workspace.texts[-1] is None
+    assert _scene_counts(bpy) == counts and obj.parent is None
+    assert (len(obj.vertex_groups), len(obj.modifiers)) == (groups, modifiers)
+    assert_unchanged(before, obj.data)
+    # Blender ending the run (a file loaded, the window closed) is a cancel too.
+    op = _skeleton_modal(bpy, addon_module, monkeypatch)
+    ctx = Context(bpy)
+    assert op.invoke(ctx, Event('NONE')) == {'RUNNING_MODAL'}
+    assert op.modal(ctx, Event('TIMER', ctx.window_manager.timer)) == {'RUNNING_MODAL'}
+    op.cancel(ctx)
+    assert ("timer_remove",) in ctx.window_manager.calls and ("progress_end",) in ctx.window_manager.calls
+    assert _scene_counts(bpy) == counts
+    assert_unchanged(before, obj.data)
+
+
+def test_modal_skeleton_errors_are_reported(bpy, addon_module, monkeypatch):
+    # Bad input found when the task is built: reported by invoke, nothing started.
+    obj = import_obj("spot_control_mesh.obj")
+    co = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    co[3 * 5] = np.nan
+    obj.data.vertices.foreach_set("co", co)
+    obj.data.update()
+    op = _skeleton_modal(bpy, addon_module, monkeypatch)
+    ctx = Context(bpy)
+    assert op.invoke(ctx, Event('NONE')) == {'CANCELLED'}
+    assert op.reports[-1][0] == {'ERROR'} and "Mesh 'spot_control_mesh'" in op.reports[-1][1]
+    assert "vertex 5 has a non-finite coordinate" in op.reports[-1][1] and ctx.window_manager.calls == []
+    # The object removed by a script while the contraction runs: an error, nothing created.
+    torus_object(bpy, "gone", 32, 12)
+    counts = _scene_counts(bpy)
+    op = _skeleton_modal(bpy, addon_module, monkeypatch)
+    ctx = Context(bpy)
+    assert op.invoke(ctx, Event('NONE')) == {'RUNNING_MODAL'}
+    assert op.modal(ctx, Event('TIMER', ctx.window_manager.timer)) == {'RUNNING_MODAL'}
+    bpy.data.objects.remove(bpy.data.objects["gone"])
+    while (result := op.modal(ctx, Event('TIMER', ctx.window_manager.timer))) == {'RUNNING_MODAL'}:
+        pass
+    assert result == {'CANCELLED'}
+    assert op.reports[-1] == ({'ERROR'}, "The mesh object was removed during the extraction")
+    assert _scene_counts(bpy) == (counts[0] - 1, counts[1], counts[2])

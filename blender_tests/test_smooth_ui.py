@@ -5,6 +5,9 @@ code run against a recording layout that checks every property and operator it i
 
 import numpy as np
 import pytest
+from modal_support import Context as _Context
+from modal_support import Event as _Event
+from modal_support import modal_operator
 from smooth_support import positions32
 from support import assert_unchanged, import_obj, snapshot
 
@@ -144,90 +147,10 @@ def test_menu_entries_are_registered_operators(bpy, addon_module):
 # --- the modal run ---------------------------------------------------------------------------------
 
 
-class _Timer:
-    pass
-
-
-class _WindowManager:
-    def __init__(self):
-        self.calls = []
-        self.timer = _Timer()
-
-    def event_timer_add(self, step, window=None):
-        self.calls.append(("timer_add", step))
-        return self.timer
-
-    def event_timer_remove(self, timer):
-        self.calls.append(("timer_remove",))
-
-    def modal_handler_add(self, op):
-        self.calls.append(("modal_handler_add",))
-
-    def progress_begin(self, lo, hi):
-        self.calls.append(("progress_begin", lo, hi))
-
-    def progress_update(self, value):
-        self.calls.append(("progress_update", value))
-
-    def progress_end(self):
-        self.calls.append(("progress_end",))
-
-
-class _Workspace:
-    def __init__(self):
-        self.texts = []
-
-    def status_text_set(self, text):
-        self.texts.append(text)
-
-
-class _Context:
-    def __init__(self, bpy):
-        self.window_manager = _WindowManager()
-        self.workspace = _Workspace()
-        self.window = object()
-        self.active_object = bpy.context.active_object
-        self.object = self.active_object
-        self.mode = bpy.context.mode
-
-
-class _Event:
-    def __init__(self, type, timer=None, value='NOTHING'):
-        self.type, self.timer, self.value = type, timer, value
-
-
-class _App:
-    background = False
-
-
-class _Bpy:
-    app = _App()
-
-
 def _modal_operator(bpy, addon_module, monkeypatch, **params):
-    """An instance of the operator's Python class that is not registered with Blender (so its
-    modal methods can be called directly), with ``report`` recorded; bpy.app.background off."""
     smooth = addon_module("operators.smooth")
-    modal = addon_module("operators.modal")
-    monkeypatch.setattr(modal, "bpy", _Bpy)
-    monkeypatch.setattr(modal, "MODAL_THRESHOLD", 0)
-
-    class Run(modal.TaskOperator):
-        verb = "Smoothed"
-        make_task = smooth._SmoothBase.make_task
-        work_size = smooth._SmoothBase.work_size
-
-        def __init__(self):
-            self.reports = []
-            defaults = {p.identifier: p.default for p in bpy.ops.object.tq_smooth.get_rna_type().properties
-                        if p.identifier != "rna_type"}
-            defaults.update(params)
-            self.__dict__.update(defaults)
-
-        def report(self, level, message):
-            self.reports.append((set(level), message))
-
-    return Run()
+    return modal_operator(bpy, addon_module, monkeypatch, smooth._SmoothBase, "object.tq_smooth", verb="Smoothed",
+                          **params)
 
 
 def test_modal_run_steps_reports_progress_and_finishes(bpy, tqlbo, addon_module, monkeypatch):

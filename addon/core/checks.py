@@ -37,6 +37,20 @@ def mesh_problem(mesh):
     return None
 
 
+def mesh_and_native(operator, obj):
+    """For an operator's ``execute``: ``(mesh, tqlbo)`` — ``obj``'s mesh (synced from Edit Mode)
+    and the native library — or ``None`` after reporting why not (nothing to work on, or the
+    library is missing); the operator then returns ``{'CANCELLED'}``."""
+    from . import mesh_io, native
+
+    mesh = mesh_io.mesh_for_reading(obj)
+    if (message := mesh_problem(mesh)) is not None:
+        operator.report({'ERROR'}, message)
+        return None
+    tqlbo = native.load_or_report(operator)
+    return None if tqlbo is None else (mesh, tqlbo)
+
+
 def first_problem(*messages):
     """The first message that is not ``None`` (checks are evaluated by the caller)."""
     return next((m for m in messages if m is not None), None)

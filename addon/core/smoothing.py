@@ -36,9 +36,10 @@ import numpy as np
 
 from . import cache, mesh_io
 from .schema import PARAMETERS, SOLVER_PARAMETERS
+from .task import InputError, Task
 
 
-class SmoothError(Exception):
+class SmoothError(InputError):
     """A problem with the input, worded for the report area."""
 
 
@@ -352,10 +353,11 @@ def forget_kept():
 # --- one smoothing run, step by step ----------------------------------------------------------
 
 
-class SmoothTask:
+class SmoothTask(Task):
     """Smooth (or enhance) one :class:`Target`: ``total`` steps of one iteration each (or one
     step doing them all when the operator is not updated between iterations), then ``finish``
-    writes the result. ``positions`` always holds the float64 result so far."""
+    writes the result. ``positions`` always holds the float64 result so far (``core/task.py``
+    has the contract)."""
 
     def __init__(self, tqlbo, target, params, verb="Smoothed"):
         self.tqlbo = tqlbo
@@ -376,10 +378,6 @@ class SmoothTask:
         t0 = time.perf_counter()
         self.smoother = kept_smoother(tqlbo, target, self.params["laplacian"])
         self.seconds += time.perf_counter() - t0
-
-    @property
-    def finished(self):
-        return self.done >= self.total
 
     @property
     def status(self):
@@ -407,11 +405,10 @@ class SmoothTask:
         return self.finished
 
     def run(self):
-        while not self.finished:
-            self.step()
+        super().run()
         return self.positions
 
-    def finish(self):
+    def finish(self, context=None):
         """Write the result (all steps must be done). Returns ``(level, message)`` for the
         report area; raises :class:`SmoothError` when nothing could move (mesh untouched)."""
         assert self.finished
@@ -488,7 +485,7 @@ def remove_temporary(tmp, keep_mesh=False):
         bpy.data.meshes.remove(mesh)
 
 
-class FamilyTask:
+class FamilyTask(Task):
     """A family of shapes (thesis §3.6): optionally subdivide (Blender's Catmull-Clark), then
     one shape key per λ, each computed from the base shape with one shared
     :class:`tqlbo.Smoother`. One member per step; ``finish`` replaces the mesh by its
@@ -532,10 +529,6 @@ class FamilyTask:
         self.seconds += time.perf_counter() - t0
 
     @property
-    def finished(self):
-        return self.done >= self.total
-
-    @property
     def status(self):
         k = min(self.done, self.total - 1)
         return f"Family of '{self.obj.name}': {self.names[k]} ({self.done + 1} of {self.total})"
@@ -549,11 +542,7 @@ class FamilyTask:
         self.done += 1
         return self.finished
 
-    def run(self):
-        while not self.finished:
-            self.step()
-
-    def finish(self):
+    def finish(self, context=None):
         assert self.finished
         obj = self.obj
         t0 = time.perf_counter()

@@ -25,12 +25,9 @@ class OBJECT_OT_tq_check_mesh(Operator):
         from ..core import diagnose, mesh_io, native
 
         obj = context.active_object  # poll() made sure it is a mesh object
-        mesh = mesh_io.mesh_for_reading(obj)
-        if (message := checks.mesh_problem(mesh)) is not None:
-            self.report({'ERROR'}, message)
+        if (ready := checks.mesh_and_native(self, obj)) is None:
             return {'CANCELLED'}
-        if (tqlbo := native.load_or_report(self)) is None:
-            return {'CANCELLED'}
+        mesh, tqlbo = ready
         try:
             positions, corner_verts, face_offsets = mesh_io.read_mesh(mesh)
             results = diagnose.assess(tqlbo, positions, corner_verts, face_offsets)

@@ -1,17 +1,20 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Running a long task in steps: progress in the window and the status bar, Esc to cancel.
 
-A *task* (``core/smoothing.py``: ``SmoothTask``, ``FamilyTask``) has ``total``, ``done``,
-``finished``, ``status``, ``step()`` (one unit of work), ``finish()`` (writes the result,
-returns ``(level, message)``) and ``cancel()``. Nothing is written before ``finish``, so
-cancelling leaves the mesh as it was.
+The one modal runner of the add-on: Smooth, Enhance, Family of Shapes and Skeleton all run
+through :class:`TaskOperator`. A *task* follows the contract of ``core/task.py`` (``total``,
+``done``, ``finished``, ``status``, ``step()``, ``finish(context)``, ``cancel()``); nothing is
+written before ``finish``, so cancelling leaves the mesh and the scene as they were.
 
 :class:`TaskOperator` is a mixin for operators built on a task. ``execute`` runs every step
-and finishes (the redo panel, scripts, headless runs). ``invoke`` starts a modal run driven by
-a window timer — one step per tick, ``progress_begin/update/end`` and the workspace status
-text — when the work is big enough to be worth it and a UI exists; otherwise it calls
-``execute``. Modal operators cannot be driven headless (``bpy.app.background``), so the logic
-lives in the task and is tested there.
+and finishes (the redo panel, scripts, headless runs), with the window manager's progress
+cursor. ``invoke`` starts a modal run driven by a window timer — one step per tick,
+``progress_begin/update/end`` and the workspace status text — when the work is big enough to be
+worth it and a UI exists; otherwise it calls ``execute``. While it runs, other input is
+swallowed (the mesh must not change under the task); Esc or right-click cancels. Modal
+operators cannot be driven headless (``bpy.app.background``), so the logic lives in the task
+and the tests drive ``invoke``/``modal`` with stand-in events (``blender_tests/test_smooth_ui.py``,
+``test_skeleton.py``).
 """
 
 import bpy
@@ -38,13 +41,14 @@ class TaskOperator:
 
     def task_errors(self):
         """Exceptions that mean bad input or a failed solve (reported, never raised)."""
-        from ..core import native, smoothing
+        from ..core import native
+        from ..core.task import InputError
 
         try:
             errors = native.errors(native.load())
         except native.NativeUnavailable:  # make_task reports it
             errors = (ValueError,)
-        return (smoothing.SmoothError, *errors)
+        return (InputError, *errors)
 
     # --- shared -------------------------------------------------------------------------------
 
@@ -61,13 +65,16 @@ class TaskOperator:
             self.report({'ERROR'}, str(ex))
         return None
 
-    def _finish(self, task):
+    def _fail(self, task, ex):
+        task.cancel()
+        self.report({'ERROR'}, str(ex))
+        return {'CANCELLED'}
+
+    def _finish(self, context, task):
         try:
-            level, message = task.finish()
+            level, message = task.finish(context)
         except self.task_errors() as ex:
-            task.cancel()
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
+            return self._fail(task, ex)
         self.report(level, message)
         return {'FINISHED'}
 
@@ -75,14 +82,17 @@ class TaskOperator:
         task = self._start(context)
         if task is None:
             return {'CANCELLED'}
+        wm = context.window_manager
+        wm.progress_begin(0, task.total)
         try:
             while not task.finished:
                 task.step()
+                wm.progress_update(task.done)
         except self.task_errors() as ex:
-            task.cancel()
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
-        return self._finish(task)
+            return self._fail(task, ex)
+        finally:
+            wm.progress_end()
+        return self._finish(context, task)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None or self.work_size(context) < MODAL_THRESHOLD:
@@ -110,13 +120,14 @@ class TaskOperator:
         wm.progress_end()
         if context.workspace is not None:
             context.workspace.status_text_set(None)
+        task, self._task = self._task, None
+        return task
 
     def modal(self, context, event):
         task = self._task
         if event.type in {'ESC', 'RIGHTMOUSE'} and event.value == 'PRESS':
             self._cleanup(context)
             task.cancel()
-            self._task = None
             self.report({'INFO'}, f"Cancelled after {task.done} of {task.total} steps; nothing was changed")
             return {'CANCELLED'}
         if event.type != 'TIMER' or event.timer is not self._timer:
@@ -126,14 +137,16 @@ class TaskOperator:
             done = task.step()
         except self.task_errors() as ex:
             self._cleanup(context)
-            task.cancel()
-            self._task = None
-            self.report({'ERROR'}, str(ex))
-            return {'CANCELLED'}
+            return self._fail(task, ex)
         context.window_manager.progress_update(task.done)
         if not done:
             self._status(context)
             return {'RUNNING_MODAL'}
         self._cleanup(context)
-        self._task = None
-        return self._finish(task)
+        return self._finish(context, task)
+
+    def cancel(self, context):
+        """Blender ends the modal run (file loaded, window closed): drop the task, write nothing."""
+        task = self._cleanup(context)
+        if task is not None:
+            task.cancel()

@@ -80,6 +80,20 @@ def read_mesh(mesh):
     return read_positions(mesh), read_corner_verts(mesh), read_face_offsets(mesh)
 
 
+def edge_face_counts(mesh):
+    """(E,) number of faces using each edge."""
+    corner_edge = _fill(np.empty(len(mesh.loops), dtype=np.int32), mesh, ".corner_edge", 'INT', "value", mesh.loops,
+                        "edge_index")
+    return np.bincount(corner_edge, minlength=len(mesh.edges))
+
+
+def edge_vertices(mesh):
+    """(E, 2) int32 vertices of every edge (the ``.edge_verts`` attribute: 3 ms per 3M edges;
+    ``edges`` "vertices": 340 ms)."""
+    buf = np.empty(len(mesh.edges) * 2, dtype=np.int32)
+    return _fill(buf, mesh, ".edge_verts", 'INT32_2D', "value", mesh.edges, "vertices").reshape(-1, 2)
+
+
 def face_sizes(face_offsets):
     """(F,) number of corners of every face."""
     return np.diff(face_offsets)
@@ -97,15 +111,20 @@ def write_positions(mesh, positions):
     Raises ``ValueError`` — before touching the mesh — when the shape does not match or a
     coordinate is not finite, so a failed computation can never leave a half-written mesh.
     """
-    n = len(mesh.vertices)
+    write_positions32(mesh, checked_float32(positions, len(mesh.vertices), f"mesh '{mesh.name}'"))
+
+
+def checked_float32(positions, n, where):
+    """``positions`` as flat, contiguous float32 after checking that they are (n, 3) and
+    finite; raises ``ValueError`` naming ``where`` (e.g. "mesh 'Cube'") otherwise."""
     positions = np.asarray(positions)
     if positions.shape != (n, 3):
-        raise ValueError(f"positions have shape {positions.shape}, the mesh '{mesh.name}' needs ({n}, 3)")
+        raise ValueError(f"positions have shape {positions.shape}, {where} needs ({n}, 3)")
     flat = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1)
     if not np.isfinite(flat).all():
         bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
-        raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to mesh '{mesh.name}'")
-    write_positions32(mesh, flat)
+        raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to {where}")
+    return flat
 
 
 def write_positions32(mesh, positions32):

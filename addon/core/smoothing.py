@@ -72,13 +72,11 @@ def key_points(key_block):
 
 def read_key(key_block):
     """(N, 3) float64 coordinates of a shape key."""
-    n = len(key_block.data)
-    buf = np.empty(n * 3, dtype=np.float32)
-    key_points(key_block).foreach_get("co", buf)
-    return buf.reshape(n, 3).astype(np.float64)
+    return read_key_f32(key_block).astype(np.float64)
 
 
 def read_key_f32(key_block):
+    """(N, 3) float32 coordinates of a shape key, as Blender stores them."""
     n = len(key_block.data)
     buf = np.empty(n * 3, dtype=np.float32)
     key_points(key_block).foreach_get("co", buf)
@@ -87,15 +85,7 @@ def read_key_f32(key_block):
 
 def write_key(key_block, positions):
     """Set a shape key's coordinates from (N, 3); refuses non-finite values before writing."""
-    n = len(key_block.data)
-    positions = np.asarray(positions)
-    if positions.shape != (n, 3):
-        raise ValueError(f"positions have shape {positions.shape}, shape key '{key_block.name}' needs ({n}, 3)")
-    flat = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1)
-    if not np.isfinite(flat).all():
-        bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
-        raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to shape key "
-                         f"'{key_block.name}'")
+    flat = mesh_io.checked_float32(positions, len(key_block.data), f"shape key '{key_block.name}'")
     key_points(key_block).foreach_set("co", flat)
 
 
@@ -230,29 +220,6 @@ def write_target(target, positions):
 # --- diagnosis --------------------------------------------------------------------------------
 
 
-def edge_face_counts(mesh):
-    """(E,) number of faces using each edge."""
-    corner_edge = np.empty(len(mesh.loops), dtype=np.int32)
-    attr = mesh.attributes.get(".corner_edge")
-    if attr is not None and attr.data_type == 'INT':
-        attr.data.foreach_get("value", corner_edge)
-    else:
-        mesh.loops.foreach_get("edge_index", corner_edge)
-    return np.bincount(corner_edge, minlength=len(mesh.edges))
-
-
-def edge_vertices(mesh):
-    """(E, 2) int32 vertices of every edge (the ``.edge_verts`` attribute: 3 ms per 3M edges;
-    ``edges`` "vertices": 340 ms)."""
-    buf = np.empty(len(mesh.edges) * 2, dtype=np.int32)
-    attr = mesh.attributes.get(".edge_verts")
-    if attr is not None and attr.data_type == 'INT32_2D':
-        attr.data.foreach_get("value", buf)
-    else:
-        mesh.edges.foreach_get("vertices", buf)
-    return buf.reshape(-1, 2)
-
-
 def face_areas(positions, corner_verts, face_offsets):
     """(F,) area of the fan triangulation of every face."""
     sizes = np.diff(face_offsets)
@@ -280,12 +247,12 @@ class MeshFacts:
 
 def mesh_facts(target, with_areas=False, with_boundary=False):
     mesh = target.obj.data
-    counts = edge_face_counts(mesh)
+    counts = mesh_io.edge_face_counts(mesh)
     has_face = np.bincount(target.corner_verts, minlength=target.n) > 0
     facts = MeshFacts(int(np.count_nonzero(counts > 2)), None, int(np.count_nonzero(~has_face)), has_face)
     if with_boundary:
         boundary = np.zeros(target.n, dtype=bool)
-        boundary[edge_vertices(mesh)[counts != 2].reshape(-1)] = True
+        boundary[mesh_io.edge_vertices(mesh)[counts != 2].reshape(-1)] = True
         facts.boundary_vertices = boundary & has_face
     if with_areas:
         facts.zero_area_faces = int(np.count_nonzero(face_areas(target.positions, target.corner_verts,

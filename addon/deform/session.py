@@ -293,9 +293,7 @@ def _matrix(flat):
 def anchor_groups(mesh, is_anchor):
     """Connected groups of anchors (along mesh edges), largest first: list of index arrays."""
     n = len(mesh.vertices)
-    edges = np.empty(len(mesh.edges) * 2, dtype=np.int32)
-    mesh.edges.foreach_get("vertices", edges)
-    edges = edges.reshape(-1, 2)
+    edges = mesh_io.edge_vertices(mesh)
     edges = edges[is_anchor[edges[:, 0]] & is_anchor[edges[:, 1]]]
     parent = np.arange(n)
 

@@ -14,26 +14,6 @@ from ..core import checks
 from ..core.schema import KIND_DEFAULTS, KIND_ITEMS  # a new modifier gets its kind's defaults
 
 
-def _poll_stack(cls, context, need_modifier=True):
-    if not checks.poll_active_mesh(cls, context, modes=('OBJECT',)):
-        return False
-    if need_modifier and not context.active_object.tq_smooth_stack.modifiers:
-        cls.poll_message_set("The object has no TQ modifiers")
-        return False
-    return True
-
-
-def _index(stack, index):
-    return stack.active_index if index < 0 else index
-
-
-def _check_index(self, stack, index):
-    if not 0 <= index < len(stack.modifiers):
-        self.report({'ERROR'}, f"No TQ modifier at index {index} (the stack has {len(stack.modifiers)})")
-        return False
-    return True
-
-
 def _report_stack(self, obj):
     st = obj.tq_smooth_stack
     if st.status_level == 'ERROR' and st.status:
@@ -56,18 +36,48 @@ def _apply_reporting(operator, apply):
     return {'FINISHED'}
 
 
-class OBJECT_OT_tq_stack_add(Operator):
+class _StackOperator:
+    """Mixin: an active mesh object in Object Mode with at least one TQ modifier."""
+
+    bl_options = {'REGISTER', 'UNDO'}
+    need_modifier = True
+
+    @classmethod
+    def poll(cls, context):
+        if not checks.poll_active_mesh(cls, context, modes=('OBJECT',)):
+            return False
+        if cls.need_modifier and not context.active_object.tq_smooth_stack.modifiers:
+            cls.poll_message_set("The object has no TQ modifiers")
+            return False
+        return True
+
+
+def _index_property(verb):
+    return IntProperty(name="Index", description=f"Modifier to {verb} (-1: the active one)", default=-1)
+
+
+class _ModifierOperator(_StackOperator):
+    """Mixin: acts on the modifier at ``index`` (-1: the active one), checked before
+    ``run_on(obj, stack, index)``."""
+
+    def execute(self, context):
+        obj = context.active_object
+        st = obj.tq_smooth_stack
+        index = st.active_index if self.index < 0 else self.index
+        if not 0 <= index < len(st.modifiers):
+            self.report({'ERROR'}, f"No TQ modifier at index {index} (the stack has {len(st.modifiers)})")
+            return {'CANCELLED'}
+        return self.run_on(obj, st, index)
+
+
+class OBJECT_OT_tq_stack_add(_StackOperator, Operator):
     """Add a Smooth or Enhance modifier to the active object's TQ stack"""
 
     bl_idname = "object.tq_stack_add"
     bl_label = "Add TQ Modifier"
-    bl_options = {'REGISTER', 'UNDO'}
+    need_modifier = False
 
     kind: EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH')
-
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context, need_modifier=False)
 
     def execute(self, context):
         from ..core import stack
@@ -98,54 +108,34 @@ class OBJECT_OT_tq_stack_add(Operator):
         return {'FINISHED'}
 
 
-class OBJECT_OT_tq_stack_remove(Operator):
+class OBJECT_OT_tq_stack_remove(_ModifierOperator, Operator):
     """Remove a TQ modifier (the base shape is kept; the result is recomputed without it)"""
 
     bl_idname = "object.tq_stack_remove"
     bl_label = "Remove TQ Modifier"
-    bl_options = {'REGISTER', 'UNDO'}
 
-    index: IntProperty(name="Index", description="Modifier to remove (-1: the active one)", default=-1)
+    index: _index_property("remove")
 
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context)
-
-    def execute(self, context):
+    def run_on(self, obj, st, index):
         from ..core import stack
 
-        obj = context.active_object
-        st = obj.tq_smooth_stack
-        index = _index(st, self.index)
-        if not _check_index(self, st, index):
-            return {'CANCELLED'}
         name = stack.remove_modifier(obj, index)
         self.report({'INFO'}, f"Removed TQ modifier '{name}'")
         return {'FINISHED'}
 
 
-class OBJECT_OT_tq_stack_move(Operator):
+class OBJECT_OT_tq_stack_move(_ModifierOperator, Operator):
     """Move the active TQ modifier up or down the stack"""
 
     bl_idname = "object.tq_stack_move"
     bl_label = "Move TQ Modifier"
-    bl_options = {'REGISTER', 'UNDO'}
 
     direction: EnumProperty(items=(('UP', "Up", ""), ('DOWN', "Down", "")), default='UP')
-    index: IntProperty(name="Index", description="Modifier to move (-1: the active one)", default=-1)
+    index: _index_property("move")
 
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context)
-
-    def execute(self, context):
+    def run_on(self, obj, st, index):
         from ..core import stack
 
-        obj = context.active_object
-        st = obj.tq_smooth_stack
-        index = _index(st, self.index)
-        if not _check_index(self, st, index):
-            return {'CANCELLED'}
         to = index - 1 if self.direction == 'UP' else index + 1
         if not 0 <= to < len(st.modifiers):
             return {'CANCELLED'}
@@ -155,40 +145,25 @@ class OBJECT_OT_tq_stack_move(Operator):
         return {'FINISHED'}
 
 
-class OBJECT_OT_tq_stack_apply(Operator):
+class OBJECT_OT_tq_stack_apply(_ModifierOperator, Operator):
     """Apply a TQ modifier: bake it into the base shape and remove it from the stack"""
 
     bl_idname = "object.tq_stack_apply"
     bl_label = "Apply TQ Modifier"
-    bl_options = {'REGISTER', 'UNDO'}
 
-    index: IntProperty(name="Index", description="Modifier to apply (-1: the active one)", default=-1)
+    index: _index_property("apply")
 
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context)
-
-    def execute(self, context):
+    def run_on(self, obj, st, index):
         from ..core import stack
 
-        obj = context.active_object
-        st = obj.tq_smooth_stack
-        index = _index(st, self.index)
-        if not _check_index(self, st, index):
-            return {'CANCELLED'}
         return _apply_reporting(self, lambda: stack.apply_modifier(obj, index))
 
 
-class OBJECT_OT_tq_stack_apply_all(Operator):
+class OBJECT_OT_tq_stack_apply_all(_StackOperator, Operator):
     """Apply the whole TQ stack: bake its result into the base shape and remove it"""
 
     bl_idname = "object.tq_stack_apply_all"
     bl_label = "Apply TQ Stack"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context)
 
     def execute(self, context):
         from ..core import stack
@@ -197,16 +172,11 @@ class OBJECT_OT_tq_stack_apply_all(Operator):
         return _apply_reporting(self, lambda: stack.apply_all(obj))
 
 
-class OBJECT_OT_tq_stack_update(Operator):
+class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
     """Re-evaluate the TQ stack now (after changing vertex-group weights by script, for example)"""
 
     bl_idname = "object.tq_stack_update"
     bl_label = "Update TQ Stack"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _poll_stack(cls, context)
 
     def execute(self, context):
         from ..core import cache, stack

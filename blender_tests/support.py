@@ -4,6 +4,7 @@
 Nothing here imports bpy at module level (conftest must redirect Blender's user folder first).
 """
 
+import contextlib
 import csv
 import os
 
@@ -48,6 +49,25 @@ def new_mesh_object(name, vertices=(), edges=(), faces=()):
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     return obj
+
+
+@contextlib.contextmanager
+def edited(obj):
+    """``with edited(obj) as bm:`` — ``obj`` in Edit Mode, its bmesh (lookup tables ready); on
+    leaving, the edit-mesh is written and the object is back in Object Mode."""
+    import bmesh
+    import bpy
+
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    bm.faces.ensure_lookup_table()
+    try:
+        yield bm
+        bmesh.update_edit_mesh(obj.data)
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
 
 
 def snapshot(mesh):

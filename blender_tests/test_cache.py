@@ -6,7 +6,7 @@ unregister (the Enhance brush's cache with it)."""
 import numpy as np
 import pytest
 from smooth_support import positions32, topology
-from support import import_obj
+from support import edited, import_obj
 
 
 @pytest.fixture
@@ -52,15 +52,11 @@ def test_a_topology_change_invalidates_the_kept_smoother(bpy, tqlbo, cache):
     first = _kept_for(cache, obj.data)["tqlbo"]
     assert first.n_vertices == len(obj.data.vertices)
     # Same counts, other faces: only the hash tells.
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(obj.data)
-    bm.faces.ensure_lookup_table()
-    face = bm.faces[10]
-    verts = list(face.verts)
-    bm.faces.remove(face)
-    bm.faces.new(verts[1:] + verts[:1])  # the same quad, corners rotated
-    bmesh.update_edit_mesh(obj.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
+    with edited(obj) as bm:
+        face = bm.faces[10]
+        verts = list(face.verts)
+        bm.faces.remove(face)
+        bm.faces.new(verts[1:] + verts[:1])  # the same quad, corners rotated
     p, (cv, fo) = positions32(obj.data).astype(np.float64), topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=0.5) == {'FINISHED'}
     second = _kept_for(cache, obj.data)["tqlbo"]
@@ -70,12 +66,8 @@ def test_a_topology_change_invalidates_the_kept_smoother(bpy, tqlbo, cache):
     # The stack notices the next change too (its own stored signature) and keeps one entry.
     assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
     assert _kept_for(cache, obj.data)["tqlbo"] is second
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(obj.data)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
-    bmesh.update_edit_mesh(obj.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
+    with edited(obj) as bm:
+        bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
     bpy.context.view_layer.update()
     assert "topology changed" in obj.tq_smooth_stack.status, obj.tq_smooth_stack.status
     third = _kept_for(cache, obj.data)["tqlbo"]

@@ -16,7 +16,7 @@ from smooth_support import (
     topology,
     volume_gradient_bound,
 )
-from support import assert_unchanged, import_obj, new_mesh_object, snapshot
+from support import assert_unchanged, edited, import_obj, new_mesh_object, snapshot
 
 F32_EPS = 2.0**-24  # unit round-off of float32
 
@@ -265,12 +265,8 @@ def test_the_topology_is_kept_between_runs(bpy, tqlbo, addon_module):
     assert kept.values()[-1] is first
     np.testing.assert_array_equal(positions32(obj.data),
                                   tqlbo.smooth(p1, cv, fo, lambda_factor=-5.0, lambda_border=0.0).astype(np.float32))
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(obj.data)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
-    bmesh.update_edit_mesh(obj.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
+    with edited(obj) as bm:
+        bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
     p2 = positions(obj.data)
     cv, fo = topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=1.0) == {'FINISHED'}

@@ -6,8 +6,11 @@ The add-on is split by role:
 * ``core/``      — no Blender UI: mesh <-> numpy (``mesh_io``), the native library and the
                    exceptions it raises (``native``), the enum items and parameter schemas
                    every part shares (``schema``), pre-flight checks (``checks``), operator
-                   diagnostics (``diagnose``), the tools' workers (``smoothing``, ``stack``).
-* ``operators/`` — one module per tool, each with its ``Operator`` classes.
+                   diagnostics (``diagnose``), the stepwise-task contract (``task``), the one
+                   cache of native objects (``cache``), the tools' workers (``smoothing``,
+                   ``stack``, ``skeleton``).
+* ``operators/`` — one module per tool, each with its ``Operator`` classes; ``modal`` runs any
+                   task modally (Smooth, Enhance, Family, Skeleton).
 * ``deform/``    — Laplacian Deform's live session: the bind's stored data (``props``) and the
                    handlers that re-solve when anchors or handles move.
 * ``tools/``     — interactive tools (the Enhance sculpt brush: WorkSpaceTool, modal, dab operator).

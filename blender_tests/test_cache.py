@@ -18,7 +18,7 @@ def cache(addon_module):
 
 def _kept_for(cache, mesh):
     """The Smoothers kept for ``mesh``, by kind."""
-    return {key[1]: entry[1] for key, entry in cache.smoothers._entries.items() if key[0] == mesh.session_uid}
+    return {key[1]: value for key, value in cache.smoothers.items() if key[0] == mesh.session_uid}
 
 
 def test_operator_family_and_stack_share_one_smoother(bpy, cache):

@@ -11,8 +11,10 @@ every member of a family and every evaluation of a TQ modifier stack skip it. Th
   element counts and a hash of the corner and face arrays) and is used only while the mesh
   still has that signature; a topology change (Edit Mode extrude, delete, …) replaces it.
 * **Bounded**: at most :data:`MAX_ENTRIES` entries and :data:`MAX_VERTICES` vertices in all,
-  least recently used dropped first; the newest entry always stays (a 1M-vertex Smoother holds
-  a few hundred MB, so two such meshes do not stay side by side).
+  least recently used dropped first; the newest entry always stays. (A first run on 1.4M
+  vertices peaks at about 1 GB, docs/smooth.md: two such meshes are not kept side by side,
+  while the stacks of a few ordinary objects are.) Before this module the operators kept one
+  Smoother and the stack up to four, each in its own cache.
 * **Cleared** when a file is loaded (``load_post``) and when the add-on is unregistered: nothing
   is kept for data that is gone.
 
@@ -44,7 +46,10 @@ class Kept:
 
     def get(self, key, signature):
         hit = self._entries.get(key)
-        if hit is None or hit[0] != signature:
+        if hit is None:
+            return None
+        if hit[0] != signature:  # stale: free it before the caller builds the new one
+            del self._entries[key]
             return None
         self._entries.move_to_end(key)
         return hit[1]
@@ -65,9 +70,12 @@ class Kept:
     def clear(self):
         self._entries.clear()
 
+    def items(self):
+        """``(key, value)`` of the kept entries, least recently used first (tests, benchmarks)."""
+        return [(key, entry[1]) for key, entry in self._entries.items()]
+
     def values(self):
-        """The kept values, least recently used first (for tests and benchmarks)."""
-        return [entry[1] for entry in self._entries.values()]
+        return [value for _, value in self.items()]
 
     def __len__(self):
         return len(self._entries)

@@ -16,7 +16,7 @@ from smooth_support import (
     topology,
     volume_gradient_bound,
 )
-from support import assert_unchanged, import_obj, new_mesh_object, snapshot
+from support import assert_unchanged, edited, import_obj, new_mesh_object, snapshot
 
 F32_EPS = 2.0**-24  # unit round-off of float32
 
@@ -250,30 +250,27 @@ def test_cancel_leaves_the_mesh_unchanged(bpy, tqlbo, smoothing):
     assert_unchanged(before, obj.data)  # ... but nothing written
 
 
-def test_the_topology_is_kept_between_runs(bpy, tqlbo, smoothing):
+def test_the_topology_is_kept_between_runs(bpy, tqlbo, addon_module):
     """A second run (a redo-panel tweak) on the same topology reuses the Smoother; a topology
     change builds a new one; results always equal a fresh tqlbo.smooth."""
     import bmesh
 
+    kept = addon_module("core.cache").smoothers
     obj = import_obj("spot_quadrangulated.obj")
     assert bpy.ops.object.tq_smooth(lambda_factor=1.0) == {'FINISHED'}
-    first = next(iter(smoothing._kept.values()))[1]
+    first = kept.values()[-1]
     p1 = positions(obj.data)
     cv, fo = topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=-5.0) == {'FINISHED'}
-    assert next(iter(smoothing._kept.values()))[1] is first
+    assert kept.values()[-1] is first
     np.testing.assert_array_equal(positions32(obj.data),
                                   tqlbo.smooth(p1, cv, fo, lambda_factor=-5.0, lambda_border=0.0).astype(np.float32))
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(obj.data)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
-    bmesh.update_edit_mesh(obj.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
+    with edited(obj) as bm:
+        bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
     p2 = positions(obj.data)
     cv, fo = topology(obj.data)
     assert bpy.ops.object.tq_smooth(lambda_factor=1.0) == {'FINISHED'}
-    assert next(iter(smoothing._kept.values()))[1] is not first
+    assert kept.values()[-1] is not first and first not in kept.values()
     np.testing.assert_array_equal(positions32(obj.data),
                                   tqlbo.smooth(p2, cv, fo, lambda_factor=1.0, lambda_border=0.0).astype(np.float32))
 

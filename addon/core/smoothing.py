@@ -18,57 +18,29 @@ Where the coordinates come from and go to (:class:`Target`)
       selection, the undo step and the rest of the edit session stay as they were.
 
 Long runs are split into steps (:class:`SmoothTask`: one iteration per step, each solved by
-one kept :class:`tqlbo.Smoother`, the volume reference of the first step passed to the next so
-the result equals one multi-iteration call; :class:`FamilyTask`: one family member per step).
+one kept :class:`tqlbo.Smoother` (``core/cache.py``), the volume reference of the first step
+passed to the next so the result equals one multi-iteration call; :class:`FamilyTask`: one
+family member per step).
 Nothing is written before the last step has succeeded (``finish``), so a cancelled or failed
 run leaves the mesh exactly as it was. A modal operator calls ``step`` from a timer; ``execute``
 and headless scripts call ``run``.
 
-Errors meant for the report area are :class:`SmoothError`; ``tqlbo`` raises ``MeshError``
-(bad mesh, naming the vertex), ``ValueError`` (bad parameter), ``SolverError`` and
-``InternalError`` — :func:`native_errors` lists them for ``except`` clauses.
+Errors meant for the report area are :class:`SmoothError`; those ``tqlbo`` raises are listed
+by ``core/native.py``'s :func:`errors`.
 """
 
-import hashlib
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import mesh_io
-
-# Parameters passed to tqlbo as they are (names follow Blender's Laplacian Smooth modifier).
-SOLVER_PARAMETERS = (
-    "lambda_factor",
-    "lambda_border",
-    "iterations",
-    "use_volume_preserve",
-    "use_normalized",
-    "use_x",
-    "use_y",
-    "use_z",
-    "update_curvature",
-)
-# Every parameter of one smoothing step (operator properties and stack modifier properties).
-PARAMETERS = SOLVER_PARAMETERS + ("laplacian", "vertex_group", "invert_vertex_group")
-
-LAPLACIAN_ITEMS = (
-    ('tqlbo', "TQLBO", "Triangle/quad Laplace-Beltrami operator: every face counts once, quads as the mean of "
-     "their two triangulations (thesis ch. 3)"),
-    ('cotan', "Cotangent", "Cotangent Laplacian of a fan triangulation of every face"),
-    ('uniform', "Uniform", "Graph (umbrella) Laplacian: every neighbour weighs the same"),
-    ('polygon', "Polygon", "Polygon Laplacian of Bunge et al. (virtual vertex per face)"),
-)
+from . import cache, mesh_io
+from .schema import PARAMETERS, SOLVER_PARAMETERS
+from .task import InputError, Task
 
 
-class SmoothError(Exception):
+class SmoothError(InputError):
     """A problem with the input, worded for the report area."""
-
-
-def native_errors(tqlbo):
-    """The exceptions ``tqlbo`` raises for bad input or failed solves (``MeshError`` is a
-    ``ValueError``)."""
-    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError)
 
 
 def params_of(owner, **overrides):
@@ -100,13 +72,11 @@ def key_points(key_block):
 
 def read_key(key_block):
     """(N, 3) float64 coordinates of a shape key."""
-    n = len(key_block.data)
-    buf = np.empty(n * 3, dtype=np.float32)
-    key_points(key_block).foreach_get("co", buf)
-    return buf.reshape(n, 3).astype(np.float64)
+    return read_key_f32(key_block).astype(np.float64)
 
 
 def read_key_f32(key_block):
+    """(N, 3) float32 coordinates of a shape key, as Blender stores them."""
     n = len(key_block.data)
     buf = np.empty(n * 3, dtype=np.float32)
     key_points(key_block).foreach_get("co", buf)
@@ -115,15 +85,7 @@ def read_key_f32(key_block):
 
 def write_key(key_block, positions):
     """Set a shape key's coordinates from (N, 3); refuses non-finite values before writing."""
-    n = len(key_block.data)
-    positions = np.asarray(positions)
-    if positions.shape != (n, 3):
-        raise ValueError(f"positions have shape {positions.shape}, shape key '{key_block.name}' needs ({n}, 3)")
-    flat = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1)
-    if not np.isfinite(flat).all():
-        bad = int(np.nonzero(~np.isfinite(flat))[0][0] // 3)
-        raise ValueError(f"refusing to write non-finite coordinates (first at vertex {bad}) to shape key "
-                         f"'{key_block.name}'")
+    flat = mesh_io.checked_float32(positions, len(key_block.data), f"shape key '{key_block.name}'")
     key_points(key_block).foreach_set("co", flat)
 
 
@@ -258,29 +220,6 @@ def write_target(target, positions):
 # --- diagnosis --------------------------------------------------------------------------------
 
 
-def edge_face_counts(mesh):
-    """(E,) number of faces using each edge."""
-    corner_edge = np.empty(len(mesh.loops), dtype=np.int32)
-    attr = mesh.attributes.get(".corner_edge")
-    if attr is not None and attr.data_type == 'INT':
-        attr.data.foreach_get("value", corner_edge)
-    else:
-        mesh.loops.foreach_get("edge_index", corner_edge)
-    return np.bincount(corner_edge, minlength=len(mesh.edges))
-
-
-def edge_vertices(mesh):
-    """(E, 2) int32 vertices of every edge (the ``.edge_verts`` attribute: 3 ms per 3M edges;
-    ``edges`` "vertices": 340 ms)."""
-    buf = np.empty(len(mesh.edges) * 2, dtype=np.int32)
-    attr = mesh.attributes.get(".edge_verts")
-    if attr is not None and attr.data_type == 'INT32_2D':
-        attr.data.foreach_get("value", buf)
-    else:
-        mesh.edges.foreach_get("vertices", buf)
-    return buf.reshape(-1, 2)
-
-
 def face_areas(positions, corner_verts, face_offsets):
     """(F,) area of the fan triangulation of every face."""
     sizes = np.diff(face_offsets)
@@ -308,12 +247,12 @@ class MeshFacts:
 
 def mesh_facts(target, with_areas=False, with_boundary=False):
     mesh = target.obj.data
-    counts = edge_face_counts(mesh)
+    counts = mesh_io.edge_face_counts(mesh)
     has_face = np.bincount(target.corner_verts, minlength=target.n) > 0
     facts = MeshFacts(int(np.count_nonzero(counts > 2)), None, int(np.count_nonzero(~has_face)), has_face)
     if with_boundary:
         boundary = np.zeros(target.n, dtype=bool)
-        boundary[edge_vertices(mesh)[counts != 2].reshape(-1)] = True
+        boundary[mesh_io.edge_vertices(mesh)[counts != 2].reshape(-1)] = True
         facts.boundary_vertices = boundary & has_face
     if with_areas:
         facts.zero_area_faces = int(np.count_nonzero(face_areas(target.positions, target.corner_verts,
@@ -365,46 +304,27 @@ def warnings_for(target, report):
 
 # --- kept topology ---------------------------------------------------------------------------
 
-# The last tqlbo.Smoother the operators built, by (object, operator kind): a redo-panel tweak or
-# a second run on the same topology skips the topology setup (pattern, edge table, Cholesky
-# analysis) — about a quarter of the time of a first run on big meshes. One entry only, so at
-# most one mesh's structure stays in memory; dropped when a file is loaded.
-_kept = {}
-
-
-def topology_signature(mesh, corner_verts, face_offsets):
-    """Counts and a hash of the connectivity: equal signatures mean the same topology."""
-    h = hashlib.blake2b(digest_size=16)
-    h.update(memoryview(np.ascontiguousarray(corner_verts)))
-    h.update(memoryview(np.ascontiguousarray(face_offsets)))
-    counts = f"{len(mesh.vertices)}v {len(mesh.edges)}e {len(mesh.polygons)}f {len(mesh.loops)}c"
-    return counts + " " + h.hexdigest()
-
 
 def kept_smoother(tqlbo, target, laplacian):
-    """A Smoother for ``target``'s topology: the kept one when the topology is unchanged."""
-    key = (target.obj.session_uid, laplacian)
-    signature = topology_signature(target.obj.data, target.corner_verts, target.face_offsets)
-    hit = _kept.get(key)
-    if hit is not None and hit[0] == signature:
-        return hit[1]
-    _kept.clear()
-    smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets, laplacian=laplacian)
-    _kept[key] = (signature, smoother)
-    return smoother
+    """A Smoother for ``target``'s topology: the kept one (``core/cache.py``) when the topology
+    is unchanged, so a redo-panel tweak or a second run skips the topology setup."""
+    return cache.smoother(tqlbo, target.obj.data, target.positions, target.corner_verts, target.face_offsets,
+                          laplacian)
 
 
 def forget_kept():
-    _kept.clear()
+    """Drop every kept Smoother (benchmarks time first runs with it)."""
+    cache.smoothers.clear()
 
 
 # --- one smoothing run, step by step ----------------------------------------------------------
 
 
-class SmoothTask:
+class SmoothTask(Task):
     """Smooth (or enhance) one :class:`Target`: ``total`` steps of one iteration each (or one
     step doing them all when the operator is not updated between iterations), then ``finish``
-    writes the result. ``positions`` always holds the float64 result so far."""
+    writes the result. ``positions`` always holds the float64 result so far (``core/task.py``
+    has the contract)."""
 
     def __init__(self, tqlbo, target, params, verb="Smoothed"):
         self.tqlbo = tqlbo
@@ -425,10 +345,6 @@ class SmoothTask:
         t0 = time.perf_counter()
         self.smoother = kept_smoother(tqlbo, target, self.params["laplacian"])
         self.seconds += time.perf_counter() - t0
-
-    @property
-    def finished(self):
-        return self.done >= self.total
 
     @property
     def status(self):
@@ -456,11 +372,10 @@ class SmoothTask:
         return self.finished
 
     def run(self):
-        while not self.finished:
-            self.step()
+        super().run()
         return self.positions
 
-    def finish(self):
+    def finish(self, context=None):
         """Write the result (all steps must be done). Returns ``(level, message)`` for the
         report area; raises :class:`SmoothError` when nothing could move (mesh untouched)."""
         assert self.finished
@@ -537,7 +452,7 @@ def remove_temporary(tmp, keep_mesh=False):
         bpy.data.meshes.remove(mesh)
 
 
-class FamilyTask:
+class FamilyTask(Task):
     """A family of shapes (thesis §3.6): optionally subdivide (Blender's Catmull-Clark), then
     one shape key per λ, each computed from the base shape with one shared
     :class:`tqlbo.Smoother`. One member per step; ``finish`` replaces the mesh by its
@@ -574,16 +489,11 @@ class FamilyTask:
             target.obj = source
             self.target = target
             self.kw = solver_kwargs(self.params)
-            self.smoother = tqlbo.Smoother(target.positions, target.corner_verts, target.face_offsets,
-                                           laplacian=self.params["laplacian"])
+            self.smoother = kept_smoother(tqlbo, target, self.params["laplacian"])
         except BaseException:
             self.cancel()
             raise
         self.seconds += time.perf_counter() - t0
-
-    @property
-    def finished(self):
-        return self.done >= self.total
 
     @property
     def status(self):
@@ -599,11 +509,7 @@ class FamilyTask:
         self.done += 1
         return self.finished
 
-    def run(self):
-        while not self.finished:
-            self.step()
-
-    def finish(self):
+    def finish(self, context=None):
         assert self.finished
         obj = self.obj
         t0 = time.perf_counter()
@@ -646,5 +552,6 @@ class FamilyTask:
         self.smoother = None
         self.members = []
         if self.tmp is not None:
+            cache.drop_mesh(self.tmp.data)  # the subdivided copy is thrown away
             remove_temporary(self.tmp)
             self.tmp = None

@@ -10,19 +10,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProp
 from bpy.types import Operator
 
 from ..core import checks
-
-# Kept here (not imported from tools/brush.py) so that registering needs no numpy.
-FALLOFF_ITEMS = (
-    ('SMOOTH', "Smooth", "1 − 3t² + 2t³: fades to zero with zero slope at the rim"),
-    ('SPHERE', "Sphere", "√(1 − t²): a spherical cap"),
-    ('ROOT', "Root", "√(1 − t)"),
-    ('SHARP', "Sharp", "(1 − t)²: concentrated at the centre"),
-    ('LINEAR', "Linear", "1 − t"),
-    ('CONSTANT', "Constant", "Full strength up to the rim (rim vertices still stay fixed)"),
-)
-
-#: Default |λ| of a dab; see docs/brush.md for the ranges.
-DEFAULT_STRENGTH = 10.0
+from ..core.schema import DEFAULT_STRENGTH, FALLOFF_ITEMS  # not tools/brush.py: registering needs no numpy
 
 
 def poll_sculpt(cls, context):
@@ -80,7 +68,7 @@ class SCULPT_OT_tq_enhance_dab(Operator):
         try:
             before = read_positions32(obj.data)
             moved, _ = apply_dab(obj, self.location, self.radius, self.strength, self.falloff, self.use_symmetry, tqlbo)
-        except (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError) as ex:
+        except native.errors(tqlbo) as ex:
             if before is not None and not np.array_equal(read_positions32(obj.data), before):
                 write_positions32(obj.data, before)
             self.report({'ERROR'}, f"Enhance dab on '{obj.name}': {ex}")
@@ -95,19 +83,4 @@ classes = (
     SCULPT_OT_tq_enhance_dab,
 )
 
-_register, _unregister = bpy.utils.register_classes_factory(classes)
-
-
-def register():
-    _register()
-
-
-def unregister():
-    import sys
-
-    worker = sys.modules.get(__package__ + ".brush")
-    if worker is not None:
-        worker.clear_cache()
-    _unregister()
-
-
+register, unregister = bpy.utils.register_classes_factory(classes)

@@ -46,7 +46,7 @@ def test_bind_records_the_rest_data_and_unbind_restores_it(bpy, run_op, cactus):
     st = obj.tq_deform
     assert st.bound and st.n_vertices == 620 and st.n_faces == 1236 and st.n_corners == 3708
     assert len(st.connectivity_hash) == 16 and st.n_anchors == len(anchors)
-    for name in ("tq_deform_rest", "tq_deform_weight", "tq_deform_handle", "tq_deform_base"):
+    for name in (".tq_deform_rest", ".tq_deform_weight", ".tq_deform_handle", ".tq_deform_base"):
         assert name in mesh.attributes, name
     handles = [h.target for h in st.handles]
     assert len(handles) == 4 and all(h.parent == obj for h in handles)
@@ -56,7 +56,7 @@ def test_bind_records_the_rest_data_and_unbind_restores_it(bpy, run_op, cactus):
     assert result == {'FINISHED'}
     np.testing.assert_array_equal(positions(mesh), rest)
     assert not st.bound and len(st.handles) == 0
-    assert not any(a.name.startswith("tq_deform_") for a in mesh.attributes)
+    assert not any("tq_deform_" in a.name for a in mesh.attributes)
     assert not any(o.name.startswith("cactus.handle") for o in bpy.data.objects)
 
 
@@ -78,7 +78,7 @@ def test_handles_pose_the_mesh_live(bpy, tqlbo, cactus):
     right.rotation_euler.z = -0.8
     bpy.context.view_layer.update()
     k = [h.target for h in obj.tq_deform.handles].index(right)
-    group = [i for i in anchors.tolist() if mesh.attributes["tq_deform_handle"].data[i].value == k]
+    group = [i for i in anchors.tolist() if mesh.attributes[".tq_deform_handle"].data[i].value == k]
     c, s = np.cos(-0.8), np.sin(-0.8)
     rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     np.testing.assert_allclose(positions(mesh)[group], (rest[group] + [0, 0, 0.25] - centre) @ rz.T + centre, atol=F32)
@@ -196,7 +196,7 @@ def test_the_binding_survives_save_and_reload(bpy, tqlbo, cactus, tmp_path):
     weights = np.zeros(len(rest))
     weights[anchors] = 1
     np.testing.assert_allclose(posed, reference(tqlbo, rest, obj.data, weights, posed[anchors]), atol=1e-5)
-    moved_group = [i for i in anchors.tolist() if obj.data.attributes["tq_deform_handle"].data[i].value == 1]
+    moved_group = [i for i in anchors.tolist() if obj.data.attributes[".tq_deform_handle"].data[i].value == 1]
     np.testing.assert_allclose(posed[moved_group] - rest[moved_group], [[0, 0.2, 0]] * len(moved_group), atol=F32)
     os.remove(path)
 
@@ -267,7 +267,7 @@ def test_errors_leave_the_object_unchanged(bpy, run_op):
     with pytest.raises(RuntimeError, match="Not available in Edit Mode"):
         bpy.ops.object.tq_deform_bind(vertex_group="a")
     bpy.ops.object.mode_set(mode='OBJECT')
-    assert not two.tq_deform.bound and "tq_deform_rest" not in two.data.attributes
+    assert not two.tq_deform.bound and ".tq_deform_rest" not in two.data.attributes
 
 
 def test_undo_keeps_bindings_consistent(bpy, cactus):
@@ -287,4 +287,4 @@ def test_undo_keeps_bindings_consistent(bpy, cactus):
     np.testing.assert_allclose(positions(obj.data), rest, atol=F32)
     bpy.ops.ed.undo()  # before the bind
     obj = bpy.data.objects["cactus"]
-    assert not obj.tq_deform.bound and "tq_deform_rest" not in obj.data.attributes
+    assert not obj.tq_deform.bound and ".tq_deform_rest" not in obj.data.attributes

@@ -1,125 +1,103 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Application handlers that keep bound meshes posed (see ``session`` for the design).
+"""Laplacian Deform as a client of ``core.frame_eval`` (which owns the application handlers and
+decides when data may be written; see its module docstring for the contract).
 
-* ``depsgraph_update_post`` — after any change: re-solve objects in Edit Mode whose anchors
-  moved, and objects in Object Mode whose handles moved (live: one warm-started solve);
-* ``frame_change_post`` — the same for animated handles (keyframes, bone parents);
-* a ``bpy.app.timers`` callback — the full-accuracy "settle" re-solve once updates stop;
-* ``load_post`` — forget cached bindings (rebuilt from the file's rest data on first use);
-* ``undo_post`` / ``redo_post`` — forget the last poses (the mesh may have changed).
+* ``update`` (``depsgraph_update_post``, never during a render) — objects in Edit Mode whose
+  anchors moved, and objects in Object Mode whose handles moved. In an interactive session with
+  *Live Solve: Fast* this is the drag preview (one warm-started solve) and the idle "settle"
+  timer replaces it by the exact pose; everywhere else (``blender -b``, scripts) the exact pose.
+* ``frame`` (``frame_change_post``: playback, ``frame_set``, each frame of a render, a bake) —
+  handle-driven objects, always the exact pose (all iterations from the rest shape), so a frame
+  does not depend on the frames evaluated before it. During a render only when ``ctx.may_write``.
+* ``reset`` — after loading a file forget the cached bindings (rebuilt from the file's rest data
+  on first use); after undo/redo and after a render forget the last poses.
 
 Handlers never raise: a failure becomes the object's ``tq_deform.status`` (shown in the panel)
-and that object is skipped until its input changes again.
+and that object is skipped until its input changes again. Objects are visited in name order.
 """
 
 import bpy
-from bpy.app.handlers import persistent
 
-_busy = False
-_bound_names = None  # names of bound objects; None = rescan bpy.data.objects
+from ..core import frame_eval
+
+CLIENT = "tq_deform"
 
 
 def mark_dirty():
-    """Rescan for bound objects on the next update (after bind/unbind/load/undo)."""
-    global _bound_names
-    _bound_names = None
+    """Kept for the operators: bound objects are found by a scan on every event."""
 
 
 def _bound_objects():
-    global _bound_names
-    if _bound_names is None:
-        _bound_names = {ob.name_full for ob in bpy.data.objects if ob.type == 'MESH' and ob.tq_deform.bound}
-    objs = []
-    for name in list(_bound_names):
-        ob = bpy.data.objects.get(name)
-        if ob is None or not ob.tq_deform.bound:
-            _bound_names.discard(name)
-            continue
-        objs.append(ob)
+    objs = [ob for ob in bpy.data.objects if ob.type == 'MESH' and ob.tq_deform.bound]
+    objs.sort(key=lambda ob: ob.name_full)
     return objs
 
 
-def _run(depsgraph, handles_only=False):
-    global _busy
-    if _busy:
-        return
-    objs = _bound_objects()
-    if not objs:
-        return
-    _busy = True
-    try:
-        from . import session
-
-        for ob in objs:
-            if not ob.tq_deform.live:
-                continue
-            if handles_only and (ob.mode != 'OBJECT' or len(ob.tq_deform.handles) == 0):
-                continue
-            if ob.mode == 'OBJECT' and len(ob.tq_deform.handles) == 0 and session.mode_of(ob) != 'EDIT':
-                continue  # nothing drives it live in Object Mode
-            try:
-                if session.update(ob, depsgraph, live=True) is not None:
-                    _schedule_settle()
-            except session.DeformError as ex:
-                session.set_error(ob, str(ex))
-            except Exception as ex:  # never let a handler take the UI down
-                session.set_error(ob, f"Laplacian Deform failed: {type(ex).__name__}: {ex}")
-    finally:
-        _busy = False
-
-
-@persistent
-def on_depsgraph_update(scene, depsgraph):
-    _run(depsgraph)
-
-
-@persistent
-def on_frame_change(scene, depsgraph):
-    _run(depsgraph, handles_only=True)
-
-
-@persistent
-def on_load(_file):
+def _pose_all(depsgraph, ctx):
     from . import session
 
-    session.forget_all()
-    mark_dirty()
+    preview = ctx.preview
+    for ob in _bound_objects():
+        st = ob.tq_deform
+        if not st.live:
+            continue
+        frame = ctx.event == 'FRAME'
+        if frame and (ob.mode != 'OBJECT' or len(st.handles) == 0):
+            continue
+        if not frame and ob.mode == 'OBJECT' and len(st.handles) == 0 and session.mode_of(ob) != 'EDIT':
+            continue  # nothing drives it live in Object Mode
+        if not ctx.may_write:
+            session.set_note(ob, f"Not posed during the render: {ctx.reason}")
+            continue
+        try:
+            if session.update(ob, depsgraph, live=preview) is not None and preview:
+                _schedule_settle()
+        except session.DeformError as ex:
+            session.set_error(ob, str(ex))
+        except Exception as ex:  # never let a handler take the UI down
+            session.set_error(ob, f"Laplacian Deform failed: {type(ex).__name__}: {ex}")
 
 
-@persistent
-def on_undo(*_args):
+def on_update(scene, depsgraph, ctx):
+    _pose_all(depsgraph, ctx)
+
+
+def on_frame(scene, depsgraph, ctx):
+    _pose_all(depsgraph, ctx)
+
+
+def on_reset(kind):
     from . import session
 
-    session.invalidate_poses()
-    mark_dirty()
+    if kind == 'LOAD':
+        session.forget_all()
+    else:
+        session.invalidate_poses()
 
 
 def _settle_timer():
-    global _busy
     from . import session
 
+    if frame_eval.rendering():
+        return 0.5
     delay = None
-    _busy = True
-    try:
-        import time
+    import time
 
-        now = time.monotonic()
-        for ob in _bound_objects():
-            s = session.cached(ob)
-            if s is None or not s.settle_pending:
-                continue
-            wait = s.last_update + session.SETTLE_DELAY - now
-            if wait > 0:
-                delay = wait if delay is None else min(delay, wait)
-                continue
-            try:
-                session.settle(ob)
-            except session.DeformError as ex:
-                session.set_error(ob, str(ex))
-            except Exception as ex:
-                session.set_error(ob, f"Laplacian Deform failed: {type(ex).__name__}: {ex}")
-    finally:
-        _busy = False
+    now = time.monotonic()
+    for ob in _bound_objects():
+        s = session.cached(ob)
+        if s is None or not s.settle_pending:
+            continue
+        wait = s.last_update + session.SETTLE_DELAY - now
+        if wait > 0:
+            delay = wait if delay is None else min(delay, wait)
+            continue
+        try:
+            session.settle(ob)
+        except session.DeformError as ex:
+            session.set_error(ob, str(ex))
+        except Exception as ex:
+            session.set_error(ob, f"Laplacian Deform failed: {type(ex).__name__}: {ex}")
     return delay  # None stops the timer
 
 
@@ -128,25 +106,11 @@ def _schedule_settle():
         bpy.app.timers.register(_settle_timer, first_interval=0.35)
 
 
-_HOOKS = (
-    (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
-    (bpy.app.handlers.frame_change_post, on_frame_change),
-    (bpy.app.handlers.load_post, on_load),
-    (bpy.app.handlers.undo_post, on_undo),
-    (bpy.app.handlers.redo_post, on_undo),
-)
-
-
 def register():
-    for hooks, fn in _HOOKS:
-        if fn not in hooks:
-            hooks.append(fn)
-    mark_dirty()
+    frame_eval.add_client(CLIENT, update=on_update, frame=on_frame, reset=on_reset)
 
 
 def unregister():
-    for hooks, fn in _HOOKS:
-        if fn in hooks:
-            hooks.remove(fn)
+    frame_eval.remove_client(CLIENT)
     if bpy.app.timers.is_registered(_settle_timer):
         bpy.app.timers.unregister(_settle_timer)

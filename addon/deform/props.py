@@ -52,9 +52,11 @@ class TQDeformSettings(PropertyGroup):
         description="Follow moved anchors and handles as they move (off: only with Update Pose)")
     live_solve: EnumProperty(
         name="Live Solve", default='FAST',
-        items=(('FAST', "Fast", "One solve per update, started from the previous pose; the full iterations once "
-                "the motion stops"),
-               ('FULL', "Full", "All iterations from scratch on every update (slower, independent of the history)")))
+        items=(('FAST', "Fast", "While you drag in the viewport: one solve per update, started from the previous "
+                "pose, and the exact pose once the motion stops. Frames, renders, bakes and scripts always get the "
+                "exact pose"),
+               ('FULL', "Full", "The exact pose (all iterations from the rest shape) on every update, also while "
+                "dragging (slower)")))
 
     # Bind record (written by Bind, read when the binding is rebuilt after loading a file).
     bound: BoolProperty(name="Bound", default=False, options={'HIDDEN'})
@@ -64,6 +66,16 @@ class TQDeformSettings(PropertyGroup):
     connectivity_hash: StringProperty(options={'HIDDEN'}, description="64-bit hash of the faces at bind (hex)")
     n_anchors: IntProperty(options={'HIDDEN'})
     handles: CollectionProperty(type=TQDeformHandle)
+    bind_id: StringProperty(options={'HIDDEN'}, description="Identity of the bind (a random hex id)")
+
+    # On a handle empty: the bound object it drives (a pointer: survives renames; a duplicated
+    # mesh object whose handles point to another owner is a copy, not a binding).
+    handle_owner: PointerProperty(type=bpy.types.Object, name="Handle Of", options={'HIDDEN'})
+
+    # Bake for farms (object.tq_deform_bake_range): the point cache and its frames.
+    bake_path: StringProperty(name="Baked Cache", subtype='FILE_PATH', options={'HIDDEN'})
+    bake_start: IntProperty(options={'HIDDEN'})
+    bake_end: IntProperty(options={'HIDDEN'})
 
     # Last outcome of a live update, shown in the panel (handlers cannot report).
     status: StringProperty(name="Status", options={'SKIP_SAVE'})

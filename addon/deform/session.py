@@ -36,18 +36,23 @@ run in the middle of a transform. A mismatch stops the session with a message na
 changed; nothing is written.
 """
 
+import os
+import struct
 import time
 import uuid
 
 import numpy as np
 
-from ..core import checks, mesh_io, native
+from ..core import checks, frame_eval, mesh_io, native
 
-ATTR_REST = "tq_deform_rest"
-ATTR_WEIGHT = "tq_deform_weight"
-ATTR_HANDLE = "tq_deform_handle"
-ATTR_BASE = "tq_deform_base"
+# Internal attributes: a leading dot hides them from the UI's attribute lists (Blender's
+# convention for internal data such as ``.select_vert``); files made before read the old names.
+ATTR_REST = ".tq_deform_rest"
+ATTR_WEIGHT = ".tq_deform_weight"
+ATTR_HANDLE = ".tq_deform_handle"
+ATTR_BASE = ".tq_deform_base"
 ATTRIBUTES = (ATTR_REST, ATTR_WEIGHT, ATTR_HANDLE, ATTR_BASE)
+LEGACY_ATTRIBUTES = {name: name[1:] for name in ATTRIBUTES}
 
 #: Seconds without a new update after which a live session re-solves with full iterations.
 SETTLE_DELAY = 0.3
@@ -55,8 +60,13 @@ SETTLE_DELAY = 0.3
 DRAG_GAP = 0.5
 #: At most this many handles are created (one per connected anchor group).
 MAX_HANDLES = 32
-#: Custom property marking our handle empties (value: the deformed object's name).
+#: Legacy custom property marking handle empties by the deformed object's *name* (read only;
+#: now ``Object.tq_deform.handle_owner``, a pointer that survives renames).
 HANDLE_MARK = "tq_deform_handle_of"
+#: Legacy custom property holding the bind id (now ``Object.tq_deform.bind_id``).
+BIND_ID_KEY = "tq_deform_bind_id"
+#: Name of the Mesh Cache modifier that plays a baked range (object.tq_deform_bake_range).
+CACHE_MODIFIER = "TQ Deform Cache"
 
 
 class DeformError(Exception):
@@ -67,6 +77,8 @@ class Session:
     """The in-memory side of a bound object."""
 
     def __init__(self, binding, bind_id, weights, handle_of, base):
+        self.cold = True  # the last solution is the deterministic (cold, full-iteration) one
+        self.note = ""  # in-memory message for the panel (e.g. a render skipped a write)
         self.binding = binding
         self.bind_id = bind_id
         self.anchors = np.asarray(binding.anchors, dtype=np.int64)
@@ -94,8 +106,29 @@ _sessions = {}
 # --- attributes and records -------------------------------------------------------------------
 
 
-def _read_attr(mesh, name, kind):
+def _key(obj):
+    """Cache key of an object's session: ``session_uid`` is unique in a Blender session and
+    survives renames (a name would not; a duplicate gets its own)."""
+    return obj.session_uid
+
+
+def _get_attr(mesh, name):
     attr = mesh.attributes.get(name)
+    if attr is None:
+        attr = mesh.attributes.get(LEGACY_ATTRIBUTES.get(name, name))
+    return attr
+
+
+def migrate_attributes(mesh):
+    """Rename attributes of files made before the leading-dot names (not during renders)."""
+    for name, old in LEGACY_ATTRIBUTES.items():
+        attr = mesh.attributes.get(old)
+        if attr is not None and mesh.attributes.get(name) is None:
+            attr.name = name
+
+
+def _read_attr(mesh, name, kind):
+    attr = _get_attr(mesh, name)
     if attr is None:
         raise DeformError(f"Mesh '{mesh.name}' lost the attribute '{name}' of its Laplacian Deform binding: bind again")
     n = len(mesh.vertices)
@@ -115,6 +148,10 @@ def _write_attr(mesh, name, kind, values):
         attr = None
     if attr is None:
         attr = mesh.attributes.new(name, kind, 'POINT')
+    legacy = mesh.attributes.get(LEGACY_ATTRIBUTES.get(name, name))
+    if legacy is not None and legacy.name != name:
+        mesh.attributes.remove(legacy)
+        attr = mesh.attributes[name]
     if kind == 'FLOAT_VECTOR':
         attr.data.foreach_set("vector", np.ascontiguousarray(values, dtype=np.float32).reshape(-1))
     elif kind == 'FLOAT':
@@ -124,10 +161,60 @@ def _write_attr(mesh, name, kind, values):
 
 
 def _remove_attrs(mesh):
-    for name in ATTRIBUTES:
+    for name in ATTRIBUTES + tuple(LEGACY_ATTRIBUTES.values()):
         attr = mesh.attributes.get(name)
         if attr is not None:
             mesh.attributes.remove(attr)
+
+
+def bind_id(obj):
+    return obj.tq_deform.bind_id or obj.get(BIND_ID_KEY)
+
+
+def handle_owner(empty):
+    """The bound object a handle empty belongs to (pointer, or the legacy name mark), or None."""
+    owner = empty.tq_deform.handle_owner
+    if owner is not None:
+        return owner
+    name = empty.get(HANDLE_MARK)
+    if isinstance(name, str):
+        import bpy
+
+        return bpy.data.objects.get(name)
+    return None
+
+
+def _claims(obj):
+    """True when ``obj``'s handles are its own (a duplicated object's handles point elsewhere)."""
+    for h in obj.tq_deform.handles:
+        if h.target is not None and handle_owner(h.target) is not obj:
+            return False
+    return True
+
+
+def ownership_problem(obj):
+    """Why ``obj`` must not pose its mesh although it is bound (a copy, or a shared mesh), or
+    ``None``. The rule does not depend on any iteration order: a duplicate whose handles belong to
+    another object is a copy; a mesh claimed by several bound objects is posed by none."""
+    st = obj.tq_deform
+    for h in st.handles:
+        owner = None if h.target is None else handle_owner(h.target)
+        if h.target is not None and owner is not obj:
+            of = f"'{owner.name}'" if owner is not None else "no object"
+            return (f"Object '{obj.name}' is a copy of a Laplacian Deform binding (its handles belong to {of}): "
+                    "not posed; Bind it again to pose this object on its own, or Unbind it")
+    mesh = obj.data
+    if mesh.users > 1:
+        import bpy
+
+        claimants = sorted(o.name for o in bpy.data.objects
+                           if o.data == mesh and o.tq_deform.bound and _claims(o))
+        if len(claimants) > 1:
+            names = ", ".join(f"'{n}'" for n in claimants)
+            return (f"Mesh '{mesh.name}' is bound in {len(claimants)} objects ({names}; a linked duplicate?): "
+                    "none is posed; make the duplicate single-user (Object > Relations > Make Single User) "
+                    "and bind it, or Unbind it")
+    return None
 
 
 def _options(settings):
@@ -243,23 +330,27 @@ def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard'
     st.handles.clear()
     for k, members in enumerate(groups):
         _make_handle(obj, k, positions[members])
-    bind_id = uuid.uuid4().hex
-    obj[BIND_ID_KEY] = bind_id
+    new_id = uuid.uuid4().hex
+    st.bind_id = new_id
+    if BIND_ID_KEY in obj:
+        del obj[BIND_ID_KEY]
+    st.bake_path = ""
     st.bound = True
-    session = Session(binding, bind_id, weights, handle_of, positions)
+    session = Session(binding, new_id, weights, handle_of, positions)
     session.mode = obj.mode
     session.last = positions
     transforms = _handle_transforms(obj, None)
     if transforms is not None:
-        session.key = transforms.tobytes()  # the rest pose: nothing to solve until a handle moves
-    _sessions[obj.name_full] = session
+        session.key = _pose_key(st, transforms)  # the rest pose: nothing to solve until a handle moves
+    _sessions[_key(obj)] = session
+    # Renders write the pose from frame_change_post: Blender's rule for that is a locked
+    # interface (see core/frame_eval.py); turn it on for the scenes showing the object.
+    locked = [sc.name for sc in obj.users_scene if frame_eval.ensure_render_lock(sc)]
+    lock_note = f"; Render > Lock Interface turned on in {', '.join(locked)}" if locked else ""
     info = binding.info
     _set_status(obj, f"Bound: {n_anchor} anchors, {info['unknowns']} unknowns ({info['method']})")
     return (f"Bound '{obj.name}': {len(positions)} vertices, {n_anchor} anchors from '{vertex_group}'{handle_note}, "
-            f"factored in {seconds:.2f} s ({info['method']}, {info['factor_nnz']} factor entries)")
-
-
-BIND_ID_KEY = "tq_deform_bind_id"
+            f"factored in {seconds:.2f} s ({info['method']}, {info['factor_nnz']} factor entries){lock_note}")
 
 
 def _make_handle(obj, k, points):
@@ -271,7 +362,7 @@ def _make_handle(obj, k, points):
     empty = bpy.data.objects.new(f"{obj.name}.handle.{k:02d}", None)
     empty.empty_display_type = 'SPHERE'
     empty.empty_display_size = max(radius * 1.2, 1e-3)
-    empty[HANDLE_MARK] = obj.name
+    empty.tq_deform.handle_owner = obj
     for coll in obj.users_collection:
         coll.objects.link(empty)
     empty.parent = obj
@@ -324,22 +415,28 @@ def unbind(obj, restore=True, delete_handles=True):
 
     mesh = obj.data
     st = obj.tq_deform
-    if restore and st.bound and obj.mode == 'OBJECT' and mesh.attributes.get(ATTR_REST) is not None:
-        rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
-        if len(rest) == len(mesh.vertices):
-            mesh_io.write_positions(mesh, rest)
-    if delete_handles:
-        for h in st.handles:
-            empty = h.target
-            if empty is not None and empty.get(HANDLE_MARK) == obj.name:
-                bpy.data.objects.remove(empty, do_unlink=True)
+    # A copy (duplicate) only drops its own record: the mesh data and the handles belong to the
+    # object it was copied from, which stays bound.
+    copy = st.bound and (not _claims(obj) or any(
+        o is not obj and o.data == mesh and o.tq_deform.bound and _claims(o) for o in bpy.data.objects))
+    if not copy:
+        if restore and st.bound and obj.mode == 'OBJECT' and _get_attr(mesh, ATTR_REST) is not None:
+            rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
+            if len(rest) == len(mesh.vertices):
+                mesh_io.write_positions(mesh, rest)
+        if delete_handles:
+            for h in st.handles:
+                empty = h.target
+                if empty is not None and handle_owner(empty) is obj:
+                    bpy.data.objects.remove(empty, do_unlink=True)
+        _remove_attrs(mesh)
     st.handles.clear()
-    _remove_attrs(mesh)
     if BIND_ID_KEY in obj:
         del obj[BIND_ID_KEY]
+    st.bind_id = ""
     st.bound = False
     st.connectivity_hash = ""
-    _sessions.pop(obj.name_full, None)
+    _sessions.pop(_key(obj), None)
     _set_status(obj, "")
 
 
@@ -378,9 +475,9 @@ def session(obj):
     st = obj.tq_deform
     if not st.bound:
         raise DeformError(f"Object '{obj.name}' is not bound")
-    s = _sessions.get(obj.name_full)
-    bind_id = obj.get(BIND_ID_KEY)
-    if s is not None and s.bind_id == bind_id:
+    s = _sessions.get(_key(obj))
+    bid = bind_id(obj)
+    if s is not None and s.bind_id == bid and s.binding.n_vertices == len(obj.data.vertices):
         return s
     if obj.mode == 'EDIT':
         raise DeformError("Leave Edit Mode once to rebuild the Laplacian Deform binding of this file")
@@ -389,6 +486,9 @@ def session(obj):
     positions, corner_verts, face_offsets = mesh_io.read_mesh(mesh)
     if (m := topology_message(st, len(positions), len(face_offsets) - 1, len(corner_verts))) is not None:
         raise DeformError(m)
+    if not frame_eval.rendering():
+        migrate_attributes(mesh)
+        _migrate_handles(obj)
     rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
     weights = _read_attr(mesh, ATTR_WEIGHT, 'FLOAT')
     handle_of = _read_attr(mesh, ATTR_HANDLE, 'INT')
@@ -400,11 +500,26 @@ def session(obj):
     if (m := topology_message(st, len(positions), len(face_offsets) - 1, len(corner_verts),
                               _hex(binding.connectivity_hash))) is not None:
         raise DeformError(m)
-    s = Session(binding, bind_id, weights, handle_of, base)
+    s = Session(binding, bid, weights, handle_of, base)
     s.mode = obj.mode
     s.last = positions  # the mesh as saved is the last pose
-    _sessions[obj.name_full] = s
+    s.cold = False  # ... but not known to be this file's exact pose: the next update solves it
+    _sessions[_key(obj)] = s
     return s
+
+
+def _migrate_handles(obj):
+    """Files made before the pointer: the name mark becomes ``handle_owner``; the bind id moves
+    from a custom property into the settings."""
+    st = obj.tq_deform
+    if not st.bind_id and isinstance(obj.get(BIND_ID_KEY), str):
+        st.bind_id = obj[BIND_ID_KEY]
+        del obj[BIND_ID_KEY]
+    for h in st.handles:
+        t = h.target
+        if t is not None and t.tq_deform.handle_owner is None and t.get(HANDLE_MARK) == obj.name:
+            t.tq_deform.handle_owner = obj
+            del t[HANDLE_MARK]
 
 
 def forget_all():
@@ -417,6 +532,7 @@ def invalidate_poses():
     for s in _sessions.values():
         s.key = None
         s.last = None
+        s.cold = False
 
 
 def pending_settle():
@@ -467,10 +583,17 @@ def _handle_transforms(obj, depsgraph):
     out = np.empty((len(st.handles), 4, 4))
     for k, h in enumerate(st.handles):
         if h.target is None:
-            out[k] = np.eye(4)
-            continue
+            s = _sessions.get(_key(obj))
+            n = int(np.count_nonzero(s.handle_of == k)) if s is not None else 0
+            raise DeformError(
+                f"Handle {k} of '{obj.name}' was deleted: its {n} anchors have no target any more, so the pose "
+                "is left as it was (nothing written); undo the deletion, or Unbind and Bind again")
         target = h.target.evaluated_get(depsgraph) if depsgraph is not None else h.target
         now = inv @ np.array(target.matrix_world, dtype=np.float64)
+        if not np.isfinite(now).all():
+            raise DeformError(
+                f"Handle '{h.target.name}' of '{obj.name}' has a non-finite transform (NaN or infinity, from a "
+                "driver or keyframe?): the pose is left as it was (nothing written)")
         out[k] = now @ np.linalg.inv(_matrix(h.rest_matrix))
     # Matrices are stored in float32: a handle that did not move comes back as the identity
     # only to ~1e-7. Snap that noise, so an untouched handle leaves its anchors bit-exact.
@@ -482,7 +605,12 @@ def _handle_transforms(obj, depsgraph):
 
 
 def _extent(obj):
-    return max(max(obj.dimensions) / max(*obj.scale, 1e-30), 1e-30)
+    """The object's size in its own (unscaled) space; a negative scale mirrors, it does not shrink."""
+    return max(max(obj.dimensions) / max(*(abs(c) for c in obj.scale), 1e-30), 1e-30)
+
+
+def _pose_key(st, transforms):
+    return transforms.tobytes() + st.iterations.to_bytes(2, "little")
 
 
 def _handle_targets(s, transforms):
@@ -517,14 +645,31 @@ def rebase_handles(obj, depsgraph=None):
 
 def update(obj, depsgraph=None, *, live=False, force=False):
     """Re-solve the pose of a bound object from its anchors (Edit Mode) or handles (Object Mode)
-    and write it. ``live``: one solve warm-started from the previous pose (a settle re-solve
-    follows when idle). Returns the milliseconds spent solving, or ``None`` when nothing had to
-    be done. Raises :class:`DeformError`; nothing is written then."""
+    and write it. By default the deterministic pose: all iterations from the rest shape, so the
+    result depends only on the current anchor targets. ``live`` (only for an interactive drag,
+    see ``core/frame_eval``): in *Fast* mode one solve warm-started from the previous pose, and
+    the settle timer replaces it by the deterministic pose. Returns the milliseconds spent
+    solving, or ``None`` when nothing had to be done. Raises :class:`DeformError`; nothing is
+    written then."""
     return _update(obj, depsgraph, 'live' if live else 'full', force)
+
+
+def posing_problem(obj):
+    """Why a bound object cannot be posed now (checked before every solve), or ``None``."""
+    if (m := ownership_problem(obj)) is not None:
+        return m
+    mesh = obj.data
+    if mesh.shape_keys is not None:
+        return (f"Mesh '{mesh.name}' got {len(mesh.shape_keys.key_blocks)} shape keys after Bind: they hide the pose "
+                "Laplacian Deform writes, so nothing is posed; remove them (Bake Pose makes a shape key when you "
+                "are done)")
+    return None
 
 
 def _update(obj, depsgraph, how, force):
     st = obj.tq_deform
+    if (m := posing_problem(obj)) is not None:
+        raise DeformError(m)
     s = session(obj)
     now = time.monotonic()
     if obj.mode == 'EDIT':
@@ -538,9 +683,10 @@ def _update(obj, depsgraph, how, force):
             rebase_handles(obj, depsgraph)
     transforms = _handle_transforms(obj, depsgraph)
     mesh = obj.data
+    fresh = s.cold or how == 'live'  # a preview must be replaced by the exact pose on frames and renders
     if transforms is not None:
-        key = transforms.tobytes()
-        if key == s.key and not force:
+        key = _pose_key(st, transforms)
+        if key == s.key and fresh and not force:
             return None
         targets = _handle_targets(s, transforms)
         current = None
@@ -548,8 +694,12 @@ def _update(obj, depsgraph, how, force):
         # No handles: the anchors as they are in the mesh (moved by a script, say).
         current = mesh_io.read_positions(mesh)
         targets = current[s.anchors]
-        key = targets.tobytes()
-        if key == s.key and not force:
+        if not np.isfinite(targets).all():
+            bad = int(s.anchors[np.flatnonzero(~np.isfinite(targets).all(axis=1))[0]])
+            raise DeformError(f"Mesh '{mesh.name}': anchor vertex {bad} has a non-finite position (NaN or infinity): "
+                              "the pose is left as it was (nothing written)")
+        key = _pose_key(st, targets)
+        if key == s.key and fresh and not force:
             return None
     _check_object_topology(obj, s)
     iterations, guess = _plan(st, s, how)
@@ -563,20 +713,17 @@ def _update(obj, depsgraph, how, force):
         x_write = x
     mesh_io.write_positions(mesh, x_write)
     t2 = time.perf_counter()
-    _finish(obj, s, key, x, now, how, t1 - t0, t2 - t1, iterations)
+    _finish(obj, s, key, x, now, how, t1 - t0, t2 - t1, iterations, guess)
     return (t1 - t0) * 1e3
 
 
 def _plan(st, s, how):
-    """Iterations and warm start. ``live``: one solve from the previous pose (while dragging);
-    ``settle``: the full count from the previous pose; ``full``: the full count from scratch
-    (deterministic: the result does not depend on the history)."""
-    if how == 'live' and st.live_solve == 'FULL':
-        return st.iterations, None
-    if how == 'live' and s.last is not None:
+    """Iterations and warm start. ``live`` in *Fast* mode: one solve from the previous pose (the
+    interactive drag preview); everything else — *Full* mode, frames, renders, bakes, Update Pose,
+    the settle after a drag — the full count from the rest shape (deterministic: the result
+    depends only on the targets and the bind)."""
+    if how == 'live' and st.live_solve == 'FAST' and s.last is not None:
         return 0, s.last
-    if how == 'settle' and s.last is not None:
-        return st.iterations, s.last
     return st.iterations, None
 
 
@@ -588,11 +735,13 @@ def _solve(s, targets, iterations, guess):
         raise DeformError(f"Laplacian Deform: {ex}") from ex
 
 
-def _finish(obj, s, key, x, now, how, solve_s, write_s, iterations):
+def _finish(obj, s, key, x, now, how, solve_s, write_s, iterations, guess):
     s.key = key
     s.last = x
+    s.cold = guess is None
+    s.note = ""
     s.last_update = now
-    s.settle_pending = how == 'live' and iterations < obj.tq_deform.iterations
+    s.settle_pending = not s.cold
     s.timings = {"solve_ms": solve_s * 1e3, "write_ms": write_s * 1e3, "iterations": iterations, "how": how}
     _set_status(obj, f"Posed: solve {solve_s * 1e3:.0f} ms, write {write_s * 1e3:.0f} ms"
                      f"{' (live)' if s.settle_pending else ''}")
@@ -614,8 +763,12 @@ def _update_edit(obj, s, now, how, force):
     anchor_verts, free_verts = _edit_verts(s, bm)
     targets = np.fromiter((c for v in anchor_verts for c in v.co), dtype=np.float64, count=3 * len(anchor_verts))
     targets = targets.reshape(-1, 3)
-    key = targets.tobytes()
-    if key == s.key and not force:
+    if not np.isfinite(targets).all():
+        bad = s.anchor_list[int(np.flatnonzero(~np.isfinite(targets).all(axis=1))[0])]
+        raise DeformError(f"Mesh '{mesh.name}': anchor vertex {bad} has a non-finite position (NaN or infinity): "
+                          "the pose is left as it was (nothing written)")
+    key = _pose_key(st, targets)
+    if key == s.key and (s.cold or how == 'live') and not force:
         return None
     if s.edit_verified == 0.0 or now - s.last_update > DRAG_GAP:
         _check_edit_topology(obj, s, bm)
@@ -631,7 +784,7 @@ def _update_edit(obj, s, now, how, force):
         v.co = (a, b, c)
     bmesh.update_edit_mesh(mesh, loop_triangles=True, destructive=False)
     t2 = time.perf_counter()
-    _finish(obj, s, key, x, now, how, t1 - t0, t2 - t1, iterations)
+    _finish(obj, s, key, x, now, how, t1 - t0, t2 - t1, iterations, guess)
     return (t1 - t0) * 1e3
 
 
@@ -654,8 +807,9 @@ def _edit_verts(s, bm):
 
 
 def settle(obj):
-    """Full-accuracy re-solve after a live drag (called by the idle timer)."""
-    s = _sessions.get(obj.name_full)
+    """Replace a drag preview by the deterministic pose (called by the idle timer, and by
+    anything that needs the exact pose now): the same cold solve a frame change does."""
+    s = _sessions.get(_key(obj))
     if s is None or not s.settle_pending:
         return None
     s.settle_pending = False
@@ -664,12 +818,31 @@ def settle(obj):
 
 def cached(obj):
     """The cached session of ``obj`` (no rebuild), or ``None``."""
-    return _sessions.get(obj.name_full)
+    return _sessions.get(_key(obj))
+
+
+def last_solution(obj):
+    """(float64 (N, 3) positions of the last solve, True if it was the deterministic one), or
+    ``None``: what the mesh holds in float32."""
+    s = _sessions.get(_key(obj))
+    return None if s is None or s.last is None else (s.last.copy(), s.cold)
+
+
+def note(obj):
+    s = _sessions.get(_key(obj))
+    return "" if s is None else s.note
+
+
+def set_note(obj, text):
+    """An in-memory message for the panel (no data write: used while a render runs)."""
+    s = _sessions.get(_key(obj))
+    if s is not None:
+        s.note = text
 
 
 def mode_of(obj):
     """The mode the session last saw the object in (None without a session)."""
-    s = _sessions.get(obj.name_full)
+    s = _sessions.get(_key(obj))
     return None if s is None else s.mode
 
 
@@ -678,5 +851,86 @@ def set_error(obj, message):
 
 
 def timings(obj):
-    s = _sessions.get(obj.name_full)
+    s = _sessions.get(_key(obj))
     return {} if s is None else dict(s.timings)
+
+
+# --- bake a frame range for farms ------------------------------------------------------------
+
+
+def write_pc2(path, frames, start):
+    """Write (F, N, 3) float32 positions as a PC2 point cache (little-endian header
+    ``POINTCACHE2\\0``, version 1, points, start frame, sample rate 1, samples; then the samples).
+    Written to a temporary file and moved into place, so a failed write leaves no half file."""
+    frames = np.ascontiguousarray(frames, dtype='<f4')
+    header = struct.pack("<12siiffi", b"POINTCACHE2\0", 1, frames.shape[1], float(start), 1.0, frames.shape[0])
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as f:
+        f.write(header)
+        f.write(frames.tobytes())
+    os.replace(tmp, path)
+
+
+def bake_range(obj, scene, start, end, filepath):
+    """Bake the exact pose of every frame in ``start..end`` to a PC2 file played by a *Mesh Cache*
+    modifier (first in the stack, no interpolation: each frame shows its own float32 positions),
+    then turn *Live* off: a farm renders the file without the add-on. Returns an info line.
+    Raises :class:`DeformError` with nothing changed (no file, no modifier) when a frame fails."""
+    import bpy
+
+    st = obj.tq_deform
+    if not st.bound:
+        raise DeformError(f"Object '{obj.name}' is not bound")
+    if obj.mode != 'OBJECT':
+        raise DeformError("Bake in Object Mode")
+    if end < start:
+        raise DeformError(f"The frame range is empty ({start} to {end})")
+    if not filepath:
+        raise DeformError("Give a file path for the point cache (.pc2)")
+    if filepath.startswith("//") and not bpy.data.filepath:
+        raise DeformError(f"The path '{filepath}' is relative to the .blend file: save the file first, "
+                          "or give an absolute path")
+    path = bpy.path.abspath(filepath)
+    folder = os.path.dirname(path) or "."
+    if not os.path.isdir(folder):
+        raise DeformError(f"The folder '{folder}' does not exist")
+    if (m := posing_problem(obj)) is not None:
+        raise DeformError(m)
+    frame0, sub0 = scene.frame_current, scene.frame_subframe
+    mesh = obj.data
+    frames = np.empty((end - start + 1, len(mesh.vertices), 3), dtype=np.float32)
+    try:
+        for i, frame in enumerate(range(start, end + 1)):
+            depsgraph = frame_eval.evaluate_frame(scene, frame)
+            update(obj, depsgraph)  # solves unless the frame handler already did (also with Live off)
+            if obj.tq_deform.status_is_error:
+                raise DeformError(f"Frame {frame}: {obj.tq_deform.status}")
+            frames[i] = mesh_io.read_positions(mesh).astype(np.float32)
+    finally:
+        scene.frame_set(frame0, subframe=sub0)
+    try:
+        write_pc2(path, frames, start)
+    except OSError as ex:
+        raise DeformError(f"Could not write the point cache '{path}': {ex}") from ex
+    mod = obj.modifiers.get(CACHE_MODIFIER)
+    if mod is None or mod.type != 'MESH_CACHE':
+        mod = obj.modifiers.new(CACHE_MODIFIER, 'MESH_CACHE')
+    mod.cache_format = 'PC2'
+    mod.filepath = filepath
+    mod.time_mode = 'FRAME'
+    mod.play_mode = 'SCENE'
+    mod.frame_start = float(start)
+    mod.frame_scale = 1.0
+    mod.interpolation = 'NONE'
+    mod.deform_mode = 'OVERWRITE'
+    mod.forward_axis, mod.up_axis = 'POS_Y', 'POS_Z'
+    index = list(obj.modifiers).index(mod)
+    if index != 0:
+        obj.modifiers.move(index, 0)
+    st.bake_path = filepath
+    st.bake_start, st.bake_end = start, end
+    st.live = False
+    size = os.path.getsize(path)
+    _set_status(obj, f"Baked frames {start}–{end} to '{filepath}' (Live off)")
+    return (f"Baked frames {start}–{end} of '{obj.name}' to '{path}' ({size / 1e6:.1f} MB, PC2), played by the Mesh "
+            f"Cache modifier '{mod.name}'; Live posing is off (turn it on and remove the modifier to pose again)")

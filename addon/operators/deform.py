@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Laplacian Deform operators: Bind, Unbind, Update Pose, Bake Pose.
+"""Laplacian Deform operators: Bind, Unbind, Update Pose, Bake Pose, Bake Range (for farms).
 
 Thin: each ``execute`` checks the context, calls ``deform.session`` (imported lazily) and turns
 its ``DeformError`` into an error report with ``{'CANCELLED'}`` — the object is then unchanged.
@@ -37,6 +37,15 @@ def _run_reporting(op, call):
     handlers.mark_dirty()
     op.report({'INFO'}, message)
     return {'FINISHED'}
+
+
+def _path_options():
+    """Blender 4.5+ warns about '//' in a path property unless it says it supports it."""
+    try:
+        StringProperty(options={'PATH_SUPPORTS_BLEND_RELATIVE'})
+    except TypeError:
+        return set()
+    return {'PATH_SUPPORTS_BLEND_RELATIVE'}
 
 
 def _vertex_groups(self, context):
@@ -171,11 +180,41 @@ class OBJECT_OT_tq_deform_bake(Operator):
         return _run_reporting(self, lambda: session.bake(obj, self.name or "Pose"))
 
 
+class OBJECT_OT_tq_deform_bake_range(Operator):
+    """Bake the exact pose of every frame of a range to a point cache (PC2) played by a Mesh Cache
+    modifier, so renders (a farm) need no add-on"""
+
+    bl_idname = "object.tq_deform_bake_range"
+    bl_label = "TQ Laplacian: Bake Deform Animation"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    frame_start: IntProperty(name="Start", description="First frame (default: the scene's)", default=-(2**30))
+    frame_end: IntProperty(name="End", description="Last frame (default: the scene's)", default=-(2**30))
+    filepath: StringProperty(
+        name="Cache File", subtype='FILE_PATH', default="//tq_deform_{object}.pc2", options=_path_options(),
+        description="PC2 point cache to write ('//' is the .blend file's folder; {object} is the object's name)")
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_bound(cls, context)
+
+    def execute(self, context):
+        from ..deform import session
+
+        obj = context.active_object
+        scene = context.scene
+        start = scene.frame_start if self.frame_start == -(2**30) else self.frame_start
+        end = scene.frame_end if self.frame_end == -(2**30) else self.frame_end
+        path = self.filepath.replace("{object}", bpy.path.clean_name(obj.name))
+        return _run_reporting(self, lambda: session.bake_range(obj, scene, start, end, path))
+
+
 classes = (
     OBJECT_OT_tq_deform_bind,
     OBJECT_OT_tq_deform_unbind,
     OBJECT_OT_tq_deform_update,
     OBJECT_OT_tq_deform_bake,
+    OBJECT_OT_tq_deform_bake_range,
 )
 
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -18,6 +18,7 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks
+from ..deform.guard import poll_not_bound
 from .modal import TaskOperator
 from .smooth import LAMBDA_HARD, LAMBDA_SOFT, draw_parameters, parameter_properties
 
@@ -55,7 +56,7 @@ Catmull-Clark subdivision)"""
 
     @classmethod
     def poll(cls, context):
-        return checks.poll_active_mesh(cls, context, modes=('OBJECT',))
+        return checks.poll_active_mesh(cls, context, modes=('OBJECT',)) and poll_not_bound(cls, context.active_object)
 
     def work_size(self, context):
         n = len(context.active_object.data.vertices)

@@ -11,6 +11,7 @@ from bpy.props import EnumProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks
+from ..deform.guard import poll_not_bound
 from ..properties import KIND_ITEMS
 
 # Defaults a new modifier gets, by kind (the PropertyGroup's defaults are Smooth's).
@@ -73,7 +74,7 @@ class OBJECT_OT_tq_stack_add(Operator):
 
     @classmethod
     def poll(cls, context):
-        return _poll_stack(cls, context, need_modifier=False)
+        return _poll_stack(cls, context, need_modifier=False) and poll_not_bound(cls, context.active_object)
 
     def execute(self, context):
         from ..core import stack

@@ -44,9 +44,18 @@ class DATA_PT_tq_deform(Panel):
         row = layout.row(align=True)
         row.operator("object.tq_deform_update", text="Update Pose", icon='FILE_REFRESH')
         row.operator("object.tq_deform_bake", text="Bake", icon='SHAPEKEY_DATA')
+        layout.operator("object.tq_deform_bake_range", text="Bake Animation (Point Cache)", icon='FILE_CACHE')
         layout.operator("object.tq_deform_unbind", text="Unbind", icon='UNLINKED')
+        if st.bake_path:
+            layout.label(text=f"Baked {st.bake_start}–{st.bake_end}: {st.bake_path}", icon='FILE_CACHE')
+        if not context.scene.render.use_lock_interface and len(st.handles):
+            layout.label(text="Renders need Render > Lock Interface (or a bake)", icon='ERROR')
         if st.status:
             layout.label(text=st.status, icon='ERROR' if st.status_is_error else 'CHECKMARK')
+        from ..deform import session
+
+        if note := session.note(obj):
+            layout.label(text=note, icon='INFO')
 
 
 classes = (

@@ -8,8 +8,9 @@ handles; ``h`` is the handle with the largest x.
 
 What is compared: the add-on solves in float64 and stores float32 in the mesh. The float64
 solution it keeps (``session.last_solution``) must equal a cold ``tqlbo`` solve of the same
-targets to 1e-9 of the diagonal, and the mesh must hold that solution rounded to float32 (within
-one float32 unit in the last place).
+targets (computed here from the handles' evaluated matrices) to 1e-9 of the diagonal, and the
+mesh must hold that solution rounded to float32 (within one float32 ulp; 1e-9 of the diagonal
+near zero). Frames evaluated twice must give bit-identical float32 meshes.
 """
 
 import math
@@ -38,6 +39,11 @@ def right_handle(obj):
     return max((h.target for h in obj.tq_deform.handles), key=lambda t: t.location.x)
 
 
+def handle_attr(mesh):
+    # (the name before issue 11 too, so these tests can be run against the old add-on)
+    return mesh.attributes.get(".tq_deform_handle") or mesh.attributes["tq_deform_handle"]
+
+
 def handle_targets(obj, rest):
     """Anchor targets from the handles' evaluated matrices (computed here, not by the add-on)."""
     import bpy
@@ -46,7 +52,7 @@ def handle_targets(obj, rest):
     mesh = obj.data
     n = len(mesh.vertices)
     of = np.empty(n, dtype=np.int32)
-    mesh.attributes[".tq_deform_handle"].data.foreach_get("value", of)
+    handle_attr(mesh).data.foreach_get("value", of)
     inv = np.linalg.inv(np.array(obj.evaluated_get(dg).matrix_world))
     t = rest.copy()
     for k, h in enumerate(obj.tq_deform.handles):
@@ -68,13 +74,16 @@ def cold_reference(tqlbo, obj, rest, binding=None):
 
 def anchor_indices(obj):
     of = np.empty(len(obj.data.vertices), dtype=np.int32)
-    obj.data.attributes[".tq_deform_handle"].data.foreach_get("value", of)
+    handle_attr(obj.data).data.foreach_get("value", of)
     return np.flatnonzero(of >= 0)
 
 
 def assert_float32_of(stored, exact):
-    """``stored`` (float32 read from the mesh) is ``exact`` rounded to float32 (≤ 1 ulp)."""
-    ulp = np.spacing(np.abs(exact).astype(np.float32)).astype(np.float64)
+    """``stored`` (float32 read from the mesh) is ``exact`` rounded to float32: within one float32
+    ulp of each value, or 1e-9 of the diagonal where the value is ~0 (where a float64 difference of
+    1e-16 is already more than an ulp)."""
+    diag = float(np.linalg.norm(np.ptp(exact, axis=0)))
+    ulp = np.maximum(np.spacing(np.abs(exact).astype(np.float32)).astype(np.float64), 1e-9 * diag)
     err = np.abs(stored - exact)
     assert (err <= ulp).all(), f"stored positions differ from the cold solve by {err.max():.3g}"
 
@@ -90,6 +99,7 @@ def key_rotation(bpy, h, frames=20, angle=-120.0):
 def check_frame(bpy, tqlbo, addon_module, obj, rest, binding, frame):
     session = addon_module("deform.session")
     ref, _ = cold_reference(tqlbo, obj, rest, binding)
+    assert_float32_of(positions(obj.data), ref)
     last, cold = session.last_solution(obj)
     diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
     assert cold, f"frame {frame}: the pose is a warm-started preview"
@@ -139,10 +149,11 @@ def test_frames_are_exact_in_any_order_after_a_reload_and_in_headless_renders(bp
     scene = bpy.context.scene
     cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
     scene.collection.objects.link(cam)
-    cam.location = (0, 0, 12)
+    cam.location = (0, -9, 6)
+    cam.rotation_euler = (math.radians(55), 0, 0)
     scene.camera = cam
     scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x = scene.render.resolution_y = 16
+    scene.render.resolution_x = scene.render.resolution_y = 48
     scene.render.filepath = str(tmp_path / "frame_")
     seen = {}
 
@@ -167,6 +178,26 @@ def test_frames_are_exact_in_any_order_after_a_reload_and_in_headless_renders(bp
     assert len([n for n in os.listdir(tmp_path) if n.startswith("frame_")]) == 20
     assert scene.frame_current == 1
     assert_float32_of(positions(bpy.data.objects["Grid"].data), rest)
+    # What the render *drew* is that pose: the same mesh written by hand (Live off, no handler
+    # involved) renders the same pixels; frame 1 (rest) looks different.
+    obj = bpy.data.objects["Grid"]
+    obj.tq_deform.live = False
+    scene.frame_start, scene.frame_end = 1, 20
+    scene.frame_set(15)
+    obj.data.attributes["position"].data.foreach_set("vector", poses[15].astype(np.float32).ravel())
+    obj.data.update()
+    scene.render.filepath = str(tmp_path / "still15.png")
+    bpy.ops.render.render(write_still=True)
+
+    def pixels(name):
+        img = bpy.data.images.load(str(tmp_path / name))
+        px = np.array(img.pixels[:])
+        bpy.data.images.remove(img)
+        return px
+
+    still = pixels("still15.png")
+    np.testing.assert_array_equal(pixels("frame_0015.png"), still)
+    assert np.abs(pixels("frame_0001.png") - still).max() > 0.1
 
 
 def test_a_settled_drag_equals_the_cold_pose(bpy, tqlbo, addon_module, grid, monkeypatch):
@@ -230,6 +261,10 @@ def test_a_duplicate_is_a_copy_not_a_second_driver(bpy, grid, linked, tmp_path):
     obj, dup = bpy.data.objects["Grid"], bpy.data.objects["Grid.001"]
     posed = positions(obj.data)
     dup_before = positions(dup.data)
+    dup.location.x += 3.5  # after the reload too (the issue: it dragged the original's mesh)
+    bpy.context.view_layer.update()
+    np.testing.assert_array_equal(positions(obj.data), posed)
+    np.testing.assert_array_equal(positions(dup.data), dup_before)
     right_handle(obj).location.z -= 0.6
     bpy.context.view_layer.update()
     assert np.abs(positions(obj.data) - posed).max() > 0.2, "the original stopped posing after the reload"
@@ -490,3 +525,52 @@ def test_attributes_are_hidden_and_old_files_migrate(bpy, grid, tmp_path):
     assert not names & {"tq_deform_rest", "tq_deform_weight", "tq_deform_handle", "tq_deform_base"}
     assert obj.tq_deform.bind_id and "tq_deform_bind_id" not in obj
     assert all(h.target.tq_deform.handle_owner == obj for h in obj.tq_deform.handles)
+
+
+def test_renders_write_only_when_blender_allows_it(bpy, addon_module, grid, monkeypatch):
+    """With an interface thread, a render writes the pose only with the interface locked (the
+    documented rule); unlocked, nothing is written and the panel note says why."""
+    frame_eval, session = addon_module("core.frame_eval"), addon_module("deform.session")
+    obj = grid
+    scene = bpy.context.scene
+    key_rotation(bpy, right_handle(obj), frames=10, angle=-60.0)
+    scene.frame_set(1)
+    rest = positions(obj.data)
+    monkeypatch.setattr(frame_eval, "headless", lambda: False)
+    monkeypatch.setattr(frame_eval, "rendering", lambda: True)
+    assert scene.render.use_lock_interface, "Bind turns the render lock on"
+    scene.render.use_lock_interface = False
+    scene.frame_set(6)
+    np.testing.assert_array_equal(positions(obj.data), rest)
+    assert "Lock Interface" in session.note(obj)
+    scene.render.use_lock_interface = True
+    scene.frame_set(6)
+    assert np.abs(positions(obj.data) - rest).max() > 0.3
+    # No depsgraph-update writes while a render runs, whatever the lock.
+    before = positions(obj.data)
+    right_handle(obj).location.z += 0.5
+    bpy.context.view_layer.update()
+    np.testing.assert_array_equal(positions(obj.data), before)
+
+
+def test_undo_of_a_pose_restores_that_exact_pose(bpy, tqlbo, addon_module, grid):
+    """Defect 1 (last symptom): undo restored a different pose."""
+    obj = grid
+    rest = positions(obj.data)
+    bpy.ops.ed.undo_push(message="bound")
+    h = right_handle(obj)
+    h.rotation_euler.y = math.radians(-70)
+    bpy.context.view_layer.update()
+    pose_a = positions(obj.data)
+    bpy.ops.ed.undo_push(message="pose A")
+    h.rotation_euler.y = math.radians(-20)
+    bpy.context.view_layer.update()
+    bpy.ops.ed.undo_push(message="pose B")
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects["Grid"]
+    np.testing.assert_array_equal(positions(obj.data), pose_a)
+    bpy.context.view_layer.update()
+    assert bpy.ops.object.tq_deform_update() == {'FINISHED'}
+    ref, _ = cold_reference(tqlbo, obj, rest)
+    assert_float32_of(positions(obj.data), ref)
+    np.testing.assert_array_equal(positions(obj.data), pose_a)

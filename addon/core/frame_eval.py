@@ -59,7 +59,7 @@ class Context:
         self.rendering = rendering()
         self.preview = event == 'UPDATE' and interactive()
         self.may_write, self.reason = True, ""
-        if self.rendering and not (bpy.app.background or (scene is not None and scene.render.use_lock_interface)):
+        if self.rendering and not (headless() or (scene is not None and scene.render.use_lock_interface)):
             self.may_write = False
             self.reason = ("a render is running with the interface unlocked: turn on Render > Lock Interface "
                            "(Blender's rule for data changed during renders) or bake the animation")
@@ -75,10 +75,15 @@ def rendering():
         return False
 
 
+def headless():
+    """True without an interface thread (``blender -b``, the ``bpy`` module)."""
+    return bool(bpy.app.background)
+
+
 def interactive():
     """True in an interactive session (Blender with a window) when no render runs: the only case
     where a client may show a history-dependent preview."""
-    return not bpy.app.background and not rendering()
+    return not headless() and not rendering()
 
 
 def ensure_render_lock(scene):
@@ -151,7 +156,7 @@ def _on_render_init(*_args):
 def _on_render_end(scene, *_args):
     _state["renders"] = max(0, _state["renders"] - 1)
     _call("reset", 'RENDER_END')
-    if bpy.app.background:
+    if headless():
         _reevaluate(scene)
     elif not bpy.app.timers.is_registered(_after_render):
         bpy.app.timers.register(_after_render, first_interval=0.0)  # on the main thread
@@ -166,8 +171,7 @@ def _reevaluate(scene):
 def _after_render():
     if rendering():
         return 0.2
-    for scene in bpy.data.scenes:
-        _reevaluate(scene)
+    _reevaluate(bpy.context.scene)
     return None
 
 

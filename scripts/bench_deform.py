@@ -135,7 +135,7 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
     st = obj.tq_deform
     info = session.session(obj).binding.info
     handle_of = np.empty(len(p), dtype=np.int32)
-    mesh.attributes["tq_deform_handle"].data.foreach_get("value", handle_of)
+    mesh.attributes[".tq_deform_handle"].data.foreach_get("value", handle_of)
     k = int(np.bincount(handle_of[far][handle_of[far] >= 0]).argmax())
     handle = st.handles[k].target
     start = handle.location.copy()
@@ -162,7 +162,10 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
         clocks.append(c)
     out["operator_it2"] = best(clocks)
     st.live_solve = 'FAST'
-    # Live (Fast): one depsgraph update after a small handle move (one warm-started solve).
+    # Live (Fast): one depsgraph update after a small handle move (one warm-started solve: the
+    # drag preview, which only an interactive session gets — pretend to be one).
+    frame_eval = addon("core.frame_eval")
+    frame_eval.interactive, interactive = (lambda: True), frame_eval.interactive
     clocks = []
     for _ in range(repeats):
         handle.location.z += 0.002 * np.ptp(p[:, 0])
@@ -205,6 +208,7 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
             clocks.append(c)
     out["edit"] = best(clocks)
     out["edit_detail"] = session.timings(obj)
+    frame_eval.interactive = interactive
     bpy.ops.object.mode_set(mode='OBJECT')
     bpy.ops.object.tq_deform_unbind()
     return out

@@ -709,7 +709,7 @@ def section_deform(job):
         t_bind = time.perf_counter() - t0
         # The handle of the moved group: turn it about the pivot.
         handle_of = np.empty(len(p), dtype=np.int32)
-        mesh.attributes["tq_deform_handle"].data.foreach_get("value", handle_of)
+        mesh.attributes[".tq_deform_handle"].data.foreach_get("value", handle_of)
         k = int(np.bincount(handle_of[moved]).argmax())
         handle = obj.tq_deform.handles[k].target
         centre = Vector(pivot)

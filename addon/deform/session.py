@@ -16,13 +16,21 @@ rest data ("factor rebuilt on first use"), after checking that the connectivity 
 *Posing* — the solver owns the non-anchor vertices; anchors are moved by the artist:
 
 * **Edit Mode**: move anchor vertices with any tool. The ``depsgraph_update_post`` handler reads
-  the anchors from the edit-mesh, re-solves (warm-started from the previous pose: one solve per
-  update while dragging) and writes the other vertices back into the edit-mesh. An idle timer
-  re-solves once with the full iteration count when the dragging stops ("settle").
+  the anchors from the edit-mesh, re-solves and writes the other vertices back into the
+  edit-mesh (in an interactive *Fast* drag warm-started from the previous pose; an idle timer
+  replaces that preview by the exact pose when the dragging stops: "settle").
 * **Handles**: Bind can create one empty per connected group of anchors, parented to the object.
   Moving, rotating or scaling an empty — by hand, by keyframes, or by parenting it to a bone —
   moves its anchors rigidly; the handler (and ``frame_change_post`` for animation) re-solves
   and writes the whole mesh.
+
+Determinism (docs/deform.md, "The determinism rule"): apart from that preview every solve is
+cold — all iterations from the rest shape — so a frame's pose depends only on its targets and
+the bind, whatever was evaluated before (frames out of order, renders, reloads, undo).
+
+Ownership: an object poses its mesh only when its handles point back to it and no other bound
+object claims the same mesh (:func:`ownership_problem`): duplicates are copies or independent,
+never a second driver. Sessions are keyed by ``session_uid`` (renames change nothing).
 
 Loop safety: an update only solves when its input (anchor targets) differs from the last one
 it solved for, so the depsgraph update caused by its own write is a no-op. Anchors read from

@@ -9,8 +9,8 @@ handles; ``h`` is the handle with the largest x.
 What is compared: the add-on solves in float64 and stores float32 in the mesh. The float64
 solution it keeps (``session.last_solution``) must equal a cold ``tqlbo`` solve of the same
 targets (computed here from the handles' evaluated matrices) to 1e-9 of the diagonal, and the
-mesh must hold that solution rounded to float32 (within one float32 ulp; 1e-9 of the diagonal
-near zero). Frames evaluated twice must give bit-identical float32 meshes.
+mesh must hold that solution rounded to float32 (half a float32 ulp of the stored value, plus
+the 1e-9). Frames evaluated twice must give bit-identical float32 meshes.
 """
 
 import math
@@ -53,11 +53,14 @@ def handle_targets(obj, rest):
     n = len(mesh.vertices)
     of = np.empty(n, dtype=np.int32)
     handle_attr(mesh).data.foreach_get("value", of)
-    inv = np.linalg.inv(np.array(obj.evaluated_get(dg).matrix_world))
+    # (np.array of a mathutils.Matrix is float32: convert before inverting)
+    inv = np.linalg.inv(np.array(obj.evaluated_get(dg).matrix_world, dtype=np.float64))
     t = rest.copy()
     for k, h in enumerate(obj.tq_deform.handles):
-        m = inv @ np.array(h.target.evaluated_get(dg).matrix_world) @ np.linalg.inv(
+        m = inv @ np.array(h.target.evaluated_get(dg).matrix_world, dtype=np.float64) @ np.linalg.inv(
             np.array(h.rest_matrix, dtype=np.float64).reshape(4, 4))
+        if np.abs(m - np.eye(4)).max() < 1e-6:
+            m = np.eye(4)  # an untouched handle: the float32 matrices' noise is snapped (documented)
         rows = of == k
         t[rows] = rest[rows] @ m[:3, :3].T + m[:3, 3]
     return t[of >= 0]
@@ -79,13 +82,15 @@ def anchor_indices(obj):
 
 
 def assert_float32_of(stored, exact):
-    """``stored`` (float32 read from the mesh) is ``exact`` rounded to float32: within one float32
-    ulp of each value, or 1e-9 of the diagonal where the value is ~0 (where a float64 difference of
-    1e-16 is already more than an ulp)."""
+    """``stored`` (float32 read from the mesh) is ``exact`` rounded to float32: the add-on's float64
+    solution is within 1e-9 of the diagonal of ``exact`` (checked separately), and rounding it to
+    float32 moves each value by at most half a float32 ulp of the stored value."""
     diag = float(np.linalg.norm(np.ptp(exact, axis=0)))
-    ulp = np.maximum(np.spacing(np.abs(exact).astype(np.float32)).astype(np.float64), 1e-9 * diag)
+    half_ulp = 0.5 * np.spacing(np.abs(stored).astype(np.float32)).astype(np.float64)
     err = np.abs(stored - exact)
-    assert (err <= ulp).all(), f"stored positions differ from the cold solve by {err.max():.3g}"
+    excess = err - (half_ulp + 1e-9 * diag)
+    assert (excess <= 0).all(), (f"stored positions differ from the cold solve by {err.max():.3g} "
+                                 f"(more than float32 rounding by {excess.max():.3g})")
 
 
 def key_rotation(bpy, h, frames=20, angle=-120.0):
@@ -574,3 +579,32 @@ def test_undo_of_a_pose_restores_that_exact_pose(bpy, tqlbo, addon_module, grid)
     ref, _ = cold_reference(tqlbo, obj, rest)
     assert_float32_of(positions(obj.data), ref)
     np.testing.assert_array_equal(positions(obj.data), pose_a)
+
+
+def test_frames_are_exact_on_a_real_model_in_any_order(bpy, tqlbo, addon_module):
+    """The determinism rule on the thesis's cactus (Fig. 5-5): the top handles turn 70° over 10
+    frames; frames out of order and repeated give the cold solve of their own pose."""
+    from support import import_obj
+
+    obj = import_obj("cactus.obj")
+    p = positions(obj.data)
+    t = (p[:, 1] - p[:, 1].min()) / np.ptp(p[:, 1])
+    obj.vertex_groups.new(name="caps").add(np.flatnonzero((t < 0.1) | (t > 0.9)).tolist(), 1.0, 'REPLACE')
+    assert bpy.ops.object.tq_deform_bind(vertex_group="caps") == {'FINISHED'}
+    rest = positions(obj.data)
+    top = [h.target for h in obj.tq_deform.handles if h.target.location.y > 0]
+    for h in top:
+        h.keyframe_insert("rotation_euler", index=2, frame=1)
+        h.rotation_euler.z = math.radians(-70)
+        h.keyframe_insert("rotation_euler", index=2, frame=10)
+    scene = bpy.context.scene
+    _, binding = cold_reference(tqlbo, obj, rest)
+    seen = {}
+    for f in (10, 3, 7, 1, 4, 10, 3):
+        scene.frame_set(f)
+        x = check_frame(bpy, tqlbo, addon_module, obj, rest, binding, f)
+        if f in seen:
+            np.testing.assert_array_equal(positions(obj.data), seen[f])
+        seen[f] = positions(obj.data)
+    assert np.abs(seen[10] - rest).max() > 0.1
+    assert x is not None

@@ -40,12 +40,9 @@ def _run_reporting(op, call):
 
 
 def _path_options():
-    """Blender 4.5+ warns about '//' in a path property unless it says it supports it."""
-    try:
-        StringProperty(options={'PATH_SUPPORTS_BLEND_RELATIVE'})
-    except TypeError:
-        return set()
-    return {'PATH_SUPPORTS_BLEND_RELATIVE'}
+    """Blender 5.0 warns about a '//' path unless the property says it supports it; 4.2 has no
+    such option (registering it fails there)."""
+    return {'PATH_SUPPORTS_BLEND_RELATIVE'} if bpy.app.version >= (5, 0, 0) else set()
 
 
 def _vertex_groups(self, context):

@@ -608,3 +608,32 @@ def test_frames_are_exact_on_a_real_model_in_any_order(bpy, tqlbo, addon_module)
         seen[f] = positions(obj.data)
     assert np.abs(seen[10] - rest).max() > 0.1
     assert x is not None
+
+
+def test_the_panel_draws_every_state(bpy, addon_module, grid, tmp_path):
+    from test_smooth_ui import Drawn
+
+    Panel = addon_module("ui.deform").DATA_PT_tq_deform
+    obj = grid
+    ctx = bpy.context
+
+    def labels():
+        d = Drawn()
+        Panel.draw(d, ctx)
+        return d.log, [e[1] for e in d.log if e[0] == "label"]
+
+    log, text = labels()
+    assert ("operator", "object.tq_deform_bake_range") in log and ("prop", "live_solve") in log
+    assert not any("Lock Interface" in t for t in text)
+    bpy.context.scene.render.use_lock_interface = False
+    assert any("Lock Interface" in t for t in labels()[1])
+    dup = duplicate(bpy, obj, True)
+    dup.location.x += 1
+    bpy.context.view_layer.update()
+    assert any("is a copy" in t for t in labels()[1])
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.tq_deform_bake_range(frame_start=1, frame_end=3, filepath=str(tmp_path / "p.pc2"))
+    assert any(t.startswith("Baked 1–3") for t in labels()[1])
+    bpy.ops.object.tq_deform_unbind()
+    log, _ = labels()
+    assert ("operator", "object.tq_deform_bind") in log

@@ -40,9 +40,9 @@ def _run_reporting(op, call):
 
 
 def _path_options():
-    """Blender 5.0 warns about a '//' path unless the property says it supports it; 4.2 has no
+    """Blender 4.5+ warns about a '//' path unless the property says it supports it; 4.2 has no
     such option (registering it fails there)."""
-    return {'PATH_SUPPORTS_BLEND_RELATIVE'} if bpy.app.version >= (5, 0, 0) else set()
+    return {'PATH_SUPPORTS_BLEND_RELATIVE'} if bpy.app.version >= (4, 5, 0) else set()
 
 
 def _vertex_groups(self, context):

@@ -195,7 +195,7 @@ def handle_owner(empty):
 def _claims(obj):
     """True when ``obj``'s handles are its own (a duplicated object's handles point elsewhere)."""
     for h in obj.tq_deform.handles:
-        if h.target is not None and handle_owner(h.target) is not obj:
+        if h.target is not None and handle_owner(h.target) != obj:
             return False
     return True
 
@@ -207,7 +207,7 @@ def ownership_problem(obj):
     st = obj.tq_deform
     for h in st.handles:
         owner = None if h.target is None else handle_owner(h.target)
-        if h.target is not None and owner is not obj:
+        if h.target is not None and owner != obj:
             of = f"'{owner.name}'" if owner is not None else "no object"
             return (f"Object '{obj.name}' is a copy of a Laplacian Deform binding (its handles belong to {of}): "
                     "not posed; Bind it again to pose this object on its own, or Unbind it")
@@ -426,7 +426,7 @@ def unbind(obj, restore=True, delete_handles=True):
     # A copy (duplicate) only drops its own record: the mesh data and the handles belong to the
     # object it was copied from, which stays bound.
     copy = st.bound and (not _claims(obj) or any(
-        o is not obj and o.data == mesh and o.tq_deform.bound and _claims(o) for o in bpy.data.objects))
+        o != obj and o.data == mesh and o.tq_deform.bound and _claims(o) for o in bpy.data.objects))
     if not copy:
         if restore and st.bound and obj.mode == 'OBJECT' and _get_attr(mesh, ATTR_REST) is not None:
             rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
@@ -435,7 +435,7 @@ def unbind(obj, restore=True, delete_handles=True):
         if delete_handles:
             for h in st.handles:
                 empty = h.target
-                if empty is not None and handle_owner(empty) is obj:
+                if empty is not None and handle_owner(empty) == obj:
                     bpy.data.objects.remove(empty, do_unlink=True)
         _remove_attrs(mesh)
     st.handles.clear()

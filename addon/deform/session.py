@@ -736,8 +736,12 @@ def _plan(st, s, how):
 
 
 def _solve(s, targets, iterations, guess):
+    """Cold (``guess=None``: all iterations from the rest shape, the deterministic pose) or warm
+    (the drag preview; the core's warm-start keyword is ``guess=`` today)."""
     tqlbo = native.load()
     try:
+        if guess is None:
+            return s.binding.solve(targets, iterations=iterations)
         return s.binding.solve(targets, iterations=iterations, guess=guess)
     except (ValueError, tqlbo.SolverError, tqlbo.InternalError) as ex:
         raise DeformError(f"Laplacian Deform: {ex}") from ex

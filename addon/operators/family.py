@@ -19,6 +19,7 @@ from bpy.types import Operator
 
 from ..core import checks
 from ..core.schema import lambda_property, parameter_properties
+from ..deform.guard import poll_not_bound
 from ..ui.layout import draw_parameters
 from .modal import TaskOperator
 
@@ -54,7 +55,7 @@ Catmull-Clark subdivision)"""
 
     @classmethod
     def poll(cls, context):
-        return checks.poll_active_mesh(cls, context, modes=('OBJECT',))
+        return checks.poll_active_mesh(cls, context, modes=('OBJECT',)) and poll_not_bound(cls, context.active_object)
 
     def work_size(self, context):
         n = len(context.active_object.data.vertices)

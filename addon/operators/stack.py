@@ -12,6 +12,7 @@ from bpy.types import Operator
 
 from ..core import checks
 from ..core.schema import KIND_DEFAULTS, KIND_ITEMS  # a new modifier gets its kind's defaults
+from ..deform.guard import poll_not_bound
 
 
 def _report_stack(self, obj):
@@ -78,6 +79,10 @@ class OBJECT_OT_tq_stack_add(_StackOperator, Operator):
     need_modifier = False
 
     kind: EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH')
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and poll_not_bound(cls, context.active_object)
 
     def execute(self, context):
         from ..core import stack

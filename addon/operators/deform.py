@@ -8,7 +8,7 @@ Posing itself is live (``deform.handlers``); *Update Pose* is the same solve beh
 """
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, IntProperty, StringProperty
 from bpy.types import Operator
 
 from ..core import checks

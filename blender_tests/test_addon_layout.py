@@ -3,7 +3,8 @@
 
 * Data flows one way inside the add-on: ``core/`` imports only ``core/``; the data stored in
   .blend files (``properties.py``, ``deform/props.py``) and the panels (``ui/``) import ``core/``
-  (and ``ui/``), never an operator or a tool module.
+  (and ``ui/``; the Deform panel also reads ``deform/``'s live session), never an operator or a
+  tool module.
 * Scripts and saved .blend files address operators and stored properties by name: every
   operator idname, property, type, default, range and enum identifier in
   ``rna_snapshot.json`` must still be there, unchanged (new ones may be added). After a
@@ -23,7 +24,7 @@ SNAPSHOT = os.path.join(HERE, "rna_snapshot.json")
 # Which parts of the add-on a module may import (relative imports, by first path component).
 ALLOWED = {
     "core": {"core"},
-    "ui": {"core", "ui"},
+    "ui": {"core", "ui", "deform"},  # the Deform panel shows the live session's state (deform/ holds no operators)
     "properties": {"core"},
     "deform/props": {"core"},
     "preferences": {"core"},

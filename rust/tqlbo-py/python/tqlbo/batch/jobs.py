@@ -1,0 +1,296 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The per-input job: one pure function, :func:`run_job`, path + parameters in, record out.
+
+The same function runs in the local process pool and on Dask workers (``Client.map``), so it
+takes and returns plain picklable dicts, imports nothing heavy at module level, never raises
+for a bad input (the error becomes the record's ``status``/``message``) and writes only
+through :func:`tqlbo.batch.io.atomic_path`. A job dict holds:
+
+``input``, ``output`` (the primary output path), ``tool``, ``params`` (the tool's keyword
+arguments, API names), ``force`` (redo even when a matching output is recorded),
+``threads`` (RAYON_NUM_THREADS for a fresh worker) and ``blend``/``objects`` for .blend files.
+
+Resume: beside each primary output a sidecar ``<output>.tqlbo.json`` records the tool, its
+parameters, the input's SHA-256 and the files written; it is written last (atomically), so an
+output with a matching sidecar is complete and is skipped unless ``force``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import socket
+import time
+from pathlib import Path
+
+#: Tool name → its parameters: name → (type, default[, choices]). Names are the Python API's.
+_SMOOTH = {
+    "lambda_factor": (float, 0.01),
+    "lambda_border": (float, 0.01),
+    "iterations": (int, 1),
+    "use_volume_preserve": (bool, True),
+    "use_normalized": (bool, True),
+    "use_x": (bool, True),
+    "use_y": (bool, True),
+    "use_z": (bool, True),
+    "laplacian": (str, "tqlbo", ("tqlbo", "cotan", "uniform", "polygon")),
+    "update_curvature": (bool, True),
+    "solver": (str, "auto", ("auto", "cholesky", "cg")),
+    "mass": (str, "voronoi", ("voronoi", "ring", "barycentric")),
+}
+TOOLS = {
+    # tqlbo.smooth with its own defaults.
+    "smooth": dict(_SMOOTH),
+    # tqlbo.smooth with the Enhance defaults of the add-on (λ = -30, thesis Fig. 3-8; border fixed).
+    "enhance": {**_SMOOTH, "lambda_factor": (float, -30.0), "lambda_border": (float, 0.0)},
+    # One tqlbo.Smoother, one output mesh per λ in linspace(lambda_start, lambda_end, steps + 1).
+    "family": {**{k: v for k, v in _SMOOTH.items() if k != "lambda_factor"}, "lambda_border": (float, 0.0),
+               "lambda_start": (float, 0.0), "lambda_end": (float, -240.0), "steps": (int, 48)},
+    # tqlbo.skeleton's keyword arguments.
+    "skeleton": {
+        "laplacian": (str, "tqlbo", ("tqlbo", "cotan", "uniform", "polygon")),
+        "wl0": (float, None), "sl": (float, 2.0), "wh0": (float, 1.0), "wl_max": (float, 2048.0),
+        "wh_max": (float, 10000.0), "wd": (float, 0.0), "volume_ratio": (float, 1e-5),
+        "max_iterations": (int, 30), "row_cap": (float, 1e3), "shape_weight": (float, 0.1),
+        "sampling_weight": (float, 1.0), "refine": (bool, True), "prune": (bool, True),
+    },
+    # tqlbo.laplacian of every kind + the invariants every kind must satisfy.
+    "check": {},
+}
+#: Maximum family members (the add-on's limit).
+MAX_STEPS = 1000
+SIDECAR = ".tqlbo.json"
+
+
+def defaults(tool):
+    return {k: spec[1] for k, spec in TOOLS[tool].items()}
+
+
+def sha256_of(path, block=1 << 20):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sidecar_of(output):
+    return Path(str(output) + SIDECAR)
+
+
+def _version():
+    import tqlbo
+
+    return tqlbo.__version__
+
+
+def _record(job, **kw):
+    rec = {
+        "input": str(job["input"]), "tool": job["tool"], "status": "error", "message": "",
+        "output": str(job["output"]), "outputs": [], "vertices": None, "faces": None, "seconds": 0.0,
+        "parameters": dict(job["params"]), "tqlbo_version": None,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
+    rec.update(kw)
+    return rec
+
+
+def _recorded(job, digest):
+    """The sidecar's record when it matches this job exactly (tool, parameters, input bytes)."""
+    import json
+
+    side = sidecar_of(job["output"])
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if (meta.get("tool") != job["tool"] or meta.get("parameters") != _jsonable_params(job["params"])
+            or meta.get("input_sha256") != digest or meta.get("objects") != job.get("objects")):
+        return None
+    if not all(Path(p).exists() for p in meta.get("outputs", [])):
+        return None
+    return meta
+
+
+def _jsonable_params(params):
+    import json
+
+    return json.loads(json.dumps(params))
+
+
+def run_job(job: dict) -> dict:
+    """Run one input. Never raises for a bad input or a failed tool: the record says it.
+    (KeyboardInterrupt and SystemExit propagate; temporary files are removed on the way.)"""
+    threads = job.get("threads")
+    if threads:
+        # Read by rayon when its global pool starts (first parallel call in this process);
+        # a no-op in a process that already ran tqlbo.
+        os.environ.setdefault("RAYON_NUM_THREADS", str(int(threads)))
+    t0 = time.perf_counter()
+    try:
+        import tqlbo
+
+        digest = sha256_of(job["input"])
+        if not job.get("force") and (meta := _recorded(job, digest)) is not None:
+            return _record(job, status="skipped", message="up to date (recorded parameters match; --force redoes)",
+                           outputs=meta["outputs"], vertices=meta.get("vertices"), faces=meta.get("faces"),
+                           tqlbo_version=meta.get("tqlbo_version"))
+        if job.get("blend"):
+            from .blend import run_blend
+
+            out = run_blend(job)
+        else:
+            out = _run_mesh(job)
+        seconds = time.perf_counter() - t0
+        from .io import write_json
+
+        write_json(sidecar_of(job["output"]), {
+            "tool": job["tool"], "parameters": _jsonable_params(job["params"]), "objects": job.get("objects"),
+            "input": str(job["input"]), "input_sha256": digest, "outputs": out["outputs"],
+            "vertices": out["vertices"], "faces": out["faces"], "tqlbo_version": tqlbo.__version__,
+            "seconds": seconds,
+        })
+        return _record(job, status=out.get("status", "ok"), message=out.get("message", ""), outputs=out["outputs"],
+                       vertices=out["vertices"], faces=out["faces"], seconds=seconds, tqlbo_version=tqlbo.__version__)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as ex:  # one broken input must not stop the batch
+        from .io import MeshFileError
+
+        msg = str(ex) if isinstance(ex, MeshFileError) else f"{job['input']}: {type(ex).__name__}: {ex}"
+        if isinstance(ex, OSError) and ex.filename:
+            msg = f"{ex.filename}: {ex.strerror or ex}"
+        try:
+            version = _version()
+        except Exception:
+            version = None
+        return _record(job, message=msg, seconds=time.perf_counter() - t0, tqlbo_version=version)
+
+
+def _native_errors(tqlbo):
+    # LEAD-MERGE: tqlbo.Error
+    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError, TypeError)
+
+
+def _run_mesh(job):
+    import tqlbo
+
+    from .io import read_mesh
+
+    mesh = read_mesh(job["input"])
+    try:
+        return {**TOOL_RUNNERS[job["tool"]](tqlbo, mesh, job), "vertices": mesh.n_vertices, "faces": mesh.n_faces}
+    except _native_errors(tqlbo) as ex:
+        raise type(ex)(f"{job['input']}: {ex}") from None
+
+
+def smooth_positions(tqlbo, positions, corner_verts, face_offsets, params):
+    """``tqlbo.smooth`` with the job's parameters (keywords only)."""
+    return tqlbo.smooth(positions, corner_verts, face_offsets, **params)
+
+
+def _smooth(tqlbo, mesh, job):
+    from .io import Mesh, write_mesh
+
+    out = smooth_positions(tqlbo, mesh.positions, mesh.corner_verts, mesh.face_offsets, job["params"])
+    notes = write_mesh(job["output"], Mesh(out, mesh.corner_verts, mesh.face_offsets))
+    return {"outputs": [str(job["output"])], "message": "; ".join(notes)}
+
+
+def family_lambdas(start, end, steps):
+    import numpy as np
+
+    return [float(x) for x in np.linspace(float(start), float(end), int(steps) + 1)]
+
+
+def family_member_names(lambdas, ext):
+    """``lambda=-5.0.obj`` … with the fewest decimals (at least one) that keep names distinct."""
+    for decimals in range(1, 7):
+        names = [f"lambda={lam:.{decimals}f}.{ext}" for lam in lambdas]
+        if len(set(names)) == len(names):
+            return names
+    return [f"lambda={lam!r}.{ext}" for lam in lambdas]
+
+
+def _family(tqlbo, mesh, job):
+    from .io import Mesh, atomic_path, format_of, write_mesh
+
+    params = dict(job["params"])
+    start, end, steps = params.pop("lambda_start"), params.pop("lambda_end"), int(params.pop("steps"))
+    if not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"steps = {steps} is outside 1 … {MAX_STEPS}")
+    lambdas = family_lambdas(start, end, steps)
+    ext = format_of(job.get("member_format") or job["input"])
+    # One Smoother: the operator pattern and the Cholesky analysis are shared by all members.
+    smoother = tqlbo.Smoother(mesh.positions, mesh.corner_verts, mesh.face_offsets, laplacian=params.pop("laplacian"))
+    folder = Path(job["output"])
+    names = family_member_names(lambdas, ext)
+    with atomic_path(folder) as tmp:
+        tmp.mkdir()
+        for lam, name in zip(lambdas, names, strict=True):
+            pos = smoother.smooth(mesh.positions, lambda_factor=lam, **params)
+            write_mesh(tmp / name, Mesh(pos, mesh.corner_verts, mesh.face_offsets))
+    return {"outputs": [str(folder / n) for n in names], "message": f"{len(lambdas)} members"}
+
+
+def _skeleton(tqlbo, mesh, job):
+    from .io import write_skeleton_graph, write_skeleton_polyline
+
+    sk = tqlbo.skeleton(mesh.positions, mesh.corner_verts, mesh.face_offsets, **job["params"])
+    graph = Path(job["output"])
+    poly = graph.with_suffix(".obj")
+    write_skeleton_graph(graph, sk, source=job["input"])
+    write_skeleton_polyline(poly, sk)
+    return {"outputs": [str(graph), str(poly)],
+            "message": f"{len(sk.nodes)} nodes, {len(sk.edges)} edges, {sk.cycles} cycles"}
+
+
+def check_mesh(tqlbo, mesh):
+    """Assemble every ``tqlbo.KINDS`` operator and test what each must satisfy: finite entries,
+    symmetric stiffness, rows summing to zero, positive total mass. Returns a JSON-able dict."""
+    import numpy as np
+
+    sizes = mesh.face_sizes
+    n = mesh.n_vertices
+    kinds = {}
+    for kind in tqlbo.KINDS:
+        t0 = time.perf_counter()
+        rows, cols, values, mass = tqlbo.laplacian(mesh.positions, mesh.corner_verts, mesh.face_offsets, kind=kind)
+        seconds = time.perf_counter() - t0
+        scale = float(np.abs(values).max()) if len(values) else 0.0
+        sums = np.abs(np.bincount(rows, weights=values, minlength=n))
+        mags = np.bincount(rows, weights=np.abs(values), minlength=n)
+        row_err = float(np.max(sums[mags > 0] / mags[mags > 0])) if (mags > 0).any() else 0.0
+        key, tkey = rows.astype(np.int64) * n + cols, cols.astype(np.int64) * n + rows
+        o, to = np.argsort(key), np.argsort(tkey)
+        asym = (float(np.abs(values[o] - values[to]).max()) / scale if scale else 0.0) \
+            if np.array_equal(key[o], tkey[to]) else float("inf")
+        failures = []
+        if not (np.isfinite(values).all() and np.isfinite(mass).all()):
+            failures.append("non-finite entries")
+        if asym > 1e-12:
+            failures.append(f"not symmetric ({asym:.1e})")
+        if row_err > 1e-10:
+            failures.append(f"rows do not sum to 0 ({row_err:.1e})")
+        if not mass.sum() > 0:
+            failures.append("total mass is not positive")
+        kinds[kind] = {"seconds": seconds, "nnz": len(values), "asymmetry": asym, "row_sum_error": row_err,
+                       "mass_sum": float(mass.sum()), "failures": failures}
+    return {"vertices": n, "faces": mesh.n_faces, "triangles": int((sizes == 3).sum()),
+            "quads": int((sizes == 4).sum()), "ngons": int((sizes > 4).sum()),
+            "loose_vertices": int(n - len(np.unique(mesh.corner_verts))), "kinds": kinds,
+            "ok": not any(k["failures"] for k in kinds.values())}
+
+
+def _check(tqlbo, mesh, job):
+    from .io import write_json
+
+    res = check_mesh(tqlbo, mesh)
+    write_json(job["output"], {"input": str(job["input"]), **res})
+    failed = [f"{k}: {', '.join(v['failures'])}" for k, v in res["kinds"].items() if v["failures"]]
+    msg = (f"{res['triangles']} triangles, {res['quads']} quads, {res['ngons']} n-gons; "
+           + ("FAILED " + "; ".join(failed) if failed else "every kind finite, symmetric, rows sum to 0"))
+    return {"outputs": [str(job["output"])], "message": msg, "status": "ok" if res["ok"] else "failed"}
+
+
+TOOL_RUNNERS = {"smooth": _smooth, "enhance": _smooth, "family": _family, "skeleton": _skeleton, "check": _check}

@@ -341,7 +341,8 @@ def atomic_path(path):
     atomic on POSIX and Windows within a folder), on any exception — KeyboardInterrupt
     included — it is removed."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}{TMP_MARK}{uuid.uuid4().hex[:12]}")
+    # The extension is kept (Blender's save_as_mainfile wants .blend).
+    tmp = path.with_name(f".{path.stem}{TMP_MARK}{uuid.uuid4().hex[:12]}{path.suffix}")
     try:
         yield tmp
         if tmp.is_dir():

@@ -40,8 +40,7 @@ def _outputs_recorded_in(folder):
             continue
         for p in meta.get("outputs", []):
             seen.add(Path(p).resolve())
-            seen.add(Path(p).resolve().parent)  # family folders
-        seen.add(Path(str(side)[: -len(SIDECAR)]).resolve())
+        seen.add(Path(str(side)[: -len(SIDECAR)]).resolve())  # the primary output (a family's folder)
     return seen
 
 
@@ -57,25 +56,32 @@ def expand_inputs(inputs, blend=False):
     """``[(path, relative_output_dir)]`` in the order given, and ``[(input, message)]``."""
     found, errors = [], []
     for raw in inputs:
-        p = Path(raw)
-        if p.is_dir():
-            done = _outputs_recorded_in(p)
-            hits = sorted(q for q in p.rglob("*") if q.is_file() and _wanted(q, blend)
-                          and q.resolve() not in done and q.resolve().parent not in done)
-            if not hits:
-                errors.append((str(p), f"{p}: folder holds no {'.blend' if blend else '/'.join(FORMATS)} files"))
-            found.extend((q, q.parent.relative_to(p)) for q in hits)
-        elif p.is_file():
-            found.append((p, Path()))
-        elif glob.has_magic(raw):
-            hits = sorted(Path(h) for h in glob.glob(raw, recursive=True))
-            hits = [h for h in hits if h.is_file() and _wanted(h, blend)]
-            if not hits:
-                errors.append((raw, f"{raw}: no file matches this pattern"))
-            found.extend((h, Path()) for h in hits)
-        else:
-            errors.append((raw, f"{raw}: no such file or folder"))
+        try:
+            _expand_one(str(raw), blend, found, errors)
+        except OSError as ex:
+            errors.append((str(raw), f"{raw}: {ex.strerror or ex}"))
     return found, errors
+
+
+def _expand_one(raw, blend, found, errors):
+    p = Path(raw)
+    if p.is_dir():
+        done = _outputs_recorded_in(p)
+        hits = sorted(q for q in p.rglob("*") if q.is_file() and _wanted(q, blend)
+                      and q.resolve() not in done and not done.intersection(q.resolve().parents))
+        if not hits:
+            errors.append((str(p), f"{p}: folder holds no {'.blend' if blend else '/'.join(FORMATS)} files"))
+        found.extend((q, q.parent.relative_to(p)) for q in hits)
+    elif p.is_file():
+        found.append((p, Path()))
+    elif glob.has_magic(raw):
+        hits = sorted(Path(h) for h in glob.glob(raw, recursive=True))
+        hits = [h for h in hits if h.is_file() and _wanted(h, blend)]
+        if not hits:
+            errors.append((raw, f"{raw}: no file matches this pattern"))
+        found.extend((h, Path()) for h in hits)
+    else:
+        errors.append((raw, f"{raw}: no such file or folder"))
 
 
 def output_path(out, rel, src, tool, fmt=None, blend=False):

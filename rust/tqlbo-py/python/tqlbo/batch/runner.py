@@ -4,7 +4,8 @@
 Both call the same pure :func:`tqlbo.batch.jobs.run_job` and yield its records as they
 complete (``concurrent.futures.as_completed`` / ``distributed.as_completed``).
 
-Local pool: ``workers`` spawned processes (spawn, not fork: a forked rayon pool would be
+Local pool: ``workers == 1`` runs the jobs in this process, one after the other; otherwise
+``workers`` spawned processes (spawn, not fork: a forked rayon pool would be
 broken), each with ``RAYON_NUM_THREADS = max(1, cores // workers)`` in its environment from the
 start, so workers × threads never exceeds the cores. Workers ignore SIGINT; on Ctrl-C the
 parent cancels what has not started, terminates the workers, removes their temporary files
@@ -54,6 +55,12 @@ def run_local(jobs, workers):
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
 
+    if workers == 1:
+        # In this process, one input after the other (also what works inside the Blender
+        # application, whose sys.executable cannot start worker processes of tqlbo).
+        for job in jobs:
+            yield run_job(job)
+        return
     threads = threads_per_worker(workers)
     saved = os.environ.get("RAYON_NUM_THREADS")
     os.environ["RAYON_NUM_THREADS"] = str(threads)  # inherited by the spawned workers

@@ -1,0 +1,116 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The batch tools on .blend files, through Blender's Python API (the ``bpy`` module, or the
+Blender application: ``blender -b --python-expr``, see docs/batch.md).
+
+For each input: open it (``wm.open_mainfile``), take the mesh objects whose names match the
+``objects`` fnmatch pattern, process each mesh datablock once (linked duplicates share it), and
+save a copy to the output (``wm.save_as_mainfile(copy=True)`` to a temporary .blend, then
+renamed): the input file is never written.
+
+* smooth / enhance: the vertex positions (and the shape-key Basis when the mesh has keys, so
+  the result survives edit mode) are replaced by ``tqlbo.smooth``'s;
+* family: one shape key per λ (``TQ λ=…``, relative to the Basis, value 0), as the add-on's
+  Family of Shapes does;
+* check: a JSON report per file (the file itself is not saved).
+
+Positions go through Blender's float32 storage, so results equal ``tqlbo.smooth`` of the
+float32 positions to float32 rounding. Modifiers are not applied (the mesh data is processed).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from pathlib import Path
+
+import numpy as np
+
+
+def _read(mesh):
+    n, c, f = len(mesh.vertices), len(mesh.loops), len(mesh.polygons)
+    pos = np.empty(n * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", pos)
+    cv = np.empty(c, dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", cv)
+    fo = np.empty(f + 1, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", fo[:-1])
+    fo[-1] = c
+    return pos.reshape(-1, 3).astype(np.float64), cv, fo
+
+
+def _write(mesh, positions):
+    flat = np.ascontiguousarray(positions, dtype=np.float32).ravel()
+    mesh.vertices.foreach_set("co", flat)
+    if mesh.shape_keys is not None:
+        mesh.shape_keys.reference_key.data.foreach_set("co", flat)
+    mesh.update()
+
+
+def matching_meshes(bpy, pattern):
+    """``[(mesh, [object names])]`` of the mesh objects whose names match, each mesh once."""
+    seen = {}
+    for obj in bpy.data.objects:
+        if obj.type == "MESH" and fnmatch.fnmatchcase(obj.name, pattern):
+            seen.setdefault(obj.data.name, (obj.data, []))[1].append(obj.name)
+    return list(seen.values())
+
+
+def run_blend(job):
+    import bpy
+    import tqlbo
+
+    from .io import MeshFileError, atomic_path, validate, write_json
+    from .jobs import _native_errors, check_mesh, family_lambdas
+
+    src = Path(job["input"])
+    if not src.is_file():
+        raise MeshFileError(f"{src}: no such file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(src), load_ui=False)
+    except RuntimeError as ex:
+        raise MeshFileError(f"{src}: Blender cannot open it: {str(ex).strip()}") from None
+    targets = matching_meshes(bpy, job.get("objects") or "*")
+    if not targets:
+        raise MeshFileError(f"{src}: no mesh object matches {job.get('objects')!r}")
+    tool, params = job["tool"], dict(job["params"])
+    nv = nf = 0
+    checks = {}
+    for mesh, names in targets:
+        p, cv, fo = _read(mesh)
+        from .io import Mesh
+
+        where = f"{src}: object {names[0]!r} (mesh {mesh.name!r})"
+        validate(Mesh(p, cv, fo), where)
+        nv, nf = nv + len(p), nf + len(fo) - 1
+        try:
+            if tool in ("smooth", "enhance"):
+                _write(mesh, tqlbo.smooth(p, cv, fo, **params))
+            elif tool == "family":
+                kw = dict(params)
+                start, end, steps = kw.pop("lambda_start"), kw.pop("lambda_end"), int(kw.pop("steps"))
+                sm = tqlbo.Smoother(p, cv, fo, laplacian=kw.pop("laplacian"))
+                obj = bpy.data.objects[names[0]]
+                if mesh.shape_keys is None:
+                    obj.shape_key_add(name="Basis", from_mix=False)
+                lambdas = family_lambdas(start, end, steps)
+                for lam in lambdas:
+                    name = f"TQ λ={lam:.1f}"
+                    key = mesh.shape_keys.key_blocks.get(name) or obj.shape_key_add(name=name, from_mix=False)
+                    key.relative_key = mesh.shape_keys.reference_key
+                    key.value = 0.0
+                    out = sm.smooth(p, lambda_factor=lam, **kw)
+                    key.data.foreach_set("co", np.ascontiguousarray(out, dtype=np.float32).ravel())
+            elif tool == "check":
+                checks[mesh.name] = {"objects": names, **check_mesh(tqlbo, Mesh(p, cv, fo))}
+        except _native_errors(tqlbo) as ex:
+            raise type(ex)(f"{where}: {ex}") from None
+    out = Path(job["output"])
+    if tool == "check":
+        write_json(out, {"input": str(src), "meshes": checks})
+        ok = all(c["ok"] for c in checks.values())
+        return {"outputs": [str(out)], "vertices": nv, "faces": nf, "status": "ok" if ok else "failed",
+                "message": f"{len(checks)} meshes checked" + ("" if ok else "; FAILED")}
+    with atomic_path(out) as tmp:
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, compress=False)
+    objs = sum(len(n) for _, n in targets)
+    return {"outputs": [str(out)], "vertices": nv, "faces": nf,
+            "message": f"{len(targets)} meshes ({objs} objects)"}

@@ -50,7 +50,7 @@ def cli(*args):
     "shared", "models").glob("*.obj")))
 def test_obj_reader_keeps_every_face_as_in_the_file(models_dir, model):
     mesh = bio.read_mesh(models_dir / model)
-    (p, cv, fo), polys = load_obj(models_dir / model)
+    (p, cv, fo), _ = load_obj(models_dir / model)
     m = manifest(models_dir)[model]
     assert mesh.n_vertices == int(m["vertices"]) and mesh.n_faces == int(m["faces"])
     sizes = mesh.face_sizes
@@ -309,7 +309,7 @@ def test_output_folder_without_write_permission(models_dir):
     cmd = [sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(src), "--out", str(ro), "--workers", "1"]
     if os.geteuid() == 0:  # root ignores permission bits: run as nobody
         cmd = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *cmd]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=120)
     assert p.returncode == 1, p.stderr
     assert f"cannot write to the output folder {ro}" in p.stderr
     assert list(ro.iterdir()) == []

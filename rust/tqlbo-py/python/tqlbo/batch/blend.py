@@ -56,6 +56,7 @@ def matching_meshes(bpy, pattern):
 
 def run_blend(job):
     import bpy
+
     import tqlbo
 
     from .io import MeshFileError, atomic_path, validate, write_json

@@ -65,6 +65,8 @@ def build_parser():
         g.add_argument("--workers", type=int, default=None, metavar="N",
                        help="local worker processes (default: the machine's cores); threads per worker = cores // N")
         g.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://HOST:8786")
+        g.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                       help="seconds to wait for the Dask scheduler (default 10)")
         g.add_argument("--threads", type=int, default=None, metavar="T",
                        help="solver threads per job on Dask workers (RAYON_NUM_THREADS; default: the worker's)")
         g.add_argument("--format", choices=FORMATS, default=None, help="output mesh format (default: the input's)")
@@ -128,7 +130,8 @@ def _batch(args):
     try:
         result = run_batch(args.tool, args.inputs, args.out, params, workers=args.workers, scheduler=args.scheduler,
                            fmt=args.format, force=args.force, blend=args.blend, objects=args.objects,
-                           report=args.report, threads=args.threads, progress=progress)
+                           report=args.report, threads=args.threads, progress=progress,
+                           connect_timeout=args.connect_timeout)
     except SchedulerError as ex:
         progress.close()
         print(f"tqlbo: error: {ex}", file=sys.stderr)

@@ -39,7 +39,7 @@ class BatchResult:
 
 
 def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, client=None, fmt=None, force=False,
-              blend=False, objects=None, report=None, threads=None, progress=None):
+              blend=False, objects=None, report=None, threads=None, progress=None, connect_timeout=10.0):
     """Run ``tool`` on every input; returns a :class:`BatchResult` (records in input order).
 
     ``params`` are the tool's keyword arguments (see :data:`TOOLS`), missing ones defaulted.
@@ -76,7 +76,7 @@ def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, c
     try:
         if plan.jobs:
             if scheduler is not None and client is None:
-                client = own_client = runner.connect(scheduler)
+                client = own_client = runner.connect(scheduler, timeout=connect_timeout)
             stream = (runner.run_dask(plan.jobs, client, threads=threads) if client is not None
                       else runner.run_local(plan.jobs, workers or runner.cpu_count()))
             for rec in stream:

@@ -54,10 +54,32 @@ def matching_meshes(bpy, pattern):
     return list(seen.values())
 
 
-def run_blend(job):
+def import_bpy():
+    """``import bpy`` in a fresh worker process spawned from a bpy session.
+
+    The spawned process inherits the parent's ``sys.path``, which then holds Blender's own
+    ``scripts/modules`` — with a pure-Python ``bpy`` package that needs the ``_bpy`` built into
+    Blender — before the folder of the ``bpy`` extension module. Put the folder that holds the
+    compiled module first, then import."""
+    import sys
+
+    if "bpy" in sys.modules:
+        return sys.modules["bpy"]
+    for entry in list(sys.path):
+        d = Path(entry or ".") / "bpy"
+        if d.is_dir() and (any(d.glob("__init__*.so")) or any(d.glob("__init__*.pyd"))):
+            sys.path.remove(entry)
+            sys.path.insert(0, entry)
+            break
     import bpy
 
+    return bpy
+
+
+def run_blend(job):
     import tqlbo
+
+    bpy = import_bpy()
 
     from .io import MeshFileError, atomic_path, validate, write_json
     from .jobs import _native_errors, check_mesh, family_lambdas

@@ -1,0 +1,104 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``tqlbo batch … --blend``: .blend files opened by the bpy module in worker processes, the
+matching mesh objects processed, the result saved to --out; the input file never written."""
+
+import hashlib
+import json
+import os
+
+import numpy as np
+import pytest
+from support import import_obj
+
+
+def _sha(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def _arrays(mesh):
+    n, c, f = len(mesh.vertices), len(mesh.loops), len(mesh.polygons)
+    pos = np.empty(n * 3, np.float32)
+    mesh.vertices.foreach_get("co", pos)
+    cv = np.empty(c, np.int32)
+    mesh.loops.foreach_get("vertex_index", cv)
+    fo = np.empty(f + 1, np.int32)
+    mesh.polygons.foreach_get("loop_start", fo[:-1])
+    fo[-1] = c
+    return pos.reshape(-1, 3).astype(np.float64), cv, fo
+
+
+@pytest.fixture
+def blend_file(bpy, tmp_path):
+    """A .blend with two mesh objects: 'Penguin' (tri/quad/n-gon) and 'Keep' (spot)."""
+    a = import_obj("penguin_control_mesh.obj")
+    a.name = "Penguin"
+    b = import_obj("spot_control_mesh.obj")
+    b.name = "Keep"
+    path = tmp_path / "scene.blend"
+    bpy.data.libraries.write(str(path), {a, b}, fake_user=True)
+    yield path, {o.name: _arrays(o.data) for o in (a, b)}
+    for o in (a, b):
+        mesh = o.data
+        bpy.data.objects.remove(o)
+        bpy.data.meshes.remove(mesh)
+
+
+def _load(bpy, path):
+    with bpy.data.libraries.load(str(path), link=False) as (src, dst):
+        names = list(src.objects)
+        dst.objects = list(names)
+    return dict(zip(names, dst.objects, strict=True))  # the session may hold the same names already
+
+
+def test_blend_smooth_matching_objects_only(bpy, tqlbo, blend_file, tmp_path):
+    from tqlbo.batch import run_batch
+
+    path, before = blend_file
+    digest = _sha(path)
+    out = tmp_path / "out"
+    res = run_batch("smooth", [path], out, {"lambda_factor": 0.5, "iterations": 2}, blend=True, objects="Peng*",
+                    workers=2)
+    assert res.exit_code == 0, [r["message"] for r in res.records]
+    row = res.records[0]
+    assert row["status"] == "ok" and row["vertices"] == 201 and row["faces"] == 221
+    assert _sha(path) == digest  # the input is never written
+    result = out / "scene.smooth.blend"
+    assert result.is_file() and not [p for p in os.listdir(out) if ".tqlbo-tmp-" in p]
+    objs = _load(bpy, result)
+    try:
+        p, cv, fo = before["Penguin"]
+        got, gcv, gfo = _arrays(objs["Penguin"].data)
+        want = tqlbo.smooth(p, cv, fo, lambda_factor=0.5, iterations=2)
+        assert np.abs(got - want).max() <= 1e-6 * np.abs(want).max()  # Blender stores float32
+        assert np.abs(got - p).max() > 1e-3
+        assert np.array_equal(gcv, cv) and np.array_equal(gfo, fo)  # quads and n-gons kept
+        kept = _arrays(objs["Keep"].data)[0]
+        assert np.array_equal(kept, before["Keep"][0])  # not matched: untouched
+    finally:
+        for o in objs.values():
+            mesh = o.data
+            bpy.data.objects.remove(o)
+            bpy.data.meshes.remove(mesh)
+    # Resume: a second run finds the recorded output.
+    again = run_batch("smooth", [path], out, {"lambda_factor": 0.5, "iterations": 2}, blend=True, objects="Peng*",
+                      workers=2)
+    assert again.records[0]["status"] == "skipped"
+
+
+def test_blend_check_and_bad_files(bpy, blend_file, tmp_path):
+    from tqlbo.batch import run_batch
+
+    path, _ = blend_file
+    bad = tmp_path / "broken.blend"
+    bad.write_bytes(b"BLENDER-v500 but not really" * 10)
+    res = run_batch("check", [path, bad], tmp_path / "o", {}, blend=True, workers=2)
+    rows = {os.path.basename(r["input"]): r for r in res.records}
+    assert rows["scene.blend"]["status"] == "ok"
+    data = json.loads((tmp_path / "o" / "scene.check.json").read_text())
+    assert sorted(m["objects"][0] for m in data["meshes"].values()) == ["Keep", "Penguin"]
+    assert all(m["ok"] for m in data["meshes"].values())
+    assert rows["broken.blend"]["status"] == "error" and "broken.blend" in rows["broken.blend"]["message"]
+    assert res.exit_code == 1
+    none = run_batch("smooth", [path], tmp_path / "o2", {}, blend=True, objects="Nothing*", workers=2)
+    assert none.records[0]["status"] == "error" and "no mesh object matches 'Nothing*'" in none.records[0]["message"]

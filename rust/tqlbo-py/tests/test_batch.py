@@ -113,6 +113,12 @@ def test_obj_negative_indices_slashes_and_other_records(tmp_path):
                                     "usemtl m\ns off\nf -4/1/1 -3/1/1 -2/1/1 -1/1/1\nl 1 3\n")
     m = bio.read_mesh(tmp_path / "n.obj")
     assert m.corner_verts.tolist() == [0, 1, 2, 3] and m.face_offsets.tolist() == [0, 4]
+    # Vertex colours (6 numbers) and i//n corners; a triangle then a quad.
+    (tmp_path / "c.obj").write_text("v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 1 0 1 0 0\nv 0 1 0 1 0 0\nv 2 0 0 1 0 0\n"
+                                    "f 1//1 2//1 4//1\nf 2//1 5//1 3//1 4//1\n")
+    m = bio.read_mesh(tmp_path / "c.obj")
+    assert m.positions[4].tolist() == [2, 0, 0] and m.corner_verts.tolist() == [0, 1, 3, 1, 4, 2, 3]
+    assert m.face_offsets.tolist() == [0, 3, 7]
 
 
 # --- tools against the API ------------------------------------------------------------------

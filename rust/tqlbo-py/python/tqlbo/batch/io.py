@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import struct
 import uuid
 from dataclasses import dataclass
@@ -126,30 +127,55 @@ def validate(mesh, path):
 
 
 def _read_obj(path):
-    verts, faces = [], []
     try:
-        with open(path, encoding="utf-8", errors="strict") as f:
-            for lineno, line in enumerate(f, 1):
-                if line.startswith("v "):
-                    parts = line.split()
-                    if len(parts) < 4:
-                        raise MeshFileError(f"{path}: line {lineno}: a vertex needs 3 coordinates")
-                    verts.append((float(parts[1]), float(parts[2]), float(parts[3])))
-                elif line.startswith("f "):
-                    n = len(verts)
-                    face = []
-                    for tok in line.split()[1:]:
-                        i = int(tok.split("/", 1)[0])
-                        face.append(i - 1 if i > 0 else n + i)
-                    faces.append(face)
+        text = Path(path).read_text(encoding="utf-8", errors="strict")
     except UnicodeDecodeError as ex:
         raise MeshFileError(f"{path}: not a text OBJ file ({ex.reason} at byte {ex.start})") from None
+    lines = text.splitlines()
+    vl = [ln for ln in lines if ln.startswith("v ")]
+    fl = [ln for ln in lines if ln.startswith("f ")]
+    if not vl and not fl:
+        raise MeshFileError(f"{path}: no vertices or faces found: not an OBJ mesh")
+    # Fast path (numpy on the joined records): three coordinates per vertex, no relative indices.
+    if "-" not in "".join(ln[2:] for ln in fl):
+        try:
+            sizes = [len(ln.split()) - 1 for ln in fl]
+            pos = np.array(" ".join(ln[2:] for ln in vl).split(), dtype=np.float64)
+            if pos.size == 3 * len(vl):
+                ftext = " ".join(ln[2:] for ln in fl)
+                if "/" in ftext:
+                    ftext = re.sub(r"/\S*", "", ftext)
+                corners = np.array(ftext.split(), dtype=np.int64) - 1
+                if len(corners) == sum(sizes):
+                    offsets = np.zeros(len(fl) + 1, dtype=np.int64)
+                    np.cumsum(sizes, out=offsets[1:])
+                    return _checked(Mesh(pos.reshape(-1, 3), corners, offsets), path)
+        except ValueError:
+            pass  # the line-by-line reader below names the offending line
+    return _read_obj_lines(path, lines)
+
+
+def _read_obj_lines(path, lines):
+    verts, faces = [], []
+    lineno = 0
+    try:
+        for lineno, line in enumerate(lines, 1):
+            if line.startswith("v "):
+                parts = line.split()
+                if len(parts) < 4:
+                    raise MeshFileError(f"{path}: line {lineno}: a vertex needs 3 coordinates")
+                verts.append((float(parts[1]), float(parts[2]), float(parts[3])))
+            elif line.startswith("f "):
+                n = len(verts)
+                face = []
+                for tok in line.split()[1:]:
+                    i = int(tok.split("/", 1)[0])
+                    face.append(i - 1 if i > 0 else n + i)
+                faces.append(face)
     except ValueError as ex:
         if isinstance(ex, MeshFileError):
             raise
         raise MeshFileError(f"{path}: line {lineno}: not OBJ ({ex})") from None
-    if not verts and not faces:
-        raise MeshFileError(f"{path}: no vertices or faces found: not an OBJ mesh")
     return _from_faces(verts, faces, path)
 
 

@@ -248,8 +248,9 @@ def test_globs_and_workers(models_dir, tmp_path):
         mesh = bio.read_mesh(d / name)
         want = tqlbo.smooth(mesh.positions, mesh.corner_verts, mesh.face_offsets)
         assert np.abs(bio.read_mesh(r["output"]).positions - want).max() <= 1e-12
-    # Worker processes, not this one; threads per worker: cores // workers.
+    # Worker processes, not this one, each given cores // workers solver threads.
     assert all(r["worker"].split(":")[1] != str(os.getpid()) for r in rows.values())
+    assert {r["threads"] for r in rows.values()} == {str(threads_per_worker(2))}
     assert threads_per_worker(2, cores=2) == 1 and threads_per_worker(3, cores=8) == 2
     assert threads_per_worker(4, cores=2) == 1
 
@@ -339,6 +340,24 @@ def test_usage_errors_exit_2(models_dir, tmp_path, capsys):
         main(["batch", "smooth", "--help"])
     assert ex.value.code == 0
     assert "--lambda_factor" in capsys.readouterr().out
+
+
+def test_report_option_verbose_and_console_script(models_dir, tmp_path, capsys):
+    src = models_dir / "cactus.obj"
+    stem = tmp_path / "reports" / "run1"
+    stem.parent.mkdir()
+    assert cli("smooth", src, "--out", tmp_path / "o", "--workers", 1, "--report", stem, "-v") == 0
+    err = capsys.readouterr().err
+    assert f"ok  {src}" in err and "1 ok" in err
+    rows = list(csv.DictReader(open(str(stem) + ".csv")))
+    assert len(rows) == 1 and rows[0]["status"] == "ok" and rows[0]["vertices"] == "620"
+    assert json.loads(rows[0]["parameters"])["lambda_factor"] == 0.01
+    assert json.loads(Path(str(stem) + ".json").read_text())["rows"][0]["faces"] == 1236
+    assert not (tmp_path / "o" / "tqlbo-report.csv").exists()
+    script = Path(sys.executable).parent / "tqlbo"  # [project.scripts] tqlbo = "tqlbo.cli:main"
+    assert script.is_file(), "the wheel installs the tqlbo console script"
+    p = subprocess.run([str(script), "--version"], check=False, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == tqlbo.__version__
 
 
 def test_api_rejects_unknown_parameters(tmp_path):

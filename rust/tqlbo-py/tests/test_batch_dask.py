@@ -45,11 +45,12 @@ def test_cluster_results_equal_the_local_run_file_by_file(models_dir, tmp_path, 
     args = ["--lambda_factor", "0.4", "--iterations", "2", "-q"]
     assert main(["batch", "smooth", *map(str, ins), "--out", str(tmp_path / "local"), "--workers", "1", *args]) == 0
     assert main(["batch", "smooth", *map(str, ins), "--out", str(tmp_path / "dask"),
-                 "--scheduler", c.scheduler_address, *args]) == 0
+                 "--scheduler", c.scheduler_address, "--threads", "1", *args]) == 0
     rows = _rows(tmp_path / "dask")
     assert {r["status"] for r in rows.values()} == {"ok"}
     workers = {r["worker"] for r in rows.values()}
     assert all(w.split(":")[1] != str(os.getpid()) for w in workers)  # ran on the cluster
+    assert {r["threads"] for r in rows.values()} == {"1"}  # --threads
     for n in names:
         a = bio.read_mesh(tmp_path / "local" / n.replace(".obj", ".smooth.obj"))
         b = bio.read_mesh(tmp_path / "dask" / n.replace(".obj", ".smooth.obj"))

@@ -6,8 +6,7 @@
 failed (the report says which), 2 usage error, 130 interrupted (Ctrl-C).
 
 Tool parameters are the Python API's keyword arguments with the same names
-(``--lambda_factor 0.5``; ``--lambda-factor`` is accepted too); booleans as
-``--use_volume_preserve`` / ``--no-use_volume_preserve``.
+(``--lambda_factor 0.5``); booleans as ``--use_volume_preserve`` / ``--no-use_volume_preserve``.
 """
 
 from __future__ import annotations
@@ -34,6 +33,28 @@ TOOL_HELP = {
     "family": "one output mesh per λ from lambda_start to lambda_end (a tqlbo.Smoother shared by all)",
     "skeleton": "tqlbo.skeleton: graph as JSON + polyline OBJ",
     "check": "assemble every Laplacian kind and check its invariants (JSON per input)",
+}
+
+
+PARAM_HELP = {
+    "lambda_factor": "signed diffusion factor λ: > 0 smooths, < 0 inflates / enhances",
+    "lambda_border": "signed factor for boundary vertices (0 keeps them fixed)",
+    "iterations": "implicit steps",
+    "use_volume_preserve": "rescale to the initial enclosed volume after each step",
+    "use_normalized": "normalized operator D⁻¹C (scale-independent λ) or M⁻¹C",
+    "use_x": "write x", "use_y": "write y", "use_z": "write z",
+    "laplacian": "operator kind",
+    "update_curvature": "rebuild the operator at every iteration",
+    "solver": "sparse Cholesky, conjugate gradients, or chosen by cost",
+    "mass": "mass of the area-weighted operator",
+    "lambda_start": "λ of the first member", "lambda_end": "λ of the last member",
+    "steps": "equal λ steps (steps + 1 members)",
+    "wl0": "initial contraction weight (default: 1e-3 × faces)", "sl": "growth of W_L per iteration",
+    "wh0": "initial attraction weight", "wl_max": "cap of W_L", "wh_max": "cap of W_H",
+    "wd": "plane constraint relative to W_H (0: off)", "volume_ratio": "stop at this volume ratio",
+    "max_iterations": "contraction iterations at most", "row_cap": "Laplacian row rescale threshold",
+    "shape_weight": "surgery shape cost weight", "sampling_weight": "surgery sampling cost weight",
+    "refine": "move nodes to their regions' centres", "prune": "merge twigs shorter than the local radius",
 }
 
 
@@ -80,13 +101,14 @@ def build_parser():
         if spec:
             tp = t.add_argument_group(f"{name} parameters (the Python API's names)")
             for key, (typ, default, *choices) in spec.items():
-                flags = [f"--{key}"] + ([f"--{key.replace('_', '-')}"] if "_" in key else [])
+                what = PARAM_HELP.get(key, "")
                 if typ is bool:
-                    tp.add_argument(*flags, dest=key, action=argparse.BooleanOptionalAction, default=None,
-                                    help=f"(default {'on' if default else 'off'})")
+                    tp.add_argument(f"--{key}", dest=key, action=argparse.BooleanOptionalAction, default=None,
+                                    help=f"{what} (default {'on' if default else 'off'})".strip())
                 else:
-                    tp.add_argument(*flags, dest=key, type=typ, default=None, choices=choices[0] if choices else None,
-                                    metavar=None if choices else typ.__name__.upper(), help=f"(default {default})")
+                    tp.add_argument(f"--{key}", dest=key, type=typ, default=None, choices=choices[0] if choices else None,
+                                    metavar=None if choices else typ.__name__.upper(),
+                                    help=f"{what} (default {default})".strip())
     return p
 
 

@@ -90,6 +90,7 @@ def _record(job, **kw):
         "output": str(job["output"]), "outputs": [], "vertices": None, "faces": None, "seconds": 0.0,
         "parameters": dict(job["params"]), "tqlbo_version": None,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "threads": os.environ.get("RAYON_NUM_THREADS"),  # the solver threads this worker was given
     }
     rec.update(kw)
     return rec

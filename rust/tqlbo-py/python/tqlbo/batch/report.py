@@ -3,9 +3,10 @@
 
 Columns: ``input, tool, status, message, output, vertices, faces, seconds, parameters,
 tqlbo_version, worker`` (``parameters`` is a JSON object in the CSV; the JSON report also lists
-every file written under ``outputs``). ``status`` is one of ``ok``, ``skipped`` (a matching
-output was already there), ``failed`` (``check`` found a broken invariant), ``error`` (the
-input could not be processed; ``message`` says why, naming the file) or ``interrupted``.
+every file written under ``outputs`` and the worker's ``threads``, its RAYON_NUM_THREADS).
+``status`` is one of ``ok``, ``skipped`` (a matching output was already there), ``failed``
+(``check`` found a broken invariant), ``error`` (the input could not be processed; ``message``
+says why, naming the file) or ``interrupted``.
 
 Progress: a tqdm bar (count, throughput, ETA) on stderr only when stderr is a terminal and
 not ``--quiet``; in a pipe or a log, one line per input that did not succeed and a summary.

@@ -102,3 +102,33 @@ def test_blend_check_and_bad_files(bpy, blend_file, tmp_path):
     assert res.exit_code == 1
     none = run_batch("smooth", [path], tmp_path / "o2", {}, blend=True, objects="Nothing*", workers=2)
     assert none.records[0]["status"] == "error" and "no mesh object matches 'Nothing*'" in none.records[0]["message"]
+
+
+def test_blend_family_writes_shape_keys(bpy, tqlbo, blend_file, tmp_path):
+    from tqlbo.batch import run_batch
+
+    path, before = blend_file
+    res = run_batch("family", [path], tmp_path / "o", {"lambda_start": -5.0, "lambda_end": -15.0, "steps": 2},
+                    blend=True, objects="Penguin", workers=2)
+    assert res.exit_code == 0, [r["message"] for r in res.records]
+    objs = _load(bpy, tmp_path / "o" / "scene.family.blend")
+    try:
+        keys = objs["Penguin"].data.shape_keys.key_blocks
+        assert [k.name for k in keys] == ["Basis", "TQ λ=-5.0", "TQ λ=-10.0", "TQ λ=-15.0"]
+        p, cv, fo = before["Penguin"]
+        basis = np.empty(len(p) * 3, np.float32)
+        keys["Basis"].data.foreach_get("co", basis)
+        assert np.array_equal(basis.reshape(-1, 3).astype(np.float64), p)  # the base shape is kept
+        for lam in (-5.0, -10.0, -15.0):
+            k = keys[f"TQ λ={lam:.1f}"]
+            assert k.value == 0.0 and k.relative_key.name == "Basis"
+            co = np.empty(len(p) * 3, np.float32)
+            k.data.foreach_get("co", co)
+            want = tqlbo.smooth(p, cv, fo, lambda_factor=lam, lambda_border=0.0)
+            assert np.abs(co.reshape(-1, 3) - want).max() <= 1e-6 * np.abs(want).max()
+        assert objs["Keep"].data.shape_keys is None
+    finally:
+        for o in objs.values():
+            mesh = o.data
+            bpy.data.objects.remove(o)
+            bpy.data.meshes.remove(mesh)

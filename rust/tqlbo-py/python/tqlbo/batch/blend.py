@@ -82,7 +82,7 @@ def run_blend(job):
     bpy = import_bpy()
 
     from .io import MeshFileError, atomic_path, validate, write_json
-    from .jobs import _native_errors, check_mesh, family_lambdas
+    from .jobs import _native_errors, check_mesh, family_lambdas, family_member_names
 
     src = Path(job["input"])
     if not src.is_file():
@@ -115,8 +115,7 @@ def run_blend(job):
                 if mesh.shape_keys is None:
                     obj.shape_key_add(name="Basis", from_mix=False)
                 lambdas = family_lambdas(start, end, steps)
-                for lam in lambdas:
-                    name = f"TQ λ={lam:.1f}"
+                for lam, name in zip(lambdas, family_member_names(lambdas, prefix="TQ λ="), strict=True):
                     key = mesh.shape_keys.key_blocks.get(name) or obj.shape_key_add(name=name, from_mix=False)
                     key.relative_key = mesh.shape_keys.reference_key
                     key.value = 0.0

@@ -204,13 +204,15 @@ def family_lambdas(start, end, steps):
     return [float(x) for x in np.linspace(float(start), float(end), int(steps) + 1)]
 
 
-def family_member_names(lambdas, ext):
-    """``lambda=-5.0.obj`` … with the fewest decimals (at least one) that keep names distinct."""
+def family_member_names(lambdas, ext=None, prefix="lambda="):
+    """``lambda=-5.0.obj`` … (or shape-key names ``TQ λ=-5.0`` with ``ext=None, prefix="TQ λ="``,
+    the add-on's) with the fewest decimals (at least one) that keep the names distinct."""
+    tail = f".{ext}" if ext else ""
     for decimals in range(1, 7):
-        names = [f"lambda={lam:.{decimals}f}.{ext}" for lam in lambdas]
+        names = [f"{prefix}{lam:.{decimals}f}{tail}" for lam in lambdas]
         if len(set(names)) == len(names):
             return names
-    return [f"lambda={lam!r}.{ext}" for lam in lambdas]
+    return [f"{prefix}{lam!r}{tail}" for lam in lambdas]
 
 
 def _family(tqlbo, mesh, job):

@@ -132,3 +132,45 @@ def test_blend_family_writes_shape_keys(bpy, tqlbo, blend_file, tmp_path):
             mesh = o.data
             bpy.data.objects.remove(o)
             bpy.data.meshes.remove(mesh)
+
+
+def test_blend_vertex_group_weights(bpy, tqlbo, tmp_path):
+    from tqlbo.batch import run_batch
+    from tqlbo.cli import main
+
+    obj = import_obj("penguin_control_mesh.obj")
+    obj.name = "Weighted"
+    n = len(obj.data.vertices)
+    half = list(range(0, n, 2))
+    group = obj.vertex_groups.new(name="Soft")
+    group.add(half, 0.75, "REPLACE")
+    p, cv, fo = _arrays(obj.data)
+    path = tmp_path / "w.blend"
+    bpy.data.libraries.write(str(path), {obj}, fake_user=True)
+    mesh = obj.data
+    bpy.data.objects.remove(obj)
+    bpy.data.meshes.remove(mesh)
+    for spec, weight_in, weight_out in (("Soft", 0.75, 0.0), ("!Soft", 0.25, 1.0)):
+        out = tmp_path / spec.strip("!")
+        res = run_batch("smooth", [path], out, {"lambda_factor": 0.5}, blend=True, vertex_group=spec, workers=2)
+        assert res.exit_code == 0, [r["message"] for r in res.records]
+        objs = _load(bpy, out / "w.smooth.blend")
+        try:
+            got = _arrays(objs["Weighted"].data)[0]
+        finally:
+            m = objs["Weighted"].data
+            bpy.data.objects.remove(objs["Weighted"])
+            bpy.data.meshes.remove(m)
+        w = np.full(n, weight_out)
+        w[half] = weight_in
+        want = tqlbo.smooth(p, cv, fo, lambda_factor=0.5, weights=w)
+        assert np.abs(got - want).max() <= 1e-6 * np.abs(want).max()
+        pinned = w == 0.0
+        if pinned.any():
+            assert np.array_equal(got[pinned], p[pinned])  # weight 0 pins exactly
+    bad = run_batch("smooth", [path], tmp_path / "bad", {}, blend=True, vertex_group="Nope", workers=2)
+    msg = bad.records[0]["message"]
+    assert bad.exit_code == 1 and "w.blend" in msg and "no vertex group 'Nope'" in msg and "Weighted" in msg
+    with pytest.raises(SystemExit) as ex:
+        raise SystemExit(main(["batch", "smooth", str(path), "--out", str(tmp_path / "x"), "--vertex_group", "Soft"]))
+    assert ex.value.code == 2

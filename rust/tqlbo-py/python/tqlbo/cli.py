@@ -98,6 +98,10 @@ def build_parser():
         g.add_argument("--blend", action="store_true", help="inputs are .blend files (needs the bpy module)")
         g.add_argument("--objects", metavar="PATTERN", default="*",
                        help="with --blend: mesh objects whose names match this fnmatch pattern (default *)")
+        if name in ("smooth", "enhance", "family"):
+            g.add_argument("--vertex_group", metavar="NAME", default=None,
+                           help="with --blend: per-vertex weights from this vertex group of each object, 0 outside "
+                           "it (!NAME inverts)")
         if spec:
             tp = t.add_argument_group(f"{name} parameters (the Python API's names)")
             for key, (typ, default, *choices) in spec.items():
@@ -142,6 +146,8 @@ def _batch(args):
         return usage("--workers is for local runs; with --scheduler the cluster's workers are used")
     if args.blend and args.tool not in ("smooth", "enhance", "family", "check"):
         return usage(f"--blend supports smooth, enhance, family and check, not {args.tool} (use the add-on)")
+    if getattr(args, "vertex_group", None) and not args.blend:
+        return usage("--vertex_group needs --blend (mesh files have no vertex groups)")
     if args.blend and args.format:
         return usage("--format is for mesh files; .blend files are saved as .blend")
     params = {k: getattr(args, k) for k in TOOLS[args.tool] if getattr(args, k) is not None}
@@ -152,6 +158,7 @@ def _batch(args):
     try:
         result = run_batch(args.tool, args.inputs, args.out, params, workers=args.workers, scheduler=args.scheduler,
                            fmt=args.format, force=args.force, blend=args.blend, objects=args.objects,
+                           vertex_group=getattr(args, "vertex_group", None),
                            report=args.report, threads=args.threads, progress=progress,
                            connect_timeout=args.connect_timeout)
     except SchedulerError as ex:

@@ -39,9 +39,12 @@ class BatchResult:
 
 
 def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, client=None, fmt=None, force=False,
-              blend=False, objects=None, report=None, threads=None, progress=None, connect_timeout=10.0):
+              blend=False, objects=None, vertex_group=None, report=None, threads=None, progress=None,
+              connect_timeout=10.0):
     """Run ``tool`` on every input; returns a :class:`BatchResult` (records in input order).
 
+    ``vertex_group`` (with ``blend``): per-vertex weights from this vertex group of each object
+    (``!NAME`` inverts them, Blender's *invert vertex group*).
     ``params`` are the tool's keyword arguments (see :data:`TOOLS`), missing ones defaulted.
     ``workers``: local processes (default: the cores); ``scheduler``: a Dask address (or pass a
     connected ``client``). ``report``: the report's path stem (default ``OUT/tqlbo-report``).
@@ -60,7 +63,8 @@ def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, c
         raise ValueError(f"{tool} has no parameter {', '.join(sorted(unknown))}")
     full.update(params or {})
     out = Path(out)
-    plan = plan_jobs(inputs, out, tool, full, fmt=fmt, force=force, threads=threads, blend=blend, objects=objects)
+    plan = plan_jobs(inputs, out, tool, full, fmt=fmt, force=force, threads=threads, blend=blend, objects=objects,
+                     vertex_group=vertex_group)
     records = {j["input"]: None for j in plan.jobs}
     errors = [_record({"input": i, "output": "", "tool": tool, "params": full}, message=m) for i, m in plan.errors]
     # The output folders, created up front: an unwritable one fails every job with its name.

@@ -13,6 +13,10 @@ renamed): the input file is never written.
   Family of Shapes does;
 * check: a JSON report per file (the file itself is not saved).
 
+``vertex_group`` (``--vertex_group NAME``, ``!NAME`` to invert): each object's weights from that
+group (0 outside it: pinned), as the add-on's Vertex Group field; an object without the group is
+an error row naming it.
+
 Positions go through Blender's float32 storage, so results equal ``tqlbo.smooth`` of the
 float32 positions to float32 rounding. Modifiers are not applied (the mesh data is processed).
 """
@@ -43,6 +47,27 @@ def _write(mesh, positions):
     if mesh.shape_keys is not None:
         mesh.shape_keys.reference_key.data.foreach_set("co", flat)
     mesh.update()
+
+
+def group_weights(obj, mesh, spec):
+    """(N,) weights of vertex group ``spec`` of ``obj`` (``!NAME``: 1 − weight), 0 outside it;
+    None when ``spec`` is empty."""
+    if not spec:
+        return None
+    invert = spec.startswith("!")
+    name = spec[1:] if invert else spec
+    group = obj.vertex_groups.get(name)
+    if group is None:
+        from .io import MeshFileError
+
+        raise MeshFileError(f"object {obj.name!r} has no vertex group {name!r}")
+    w = np.zeros(len(mesh.vertices))
+    gi = group.index
+    for v in mesh.vertices:
+        for g in v.groups:
+            if g.group == gi:
+                w[v.index] = g.weight
+    return 1.0 - w if invert else w
 
 
 def matching_meshes(bpy, pattern):
@@ -105,8 +130,13 @@ def run_blend(job):
         validate(Mesh(p, cv, fo), where)
         nv, nf = nv + len(p), nf + len(fo) - 1
         try:
+            weights = group_weights(bpy.data.objects[names[0]], mesh, job.get("vertex_group"))
+        except MeshFileError as ex:
+            raise MeshFileError(f"{src}: {ex}") from None
+        wkw = {} if weights is None else {"weights": weights}
+        try:
             if tool in ("smooth", "enhance"):
-                _write(mesh, tqlbo.smooth(p, cv, fo, **params))
+                _write(mesh, tqlbo.smooth(p, cv, fo, **params, **wkw))
             elif tool == "family":
                 kw = dict(params)
                 start, end, steps = kw.pop("lambda_start"), kw.pop("lambda_end"), int(kw.pop("steps"))
@@ -119,7 +149,7 @@ def run_blend(job):
                     key = mesh.shape_keys.key_blocks.get(name) or obj.shape_key_add(name=name, from_mix=False)
                     key.relative_key = mesh.shape_keys.reference_key
                     key.value = 0.0
-                    out = sm.smooth(p, lambda_factor=lam, **kw)
+                    out = sm.smooth(p, lambda_factor=lam, **kw, **wkw)
                     key.data.foreach_set("co", np.ascontiguousarray(out, dtype=np.float32).ravel())
             elif tool == "check":
                 checks[mesh.name] = {"objects": names, **check_mesh(tqlbo, Mesh(p, cv, fo))}

@@ -8,7 +8,8 @@ through :func:`tqlbo.batch.io.atomic_path`. A job dict holds:
 
 ``input``, ``output`` (the primary output path), ``tool``, ``params`` (the tool's keyword
 arguments, API names), ``force`` (redo even when a matching output is recorded),
-``threads`` (RAYON_NUM_THREADS for a fresh worker) and ``blend``/``objects`` for .blend files.
+``threads`` (RAYON_NUM_THREADS for a fresh worker) and ``blend``/``objects``/``vertex_group``
+for .blend files.
 
 Resume: beside each primary output a sidecar ``<output>.tqlbo.json`` records the tool, its
 parameters, the input's SHA-256 and the files written; it is written last (atomically), so an
@@ -106,7 +107,8 @@ def _recorded(job, digest):
     except (OSError, ValueError):
         return None
     if (meta.get("tool") != job["tool"] or meta.get("parameters") != _jsonable_params(job["params"])
-            or meta.get("input_sha256") != digest or meta.get("objects") != job.get("objects")):
+            or meta.get("input_sha256") != digest or meta.get("objects") != job.get("objects")
+            or meta.get("vertex_group") != job.get("vertex_group")):
         return None
     if not all(Path(p).exists() for p in meta.get("outputs", [])):
         return None
@@ -147,6 +149,7 @@ def run_job(job: dict) -> dict:
 
         write_json(sidecar_of(job["output"]), {
             "tool": job["tool"], "parameters": _jsonable_params(job["params"]), "objects": job.get("objects"),
+            "vertex_group": job.get("vertex_group"),
             "input": str(job["input"]), "input_sha256": digest, "outputs": out["outputs"],
             "vertices": out["vertices"], "faces": out["faces"], "tqlbo_version": tqlbo.__version__,
             "seconds": seconds,

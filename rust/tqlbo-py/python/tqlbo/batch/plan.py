@@ -97,7 +97,8 @@ def output_path(out, rel, src, tool, fmt=None, blend=False):
     }.get(tool, base / f"{stem}.{tool}.{ext}")
 
 
-def plan_jobs(inputs, out, tool, params, *, fmt=None, force=False, threads=None, blend=False, objects=None):
+def plan_jobs(inputs, out, tool, params, *, fmt=None, force=False, threads=None, blend=False, objects=None,
+              vertex_group=None):
     found, errors = expand_inputs(inputs, blend=blend)
     plan = Plan(errors=list(errors))
     inputs_resolved = {p.resolve() for p, _ in found}
@@ -122,5 +123,6 @@ def plan_jobs(inputs, out, tool, params, *, fmt=None, force=False, threads=None,
         if blend:
             job["blend"] = True
             job["objects"] = objects or "*"
+            job["vertex_group"] = vertex_group or None
         plan.jobs.append(job)
     return plan

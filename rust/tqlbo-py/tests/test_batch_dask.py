@@ -102,3 +102,5 @@ def test_unreachable_scheduler_names_the_address(models_dir, tmp_path, capsys):
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in capsys.readouterr().err
     assert time.time() - t0 < 30
     assert not list(tmp_path.glob("*.smooth.obj"))
+    row = _rows(tmp_path)["cactus.obj"]  # the report says which inputs did not run, and why
+    assert row["status"] == "error" and "tcp://127.0.0.1:9" in row["message"]

@@ -77,10 +77,19 @@ def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, c
         _probe_writable(d)
     own_client = None
     interrupted = False
+    if plan.jobs and scheduler is not None and client is None:
+        try:
+            client = own_client = runner.connect(scheduler, timeout=connect_timeout)
+        except runner.SchedulerError as ex:
+            # Nothing ran: every input is an error row saying why, and the report is written.
+            from .report import write_reports
+
+            rows = errors + [_record(j, message=f"not run: {ex}") for j in plan.jobs]
+            ex.report_paths = write_reports(rows, Path(report) if report else out / "tqlbo-report")
+            ex.records = rows
+            raise
     try:
         if plan.jobs:
-            if scheduler is not None and client is None:
-                client = own_client = runner.connect(scheduler, timeout=connect_timeout)
             stream = (runner.run_dask(plan.jobs, client, threads=threads) if client is not None
                       else runner.run_local(plan.jobs, workers or runner.cpu_count()))
             for rec in stream:

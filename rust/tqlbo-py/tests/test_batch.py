@@ -305,22 +305,27 @@ def test_unwritable_output_folder(models_dir, tmp_path, capsys):
 def test_output_folder_without_write_permission(models_dir):
     import tempfile
 
+    drop = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"] if os.geteuid() == 0 else []
+    if drop:  # root ignores permission bits: run as nobody, if nobody can run this interpreter here
+        probe = subprocess.run([*drop, sys.executable, "-c", "import tqlbo.cli"], check=False, capture_output=True)
+        if probe.returncode != 0:
+            pytest.skip(f"user nobody cannot import tqlbo from {sys.executable}")
     base = Path(tempfile.mkdtemp(prefix="tqlbo-ro-", dir="/tmp"))  # pytest's tmp_path is private to root
-    base.chmod(0o755)
-    ro = base / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    src = base / "in.obj"
-    shutil.copy(models_dir / "cactus.obj", src)
-    src.chmod(0o644)
-    cmd = [sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(src), "--out", str(ro), "--workers", "1"]
-    if os.geteuid() == 0:  # root ignores permission bits: run as nobody
-        cmd = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *cmd]
-    p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1, p.stderr
-    assert f"cannot write to the output folder {ro}" in p.stderr
-    assert list(ro.iterdir()) == []
-    shutil.rmtree(base)
+    try:
+        base.chmod(0o755)
+        ro = base / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        src = base / "in.obj"
+        shutil.copy(models_dir / "cactus.obj", src)
+        src.chmod(0o644)
+        cmd = [*drop, sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(src), "--out", str(ro), "--workers", "1"]
+        p = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=120)
+        assert p.returncode == 1, p.stderr
+        assert f"cannot write to the output folder {ro}" in p.stderr
+        assert list(ro.iterdir()) == []
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
 
 
 def test_usage_errors_exit_2(models_dir, tmp_path, capsys):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tqlbo
+import tqlbo.batch
 from shapes import cube_sphere, load_obj
 from tqlbo.batch import io as bio
 from tqlbo.batch import run_batch
@@ -285,6 +286,25 @@ def test_bad_inputs_become_error_rows_the_others_go_on(models_dir, tmp_path):
     # The CSV says the same.
     csv_rows = list(csv.DictReader(open(out / "tqlbo-report.csv")))
     assert {Path(r["input"]).name: r["status"] for r in csv_rows} == {k: v["status"] for k, v in rows.items()}
+
+
+def test_a_dying_worker_costs_only_its_own_input(models_dir, tmp_path):
+    from batch_helpers import crash_on_named_input
+    from tqlbo.batch.plan import plan_jobs
+    from tqlbo.batch.runner import run_local
+
+    d = tmp_path / "in"
+    d.mkdir()
+    for name in ("a.obj", "crash.obj", "b.obj", "c.obj"):
+        shutil.copy(models_dir / "penguin_control_mesh.obj", d / name)
+    plan = plan_jobs([d], tmp_path / "o", "smooth", tqlbo.batch.defaults("smooth"))
+    (tmp_path / "o").mkdir()
+    rows = {Path(r["input"]).name: r for r in run_local(plan.jobs, 2, fn=crash_on_named_input)}
+    assert sorted(rows) == ["a.obj", "b.obj", "c.obj", "crash.obj"]
+    assert rows["crash.obj"]["status"] == "error" and "worker process died" in rows["crash.obj"]["message"]
+    assert "crash.obj" in rows["crash.obj"]["message"]
+    assert all(rows[n]["status"] == "ok" for n in ("a.obj", "b.obj", "c.obj"))
+    assert sorted(p.name for p in (tmp_path / "o").glob("*.obj")) == ["a.smooth.obj", "b.smooth.obj", "c.smooth.obj"]
 
 
 def test_solver_errors_name_the_file(models_dir, tmp_path):

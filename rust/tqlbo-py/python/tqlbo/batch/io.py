@@ -8,12 +8,12 @@ that triangulates would change the result.
 
 Library choice (measured on the shared models, see docs/batch.md for the numbers):
 
-* trimesh triangulates on load (faces are ``(F, 3)``);
+* trimesh is a triangle-mesh library (faces are ``(F, 3)``): polygons are triangulated on load;
 * meshio 5.3.5 (last release 2024-01) raises on OBJ files whose ``vt`` count differs from the
   ``v`` count (every UV-mapped model: spot_control_mesh.obj), and its OFF writer silently
   drops every non-triangle;
-* VTK 9.7 (140 MB wheel) splits vertices along UV seams when reading OBJ (spot: 188 → 732
-  vertices, the surface torn apart) and has no OFF reader;
+* VTK 9.7's OBJ reader (140 MB wheel; pyvista uses it) splits vertices along UV seams (spot:
+  188 → 732 vertices, the surface torn apart), and VTK has no OFF reader of its own;
 * pygel3d 0.8.2 reorders vertices and duplicates non-manifold ones, and writes no PLY / STL;
 * openmesh has no wheel for CPython 3.11.
 

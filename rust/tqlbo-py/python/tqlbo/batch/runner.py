@@ -49,8 +49,9 @@ class SchedulerError(RuntimeError):
     """The Dask scheduler cannot be reached (the message names the address)."""
 
 
-def run_local(jobs, workers):
-    """Yield records as jobs complete, ``workers`` processes."""
+def run_local(jobs, workers, fn=run_job):
+    """Yield records as jobs complete, ``workers`` processes (``fn``: the per-job function, a
+    module-level callable; :func:`run_job` except in tests)."""
     import concurrent.futures as cf
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
@@ -59,7 +60,7 @@ def run_local(jobs, workers):
         # In this process, one input after the other (also what works inside the Blender
         # application, whose sys.executable cannot start worker processes of tqlbo).
         for job in jobs:
-            yield run_job(job)
+            yield fn(job)
         return
     threads = threads_per_worker(workers)
     saved = os.environ.get("RAYON_NUM_THREADS")
@@ -68,7 +69,7 @@ def run_local(jobs, workers):
                                   initializer=_ignore_sigint)
     lost = []
     try:
-        futures = {pool.submit(run_job, {**j, "threads": threads}): j for j in jobs}
+        futures = {pool.submit(fn, {**j, "threads": threads}): j for j in jobs}
         for fut in cf.as_completed(futures):
             try:
                 yield fut.result()
@@ -77,7 +78,7 @@ def run_local(jobs, workers):
         # A dead worker breaks the whole pool: every unfinished job fails the same way. Run
         # each alone to tell the input that kills its worker from those that were waiting.
         for job in lost:
-            yield _run_isolated(job, threads)
+            yield _run_isolated(job, threads, fn)
     except BaseException:
         _terminate(pool)
         raise
@@ -89,7 +90,7 @@ def run_local(jobs, workers):
             os.environ["RAYON_NUM_THREADS"] = saved
 
 
-def _run_isolated(job, threads):
+def _run_isolated(job, threads, fn):
     import concurrent.futures as cf
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
@@ -98,7 +99,7 @@ def _run_isolated(job, threads):
 
     with cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint) as pool:
         try:
-            return pool.submit(run_job, {**job, "threads": threads}).result()
+            return pool.submit(fn, {**job, "threads": threads}).result()
         except BrokenProcessPool:
             return _record(job, message=f"{job['input']}: the worker process died while processing this input "
                                         "(crash or out of memory)")

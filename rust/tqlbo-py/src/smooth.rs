@@ -134,7 +134,7 @@ pub fn smooth<'py>(
     .map_err(crate::error::to_py)?;
     let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
     let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
-    let mut smoother = run(py, || Ok(CoreSmoother::new(mesh, kind)))?;
+    let mut smoother = run(py, || CoreSmoother::new(mesh, kind))?;
     run_smooth(py, &mut smoother, p, weights, prm, progress)
 }
 
@@ -161,7 +161,7 @@ impl Smoother {
         let inner = run(py, || {
             let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             tqlbo::mesh::check_geometry(&mesh, p)?;
-            Ok(CoreSmoother::new(mesh, kind))
+            CoreSmoother::new(mesh, kind)
         })?;
         Ok(Smoother { inner })
     }

@@ -343,7 +343,7 @@ fn empty_mesh_gives_an_empty_operator() {
 fn an_assembler_reuses_its_pattern() {
     let (pos, mesh) = load_obj(&models_dir().join("spot_control_mesh.obj"));
     for kind in Kind::ALL {
-        let asm = Assembler::new(&mesh, kind);
+        let asm = Assembler::new(&mesh, kind).unwrap();
         let moved: Vec<Vec3> = pos.iter().map(|p| [p[0] * 1.1 + p[1] * 0.2, p[1], p[2] - 0.3 * p[0]]).collect();
         let a = asm.assemble(&mesh, &moved, MassKind::Voronoi).unwrap();
         let b = laplacian(&mesh, &moved, kind, MassKind::Voronoi).unwrap();

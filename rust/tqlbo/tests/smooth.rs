@@ -45,7 +45,7 @@ fn negative_lambda_inflates_and_volume_preservation_restores_the_volume() {
     let (pos, mesh) = load_obj(&models_dir().join("camel.obj"));
     let c = centroid(&pos);
     let v0 = signed_volume(&mesh, &pos, c);
-    let mut smoother = Smoother::new(mesh.clone(), Kind::Tqlbo);
+    let mut smoother = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
     let inflate = SmoothParams { lambda_factor: -30.0, use_volume_preserve: false, ..Default::default() };
     let (x, rep) = smoother.smooth(&pos, None, &inflate, &mut no_progress()).unwrap();
     let v1 = signed_volume(&mesh, &x, c);

@@ -316,7 +316,7 @@ impl EnhanceBrush {
         }
         drop(fill);
         let layout = kind.layout();
-        let pattern = Pattern::new(&mesh, layout);
+        let pattern = Pattern::new(&mesh, layout)?;
         let row_ptr = pattern.row_ptr().to_vec();
         let col_idx = pattern.col_idx().to_vec();
         let face_pairs = pattern.face_pairs().to_vec();

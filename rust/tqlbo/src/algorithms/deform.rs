@@ -407,7 +407,7 @@ impl Binding {
 
         // Operator, its row weights and the differential coordinates.
         let clock = std::time::Instant::now();
-        let asm = Assembler::new(mesh, opts.kind);
+        let asm = Assembler::new(mesh, opts.kind)?;
         let lap = asm.assemble(mesh, positions, MassKind::Ring)?;
         let (pattern, lap_values, mass) = lap.into_parts();
         let mut delta = vec![[0.0; 3]; n];
@@ -476,7 +476,7 @@ impl Binding {
         };
 
         // Rotation data.
-        let edges = Pattern::new(mesh, PairLayout::Edges);
+        let edges = Pattern::new(mesh, PairLayout::Edges)?;
         let (nb_ptr, nb_idx) = neighbours(&edges);
         let nb_w: Vec<Vec3> = (0..n)
             .into_par_iter()
@@ -1234,7 +1234,7 @@ fn follower_order(mesh: &Mesh, roles: &[Role]) -> Result<(Vec<u32>, Vec<u32>, Ve
     if pending.is_empty() {
         return Ok((Vec::new(), vec![0], Vec::new()));
     }
-    let edges = Pattern::new(mesh, PairLayout::Edges);
+    let edges = Pattern::new(mesh, PairLayout::Edges)?;
     let (ptr, idx) = neighbours(&edges);
     let mut placed: Vec<bool> = roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)).collect();
     let mut order = Vec::new();

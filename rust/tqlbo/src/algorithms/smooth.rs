@@ -233,15 +233,17 @@ struct Block {
 }
 
 impl Smoother {
-    /// Prepares smoothing of `mesh` with the operator `kind`.
-    pub fn new(mesh: Mesh<'_>, kind: Kind) -> Smoother {
+    /// Prepares smoothing of `mesh` with the operator `kind`. Fails on a face with more than
+    /// [`MAX_COMPLETE_CORNERS`](crate::operators::pattern::MAX_COMPLETE_CORNERS) corners or when
+    /// memory for the operator's pattern runs out.
+    pub fn new(mesh: Mesh<'_>, kind: Kind) -> Result<Smoother> {
         let (mesh, reorder) = if mesh.n_vertices() >= REORDER_MIN_VERTICES {
             let r = mesh.locality_order();
             (mesh.reordered(&r), Some(r))
         } else {
             (mesh.into_owned(), None)
         };
-        let assembler = Assembler::new(&mesh, kind);
+        let assembler = Assembler::new(&mesh, kind)?;
         let n = mesh.n_vertices();
         let boundary_edges = assembler.pattern().open_edges();
         let mut is_boundary = vec![false; n];
@@ -250,7 +252,7 @@ impl Smoother {
             is_boundary[e[1] as usize] = true;
         }
         let has_face: Vec<bool> = (0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0).collect();
-        Smoother { mesh, reorder, assembler, is_boundary, has_face, boundary_edges, interior_cache: None, scale: 1.0 }
+        Ok(Smoother { mesh, reorder, assembler, is_boundary, has_face, boundary_edges, interior_cache: None, scale: 1.0 })
     }
 
     /// Number of vertices.
@@ -550,7 +552,7 @@ pub fn smooth(
 ) -> Result<(Vec<Vec3>, SmoothReport)> {
     params.validate()?;
     check_geometry(mesh, positions)?;
-    Smoother::new(mesh.clone(), kind).smooth(positions, weights, params, progress)
+    Smoother::new(mesh.clone(), kind)?.smooth(positions, weights, params, progress)
 }
 
 fn clamp_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {

@@ -199,9 +199,10 @@ pub struct Assembler {
 }
 
 impl Assembler {
-    /// Builds the sparsity pattern of `kind` on `mesh`.
-    pub fn new(mesh: &Mesh, kind: Kind) -> Assembler {
-        Assembler { kind, pattern: Arc::new(Pattern::new(mesh, kind.layout())), n_faces: mesh.n_faces(), n_corners: mesh.n_corners() }
+    /// Builds the sparsity pattern of `kind` on `mesh`. Fails on a face with more than
+    /// [`pattern::MAX_COMPLETE_CORNERS`] corners or when memory runs out (see [`Pattern::new`]).
+    pub fn new(mesh: &Mesh, kind: Kind) -> Result<Assembler> {
+        Ok(Assembler { kind, pattern: Arc::new(Pattern::new(mesh, kind.layout())?), n_faces: mesh.n_faces(), n_corners: mesh.n_corners() })
     }
 
     /// The operator kind.
@@ -237,8 +238,8 @@ impl Assembler {
         let pair_bounds: Vec<usize> = face_blocks.iter().map(|&f| fp[f] as usize).collect();
         let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| fo[f] as usize).collect();
 
-        let mut pair_w = vec![0.0f64; self.pattern.n_pairs()];
-        let mut corner_m = vec![0.0f64; mesh.n_corners()];
+        let mut pair_w = pattern::try_filled(self.pattern.n_pairs(), 0.0f64, "pair weights")?;
+        let mut corner_m = pattern::try_filled(mesh.n_corners(), 0.0f64, "corner masses")?;
         let pw_parts = split_mut_at(&mut pair_w, &pair_bounds);
         let cm_parts = split_mut_at(&mut corner_m, &corner_bounds);
         pw_parts.into_par_iter().zip(cm_parts).enumerate().for_each_init(Local::default, |l, (b, (pw, cm))| {
@@ -278,7 +279,7 @@ impl Assembler {
             }
         });
 
-        let mut values = vec![0.0f64; self.pattern.nnz()];
+        let mut values = pattern::try_filled(self.pattern.nnz(), 0.0f64, "stiffness values")?;
         self.pattern.gather_values(&pair_w, kind == Kind::Uniform, &mut values);
         drop(pair_w);
         let mut m = vec![0.0f64; mesh.n_vertices()];
@@ -290,5 +291,5 @@ impl Assembler {
 /// One-shot assembly of `kind` with lumped `mass` on `mesh` at `positions`.
 pub fn laplacian(mesh: &Mesh, positions: &[Vec3], kind: Kind, mass: MassKind) -> Result<Laplacian> {
     check_geometry(mesh, positions)?;
-    Assembler::new(mesh, kind).assemble(mesh, positions, mass)
+    Assembler::new(mesh, kind)?.assemble(mesh, positions, mass)
 }

@@ -13,7 +13,47 @@
 
 use rayon::prelude::*;
 
+use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+
+/// The most corners one face may have (every operator kind).
+///
+/// TQLBO and the polygon Laplacian couple every pair of a face's corners — inherent to
+/// averaging all fan triangulations, and to the polygon Laplacian's prolongation — so a face of
+/// `n` corners costs `n(n−1)/2` matrix entries and a dense clique in the Cholesky factor
+/// (`n³/3` flops); and every kernel today (cotan and uniform included: uniform's ring mass
+/// averages all fans) fills a dense `n × n` local matrix per worker thread. At this limit one
+/// face needs about 2.1 M pairs (≈ 150 MB of pattern and gather arrays, a 33 MB local matrix, a
+/// 3·10⁹-flop clique); a 12000-gon would need 575 MB for its pair weights alone and 1.2 GB of
+/// local matrix per thread, which aborted the process. Rather than silently switching huge faces
+/// to a cheaper, different operator (the fan of one corner breaks the rotation symmetry and
+/// linear precision that make TQLBO what it is), such faces are refused up front, before any
+/// allocation, with an [`Error::InvalidMesh`] that names the face and its corner count; the user
+/// can triangulate or split it (Blender: Face ▸ Triangulate / Poke). A later kernel that is
+/// linear in the corner count for the `Edges` and `Fan` layouts could lift the limit for those.
+pub const MAX_COMPLETE_CORNERS: usize = 2048;
+
+/// `Vec::with_capacity` that reports an allocation failure as an error instead of aborting
+/// the process (the size of these buffers comes from the input mesh).
+pub(crate) fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| out_of_memory(len.saturating_mul(std::mem::size_of::<T>()), what))?;
+    Ok(v)
+}
+
+/// `vec![value; len]` with allocation failure reported as an error (see [`try_with_capacity`]).
+pub(crate) fn try_filled<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(len, what)?;
+    v.resize(len, value);
+    Ok(v)
+}
+
+pub(crate) fn out_of_memory(bytes: usize, what: &str) -> Error {
+    Error::mesh(format!(
+        "not enough memory for the Laplacian's {what} ({:.1} MB): the mesh is too large for this machine",
+        bytes as f64 / 1e6
+    ))
+}
 
 /// Which vertex pairs of one face can carry a weight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -147,33 +187,45 @@ impl Pattern {
     /// partners its faces pair it with, sorts them and merges duplicates. A first pass counts,
     /// a second writes into the now-known row ranges, so no global scatter or sort is needed.
     /// Cost: linear in the number of face pairs.
-    pub fn new(mesh: &Mesh, layout: PairLayout) -> Pattern {
+    ///
+    /// Errors ([`Error::InvalidMesh`]): a face with more than [`MAX_COMPLETE_CORNERS`] corners,
+    /// more than 10⁹ face pairs in total, or an
+    /// allocation that fails (reported, never an abort).
+    pub fn new(mesh: &Mesh, layout: PairLayout) -> Result<Pattern> {
         let n = mesh.n_vertices();
         let nf = mesh.n_faces();
         let fo = mesh.face_offsets();
         let cv = mesh.corner_verts();
 
-        // Pairs per face.
-        let mut face_pairs = Vec::with_capacity(nf + 1);
+        // Pairs per face, the work bounded before anything is allocated.
+        check_face_sizes(fo)?;
+        let mut face_pairs = try_with_capacity(nf + 1, "face offsets")?;
         face_pairs.push(0u32);
         let mut total = 0usize;
         for w in fo.windows(2) {
             total += layout.count((w[1] - w[0]) as usize);
+            if 2 * total >= EDGE_BIT as usize {
+                return Err(Error::mesh(format!(
+                    "the mesh's faces have more than {} corner pairs in total: more than this build supports",
+                    EDGE_BIT / 2
+                )));
+            }
             face_pairs.push(total as u32);
         }
-        assert!(2 * total < EDGE_BIT as usize, "more than 2e9 Laplacian entries");
 
         let c2f = mesh.corner_faces();
         let (v2c_ptr, v2c) = mesh.vertex_corners();
 
         // The (column, pair) entries of row v, sorted by column.
-        let row_entries = |v: usize, out: &mut Vec<(u32, u32)>| {
+        let row_entries = |v: usize, out: &mut Vec<(u32, u32)>| -> Result<()> {
             out.clear();
             for &c in &v2c[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
                 let f = c2f[c as usize] as usize;
                 let s = fo[f] as usize;
                 let k = fo[f + 1] as usize - s;
                 let a = c as usize - s;
+                let partners = if layout == PairLayout::Complete { k - 1 } else { 3 };
+                out.try_reserve(partners).map_err(|_| out_of_memory(8 * (out.len() + partners), "row entries"))?;
                 layout.partners(k, a, |b| {
                     let (lo, hi) = if a < b { (a, b) } else { (b, a) };
                     let edge = if hi == lo + 1 || (lo == 0 && hi == k - 1) { EDGE_BIT } else { 0 };
@@ -181,6 +233,7 @@ impl Pattern {
                 });
             }
             out.sort_unstable();
+            Ok(())
         };
 
         // Pass 1, per block of rows: the sorted entries of every row (kept for pass 2), and per
@@ -190,20 +243,21 @@ impl Pattern {
             .into_par_iter()
             .map(|b| {
                 let mut buf = Vec::new();
-                let mut ents = Vec::new();
-                let mut counts = Vec::with_capacity(row_blocks[b + 1] - row_blocks[b]);
+                let mut ents: Vec<(u32, u32)> = Vec::new();
+                let mut counts = try_with_capacity(row_blocks[b + 1] - row_blocks[b], "row counts")?;
                 for v in row_blocks[b]..row_blocks[b + 1] {
-                    row_entries(v, &mut buf);
+                    row_entries(v, &mut buf)?;
                     let distinct = buf.windows(2).filter(|w| w[0].0 != w[1].0).count() + usize::from(!buf.is_empty());
                     counts.push((buf.len() as u32, distinct as u32 + 1));
+                    ents.try_reserve(buf.len()).map_err(|_| out_of_memory(8 * (ents.len() + buf.len()), "row entries"))?;
                     ents.extend_from_slice(&buf);
                 }
-                (ents, counts)
+                Ok((ents, counts))
             })
-            .collect();
+            .collect::<Result<_>>()?;
         let counts = blocks.iter().flat_map(|(_, c)| c.iter().copied());
-        let mut row_ptr = Vec::with_capacity(n + 1);
-        let mut gather_row = Vec::with_capacity(n + 1);
+        let mut row_ptr = try_with_capacity(n + 1, "row pointers")?;
+        let mut gather_row = try_with_capacity(n + 1, "gather offsets")?;
         row_ptr.push(0u32);
         gather_row.push(0u32);
         let (mut acc, mut gacc) = (0u64, 0u64);
@@ -213,15 +267,17 @@ impl Pattern {
             row_ptr.push(acc as u32);
             gather_row.push(gacc as u32);
         }
-        assert!(acc < u32::MAX as u64, "more than 4e9 Laplacian entries");
+        if acc >= u32::MAX as u64 {
+            return Err(Error::mesh(format!("the Laplacian would have {acc} entries: more than this build supports")));
+        }
         let nnz = acc as usize;
 
         // Pass 2: columns, diagonal positions, gather offsets and gathered pair ids.
-        let mut col_idx = vec![0u32; nnz];
-        let mut gather_ptr = vec![0u32; nnz + 1];
-        let mut gather = vec![0u32; gacc as usize];
-        let mut diag = vec![0u32; n];
-        let mut edge_faces = vec![0u8; nnz];
+        let mut col_idx = try_filled(nnz, 0u32, "column indices")?;
+        let mut gather_ptr = try_filled(nnz + 1, 0u32, "gather offsets")?;
+        let mut gather = try_filled(gacc as usize, 0u32, "gather map")?;
+        let mut diag = try_filled(n, 0u32, "diagonal positions")?;
+        let mut edge_faces = try_filled(nnz, 0u8, "edge counts")?;
         {
             let entry_bounds: Vec<usize> = row_blocks.iter().map(|&r| row_ptr[r] as usize).collect();
             let gather_bounds: Vec<usize> = row_blocks.iter().map(|&r| gather_row[r] as usize).collect();
@@ -274,7 +330,7 @@ impl Pattern {
         // A diagonal entry starts where the next column group starts, so its range is empty.
         gather_ptr[nnz] = gacc as u32;
 
-        Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces, sym: Default::default() }
+        Ok(Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces, sym: Default::default() })
     }
 
     /// `#V`.
@@ -388,6 +444,21 @@ impl Pattern {
     pub fn vertex_face_count(&self, v: usize) -> usize {
         (self.v2c_ptr[v + 1] - self.v2c_ptr[v]) as usize
     }
+}
+
+/// Refuses a face with more than [`MAX_COMPLETE_CORNERS`] corners, naming the first one.
+pub(crate) fn check_face_sizes(face_offsets: &[u32]) -> Result<()> {
+    let big = |w: &[u32]| (w[1] - w[0]) as usize > MAX_COMPLETE_CORNERS;
+    if !face_offsets.par_windows(2).any(big) {
+        return Ok(());
+    }
+    let f = face_offsets.windows(2).position(big).unwrap_or(0);
+    let n = (face_offsets[f + 1] - face_offsets[f]) as usize;
+    Err(Error::mesh(format!(
+        "face {f} has {n} corners: the Laplacian supports at most {MAX_COMPLETE_CORNERS} corners per face (its cost grows \
+         with the square of a face's corner count: this face alone would couple {} corner pairs); triangulate or split the face",
+        n * (n - 1) / 2
+    )))
 }
 
 /// Splits `slice` into the consecutive parts `bounds[k]..bounds[k + 1]` (bounds start at 0 and

@@ -77,7 +77,7 @@ pub(crate) struct Contractor {
 
 impl Contractor {
     pub fn new(mesh: Mesh<'static>, pos: Vec<Vec3>, n_faces: usize, opts: &Options) -> Result<Contractor> {
-        let assembler = Assembler::new(&mesh, opts.kind);
+        let assembler = Assembler::new(&mesh, opts.kind)?;
         let lap = assembler.assemble(&mesh, &pos, MassKind::Ring)?;
         let area0: Vec<f64> = lap.mass().iter().map(|m| 3.0 * m).collect();
         let mut ref_sum = lap.weight_sums();

@@ -283,6 +283,8 @@ impl Contraction {
     pub fn new(mesh: &Mesh, positions: &[Vec3], options: &Options) -> Result<Contraction> {
         options.validate()?;
         check_geometry(mesh, positions)?;
+        // Before the split into components, so that the error names the face as the caller numbers it.
+        crate::operators::pattern::check_face_sizes(mesh.face_offsets())?;
         let mut comps = Vec::new();
         for (verts, faces) in split_components(mesh) {
             comps.push(Component::new(mesh, positions, verts, faces, options)?);

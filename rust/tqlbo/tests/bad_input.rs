@@ -75,3 +75,69 @@ fn faces_above_the_corner_limit_are_refused_by_every_entry_point_and_the_limit_i
         expect_mesh_error(tqlbo::algorithms::skeleton::skeleton(&mesh, &pos, &o, &mut |_| true), &[&face], "skeleton");
     }
 }
+
+mod deform_scale_factors {
+    use super::*;
+    use tqlbo::algorithms::deform::{AnchorMode, Binding, Options, SCALE_FACTOR_RANGE};
+
+    fn setup() -> (Vec<Vec3>, Mesh<'static>, Vec<f64>) {
+        let (pos, mesh) = cube_sphere(6, Split::RandomHalf(3));
+        let w: Vec<f64> = pos.iter().map(|p| if p[2] > 0.7 || p[2] < -0.7 { 1.0 } else { 0.0 }).collect();
+        (pos, mesh, w)
+    }
+
+    fn param_error(r: tqlbo::Result<Binding>, name: &str) {
+        match r {
+            Err(Error::InvalidParameter(m)) => assert!(m.contains(name), "{m:?} should name {name}"),
+            Err(e) => panic!("{name}: expected InvalidParameter, got {e:?}"),
+            Ok(_) => panic!("{name}: accepted"),
+        }
+    }
+
+    #[test]
+    fn out_of_range_magnitudes_are_refused_by_name() {
+        let (pos, mesh, w) = setup();
+        let (lo, hi) = SCALE_FACTOR_RANGE;
+        for s in [1e160, hi * 1.01, lo * 0.99, 1e-300] {
+            let o = Options { anchors: AnchorMode::Soft { strength: s }, ..Options::default() };
+            param_error(Binding::new(&mesh, &pos, &w, o), "strength");
+        }
+        for (anchors, lw) in [(AnchorMode::Hard, 1e300), (AnchorMode::Soft { strength: 1.0 }, 1e300), (AnchorMode::Hard, 1e-300)] {
+            param_error(Binding::new(&mesh, &pos, &w, Options { anchors, laplacian_weight: lw, ..Options::default() }), "laplacian_weight");
+        }
+        let mut big = w.clone();
+        big[3] = 1e200;
+        param_error(Binding::new(&mesh, &pos, &big, Options::default()), "anchor weight of vertex 3");
+    }
+
+    #[test]
+    fn the_range_limits_give_finite_positions_or_a_solver_error() {
+        let (pos, mesh, w) = setup();
+        let (lo, hi) = SCALE_FACTOR_RANGE;
+        let lift = |p: Vec3| [p[0], p[1], p[2] + if p[2] > 0.0 { 0.3 } else { 0.0 }];
+        let mut weights = vec![w.clone()];
+        weights.push(w.iter().map(|&x| x * hi).collect());
+        for aw in &weights {
+            for anchors in
+                [AnchorMode::Hard, AnchorMode::Soft { strength: lo }, AnchorMode::Soft { strength: 1.0 }, AnchorMode::Soft { strength: hi }]
+            {
+                for lw in [lo, 1.0, hi] {
+                    let o = Options { anchors, laplacian_weight: lw, ..Options::default() };
+                    let what = format!("{anchors:?} laplacian_weight={lw:e} max weight {:e}", aw.iter().fold(0.0f64, |a, &b| a.max(b)));
+                    match Binding::new(&mesh, &pos, aw, o) {
+                        Ok(b) => {
+                            let t: Vec<Vec3> = b.anchors().iter().map(|&a| lift(pos[a as usize])).collect();
+                            match b.solve(&t, 2) {
+                                Ok(x) => assert!(x.iter().flatten().all(|c| c.is_finite()), "{what}: non-finite pose"),
+                                Err(Error::Solver(_)) => {}
+                                Err(e) => panic!("{what}: unexpected {e:?}"),
+                            }
+                        }
+                        Err(Error::Solver(_)) => {}
+                        Err(e) => panic!("{what}: unexpected bind error {e:?}"),
+                    }
+                }
+            }
+        }
+    }
+}

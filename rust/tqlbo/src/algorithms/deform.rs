@@ -113,6 +113,39 @@ const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
 pub const ACCURACY_LIMIT: f64 = 1e-6;
 
+/// The accepted range of the deform scale factors: `laplacian_weight`, the soft anchors'
+/// `strength` and every anchor weight (at most; weights ≤ 0 mark non-anchors).
+///
+/// They enter the normal equations squared (`w_l² CᵀDC + (s·w)²`), so magnitudes beyond
+/// ~1e77 overflow to infinity and the solve returns NaN (issue 15: `strength = 1e160` gave 486
+/// NaN vertices, `laplacian_weight = 1e300` 396). Only the ratio of the Laplacian rows to the
+/// anchor rows matters to the result, and beyond ratios of ~1e8 the squared system has lost
+/// every digit anyway; `[1e-12, 1e12]` keeps every product far from overflow and underflow with
+/// room for the tests' deliberately ill-conditioned 1e-9 strengths (caught by the check solve).
+pub const SCALE_FACTOR_RANGE: (f64, f64) = (1e-12, 1e12);
+
+/// Refuses a scale factor outside [`SCALE_FACTOR_RANGE`], by name.
+fn check_scale_factor(name: &str, v: f64) -> Result<()> {
+    let (lo, hi) = SCALE_FACTOR_RANGE;
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::param(format!("{name} must be between {lo:e} and {hi:e}, got {v}")))
+    }
+}
+
+/// The solve's positions, or [`Error::Solver`] if any is not finite: a pose with NaN must never
+/// reach the caller.
+fn finite_positions(x: Vec<Vec3>) -> Result<Vec<Vec3>> {
+    match x.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        None => Ok(x),
+        Some(v) => Err(Error::solver(format!(
+            "the deform solve gave a non-finite position (vertex {v}): the system is too badly scaled; \
+             bring laplacian_weight, strength and the anchor weights closer to 1"
+        ))),
+    }
+}
+
 /// Rotation guidance is skipped when the anchors form more connected groups than this.
 pub const MAX_GUIDANCE_GROUPS: usize = 12;
 
@@ -134,7 +167,8 @@ const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 pub enum AnchorMode {
     /// Anchors are exactly at their targets (eliminated unknowns).
     Hard,
-    /// Anchors are least-squares rows of weight `strength · weight`.
+    /// Anchors are least-squares rows of weight `strength · weight` (`strength` within
+    /// [`SCALE_FACTOR_RANGE`]).
     Soft { strength: f64 },
 }
 
@@ -235,7 +269,8 @@ pub struct Options {
     pub kind: Kind,
     /// Hard (default) or soft anchors.
     pub anchors: AnchorMode,
-    /// `w_l`, the weight of the Laplacian rows against soft anchors (default 1).
+    /// `w_l`, the weight of the Laplacian rows against soft anchors (default 1; within
+    /// [`SCALE_FACTOR_RANGE`]).
     pub laplacian_weight: f64,
     /// The rotation estimator (default [`Rotation::BestFit`]).
     pub rotation: Rotation,
@@ -386,13 +421,21 @@ impl Binding {
         if let Some(v) = anchor_weights.iter().position(|w| !w.is_finite()) {
             return Err(Error::param(format!("anchor weight of vertex {v} is not finite ({})", anchor_weights[v])));
         }
+        if let Some(v) = anchor_weights.iter().position(|&w| w > SCALE_FACTOR_RANGE.1) {
+            return Err(Error::param(format!(
+                "anchor weight of vertex {v} is {}: anchor weights must be at most {:e}",
+                anchor_weights[v], SCALE_FACTOR_RANGE.1
+            )));
+        }
         if !(opts.laplacian_weight.is_finite() && opts.laplacian_weight > 0.0) {
             return Err(Error::param(format!("laplacian_weight must be positive and finite, got {}", opts.laplacian_weight)));
         }
+        check_scale_factor("laplacian_weight", opts.laplacian_weight)?;
         if let AnchorMode::Soft { strength } = opts.anchors {
             if !(strength.is_finite() && strength > 0.0) {
                 return Err(Error::param(format!("soft anchor strength must be positive and finite, got {strength}")));
             }
+            check_scale_factor("soft anchor strength", strength)?;
         }
         let anchors: Vec<u32> = (0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0).collect();
         if anchors.is_empty() {
@@ -575,6 +618,13 @@ impl Binding {
                     let err = check_solve(&k, &ch);
                     self.info.seconds[3] = clock.elapsed().as_secs_f64();
                     self.info.check_error = err;
+                    if !err.is_finite() {
+                        // Overflow or NaN in the factor: QR on the same numbers would not fare better.
+                        return Err(Error::solver(
+                            "the Cholesky factor's check solve is not finite: the system is too badly scaled \
+                             (bring laplacian_weight, strength and the anchor weights closer to 1)",
+                        ));
+                    }
                     if err <= ACCURACY_LIMIT || choice == SolverChoice::Cholesky {
                         self.factor = Factor::Cholesky(ch);
                         self.info.method = Method::Cholesky;
@@ -824,7 +874,7 @@ impl Binding {
         }
         let mut u = self.solve_displacement(&rho, &g, &rel);
         if !rotate || iterations == 0 {
-            return Ok(self.assemble(&u, tbar, targets));
+            return finite_positions(self.assemble(&u, tbar, targets));
         }
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
@@ -840,7 +890,7 @@ impl Binding {
                 None => last.clone(),
             };
         }
-        Ok(self.assemble(&last, tbar, targets))
+        finite_positions(self.assemble(&last, tbar, targets))
     }
 
     /// `g = −C_·A û_A`: the hard anchors' displacement moved to the right-hand side (zero for

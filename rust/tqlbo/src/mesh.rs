@@ -415,23 +415,75 @@ fn repeated_vertex(face: &[u32], scratch: &mut Vec<u32>) -> Option<u32> {
     }
 }
 
-/// Fails on the first vertex with a NaN or infinite coordinate.
+/// The largest coordinate magnitude accepted (see [`check_positions`]).
+///
+/// Every algorithm squares lengths (areas, cotangents' cross products, normal equations) and
+/// some cube them (enclosed volumes) or square areas (the polygon Laplacian's covariance): at
+/// 1e60 those stay below 1e240, far from `f64::MAX` ≈ 1.8e308. Beyond ~1e77 the masses became
+/// infinite and the stiffness zero (issue 15: `smooth` returned its input unchanged, `skeleton`
+/// gave NaN nodes). Real scenes sit twenty orders of magnitude inside this range.
+pub const MAX_COORDINATE: f64 = 1e60;
+
+/// The smallest non-zero bounding-box diagonal accepted (see [`check_geometry`]): at 1e-60
+/// squared areas stay above 1e-240, far from the subnormal range (< 2.2e-308) where products
+/// lose precision silently (at ×1e-80 the stiffness came out 1.6 % wrong). A diagonal of
+/// exactly 0 (every vertex at one point, or a single vertex) is a degenerate mesh, not a range
+/// problem, and goes on to the algorithms' own handling of degenerate elements.
+pub const MIN_EXTENT: f64 = 1e-60;
+
+/// Fails on the first vertex with a NaN or infinite coordinate, or one whose magnitude exceeds
+/// [`MAX_COORDINATE`].
+///
+/// Rather than normalising internally (a per-call rescale and scale-back in every algorithm,
+/// with their own absolute quantities — radii, volumes, tolerances — to convert), coordinates
+/// outside the range are refused like NaN: cheap, one place, and every algorithm inside the range
+/// is computed in well-scaled floating point (the tests check ×1e±30 against the unscaled answer).
 pub fn check_positions(positions: &[Vec3]) -> Result<()> {
-    match first_position(positions, |p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+    let bad = |p: &Vec3| !(p[0].abs() <= MAX_COORDINATE && p[1].abs() <= MAX_COORDINATE && p[2].abs() <= MAX_COORDINATE);
+    match first_position(positions, bad) {
         Some(v) => {
             let p = positions[v];
-            Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])))
+            if p.iter().all(|c| c.is_finite()) {
+                Err(Error::mesh(format!(
+                    "vertex {v} has a coordinate out of the supported range ({:e}, {:e}, {:e}): coordinates must be at most \
+                     {MAX_COORDINATE:e} in magnitude; scale the mesh down",
+                    p[0], p[1], p[2]
+                )))
+            } else {
+                Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])))
+            }
         }
         None => Ok(()),
     }
 }
 
-/// Checks that `positions` belongs to `mesh` and is finite.
+/// Checks that `positions` belongs to `mesh`, is finite and within [`MAX_COORDINATE`], and
+/// that its bounding box, if not a single point, has a diagonal of at least [`MIN_EXTENT`].
 pub fn check_geometry(mesh: &Mesh, positions: &[Vec3]) -> Result<()> {
     if positions.len() != mesh.n_vertices() {
         return Err(Error::mesh(format!("{} positions given for a mesh of {} vertices", positions.len(), mesh.n_vertices())));
     }
-    check_positions(positions)
+    check_positions(positions)?;
+    let d = par_bbox_diagonal(positions);
+    if d > 0.0 && d < MIN_EXTENT {
+        return Err(Error::mesh(format!(
+            "the mesh is too small for the supported range: its bounding box diagonal is {d:e}, the minimum is {MIN_EXTENT:e}; \
+             scale the mesh up"
+        )));
+    }
+    Ok(())
+}
+
+/// [`crate::geometry::bbox_diagonal`] in parallel (it runs on every call, brush dabs included).
+fn par_bbox_diagonal(positions: &[Vec3]) -> f64 {
+    if positions.is_empty() {
+        return 0.0;
+    }
+    let (lo, hi) = positions.par_chunks(VALIDATE_BLOCK).map(crate::geometry::bbox).reduce(
+        || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+        |a, b| ([a.0[0].min(b.0[0]), a.0[1].min(b.0[1]), a.0[2].min(b.0[2])], [a.1[0].max(b.1[0]), a.1[1].max(b.1[1]), a.1[2].max(b.1[2])]),
+    );
+    crate::geometry::norm(crate::geometry::sub(hi, lo))
 }
 
 /// Disjoint sets over `0..n` (union–find with path compression), for connected components.

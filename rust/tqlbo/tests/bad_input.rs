@@ -141,3 +141,106 @@ mod deform_scale_factors {
         }
     }
 }
+
+mod coordinate_range {
+    use super::*;
+    use tqlbo::algorithms::brush::{BrushSolver, DabParams, Falloff};
+    use tqlbo::algorithms::deform::{Binding, Options};
+    use tqlbo::algorithms::skeleton;
+    use tqlbo::mesh::{MAX_COORDINATE, MIN_EXTENT};
+
+    /// A mixed tri/quad ellipsoid (3 : 1 : 1), off the origin so that scaling also moves it.
+    fn shape() -> (Vec<Vec3>, Mesh<'static>) {
+        let (pos, mesh) = cube_sphere(6, Split::RandomHalf(11));
+        (pos.iter().map(|p| [3.0 * p[0] + 0.5, p[1] - 0.25, p[2] + 0.125]).collect(), mesh)
+    }
+
+    fn scaled(pos: &[Vec3], s: f64) -> Vec<Vec3> {
+        pos.iter().map(|p| [p[0] * s, p[1] * s, p[2] * s]).collect()
+    }
+
+    /// Largest difference between `a` scaled back by `1/s` and `b`, relative to `b`'s size.
+    fn rel_diff(a: &[Vec3], s: f64, b: &[Vec3]) -> f64 {
+        let size = b.iter().flatten().fold(0.0f64, |m, c| m.max(c.abs()));
+        a.iter().zip(b).flat_map(|(p, q)| (0..3).map(move |k| (p[k] / s - q[k]).abs())).fold(0.0, f64::max) / size
+    }
+
+    fn anchors(pos: &[Vec3]) -> Vec<f64> {
+        let xmax = pos.iter().fold(f64::MIN, |m, p| m.max(p[0]));
+        let xmin = pos.iter().fold(f64::MAX, |m, p| m.min(p[0]));
+        pos.iter().map(|p| if p[0] > xmax - 0.15 * (xmax - xmin) || p[0] < xmin + 0.15 * (xmax - xmin) { 1.0 } else { 0.0 }).collect()
+    }
+
+    /// Each entry point on positions scaled by `s`, its outputs scaled back by `1/s`.
+    fn run_all(pos: &[Vec3], mesh: &Mesh, s: f64) -> Vec<(&'static str, tqlbo::Result<Vec<Vec3>>)> {
+        let p = scaled(pos, s);
+        let mut out = Vec::new();
+        let lap = laplacian(mesh, &p, Kind::Tqlbo, MassKind::Ring).map(|l| {
+            // Stiffness is scale-free, the mass scales with s²: compare C and M / s² (as points).
+            let mut v: Vec<Vec3> = l.values().iter().map(|&c| [c * s, 0.0, 0.0]).collect();
+            v.extend(l.mass().iter().map(|&m| [m / s, 0.0, 0.0]));
+            v
+        });
+        out.push(("laplacian", lap));
+        let params = SmoothParams { lambda_factor: 2.0, iterations: 2, ..SmoothParams::default() };
+        out.push(("smooth", smooth(mesh, &p, None, Kind::Tqlbo, &params, &mut |_| true).map(|(x, _)| x)));
+        let w = anchors(pos);
+        let deform = Binding::new(mesh, &p, &w, Options::default()).and_then(|b| {
+            let t: Vec<Vec3> =
+                b.anchors().iter().map(|&a| p[a as usize]).map(|q| if q[0] > 0.5 * s { [q[0], q[1] + 0.7 * s, q[2]] } else { q }).collect();
+            b.solve(&t, 3)
+        });
+        out.push(("deform", deform));
+        let brush = EnhanceBrush::new(mesh, Kind::Tqlbo).and_then(|mut b| {
+            let dp = DabParams { radius: 1.2 * s, strength: -5.0, falloff: Falloff::Smooth, solver: BrushSolver::Cholesky };
+            b.dab(&p, &[p[7]], &dp).map(|d| d.positions)
+        });
+        out.push(("brush", brush));
+        let sk = skeleton::skeleton(mesh, &p, &skeleton::Options::default(), &mut |_| true).map(|k| {
+            let mut v = k.nodes.clone();
+            v.extend(k.contracted);
+            v
+        });
+        out.push(("skeleton", sk));
+        out
+    }
+
+    #[test]
+    fn coordinates_beyond_the_range_are_refused_never_nan_never_silently_wrong() {
+        let (pos, mesh) = shape();
+        for s in [1e80, 1e-80, 1e61, 1e-62] {
+            for (name, r) in run_all(&pos, &mesh, s) {
+                match r {
+                    Err(Error::InvalidMesh(m)) => {
+                        assert!(m.contains("range"), "{name} ×{s:e}: {m:?} should say the coordinates are out of range")
+                    }
+                    other => panic!("{name} ×{s:e}: expected a range error, got {:?}", other.map(|x| x.len())),
+                }
+            }
+        }
+        // The limits themselves are accepted by the check (one vertex at MAX_COORDINATE, a box of MIN_EXTENT).
+        let mut p = pos.clone();
+        p[0] = [MAX_COORDINATE, 0.0, 0.0];
+        assert!(tqlbo::mesh::check_geometry(&mesh, &p).is_ok());
+        let tiny = scaled(&pos, 1.01 * MIN_EXTENT / tqlbo::geometry::bbox_diagonal(&pos));
+        assert!(tqlbo::mesh::check_geometry(&mesh, &tiny).is_ok());
+        // A single point (diagonal 0) is a degenerate mesh, not a range error.
+        let point = vec![[1e-70, 0.0, 0.0]; pos.len()];
+        assert!(tqlbo::mesh::check_geometry(&mesh, &point).is_ok());
+    }
+
+    #[test]
+    fn far_inside_the_range_results_scale_exactly() {
+        let (pos, mesh) = shape();
+        let reference: Vec<(&str, Vec<Vec3>)> = run_all(&pos, &mesh, 1.0).into_iter().map(|(n, r)| (n, r.unwrap())).collect();
+        for s in [1e30, 1e-30] {
+            for ((name, r), (_, want)) in run_all(&pos, &mesh, s).into_iter().zip(&reference) {
+                let got = r.unwrap_or_else(|e| panic!("{name} ×{s:e}: {e}"));
+                assert_eq!(got.len(), want.len(), "{name} ×{s:e}");
+                assert!(got.iter().flatten().all(|c| c.is_finite()), "{name} ×{s:e}: non-finite output");
+                let d = rel_diff(&got, s, want);
+                assert!(d < 1e-9, "{name} ×{s:e}: differs from the unscaled result by {d:e} (relative)");
+            }
+        }
+    }
+}

@@ -90,8 +90,8 @@ use faer::{Conj, Mat, Par, Side};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::{dot, sub, TriangleCotan, Vec3};
-use crate::mesh::Mesh;
+use crate::geometry::{dot, norm, sub, TriangleCotan, Vec3};
+use crate::mesh::{Mesh, MAX_COORDINATE, MIN_EXTENT};
 use crate::operators::{Kind, PairLayout, Pattern};
 use crate::solve::{pcg, PcgOptions, PcgStop, SymMatrix, SymPattern};
 
@@ -475,14 +475,36 @@ impl EnhanceBrush {
                 }
             }
         }
-        // Every corner of those faces enters the system: it must be finite.
+        // Every corner of those faces enters the system: it must be finite and in the supported
+        // range (crate::mesh::check_geometry's rules, applied to the dab's region only, so a dab
+        // stays O(region)).
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         for &f in &faces {
             for &v in self.mesh.face(f as usize) {
                 let p = positions[v as usize];
-                if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                    return Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])));
+                if !(p[0].abs() <= MAX_COORDINATE && p[1].abs() <= MAX_COORDINATE && p[2].abs() <= MAX_COORDINATE) {
+                    return Err(if p.iter().all(|c| c.is_finite()) {
+                        Error::mesh(format!(
+                            "vertex {v} has a coordinate out of the supported range ({:e}, {:e}, {:e}): coordinates must be \
+                             at most {MAX_COORDINATE:e} in magnitude; scale the mesh down",
+                            p[0], p[1], p[2]
+                        ))
+                    } else {
+                        Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2]))
+                    });
+                }
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
                 }
             }
+        }
+        let extent = if faces.is_empty() { 0.0 } else { norm(sub(hi, lo)) };
+        if extent > 0.0 && extent < MIN_EXTENT {
+            return Err(Error::mesh(format!(
+                "the brushed region is too small for the supported range: its bounding box diagonal is {extent:e}, the \
+                 minimum is {MIN_EXTENT:e}; scale the mesh up"
+            )));
         }
 
         // Per-face pair weights, in the layout's canonical order.

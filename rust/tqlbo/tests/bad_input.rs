@@ -244,3 +244,77 @@ mod coordinate_range {
         }
     }
 }
+
+mod accepted_input_gives_finite_output {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Random polygon soups: faces of 3–8 distinct corners over few vertices (non-manifold fans,
+    /// duplicated faces, loose vertices, degenerate faces), with coordinates from ordinary to
+    /// beyond the supported range, collapsed axes and coincident points.
+    fn soup() -> impl Strategy<Value = (Vec<Vec3>, Vec<Vec<u32>>)> {
+        (3usize..30).prop_flat_map(|n| {
+            let coord = prop_oneof![
+                6 => -10.0f64..10.0,
+                1 => Just(0.0),
+                1 => Just(1.0),
+                1 => -1e-40f64..1e-40,
+                1 => -1e50f64..1e50,
+                1 => -1e70f64..1e70,
+                1 => -1e150f64..1e150,
+            ];
+            let pos = proptest::collection::vec([coord.clone(), coord.clone(), coord], n);
+            let face = proptest::collection::vec(0..n as u32, 3..=n.min(8)).prop_map(|mut f| {
+                f.sort_unstable();
+                f.dedup();
+                f
+            });
+            (pos, proptest::collection::vec(face.prop_filter("3 distinct corners", |f| f.len() >= 3), 0..25))
+        })
+    }
+
+    fn params() -> impl Strategy<Value = SmoothParams> {
+        (
+            prop_oneof![Just(1.0f64), Just(-1.0), -50.0f64..50.0, Just(1e6), Just(-1e6)],
+            prop_oneof![Just(0.0f64), -5.0f64..5.0],
+            1usize..4,
+            any::<bool>(),
+            any::<bool>(),
+        )
+            .prop_map(|(lambda_factor, lambda_border, iterations, use_normalized, use_volume_preserve)| SmoothParams {
+                lambda_factor,
+                lambda_border,
+                iterations,
+                use_normalized,
+                use_volume_preserve,
+                ..SmoothParams::default()
+            })
+    }
+
+    fn finite(p: &[Vec3]) -> bool {
+        p.iter().flatten().all(|c| c.is_finite())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+        #[test]
+        fn smooth_and_the_laplacian_are_finite_or_refused((pos, faces) in soup(), p in params(), kind_i in 0usize..4) {
+            let mesh = Mesh::from_polygons(pos.len(), &faces).unwrap();
+            let kind = Kind::ALL[kind_i];
+            match laplacian(&mesh, &pos, kind, MassKind::Ring) {
+                Ok(l) => {
+                    prop_assert!(l.values().iter().chain(l.mass()).all(|x| x.is_finite()), "{kind:?}: non-finite operator");
+                    prop_assert!(l.normalized_values().iter().all(|x| x.is_finite()));
+                }
+                Err(Error::InvalidMesh(m)) => prop_assert!(m.contains("range"), "unexpected refusal: {m}"),
+                Err(e) => prop_assert!(false, "laplacian: unexpected error {e:?}"),
+            }
+            match smooth(&mesh, &pos, None, kind, &p, &mut |_| true) {
+                Ok((x, _)) => prop_assert!(finite(&x), "{kind:?} {p:?}: smooth returned a non-finite position"),
+                Err(Error::InvalidMesh(m)) => prop_assert!(m.contains("range") || m.contains("no faces"), "unexpected refusal: {m}"),
+                Err(Error::InvalidParameter(_)) | Err(Error::Solver(_)) => {}
+                Err(e) => prop_assert!(false, "smooth: unexpected error {e:?}"),
+            }
+        }
+    }
+}

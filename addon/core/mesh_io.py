@@ -143,3 +143,10 @@ def selected_vertices(mesh):
     """(N,) bool: which vertices are selected (as of the last sync from Edit Mode)."""
     buf = np.empty(len(mesh.vertices), dtype=bool)
     return _fill(buf, mesh, ".select_vert", 'BOOLEAN', "value", mesh.vertices, "select")
+
+
+def hidden_vertices(mesh):
+    """(N,) bool: which vertices are hidden (as of the last sync from Edit Mode). A script can
+    hide vertices without deselecting them, so "selected" alone does not mean "editable"."""
+    buf = np.empty(len(mesh.vertices), dtype=bool)
+    return _fill(buf, mesh, ".hide_vert", 'BOOLEAN', "value", mesh.vertices, "hide")

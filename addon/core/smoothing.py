@@ -12,7 +12,8 @@ Where the coordinates come from and go to (:class:`Target`)
       does when the Basis is edited in Edit Mode (so "Smile" stays a smile on the smoother
       face). The stack's own result key is refused: it is recomputed on every change.
     * Edit Mode: the edit-mesh, synced with ``update_from_editmode`` for reading. Only the
-      selected vertices move (the others get weight 0, which pins them bit-exactly). Writing
+      selected vertices that are not hidden move (the others get weight 0, which pins them
+      bit-exactly). Writing
       to ``Mesh`` data in Edit Mode would be overwritten when the user leaves it, so the moved
       vertices are written into the edit-mesh with ``bmesh`` (``update_edit_mesh``): the
       selection, the undo step and the rest of the edit session stay as they were.
@@ -218,9 +219,12 @@ def read_target(obj, vertex_group="", invert_vertex_group=False, mode=None, base
     weights = group_weights(obj, vertex_group, invert_vertex_group) if vertex_group else None
     selection = None
     if mode == 'EDIT':
-        selection = mesh_io.selected_vertices(mesh)
+        # Hidden means untouched, whatever its selection flag says (Blender's own tools skip
+        # hidden elements; a script may hide vertices without deselecting them).
+        selection = mesh_io.selected_vertices(mesh) & ~mesh_io.hidden_vertices(mesh)
         if not selection.any():
-            raise SmoothError(f"No vertices selected on '{obj.name}': in Edit Mode only the selection is smoothed")
+            raise SmoothError(f"No vertices selected on '{obj.name}' (hidden ones do not count): in Edit Mode "
+                              "only the visible selection is smoothed")
         weights = selection.astype(np.float64) if weights is None else weights * selection
     return Target(obj, mode, key_block, positions, corner_verts, face_offsets, weights, selection, vertex_group)
 

@@ -4,9 +4,16 @@
 Each ``*_problem`` function returns a message for the report area, or ``None`` when all is well;
 operators run them in ``execute`` and cancel on the first message. ``poll_*`` functions wrap the
 cheap ones for ``poll`` (setting ``poll_message_set``, like ``node_wrangler/utils/nodes.py``).
-They only look at counts and types, never at coordinates: bad coordinates (NaN, inf) are
-reported by ``tqlbo`` itself (``tqlbo.MeshError``, naming the vertex).
+They look at counts and types; coordinates are checked by ``tqlbo`` itself (``tqlbo.MeshError``,
+naming the vertex), except where an operator must refuse *before* it changes anything that
+``tqlbo`` is only called after (the TQ stack creates its shape keys first):
+``coordinates_problem`` is that check, with tqlbo's rules (finite, magnitude ≤ 1e60).
 """
+
+import numpy as np
+
+# tqlbo::mesh::MAX_COORDINATE: the largest coordinate magnitude the core accepts.
+MAX_COORDINATE = 1e60
 
 
 def active_object_problem(context):
@@ -35,6 +42,19 @@ def mesh_problem(mesh):
         loose = f"{len(mesh.edges)} loose edges" if len(mesh.edges) else f"{len(mesh.vertices)} loose vertices"
         return f"Mesh '{mesh.name}' has no faces (only {loose})"
     return None
+
+
+def coordinates_problem(name, positions):
+    """A vertex of ``positions`` ((N, 3), e.g. the base shape of mesh ``name``) is NaN, infinite or
+    beyond ``MAX_COORDINATE``; the message names the first one."""
+    positions = np.asarray(positions)
+    bad = ~(np.abs(positions) <= MAX_COORDINATE).all(axis=1)
+    if not bad.any():
+        return None
+    v = int(np.flatnonzero(bad)[0])
+    p = positions[v]
+    what = "a non-finite coordinate" if not np.isfinite(p).all() else "a coordinate out of the supported range (|x| ≤ 1e60)"
+    return f"Mesh '{name}': vertex {v} has {what} ({p[0]:g}, {p[1]:g}, {p[2]:g}); fix or delete it first"
 
 
 def first_problem(*messages):

@@ -89,6 +89,15 @@ def carrier_problem(obj):
     return None
 
 
+def base_problem(obj):
+    """The base shape has a NaN, infinite or out-of-range coordinate (named), or None. Checked
+    before anything is created or written: such a base cannot be smoothed nor stored in a key."""
+    mesh = obj.data
+    key = mesh.shape_keys
+    base = smoothing.read_key_f32(key.reference_key) if key is not None else mesh_io.read_positions32(mesh)
+    return checks.coordinates_problem(mesh.name, base)
+
+
 def result_key(obj):
     key = obj.data.shape_keys
     stack = obj.tq_smooth_stack
@@ -272,6 +281,13 @@ def evaluate(obj):
             drop_cache(obj)
             notes.append(f"topology changed ({describe_topology(stack.topology)} → "
                          f"{describe_topology(inputs.topology)}): re-evaluated on the new mesh")
+        bad_base = checks.coordinates_problem(obj.data.name, inputs.base32)
+        if bad_base is not None:
+            # Nothing is written (no carrier is created, the old result stays): reported in the
+            # panel, not raised, so the depsgraph handler does not print a traceback per update.
+            _set(stack, "status", bad_base)
+            _set(stack, "status_level", 'ERROR')
+            return False
         mesh_problem = checks.mesh_problem(obj.data)
         if mesh_problem is not None:
             x, errors = inputs.base32.astype(np.float64), {}

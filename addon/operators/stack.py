@@ -42,8 +42,9 @@ def _check_index(self, stack, index):
 
 def _report_stack(self, obj):
     st = obj.tq_smooth_stack
-    if st.status_level == 'ERROR' and st.status:
-        self.report({'WARNING'}, st.status)
+    failed = [f"'{m.name}': {m.error}" for m in st.modifiers if m.error]  # each names its culprit
+    if (st.status_level == 'ERROR' and st.status) or failed:
+        self.report({'WARNING'}, "; ".join(([st.status] if st.status else []) + failed))
 
 
 def _apply_reporting(operator, apply):
@@ -79,8 +80,8 @@ class OBJECT_OT_tq_stack_add(Operator):
         from ..core import stack
 
         obj = context.active_object
-        if (problem := stack.carrier_problem(obj)) is not None:
-            self.report({'ERROR'}, problem)
+        if (problem := stack.carrier_problem(obj) or stack.base_problem(obj)) is not None:
+            self.report({'ERROR'}, problem)  # checked first: nothing is changed
             return {'CANCELLED'}
         st = obj.tq_smooth_stack
         label = dict((k, name) for k, name, *_ in KIND_ITEMS)[self.kind]

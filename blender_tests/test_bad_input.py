@@ -358,7 +358,6 @@ def _hide_in_edit_mode(bpy, obj, hidden):
 def test_edit_mode_smoothing_never_moves_hidden_vertices_even_if_selected(bpy, op):
     bpy.ops.mesh.primitive_monkey_add()
     obj = bpy.context.active_object
-    me = obj.data
     p0 = _positions(obj).copy()
     hidden = p0[:, 2] > 0.0
     _hide_in_edit_mode(bpy, obj, hidden)

@@ -379,3 +379,66 @@ def test_edit_mode_with_every_selected_vertex_hidden_is_refused(bpy):
         bpy.ops.object.tq_smooth()
     bpy.ops.object.mode_set(mode='OBJECT')
     assert _positions(obj).tobytes() == before
+
+
+# --- operators that act on earlier state: the input turns bad after a good start ---------------
+
+
+def _poison(obj, v=4):
+    """NaN into vertex ``v`` of the base shape (the reference key if any, else the mesh)."""
+    me = obj.data
+    if me.shape_keys is not None:
+        kb = me.shape_keys.reference_key
+        co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32).copy()
+        co[3 * v + 1] = np.nan
+        kb.data.foreach_set("co", co)
+    p = _positions(obj).copy()
+    p[v, 1] = np.nan
+    _set_positions(obj, p)
+
+
+@pytest.mark.parametrize("path", ["object.tq_stack_apply", "object.tq_stack_apply_all", "object.tq_stack_update"])
+def test_stack_operators_on_a_base_that_turned_non_finite(bpy, path):
+    obj = _decorate(_grid())
+    assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
+    _poison(obj)
+    bpy.context.view_layer.update()
+    before = snapshot(obj)
+    op = _op(bpy, path)
+    if not op.poll():
+        return
+    try:
+        op('EXEC_DEFAULT')
+    except RuntimeError as ex:
+        assert "vertex 4" in str(ex) and "non-finite" in str(ex), str(ex)
+        assert_same(before, obj)
+        return
+    # Accepted (e.g. apply of a stack whose result was kept): nothing non-finite beyond the base's own NaN.
+    if obj.data.shape_keys is not None:
+        for kb in obj.data.shape_keys.key_blocks:
+            if kb.name == "TQ Result":
+                co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32)
+                assert np.isfinite(co).all(), "non-finite result key"
+
+
+@pytest.mark.parametrize("path", ["object.tq_deform_update", "object.tq_deform_bake"])
+def test_deform_operators_on_a_mesh_that_turned_non_finite(bpy, path):
+    obj = _decorate(_grid())
+    assert bpy.ops.object.tq_deform_bind(vertex_group="anchors", handles=False) == {'FINISHED'}
+    _poison(obj, 20)
+    before = snapshot(obj)
+    op = _op(bpy, path)
+    if not op.poll():
+        return
+    try:
+        result = op('EXEC_DEFAULT')
+    except RuntimeError as ex:
+        assert "vertex 20" in str(ex) or "non-finite" in str(ex), str(ex)
+        assert_same(before, obj)
+        return
+    assert result == {'CANCELLED'} or np.isfinite(_positions(obj)[np.arange(len(obj.data.vertices)) != 20]).all()
+    if obj.data.shape_keys is not None:
+        for kb in obj.data.shape_keys.key_blocks:
+            if kb.name == "Pose":
+                co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32)
+                assert np.isfinite(co).all(), "non-finite Pose key baked"

@@ -358,6 +358,8 @@ def bake(obj, name="Pose"):
     rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
     if len(rest) != len(positions):
         raise DeformError(topology_message(st, len(positions), len(mesh.polygons), len(mesh.loops)))
+    if (problem := checks.coordinates_problem(mesh.name, positions)) is not None:
+        raise DeformError(problem)  # checked before anything is written: a key must not hold NaN
     moved = float(np.abs(positions - rest).max())
     mesh_io.write_positions(mesh, rest)
     basis = obj.shape_key_add(name="Basis", from_mix=False)

@@ -9,13 +9,13 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use tqlbo::algorithms::deform::{AnchorMode, Binding, Options, Rotation, RowWeighting, SolverChoice};
+use tqlbo::algorithms::deform::{AnchorMode, Binding, Energy, Options, Rotation, RowWeighting, SolverChoice};
 
 use crate::arrays::{indices, MeshArgs, Positions};
 use crate::error::{run, to_py};
 
 /// DeformBinding(positions, corner_verts, face_offsets, anchor_weights, *, laplacian, anchors,
-/// strength, laplacian_weight, rotation, weighting, solver, accelerate, guidance)
+/// strength, laplacian_weight, rotation, weighting, solver, accelerate, guidance, energy)
 ///
 /// See `tqlbo.DeformBinding` for the documentation.
 #[pyclass(name = "DeformBinding", module = "tqlbo._native", frozen)]
@@ -40,7 +40,7 @@ fn points<'py>(py: Python<'py>, v: Vec<[f64; 3]>) -> PyResult<Bound<'py, PyArray
 #[pymethods]
 impl DeformBinding {
     #[new]
-    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard", strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto", accelerate=true, guidance=true))]
+    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard", strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto", accelerate=true, guidance=true, energy="laplacian"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -57,6 +57,7 @@ impl DeformBinding {
         solver: &str,
         accelerate: bool,
         guidance: bool,
+        energy: &str,
     ) -> PyResult<Self> {
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
@@ -78,6 +79,7 @@ impl DeformBinding {
                 solver: SolverChoice::parse(solver)?,
                 accelerate,
                 guidance,
+                energy: Energy::parse(energy)?,
             };
             let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             Binding::new(&mesh, p, w, opts)
@@ -194,6 +196,7 @@ impl DeformBinding {
         d.set_item("seconds", i.seconds.to_vec())?;
         d.set_item("laplacian", o.kind.name())?;
         d.set_item("rotation", o.rotation.name())?;
+        d.set_item("energy", o.energy.name())?;
         d.set_item(
             "anchors",
             match o.anchors {

@@ -25,6 +25,7 @@ ANCHOR_MODES = ("hard", "soft")
 ROTATIONS = ("best_fit", "tangent_edge", "none")
 WEIGHTINGS = ("stiffness", "area")
 SOLVERS = ("auto", "cholesky", "qr")
+ENERGIES = ("laplacian", "arap")
 
 
 class DeformBinding:
@@ -63,6 +64,12 @@ class DeformBinding:
     guidance : bool
         Start the rotations from each anchor group's rigid fit, blended over the mesh: rigid
         motions of the anchors come out exact without iterations.
+    energy : {"laplacian", "arap"}
+        ``"laplacian"`` — rotated differential coordinates (thesis eq. 5-2; ``rotation``,
+        ``weighting`` and ``solver`` apply to it). ``"arap"`` — as-rigid-as-possible, the
+        spokes-and-rims energy (Chao et al. 2010) with cotangent weights, extended to quads and
+        n-gons by averaging fan triangulations (TQLBO); needs ``laplacian="tqlbo"``. Its
+        iterations are local/global steps as libigl's ``arap_solve``. See docs/deform.md.
 
     Raises
     ------
@@ -79,7 +86,7 @@ class DeformBinding:
 
     def __init__(self, positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard",
                  strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto",
-                 accelerate=True, guidance=True):
+                 accelerate=True, guidance=True, energy="laplacian"):
         p, cv, fo = mesh_arrays(positions, corner_verts, face_offsets)
         w = np.ascontiguousarray(anchor_weights, dtype=np.float64)
         if w.ndim != 1:
@@ -87,9 +94,9 @@ class DeformBinding:
         self._native = _native.DeformBinding(
             p, cv, fo, w, laplacian=str(laplacian), anchors=str(anchors), strength=float(strength),
             laplacian_weight=float(laplacian_weight), rotation=str(rotation), weighting=str(weighting),
-            solver=str(solver), accelerate=bool(accelerate), guidance=bool(guidance))
+            solver=str(solver), accelerate=bool(accelerate), guidance=bool(guidance), energy=str(energy))
 
-    def solve(self, anchor_positions, iterations=2, guess=None):
+    def solve(self, anchor_positions, iterations=2, initial=None, *, guess=None):
         """Positions of the whole mesh for new anchor positions.
 
         Parameters
@@ -98,11 +105,16 @@ class DeformBinding:
             The anchors' targets in the order of :attr:`anchors`, or a full ``(N, 3)`` position
             array from which the anchors' rows are taken (what Blender hands out).
         iterations : int
-            Rotation updates after the first solve (each costs one more solve). 0 is exact for
-            rigid motions of the anchor groups; 1–3 settle bends.
+            Laplacian energy: rotation updates after the first solve (each costs one more
+            solve); 0 is exact for rigid motions of the anchor groups; 1–3 settle bends. ARAP
+            energy: local/global steps in all (libigl's ``max_iter``; 0 counts as 1).
+        initial : (N, 3) float, optional
+            ``None`` (default): a cold start from the rest pose — the result depends only on the
+            targets and the bind (bit-identical on every call). A previous pose: a warm start,
+            the first solve already uses its rotations, so an interactive session converges by
+            re-solving once per update.
         guess : (N, 3) float, optional
-            A previous pose: the first solve then already uses its rotations, so an
-            interactive session converges by re-solving once per update.
+            Former name of ``initial`` (keyword only).
 
         Returns
         -------
@@ -114,10 +126,14 @@ class DeformBinding:
         if a.shape[0] == n and n != na:
             a = np.ascontiguousarray(np.asarray(a, dtype=np.float64)[self._native.anchors])
         if guess is not None:
-            guess = as_positions(guess, "guess")
+            if initial is not None:
+                raise ValueError("give initial= or its former name guess=, not both")
+            initial = guess
+        if initial is not None:
+            initial = as_positions(initial, "initial")
         if int(iterations) < 0:
             raise ValueError(f"iterations must be >= 0, got {iterations}")
-        return self._native.solve(a, int(iterations), guess)
+        return self._native.solve(a, int(iterations), initial)
 
     def rotations(self, positions):
         """(N, 3, 3) per-vertex rotations from the rest mesh to ``positions`` (the estimator's)."""

@@ -101,6 +101,8 @@ use faer::sparse::{SparseColMat, Triplet};
 use faer::Mat;
 use rayon::prelude::*;
 
+use super::arap::Arap;
+pub use super::arap::Energy;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
@@ -247,6 +249,8 @@ pub struct Options {
     pub accelerate: bool,
     /// Start the rotations from the anchor groups' rigid fits (default on).
     pub guidance: bool,
+    /// The energy (default [`Energy::Laplacian`]; see [`super::arap`]).
+    pub energy: Energy,
 }
 
 impl Default for Options {
@@ -260,6 +264,7 @@ impl Default for Options {
             solver: SolverChoice::Auto,
             accelerate: true,
             guidance: true,
+            energy: Energy::Laplacian,
         }
     }
 }
@@ -342,6 +347,8 @@ pub struct Binding {
     factor: Factor,
     /// Rotation guidance from the anchor groups (None: too many groups or disabled).
     guidance: Option<Guidance>,
+    /// The ARAP energy's data and factor (`Energy::Arap`; `factor` then stays `Pending`).
+    arap: Option<Arap>,
     info: BindInfo,
 }
 
@@ -399,6 +406,12 @@ impl Binding {
             return Err(Error::param(
                 "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
             ));
+        }
+        if opts.energy == Energy::Arap && opts.kind != Kind::Tqlbo {
+            return Err(Error::param(format!(
+                "energy \"arap\" has its own weights (cotangent, TQLBO fans on polygons): laplacian must be \"tqlbo\", got {:?}",
+                opts.kind.name()
+            )));
         }
         let n_faces = mesh.n_faces();
         if n_faces == 0 {
@@ -536,6 +549,7 @@ impl Binding {
             rest_frames,
             factor: Factor::Pending,
             guidance: None,
+            arap: None,
             info: BindInfo {
                 method: Method::Qr,
                 unknowns: 0,
@@ -548,14 +562,33 @@ impl Binding {
         };
         b.info.unknowns = b.unknowns.len();
         b.info.seconds[0] = clock.elapsed().as_secs_f64();
-        b.factorise()?;
-        if b.opts.rotation != Rotation::None && b.opts.guidance {
+        if b.opts.energy == Energy::Arap {
+            b.bind_arap(mesh)?;
+        } else {
+            b.factorise()?;
+        }
+        if (b.opts.rotation != Rotation::None || b.opts.energy == Energy::Arap) && b.opts.guidance {
             let clock = std::time::Instant::now();
             b.build_guidance();
             b.info.seconds[3] += clock.elapsed().as_secs_f64();
         }
         b.info.anchor_groups = b.guidance.as_ref().map_or(0, |g| g.n_groups);
         Ok(b)
+    }
+
+    /// [`Energy::Arap`]: the energy's rest data and the factor of its global step.
+    fn bind_arap(&mut self, mesh: &Mesh) -> Result<()> {
+        let clock = std::time::Instant::now();
+        let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
+        let a =
+            Arap::new(mesh, &self.rest, &self.lap, &self.lap_values, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
+        self.info.method = Method::Cholesky;
+        self.info.matrix_nnz = a.matrix_nnz;
+        self.info.factor_nnz = a.factor_nnz;
+        self.info.check_error = a.check_error;
+        self.info.seconds[2] = clock.elapsed().as_secs_f64();
+        self.arap = Some(a);
+        Ok(())
     }
 
     fn factorise(&mut self) -> Result<()> {
@@ -806,10 +839,28 @@ impl Binding {
         let g = self.anchor_rows(&rel);
 
         let mut rho = vec![[0.0; 3]; self.n];
-        let rotate = self.opts.rotation != Rotation::None;
+        let rotate = self.opts.rotation != Rotation::None || self.arap.is_some();
         // First solve: rotations from the guess, else blended from the anchor groups' rigid
         // fits, else none.
-        if rotate {
+        if let Some(a) = &self.arap {
+            // ARAP: `iterations` local/global steps in all (libigl's `max_iter`; 0 counts as 1).
+            // The first local step sees the guess (else the rest pose) with the anchors at their
+            // targets, as libigl's; with guidance the anchor groups' blended fits replace it.
+            match (guess, &self.guidance) {
+                (None, Some(_)) => {
+                    if let Some(rot) = self.guided_rotations(targets) {
+                        a.rho(&rot, &mut rho);
+                    }
+                }
+                _ => {
+                    let mut start = guess.unwrap_or(&self.rest).to_vec();
+                    for (&v, t) in self.anchors.iter().zip(targets) {
+                        start[v as usize] = *t;
+                    }
+                    a.local_rho(&start, &mut rho);
+                }
+            }
+        } else if rotate {
             match guess {
                 Some(cur) => self.rotated_change(cur, &mut rho),
                 None => {
@@ -829,9 +880,13 @@ impl Binding {
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
         let mut last = u.clone();
-        for _ in 0..iterations {
+        let steps = if self.arap.is_some() { iterations - 1 } else { iterations };
+        for _ in 0..steps {
             let x = self.assemble(&u, tbar, targets);
-            self.rotated_change(&x, &mut rho);
+            match &self.arap {
+                Some(a) => a.local_rho(&x, &mut rho),
+                None => self.rotated_change(&x, &mut rho),
+            }
             let v = self.solve_displacement(&rho, &g, &rel);
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
             last = v;
@@ -997,6 +1052,9 @@ impl Binding {
 
     /// One linear solve for the displacement of the unknowns given `ρ = Rδ − δ`.
     fn solve_displacement(&self, rho: &[Vec3], g: &[Vec3], rel: &[Vec3]) -> Vec<Vec3> {
+        if let Some(a) = &self.arap {
+            return a.solve(rho, g, rel);
+        }
         // r = D (ρ + g) per row.
         let r: Vec<Vec3> = rho.par_iter().zip(g.par_iter()).zip(self.row_w.par_iter()).map(|((a, b), w)| scale(add(*a, *b), *w)).collect();
         match &self.factor {
@@ -1090,6 +1148,9 @@ impl Binding {
 
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
     pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
+        if let Some(a) = &self.arap {
+            return a.rotations(cur);
+        }
         let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
         if self.opts.rotation == Rotation::BestFit {
             // Covariances first, then their polar factors four at a time (vectorised).
@@ -1151,7 +1212,7 @@ impl Binding {
 }
 
 /// Relative error (max norm) of a solve with a known pseudo-random answer.
-fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
+pub(crate) fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
     let n = k.n();
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
@@ -1472,10 +1533,10 @@ fn polar_newton(s: &Mat3) -> Option<Mat3> {
 }
 
 /// Vertices per parallel task of the vectorised polar decompositions.
-const POLAR_CHUNK: usize = 512;
+pub(crate) const POLAR_CHUNK: usize = 512;
 
 /// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
-fn polar_in_place(part: &mut [Mat3]) {
+pub(crate) fn polar_in_place(part: &mut [Mat3]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -1785,7 +1846,7 @@ fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 /// few supernodes above the cut (the top separators) run serially. Each supernode is handled
 /// like faer does (dense triangular block, then the off-diagonal block as a product into a
 /// contiguous buffer that is scattered once), with the right-hand side stored as points.
-struct Llt {
+pub(crate) struct Llt {
     values: Vec<f64>,
     /// `fwd[i]` = original index of permuted row `i`; `inv` its inverse.
     fwd: Vec<u32>,
@@ -1846,7 +1907,7 @@ impl Scratch {
 }
 
 impl Llt {
-    fn new(k: &SymMatrix) -> Result<Llt> {
+    pub(crate) fn new(k: &SymMatrix) -> Result<Llt> {
         use faer::dyn_stack::{MemBuffer, MemStack};
         use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering};
         use faer::sparse::linalg::SupernodalThreshold;
@@ -1894,12 +1955,12 @@ impl Llt {
         Ok(Llt { values, fwd, inv, sn, rows, max_rows, max_cols, plan })
     }
 
-    fn factor_nnz(&self) -> usize {
+    pub(crate) fn factor_nnz(&self) -> usize {
         self.values.len()
     }
 
     /// Solves `K X = B` for a point field, in place.
-    fn solve_points(&self, b: &mut [Vec3]) {
+    pub(crate) fn solve_points(&self, b: &mut [Vec3]) {
         let n = b.len();
         let mut x: Vec<Vec3> = self.fwd.par_iter().with_min_len(4 * CHUNK).map(|&i| b[i as usize]).collect();
         let plan = &self.plan;

@@ -3,10 +3,12 @@
 //! positions and returns new positions (or a skeleton), never touching its inputs.
 //!
 //! * [`smooth`] — implicit Laplacian smoothing and Enhance/Inflate (thesis ch. 3–4);
-//! * [`deform`] — Laplacian deformation with a kept factorisation (thesis ch. 5);
+//! * [`deform`] — Laplacian deformation with a kept factorisation (thesis ch. 5), and its
+//!   as-rigid-as-possible energy in [`arap`];
 //! * [`skeleton`] — skeleton extraction by Laplacian contraction (thesis ch. 6, Au et al. 2008);
 //! * [`brush`] — the Enhance sculpt brush: the Laplacian of the brush sphere (thesis §3.5).
 
+pub mod arap;
 pub mod brush;
 pub mod deform;
 pub mod skeleton;

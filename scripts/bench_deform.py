@@ -27,6 +27,19 @@ what a drag costs per step); Edit Mode = anchors moved in the edit-mesh and one 
 
 Every timing is the best of ``--repeats`` (each with a new pose), process CPU time (all threads)
 and wall time. The machine is shared: wall times include waiting for a core.
+
+ARAP section (same process, no Blender needed; ``--arap-only`` skips the Blender part): our
+``DeformBinding(energy="arap")`` against libigl's ``arap_precomputation`` / ``arap_solve``
+(spokes and rims) on the same triangle meshes — camel (9,770 vertices) and the sword
+triangulated and Loop-subdivided once (``igl.loop``, ~89k vertices); same anchors as above, the
+far end turned 40° and pushed sideways. Bind = our constructor / libigl's precomputation; one
+iteration = (time of 11 − time of 1 iterations) / 10, plain local/global steps on both sides
+(ours with ``accelerate=False, guidance=False``), wall time, best of ``--repeats``. Quality
+table: edge strain ``|l/l₀ − 1|`` (median, p99, over all edges) and the mean relative change of
+the differential-coordinate magnitudes ``|C(x) x|`` over the free vertices, for ours (both
+energies, defaults, 20 iterations), libigl's ARAP (20 iterations) and a linear blend of the far
+end's rigid motion (weight by distance to the nearest fixed / moved anchor), on bends of the
+shared triangle models and of a thin flat plate bent 60° out of its plane.
 """
 
 import argparse
@@ -210,6 +223,187 @@ def bench_ours(bpy, tqlbo, obj, p, anchors, far, side, repeats, addon):
     return out
 
 
+# --- ARAP: ours against libigl -------------------------------------------------------------
+
+def _rotation(axis, angle):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def read_obj_triangles(path):
+    v, tris = [], []
+    for line in open(path):
+        t = line.split()
+        if t and t[0] == "v":
+            v.append([float(x) for x in t[1:4]])
+        elif t and t[0] == "f":
+            c = [int(x.split("/")[0]) - 1 for x in t[1:]]
+            tris.extend([c[0], c[i], c[i + 1]] for i in range(1, len(c) - 1))
+    return np.array(v, dtype=np.float64), np.array(tris, dtype=np.int64)
+
+
+def flat_plate(nx=120, ny=40, length=3.0, width=1.0):
+    """A thin flat plate (triangulated grid) in the xy plane."""
+    x, y = np.meshgrid(np.linspace(0, length, nx + 1), np.linspace(0, width, ny + 1))
+    v = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    i = np.arange(nx)[None, :] + (nx + 1) * np.arange(ny)[:, None]
+    q = np.stack([i, i + 1, i + nx + 2, i + nx + 1], -1).reshape(-1, 4)
+    return v, np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).astype(np.int64)
+
+
+def arap_pose(v, frac=0.08, deg=40.0, axis_offset=2, push=0.05):
+    """Anchors at both ends of the longest axis; the far end turned by ``deg`` about the axis
+    ``(longest + axis_offset) % 3`` through its centre and pushed sideways by ``push`` × diagonal."""
+    ax = int(np.argmax(np.ptp(v, 0)))
+    t = (v[:, ax] - v[:, ax].min()) / np.ptp(v[:, ax])
+    w = ((t < frac) | (t > 1 - frac)).astype(np.float64)
+    b = np.flatnonzero(w > 0)
+    far = t[b] > 0.5
+    diag = float(np.linalg.norm(np.ptp(v, 0)))
+    r = _rotation(np.eye(3)[(ax + axis_offset) % 3], np.radians(deg))
+    piv = v[b[far]].mean(0)
+    shift = push * diag * np.eye(3)[(ax + 1) % 3]
+    bc = v[b].copy()
+    bc[far] = (bc[far] - piv) @ r.T + piv + shift
+    return w, b, bc, far, (r, piv, shift), diag
+
+
+def _best_wall(fn, repeats):
+    best_t, out = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best_t = min(best_t, time.perf_counter() - t0)
+    return best_t, out
+
+
+def _flat_args(v, f):
+    return v, f.astype(np.int32).ravel(), np.arange(0, 3 * len(f) + 1, 3, dtype=np.int32)
+
+
+def bench_arap(tqlbo, models, repeats):
+    import igl
+
+    meshes = [("camel.obj", *read_obj_triangles(os.path.join(models, "camel.obj")))]
+    v, f = read_obj_triangles(os.path.join(models, "sword_quad_dominant.obj"))
+    meshes.append(("sword (triangulated, Loop ×1)", *igl.loop(v, f, 1)))
+    rows = []
+    for name, v, f in meshes:
+        f = np.ascontiguousarray(f, dtype=np.int64)
+        w, b, bc, *_ = arap_pose(v)
+        p, cv, fo = _flat_args(v, f)
+        t_bind, ours = _best_wall(
+            lambda: tqlbo.DeformBinding(p, cv, fo, w, energy="arap", accelerate=False, guidance=False), repeats)
+        t1, _ = _best_wall(lambda: ours.solve(bc, iterations=1), repeats)
+        t11, x_ours = _best_wall(lambda: ours.solve(bc, iterations=11), repeats)
+
+        def igl_bind():
+            d = igl.ARAPData()
+            d.energy = igl.ARAP_ENERGY_TYPE_SPOKES_AND_RIMS
+            igl.arap_precomputation(v, f, 3, b, d)
+            return d
+
+        t_ibind, d = _best_wall(igl_bind, repeats)
+
+        def igl_solve(k):
+            d.max_iter = k
+            return igl.arap_solve(bc, d, v.copy())
+
+        i1, _ = _best_wall(lambda: igl_solve(1), repeats)
+        i11, x_igl = _best_wall(lambda: igl_solve(11), repeats)
+        it_ours, it_igl = (t11 - t1) / 10, (i11 - i1) / 10
+        diag = float(np.linalg.norm(np.ptp(v, 0)))
+        row = {"mesh": name, "vertices": len(v), "anchors": len(b), "ours_bind": t_bind, "igl_bind": t_ibind,
+               "ours_iter": it_ours, "igl_iter": it_igl, "ours_1": t1, "igl_1": i1,
+               "diff_11": float(np.abs(x_ours - x_igl).max() / diag), "factor_nnz": ours.info["factor_nnz"]}
+        print("  arap:", json.dumps(row), flush=True)
+        rows.append(row)
+    head = ["mesh", "vertices", "anchors", "ours bind", "libigl precompute", "ours 1 iteration", "libigl 1 iteration",
+            "per iteration vs libigl", "ours − libigl after 11 (of diagonal)"]
+    body = [[r["mesh"], r["vertices"], r["anchors"], f"{r['ours_bind']:.3f}", f"{r['igl_bind']:.3f}",
+             f"{1e3 * r['ours_iter']:.1f} ms", f"{1e3 * r['igl_iter']:.1f} ms", f"{r['igl_iter'] / r['ours_iter']:.1f}×",
+             f"{r['diff_11']:.1e}"] for r in rows]
+    return rows, _md(head, body)
+
+
+def _edges(f):
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def quality(v, f, b, x):
+    import igl
+
+    e = _edges(f)
+    l0 = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    l1 = np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)
+    strain = np.abs(l1 / l0 - 1)
+    free = np.ones(len(v), dtype=bool)
+    free[b] = False
+    d0 = np.linalg.norm(igl.cotmatrix(v, f) @ v, axis=1)
+    d1 = np.linalg.norm(igl.cotmatrix(x, f) @ x, axis=1)
+    return float(np.median(strain)), float(np.percentile(strain, 99)), float(np.abs(d1 - d0)[free].sum() / d0[free].sum())
+
+
+def linear_blend(v, b, far, motion):
+    from scipy.spatial import cKDTree
+
+    r, piv, shift = motion
+    d_fix = cKDTree(v[b[~far]]).query(v)[0]
+    d_mov = cKDTree(v[b[far]]).query(v)[0]
+    t = d_fix / np.maximum(d_fix + d_mov, 1e-300)
+    t[b[~far]], t[b[far]] = 0.0, 1.0
+    rigid = (v - piv) @ r.T + piv + shift
+    return v + t[:, None] * (rigid - v)
+
+
+def quality_table(tqlbo, models, iterations=20):
+    import igl
+
+    cases = [(m, *read_obj_triangles(os.path.join(models, m)), dict(deg=60.0)) for m in
+             ("camel.obj", "cactus.obj", "hand_lowres_open.obj")]
+    cases.append(("flat plate 120×40, bent 60° out of plane", *flat_plate(), dict(deg=60.0, axis_offset=1, push=0.0)))
+    head = ["case", "method", "strain median", "strain p99", "|δ| change"]
+    body, rows = [], []
+    for name, v, f, pose in cases:
+        w, b, bc, far, motion, _ = arap_pose(v, **pose)
+        p, cv, fo = _flat_args(v, f)
+        results = {}
+        for energy in ("laplacian", "arap"):
+            results[f"ours, {energy}"] = tqlbo.DeformBinding(p, cv, fo, w, energy=energy).solve(bc, iterations=iterations)
+        d = igl.ARAPData()
+        d.energy = igl.ARAP_ENERGY_TYPE_SPOKES_AND_RIMS
+        d.max_iter = iterations
+        igl.arap_precomputation(v, f, 3, b, d)
+        results["libigl ARAP"] = igl.arap_solve(bc, d, v.copy())
+        results["linear blend"] = linear_blend(v, b, far, motion)
+        for method, x in results.items():
+            med, p99, dch = quality(v, f, b, x)
+            rows.append({"case": name, "method": method, "median": med, "p99": p99, "delta": dch})
+            body.append([name, method, f"{med:.4f}", f"{p99:.4f}", f"{dch:.4f}"])
+        print("  quality:", name, flush=True)
+    return rows, _md(head, body)
+
+
+def _md(head, body):
+    return "\n".join(["| " + " | ".join(str(c) for c in head) + " |", "|" + "---|" * len(head)]
+                     + ["| " + " | ".join(str(c) for c in r) + " |" for r in body])
+
+
+def run_arap(tqlbo, args):
+    print("\nARAP: ours against libigl (wall seconds, best of %d)" % args.repeats, flush=True)
+    rows, md = bench_arap(tqlbo, args.models, args.repeats)
+    print(md)
+    qrows, qmd = quality_table(tqlbo, args.models)
+    print("\nQuality after 20 iterations (edge strain |l/l0 - 1|, mean relative |δ| change of the free vertices):\n")
+    print(qmd)
+    with open(os.path.join(args.out, "bench_deform_arap.md"), "w", encoding="utf-8") as fh:
+        fh.write(f"tqlbo {tqlbo.__version__}, {os.cpu_count()} cores\n\n{md}\n\n{qmd}\n")
+    with open(os.path.join(args.out, "bench_deform_arap.json"), "w", encoding="utf-8") as fh:
+        json.dump({"timing": rows, "quality": qrows}, fh, indent=1)
+
+
 def fmt(pair):
     cpu, wall = pair
     return f"{cpu:.3f} / {wall:.3f}"
@@ -224,8 +418,15 @@ def main(argv=None):
     ap.add_argument("--blender-max-vertices", type=int, default=400_000,
                     help="skip Blender's modifier above this size")
     ap.add_argument("--sizes", default=",".join(SIZES))
+    ap.add_argument("--arap-only", action="store_true", help="only the ARAP section (no Blender)")
+    ap.add_argument("--no-arap", action="store_true", help="skip the ARAP section")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
+    if args.arap_only:
+        import tqlbo
+
+        run_arap(tqlbo, args)
+        return 0
     env = blender_env.start_blender(args.zip, os.path.join(args.out, "bench-deform-user"))
     bpy, tqlbo = env.bpy, env.tqlbo
     import importlib
@@ -275,6 +476,8 @@ def main(argv=None):
         fh.write(md + "\n")
     with open(os.path.join(args.out, "bench_deform.json"), "w", encoding="utf-8") as fh:
         json.dump(rows, fh, indent=1)
+    if not args.no_arap:
+        run_arap(tqlbo, args)
     return 0
 
 

@@ -37,9 +37,10 @@ iteration = (time of 11 − time of 1 iterations) / 10, plain local/global steps
 (ours with ``accelerate=False, guidance=False``), wall time, best of ``--repeats``. Quality
 table: edge strain ``|l/l₀ − 1|`` (median, p99, over all edges) and the mean relative change of
 the differential-coordinate magnitudes ``|C(x) x|`` over the free vertices, for ours (both
-energies, defaults, 20 iterations), libigl's ARAP (20 iterations) and a linear blend of the far
+energies, defaults), libigl's ARAP (same iteration counts) and a linear blend of the far
 end's rigid motion (weight by distance to the nearest fixed / moved anchor), on bends of the
-shared triangle models and of a thin flat plate bent 60° out of its plane.
+shared triangle models and of a thin flat plate bent 60° out of its plane, after 2 (the add-on's
+default) and 20 iterations.
 """
 
 import argparse
@@ -270,12 +271,13 @@ def arap_pose(v, frac=0.08, deg=40.0, axis_offset=2, push=0.05):
 
 
 def _best_wall(fn, repeats):
-    best_t, out = float("inf"), None
+    """(wall, CPU) seconds, each the best of ``repeats``, and the last result."""
+    best_w, best_c, out = float("inf"), float("inf"), None
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best_t = min(best_t, time.perf_counter() - t0)
-    return best_t, out
+        with Clock() as c:
+            out = fn()
+        best_w, best_c = min(best_w, c.wall), min(best_c, c.cpu)
+    return np.array([best_w, best_c]), out
 
 
 def _flat_args(v, f):
@@ -313,16 +315,22 @@ def bench_arap(tqlbo, models, repeats):
         i1, _ = _best_wall(lambda: igl_solve(1), repeats)
         i11, x_igl = _best_wall(lambda: igl_solve(11), repeats)
         it_ours, it_igl = (t11 - t1) / 10, (i11 - i1) / 10
+        t_bind, t_ibind, t1, i1, it_ours, it_igl = (x.tolist() for x in (t_bind, t_ibind, t1, i1, it_ours, it_igl))
         diag = float(np.linalg.norm(np.ptp(v, 0)))
         row = {"mesh": name, "vertices": len(v), "anchors": len(b), "ours_bind": t_bind, "igl_bind": t_ibind,
                "ours_iter": it_ours, "igl_iter": it_igl, "ours_1": t1, "igl_1": i1,
                "diff_11": float(np.abs(x_ours - x_igl).max() / diag), "factor_nnz": ours.info["factor_nnz"]}
         print("  arap:", json.dumps(row), flush=True)
         rows.append(row)
-    head = ["mesh", "vertices", "anchors", "ours bind", "libigl precompute", "ours 1 iteration", "libigl 1 iteration",
-            "per iteration vs libigl", "ours − libigl after 11 (of diagonal)"]
-    body = [[r["mesh"], r["vertices"], r["anchors"], f"{r['ours_bind']:.3f}", f"{r['igl_bind']:.3f}",
-             f"{1e3 * r['ours_iter']:.1f} ms", f"{1e3 * r['igl_iter']:.1f} ms", f"{r['igl_iter'] / r['ours_iter']:.1f}×",
+    head = ["mesh", "vertices", "anchors", "ours bind (s)", "libigl precompute (s)", "ours per iteration (ms)",
+            "libigl per iteration (ms)", "per iteration vs libigl", "ours − libigl after 11 (of diagonal)"]
+
+    def wc(pair, scale=1.0, digits=3):
+        return f"{scale * pair[0]:.{digits}f} / {scale * pair[1]:.{digits}f}"
+
+    body = [[r["mesh"], r["vertices"], r["anchors"], wc(r["ours_bind"]), wc(r["igl_bind"]),
+             wc(r["ours_iter"], 1e3, 1), wc(r["igl_iter"], 1e3, 1),
+             f"{r['igl_iter'][0] / r['ours_iter'][0]:.1f}× / {r['igl_iter'][1] / r['ours_iter'][1]:.1f}×",
              f"{r['diff_11']:.1e}"] for r in rows]
     return rows, _md(head, body)
 
@@ -358,7 +366,7 @@ def linear_blend(v, b, far, motion):
     return v + t[:, None] * (rigid - v)
 
 
-def quality_table(tqlbo, models, iterations=20):
+def quality_table(tqlbo, models, iterations=(2, 20)):
     import igl
 
     cases = [(m, *read_obj_triangles(os.path.join(models, m)), dict(deg=60.0)) for m in
@@ -370,13 +378,15 @@ def quality_table(tqlbo, models, iterations=20):
         w, b, bc, far, motion, _ = arap_pose(v, **pose)
         p, cv, fo = _flat_args(v, f)
         results = {}
-        for energy in ("laplacian", "arap"):
-            results[f"ours, {energy}"] = tqlbo.DeformBinding(p, cv, fo, w, energy=energy).solve(bc, iterations=iterations)
         d = igl.ARAPData()
         d.energy = igl.ARAP_ENERGY_TYPE_SPOKES_AND_RIMS
-        d.max_iter = iterations
         igl.arap_precomputation(v, f, 3, b, d)
-        results["libigl ARAP"] = igl.arap_solve(bc, d, v.copy())
+        for its in iterations:
+            for energy in ("laplacian", "arap"):
+                ours = tqlbo.DeformBinding(p, cv, fo, w, energy=energy)
+                results[f"ours, {energy}, {its} it"] = ours.solve(bc, iterations=its)
+            d.max_iter = its
+            results[f"libigl ARAP, {its} it"] = igl.arap_solve(bc, d, v.copy())
         results["linear blend"] = linear_blend(v, b, far, motion)
         for method, x in results.items():
             med, p99, dch = quality(v, f, b, x)
@@ -392,11 +402,11 @@ def _md(head, body):
 
 
 def run_arap(tqlbo, args):
-    print("\nARAP: ours against libigl (wall seconds, best of %d)" % args.repeats, flush=True)
+    print("\nARAP: ours against libigl (wall / process CPU, best of %d)" % args.repeats, flush=True)
     rows, md = bench_arap(tqlbo, args.models, args.repeats)
     print(md)
     qrows, qmd = quality_table(tqlbo, args.models)
-    print("\nQuality after 20 iterations (edge strain |l/l0 - 1|, mean relative |δ| change of the free vertices):\n")
+    print("\nQuality (edge strain |l/l0 - 1|, mean relative |δ| change of the free vertices):\n")
     print(qmd)
     with open(os.path.join(args.out, "bench_deform_arap.md"), "w", encoding="utf-8") as fh:
         fh.write(f"tqlbo {tqlbo.__version__}, {os.cpu_count()} cores\n\n{md}\n\n{qmd}\n")

@@ -40,7 +40,7 @@ fn points<'py>(py: Python<'py>, v: Vec<[f64; 3]>) -> PyResult<Bound<'py, PyArray
 #[pymethods]
 impl DeformBinding {
     #[new]
-    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard", strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto", accelerate=true, guidance=true, energy="laplacian"))]
+    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard", strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto", accelerate=true, guidance=true, energy="arap"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,

@@ -130,5 +130,6 @@ def test_energy_errors(models_dir):
     w, *_ = bend(p)
     with pytest.raises(ValueError, match='expected "arap" or "laplacian"'):
         tqlbo.DeformBinding(p, cv, fo, w, energy="rigid")
-    with pytest.raises(ValueError, match='laplacian must be "tqlbo"'):
-        tqlbo.DeformBinding(p, cv, fo, w, energy="arap", laplacian="uniform")
+    # ARAP has its own (TQLBO) weights: the Laplacian option does not apply to it.
+    b = tqlbo.DeformBinding(p, cv, fo, w, laplacian="uniform")
+    assert b.info["energy"] == "arap" and b.info["laplacian"] == "tqlbo"

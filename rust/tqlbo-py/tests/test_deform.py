@@ -9,6 +9,11 @@ import tqlbo
 from shapes import cube_sphere, flat
 
 
+def LaplacianBinding(*args, **kw):  # noqa: N802 (a class stand-in)
+    """This file tests the Laplacian energy (thesis eq. 5-2); ARAP, the default, is test_arap.py."""
+    return tqlbo.DeformBinding(*args, energy="laplacian", **kw)
+
+
 def load_obj(path):
     v, polys = [], []
     for line in open(path):
@@ -56,7 +61,7 @@ def test_soft_unrotated_solution_is_the_least_squares_solution_of_eq_5_2(spot):
     sparse least squares of [L; W] X = [δ; W C] built from tqlbo.laplacian."""
     p, cv, fo = spot
     w = caps(p)
-    b = tqlbo.DeformBinding(p, cv, fo, w, anchors="soft", rotation="none")
+    b = LaplacianBinding(p, cv, fo, w, anchors="soft", rotation="none")
     targets = lift_top(p, w)
     ours = b.solve(targets, iterations=0)
 
@@ -77,7 +82,7 @@ def test_soft_unrotated_solution_is_the_least_squares_solution_of_eq_5_2(spot):
 def test_hard_anchors_are_eliminated_like_a_constrained_least_squares(spot):
     p, cv, fo = spot
     w = caps(p)
-    b = tqlbo.DeformBinding(p, cv, fo, w, rotation="none")
+    b = LaplacianBinding(p, cv, fo, w, rotation="none")
     targets = lift_top(p, w)
     ours = b.solve(targets, iterations=0)
     anchors = np.flatnonzero(w > 0)
@@ -93,7 +98,7 @@ def test_hard_anchors_are_eliminated_like_a_constrained_least_squares(spot):
 def test_full_position_arrays_float32_and_guess(cactus):
     p, cv, fo = cactus
     w = caps(p)
-    b = tqlbo.DeformBinding(p.astype(np.float32), cv, fo, w)
+    b = LaplacianBinding(p.astype(np.float32), cv, fo, w)
     assert b.n_vertices == len(p) and b.n_faces == len(fo) - 1 and b.n_corners == len(cv)
     assert b.anchors.dtype == np.int32 and len(b.anchors) == int((w > 0).sum())
     rest = b.rest_positions  # the float32 input, widened
@@ -114,7 +119,7 @@ def test_full_position_arrays_float32_and_guess(cactus):
 def test_rotations_are_rotations(cactus):
     p, cv, fo = cactus
     w = caps(p)
-    b = tqlbo.DeformBinding(p, cv, fo, w)
+    b = LaplacianBinding(p, cv, fo, w)
     c = np.cos(0.7), np.sin(0.7)
     R = np.array([[c[0], -c[1], 0], [c[1], c[0], 0], [0, 0, 1]])
     x = b.solve((p - p.mean(0)) @ R.T + p.mean(0), iterations=1)
@@ -130,28 +135,28 @@ def test_errors_name_the_problem(cactus):
     p, cv, fo = cactus
     n = len(p)
     with pytest.raises(ValueError, match="no anchors"):
-        tqlbo.DeformBinding(p, cv, fo, np.zeros(n))
+        LaplacianBinding(p, cv, fo, np.zeros(n))
     with pytest.raises(ValueError, match="every vertex"):
-        tqlbo.DeformBinding(p, cv, fo, np.ones(n))
+        LaplacianBinding(p, cv, fo, np.ones(n))
     with pytest.raises(ValueError, match="anchor_weights has 3 entries"):
-        tqlbo.DeformBinding(p, cv, fo, np.ones(3))
+        LaplacianBinding(p, cv, fo, np.ones(3))
     for kw, text in [({"rotation": "spin"}, "unknown rotation"), ({"anchors": "glue"}, "unknown anchors"),
                      ({"laplacian": "x"}, "unknown Laplacian kind"), ({"solver": "lu"}, "unknown solver"),
                      ({"weighting": "w"}, "unknown row weighting"), ({"anchors": "soft", "strength": 0.0}, "strength")]:
         with pytest.raises(ValueError, match=text):
-            tqlbo.DeformBinding(p, cv, fo, caps(p), **kw)
+            LaplacianBinding(p, cv, fo, caps(p), **kw)
     bad = cv.copy()
     bad[5] = n + 7
     with pytest.raises(tqlbo.MeshError, match=f"uses vertex {n + 7}"):
-        tqlbo.DeformBinding(p, bad, fo, caps(p))
+        LaplacianBinding(p, bad, fo, caps(p))
     # A second component without anchors.
     p2 = np.vstack([p, p + [3.0, 0, 0]])
     cv2 = np.concatenate([cv, cv + n]).astype(np.int32)
     fo2 = np.concatenate([fo, fo[1:] + fo[-1]]).astype(np.int32)
     w2 = np.concatenate([caps(p), np.zeros(n)])
     with pytest.raises(ValueError, match=f"connected part of {n} vertices .*vertex {n}.* has no anchor"):
-        tqlbo.DeformBinding(p2, cv2, fo2, w2)
-    b = tqlbo.DeformBinding(p, cv, fo, caps(p))
+        LaplacianBinding(p2, cv2, fo2, w2)
+    b = LaplacianBinding(p, cv, fo, caps(p))
     with pytest.raises(ValueError, match="anchor positions given"):
         b.solve(np.zeros((5, 3)))
     t = p[b.anchors].copy()
@@ -164,7 +169,7 @@ def test_errors_name_the_problem(cactus):
 
 def test_topology_check(cactus):
     p, cv, fo = cactus
-    b = tqlbo.DeformBinding(p, cv, fo, caps(p))
+    b = LaplacianBinding(p, cv, fo, caps(p))
     b.check_topology(len(p), cv, fo)
     swapped = cv.copy()
     swapped[[0, 1]] = swapped[[1, 0]]
@@ -179,8 +184,8 @@ def test_qr_and_cholesky_agree_on_a_mixed_mesh():
     p, cv, fo = cube_sphere(8, "mixed", seed=3)
     w = (np.abs(p[:, 2]) > 0.8).astype(float)
     t = p[w > 0] * [1.0, 1.0, 1.3]
-    a = tqlbo.DeformBinding(p, cv, fo, w, solver="cholesky").solve(t, 3)
-    b = tqlbo.DeformBinding(p, cv, fo, w, solver="qr")
+    a = LaplacianBinding(p, cv, fo, w, solver="cholesky").solve(t, 3)
+    b = LaplacianBinding(p, cv, fo, w, solver="qr")
     assert b.info["method"] == "qr"
     np.testing.assert_allclose(b.solve(t, 3), a, atol=1e-9)
-    assert "cholesky" in repr(tqlbo.DeformBinding(p, cv, fo, w))
+    assert "cholesky" in repr(LaplacianBinding(p, cv, fo, w))

@@ -83,6 +83,10 @@ fn arap_opts() -> Options {
     Options { energy: Energy::Arap, ..Options::default() }
 }
 
+fn laplacian_opts() -> Options {
+    Options { energy: Energy::Laplacian, ..Options::default() }
+}
+
 fn plain() -> Options {
     Options { accelerate: false, guidance: false, ..arap_opts() }
 }
@@ -377,7 +381,7 @@ fn rigid_motions_are_exact_with_the_defaults() {
 fn cold_solves_do_not_depend_on_history() {
     let (pos, mesh) = load_obj(&models_dir().join("cactus.obj"));
     let w = end_caps(&pos, longest_axis(&pos), 0.1);
-    for opts in [arap_opts(), Options::default()] {
+    for opts in [arap_opts(), laplacian_opts()] {
         let b = Binding::new(&mesh, &pos, &w, opts).unwrap();
         let t1 = bend(&pos, &w, 70.0);
         let t2 = bend(&pos, &w, -30.0);
@@ -409,7 +413,7 @@ fn arap_keeps_edges_more_rigid_than_the_laplacian_energy() {
         s[(0.99 * (s.len() - 1) as f64) as usize]
     };
     let arap = Binding::new(&mesh, &pos, &w, arap_opts()).unwrap().solve(&targets, 20).unwrap();
-    let lap = Binding::new(&mesh, &pos, &w, Options::default()).unwrap().solve(&targets, 20).unwrap();
+    let lap = Binding::new(&mesh, &pos, &w, laplacian_opts()).unwrap().solve(&targets, 20).unwrap();
     let (sa, sl) = (strain(&arap), strain(&lap));
     println!("cactus 70° p99 edge strain: arap {sa:.4}, laplacian {sl:.4}");
     assert!(sa < sl);
@@ -434,11 +438,45 @@ fn soft_anchors_approach_their_targets() {
 }
 
 #[test]
-fn arap_needs_the_tqlbo_weights() {
+fn arap_uses_its_own_weights_whatever_the_laplacian_option() {
     let (pos, mesh) = cube_sphere(4, Split::Quads);
     let w = end_caps(&pos, 1, 0.2);
-    let e = Binding::new(&mesh, &pos, &w, Options { kind: Kind::Uniform, ..arap_opts() }).unwrap_err();
-    assert!(e.to_string().contains("laplacian must be \"tqlbo\""), "{e}");
+    let b = Binding::new(&mesh, &pos, &w, Options { kind: Kind::Uniform, ..arap_opts() }).unwrap();
+    assert_eq!(b.options().kind, Kind::Tqlbo);
+    let t = bend(&pos, &w, 30.0);
+    let plain_tqlbo = Binding::new(&mesh, &pos, &w, arap_opts()).unwrap();
+    assert!(b.solve(&t, 3).unwrap() == plain_tqlbo.solve(&t, 3).unwrap());
+    assert_eq!(Options::default().energy, Energy::Arap);
     assert_eq!(Energy::parse("arap").unwrap(), Energy::Arap);
     assert!(Energy::parse("rigid").unwrap_err().to_string().contains("expected \"arap\" or \"laplacian\""));
+}
+
+/// Phase timings at ~90k (run with `--ignored --nocapture`; needs /tmp/arap/sword_loop1.obj):
+/// process CPU seconds (all threads; /proc/self/stat), less disturbed by a loaded machine than wall time.
+#[test]
+#[ignore]
+fn zz_phase_timings() {
+    let cpu = || {
+        let s = std::fs::read_to_string("/proc/self/stat").unwrap();
+        let f: Vec<&str> = s.rsplit(')').next().unwrap().split_whitespace().collect();
+        (f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()) / 100.0
+    };
+    let path = std::path::Path::new("/tmp/arap/sword_loop1.obj");
+    let (pos, mesh) = load_obj(path);
+    let w = end_caps(&pos, longest_axis(&pos), 0.08);
+    let c = cpu();
+    let b = Binding::new(&mesh, &pos, &w, plain()).unwrap();
+    println!("bind {:.2} s CPU {:?}", cpu() - c, b.info().seconds);
+    let targets = bend(&pos, &w, 40.0);
+    let x = b.solve(&targets, 1).unwrap();
+    let c = cpu();
+    for _ in 0..20 {
+        let _ = b.rotations(&x);
+    }
+    let local = (cpu() - c) / 20.0;
+    let c = cpu();
+    let _ = b.solve(&targets, 21).unwrap();
+    let _ = b.solve(&targets, 21).unwrap();
+    let it = (cpu() - c) / 42.0;
+    println!("CPU per local step {:.1} ms, per iteration {:.1} ms", 1e3 * local, 1e3 * it);
 }

@@ -78,12 +78,17 @@ fn invariant_models() -> Vec<(&'static str, usize)> {
     ]
 }
 
+/// The Laplacian energy (this file's subject; the default energy is ARAP, tests/arap.rs).
+fn laplacian_options() -> Options {
+    Options { energy: Energy::Laplacian, ..Options::default() }
+}
+
 fn hard(rotation: Rotation) -> Options {
-    Options { rotation, ..Options::default() }
+    Options { rotation, ..laplacian_options() }
 }
 
 fn soft(rotation: Rotation) -> Options {
-    Options { rotation, anchors: AnchorMode::Soft { strength: 1.0 }, ..Options::default() }
+    Options { rotation, anchors: AnchorMode::Soft { strength: 1.0 }, ..laplacian_options() }
 }
 
 #[test]
@@ -260,7 +265,7 @@ fn cactus_bend_keeps_differential_coordinates_far_better_than_linear_interpolati
     let free: Vec<bool> = w.iter().map(|&x| x == 0.0).collect();
     assert!(moved.iter().filter(|&&m| m).count() > 40 && free.iter().filter(|&&f| f).count() > 300);
     let lin = linear_interpolation(&pos, &w, &moved, pivot, &r);
-    let b = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
+    let b = Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap();
     let ours = b.solve(&bend_targets(&b, &pos, &moved, pivot, &r), 4).unwrap();
     let (d_lin, d_ours) = (delta_magnitude_error(&mesh, &pos, &lin, &free), delta_magnitude_error(&mesh, &pos, &ours, &free));
     let (a_lin, a_ours) = (angle_distortion(&mesh, &pos, &lin, &free), angle_distortion(&mesh, &pos, &ours, &free));
@@ -332,19 +337,19 @@ fn errors_are_clear_and_nothing_is_factored() {
     let (pos, mesh) = model("cactus.obj");
     let n = pos.len();
     let msg = |e: Error| e.to_string();
-    let e = Binding::new(&mesh, &pos, &vec![0.0; n], Options::default()).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &vec![0.0; n], laplacian_options()).unwrap_err();
     assert!(matches!(e, Error::InvalidParameter(_)) && msg(e.clone()).contains("no anchors"), "{e}");
-    let e = Binding::new(&mesh, &pos, &vec![1.0; n], Options::default()).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &vec![1.0; n], laplacian_options()).unwrap_err();
     assert!(msg(e.clone()).contains("every vertex") && msg(e.clone()).contains("620 anchors"), "{e}");
-    let e = Binding::new(&mesh, &pos, &[1.0; 3], Options::default()).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &[1.0; 3], laplacian_options()).unwrap_err();
     assert!(msg(e.clone()).contains("3 anchor weights") && msg(e).contains("620 vertices"));
     let mut w = vec![0.0; n];
     w[0] = f64::NAN;
-    assert!(msg(Binding::new(&mesh, &pos, &w, Options::default()).unwrap_err()).contains("vertex 0"));
+    assert!(msg(Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap_err()).contains("vertex 0"));
     w[0] = 1.0;
-    let e = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength: -1.0 }, ..Options::default() }).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength: -1.0 }, ..laplacian_options() }).unwrap_err();
     assert!(msg(e).contains("strength"));
-    let e = Binding::new(&mesh, &pos, &w, Options { laplacian_weight: f64::INFINITY, ..Options::default() }).unwrap_err();
+    let e = Binding::new(&mesh, &pos, &w, Options { laplacian_weight: f64::INFINITY, ..laplacian_options() }).unwrap_err();
     assert!(msg(e).contains("laplacian_weight"));
 
     // Two components, anchors on one only.
@@ -357,16 +362,16 @@ fn errors_are_clear_and_nothing_is_factored() {
     polys.extend(m2.faces().map(|f| f.iter().map(|&v| v + off).collect::<Vec<u32>>()));
     let two = Mesh::from_polygons(both.len(), &polys).unwrap();
     let w: Vec<f64> = (0..both.len()).map(|v| if v < 10 { 1.0 } else { 0.0 }).collect();
-    let e = Binding::new(&two, &both, &w, Options::default()).unwrap_err();
+    let e = Binding::new(&two, &both, &w, laplacian_options()).unwrap_err();
     let text = msg(e);
     assert!(text.contains("201 vertices") && text.contains(&format!("vertex {off}")) && text.contains("no anchor"), "{text}");
     // With an anchor on each part it binds.
     let w: Vec<f64> = (0..both.len()).map(|v| if v < 10 || v == off as usize { 1.0 } else { 0.0 }).collect();
-    Binding::new(&two, &both, &w, Options::default()).unwrap();
+    Binding::new(&two, &both, &w, laplacian_options()).unwrap();
 
     // Bad solve input.
     let w = end_caps(&pos, 1, 0.1);
-    let b = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
+    let b = Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap();
     let na = b.anchors().len();
     assert!(msg(b.solve(&vec![[0.0; 3]; na - 1], 1).unwrap_err()).contains(&format!("for {na} anchors")));
     let mut t = targets(&b, |p| p);
@@ -378,7 +383,7 @@ fn errors_are_clear_and_nothing_is_factored() {
 #[test]
 fn topology_changes_are_detected_with_counts_and_hash() {
     let (pos, mesh) = model("cactus.obj");
-    let b = Binding::new(&mesh, &pos, &end_caps(&pos, 1, 0.1), Options::default()).unwrap();
+    let b = Binding::new(&mesh, &pos, &end_caps(&pos, 1, 0.1), laplacian_options()).unwrap();
     b.check_topology(&mesh).unwrap();
     // Same counts, different faces: one triangle's corners rotated (Blender's vertex and edge
     // counts would not notice).
@@ -398,8 +403,8 @@ fn topology_changes_are_detected_with_counts_and_hash() {
 fn qr_matches_cholesky_and_catches_ill_conditioned_systems() {
     let (pos, mesh, w, moved, pivot, r) = cactus_bend();
     let diag = bbox_diagonal(&pos);
-    let ch = Binding::new(&mesh, &pos, &w, Options { solver: SolverChoice::Cholesky, ..Options::default() }).unwrap();
-    let qr = Binding::new(&mesh, &pos, &w, Options { solver: SolverChoice::Qr, ..Options::default() }).unwrap();
+    let ch = Binding::new(&mesh, &pos, &w, Options { solver: SolverChoice::Cholesky, ..laplacian_options() }).unwrap();
+    let qr = Binding::new(&mesh, &pos, &w, Options { solver: SolverChoice::Qr, ..laplacian_options() }).unwrap();
     assert_eq!(ch.info().method, Method::Cholesky);
     assert_eq!(qr.info().method, Method::Qr);
     assert!(ch.info().check_error < 1e-9, "{:?}", ch.info());
@@ -408,7 +413,7 @@ fn qr_matches_cholesky_and_catches_ill_conditioned_systems() {
     assert!(max_dist(&a, &b) <= 1e-9 * diag, "QR and Cholesky differ by {:e}", max_dist(&a, &b));
     // Soft anchors of negligible strength: the normal equations lose all precision (the check
     // solve fails), so Auto falls back to QR, which still reproduces the rest pose.
-    let weak = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength: 1e-9 }, ..Options::default() }).unwrap();
+    let weak = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength: 1e-9 }, ..laplacian_options() }).unwrap();
     assert_eq!(weak.info().method, Method::Qr, "{:?}", weak.info());
     assert!(weak.info().check_error > ACCURACY_LIMIT);
     let same = weak.solve(&targets(&weak, |p| p), 2).unwrap();
@@ -419,12 +424,12 @@ fn qr_matches_cholesky_and_catches_ill_conditioned_systems() {
 fn soft_anchors_approach_hard_ones_as_they_stiffen() {
     let (pos, mesh, w, moved, pivot, r) = cactus_bend();
     let diag = bbox_diagonal(&pos);
-    let hard_b = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
+    let hard_b = Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap();
     let t = bend_targets(&hard_b, &pos, &moved, pivot, &r);
     let x_hard = hard_b.solve(&t, 3).unwrap();
     let mut last = f64::INFINITY;
     for strength in [1.0, 10.0, 1000.0] {
-        let b = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength }, ..Options::default() }).unwrap();
+        let b = Binding::new(&mesh, &pos, &w, Options { anchors: AnchorMode::Soft { strength }, ..laplacian_options() }).unwrap();
         let x = b.solve(&t, 3).unwrap();
         let miss = b.anchors().iter().zip(&t).map(|(&a, c)| norm(sub(x[a as usize], *c))).fold(0.0, f64::max) / diag;
         let gap = max_dist(&x, &x_hard) / diag;
@@ -454,7 +459,7 @@ fn loose_and_degenerate_vertices() {
     polys.push(vec![a, b, n + 1]);
     let mesh = Mesh::from_polygons(pos.len(), &polys).unwrap();
     let w = end_caps(&pos[..n as usize], 1, 0.1).into_iter().chain([0.0, 0.0]).collect::<Vec<f64>>();
-    let bnd = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
+    let bnd = Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap();
     let t = targets(&bnd, |p| add(p, [0.0, 0.0, 0.1]));
     let shift: Vec<Vec3> = t.to_vec();
     let mut t2 = shift.clone();
@@ -478,7 +483,7 @@ fn warm_started_single_iterations_converge_like_many() {
     // An interactive session re-solves once per update, starting from the previous pose.
     let (pos, mesh, w, moved, pivot, r) = cactus_bend();
     let diag = bbox_diagonal(&pos);
-    let b = Binding::new(&mesh, &pos, &w, Options::default()).unwrap();
+    let b = Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap();
     let t = bend_targets(&b, &pos, &moved, pivot, &r);
     let reference = b.solve(&t, 40).unwrap();
     let mut x = b.solve(&t, 0).unwrap();
@@ -498,7 +503,7 @@ fn every_operator_kind_and_row_weighting_binds_and_keeps_the_invariants() {
     let w = end_caps(&pos, 0, 0.15);
     for kind in Kind::ALL {
         for weighting in [RowWeighting::Stiffness, RowWeighting::Area] {
-            let b = Binding::new(&mesh, &pos, &w, Options { kind, weighting, ..Options::default() }).unwrap();
+            let b = Binding::new(&mesh, &pos, &w, Options { kind, weighting, ..laplacian_options() }).unwrap();
             let same = b.solve(&targets(&b, |p| p), 2).unwrap();
             let moved = b.solve(&targets(&b, |p| add(p, [1.0, 2.0, 3.0])), 2).unwrap();
             let expect: Vec<Vec3> = pos.iter().map(|p| add(*p, [1.0, 2.0, 3.0])).collect();
@@ -516,7 +521,7 @@ fn every_operator_kind_and_row_weighting_binds_and_keeps_the_invariants() {
 #[test]
 fn binding_is_shared_across_threads() {
     let (pos, mesh, w, moved, pivot, r) = cactus_bend();
-    let b = std::sync::Arc::new(Binding::new(&mesh, &pos, &w, Options::default()).unwrap());
+    let b = std::sync::Arc::new(Binding::new(&mesh, &pos, &w, laplacian_options()).unwrap());
     let t = bend_targets(&b, &pos, &moved, pivot, &r);
     let serial = b.solve(&t, 2).unwrap();
     let handles: Vec<_> = (0..3)

@@ -25,7 +25,7 @@ ANCHOR_MODES = ("hard", "soft")
 ROTATIONS = ("best_fit", "tangent_edge", "none")
 WEIGHTINGS = ("stiffness", "area")
 SOLVERS = ("auto", "cholesky", "qr")
-ENERGIES = ("laplacian", "arap")
+ENERGIES = ("arap", "laplacian")
 
 
 class DeformBinding:
@@ -64,12 +64,13 @@ class DeformBinding:
     guidance : bool
         Start the rotations from each anchor group's rigid fit, blended over the mesh: rigid
         motions of the anchors come out exact without iterations.
-    energy : {"laplacian", "arap"}
-        ``"laplacian"`` — rotated differential coordinates (thesis eq. 5-2; ``rotation``,
-        ``weighting`` and ``solver`` apply to it). ``"arap"`` — as-rigid-as-possible, the
-        spokes-and-rims energy (Chao et al. 2010) with cotangent weights, extended to quads and
-        n-gons by averaging fan triangulations (TQLBO); needs ``laplacian="tqlbo"``. Its
-        iterations are local/global steps as libigl's ``arap_solve``. See docs/deform.md.
+    energy : {"arap", "laplacian"}
+        ``"arap"`` (default) — as-rigid-as-possible, the spokes-and-rims energy (Chao et al.
+        2010) with cotangent weights, extended to quads and n-gons by averaging fan
+        triangulations (TQLBO); it has its own weights, so ``laplacian``, ``rotation`` and
+        ``weighting`` do not apply. Its iterations are local/global steps as libigl's
+        ``arap_solve``. ``"laplacian"`` — rotated differential coordinates (thesis eq. 5-2).
+        The default was chosen by the quality table in docs/deform.md.
 
     Raises
     ------
@@ -86,7 +87,7 @@ class DeformBinding:
 
     def __init__(self, positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard",
                  strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto",
-                 accelerate=True, guidance=True, energy="laplacian"):
+                 accelerate=True, guidance=True, energy="arap"):
         p, cv, fo = mesh_arrays(positions, corner_verts, face_offsets)
         w = np.ascontiguousarray(anchor_weights, dtype=np.float64)
         if w.ndim != 1:

@@ -249,7 +249,8 @@ pub struct Options {
     pub accelerate: bool,
     /// Start the rotations from the anchor groups' rigid fits (default on).
     pub guidance: bool,
-    /// The energy (default [`Energy::Laplacian`]; see [`super::arap`]).
+    /// The energy (default [`Energy::Arap`], chosen by the quality table of docs/deform.md; see
+    /// [`super::arap`]). `kind`, `rotation` and `weighting` apply to [`Energy::Laplacian`] only.
     pub energy: Energy,
 }
 
@@ -264,7 +265,7 @@ impl Default for Options {
             solver: SolverChoice::Auto,
             accelerate: true,
             guidance: true,
-            energy: Energy::Laplacian,
+            energy: Energy::Arap,
         }
     }
 }
@@ -407,11 +408,11 @@ impl Binding {
                 "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
             ));
         }
-        if opts.energy == Energy::Arap && opts.kind != Kind::Tqlbo {
-            return Err(Error::param(format!(
-                "energy \"arap\" has its own weights (cotangent, TQLBO fans on polygons): laplacian must be \"tqlbo\", got {:?}",
-                opts.kind.name()
-            )));
+        // ARAP has its own weights, the TQLBO fans (its global matrix is the TQLBO stiffness);
+        // `kind`, like `rotation` and `weighting`, only selects the Laplacian energy's.
+        let mut opts = opts;
+        if opts.energy == Energy::Arap {
+            opts.kind = Kind::Tqlbo;
         }
         let n_faces = mesh.n_faces();
         if n_faces == 0 {

@@ -291,8 +291,8 @@ def bench_arap(tqlbo, models, repeats):
     v, f = read_obj_triangles(os.path.join(models, "sword_quad_dominant.obj"))
     meshes.append(("sword (triangulated, Loop ×1)", *igl.loop(v, f, 1)))
     rows = []
-    for name, v, f in meshes:
-        f = np.ascontiguousarray(f, dtype=np.int64)
+    for name, v, f0 in meshes:
+        f = np.ascontiguousarray(f0, dtype=np.int64)
         w, b, bc, *_ = arap_pose(v)
         p, cv, fo = _flat_args(v, f)
         t_bind, ours = _best_wall(

@@ -108,7 +108,7 @@ def test_plain_arap_equals_libigl(model, k):
 
 def test_cold_solves_are_bit_identical_and_initial_warm_starts(models_dir):
     p, cv, fo = load_obj(models_dir / "cactus.obj")
-    w, b, bc, diag = bend(p, deg=70.0)
+    w, _, bc, _ = bend(p, deg=70.0)
     _, _, bc2, _ = bend(p, deg=-30.0)
     for energy in ("arap", "laplacian"):
         d = tqlbo.DeformBinding(p, cv, fo, w, energy=energy)

@@ -9,7 +9,7 @@ import tqlbo
 from shapes import cube_sphere, flat
 
 
-def LaplacianBinding(*args, **kw):  # noqa: N802 (a class stand-in)
+def LaplacianBinding(*args, **kw):
     """This file tests the Laplacian energy (thesis eq. 5-2); ARAP, the default, is test_arap.py."""
     return tqlbo.DeformBinding(*args, energy="laplacian", **kw)
 

@@ -480,3 +480,20 @@ fn zz_phase_timings() {
     let it = (cpu() - c) / 42.0;
     println!("CPU per local step {:.1} ms, per iteration {:.1} ms", 1e3 * local, 1e3 * it);
 }
+
+#[test]
+fn warm_starts_keep_translations_exact() {
+    // A warm start takes the rotations of the given pose: translating every anchor from a pose
+    // translates that pose exactly (the add-on's live drag, one solve per update).
+    let (pos, mesh) = load_obj(&models_dir().join("cactus.obj"));
+    let w = end_caps(&pos, longest_axis(&pos), 0.1);
+    let b = Binding::new(&mesh, &pos, &w, arap_opts()).unwrap();
+    let diag = bbox_diagonal(&pos);
+    let shift = [0.0, 0.0, 0.25 * diag];
+    let t: Vec<Vec3> = b.anchors().iter().map(|&a| add(pos[a as usize], shift)).collect();
+    let exact: Vec<Vec3> = pos.iter().map(|p| add(*p, shift)).collect();
+    let x = b.solve_from(&t, 0, Some(&pos)).unwrap();
+    let err = max_dist(&x, &exact) / diag;
+    println!("warm-started translation: {err:.1e} of the diagonal");
+    assert!(err <= 1e-9, "{err:e}");
+}

@@ -9,6 +9,10 @@ least-squares system ``[w_l L; W_c] X = [R(δ); W_c C]`` (thesis eq. 5-2) once. 
 :meth:`DeformBinding.solve` re-uses the factor: a pose costs triangular solves, never a
 factorisation. Between iterations every ``δᵢ`` is rotated by the rotation of its vertex's
 one-ring, estimated from the previous solution, so surface details turn with the surface.
+
+The default energy is as-rigid-as-possible (``energy="arap"``: spokes and rims, libigl's
+``arap_solve`` with plain iterations; its global step re-uses the factored Laplacian); the
+above is ``energy="laplacian"``. ``solve(..., initial=None)`` is a cold start from rest.
 """
 
 from __future__ import annotations

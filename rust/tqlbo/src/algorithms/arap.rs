@@ -48,8 +48,9 @@
 //! Conventions checked against libigl (`arap.cpp`, `arap_linear_block_spokes_and_rims`,
 //! `covariance_scatter_matrix`, `fit_rotations`): weights `½ cot` (`cotmatrix_entries`), the
 //! rim rotations are the three corners' of the edge's triangle with weight ⅓ each, the local
-//! step comes first and sees the start pose *with the anchors already at their targets*, and an
-//! "iteration" is one local plus one global step. libigl's rotation fit is a single-precision
+//! step comes first and sees the start pose *with the anchors already at their targets* (our cold
+//! start without guidance does the same; a warm start uses the given pose as it is, so that a
+//! translation from a pose stays exact), and an "iteration" is one local plus one global step. libigl's rotation fit is a single-precision
 //! SVD (McAdams et al.'s Jacobi kernel, `polar_svd3x3`), ours double precision: the two agree
 //! to the accuracy of that SVD (see `tests/test_arap.py`).
 

@@ -21,6 +21,14 @@
 //!
 //! # Choices and why
 //!
+//! * **Which energy** ([`Options::energy`]). [`Energy::Arap`] (default): as-rigid-as-possible,
+//!   spokes and rims, TQLBO-extended to polygons — its weights, local step and factor live in
+//!   [`super::arap`]; the binding only dispatches to it (`bind_arap`, `solve_displacement`,
+//!   the first and per-iteration right-hand sides in `solve_from`, `rotations`) and shares the
+//!   rest (roles, displacement unknowns, hard-anchor columns, guidance, Anderson acceleration).
+//!   [`Energy::Laplacian`]: the rotated differential coordinates of eq. 5-2 described below.
+//!   The default was chosen by the quality table of docs/deform.md (lower p99 edge strain on
+//!   every bend, cheaper factor).
 //! * **Which `L`.** The stiffness `C` of the selected operator (TQLBO by default), no mass:
 //!   `Cᵢ·x` is the *integrated* mean-curvature normal, in units of length like the anchor rows,
 //!   so the balance between Laplacian and soft-anchor rows does not depend on the model's scale,
@@ -845,16 +853,19 @@ impl Binding {
         // fits, else none.
         if let Some(a) = &self.arap {
             // ARAP: `iterations` local/global steps in all (libigl's `max_iter`; 0 counts as 1).
-            // The first local step sees the guess (else the rest pose) with the anchors at their
-            // targets, as libigl's; with guidance the anchor groups' blended fits replace it.
+            // The first local step: a warm start's rotations are the guess's own (as the
+            // Laplacian energy's: a translation from a pose stays exact); a cold start with
+            // guidance uses the anchor groups' blended fits; without guidance, libigl's start —
+            // the rest pose with the anchors moved to their targets.
             match (guess, &self.guidance) {
+                (Some(cur), _) => a.local_rho(cur, &mut rho),
                 (None, Some(_)) => {
                     if let Some(rot) = self.guided_rotations(targets) {
                         a.rho(&rot, &mut rho);
                     }
                 }
-                _ => {
-                    let mut start = guess.unwrap_or(&self.rest).to_vec();
+                (None, None) => {
+                    let mut start = self.rest.clone();
                     for (&v, t) in self.anchors.iter().zip(targets) {
                         start[v as usize] = *t;
                     }
@@ -1749,7 +1760,7 @@ impl Anderson {
     /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
     fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
         let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
-        let fnorm = f.par_iter().map(|x| x * x).sum::<f64>().sqrt();
+        let fnorm = det_dot(&f, &f).sqrt();
         if let Some((pf, pg)) = self.prev.take() {
             if fnorm > 2.0 * self.best {
                 // Diverging: restart from the plain step.
@@ -1775,11 +1786,11 @@ impl Anderson {
         let mut rhs = vec![0.0; k];
         for i in 0..k {
             for j in 0..=i {
-                let v: f64 = self.df[i].par_iter().zip(self.df[j].par_iter()).map(|(x, y)| x * y).sum();
+                let v = det_dot(&self.df[i], &self.df[j]);
                 a[i][j] = v;
                 a[j][i] = v;
             }
-            rhs[i] = self.df[i].par_iter().zip(f.par_iter()).map(|(x, y)| x * y).sum();
+            rhs[i] = det_dot(&self.df[i], &f);
         }
         let tr: f64 = (0..k).map(|i| a[i][i]).sum();
         for (i, row) in a.iter_mut().enumerate() {
@@ -1799,6 +1810,15 @@ impl Anderson {
             None
         }
     }
+}
+
+/// `a · b` summed in fixed chunks, so the result does not depend on how rayon splits the work
+/// (a plain parallel `sum` does, in the last bits): cold solves are bit-identical on every call.
+fn det_dot(a: &[f64], b: &[f64]) -> f64 {
+    const DOT_CHUNK: usize = 8192;
+    let parts: Vec<f64> =
+        a.par_chunks(DOT_CHUNK).zip(b.par_chunks(DOT_CHUNK)).map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum()).collect();
+    parts.iter().sum()
 }
 
 /// Solves a small dense SPD system by Cholesky (`None` if not positive definite).

@@ -9,6 +9,10 @@ least-squares system ``[w_l L; W_c] X = [R(δ); W_c C]`` (thesis eq. 5-2) once. 
 :meth:`DeformBinding.solve` re-uses the factor: a pose costs triangular solves, never a
 factorisation. Between iterations every ``δᵢ`` is rotated by the rotation of its vertex's
 one-ring, estimated from the previous solution, so surface details turn with the surface.
+
+The default energy is as-rigid-as-possible (``energy="arap"``: spokes and rims, libigl's
+``arap_solve`` with plain iterations; its global step re-uses the factored Laplacian); the
+above is ``energy="laplacian"``. ``solve(..., initial=None)`` is a cold start from rest.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ ANCHOR_MODES = ("hard", "soft")
 ROTATIONS = ("best_fit", "tangent_edge", "none")
 WEIGHTINGS = ("stiffness", "area")
 SOLVERS = ("auto", "cholesky", "qr")
+ENERGIES = ("arap", "laplacian")
 
 
 class DeformBinding:
@@ -63,6 +68,13 @@ class DeformBinding:
     guidance : bool
         Start the rotations from each anchor group's rigid fit, blended over the mesh: rigid
         motions of the anchors come out exact without iterations.
+    energy : {"arap", "laplacian"}
+        ``"arap"`` (default) — as-rigid-as-possible, the spokes-and-rims energy (Chao et al.
+        2010) with cotangent weights, extended to quads and n-gons by averaging fan
+        triangulations (TQLBO); it has its own weights, so ``laplacian``, ``rotation`` and
+        ``weighting`` do not apply. Its iterations are local/global steps as libigl's
+        ``arap_solve``. ``"laplacian"`` — rotated differential coordinates (thesis eq. 5-2).
+        The default was chosen by the quality table in docs/deform.md.
 
     Raises
     ------
@@ -79,7 +91,7 @@ class DeformBinding:
 
     def __init__(self, positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard",
                  strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto",
-                 accelerate=True, guidance=True):
+                 accelerate=True, guidance=True, energy="arap"):
         p, cv, fo = mesh_arrays(positions, corner_verts, face_offsets)
         w = np.ascontiguousarray(anchor_weights, dtype=np.float64)
         if w.ndim != 1:
@@ -87,9 +99,9 @@ class DeformBinding:
         self._native = _native.DeformBinding(
             p, cv, fo, w, laplacian=str(laplacian), anchors=str(anchors), strength=float(strength),
             laplacian_weight=float(laplacian_weight), rotation=str(rotation), weighting=str(weighting),
-            solver=str(solver), accelerate=bool(accelerate), guidance=bool(guidance))
+            solver=str(solver), accelerate=bool(accelerate), guidance=bool(guidance), energy=str(energy))
 
-    def solve(self, anchor_positions, iterations=2, guess=None):
+    def solve(self, anchor_positions, iterations=2, initial=None, *, guess=None):
         """Positions of the whole mesh for new anchor positions.
 
         Parameters
@@ -98,11 +110,16 @@ class DeformBinding:
             The anchors' targets in the order of :attr:`anchors`, or a full ``(N, 3)`` position
             array from which the anchors' rows are taken (what Blender hands out).
         iterations : int
-            Rotation updates after the first solve (each costs one more solve). 0 is exact for
-            rigid motions of the anchor groups; 1–3 settle bends.
+            Laplacian energy: rotation updates after the first solve (each costs one more
+            solve); 0 is exact for rigid motions of the anchor groups; 1–3 settle bends. ARAP
+            energy: local/global steps in all (libigl's ``max_iter``; 0 counts as 1).
+        initial : (N, 3) float, optional
+            ``None`` (default): a cold start from the rest pose — the result depends only on the
+            targets and the bind (bit-identical on every call). A previous pose: a warm start,
+            the first solve already uses its rotations, so an interactive session converges by
+            re-solving once per update.
         guess : (N, 3) float, optional
-            A previous pose: the first solve then already uses its rotations, so an
-            interactive session converges by re-solving once per update.
+            Former name of ``initial`` (keyword only).
 
         Returns
         -------
@@ -114,10 +131,14 @@ class DeformBinding:
         if a.shape[0] == n and n != na:
             a = np.ascontiguousarray(np.asarray(a, dtype=np.float64)[self._native.anchors])
         if guess is not None:
-            guess = as_positions(guess, "guess")
+            if initial is not None:
+                raise ValueError("give initial= or its former name guess=, not both")
+            initial = guess
+        if initial is not None:
+            initial = as_positions(initial, "initial")
         if int(iterations) < 0:
             raise ValueError(f"iterations must be >= 0, got {iterations}")
-        return self._native.solve(a, int(iterations), guess)
+        return self._native.solve(a, int(iterations), initial)
 
     def rotations(self, positions):
         """(N, 3, 3) per-vertex rotations from the rest mesh to ``positions`` (the estimator's)."""

@@ -21,6 +21,14 @@
 //!
 //! # Choices and why
 //!
+//! * **Which energy** ([`Options::energy`]). [`Energy::Arap`] (default): as-rigid-as-possible,
+//!   spokes and rims, TQLBO-extended to polygons — its weights, local step and factor live in
+//!   [`super::arap`]; the binding only dispatches to it (`bind_arap`, `solve_displacement`,
+//!   the first and per-iteration right-hand sides in `solve_from`, `rotations`) and shares the
+//!   rest (roles, displacement unknowns, hard-anchor columns, guidance, Anderson acceleration).
+//!   [`Energy::Laplacian`]: the rotated differential coordinates of eq. 5-2 described below.
+//!   The default was chosen by the quality table of docs/deform.md (lower p99 edge strain on
+//!   every bend, cheaper factor).
 //! * **Which `L`.** The stiffness `C` of the selected operator (TQLBO by default), no mass:
 //!   `Cᵢ·x` is the *integrated* mean-curvature normal, in units of length like the anchor rows,
 //!   so the balance between Laplacian and soft-anchor rows does not depend on the model's scale,
@@ -101,6 +109,8 @@ use faer::sparse::{SparseColMat, Triplet};
 use faer::Mat;
 use rayon::prelude::*;
 
+use super::arap::Arap;
+pub use super::arap::Energy;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
@@ -282,6 +292,9 @@ pub struct Options {
     pub accelerate: bool,
     /// Start the rotations from the anchor groups' rigid fits (default on).
     pub guidance: bool,
+    /// The energy (default [`Energy::Arap`], chosen by the quality table of docs/deform.md; see
+    /// [`super::arap`]). `kind`, `rotation` and `weighting` apply to [`Energy::Laplacian`] only.
+    pub energy: Energy,
 }
 
 impl Default for Options {
@@ -295,6 +308,7 @@ impl Default for Options {
             solver: SolverChoice::Auto,
             accelerate: true,
             guidance: true,
+            energy: Energy::Arap,
         }
     }
 }
@@ -377,6 +391,8 @@ pub struct Binding {
     factor: Factor,
     /// Rotation guidance from the anchor groups (None: too many groups or disabled).
     guidance: Option<Guidance>,
+    /// The ARAP energy's data and factor (`Energy::Arap`; `factor` then stays `Pending`).
+    arap: Option<Arap>,
     info: BindInfo,
 }
 
@@ -442,6 +458,12 @@ impl Binding {
             return Err(Error::param(
                 "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
             ));
+        }
+        // ARAP has its own weights, the TQLBO fans (its global matrix is the TQLBO stiffness);
+        // `kind`, like `rotation` and `weighting`, only selects the Laplacian energy's.
+        let mut opts = opts;
+        if opts.energy == Energy::Arap {
+            opts.kind = Kind::Tqlbo;
         }
         let n_faces = mesh.n_faces();
         if n_faces == 0 {
@@ -579,6 +601,7 @@ impl Binding {
             rest_frames,
             factor: Factor::Pending,
             guidance: None,
+            arap: None,
             info: BindInfo {
                 method: Method::Qr,
                 unknowns: 0,
@@ -591,14 +614,33 @@ impl Binding {
         };
         b.info.unknowns = b.unknowns.len();
         b.info.seconds[0] = clock.elapsed().as_secs_f64();
-        b.factorise()?;
-        if b.opts.rotation != Rotation::None && b.opts.guidance {
+        if b.opts.energy == Energy::Arap {
+            b.bind_arap(mesh)?;
+        } else {
+            b.factorise()?;
+        }
+        if (b.opts.rotation != Rotation::None || b.opts.energy == Energy::Arap) && b.opts.guidance {
             let clock = std::time::Instant::now();
             b.build_guidance();
             b.info.seconds[3] += clock.elapsed().as_secs_f64();
         }
         b.info.anchor_groups = b.guidance.as_ref().map_or(0, |g| g.n_groups);
         Ok(b)
+    }
+
+    /// [`Energy::Arap`]: the energy's rest data and the factor of its global step.
+    fn bind_arap(&mut self, mesh: &Mesh) -> Result<()> {
+        let clock = std::time::Instant::now();
+        let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
+        let a =
+            Arap::new(mesh, &self.rest, &self.lap, &self.lap_values, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
+        self.info.method = Method::Cholesky;
+        self.info.matrix_nnz = a.matrix_nnz;
+        self.info.factor_nnz = a.factor_nnz;
+        self.info.check_error = a.check_error;
+        self.info.seconds[2] = clock.elapsed().as_secs_f64();
+        self.arap = Some(a);
+        Ok(())
     }
 
     fn factorise(&mut self) -> Result<()> {
@@ -856,10 +898,31 @@ impl Binding {
         let g = self.anchor_rows(&rel);
 
         let mut rho = vec![[0.0; 3]; self.n];
-        let rotate = self.opts.rotation != Rotation::None;
+        let rotate = self.opts.rotation != Rotation::None || self.arap.is_some();
         // First solve: rotations from the guess, else blended from the anchor groups' rigid
         // fits, else none.
-        if rotate {
+        if let Some(a) = &self.arap {
+            // ARAP: `iterations` local/global steps in all (libigl's `max_iter`; 0 counts as 1).
+            // The first local step: a warm start's rotations are the guess's own (as the
+            // Laplacian energy's: a translation from a pose stays exact); a cold start with
+            // guidance uses the anchor groups' blended fits; without guidance, libigl's start —
+            // the rest pose with the anchors moved to their targets.
+            match (guess, &self.guidance) {
+                (Some(cur), _) => a.local_rho(cur, &mut rho),
+                (None, Some(_)) => {
+                    if let Some(rot) = self.guided_rotations(targets) {
+                        a.rho(&rot, &mut rho);
+                    }
+                }
+                (None, None) => {
+                    let mut start = self.rest.clone();
+                    for (&v, t) in self.anchors.iter().zip(targets) {
+                        start[v as usize] = *t;
+                    }
+                    a.local_rho(&start, &mut rho);
+                }
+            }
+        } else if rotate {
             match guess {
                 Some(cur) => self.rotated_change(cur, &mut rho),
                 None => {
@@ -879,9 +942,13 @@ impl Binding {
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
         let mut last = u.clone();
-        for _ in 0..iterations {
+        let steps = if self.arap.is_some() { iterations - 1 } else { iterations };
+        for _ in 0..steps {
             let x = self.assemble(&u, tbar, targets);
-            self.rotated_change(&x, &mut rho);
+            match &self.arap {
+                Some(a) => a.local_rho(&x, &mut rho),
+                None => self.rotated_change(&x, &mut rho),
+            }
             let v = self.solve_displacement(&rho, &g, &rel);
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
             last = v;
@@ -1047,6 +1114,9 @@ impl Binding {
 
     /// One linear solve for the displacement of the unknowns given `ρ = Rδ − δ`.
     fn solve_displacement(&self, rho: &[Vec3], g: &[Vec3], rel: &[Vec3]) -> Vec<Vec3> {
+        if let Some(a) = &self.arap {
+            return a.solve(rho, g, rel);
+        }
         // r = D (ρ + g) per row.
         let r: Vec<Vec3> = rho.par_iter().zip(g.par_iter()).zip(self.row_w.par_iter()).map(|((a, b), w)| scale(add(*a, *b), *w)).collect();
         match &self.factor {
@@ -1140,6 +1210,9 @@ impl Binding {
 
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
     pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
+        if let Some(a) = &self.arap {
+            return a.rotations(cur);
+        }
         let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
         if self.opts.rotation == Rotation::BestFit {
             // Covariances first, then their polar factors four at a time (vectorised).
@@ -1201,7 +1274,7 @@ impl Binding {
 }
 
 /// Relative error (max norm) of a solve with a known pseudo-random answer.
-fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
+pub(crate) fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
     let n = k.n();
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
@@ -1522,10 +1595,10 @@ fn polar_newton(s: &Mat3) -> Option<Mat3> {
 }
 
 /// Vertices per parallel task of the vectorised polar decompositions.
-const POLAR_CHUNK: usize = 512;
+pub(crate) const POLAR_CHUNK: usize = 512;
 
 /// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
-fn polar_in_place(part: &mut [Mat3]) {
+pub(crate) fn polar_in_place(part: &mut [Mat3]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -1737,7 +1810,7 @@ impl Anderson {
     /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
     fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
         let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
-        let fnorm = f.par_iter().map(|x| x * x).sum::<f64>().sqrt();
+        let fnorm = det_dot(&f, &f).sqrt();
         if let Some((pf, pg)) = self.prev.take() {
             if fnorm > 2.0 * self.best {
                 // Diverging: restart from the plain step.
@@ -1763,11 +1836,11 @@ impl Anderson {
         let mut rhs = vec![0.0; k];
         for i in 0..k {
             for j in 0..=i {
-                let v: f64 = self.df[i].par_iter().zip(self.df[j].par_iter()).map(|(x, y)| x * y).sum();
+                let v = det_dot(&self.df[i], &self.df[j]);
                 a[i][j] = v;
                 a[j][i] = v;
             }
-            rhs[i] = self.df[i].par_iter().zip(f.par_iter()).map(|(x, y)| x * y).sum();
+            rhs[i] = det_dot(&self.df[i], &f);
         }
         let tr: f64 = (0..k).map(|i| a[i][i]).sum();
         for (i, row) in a.iter_mut().enumerate() {
@@ -1787,6 +1860,15 @@ impl Anderson {
             None
         }
     }
+}
+
+/// `a · b` summed in fixed chunks, so the result does not depend on how rayon splits the work
+/// (a plain parallel `sum` does, in the last bits): cold solves are bit-identical on every call.
+fn det_dot(a: &[f64], b: &[f64]) -> f64 {
+    const DOT_CHUNK: usize = 8192;
+    let parts: Vec<f64> =
+        a.par_chunks(DOT_CHUNK).zip(b.par_chunks(DOT_CHUNK)).map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum()).collect();
+    parts.iter().sum()
 }
 
 /// Solves a small dense SPD system by Cholesky (`None` if not positive definite).
@@ -1835,7 +1917,7 @@ fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 /// few supernodes above the cut (the top separators) run serially. Each supernode is handled
 /// like faer does (dense triangular block, then the off-diagonal block as a product into a
 /// contiguous buffer that is scattered once), with the right-hand side stored as points.
-struct Llt {
+pub(crate) struct Llt {
     values: Vec<f64>,
     /// `fwd[i]` = original index of permuted row `i`; `inv` its inverse.
     fwd: Vec<u32>,
@@ -1896,7 +1978,7 @@ impl Scratch {
 }
 
 impl Llt {
-    fn new(k: &SymMatrix) -> Result<Llt> {
+    pub(crate) fn new(k: &SymMatrix) -> Result<Llt> {
         use faer::dyn_stack::{MemBuffer, MemStack};
         use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering};
         use faer::sparse::linalg::SupernodalThreshold;
@@ -1944,12 +2026,12 @@ impl Llt {
         Ok(Llt { values, fwd, inv, sn, rows, max_rows, max_cols, plan })
     }
 
-    fn factor_nnz(&self) -> usize {
+    pub(crate) fn factor_nnz(&self) -> usize {
         self.values.len()
     }
 
     /// Solves `K X = B` for a point field, in place.
-    fn solve_points(&self, b: &mut [Vec3]) {
+    pub(crate) fn solve_points(&self, b: &mut [Vec3]) {
         let n = b.len();
         let mut x: Vec<Vec3> = self.fwd.par_iter().with_min_len(4 * CHUNK).map(|&i| b[i as usize]).collect();
         let plan = &self.plan;

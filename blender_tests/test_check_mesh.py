@@ -127,11 +127,12 @@ def test_active_object_not_a_mesh(bpy):
 
 
 def test_missing_native_library_is_reported(bpy, addon_module, monkeypatch):
-    """If tqlbo cannot be imported the operator says so (and registers and polls fine)."""
+    """If tqlbo cannot be imported the operator's poll says why (test_native_load.py: each cause)."""
     native = addon_module("core.native")
-    monkeypatch.setattr(native, "_module", None)
+    for name in ("_module", "_error", "_diagnosis"):  # a fresh attempt, forgotten afterwards
+        monkeypatch.setattr(native, name, None)
     monkeypatch.setitem(sys.modules, "tqlbo", None)  # makes `import tqlbo` fail
     obj = import_obj("spot_control_mesh.obj")
     assert not native.available()
-    assert "could not be loaded" in native.status()
-    _expect_error(bpy, obj, r"^Error: TQ Laplacian: the native library 'tqlbo' could not be loaded")
+    assert "not installed in Blender's extension site-packages" in native.status()
+    _expect_error(bpy, obj, r"TQ Laplacian: the native library 'tqlbo' is not installed")

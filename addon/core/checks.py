@@ -44,7 +44,9 @@ def first_problem(*messages):
 
 def poll_active_mesh(cls, context, modes=('OBJECT', 'EDIT')):
     """``poll`` helper: an active mesh object in one of ``modes``; otherwise says why."""
-    message = first_problem(active_object_problem(context), mode_problem(context, modes))
+    from . import native  # a broken install greys out every tool with the reason (cached, cheap)
+
+    message = first_problem(active_object_problem(context), mode_problem(context, modes), native.problem())
     if message is not None:
         cls.poll_message_set(message)
         return False

@@ -1,0 +1,267 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A damaged or unsupported install: the add-on names the cause and what to do (core/native.py).
+
+The failures are simulated: :func:`native.diagnose` is pure Python and takes the host's facts and
+the install's state as arguments; inside Blender the import itself is made to fail (monkeypatched)
+and every operator's ``poll`` and the preferences panel must then give the diagnosis.
+"""
+
+import os
+import shutil
+import sys
+import tomllib
+
+import blender_env
+import pytest
+from support import ROOT, new_mesh_object
+
+
+@pytest.fixture()
+def native(addon_module):
+    return addon_module("core.native")
+
+
+def _shipped_wheel():
+    with open(os.path.join(ROOT, "addon", "blender_manifest.toml"), "rb") as fh:
+        (wheel,) = tomllib.load(fh)["wheels"]
+    return wheel
+
+
+def _host(native, system="linux", machine="x86_64", libc="glibc 2.36", python=(3, 11)):
+    return native.Host(system, machine, libc, python)
+
+
+def _diagnose(native, error=None, addon_dir=None, find_spec=lambda name: object(), **host):
+    error = error or ImportError("simulated")
+    return native.diagnose(error, _host(native, **host), addon_dir=addon_dir or native.ADDON_DIR,
+                           find_spec=find_spec)
+
+
+# --- the wheel's tag ------------------------------------------------------------------------------
+
+
+def test_shipped_wheel_needs_glibc_2_28_at_most(native):
+    """The wheel the extension ships runs on Blender's own Linux floor (glibc 2.28)."""
+    needs = native.wheel_needs(_shipped_wheel())
+    assert (needs.system, needs.arch, needs.python) == ("linux", "x86_64", (3, 11))
+    assert needs.glibc is not None and needs.glibc <= (2, 28)
+
+
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("tqlbo-0.1.0-cp311-abi3-manylinux_2_28_x86_64.whl", ("linux", "x86_64", (2, 28), (3, 11))),
+        ("tqlbo-0.1.0-cp311-abi3-manylinux2014_aarch64.whl", ("linux", "aarch64", (2, 17), (3, 11))),
+        ("tqlbo-0.1.0-cp311-abi3-win_amd64.whl", ("win32", "x86_64", None, (3, 11))),
+        ("tqlbo-0.1.0-cp312-abi3-macosx_11_0_arm64.whl", ("darwin", "aarch64", None, (3, 12))),
+    ],
+)
+def test_wheel_needs_parses_tags(native, name, expected):
+    n = native.wheel_needs(name)
+    assert (n.system, n.arch, n.glibc, n.python) == expected
+
+
+def test_this_host_satisfies_the_wheel(native):
+    """The host facts are read the way diagnose() reads them, and this machine passes."""
+    host = native.host()
+    assert host.system == "linux" and host.machine == "x86_64"
+    assert host.libc.startswith("glibc ")
+    need = native.wheel_needs(_shipped_wheel())
+    assert native._version(host.libc) >= need.glibc
+    assert host.python >= need.python
+
+
+# --- each cause, simulated ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "system, machine, here",
+    [("win32", "AMD64", "Windows x86-64"), ("darwin", "arm64", "macOS ARM64"), ("linux", "aarch64", "Linux ARM64")],
+)
+def test_unsupported_platform(native, system, machine, here):
+    d = _diagnose(native, system=system, machine=machine, libc="")
+    assert d.cause == f"TQ Laplacian's native library is built for Linux x86-64 only; this Blender runs on {here}"
+    assert "supported platform" in d.remedy
+
+
+def test_python_too_old(native):
+    d = _diagnose(native, python=(3, 10))
+    assert d.cause == "TQ Laplacian's native library needs Python 3.11 or newer; this Blender runs Python 3.10"
+    assert "Blender 4.2 or newer" in d.remedy
+
+
+@pytest.mark.parametrize("libc", ["glibc 2.17", "glibc 2.27"])
+def test_glibc_too_old(native, libc):
+    error = ImportError("/lib64/libc.so.6: version `GLIBC_2.28' not found (required by _native.abi3.so)")
+    d = _diagnose(native, error, libc=libc)
+    version = libc.split()[1]
+    assert d.cause == (f"this system's glibc {version} is too old: TQ Laplacian's native library needs "
+                       "glibc 2.28 or newer")
+    assert "glibc 2.28 or newer" in d.remedy and "Rocky" in d.remedy
+    assert "GLIBC_2.28' not found" in d.detail
+
+
+def test_glibc_too_old_seen_only_in_the_error(native):
+    """No readable glibc version, but the loader said which symbol version is missing."""
+    error = ImportError("version `GLIBC_2.28' not found (required by .../tqlbo/_native.abi3.so)")
+    d = _diagnose(native, error, libc="glibc")
+    assert d.cause == "this system's glibc is too old: TQ Laplacian's native library needs the GLIBC_2.28 symbols"
+
+
+def test_not_glibc(native):
+    d = _diagnose(native, libc="musl 1.2.4")
+    assert d.cause == "TQ Laplacian's native library needs glibc 2.28 or newer; this system's C library is musl 1.2.4"
+
+
+def test_glibc_at_the_floor_is_not_blamed(native):
+    d = _diagnose(native, ImportError("boom"), libc="glibc 2.28")
+    assert d.cause == "the native library 'tqlbo' could not be loaded (ImportError: boom)"
+
+
+def test_wheel_missing_from_the_extension_folder(native, tmp_path):
+    shutil.copy(os.path.join(native.ADDON_DIR, "blender_manifest.toml"), tmp_path)
+    d = _diagnose(native, addon_dir=str(tmp_path))
+    wheel = os.path.basename(_shipped_wheel())
+    assert d.cause == f"the extension is incomplete: {wheel} is missing from {tmp_path}"
+    assert "Install from Disk" in d.remedy
+
+
+def test_manifest_without_wheels(native, tmp_path):
+    d = _diagnose(native, addon_dir=str(tmp_path))
+    assert d.cause == f"the extension is incomplete: its manifest in {tmp_path} lists no wheel"
+
+
+def test_not_unpacked_into_site_packages(native):
+    d = _diagnose(native, ImportError("No module named 'tqlbo'"), find_spec=lambda name: None)
+    assert d.cause.startswith("the native library 'tqlbo' is not installed in Blender's extension site-packages")
+    assert d.remedy.startswith("disable and re-enable the extension")
+
+
+def test_other_import_errors_are_quoted(native):
+    d = _diagnose(native, ImportError("numpy.core.multiarray failed to import"))
+    assert d.cause == "the native library 'tqlbo' could not be loaded (ImportError: numpy.core.multiarray failed to import)"
+
+
+def test_installed_extension_is_complete(native):
+    """The real install: the shipped wheel is where the manifest says (diagnose() relies on it)."""
+    (wheel,) = native.manifest_wheels()
+    assert os.path.isfile(os.path.join(native.ADDON_DIR, wheel))
+
+
+# --- inside Blender: operators and preferences ------------------------------------------------------
+
+
+@pytest.fixture()
+def broken(native, monkeypatch):
+    """Make ``import tqlbo`` fail as on a glibc 2.17 system, with a fresh load state."""
+
+    def fail():
+        raise ImportError("/lib64/libc.so.6: version `GLIBC_2.28' not found (required by _native.abi3.so)")
+
+    for name in ("_module", "_error", "_diagnosis"):
+        monkeypatch.setattr(native, name, None)
+    monkeypatch.setattr(native, "_import_tqlbo", fail)
+    monkeypatch.setattr(native, "host", lambda: _host(native, libc="glibc 2.17"))
+    yield native
+    native.reset()  # the next load() imports the real tqlbo again (cached in sys.modules)
+
+
+OPERATORS = [
+    "object.tq_check_mesh", "object.tq_smooth", "object.tq_enhance", "object.tq_shape_family",
+    "object.tq_stack_add", "object.tq_deform_bind", "object.tq_skeleton", "object.tq_skeleton_preview",
+]
+
+
+@pytest.mark.parametrize("idname", OPERATORS)
+def test_every_operator_poll_says_what_is_wrong(bpy, broken, idname):
+    new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    op = getattr(getattr(bpy.ops, idname.split(".")[0]), idname.split(".")[1])
+    assert not op.poll()
+    with pytest.raises(RuntimeError, match=r"this system's glibc 2\.17 is too old.*glibc 2\.28 or newer"):
+        op()
+
+
+def test_sculpt_dab_poll_says_what_is_wrong(bpy, broken):
+    new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    bpy.ops.object.mode_set(mode='SCULPT')
+    try:
+        assert not bpy.ops.sculpt.tq_enhance_dab.poll()
+        with pytest.raises(RuntimeError, match=r"glibc 2\.17 is too old"):
+            bpy.ops.sculpt.tq_enhance_dab()
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
+
+
+def test_load_is_tried_once_and_reports(broken):
+    calls = []
+    real = broken._import_tqlbo
+    broken._import_tqlbo = lambda: (calls.append(1), real())[1]
+    for _ in range(3):
+        with pytest.raises(broken.NativeUnavailable) as info:
+            broken.load()
+    assert len(calls) == 1
+    assert str(info.value) == (
+        "TQ Laplacian: this system's glibc 2.17 is too old: TQ Laplacian's native library needs glibc 2.28 or "
+        "newer. To fix: run Blender on a Linux with glibc 2.28 or newer (e.g. RHEL/Rocky/Alma 8, Debian 10, "
+        "Ubuntu 20.04 or later)")
+    assert broken.problem() == str(info.value) == broken.status()
+    assert not broken.available()
+
+
+class _Layout:
+    """Records what a panel's draw() puts on it."""
+
+    def __init__(self, labels):
+        self.labels = labels
+
+    def label(self, text="", icon='NONE'):
+        self.labels.append((text, icon))
+
+    def box(self):
+        return self
+
+
+def _draw_preferences(bpy):
+    prefs = bpy.context.preferences.addons[blender_env.ADDON_MODULE].preferences
+    labels = []
+    fake = type("FakePrefs", (), {"layout": _Layout(labels)})()
+    type(prefs).draw(fake, bpy.context)
+    return labels
+
+
+def test_preferences_show_the_problem(bpy, broken):
+    labels = _draw_preferences(bpy)
+    text = " ".join(t for t, _ in labels)
+    assert labels[0] == ("The native library could not be loaded", 'ERROR')
+    assert "Cause: this system's glibc 2.17 is too old" in text
+    assert "To fix: run Blender on a Linux with glibc 2.28 or newer" in text
+    assert "GLIBC_2.28' not found" in text
+    assert all(len(t) <= 90 for t, _ in labels)
+
+
+def test_preferences_show_the_version_when_all_is_well(bpy, tqlbo):
+    assert _draw_preferences(bpy) == [(f"Native library tqlbo {tqlbo.__version__}", 'INFO')]
+
+
+def test_registration_never_imports_tqlbo(bpy, native, monkeypatch):
+    """With ``import tqlbo`` failing, disabling and enabling the extension raises nothing."""
+    import addon_utils
+
+    monkeypatch.setitem(sys.modules, "tqlbo", None)  # `import tqlbo` raises ImportError
+    for name in ("_module", "_error", "_diagnosis"):
+        monkeypatch.setattr(native, name, None)
+
+    def _raise(ex):
+        raise ex
+
+    try:
+        addon_utils.disable(blender_env.ADDON_MODULE, default_set=True, handle_error=_raise)
+        addon_utils.enable(blender_env.ADDON_MODULE, default_set=True, handle_error=_raise)
+        assert addon_utils.check(blender_env.ADDON_MODULE) == (True, True)
+        assert hasattr(bpy.types, "OBJECT_OT_tq_smooth")
+        now = sys.modules[f"{blender_env.ADDON_MODULE}.core.native"]
+        assert now._module is None and now._error is None  # nothing tried to load tqlbo
+        assert "not installed in Blender's extension site-packages" in now.problem()
+    finally:
+        monkeypatch.undo()
+        sys.modules[f"{blender_env.ADDON_MODULE}.core.native"].reset()

@@ -85,3 +85,73 @@ def test_disable_unregisters_everything_and_enable_restores(bpy, blender):
 
 def _raise(ex):
     raise ex
+
+
+# --- licences, manifest fit (issue 13) ------------------------------------------------------------
+
+NOTICE = "THIRD_PARTY_LICENSES.md"
+
+
+def test_zip_carries_the_licences(blender):
+    """The GPL and the third-party notice sit at the top of the zip, and inside the wheel."""
+    with open(os.path.join(ROOT, "rust", "tqlbo-py", NOTICE), encoding="utf-8") as fh:
+        notice = fh.read()
+    with open(os.path.join(ROOT, "LICENSE"), encoding="utf-8") as fh:
+        gpl = fh.read()
+    with zipfile.ZipFile(blender.zip_path) as zf:
+        assert zf.read(NOTICE).decode("utf-8") == notice
+        assert zf.read("LICENSE").decode("utf-8") == gpl
+        (wheel,) = [n for n in zf.namelist() if n.endswith(".whl")]
+        with zf.open(wheel) as wf, zipfile.ZipFile(wf) as whl:
+            names = whl.namelist()
+            (licensed,) = [n for n in names if n.endswith(f".dist-info/licenses/{NOTICE}")]
+            assert whl.read(licensed).decode("utf-8") == notice
+            assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
+    installed = os.path.dirname(blender.addon.__file__)
+    assert os.path.isfile(os.path.join(installed, NOTICE))
+    for crate in ("faer", "rayon", "pyo3", "numpy"):
+        assert f"\n| {crate} | " in notice, f"{crate} is not in the notice"
+
+
+def test_wheel_is_manylinux_2_28(blender):
+    (wheel,) = _zip_manifest(blender.zip_path)["wheels"]
+    assert wheel.endswith("-cp311-abi3-manylinux_2_28_x86_64.whl"), wheel
+
+
+def _blender_tags(bpy):
+    """Blender's list of add-on tags (the ones extensions.blender.org accepts)."""
+    import pytest
+
+    try:
+        from _bpy_internal.extensions import tags
+    except ImportError:  # older bpy keep no list of their own
+        pytest.skip(f"bpy {bpy.app.version_string} has no _bpy_internal.extensions.tags")
+    return tags.addons
+
+
+def test_manifest_fits_the_platform(bpy, blender):
+    """What extensions.blender.org's review looks at: tags, tagline, no invented contacts."""
+    import importlib.util
+
+    manifest = _zip_manifest(blender.zip_path)
+    assert set(manifest["tags"]) <= _blender_tags(bpy), set(manifest["tags"]) - _blender_tags(bpy)
+    assert {"Mesh", "Modeling", "Sculpt", "Rigging"} <= set(manifest["tags"])
+    # Blender's own validation rules for the tagline (blender_ext.py, strict mode).
+    cli = glob_cli(bpy)
+    spec = importlib.util.spec_from_file_location("tq_blender_ext", cli)
+    ext = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ext)
+    assert ext.pkg_manifest_validate_field_tagline(manifest["tagline"], True) is None
+    assert ext.pkg_manifest_validate_field_copyright(manifest["copyright"], True) is None
+    assert "website" not in manifest and "permissions" not in manifest
+    assert "<" not in manifest["maintainer"] and "@" not in manifest["maintainer"]
+    assert manifest["platforms"] == ["linux-x64"]
+    assert manifest["copyright"][0].endswith(" TQ Laplacian developers")
+    assert any("faer" in c for c in manifest["copyright"]) and any("pyo3" in c for c in manifest["copyright"])
+
+
+def glob_cli(bpy):
+    """Blender's extension command-line tool, as this bpy ships it."""
+    cli = os.path.join(bpy.utils.system_resource('SCRIPTS'), "addons_core", "bl_pkg", "cli", "blender_ext.py")
+    assert os.path.isfile(cli), cli
+    return cli

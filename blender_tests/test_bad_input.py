@@ -237,7 +237,7 @@ def test_bad_mesh_is_refused_by_name_and_left_bit_identical(bpy, capfd, mesh_cas
     op = _op(bpy, path)
     if not op.poll():
         _leave(bpy, obj)
-        return  # not offered for this input: nothing can change (poll says why in the UI)
+        pytest.skip(f"{path} is not offered for this input (poll is False): nothing can change")
     if mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')  # snapshot the synced mesh
         before = snapshot(obj)

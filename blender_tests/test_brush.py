@@ -95,7 +95,7 @@ def test_dab_moves_only_inside_matches_core_and_keeps_rim(bpy, run_op, tqlbo, br
     cv, fo = read_topology(mesh)
     # What the operator dabs with: its float32 properties, moved into object space.
     c_local, r_local = brush.local_sphere(obj, world(obj, c).astype(np.float32), float(np.float32(r)))
-    ref = tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, -20.0).astype(np.float32)
+    ref = tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, strength=-20.0).astype(np.float32)
     assert np.array_equal(after, ref)
 
 

@@ -123,7 +123,7 @@ def main(argv=None):
             stats = []
 
             def core():
-                brush.dab(base, c, r, lam)
+                brush.dab(base, c, r, strength=lam)
                 stats.append(brush.stats)
 
             t_core = median_time(core, repeats)
@@ -131,7 +131,7 @@ def main(argv=None):
             brush.begin_stroke(base)
 
             def core_stroke():
-                brush.stroke_dab(c, r, lam)
+                brush.stroke_dab(c, r, strength=lam)
                 sstats.append(brush.stats)
 
             t_core_stroke = median_time(core_stroke, repeats)
@@ -181,7 +181,7 @@ def main(argv=None):
             if levels == 3 and name.startswith("spot"):
                 for solver in ("cholesky", "pcg"):
                     for s_lam in (-10.0, -100.0):
-                        t = median_time(lambda: brush.dab(base, c, r, s_lam, solver=solver), max(3, repeats // 2))
+                        t = median_time(lambda: brush.dab(base, c, r, strength=s_lam, solver=solver), max(3, repeats // 2))
                         solver_rows.append(dict(k=free, solver=solver, strength=s_lam, ms=t * 1e3, it=brush.stats["iterations"]))
         bpy.ops.object.mode_set(mode='OBJECT')
         brush = session = None  # free this model's brush before the next one is built

@@ -133,9 +133,9 @@ class DabSession:
         t0 = time.perf_counter()
         centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
         if self.interactive:
-            idx, newp = self.brush.stroke_dab(centres, radius_local, strength, falloff.lower())
+            idx, newp = self.brush.stroke_dab(centres, radius_local, strength=strength, falloff=falloff.lower())
         else:
-            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength, falloff.lower())
+            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength=strength, falloff=falloff.lower())
         t1 = time.perf_counter()
         if len(self.prev) == 0 and len(idx) == 0:
             self.timings.update(core=t1 - t0, write=0.0, update=0.0)

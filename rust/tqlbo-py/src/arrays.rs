@@ -1,14 +1,42 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 //! numpy arrays in: shape and dtype checks with clear messages, zero-copy where possible.
 //!
-//! The Python package normalises dtypes and contiguity before calling in (a no-op for
-//! Blender's `foreach_get` buffers), so here a wrong array is an error, never a silent copy —
-//! except float32 positions, which are widened to float64 once.
+//! Fast path: Blender's `foreach_get` buffers and other C-contiguous arrays of the right dtype
+//! (float64 positions, int32 indices, float64 weights) are borrowed in place; float32
+//! positions are widened once. Anything else is converted once through numpy
+//! (`numpy.asarray` / `ascontiguousarray`: lists, other integer dtypes after a range check,
+//! non-contiguous arrays) or refused with a message naming the array. Unusable mesh arrays
+//! raise `tqlbo.MeshError`, unusable per-vertex parameters (`weights`, `center`)
+//! `tqlbo.ParameterError`.
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArrayDescrMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::error::MeshError;
+use crate::error::{MeshError, ParameterError};
+
+/// `numpy.asarray(obj)` (or `numpy.ascontiguousarray(obj, dtype)`), its errors named.
+fn convert<'py>(
+    obj: &Bound<'py, PyAny>,
+    dtype: Option<&str>,
+    name: &str,
+    err: fn(String) -> PyErr,
+) -> PyResult<Bound<'py, PyUntypedArray>> {
+    let np = obj.py().import("numpy")?;
+    let a = match dtype {
+        None => np.call_method1("asarray", (obj,)),
+        Some(dt) => np.call_method1("ascontiguousarray", (obj, dt)),
+    };
+    let a = a.map_err(|e| err(format!("{name} must be a numeric array: {}", e.value(obj.py()))))?;
+    a.cast_into::<PyUntypedArray>().map_err(|_| err(format!("{name} must be a numeric array")))
+}
+
+fn mesh_err(m: String) -> PyErr {
+    MeshError::new_err(m)
+}
+
+fn param_err(m: String) -> PyErr {
+    ParameterError::new_err(m)
+}
 
 /// `(N, 3)` positions as float64 rows: borrowed when float64, widened when float32.
 pub enum Positions<'py> {
@@ -19,11 +47,10 @@ pub enum Positions<'py> {
 impl<'py> Positions<'py> {
     pub fn extract(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Self> {
         if let Ok(a) = obj.extract::<PyReadonlyArray2<'py, f64>>() {
-            check_rows(a.shape(), name)?;
-            if !a.is_c_contiguous() {
-                return Err(MeshError::new_err(format!("{name} must be C-contiguous")));
+            if a.is_c_contiguous() {
+                check_rows(a.shape(), name)?;
+                return Ok(Positions::F64(a));
             }
-            return Ok(Positions::F64(a));
         }
         if let Ok(a) = obj.extract::<PyReadonlyArray2<'py, f32>>() {
             check_rows(a.shape(), name)?;
@@ -31,7 +58,15 @@ impl<'py> Positions<'py> {
             let v = a.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64, r[2] as f64]).collect();
             return Ok(Positions::F32(v));
         }
-        Err(MeshError::new_err(format!("{name} must be a float64 or float32 array of shape (N, 3)")))
+        // Other dtypes, lists, non-contiguous float64: one conversion.
+        let a = convert(obj, None, name, mesh_err)?;
+        let kind = a.dtype().kind();
+        if !matches!(kind, b'f' | b'i' | b'u') {
+            return Err(MeshError::new_err(format!("{name} must be a numeric (N, 3) array, got dtype {}", a.dtype())));
+        }
+        check_rows(a.shape(), name)?;
+        let a = convert(a.as_any(), Some("float64"), name, mesh_err)?;
+        Ok(Positions::F64(a.extract::<PyReadonlyArray2<'py, f64>>()?))
     }
 
     pub fn as_rows(&self) -> &[[f64; 3]] {
@@ -44,32 +79,75 @@ impl<'py> Positions<'py> {
 
 fn check_rows(shape: &[usize], name: &str) -> PyResult<()> {
     if shape.len() != 2 || shape[1] != 3 {
-        return Err(MeshError::new_err(format!("{name} must have shape (N, 3), got {shape:?}")));
+        return Err(MeshError::new_err(format!("{name} must have shape (N, 3), got {}", shape_str(shape))));
     }
     Ok(())
 }
 
-/// A contiguous 1-D int32 array.
+fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => format!("({})", shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// A contiguous 1-D int32 array; other integer dtypes are converted after a range check.
 pub fn indices<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<PyReadonlyArray1<'py, i32>> {
-    let a = obj.extract::<PyReadonlyArray1<'py, i32>>().map_err(|_| MeshError::new_err(format!("{name} must be a 1-D int32 array")))?;
-    if !a.is_c_contiguous() {
-        return Err(MeshError::new_err(format!("{name} must be contiguous")));
+    if let Ok(a) = obj.extract::<PyReadonlyArray1<'py, i32>>() {
+        if a.is_c_contiguous() {
+            return Ok(a);
+        }
+    }
+    let a = convert(obj, None, name, mesh_err)?;
+    if a.ndim() != 1 {
+        return Err(MeshError::new_err(format!("{name} must be 1-D, got shape {}", shape_str(a.shape()))));
+    }
+    let kind = a.dtype().kind();
+    if !matches!(kind, b'i' | b'u') {
+        if a.len() != 0 {
+            return Err(MeshError::new_err(format!("{name} must hold integers, got dtype {}", a.dtype())));
+        }
+    } else if a.len() != 0 {
+        let (lo, hi): (i128, i128) = (a.call_method0("min")?.extract()?, a.call_method0("max")?.extract()?);
+        if lo < i32::MIN as i128 || hi > i32::MAX as i128 {
+            return Err(MeshError::new_err(format!("{name} has values outside the int32 range")));
+        }
+    }
+    let a = convert(a.as_any(), Some("int32"), name, mesh_err)?;
+    a.extract::<PyReadonlyArray1<'py, i32>>()
+}
+
+/// A contiguous 1-D float64 array of `n` values (one per vertex).
+pub fn scalars<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<PyReadonlyArray1<'py, f64>> {
+    let a = match obj.extract::<PyReadonlyArray1<'py, f64>>() {
+        Ok(a) if a.is_c_contiguous() => a,
+        _ => {
+            let a = convert(obj, Some("float64"), name, param_err)?;
+            if a.ndim() != 1 {
+                return Err(ParameterError::new_err(format!(
+                    "{name} must be 1-D (one value per vertex), got shape {}",
+                    shape_str(a.shape())
+                )));
+            }
+            a.extract::<PyReadonlyArray1<'py, f64>>()?
+        }
+    };
+    if a.len() != n {
+        return Err(ParameterError::new_err(format!("{name} has {} entries, expected {n} (one per vertex)", a.len())));
     }
     Ok(a)
 }
 
-/// A contiguous 1-D float64 array of length `n`.
-pub fn scalars<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<PyReadonlyArray1<'py, f64>> {
-    let a = obj
-        .extract::<PyReadonlyArray1<'py, f64>>()
-        .map_err(|_| pyo3::exceptions::PyValueError::new_err(format!("{name} must be a 1-D float64 array")))?;
-    if a.len() != n {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!("{name} has {} entries, expected {n}", a.len())));
+/// Brush centres: `(3,)` or `(m, 3)` numbers.
+pub fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
+    let a = convert(obj, Some("float64"), "center", param_err)?;
+    let shape = a.shape().to_vec();
+    let ok = matches!(shape.as_slice(), [3] | [_, 3]);
+    if !ok {
+        return Err(ParameterError::new_err(format!("center must have shape (3,) or (m, 3), got {}", shape_str(&shape))));
     }
-    if !a.is_c_contiguous() {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!("{name} must be contiguous")));
-    }
-    Ok(a)
+    let flat: Vec<f64> = a.call_method0("ravel")?.extract()?;
+    Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
 /// Positions and validated connectivity, borrowed from the caller's arrays.
@@ -96,4 +174,12 @@ impl<'py> MeshArgs<'py> {
             self.face_offsets.as_slice().expect("checked contiguous"),
         )
     }
+}
+
+/// `(n, 3)` float64 numpy array from rows (one copy, into numpy's buffer).
+pub fn points<'py>(py: Python<'py>, rows: &[[f64; 3]]) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    let flat: &[f64] = bytemuck::cast_slice(rows);
+    numpy::ndarray::ArrayView2::from_shape((rows.len(), 3), flat)
+        .map(|v| numpy::PyArray2::from_array(py, &v))
+        .map_err(|e| crate::error::InternalError::new_err(e.to_string()))
 }

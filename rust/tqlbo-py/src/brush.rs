@@ -1,89 +1,111 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-//! Binding of `tqlbo::algorithms::brush`: `tqlbo._native.EnhanceBrush`.
+//! Binding of `tqlbo::algorithms::brush`: `tqlbo.EnhanceBrush`.
 //!
-//! The Python wrapper (`python/tqlbo/brush.py`) documents the API; here the arrays are checked,
-//! the GIL is released and the core's result is handed back as numpy arrays.
+//! The arrays are checked, the GIL is released and the core's result is handed back as numpy
+//! arrays. The brush's state (the symbolic analysis kept between dabs, a stroke) lives in a
+//! [`Shared`], so one brush used from several threads serialises its dabs.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
-use tqlbo::algorithms::brush::{BrushSolver, DabParams, DabStats, EnhanceBrush as CoreBrush, Falloff};
+use tqlbo::algorithms::brush::{BrushSolver, Dab, DabParams, DabStats, EnhanceBrush as CoreBrush, Falloff};
 
-use crate::arrays::{MeshArgs, Positions};
+use crate::arrays::{centers, points, MeshArgs, Positions};
 use crate::error::{run, to_py};
+use crate::params::{number, options, parse};
+use crate::shared::Shared;
+use crate::smooth::KindOption;
 
-type DabOut<'py> = (Bound<'py, PyArray1<i32>>, Bound<'py, PyArray2<f64>>);
+options! {
+    /// Keyword options of `EnhanceBrush.dab()`, `.stroke_dab()` and `.apply()`.
+    pub struct DabOptions {
+        strength: f64 = -10.0,
+        falloff: String = "smooth".into(),
+        solver: String = "auto".into(),
+    }
+}
 
-/// Brush state for one topology (see `tqlbo.EnhanceBrush`).
-#[pyclass(module = "tqlbo._native", name = "EnhanceBrush")]
-pub struct EnhanceBrush {
-    inner: CoreBrush,
-    hash: u64,
+impl DabOptions {
+    fn params(&self, radius: f64) -> PyResult<DabParams> {
+        Ok(DabParams {
+            radius,
+            strength: self.strength,
+            falloff: Falloff::parse(&self.falloff).map_err(to_py)?,
+            solver: BrushSolver::parse(&self.solver).map_err(to_py)?,
+        })
+    }
+}
+
+struct State {
+    brush: CoreBrush,
     stats: DabStats,
 }
 
-fn stats_dict<'py>(py: Python<'py>, s: &DabStats) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("free", s.free)?;
-    d.set_item("faces", s.faces)?;
-    d.set_item("nnz", s.nnz)?;
-    d.set_item("iterations", s.iterations)?;
-    d.set_item("reused_symbolic", s.reused_symbolic)?;
-    d.set_item("solver", if s.used_pcg { "pcg" } else { "cholesky" })?;
-    d.set_item("t_find", s.t_find)?;
-    d.set_item("t_assemble", s.t_assemble)?;
-    d.set_item("t_solve", s.t_solve)?;
-    Ok(d)
-}
-
-/// `(3,)` or `(m, 3)` float64 centres.
-fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
-    if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
-        if a.shape()[1] != 3 {
-            return Err(PyValueError::new_err(format!("center must have shape (3,) or (m, 3), got {:?}", a.shape())));
-        }
-        let a = a.as_array();
-        return Ok(a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
-    }
-    let v: Vec<f64> = obj.extract().map_err(|_| PyValueError::new_err("center must be 3 numbers or an (m, 3) float64 array"))?;
-    if v.len() != 3 {
-        return Err(PyValueError::new_err(format!("center must have 3 coordinates, got {}", v.len())));
-    }
-    Ok(vec![[v[0], v[1], v[2]]])
+/// The Enhance sculpt brush (thesis §3.5) for one mesh topology.
+///
+/// ``EnhanceBrush(positions, corner_verts, face_offsets, *, laplacian="tqlbo")``
+///
+/// One dab builds the normalized Laplacian (thesis eq. 3-7) of the vertices inside the brush
+/// sphere — the neighbours just outside are a fixed boundary — and takes one implicit step of
+/// eq. 3-8 on them: ``(I − |λ| W L) V' = V``, ``V_new = V + sign(λ)(V' − V)``, ``W`` the
+/// falloff. Negative strength enhances (inflates along the reverse curvature direction,
+/// keeping detail), positive strength smooths. Only vertices inside the sphere move.
+///
+/// Parameters
+/// ----------
+/// positions : (N, 3) float array
+///     Vertex coordinates (used to validate the mesh; each dab takes its own positions).
+/// corner_verts, face_offsets : int32 arrays
+///     The mesh in Blender's layout (see :mod:`tqlbo`). Triangles, quads, n-gons, boundaries,
+///     non-manifold edges and loose vertices are all accepted.
+/// laplacian : {"tqlbo", "cotan", "uniform"}
+///     The operator whose normalized form is used (thesis: ``"tqlbo"``).
+///
+/// The adjacency (vertex → faces) and the operator's neighbour pattern are built once here
+/// (linear in the mesh size); each :meth:`dab` then costs a scan of the positions at memory
+/// speed plus work proportional to the vertices inside the sphere. Make a new brush when the
+/// topology changes (:attr:`connectivity_hash` tells two topologies apart). Safe to share
+/// between threads: dabs on one brush run one at a time.
+#[pyclass(module = "tqlbo._native", name = "EnhanceBrush", frozen)]
+pub struct EnhanceBrush {
+    state: Shared<State>,
+    n_vertices: usize,
+    hash: u64,
+    laplacian: &'static str,
 }
 
 #[pymethods]
 impl EnhanceBrush {
     #[new]
-    #[pyo3(signature = (positions, corner_verts, face_offsets, laplacian))]
+    #[pyo3(signature = (positions, corner_verts, face_offsets, **options))]
     fn new(
         py: Python<'_>,
         positions: &Bound<'_, PyAny>,
         corner_verts: &Bound<'_, PyAny>,
         face_offsets: &Bound<'_, PyAny>,
-        laplacian: &str,
+        options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let kind = parse::<KindOption>("EnhanceBrush", options)?.kind()?;
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
-        let kind = tqlbo::Kind::parse(laplacian).map_err(to_py)?;
-        let (inner, hash) = run(py, || {
+        let (brush, hash) = run(py, || {
             let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             tqlbo::mesh::check_geometry(&mesh, p)?;
             let hash = mesh.connectivity_hash();
             Ok((CoreBrush::new(&mesh, kind)?, hash))
         })?;
-        Ok(EnhanceBrush { inner, hash, stats: DabStats::default() })
+        let (n_vertices, laplacian) = (brush.n_vertices(), brush.kind().name());
+        Ok(EnhanceBrush { state: Shared::new("EnhanceBrush", State { brush, stats: DabStats::default() }), n_vertices, hash, laplacian })
     }
 
     /// Number of vertices of the cached topology.
     #[getter]
     fn n_vertices(&self) -> usize {
-        self.inner.n_vertices()
+        self.n_vertices
     }
 
-    /// Fingerprint of the cached connectivity (`Mesh::connectivity_hash`).
+    /// Fingerprint of the cached connectivity (counts, offsets and corners).
     #[getter]
     fn connectivity_hash(&self) -> u64 {
         self.hash
@@ -92,89 +114,181 @@ impl EnhanceBrush {
     /// The operator kind's name.
     #[getter]
     fn laplacian(&self) -> &'static str {
-        self.inner.kind().name()
+        self.laplacian
     }
 
-    /// What the last dab solved and where its time went (seconds).
+    /// The last dab: ``free`` vertices, ``faces``, ``nnz``, ``solver``, ``iterations``,
+    /// ``reused_symbolic`` and the core's time in seconds (``t_find``, ``t_assemble``,
+    /// ``t_solve``).
     #[getter]
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        stats_dict(py, &self.stats)
+        let s = self.state.with(py, |st| Ok(st.stats))?;
+        let d = PyDict::new(py);
+        d.set_item("free", s.free)?;
+        d.set_item("faces", s.faces)?;
+        d.set_item("nnz", s.nnz)?;
+        d.set_item("iterations", s.iterations)?;
+        d.set_item("reused_symbolic", s.reused_symbolic)?;
+        d.set_item("solver", if s.used_pcg { "pcg" } else { "cholesky" })?;
+        d.set_item("t_find", s.t_find)?;
+        d.set_item("t_assemble", s.t_assemble)?;
+        d.set_item("t_solve", s.t_solve)?;
+        Ok(d)
     }
 
-    /// Starts a stroke on fixed positions (copied, with a grid for the sphere queries).
-    fn begin_stroke(&mut self, py: Python<'_>, positions: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// Apply one dab; returns ``(indices, new_positions)`` of the vertices that move.
+    ///
+    /// Parameters
+    /// ----------
+    /// positions : (N, 3) float array
+    ///     Current coordinates (float32 is widened once; float64 is used in place).
+    /// center : (3,) or (m, 3) float array
+    ///     The sphere centre — or several (mirrored copies for a symmetric dab), solved as one
+    ///     system over the union of the spheres so overlapping mirror copies stay symmetric.
+    /// radius : float
+    ///     Sphere radius in the units of ``positions`` (> 0).
+    /// strength : float
+    ///     λ of thesis eq. 3-8 (default −10): negative enhances / inflates, positive smooths,
+    ///     0 does nothing. Brush-sized regions: |λ| ≈ 2–10 subtle, 10–50 strong, 100+
+    ///     saturates (the region is reflected across the smooth membrane spanning the rim).
+    ///     ``|λ| ≤ 1e6``.
+    /// falloff : {"smooth", "sphere", "root", "sharp", "linear", "constant"}
+    ///     Per-vertex weight ``W = f(distance / radius)`` inside the implicit system: 1 at the
+    ///     centre, 0 at the rim; the displacement is proportional to it.
+    /// solver : {"auto", "cholesky", "pcg"}
+    ///
+    /// Returns
+    /// -------
+    /// indices : (k,) int32, increasing — the vertices inside the sphere(s).
+    /// new_positions : (k, 3) float64 — their new coordinates. Every other vertex is unchanged.
+    /// A dab that hits nothing returns empty arrays.
+    #[pyo3(signature = (positions, center, radius, **options))]
+    fn dab<'py>(
+        &self,
+        py: Python<'py>,
+        positions: &Bound<'py, PyAny>,
+        center: &Bound<'py, PyAny>,
+        radius: &Bound<'py, PyAny>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let (p, dab) = self.plain_dab(py, "EnhanceBrush.dab", positions, center, radius, options)?;
+        drop(p);
+        dab_tuple(py, dab)
+    }
+
+    /// Like :meth:`dab`, but returns a new ``(N, 3)`` float64 array with the dab applied.
+    #[pyo3(signature = (positions, center, radius, **options))]
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        positions: &Bound<'py, PyAny>,
+        center: &Bound<'py, PyAny>,
+        radius: &Bound<'py, PyAny>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (p, dab) = self.plain_dab(py, "EnhanceBrush.apply", positions, center, radius, options)?;
+        let mut out = p.as_rows().to_vec();
+        for (&i, q) in dab.indices.iter().zip(&dab.positions) {
+            out[i as usize] = *q;
+        }
+        points(py, &out)
+    }
+
+    /// Start a stroke: later :meth:`stroke_dab` calls dab on these positions (copied).
+    ///
+    /// A Drag Dot drag dabs again and again on the positions it started from; the stroke keeps
+    /// them with a grid, so finding the vertices in the sphere costs time proportional to the
+    /// sphere instead of a scan of every vertex. Results equal :meth:`dab`'s bit for bit.
+    fn begin_stroke(&self, py: Python<'_>, positions: &Bound<'_, PyAny>) -> PyResult<()> {
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
-        let inner = &mut self.inner;
-        run(py, || inner.begin_stroke(p))
+        self.state.with(py, |st| run(py, || st.brush.begin_stroke(p)))
     }
 
-    /// Ends the stroke.
-    fn end_stroke(&mut self) {
-        self.inner.end_stroke();
+    /// :meth:`dab` on the positions given to :meth:`begin_stroke`; ``(indices, new_positions)``.
+    #[pyo3(signature = (center, radius, **options))]
+    fn stroke_dab<'py>(
+        &self,
+        py: Python<'py>,
+        center: &Bound<'py, PyAny>,
+        radius: &Bound<'py, PyAny>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let o: DabOptions = parse("EnhanceBrush.stroke_dab", options)?;
+        let c = centers(center)?;
+        let params = o.params(number(radius, "radius")?)?;
+        let dab = self.state.with(py, |st| {
+            let dab = run(py, || st.brush.stroke_dab(&c, &params))?;
+            st.stats = dab.stats;
+            Ok(dab)
+        })?;
+        dab_tuple(py, dab)
+    }
+
+    /// Free the stroke's copy of the positions and its grid.
+    fn end_stroke(&self, py: Python<'_>) -> PyResult<()> {
+        self.state.with(py, |st| {
+            st.brush.end_stroke();
+            Ok(())
+        })
     }
 
     /// Whether a stroke is active.
     #[getter]
-    fn in_stroke(&self) -> bool {
-        self.inner.in_stroke()
+    fn in_stroke(&self, py: Python<'_>) -> PyResult<bool> {
+        self.state.with(py, |st| Ok(st.brush.in_stroke()))
     }
 
-    #[pyo3(signature = (center, radius, strength, falloff, solver))]
-    fn stroke_dab<'py>(
-        &mut self,
-        py: Python<'py>,
-        center: &Bound<'py, PyAny>,
-        radius: f64,
-        strength: f64,
-        falloff: &str,
-        solver: &str,
-    ) -> PyResult<DabOut<'py>> {
-        let c = centers(center)?;
-        let params = dab_params(radius, strength, falloff, solver)?;
-        let inner = &mut self.inner;
-        let dab = run(py, || inner.stroke_dab(&c, &params))?;
-        self.finish(py, dab)
-    }
-
-    #[pyo3(signature = (positions, center, radius, strength, falloff, solver))]
-    #[allow(clippy::too_many_arguments)]
-    fn dab<'py>(
-        &mut self,
-        py: Python<'py>,
-        positions: &Bound<'py, PyAny>,
-        center: &Bound<'py, PyAny>,
-        radius: f64,
-        strength: f64,
-        falloff: &str,
-        solver: &str,
-    ) -> PyResult<DabOut<'py>> {
-        let pos = Positions::extract(positions, "positions")?;
-        let p = pos.as_rows();
-        let c = centers(center)?;
-        let params = dab_params(radius, strength, falloff, solver)?;
-        let inner = &mut self.inner;
-        let dab = run(py, || inner.dab(p, &c, &params))?;
-        self.finish(py, dab)
+    fn __repr__(&self) -> String {
+        format!("EnhanceBrush({} vertices, laplacian={:?})", self.n_vertices, self.laplacian)
     }
 }
 
 impl EnhanceBrush {
-    fn finish<'py>(&mut self, py: Python<'py>, dab: tqlbo::algorithms::brush::Dab) -> PyResult<DabOut<'py>> {
-        self.stats = dab.stats;
-        let k = dab.indices.len();
-        let idx: Vec<i32> = dab.indices.iter().map(|&i| i as i32).collect();
-        let flat: Vec<f64> = bytemuck::cast_slice(&dab.positions).to_vec();
-        let out = flat.into_pyarray(py).reshape([k, 3])?;
-        Ok((idx.into_pyarray(py), out))
+    /// One dab on given positions (for `dab` and `apply`): the borrowed positions and the dab.
+    fn plain_dab<'py>(
+        &self,
+        py: Python<'py>,
+        function: &str,
+        positions: &Bound<'py, PyAny>,
+        center: &Bound<'py, PyAny>,
+        radius: &Bound<'py, PyAny>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<(Positions<'py>, Dab)> {
+        let o: DabOptions = parse(function, options)?;
+        let pos = Positions::extract(positions, "positions")?;
+        let c = centers(center)?;
+        let params = o.params(number(radius, "radius")?)?;
+        let p = pos.as_rows();
+        let dab = self.state.with(py, |st| {
+            let dab = run(py, || st.brush.dab(p, &c, &params))?;
+            st.stats = dab.stats;
+            Ok(dab)
+        })?;
+        Ok((pos, dab))
     }
 }
 
-fn dab_params(radius: f64, strength: f64, falloff: &str, solver: &str) -> PyResult<DabParams> {
-    Ok(DabParams { radius, strength, falloff: Falloff::parse(falloff).map_err(to_py)?, solver: BrushSolver::parse(solver).map_err(to_py)? })
+fn dab_tuple(py: Python<'_>, dab: Dab) -> PyResult<Bound<'_, PyTuple>> {
+    let k = dab.indices.len();
+    let idx: Vec<i32> = dab.indices.iter().map(|&i| i as i32).collect();
+    let flat: Vec<f64> = bytemuck::cast_slice(&dab.positions).to_vec();
+    let out = flat.into_pyarray(py).reshape([k, 3])?;
+    PyTuple::new(py, [idx.into_pyarray(py).into_any(), out.into_any()])
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<EnhanceBrush>()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_core_defaults() {
+        let core = DabParams::default();
+        assert_eq!(DabOptions::default().params(core.radius).unwrap(), core);
+    }
 }

@@ -2,138 +2,216 @@
 //! Binding of `tqlbo::algorithms::deform`: the `DeformBinding` class.
 //!
 //! The class holds the core `Binding` (rest data and the kept factorisation) and never
-//! changes after construction; every call releases the GIL while the core works.
+//! changes after construction, so it is `frozen` and its solves may run concurrently from
+//! several threads; every call releases the GIL while the core works.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
-use pyo3::exceptions::PyValueError;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use tqlbo::algorithms::deform::{AnchorMode, Binding, Options, Rotation, RowWeighting, SolverChoice};
 
-use crate::arrays::{indices, MeshArgs, Positions};
-use crate::error::{run, to_py};
+use crate::arrays::{indices, points, scalars, MeshArgs, Positions};
+use crate::error::{run, InternalError};
+use crate::params::{count, options, parse};
 
-/// DeformBinding(positions, corner_verts, face_offsets, anchor_weights, *, laplacian, anchors,
-/// strength, laplacian_weight, rotation, weighting, solver, accelerate, guidance)
+options! {
+    /// Keyword options of `DeformBinding()` (documented on the class).
+    pub struct DeformOptions {
+        laplacian: String = "tqlbo".into(),
+        anchors: String = "hard".into(),
+        strength: f64 = 1.0,
+        laplacian_weight: f64 = 1.0,
+        rotation: String = "best_fit".into(),
+        weighting: String = "stiffness".into(),
+        solver: String = "auto".into(),
+        accelerate: bool = true,
+        guidance: bool = true,
+    }
+}
+
+impl DeformOptions {
+    fn core(&self) -> tqlbo::Result<Options> {
+        let anchors = match self.anchors.as_str() {
+            "hard" => AnchorMode::Hard,
+            "soft" => AnchorMode::Soft { strength: self.strength },
+            other => return Err(tqlbo::Error::InvalidParameter(format!("unknown anchors {other:?}: expected \"hard\" or \"soft\""))),
+        };
+        Ok(Options {
+            kind: tqlbo::Kind::parse(&self.laplacian)?,
+            anchors,
+            laplacian_weight: self.laplacian_weight,
+            rotation: Rotation::parse(&self.rotation)?,
+            weighting: RowWeighting::parse(&self.weighting)?,
+            solver: SolverChoice::parse(&self.solver)?,
+            accelerate: self.accelerate,
+            guidance: self.guidance,
+        })
+    }
+}
+
+options! {
+    /// Keyword options of `DeformBinding.solve()`.
+    pub struct SolveOptions {
+        iterations: usize = 2,
+    }
+}
+
+/// A mesh bound for Laplacian deformation: bind once, pose many times (thesis ch. 5).
 ///
-/// See `tqlbo.DeformBinding` for the documentation.
+/// ``DeformBinding(positions, corner_verts, face_offsets, anchor_weights, **options)``
+///
+/// The binding records the differential coordinates ``δ = L x₀`` of the rest mesh and factors
+/// the least-squares system ``[w_l L; W_c] X = [R(δ); W_c C]`` (thesis eq. 5-2) once. Each
+/// :meth:`solve` re-uses the factor: a pose costs triangular solves, never a factorisation.
+/// Between iterations every ``δᵢ`` is rotated by the rotation of its vertex's one-ring,
+/// estimated from the previous solution, so surface details turn with the surface. The
+/// binding never changes after construction: solves from several threads run concurrently.
+///
+/// Parameters
+/// ----------
+/// positions, corner_verts, face_offsets
+///     The rest mesh in Blender's layout (see :mod:`tqlbo`).
+/// anchor_weights : (N,) float
+///     One weight per vertex, e.g. a vertex group; a vertex with weight ``> 0`` is an anchor.
+///     With soft anchors the weight scales the anchor's row.
+///
+/// Keyword-only options:
+///
+/// laplacian : {"tqlbo", "cotan", "uniform", "polygon"}
+///     The operator ``L`` (its stiffness matrix, no mass; see :func:`tqlbo.laplacian`).
+/// anchors : {"hard", "soft"}
+///     ``"hard"`` — anchors are exactly at their targets (they are eliminated from the
+///     system). ``"soft"`` — least-squares rows of weight ``strength × weight`` (as the thesis
+///     and Blender's modifier; Blender uses weight 1).
+/// strength : float
+///     Soft anchor strength (ignored for hard anchors).
+/// laplacian_weight : float
+///     ``w_l``, the Laplacian rows' weight against soft anchors.
+/// rotation : {"best_fit", "tangent_edge", "none"}
+///     How each ``δᵢ`` is rotated between iterations: ``"best_fit"`` — the rotation that best
+///     maps the rest one-ring onto the current one (as-rigid-as-possible local step);
+///     ``"tangent_edge"`` — Blender's frame from the normal and the "most tangent" edge;
+///     ``"none"`` — ``δ`` stays fixed in world space.
+/// weighting : {"stiffness", "area"}
+///     Row weights of the Laplacian rows: ``"stiffness"`` (Blender's) or ``"area"`` (the
+///     area-consistent energy, for meshes of very uneven density).
+/// solver : {"auto", "cholesky", "qr"}
+///     ``"auto"`` — Cholesky of the normal equations, checked at bind; sparse QR when that
+///     check shows lost precision.
+/// accelerate : bool
+///     Anderson acceleration of the rotation iterations.
+/// guidance : bool
+///     Start the rotations from each anchor group's rigid fit, blended over the mesh: rigid
+///     motions of the anchors come out exact without iterations.
+///
+/// Raises
+/// ------
+/// MeshError
+///     Unusable mesh (bad indices, non-finite coordinates, wrong shapes).
+/// ParameterError
+///     No anchors, every vertex an anchor, a connected part without an anchor (the message
+///     gives the counts and a vertex of that part), bad options.
+/// SolverError
+///     The system could not be factored.
 #[pyclass(name = "DeformBinding", module = "tqlbo._native", frozen)]
 pub struct DeformBinding {
     inner: Binding,
 }
 
-fn flat(v: Vec<[f64; 3]>) -> Vec<f64> {
-    let mut out = Vec::with_capacity(v.len() * 3);
-    for p in v {
-        out.extend_from_slice(&p);
-    }
-    out
-}
-
-fn points<'py>(py: Python<'py>, v: Vec<[f64; 3]>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let n = v.len();
-    let a = numpy::ndarray::Array2::from_shape_vec((n, 3), flat(v)).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok(a.into_pyarray(py))
-}
-
 #[pymethods]
 impl DeformBinding {
     #[new]
-    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, *, laplacian="tqlbo", anchors="hard", strength=1.0, laplacian_weight=1.0, rotation="best_fit", weighting="stiffness", solver="auto", accelerate=true, guidance=true))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (positions, corner_verts, face_offsets, anchor_weights, **options))]
     fn new(
         py: Python<'_>,
         positions: &Bound<'_, PyAny>,
         corner_verts: &Bound<'_, PyAny>,
         face_offsets: &Bound<'_, PyAny>,
         anchor_weights: &Bound<'_, PyAny>,
-        laplacian: &str,
-        anchors: &str,
-        strength: f64,
-        laplacian_weight: f64,
-        rotation: &str,
-        weighting: &str,
-        solver: &str,
-        accelerate: bool,
-        guidance: bool,
+        options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let o: DeformOptions = parse("DeformBinding", options)?;
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
-        let w = crate::arrays::scalars(anchor_weights, "anchor_weights", p.len())?;
+        let w = scalars(anchor_weights, "anchor_weights", p.len())?;
         let w = w.as_slice().expect("checked contiguous");
-        let anchors = anchors.to_string();
         let inner = run(py, || {
-            let mode = match anchors.as_str() {
-                "hard" => AnchorMode::Hard,
-                "soft" => AnchorMode::Soft { strength },
-                other => return Err(tqlbo::Error::InvalidParameter(format!("unknown anchors {other:?}: expected \"hard\" or \"soft\""))),
-            };
-            let opts = Options {
-                kind: tqlbo::Kind::parse(laplacian)?,
-                anchors: mode,
-                laplacian_weight,
-                rotation: Rotation::parse(rotation)?,
-                weighting: RowWeighting::parse(weighting)?,
-                solver: SolverChoice::parse(solver)?,
-                accelerate,
-                guidance,
-            };
+            let opts = o.core()?;
             let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             Binding::new(&mesh, p, w, opts)
         })?;
         Ok(DeformBinding { inner })
     }
 
-    /// solve(anchor_positions, iterations, guess=None) -> (N, 3) float64
-    #[pyo3(signature = (anchor_positions, iterations, guess=None))]
+    /// Positions of the whole mesh for new anchor positions, (N, 3) float64.
+    ///
+    /// Parameters
+    /// ----------
+    /// anchor_positions : (A, 3) or (N, 3) float
+    ///     The anchors' targets in the order of :attr:`anchors`, or a full ``(N, 3)`` position
+    ///     array from which the anchors' rows are taken (what Blender hands out).
+    /// guess : (N, 3) float, optional
+    ///     A previous pose: the first solve then already uses its rotations, so an
+    ///     interactive session converges by re-solving once per update.
+    /// iterations : int
+    ///     Rotation updates after the first solve (0 … 1000, default 2; each costs one more
+    ///     solve). 0 is exact for rigid motions of the anchor groups; 1–3 settle bends.
+    ///
+    /// Hard anchors are exactly at their targets; loose vertices stay at rest.
+    #[pyo3(signature = (anchor_positions, *, guess=None, **options))]
     fn solve<'py>(
         &self,
         py: Python<'py>,
         anchor_positions: &Bound<'py, PyAny>,
-        iterations: usize,
         guess: Option<&Bound<'py, PyAny>>,
+        options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let o: SolveOptions = parse("DeformBinding.solve", options)?;
         let targets = Positions::extract(anchor_positions, "anchor_positions")?;
-        let guess = guess.map(|g| Positions::extract(g, "guess")).transpose()?;
-        let t = targets.as_rows();
-        let g = guess.as_ref().map(|g| g.as_rows());
+        let guess = guess.filter(|g| !g.is_none()).map(|g| Positions::extract(g, "guess")).transpose()?;
         let b = &self.inner;
-        let x = run(py, || b.solve_from(t, iterations, g))?;
-        points(py, x)
+        let (n, anchors) = (b.n_vertices(), b.anchors());
+        let t = targets.as_rows();
+        // A full position array: take the anchors' rows.
+        let gathered: Option<Vec<[f64; 3]>> =
+            (t.len() == n && n != anchors.len()).then(|| anchors.iter().map(|&a| t[a as usize]).collect());
+        let t = gathered.as_deref().unwrap_or(t);
+        let g = guess.as_ref().map(|g| g.as_rows());
+        let x = run(py, || b.solve_from(t, o.iterations, g))?;
+        points(py, &x)
     }
 
-    /// rotations(positions) -> (N, 3, 3): the per-vertex rotations (rest → positions) the
-    /// binding's estimator finds.
+    /// (N, 3, 3) per-vertex rotations from the rest mesh to ``positions`` (the estimator's).
     fn rotations<'py>(&self, py: Python<'py>, positions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let p = Positions::extract(positions, "positions")?;
         let rows = p.as_rows();
         let b = &self.inner;
-        if rows.len() != b.n_vertices() {
-            return Err(to_py(tqlbo::Error::InvalidMesh(format!(
-                "{} positions given for a mesh of {} vertices",
-                rows.len(),
-                b.n_vertices()
-            ))));
-        }
-        let r = run(py, || Ok(b.rotations(rows)))?;
+        let r = run(py, || {
+            if rows.len() != b.n_vertices() {
+                return Err(tqlbo::Error::InvalidMesh(format!("{} positions given for a mesh of {} vertices", rows.len(), b.n_vertices())));
+            }
+            tqlbo::mesh::check_positions(rows)?;
+            Ok(b.rotations(rows))
+        })?;
         let n = r.len();
         let v: Vec<f64> = r.into_iter().flat_map(|m| m.into_iter().flatten()).collect();
-        let a = numpy::ndarray::Array3::from_shape_vec((n, 3, 3), v).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let a = numpy::ndarray::Array3::from_shape_vec((n, 3, 3), v).map_err(|e| InternalError::new_err(e.to_string()))?;
         Ok(a.into_pyarray(py))
     }
 
-    /// check_topology(n_vertices, corner_verts, face_offsets): raises MeshError naming what
-    /// changed (counts, or the connectivity hash when the counts agree).
+    /// Raise :class:`MeshError` if this connectivity is not the bound one (vertex, face and
+    /// corner counts and a hash of the faces; the message says what changed).
     fn check_topology(
         &self,
         py: Python<'_>,
-        n_vertices: usize,
+        n_vertices: &Bound<'_, PyAny>,
         corner_verts: &Bound<'_, PyAny>,
         face_offsets: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let cv: PyReadonlyArray1<'_, i32> = indices(corner_verts, "corner_verts")?;
-        let fo: PyReadonlyArray1<'_, i32> = indices(face_offsets, "face_offsets")?;
+        let n_vertices = count(n_vertices, "n_vertices")?;
+        let cv = indices(corner_verts, "corner_verts")?;
+        let fo = indices(face_offsets, "face_offsets")?;
         let (cv, fo) = (cv.as_slice().expect("checked contiguous"), fo.as_slice().expect("checked contiguous"));
         let b = &self.inner;
         run(py, || {
@@ -142,7 +220,7 @@ impl DeformBinding {
         })
     }
 
-    /// Anchor vertex indices, ascending (int32).
+    /// (A,) int32 anchor vertex indices, ascending.
     #[getter]
     fn anchors<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i32>> {
         self.inner.anchors().iter().map(|&a| a as i32).collect::<Vec<i32>>().into_pyarray(py)
@@ -160,7 +238,7 @@ impl DeformBinding {
     fn n_corners(&self) -> usize {
         self.inner.n_corners()
     }
-    /// The connectivity hash of the bound mesh (unsigned 64-bit).
+    /// 64-bit hash of the bound faces (``Mesh::connectivity_hash``).
     #[getter]
     fn connectivity_hash(&self) -> u64 {
         self.inner.connectivity_hash()
@@ -169,17 +247,18 @@ impl DeformBinding {
     /// Rest positions (N, 3).
     #[getter]
     fn rest_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        points(py, self.inner.rest_positions().to_vec())
+        points(py, self.inner.rest_positions())
     }
 
-    /// The differential coordinates δ = C x₀ (N, 3).
+    /// (N, 3) differential coordinates ``δ = C x₀``.
     #[getter]
     fn differential_coordinates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        points(py, self.inner.differential_coordinates().to_vec())
+        points(py, self.inner.differential_coordinates())
     }
 
-    /// Bind facts: method, unknowns, matrix_nnz, factor_nnz, check_error, anchor_groups,
-    /// seconds (operator, matrix, factor, check+guidance) and the options.
+    /// Bind facts: ``method`` ("cholesky"/"qr"), ``unknowns``, ``matrix_nnz``, ``factor_nnz``,
+    /// ``check_error``, ``anchor_groups``, ``seconds`` (operator, matrix, factor,
+    /// check+guidance) and the main options.
     #[getter]
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let i = self.inner.info();
@@ -220,4 +299,20 @@ impl DeformBinding {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DeformBinding>()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_core_defaults() {
+        assert_eq!(DeformOptions::default().core().unwrap(), Options::default());
+    }
+
+    #[test]
+    fn unknown_anchor_mode_is_a_parameter_error() {
+        let o = DeformOptions { anchors: "glue".into(), ..Default::default() };
+        assert!(matches!(o.core(), Err(tqlbo::Error::InvalidParameter(m)) if m.contains("unknown anchors")));
+    }
 }

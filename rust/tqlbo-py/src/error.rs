@@ -1,39 +1,64 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 //! Core errors → Python exceptions, all in one place.
 //!
-//! | core `Error`        | Python                                   |
-//! |---------------------|------------------------------------------|
-//! | `InvalidMesh`       | `tqlbo.MeshError` (a `ValueError`)       |
-//! | `InvalidParameter`  | `ValueError`                             |
-//! | `Solver`            | `tqlbo.SolverError` (a `RuntimeError`)   |
-//! | `Cancelled`         | `tqlbo.Cancelled` (a `RuntimeError`)     |
-//! | a Rust panic        | `tqlbo.InternalError` (a `RuntimeError`) |
+//! ```text
+//! Exception
+//! └── tqlbo.Error                              everything tqlbo raises on purpose
+//!     ├── tqlbo.MeshError      (also ValueError)    the mesh cannot be processed
+//!     ├── tqlbo.ParameterError (also ValueError)    a parameter's value is unusable
+//!     ├── tqlbo.SolverError    (also RuntimeError)  a linear solve failed
+//!     ├── tqlbo.Cancelled      (also RuntimeError)  the progress callback returned False
+//!     └── tqlbo.InternalError  (also RuntimeError)  a bug: a Rust panic, caught
+//! ```
 //!
-//! Panics never unwind into Python as pyo3's `PanicException` (a `BaseException`, which
-//! Blender operators catching `Exception` would not catch): [`run`] catches them first.
+//! | core `Error`        | Python                  |
+//! |---------------------|-------------------------|
+//! | `InvalidMesh`       | `tqlbo.MeshError`       |
+//! | `InvalidParameter`  | `tqlbo.ParameterError`  |
+//! | `Solver`            | `tqlbo.SolverError`     |
+//! | `Cancelled`         | `tqlbo.Cancelled`       |
+//! | a Rust panic        | `tqlbo.InternalError`   |
+//!
+//! Each class keeps the built-in base it had before `tqlbo.Error` existed (`MeshError` a
+//! `ValueError`, the others `RuntimeError`s), so `except ValueError` callers keep working, and
+//! `ParameterError` is a `ValueError` because that is what a bad parameter raised before it.
+//! Not `tqlbo.Error`s, on purpose: a `TypeError` for a call that is wrong whatever the data (an
+//! argument of the wrong type, an unknown keyword, a non-callable `progress` — as Python's own
+//! functions do), an exception raised by a progress callback or by a signal handler
+//! (`KeyboardInterrupt`), which propagates unchanged, and the `RuntimeError` of a shared object
+//! re-entered from its own progress callback (`crate::shared`).
+//!
+//! pyo3's `create_exception!` takes a single base class, so the classes are made at module
+//! initialisation with `type(name, (tqlbo.Error, ValueError), ...)` and added to `tqlbo._native`;
+//! `import_exception!` then gives Rust the usual `MeshError::new_err(..)` for each (the type is
+//! looked up once, on first use, when the module is long imported).
+//!
+//! Panics never unwind into Python as pyo3's `PanicException` (a `BaseException`, which Blender
+//! operators catching `Exception` would not catch): [`run`] catches them first.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple, PyType};
 
-pyo3::create_exception!(
-    tqlbo,
-    MeshError,
-    PyValueError,
-    "The mesh cannot be processed: an index out of range, a face with fewer than 3 corners, a vertex repeated in a face, a non-finite coordinate, or arrays of the wrong shape. The message names the face or vertex."
-);
-pyo3::create_exception!(tqlbo, SolverError, PyRuntimeError, "A linear solve failed (singular or indefinite system, or no convergence).");
-pyo3::create_exception!(tqlbo, Cancelled, PyRuntimeError, "The operation was cancelled by its progress callback.");
-pyo3::create_exception!(tqlbo, InternalError, PyRuntimeError, "A bug in tqlbo (a Rust panic, caught). Please report it with the message.");
+mod classes {
+    pyo3::import_exception!(tqlbo._native, Error);
+    pyo3::import_exception!(tqlbo._native, MeshError);
+    pyo3::import_exception!(tqlbo._native, ParameterError);
+    pyo3::import_exception!(tqlbo._native, SolverError);
+    pyo3::import_exception!(tqlbo._native, Cancelled);
+    pyo3::import_exception!(tqlbo._native, InternalError);
+}
+pub use classes::{Cancelled, InternalError, MeshError, ParameterError, SolverError};
 
 /// Converts a core error into the matching Python exception.
 pub fn to_py(e: tqlbo::Error) -> PyErr {
     match e {
         tqlbo::Error::InvalidMesh(m) => MeshError::new_err(m),
-        tqlbo::Error::InvalidParameter(m) => PyValueError::new_err(m),
+        tqlbo::Error::InvalidParameter(m) => ParameterError::new_err(m),
         tqlbo::Error::Solver(m) => SolverError::new_err(m),
-        tqlbo::Error::Cancelled => Cancelled::new_err("cancelled"),
+        tqlbo::Error::Cancelled => Cancelled::new_err("cancelled: the progress callback returned False"),
     }
 }
 
@@ -61,12 +86,41 @@ fn panic_message(payload: &Box<dyn std::any::Any + Send>) -> String {
     }
 }
 
-/// Registers the exception classes on the module.
+const DOCS: [(&str, &str); 6] = [
+    ("Error", "Base class of every exception tqlbo raises on purpose (bad meshes, bad parameter values, failed solves, cancellation, caught internal errors)."),
+    (
+        "MeshError",
+        "The mesh cannot be processed: an index out of range, a face with fewer than 3 corners, a vertex repeated in a face, a non-finite coordinate, or arrays of the wrong shape or dtype. The message names the face, vertex or array. Also a ValueError.",
+    ),
+    (
+        "ParameterError",
+        "A parameter's value cannot be used: out of range, NaN, negative or fractional where a count is needed, an unknown choice. The message names the parameter. Also a ValueError.",
+    ),
+    ("SolverError", "A linear solve failed (singular or indefinite system, or no convergence). Also a RuntimeError."),
+    ("Cancelled", "The operation was cancelled: its progress callback returned False. Nothing was changed. Also a RuntimeError."),
+    ("InternalError", "A bug in tqlbo (a Rust panic, caught). Please report it with the message. Also a RuntimeError."),
+];
+
+fn new_class<'py>(py: Python<'py>, name: &str, bases: Vec<Bound<'py, PyType>>) -> PyResult<Bound<'py, PyType>> {
+    let doc = DOCS.iter().find(|(n, _)| *n == name).map(|(_, d)| *d).unwrap_or_default();
+    let ns = PyDict::new(py);
+    ns.set_item("__module__", "tqlbo")?;
+    ns.set_item("__doc__", doc)?;
+    let class = py.get_type::<PyType>().call1((name, PyTuple::new(py, bases)?, ns))?;
+    Ok(class.cast_into::<PyType>()?)
+}
+
+/// Creates the exception classes and adds them to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
-    m.add("MeshError", py.get_type::<MeshError>())?;
-    m.add("SolverError", py.get_type::<SolverError>())?;
-    m.add("Cancelled", py.get_type::<Cancelled>())?;
-    m.add("InternalError", py.get_type::<InternalError>())?;
+    let base = new_class(py, "Error", vec![py.get_type::<PyException>()])?;
+    m.add("Error", &base)?;
+    let value = py.get_type::<PyValueError>();
+    let runtime = py.get_type::<PyRuntimeError>();
+    for (name, builtin) in
+        [("MeshError", &value), ("ParameterError", &value), ("SolverError", &runtime), ("Cancelled", &runtime), ("InternalError", &runtime)]
+    {
+        m.add(name, new_class(py, name, vec![base.clone(), builtin.clone()])?)?;
+    }
     Ok(())
 }

@@ -1,41 +1,66 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 //! Binding of `tqlbo::algorithms::smooth`: `smooth(...)` and the reusable `Smoother`.
 
-use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
-use tqlbo::algorithms::smooth::{Progress, SmoothParams, SmoothReport, Smoother as CoreSmoother, Solver};
+use tqlbo::algorithms::smooth::{SmoothParams, SmoothReport, Smoother as CoreSmoother, Solver};
 
-use crate::arrays::{scalars, MeshArgs, Positions};
-use crate::error::run;
+use crate::arrays::{points, scalars, MeshArgs, Positions};
+use crate::error::{run, to_py};
+use crate::params::{callback, options, parse, Reporter};
+use crate::shared::Shared;
 
-/// Parameters as passed from Python (names follow Blender's Laplacian Smooth modifier).
-#[allow(clippy::too_many_arguments)]
-fn params(
-    lambda_factor: f64,
-    lambda_border: f64,
-    iterations: usize,
-    use_volume_preserve: bool,
-    use_normalized: bool,
-    axes: (bool, bool, bool),
-    update_curvature: bool,
-    solver: &str,
-    mass: &str,
-    volume_reference: Option<([f64; 3], f64)>,
-) -> tqlbo::Result<SmoothParams> {
-    Ok(SmoothParams {
-        lambda_factor,
-        lambda_border,
-        iterations,
-        use_normalized,
-        use_volume_preserve,
-        axes: [axes.0, axes.1, axes.2],
-        update_operator: update_curvature,
-        solver: Solver::parse(solver)?,
-        mass: tqlbo::MassKind::parse(mass)?,
-        volume_reference,
-    })
+options! {
+    /// The operator kind of `smooth()`, `Smoother()` and `EnhanceBrush()`.
+    pub struct KindOption {
+        laplacian: String = "tqlbo".into(),
+    }
+}
+
+impl KindOption {
+    pub fn kind(&self) -> PyResult<tqlbo::Kind> {
+        tqlbo::Kind::parse(&self.laplacian).map_err(to_py)
+    }
+}
+
+options! {
+    /// Keyword options of `smooth()` and `Smoother.smooth()`; names and defaults are those of
+    /// Blender's Laplacian Smooth modifier where they overlap.
+    pub struct SmoothOptions {
+        lambda_factor: f64 = 0.01,
+        lambda_border: f64 = 0.01,
+        iterations: usize = 1,
+        use_volume_preserve: bool = true,
+        use_normalized: bool = true,
+        use_x: bool = true,
+        use_y: bool = true,
+        use_z: bool = true,
+        invert_weights: bool = false,
+        update_curvature: bool = true,
+        solver: String = "auto".into(),
+        mass: String = "voronoi".into(),
+        volume_reference: Option<([f64; 3], f64)> = None,
+        return_report: bool = false,
+    }
+}
+
+impl SmoothOptions {
+    fn params(&self) -> PyResult<SmoothParams> {
+        Ok(SmoothParams {
+            lambda_factor: self.lambda_factor,
+            lambda_border: self.lambda_border,
+            iterations: self.iterations,
+            use_normalized: self.use_normalized,
+            use_volume_preserve: self.use_volume_preserve,
+            axes: [self.use_x, self.use_y, self.use_z],
+            update_operator: self.update_curvature,
+            solver: Solver::parse(&self.solver).map_err(to_py)?,
+            mass: tqlbo::MassKind::parse(&self.mass).map_err(to_py)?,
+            volume_reference: self.volume_reference,
+        })
+    }
 }
 
 fn report_dict<'py>(py: Python<'py>, r: &SmoothReport) -> PyResult<Bound<'py, PyDict>> {
@@ -51,166 +76,208 @@ fn report_dict<'py>(py: Python<'py>, r: &SmoothReport) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
-/// Calls the Python progress callable (if any) between iterations; `False` cancels.
-fn progress_fn(cb: &Option<Py<PyAny>>) -> impl FnMut(Progress) -> bool + Send + '_ {
-    move |p: Progress| match cb {
-        None => true,
-        Some(cb) => Python::attach(|py| match cb.call1(py, (p.iteration, p.iterations)) {
-            Ok(v) => v.is_truthy(py).unwrap_or(true) || v.is_none(py),
-            Err(e) => {
-                e.restore(py);
-                false
-            }
-        }),
-    }
+/// The weights the core gets: borrowed, or `1 − w` when inverted (all 0 for no weights).
+enum Weights<'py> {
+    None,
+    Borrowed(PyReadonlyArray1<'py, f64>),
+    Owned(Vec<f64>),
 }
 
-type Out<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>);
+impl<'py> Weights<'py> {
+    fn new(weights: Option<&Bound<'py, PyAny>>, n: usize, invert: bool) -> PyResult<Self> {
+        let w = weights.filter(|w| !w.is_none()).map(|w| scalars(w, "weights", n)).transpose()?;
+        Ok(match (w, invert) {
+            (None, false) => Weights::None,
+            (None, true) => Weights::Owned(vec![0.0; n]),
+            (Some(w), false) => Weights::Borrowed(w),
+            (Some(w), true) => Weights::Owned(w.as_slice().expect("checked contiguous").iter().map(|x| 1.0 - x).collect()),
+        })
+    }
+
+    fn as_slice(&self) -> Option<&[f64]> {
+        match self {
+            Weights::None => None,
+            Weights::Borrowed(w) => Some(w.as_slice().expect("checked contiguous")),
+            Weights::Owned(w) => Some(w),
+        }
+    }
+}
 
 fn run_smooth<'py>(
     py: Python<'py>,
     smoother: &mut CoreSmoother,
     positions: &[[f64; 3]],
-    weights: Option<PyReadonlyArray1<'py, f64>>,
-    p: SmoothParams,
+    weights: Option<&Bound<'py, PyAny>>,
+    o: &SmoothOptions,
     progress: Option<Py<PyAny>>,
-) -> PyResult<Out<'py>> {
-    let w = weights.as_ref().map(|w| w.as_slice().expect("checked contiguous"));
-    let mut cb = progress_fn(&progress);
-    let result = run(py, || smoother.smooth(positions, w, &p, &mut cb));
-    // A callback that raised: surface its exception rather than "cancelled".
-    if let Some(err) = PyErr::take(py) {
-        return Err(err);
+) -> PyResult<Bound<'py, PyAny>> {
+    let prm = o.params()?;
+    let w = Weights::new(weights, positions.len(), o.invert_weights)?;
+    let w = w.as_slice();
+    let mut reporter = Reporter::new(py, "smooth", progress);
+    let result = run(py, || {
+        smoother.smooth(positions, w, &prm, &mut |p| {
+            let fraction = p.iteration as f64 / p.iterations.max(1) as f64;
+            reporter.report(p.iteration, p.iterations, fraction, |d| {
+                d.set_item("iteration", p.iteration)?;
+                d.set_item("iterations", p.iterations)
+            })
+        })
+    });
+    let (x, rep) = reporter.finish(result)?;
+    let out = points(py, &x)?.into_any();
+    if o.return_report {
+        Ok(PyTuple::new(py, [out, report_dict(py, &rep)?.into_any()])?.into_any())
+    } else {
+        Ok(out)
     }
-    let (x, rep) = result?;
-    let flat: Vec<f64> = bytemuck::cast_slice(&x).to_vec();
-    let arr = flat.into_pyarray(py).reshape([x.len(), 3])?;
-    Ok((arr, report_dict(py, &rep)?))
 }
 
-/// smooth(positions, corner_verts, face_offsets, weights, lambda_factor, lambda_border,
-/// iterations, use_volume_preserve, use_normalized, use_x, use_y, use_z, laplacian,
-/// update_curvature, solver, mass, progress) -> (positions, report)
+/// Smooth (λ > 0) or inflate / enhance (λ < 0) a polygon mesh (thesis ch. 3–4).
+///
+/// One iteration solves ``(I − |λ| W L) V' = V`` and moves each vertex by ``sign(λ) (V' − V)``.
+/// Parameter names follow Blender's Laplacian Smooth modifier where they overlap. Every
+/// parameter after the mesh arrays is keyword-only.
+///
+/// Parameters
+/// ----------
+/// positions, corner_verts, face_offsets
+///     The mesh in Blender's layout (see :mod:`tqlbo`).
+/// weights : (N,) array or None
+///     Per-vertex factor in [0, 1] (a vertex group); 0 pins a vertex exactly.
+/// progress : callable or None
+///     ``progress(info)`` before each iteration (the contract in :mod:`tqlbo`); tool-specific
+///     keys ``iteration``, ``iterations``.
+/// laplacian : {"tqlbo", "cotan", "uniform", "polygon"}
+///     The operator (default "tqlbo"). Not an option of :meth:`Smoother.smooth`.
+/// lambda_factor : float
+///     Signed diffusion factor λ (|λ| ≤ 1e5, default 0.01): > 0 smooths, < 0 inflates /
+///     enhances (the thesis's families of shapes use 0 … −240).
+/// lambda_border : float
+///     Signed factor for boundary vertices (edges used by one face, or by three or more),
+///     smoothed as a 1-D curve with inverse edge-length weights (eq. 4-3); 0 keeps them fixed.
+/// iterations : int
+///     Implicit steps (0 … 10 000, default 1). Each rebuilds the operator from the current
+///     positions unless ``update_curvature=False`` (Blender's behaviour: factor once, re-solve).
+/// use_volume_preserve : bool
+///     After each step, rescale the moved vertices about the original centroid so the enclosed
+///     (cone) volume is the initial one — exactly, even with pinned vertices or masked axes.
+///     On open meshes this preserves the cone volume from the centroid. Default True.
+/// use_normalized : bool
+///     Normalized operator ``D⁻¹C`` (thesis eq. 3-7; scale-independent λ, the default) or the
+///     area-weighted Laplace–Beltrami operator ``M⁻¹C`` (λ then has units of area: one step on
+///     the unit sphere gives radius 1 / (1 + 2λ)).
+/// use_x, use_y, use_z : bool
+///     Which coordinates are written; masked coordinates are returned bit-identical.
+/// invert_weights : bool
+///     Use ``1 − weights`` (Blender's *invert vertex group*).
+/// update_curvature : bool
+///     See ``iterations`` (default True).
+/// solver : {"auto", "cholesky", "cg"}
+///     Sparse Cholesky (symbolic analysis kept) or Jacobi-preconditioned CG; "auto" picks by
+///     estimated cost.
+/// mass : {"voronoi", "ring", "barycentric"}
+///     Mass of the area-weighted operator (ignored when normalized).
+/// volume_reference : (centroid, volume) or None
+///     Preserve this signed cone volume about this centroid instead of the input's (pass
+///     ``report["centroid"], report["volume_before"]`` of the first call when running
+///     iterations one call at a time).
+/// return_report : bool
+///     Also return a dict: iterations, solver, cg_iterations, free_vertices,
+///     boundary_vertices, centroid, volume_before, volume_after.
+///
+/// Returns
+/// -------
+/// positions : (N, 3) float64 — or ``(positions, report)`` with ``return_report=True``.
+/// The input arrays are never modified.
 #[pyfunction]
-#[pyo3(signature = (positions, corner_verts, face_offsets, weights, lambda_factor, lambda_border, iterations,
-    use_volume_preserve, use_normalized, use_x, use_y, use_z, laplacian, update_curvature, solver, mass, volume_reference, progress))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (positions, corner_verts, face_offsets, *, weights=None, progress=None, **options))]
 pub fn smooth<'py>(
     py: Python<'py>,
     positions: &Bound<'py, PyAny>,
     corner_verts: &Bound<'py, PyAny>,
     face_offsets: &Bound<'py, PyAny>,
     weights: Option<&Bound<'py, PyAny>>,
-    lambda_factor: f64,
-    lambda_border: f64,
-    iterations: usize,
-    use_volume_preserve: bool,
-    use_normalized: bool,
-    use_x: bool,
-    use_y: bool,
-    use_z: bool,
-    laplacian: &str,
-    update_curvature: bool,
-    solver: &str,
-    mass: &str,
-    volume_reference: Option<([f64; 3], f64)>,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<Out<'py>> {
+    progress: Option<&Bound<'py, PyAny>>,
+    options: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let progress = callback(progress)?;
+    let (kind, o): (KindOption, SmoothOptions) = parse("smooth", options)?;
+    let kind = kind.kind()?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
     let (p, cv, fo) = args.views();
-    let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-    let prm = params(
-        lambda_factor,
-        lambda_border,
-        iterations,
-        use_volume_preserve,
-        use_normalized,
-        (use_x, use_y, use_z),
-        update_curvature,
-        solver,
-        mass,
-        volume_reference,
-    )
-    .map_err(crate::error::to_py)?;
-    let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
     let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
     let mut smoother = run(py, || Ok(CoreSmoother::new(mesh, kind)))?;
-    run_smooth(py, &mut smoother, p, weights, prm, progress)
+    run_smooth(py, &mut smoother, p, weights, &o, progress)
 }
 
-/// Smoothing state for one topology (see `tqlbo.Smoother`).
-#[pyclass(module = "tqlbo._native", name = "Smoother")]
+/// Smoothing state for one topology, for repeated calls (families of shapes, the same
+/// selection smoothed with several λ): the operator's sparsity pattern and the Cholesky
+/// symbolic analysis are kept between calls. ``positions`` only fixes the vertex count and is
+/// validated; :meth:`smooth` takes the positions to work on.
+///
+/// Safe to share between threads: calls on one Smoother run one at a time (see :mod:`tqlbo`).
+#[pyclass(module = "tqlbo._native", name = "Smoother", frozen)]
 pub struct Smoother {
-    inner: CoreSmoother,
+    inner: Shared<CoreSmoother>,
+    n_vertices: usize,
+    laplacian: &'static str,
 }
 
 #[pymethods]
 impl Smoother {
     #[new]
-    #[pyo3(signature = (positions, corner_verts, face_offsets, laplacian))]
+    #[pyo3(signature = (positions, corner_verts, face_offsets, **options))]
     fn new(
         py: Python<'_>,
         positions: &Bound<'_, PyAny>,
         corner_verts: &Bound<'_, PyAny>,
         face_offsets: &Bound<'_, PyAny>,
-        laplacian: &str,
+        options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let kind = parse::<KindOption>("Smoother", options)?.kind()?;
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
-        let kind = tqlbo::Kind::parse(laplacian).map_err(crate::error::to_py)?;
         let inner = run(py, || {
             let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             tqlbo::mesh::check_geometry(&mesh, p)?;
             Ok(CoreSmoother::new(mesh, kind))
         })?;
-        Ok(Smoother { inner })
+        Ok(Smoother { n_vertices: inner.n_vertices(), inner: Shared::new("Smoother", inner), laplacian: kind.name() })
     }
 
     /// Number of vertices.
     #[getter]
     fn n_vertices(&self) -> usize {
-        self.inner.n_vertices()
+        self.n_vertices
     }
 
-    #[pyo3(signature = (positions, weights, lambda_factor, lambda_border, iterations, use_volume_preserve,
-        use_normalized, use_x, use_y, use_z, update_curvature, solver, mass, volume_reference, progress))]
-    #[allow(clippy::too_many_arguments)]
+    /// The operator kind's name.
+    #[getter]
+    fn laplacian(&self) -> &'static str {
+        self.laplacian
+    }
+
+    /// Smooth or inflate ``positions`` (N, 3); the options of :func:`tqlbo.smooth` except
+    /// ``laplacian`` (fixed by the Smoother).
+    #[pyo3(signature = (positions, *, weights=None, progress=None, **options))]
     fn smooth<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         positions: &Bound<'py, PyAny>,
         weights: Option<&Bound<'py, PyAny>>,
-        lambda_factor: f64,
-        lambda_border: f64,
-        iterations: usize,
-        use_volume_preserve: bool,
-        use_normalized: bool,
-        use_x: bool,
-        use_y: bool,
-        use_z: bool,
-        update_curvature: bool,
-        solver: &str,
-        mass: &str,
-        volume_reference: Option<([f64; 3], f64)>,
-        progress: Option<Py<PyAny>>,
-    ) -> PyResult<Out<'py>> {
+        progress: Option<&Bound<'py, PyAny>>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let progress = callback(progress)?;
+        let o: SmoothOptions = parse("Smoother.smooth", options)?;
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
-        let weights = weights.map(|w| scalars(w, "weights", p.len())).transpose()?;
-        let prm = params(
-            lambda_factor,
-            lambda_border,
-            iterations,
-            use_volume_preserve,
-            use_normalized,
-            (use_x, use_y, use_z),
-            update_curvature,
-            solver,
-            mass,
-            volume_reference,
-        )
-        .map_err(crate::error::to_py)?;
-        run_smooth(py, &mut self.inner, p, weights, prm, progress)
+        self.inner.with(py, |s| run_smooth(py, s, p, weights, &o, progress))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Smoother({} vertices, laplacian={:?})", self.n_vertices, self.laplacian)
     }
 }
 
@@ -218,4 +285,17 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(smooth, m)?)?;
     m.add_class::<Smoother>()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_core_defaults() {
+        let core = SmoothParams::default();
+        let ours = SmoothOptions::default().params().unwrap();
+        assert_eq!(ours, core);
+        assert_eq!(KindOption::default().laplacian, tqlbo::Kind::Tqlbo.name());
+    }
 }

@@ -40,14 +40,14 @@ def test_dab_matches_libigl_reference(camel, lam):
     brush = tqlbo.EnhanceBrush(V, cv, fo)
     r = 0.1 * np.linalg.norm(V.max(0) - V.min(0))
     c = V[2500]
-    idx, newp = brush.dab(V, c, r, lam, solver="cholesky")
+    idx, newp = brush.dab(V, c, r, strength=lam, solver="cholesky")
     ridx, rnew = reference(V, F, c, r, lam)
     np.testing.assert_array_equal(idx, ridx)
     moved = np.abs(newp - V[idx]).max()
     assert moved > 1e-4 * r
     assert np.abs(newp - rnew).max() < 1e-9 * r
     # The default solver (PCG up to |λ| = 25) stops at a position error bound of 1e-7 r.
-    _, auto = brush.dab(V, c, r, lam)
+    _, auto = brush.dab(V, c, r, strength=lam)
     assert np.abs(auto - rnew).max() < 1e-6 * r
     assert idx.dtype == np.int32 and newp.dtype == np.float64 and newp.shape == (len(idx), 3)
     s = brush.stats
@@ -60,42 +60,42 @@ def test_float32_input_apply_and_multiple_centres(camel):
     brush = tqlbo.EnhanceBrush(V, cv, fo)
     r = 0.08 * np.linalg.norm(V.max(0) - V.min(0))
     V32 = V.astype(np.float32)
-    idx, newp = brush.dab(V32, V32[10].tolist(), r, -10.0, falloff="sphere")
-    idx64, newp64 = brush.dab(V32.astype(np.float64), V32[10], r, -10.0, falloff="sphere")
+    idx, newp = brush.dab(V32, V32[10].tolist(), r, strength=-10.0, falloff="sphere")
+    idx64, newp64 = brush.dab(V32.astype(np.float64), V32[10], r, strength=-10.0, falloff="sphere")
     np.testing.assert_array_equal(idx, idx64)
     np.testing.assert_array_equal(newp, newp64)
-    out = brush.apply(V, V[10], r, -10.0)
+    out = brush.apply(V, V[10], r, strength=-10.0)
     changed = np.flatnonzero(np.any(out != V, axis=1))
-    assert set(changed) <= set(brush.dab(V, V[10], r, -10.0)[0])
+    assert set(changed) <= set(brush.dab(V, V[10], r, strength=-10.0)[0])
     # Two centres = the union of the spheres, one system.
-    both, _ = brush.dab(V, np.stack([V[10], V[5000]]), r, -10.0)
-    a, _ = brush.dab(V, V[10], r, -10.0)
-    b, _ = brush.dab(V, V[5000], r, -10.0)
+    both, _ = brush.dab(V, np.stack([V[10], V[5000]]), r, strength=-10.0)
+    a, _ = brush.dab(V, V[10], r, strength=-10.0)
+    b, _ = brush.dab(V, V[5000], r, strength=-10.0)
     np.testing.assert_array_equal(both, np.union1d(a, b))
 
 
 def test_misses_and_zero_strength_return_empty(camel):
     V, cv, fo, _ = camel
     brush = tqlbo.EnhanceBrush(V, cv, fo)
-    idx, newp = brush.dab(V, (1e5, 0, 0), 0.1, -10.0)
+    idx, newp = brush.dab(V, (1e5, 0, 0), 0.1, strength=-10.0)
     assert idx.shape == (0,) and newp.shape == (0, 3)
-    assert brush.dab(V, V[0], 0.1, 0.0)[0].size == 0
+    assert brush.dab(V, V[0], 0.1, strength=0.0)[0].size == 0
 
 
 def test_errors(camel):
     V, cv, fo, _ = camel
     brush = tqlbo.EnhanceBrush(V, cv, fo)
     with pytest.raises(tqlbo.MeshError, match="positions"):
-        brush.dab(V[:-1], V[0], 0.1, -1.0)
+        brush.dab(V[:-1], V[0], 0.1, strength=-1.0)
     for r, s in [(0.0, -1.0), (float("nan"), -1.0), (0.1, float("inf")), (0.1, 1e9)]:
         with pytest.raises(ValueError):
-            brush.dab(V, V[0], r, s)
+            brush.dab(V, V[0], r, strength=s)
     with pytest.raises(ValueError, match="center"):
-        brush.dab(V, [0.0, 1.0], 0.1, -1.0)
+        brush.dab(V, [0.0, 1.0], 0.1, strength=-1.0)
     with pytest.raises(ValueError, match="falloff"):
-        brush.dab(V, V[0], 0.1, -1.0, falloff="gaussian")
+        brush.dab(V, V[0], 0.1, strength=-1.0, falloff="gaussian")
     with pytest.raises(ValueError, match="solver"):
-        brush.dab(V, V[0], 0.1, -1.0, solver="lu")
+        brush.dab(V, V[0], 0.1, strength=-1.0, solver="lu")
     with pytest.raises(ValueError, match="polygon"):
         tqlbo.EnhanceBrush(V, cv, fo, laplacian="polygon")
     with pytest.raises(tqlbo.MeshError):
@@ -112,14 +112,14 @@ def test_mixed_mesh_topology_hash_and_solvers():
     assert brush.n_vertices == len(V) and brush.laplacian == "tqlbo"
     other = tqlbo.EnhanceBrush(*cube_sphere(20, "mixed", seed=5))
     assert brush.connectivity_hash != other.connectivity_hash
-    i1, p1 = brush.dab(V, (0, 0, 1), 0.7, -20.0, solver="cholesky")
-    i2, p2 = brush.dab(V, (0, 0, 1), 0.7, -20.0, solver="pcg")
+    i1, p1 = brush.dab(V, (0, 0, 1), 0.7, strength=-20.0, solver="cholesky")
+    i2, p2 = brush.dab(V, (0, 0, 1), 0.7, strength=-20.0, solver="pcg")
     np.testing.assert_array_equal(i1, i2)
     assert np.abs(p1 - p2).max() < 1e-7
     assert brush.stats["solver"] == "pcg" and brush.stats["iterations"] > 0
     # Enhancing the cap of a sphere pushes it outward, smoothing pulls it inward.
     r_enh = np.linalg.norm(p1, axis=1).mean()
-    _, ps = brush.dab(V, (0, 0, 1), 0.7, 20.0)
+    _, ps = brush.dab(V, (0, 0, 1), 0.7, strength=20.0)
     assert r_enh > 1.0 > np.linalg.norm(ps, axis=1).mean()
 
 
@@ -128,13 +128,13 @@ def test_stroke_dabs_equal_plain_dabs(camel):
     V = V.astype(np.float32).astype(np.float64)
     brush = tqlbo.EnhanceBrush(V, cv, fo)
     with pytest.raises(ValueError, match="begin_stroke"):
-        brush.stroke_dab(V[0], 0.1, -5.0)
+        brush.stroke_dab(V[0], 0.1, strength=-5.0)
     brush.begin_stroke(V)
     assert brush.in_stroke
     r = 0.06 * np.linalg.norm(V.max(0) - V.min(0))
     for v in (0, 1234, 9000):
-        a = brush.dab(V, V[v], r, -15.0)
-        b = brush.stroke_dab(V[v], r, -15.0)
+        a = brush.dab(V, V[v], r, strength=-15.0)
+        b = brush.stroke_dab(V[v], r, strength=-15.0)
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
     brush.end_stroke()

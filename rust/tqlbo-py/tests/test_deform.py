@@ -179,8 +179,8 @@ def test_qr_and_cholesky_agree_on_a_mixed_mesh():
     p, cv, fo = cube_sphere(8, "mixed", seed=3)
     w = (np.abs(p[:, 2]) > 0.8).astype(float)
     t = p[w > 0] * [1.0, 1.0, 1.3]
-    a = tqlbo.DeformBinding(p, cv, fo, w, solver="cholesky").solve(t, 3)
+    a = tqlbo.DeformBinding(p, cv, fo, w, solver="cholesky").solve(t, iterations=3)
     b = tqlbo.DeformBinding(p, cv, fo, w, solver="qr")
     assert b.info["method"] == "qr"
-    np.testing.assert_allclose(b.solve(t, 3), a, atol=1e-9)
+    np.testing.assert_allclose(b.solve(t, iterations=3), a, atol=1e-9)
     assert "cholesky" in repr(tqlbo.DeformBinding(p, cv, fo, w))

@@ -146,7 +146,7 @@ def test_float32_and_int64_inputs_are_accepted(quad_mesh):
     assert rel(L32, L64) < 1e-5
     Lt, _ = operator(V.tolist(), cv.tolist(), fo.tolist())  # plain lists too
     assert rel(Lt, L64) == 0.0
-    # Non-contiguous positions are made contiguous by the Python layer.
+    # Non-contiguous positions are made contiguous (one copy) by the binding.
     Vn = np.asfortranarray(V)
     Ln, _ = operator(Vn, cv, fo)
     assert rel(Ln, L64) == 0.0

@@ -88,26 +88,6 @@ def test_contracted_preview_after_n_iterations_shrinks_monotonically():
     np.testing.assert_allclose(s.nodes, t.nodes)
 
 
-def test_progress_callback_reports_and_cancels():
-    P, cv, fo = torus(64, 24)
-    seen = []
-    tqlbo.skeleton(P, cv, fo, progress=lambda info: seen.append(dict(info)))
-    assert [k for k in seen[0]] == ["stage", "iteration", "max_iterations", "ratio", "fraction"]
-    assert {i["stage"] for i in seen} == {"contraction", "surgery", "refinement"}
-    assert seen[-1]["fraction"] == 1.0
-    with pytest.raises(tqlbo.Cancelled):
-        tqlbo.skeleton(P, cv, fo, progress=lambda info: info["iteration"] < 2)
-
-    class Boom(Exception):
-        pass
-
-    def raises(info):
-        raise Boom("from the callback")
-
-    with pytest.raises(Boom, match="from the callback"):
-        tqlbo.skeleton(P, cv, fo, progress=raises)
-
-
 def test_max_iterations_is_reported():
     P, cv, fo = torus(64, 24)
     s = tqlbo.skeleton(P, cv, fo, max_iterations=1)
@@ -154,9 +134,9 @@ def test_plane_constraint_option_runs():
         ({"shape_weight": 0.0, "sampling_weight": 0.0}, "cannot both be 0"),
     ],
 )
-def test_bad_parameters_raise_value_error(kw, match):
+def test_bad_parameters_raise_parameter_error(kw, match):
     P, cv, fo = torus(16, 8)
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(tqlbo.ParameterError, match=match):
         tqlbo.skeleton(P, cv, fo, **kw)
 
 

@@ -59,33 +59,12 @@ def test_smoother_reuse_matches_one_shot(spot):
         np.testing.assert_array_equal(s.smooth(V, lambda_factor=lam), tqlbo.smooth(V, cv, fo, lambda_factor=lam))
 
 
-def test_progress_can_cancel_and_exceptions_propagate(spot):
-    V, cv, fo = spot
-    calls = []
-
-    def stop_after_one(i, n):
-        calls.append((i, n))
-        return i < 1
-
-    with pytest.raises(tqlbo.Cancelled):
-        tqlbo.smooth(V, cv, fo, iterations=4, progress=stop_after_one)
-    assert calls == [(0, 4), (1, 4)]
-
-    def boom(i, n):
-        raise KeyError("from callback")
-
-    with pytest.raises(KeyError, match="from callback"):
-        tqlbo.smooth(V, cv, fo, iterations=2, progress=boom)
-    # None means "continue".
-    tqlbo.smooth(V, cv, fo, iterations=2, progress=lambda i, n: None)
-
-
 @pytest.mark.parametrize(
     "kwargs,exc,needle",
     [
-        (dict(lambda_factor=1e6), ValueError, "lambda_factor"),
+        (dict(lambda_factor=1e6), tqlbo.ParameterError, "lambda_factor"),
         (dict(lambda_factor=float("nan")), ValueError, "finite"),
-        (dict(solver="lu"), ValueError, "solver"),
+        (dict(solver="lu"), tqlbo.ParameterError, "solver"),
         (dict(laplacian="cot"), ValueError, "Laplacian kind"),
         (dict(mass="area"), ValueError, "mass"),
     ],

@@ -8,85 +8,125 @@ Meshes are passed in Blender's own layout, as flat numpy arrays:
 * ``face_offsets`` — ``(F + 1,)`` int32, where each face starts in ``corner_verts``
   (0 first, ``C`` last).
 
-Blender's ``foreach_get`` buffers can be passed as they are (``Mesh.vertices`` ``"co"``,
-``Mesh.loops`` ``"vertex_index"``, ``Mesh.polygons`` ``"loop_start"`` plus the corner count).
-Other integer dtypes are converted once; nothing else is copied.
+Blender's ``foreach_get`` buffers are used in place (``Mesh.vertices`` ``"co"``,
+``Mesh.loops`` ``"vertex_index"``, ``Mesh.polygons`` ``"loop_start"`` plus the corner count);
+other integer dtypes, lists and non-contiguous arrays are converted once. The GIL is
+released while Rust works. Inputs are never modified.
 
-Errors: :class:`MeshError` (a ``ValueError``) for unusable meshes, with a message naming the
-face or vertex; ``ValueError`` for bad parameters; :class:`SolverError` (a ``RuntimeError``)
-when a linear solve fails; :class:`InternalError` for bugs (caught Rust panics).
+Calls
+-----
+The mesh arrays and what a tool needs to run at all (``DeformBinding``'s anchor weights,
+``solve``'s anchor targets, a brush dab's centre and radius) are positional; every other
+parameter is keyword-only::
+
+    tqlbo.smooth(P, cv, fo, lambda_factor=-20.0, iterations=2)
+    tqlbo.Smoother(P, cv, fo).smooth(P, lambda_factor=1.0)
+    tqlbo.skeleton(P, cv, fo, max_iterations=20, progress=report)
+    tqlbo.DeformBinding(P, cv, fo, weights, anchors="soft").solve(targets, iterations=3)
+    tqlbo.EnhanceBrush(P, cv, fo).dab(P, center, radius, strength=-10.0)
+    tqlbo.laplacian(P, cv, fo, kind="cotan", mass="voronoi")
+
+Parameter values follow one rule in every tool: a value of the wrong type (``None`` or a
+string for a number, a float for a flag, a non-callable ``progress``, an unknown keyword)
+raises ``TypeError``; a number that cannot be used (negative or fractional counts such as
+``iterations=-1`` or ``2.7``, NaN, out of range, an unknown choice) raises
+:class:`ParameterError`. Both name the parameter; nothing is truncated silently.
+
+Progress callbacks
+------------------
+``smooth``, ``Smoother.smooth`` and ``skeleton`` take ``progress=callable``. It is called
+between steps with ONE argument, a dict::
+
+    {"tool": "smooth", "done": 3, "total": 10, "fraction": 0.3, ...tool-specific keys}
+
+``done`` and ``total`` count the tool's steps (iterations; ``total`` is an upper bound where a
+tool may stop early, as the skeleton does at its volume ratio), ``fraction`` in [0, 1] is the
+best estimate of the share of work done — what a progress bar shows. Smooth adds
+``iteration``, ``iterations``; the skeleton ``stage``, ``iteration``, ``max_iterations``,
+``ratio`` (``SkeletonContraction.progress()`` returns the same dict).
+
+* Returning exactly ``False`` cancels: the call raises :class:`Cancelled`.
+* Any other return value (``None``, ``True``, ``0``, ``""``) continues.
+* An exception raised by the callback propagates unchanged, after the core stopped cleanly.
+* A non-callable ``progress`` is a ``TypeError`` before any work starts.
+
+Between iterations the same hook checks for signals, so Ctrl-C interrupts a long
+``smooth``/``skeleton`` with ``KeyboardInterrupt`` in the main thread, callback or not.
+
+Errors
+------
+::
+
+    Exception
+    └── Error                 everything tqlbo raises on purpose
+        ├── MeshError         (also ValueError)   the mesh cannot be processed
+        ├── ParameterError    (also ValueError)   a parameter value cannot be used
+        ├── SolverError       (also RuntimeError) a linear solve failed
+        ├── Cancelled         (also RuntimeError) the progress callback returned False
+        └── InternalError     (also RuntimeError) a bug (a caught Rust panic), never a crash
+
+Every message names the culprit (the face, vertex, array or parameter). ``except tqlbo.Error``
+catches all of them; what is not a ``tqlbo.Error`` is a programming error (``TypeError``), an
+exception of your progress callback, or ``KeyboardInterrupt``.
+
+Threads
+-------
+Every call releases the GIL. ``Smoother``, ``EnhanceBrush`` and ``SkeletonContraction`` keep
+state between calls: one object shared by several threads runs their calls one after the
+other. Calling the same object again from inside its own progress callback raises
+``RuntimeError`` (it would wait for itself). ``DeformBinding`` never changes after bind, so its
+solves run concurrently.
 """
 
 from __future__ import annotations
 
 from . import _native
-from ._arrays import mesh_arrays as _mesh
-from ._native import Cancelled, InternalError, MeshError, SolverError
-from .brush import *  # noqa: F403  (EnhanceBrush)
-from .brush import __all__ as _brush_all
-from .deform import *  # noqa: F403  (DeformBinding)
-from .deform import __all__ as _deform_all
-from .skeleton import *  # noqa: F403  (skeleton)
-from .skeleton import __all__ as _skeleton_all
-from .smooth import *  # noqa: F403  (smooth)
-from .smooth import __all__ as _smooth_all
+from ._native import (
+    Cancelled,
+    DeformBinding,
+    EnhanceBrush,
+    Error,
+    InternalError,
+    MeshError,
+    ParameterError,
+    Skeleton,
+    SkeletonContraction,
+    Smoother,
+    SolverError,
+    laplacian,
+    skeleton,
+    smooth,
+)
 
 __version__: str = _native.__version__
 
-__all__ = [  # noqa: PLE0604  (the submodules' lists are spliced in)
-    "__version__",
-    "laplacian",
-    "MeshError",
-    "SolverError",
-    "Cancelled",
-    "InternalError",
+#: Operator kinds accepted by :func:`laplacian` (and the tools' ``laplacian=`` option).
+KINDS: tuple[str, ...] = ("tqlbo", "cotan", "uniform", "polygon")
+#: Lumped mass kinds accepted by :func:`laplacian`.
+MASSES: tuple[str, ...] = ("ring", "barycentric", "voronoi")
+#: Falloff curves accepted by :meth:`EnhanceBrush.dab` (``t`` = distance / radius).
+FALLOFFS: tuple[str, ...] = ("smooth", "sphere", "root", "sharp", "linear", "constant")
+#: Solvers accepted by :meth:`EnhanceBrush.dab`.
+BRUSH_SOLVERS: tuple[str, ...] = ("auto", "cholesky", "pcg")
+
+__all__ = [
+    "BRUSH_SOLVERS",
+    "FALLOFFS",
     "KINDS",
     "MASSES",
-    *_smooth_all,
-    *_deform_all,
-    *_skeleton_all,
-    *_brush_all,
+    "Cancelled",
+    "DeformBinding",
+    "EnhanceBrush",
+    "Error",
+    "InternalError",
+    "MeshError",
+    "ParameterError",
+    "Skeleton",
+    "SkeletonContraction",
+    "Smoother",
+    "SolverError",
+    "__version__",
+    "laplacian",
+    "skeleton",
+    "smooth",
 ]
-
-#: Operator kinds accepted by :func:`laplacian` (and the algorithms' ``laplacian=`` option).
-KINDS = ("tqlbo", "cotan", "uniform", "polygon")
-#: Lumped mass kinds accepted by :func:`laplacian`.
-MASSES = ("ring", "barycentric", "voronoi")
-
-
-def laplacian(positions, corner_verts, face_offsets, kind="tqlbo", normalized=False, mass="ring"):
-    """Assemble a discrete Laplace–Beltrami operator.
-
-    Returns ``(rows, cols, values, mass)``: the stiffness matrix ``C`` (``N × N``) in COO form
-    — ``rows`` and ``cols`` int32, ``values`` float64, every stored entry once, diagonal
-    included, rows sorted — and the lumped mass per vertex (``(N,)`` float64). ``C`` is
-    symmetric and negative semi-definite, its rows sum to zero, and ``M⁻¹ C ≈ Δ`` (libigl's
-    ``cotmatrix`` sign convention). With scipy::
-
-        C = scipy.sparse.csr_matrix((values, (rows, cols)), shape=(N, N))
-
-    Parameters
-    ----------
-    kind : {"tqlbo", "cotan", "uniform", "polygon"}
-        ``"tqlbo"`` — the thesis operator: cotangent weights on triangles; a quad adds the
-        average of the cotangent operators of its two triangulations (diagonals included); an
-        n-gon the average over the fans from each of its corners.
-        ``"cotan"`` — cotangent Laplacian of the fan triangulation from each face's first corner.
-        ``"uniform"`` — 1 per edge (graph Laplacian).
-        ``"polygon"`` — Bunge et al. 2020 virtual-vertex polygon Laplacian.
-        On triangle meshes ``tqlbo``, ``cotan`` and ``polygon`` are all the cotangent Laplacian.
-    normalized : bool
-        Return ``D⁻¹ C`` instead, each row divided by its weight sum ``D_i = −C_ii``
-        (thesis eq. 3-7): diagonal −1, rows sum to 0, no longer symmetric. ``mass`` is unchanged.
-    mass : {"ring", "barycentric", "voronoi"}
-        ``"ring"`` — the thesis's ring area divided by 3 (each triangle of the operator's
-        triangulations gives a third of its area to each corner; libigl's barycentric mass on
-        triangle meshes). ``"barycentric"`` — face area split evenly among its corners.
-        ``"voronoi"`` — mixed Voronoi areas (libigl's Voronoi mass; for ``"polygon"``, libigl's
-        polygon mass).
-
-    Degenerate faces (zero area, coincident or collinear corners) contribute nothing, so every
-    entry is finite. Loose vertices get empty rows and zero mass.
-    """
-    p, cv, fo = _mesh(positions, corner_verts, face_offsets)
-    return _native.laplacian(p, cv, fo, str(kind), bool(normalized), str(mass))

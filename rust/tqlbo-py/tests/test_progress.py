@@ -1,0 +1,247 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The one progress-callback contract (tqlbo.__doc__) for every tool that takes ``progress=``:
+one dict argument with the common keys, ``False`` cancels and nothing else does, a raised
+exception propagates unchanged after the core stopped, a non-callable is refused before any
+work (issue 15 item 6) — and Ctrl-C interrupts a long call with or without a callback
+(issue 15 item 9)."""
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tqlbo
+from shapes import cube_sphere
+from test_skeleton import torus
+
+COMMON = {"tool": str, "done": int, "total": int, "fraction": float}
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return cube_sphere(8)
+
+
+@pytest.fixture(scope="module")
+def ring():
+    return torus(48, 16)
+
+
+def run_smooth(mesh, **kw):
+    return tqlbo.smooth(*mesh, lambda_factor=0.5, iterations=kw.pop("iterations", 4), **kw)
+
+
+def run_smoother(mesh, **kw):
+    return tqlbo.Smoother(*mesh).smooth(mesh[0], lambda_factor=0.5, iterations=kw.pop("iterations", 4), **kw)
+
+
+def run_skeleton(mesh, **kw):
+    return tqlbo.skeleton(*mesh, max_iterations=kw.pop("iterations", 30), **kw)
+
+
+TOOLS = {"smooth": (run_smooth, "sphere", "smooth"), "Smoother.smooth": (run_smoother, "sphere", "smooth"),
+         "skeleton": (run_skeleton, "ring", "skeleton")}
+
+
+@pytest.fixture(params=sorted(TOOLS))
+def tool(request, sphere, ring):
+    run, mesh, name = TOOLS[request.param]
+    return (lambda **kw: run(sphere if mesh == "sphere" else ring, **kw)), name
+
+
+def check_common(infos, name):
+    assert infos, "the callback was never called"
+    for info in infos:
+        assert list(info)[:4] == list(COMMON), list(info)
+        for key, ty in COMMON.items():
+            assert type(info[key]) is ty, (key, info[key])
+        assert info["tool"] == name
+        assert 0 <= info["done"] <= info["total"] or info["total"] == 0
+        assert 0.0 <= info["fraction"] <= 1.0
+    fractions = [i["fraction"] for i in infos]
+    assert fractions == sorted(fractions), fractions
+
+
+def test_one_dict_argument_with_the_common_keys(tool):
+    run, name = tool
+    infos = []
+    run(progress=lambda *args: infos.append(args[0] if len(args) == 1 else pytest.fail(f"{len(args)} arguments")))
+    check_common(infos, name)
+
+
+def test_smooth_reports_before_each_iteration(sphere):
+    infos = []
+    run_smooth(sphere, iterations=5, progress=infos.append)
+    check_common(infos, "smooth")
+    assert [(i["done"], i["total"], i["iteration"], i["iterations"]) for i in infos] == [(k, 5, k, 5) for k in range(5)]
+    assert [i["fraction"] for i in infos] == [k / 5 for k in range(5)]
+
+
+def test_skeleton_reports_its_stages_and_keeps_its_keys(ring):
+    infos = []
+    sk = run_skeleton(ring, progress=infos.append)
+    check_common(infos, "skeleton")
+    assert list(infos[0]) == ["tool", "done", "total", "fraction", "stage", "iteration", "max_iterations", "ratio"]
+    assert [i["stage"] for i in infos if i["stage"] != "contraction"] == ["surgery", "refinement", "refinement"]
+    assert infos[-1]["fraction"] == 1.0
+    iterations = sk.components[0]["iterations"]
+    assert [i["done"] for i in infos if i["stage"] == "contraction"] == list(range(1, iterations + 1))
+    assert all(i["total"] == 30 == i["max_iterations"] and i["done"] == i["iteration"] for i in infos)
+
+
+def test_skeleton_contraction_progress_has_the_callback_shape(ring):
+    job = tqlbo.SkeletonContraction(*ring)
+    seen = []
+    run_skeleton(ring, progress=seen.append)
+    contraction = [i for i in seen if i["stage"] == "contraction"]
+    k = 0
+    while not job.done:
+        job.step()
+        info = job.progress()
+        assert info == contraction[k], (info, contraction[k])
+        k += 1
+    assert k == len(contraction)
+
+
+@pytest.mark.parametrize("answer", [None, True, 0, "", 1, [], "no"])
+def test_only_false_cancels(tool, answer):
+    run, _ = tool
+    calls = []
+    run(progress=lambda info: calls.append(info) or answer)
+    assert len(calls) > 1
+
+
+@pytest.mark.parametrize("false", [False, np.False_])
+def test_false_cancels_with_cancelled(tool, false):
+    run, _ = tool
+    calls = []
+    with pytest.raises(tqlbo.Cancelled) as e:
+        run(progress=lambda info: calls.append(info) or (false if info["done"] >= 1 else None))
+    assert isinstance(e.value, tqlbo.Error) and "progress callback returned False" in str(e.value)
+    assert calls[-1]["done"] == 1
+
+
+def test_a_raised_exception_propagates_unchanged(tool):
+    run, _ = tool
+
+    class Boom(Exception):
+        pass
+
+    raised = Boom("from the callback")
+
+    def cb(info):
+        if info["done"] >= 1:
+            raise raised
+
+    with pytest.raises(Boom) as e:
+        run(progress=cb)
+    assert e.value is raised
+
+    def interrupt(info):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # a BaseException too
+        run(progress=interrupt)
+
+
+def test_a_smoother_stopped_by_its_callback_is_intact(sphere):
+    """The core stopped cleanly: the same Smoother gives the fresh result afterwards."""
+    P = sphere[0]
+    s = tqlbo.Smoother(*sphere)
+    with pytest.raises(ZeroDivisionError):
+        s.smooth(P, lambda_factor=-3.0, iterations=3, progress=lambda info: 1 / (2 - info["done"]) and None)
+    with pytest.raises(tqlbo.Cancelled):
+        s.smooth(P, lambda_factor=-3.0, iterations=3, progress=lambda info: info["done"] < 1)
+    np.testing.assert_array_equal(s.smooth(P, lambda_factor=-3.0, iterations=3),
+                                  tqlbo.smooth(*sphere, lambda_factor=-3.0, iterations=3))
+
+
+@pytest.mark.parametrize("bad", [5, "print", [print], object()])
+def test_non_callable_progress_is_refused_before_any_work(sphere, ring, bad):
+    """Issue 15 item 6: even with nothing to iterate."""
+    P = sphere[0]
+    calls = [
+        lambda: tqlbo.smooth(*sphere, iterations=0, progress=bad),
+        lambda: tqlbo.Smoother(*sphere).smooth(P, iterations=0, progress=bad),
+        lambda: tqlbo.skeleton(*ring, max_iterations=0, progress=bad),
+        # Checked before the mesh: a bad mesh still gets the progress error first.
+        lambda: tqlbo.smooth(P[:3], sphere[1], sphere[2], progress=bad),
+    ]
+    for call in calls:
+        with pytest.raises(TypeError, match="progress must be callable or None"):
+            call()
+
+
+# --- Ctrl-C (issue 15 item 9) -----------------------------------------------------------------
+
+CHILD = """
+import sys
+sys.path.insert(0, {tests!r})
+import numpy as np, tqlbo
+from shapes import cube_sphere
+from test_skeleton import torus
+{setup}
+print("ready", flush=True)
+{call}
+print("finished", flush=True)
+"""
+
+LONG_CALLS = {
+    # Each runs for many minutes when not interrupted (10 000 iterations, 1000 contractions).
+    "smooth": ("P, cv, fo = cube_sphere(24)", "tqlbo.smooth(P, cv, fo, lambda_factor=1.0, iterations=10000)"),
+    "Smoother.smooth": ("P, cv, fo = cube_sphere(24); s = tqlbo.Smoother(P, cv, fo)",
+                        "s.smooth(P, lambda_factor=1.0, iterations=10000, progress=None)"),
+    "skeleton": ("P, cv, fo = torus(128, 48)",
+                 "tqlbo.skeleton(P, cv, fo, sl=1.0, wl0=1e-3, volume_ratio=0.0, max_iterations=1000)"),
+}
+
+
+def interrupt(setup, call, after=0.5, limit=30.0):
+    """Run `call` in a child Python, send SIGINT `after` seconds into it; (seconds to exit, stdout, stderr, rc)."""
+    code = CHILD.format(tests=str(Path(__file__).parent), setup=setup, call=call)
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "ready", child.stderr.read()
+        time.sleep(after)
+        child.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        out, err = child.communicate(timeout=limit)
+        return time.monotonic() - t0, out, err, child.returncode
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
+@pytest.mark.parametrize("name", sorted(LONG_CALLS))
+def test_ctrl_c_interrupts_a_long_call_without_a_callback(name):
+    try:
+        seconds, out, err, rc = interrupt(*LONG_CALLS[name])
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{name}: still running 30 s after SIGINT")
+    assert "finished" not in out
+    assert rc != 0 and "KeyboardInterrupt" in err, err
+    # Generous for a loaded machine: one iteration is well under a second.
+    assert seconds < 10.0, f"{name} took {seconds:.1f} s to stop"
+
+
+def test_an_interrupted_smoother_is_still_usable():
+    setup = "P, cv, fo = cube_sphere(24); s = tqlbo.Smoother(P, cv, fo)"
+    call = textwrap.dedent("""
+        try:
+            s.smooth(P, lambda_factor=1.0, iterations=10000)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+        a = s.smooth(P, lambda_factor=1.0, iterations=2)
+        b = tqlbo.smooth(P, cv, fo, lambda_factor=1.0, iterations=2)
+        print("usable" if np.array_equal(a, b) else "different", flush=True)
+        raise SystemExit(0)
+    """)
+    try:
+        _, out, err, rc = interrupt(setup, call)
+    except subprocess.TimeoutExpired:
+        pytest.fail("still running 30 s after SIGINT")
+    assert rc == 0 and out.split() == ["interrupted", "usable"], (out, err)

@@ -140,6 +140,17 @@ pub fn scalars<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<P
 
 /// Brush centres: `(3,)` or `(m, 3)` numbers.
 pub fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
+    // Fast path (a dab per mouse event): a float64 array of shape (m, 3) or (3,).
+    if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
+        if a.shape()[1] == 3 {
+            return Ok(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
+        }
+    } else if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
+        if a.len() == 3 {
+            let a = a.as_array();
+            return Ok(vec![[a[0], a[1], a[2]]]);
+        }
+    }
     let a = convert(obj, Some("float64"), "center", param_err)?;
     let shape = a.shape().to_vec();
     let ok = matches!(shape.as_slice(), [3] | [_, 3]);

@@ -92,7 +92,9 @@ def test_handles_pose_the_mesh_live(bpy, tqlbo, cactus):
     targets = posed[anchors]
     expect = reference(tqlbo, rest, mesh, weights, targets)
     np.testing.assert_allclose(posed, expect, atol=1e-5)
-    assert np.abs(live - posed).max() < 0.05, "the live pose is far from the settled one"
+    # With the ARAP energy (the default) one warm step from the translated pose is 0.079 from the
+    # 2-iteration pose on this 1.86-unit cactus (the Laplacian energy: < 0.05).
+    assert np.abs(live - posed).max() < 0.1, "the live pose is far from the settled one"
     # Nothing moves while nothing changes (no feedback loop through our own writes).
     bpy.context.view_layer.update()
     np.testing.assert_array_equal(positions(mesh), posed)

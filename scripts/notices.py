@@ -121,7 +121,7 @@ def generate():
         check=True, stdout=subprocess.PIPE, text=True,
     ).stdout
     # Handlebars leaves the lines of {{#each}} blocks blank; keep the Markdown tables whole.
-    text = re.sub(r"\n{3,}", "\n\n", text.replace("|\n\n|", "|\n|")).rstrip("\n") + "\n"
+    text = re.sub(r"\n{3,}", "\n\n", text.replace("|\n\n|", "|\n|")).strip("\n") + "\n"
     text = text + "\n" + _bundled_notices()
     with open(NOTICE, "w", encoding="utf-8") as fh:
         fh.write(text)

@@ -221,13 +221,6 @@ def test_bad_input_is_reported_and_leaves_the_mesh(bpy):
     with pytest.raises(RuntimeError, match="strength"):
         bpy.ops.sculpt.tq_enhance_dab(location=(0, 0, 0), radius=1.0, strength=float("nan"))
     assert_unchanged(before, obj.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
-    obj.shape_key_add(name="Basis")
-    sculpt(bpy, obj)
-    before = snapshot(obj.data)
-    with pytest.raises(RuntimeError, match="shape keys"):
-        bpy.ops.sculpt.tq_enhance_dab(location=(0, 0, 0), radius=1.0)
-    assert_unchanged(before, obj.data)
 
 
 def test_drag_dot_session_restores_previous_preview(bpy, brush, tqlbo):

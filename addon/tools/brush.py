@@ -23,6 +23,14 @@ Design:
   solve, so overlapping mirrored spheres stay exactly symmetric.
 * Units: the operator takes a world-space location and radius; the dab runs in object space
   (radius divided by the object's mean scale).
+* Protection (what the sculptor masked or hid): every vertex moves by ``factor`` of the core's
+  displacement, ``factor = (1 − .sculpt_mask)`` clipped to [0, 1], 0 for hidden vertices
+  (``.hide_vert``) and for the vertices of hidden faces (``.hide_poly``), and — with *Face Sets*
+  auto-masking — 0 for vertices with no face in the face set under the cursor
+  (``.sculpt_face_set``; a vertex on the border of two sets belongs to both, as in Blender). A
+  vertex with factor 0 is written back with its exact old float32 value, a vertex with factor 1
+  gets the core's value unchanged, so unmasked dabs are bit-identical to before. The core still
+  solves the unmasked problem (protected vertices are unknowns there); see docs/brush.md.
 * Undo: the operator has ``'UNDO'``: Blender pushes one undo step when it finishes. In Sculpt
   Mode that is a global (memfile) step, which restores the positions bit-exactly (tested).
 """
@@ -41,16 +49,61 @@ _BRUSHES = cache.register_cache(cache.Kept(max_entries=1))
 
 
 def sculpt_problem(obj):
-    """Why the brush cannot work on this object in Sculpt Mode, or ``None``."""
+    """Why the brush cannot work on this object in Sculpt Mode, or ``None``.
+
+    Refused, as Blender's own brushes would edit something else than the base positions:
+    Dynamic Topology (the mesh lives in a BMesh while it is on), a Multiresolution modifier shown
+    in the viewport at a sculpt level > 0 (Blender sculpts the displacement grids), and editing a
+    shape key other than the basis (Blender sculpts that key). With the basis key active the dab
+    edits the basis as Blender does (``ShapeKeyWriter``).
+    """
+    if obj is None or obj.type != 'MESH':
+        kind = "nothing" if obj is None else f"a {obj.type.lower()}"
+        return f"The Enhance brush works on mesh objects; the active object is {kind}"
     if (msg := checks.mesh_problem(obj.data)) is not None:
         return msg
-    if obj.data.shape_keys is not None:
-        return f"Mesh '{obj.data.name}' has shape keys: the Enhance brush edits the base positions only"
-    if any(m.type == 'MULTIRES' for m in obj.modifiers):
-        return f"Object '{obj.name}' has a Multiresolution modifier: the Enhance brush works on the base mesh only"
     if getattr(obj, "use_dynamic_topology_sculpting", False):
-        return "The Enhance brush does not work with Dynamic Topology: turn it off"
+        return "The Enhance brush does not work with Dynamic Topology: turn it off (Sculpt Mode header, Dyntopo)"
+    for m in obj.modifiers:
+        if m.type == 'MULTIRES' and m.show_viewport and m.sculpt_levels > 0:
+            return (f"Object '{obj.name}' has a Multiresolution modifier '{m.name}' at sculpt level {m.sculpt_levels}: "
+                    "the Enhance brush edits the base mesh only (set the sculpt level to 0 or disable the modifier)")
+    keys = obj.data.shape_keys
+    if keys is not None and len(keys.key_blocks) > 1 and obj.active_shape_key_index > 0:
+        name = obj.active_shape_key.name if obj.active_shape_key is not None else str(obj.active_shape_key_index)
+        return (f"Mesh '{obj.data.name}' is editing shape key '{name}': the Enhance brush edits the basis only "
+                "(make the basis key active)")
     return None
+
+
+class ShapeKeyWriter:
+    """With shape keys and the basis active, a dab edits the basis as Blender's brushes do
+    (``sculpt_vertcos_to_key``): the basis key gets the new positions and every key relative to
+    the basis gets the same displacement, so its offset is kept. ``None``-like when there are
+    no shape keys (``active`` False)."""
+
+    def __init__(self, obj, base32):
+        keys = obj.data.shape_keys
+        self.active = keys is not None and len(keys.key_blocks) > 0
+        if not self.active:
+            return
+        self.ref = keys.reference_key
+        self.base32 = base32
+        self.dependents = []
+        for kb in keys.key_blocks:
+            if kb != self.ref and kb.relative_key == self.ref:
+                co = np.empty(len(base32) * 3, dtype=np.float32)
+                kb.data.foreach_get("co", co)
+                self.dependents.append((kb, co.reshape(-1, 3)))
+
+    def write(self, positions32):
+        if not self.active:
+            return
+        self.ref.data.foreach_set("co", np.ascontiguousarray(positions32, dtype=np.float32).reshape(-1))
+        if self.dependents:
+            delta = positions32.astype(np.float64) - self.base32
+            for kb, co in self.dependents:
+                kb.data.foreach_set("co", (co + delta).astype(np.float32).reshape(-1))
 
 
 def topology_fingerprint(mesh):
@@ -94,6 +147,99 @@ def mirrored_centres(center, axes):
     return np.unique(np.stack(out), axis=0)
 
 
+def _attribute(mesh, name, domain, data_type, dtype, count):
+    """A generic attribute as a numpy array, or ``None`` when the mesh lacks it (or has it with
+    another domain/type)."""
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != domain or attr.data_type != data_type or len(attr.data) != count:
+        return None
+    buf = np.empty(count, dtype=dtype)
+    attr.data.foreach_get("value", buf)
+    return buf
+
+
+def protection_factor(mesh):
+    """(N,) float64 fraction of its displacement each vertex may move by, or ``None`` when
+    nothing is protected: ``1 − .sculpt_mask`` (clipped to [0, 1]), 0 for hidden vertices and
+    vertices of hidden faces."""
+    from ..core import mesh_io
+
+    n = len(mesh.vertices)
+    factor = None
+    mask = _attribute(mesh, ".sculpt_mask", 'POINT', 'FLOAT', np.float32, n)
+    if mask is not None and np.any(mask != 0.0):
+        factor = 1.0 - np.clip(mask.astype(np.float64), 0.0, 1.0)
+    hide_vert = _attribute(mesh, ".hide_vert", 'POINT', 'BOOLEAN', bool, n)
+    hide_poly = _attribute(mesh, ".hide_poly", 'FACE', 'BOOLEAN', bool, len(mesh.polygons))
+    hidden = np.zeros(n, dtype=bool)
+    if hide_vert is not None:
+        hidden |= hide_vert
+    if hide_poly is not None and hide_poly.any():
+        cv, fo = mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh)
+        hidden[cv[np.repeat(hide_poly, np.diff(fo))]] = True
+    if hidden.any():
+        factor = np.ones(n, dtype=np.float64) if factor is None else factor
+        factor[hidden] = 0.0
+    return factor
+
+
+class FaceSets:
+    """The mesh's face sets (``.sculpt_face_set``) for *Face Sets* auto-masking."""
+
+    def __init__(self, mesh):
+        from ..core import mesh_io
+
+        self.n = len(mesh.vertices)
+        self.face_sets = _attribute(mesh, ".sculpt_face_set", 'FACE', 'INT', np.int32, len(mesh.polygons))
+        self.corner_verts = mesh_io.read_corner_verts(mesh)
+        self.face_offsets = mesh_io.read_face_offsets(mesh)
+        self.corner_faces = np.repeat(np.arange(len(mesh.polygons), dtype=np.int32), np.diff(self.face_offsets))
+        self._members = {}
+
+    def of_face(self, face):
+        """The face set of face ``face`` (1 for every face of a mesh without face sets)."""
+        if self.face_sets is None or not 0 <= face < len(self.face_sets):
+            return 1
+        return int(self.face_sets[face])
+
+    def nearest_face(self, positions, center):
+        """The face nearest to ``center`` among the faces of the vertex nearest to it (by centroid)."""
+        v = int(np.argmin(np.einsum("ij,ij->i", positions - center, positions - center)))
+        faces = np.unique(self.corner_faces[self.corner_verts == v])
+        if len(faces) == 0:
+            return -1
+        starts, ends = self.face_offsets[faces], self.face_offsets[faces + 1]
+        cent = np.array([positions[self.corner_verts[a:b]].mean(0) for a, b in zip(starts, ends)])
+        return int(faces[np.argmin(np.linalg.norm(cent - center, axis=1))])
+
+    def members(self, face_set):
+        """(N,) float64: 1 for vertices with a face in ``face_set``, else 0."""
+        if face_set not in self._members:
+            if self.face_sets is None:
+                m = np.ones(self.n, dtype=np.float64) if face_set == 1 else np.zeros(self.n, dtype=np.float64)
+            else:
+                m = np.zeros(self.n, dtype=np.float64)
+                m[self.corner_verts[self.face_sets[self.corner_faces] == face_set]] = 1.0
+            self._members[face_set] = m
+        return self._members[face_set]
+
+
+def apply_factor(base32, base64, idx, newp, factor):
+    """The dab's new float32 positions of ``idx`` with each displacement scaled by
+    ``factor[idx]``: factor 0 gives the exact old value, factor 1 the core's value rounded once."""
+    out = newp.astype(np.float32)
+    if factor is None:
+        return out, len(idx)
+    f = factor[idx]
+    partial = (f > 0.0) & (f < 1.0)
+    if partial.any():
+        b = base64[idx[partial]]
+        out[partial] = (b + f[partial, None] * (newp[partial] - b)).astype(np.float32)
+    fixed = f <= 0.0
+    out[fixed] = base32[idx[fixed]]
+    return out, int(np.count_nonzero(~fixed))
+
+
 def local_sphere(obj, location_world, radius_world):
     """World-space sphere -> object-space centre and radius (radius / mean scale)."""
     import mathutils
@@ -120,6 +266,9 @@ class DabSession:
         self.work = self.base32.copy()
         self.prev = np.zeros(0, dtype=np.int32)
         self.axes = mirror_axes(self.mesh)
+        self.factor = protection_factor(self.mesh)
+        self.keys = ShapeKeyWriter(obj, self.base32)
+        self._face_sets = None
         # A drag dabs many times on the same base positions: a stroke grid makes finding the
         # vertices in the sphere O(sphere) instead of a scan (built once, linear in #V).
         self.interactive = interactive
@@ -127,22 +276,43 @@ class DabSession:
             self.brush.begin_stroke(self.base64)
         self.timings = {"read": t1 - t0, "topology": t2 - t1, "stroke": time.perf_counter() - t2}
 
-    def preview(self, center_local, radius_local, strength, falloff='SMOOTH', use_symmetry=True):
-        """Restore the previous preview, apply a dab at ``center_local``; returns moved count."""
+    def face_sets(self):
+        if self._face_sets is None:
+            self._face_sets = FaceSets(self.mesh)
+        return self._face_sets
+
+    def face_set_at(self, center_local, face=None):
+        """The face set of ``face`` (a ray-cast hit), else of the face nearest to ``center_local``."""
+        fs = self.face_sets()
+        if face is None:
+            face = fs.nearest_face(self.base64, np.asarray(center_local, dtype=np.float64))
+        return fs.of_face(face)
+
+    def preview(self, center_local, radius_local, strength, falloff='SMOOTH', use_symmetry=True,
+                automask_face_set=None):
+        """Restore the previous preview, apply a dab at ``center_local``; returns the number of
+        vertices that moved (vertices protected by mask, hiding or ``automask_face_set`` — a
+        face set id, or ``None`` for no face set auto-masking — do not count)."""
         t0 = time.perf_counter()
         centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
         if self.interactive:
-            idx, newp = self.brush.stroke_dab(centres, radius_local, strength, falloff.lower())
+            idx, newp = self.brush.stroke_dab(centres, radius_local, strength=strength, falloff=falloff.lower())
         else:
-            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength, falloff.lower())
+            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength=strength, falloff=falloff.lower())
+        factor = self.factor
+        if automask_face_set is not None:
+            members = self.face_sets().members(automask_face_set)
+            factor = members if factor is None else factor * members
+        newp, moved = apply_factor(self.base32, self.base64, idx, newp, factor)
         t1 = time.perf_counter()
-        if len(self.prev) == 0 and len(idx) == 0:
+        if len(self.prev) == 0 and moved == 0:
             self.timings.update(core=t1 - t0, write=0.0, update=0.0)
             return 0
         self.work[self.prev] = self.base32[self.prev]
         self.work[idx] = newp
         self.prev = idx
         flat = self.work.reshape(-1)
+        self.keys.write(self.work)
         attr = self.mesh.attributes.get("position")
         if attr is not None and attr.data_type == 'FLOAT_VECTOR':
             attr.data.foreach_set("vector", flat)
@@ -152,7 +322,7 @@ class DabSession:
         self.mesh.update()
         t4 = time.perf_counter()
         self.timings.update(core=t1 - t0, write=t3 - t1, update=t4 - t3)
-        return len(idx)
+        return moved
 
     def close(self):
         """End the stroke (frees the stroke's copy of the positions and its grid)."""
@@ -164,15 +334,22 @@ class DabSession:
         if len(self.prev):
             self.work[self.prev] = self.base32[self.prev]
             self.prev = np.zeros(0, dtype=np.int32)
+            self.keys.write(self.base32)
             write_positions32(self.mesh, self.base32)
 
 
-def apply_dab(obj, location_world, radius_world, strength, falloff='SMOOTH', use_symmetry=True, tqlbo=None):
-    """One dab on ``obj`` (world-space sphere). Returns ``(moved_vertices, timings)``."""
+def apply_dab(obj, location_world, radius_world, strength, falloff='SMOOTH', use_symmetry=True, tqlbo=None,
+              use_automask_face_sets=False, face_set=0):
+    """One dab on ``obj`` (world-space sphere). With ``use_automask_face_sets`` only vertices of
+    ``face_set`` move (0: the face set of the face nearest to the centre). Returns
+    ``(moved_vertices, timings)``."""
     from ..core import native
 
     tqlbo = tqlbo or native.load()
     session = DabSession(obj, tqlbo, interactive=False)
     center, radius = local_sphere(obj, location_world, radius_world)
-    moved = session.preview(center, radius, strength, falloff, use_symmetry)
+    automask = None
+    if use_automask_face_sets:
+        automask = face_set if face_set != 0 else session.face_set_at(center)
+    moved = session.preview(center, radius, strength, falloff, use_symmetry, automask)
     return moved, session.timings

@@ -6,7 +6,7 @@ headless tests call. The work is in ``tools/brush.py`` (imported on first use).
 """
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty
 from bpy.types import Operator
 
 from ..core import checks
@@ -43,6 +43,14 @@ class SCULPT_OT_tq_enhance_dab(Operator):
     use_symmetry: BoolProperty(
         name="Symmetry", description="Mirror the dab with the mesh's sculpt symmetry (X/Y/Z mirror)", default=True,
     )
+    use_automask_face_sets: BoolProperty(
+        name="Face Sets", description="Auto-masking: affect only the vertices of the face set under the brush",
+        default=False,
+    )
+    face_set: IntProperty(
+        name="Face Set", description="Face set for Face Sets auto-masking (0: the face set of the surface nearest "
+        "to the location)", default=0, options={'SKIP_SAVE'},
+    )
 
     @classmethod
     def poll(cls, context):
@@ -67,14 +75,17 @@ class SCULPT_OT_tq_enhance_dab(Operator):
         before = None
         try:
             before = read_positions32(obj.data)
-            moved, _ = apply_dab(obj, self.location, self.radius, self.strength, self.falloff, self.use_symmetry, tqlbo)
+            moved, _ = apply_dab(
+                obj, self.location, self.radius, self.strength, self.falloff, self.use_symmetry, tqlbo,
+                use_automask_face_sets=self.use_automask_face_sets, face_set=self.face_set,
+            )
         except native.errors(tqlbo) as ex:
             if before is not None and not np.array_equal(read_positions32(obj.data), before):
                 write_positions32(obj.data, before)
             self.report({'ERROR'}, f"Enhance dab on '{obj.name}': {ex}")
             return {'CANCELLED'}
         if moved == 0:
-            # Nothing inside the sphere: no change, no undo step.
+            # Nothing inside the sphere (or all of it protected): no change, no undo step.
             return {'CANCELLED'}
         return {'FINISHED'}
 

@@ -87,6 +87,10 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
     use_symmetry: BoolProperty(
         name="Symmetry", description="Mirror the dab with the mesh's sculpt symmetry (X/Y/Z mirror)", default=True,
     )
+    use_automask_face_sets: BoolProperty(
+        name="Face Sets", description="Auto-masking: affect only the vertices of the face set under the cursor",
+        default=False,
+    )
 
     @classmethod
     def poll(cls, context):
@@ -112,7 +116,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._obj = obj
         self._session = None
         self._handle = None
-        self._hit = None  # (world location, world radius, local centre, local radius)
+        self._hit = None  # (world location, world radius, local centre, local radius, face set or None)
         self._screen_radius = None
         self._mouse = (event.mouse_region_x, event.mouse_region_y)
         self._sign = -1.0 if self.direction == 'ENHANCE' else 1.0
@@ -169,8 +173,10 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
                 self._screen_radius = float(self.radius_px) if self.radius_unit == 'VIEW' else None
             return
         self._hit = hit
-        _, _, center_local, radius_local = hit
-        self._session.preview(center_local, radius_local, self._sign * self.strength, self.falloff, self.use_symmetry)
+        _, _, center_local, radius_local, face_set = hit
+        self._session.preview(
+            center_local, radius_local, self._sign * self.strength, self.falloff, self.use_symmetry, face_set,
+        )
 
     def _ray_cast(self, context):
         from bpy_extras import view3d_utils
@@ -185,7 +191,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         inv = mw.inverted_safe()
         o_local = inv @ origin
         d_local = (inv.to_3x3() @ direction).normalized()
-        loc_local, _normal, _face, _dist = self._bvh.ray_cast(o_local, d_local)
+        loc_local, _normal, face, _dist = self._bvh.ray_cast(o_local, d_local)
         if loc_local is None:
             return None
         loc_world = mw @ loc_local
@@ -199,7 +205,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         from .brush import local_sphere
 
         center_local, radius_local = local_sphere(self._obj, loc_world, radius_world)
-        return (tuple(loc_world), radius_world, center_local, radius_local)
+        face_set = self._session.face_set_at(center_local, face) if self.use_automask_face_sets else None
+        return (tuple(loc_world), radius_world, center_local, radius_local, face_set)
 
     @staticmethod
     def _projected_radius(region, rv3d, loc_world, radius_world):
@@ -216,7 +223,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._cleanup(context)
         if hit is None:
             return {'CANCELLED'}
-        loc_world, radius_world, _, _ = hit
+        loc_world, radius_world, _, _, face_set = hit
         # The one undo step: the dab operator (same code as the previews). An operator called
         # from Python pushes no undo step unless asked to (the second positional argument).
         bpy.ops.sculpt.tq_enhance_dab(
@@ -227,6 +234,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
             strength=self._sign * self.strength,
             falloff=self.falloff,
             use_symmetry=self.use_symmetry,
+            use_automask_face_sets=face_set is not None,
+            face_set=face_set or 0,
         )
         return {'FINISHED'}
 
@@ -279,6 +288,7 @@ class VIEW3D_T_tq_enhance(WorkSpaceTool):
         layout.prop(props, "strength")
         layout.prop(props, "falloff")
         layout.prop(props, "use_symmetry")
+        layout.prop(props, "use_automask_face_sets")
 
 
 classes = (

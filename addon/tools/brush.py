@@ -338,6 +338,47 @@ class DabSession:
             write_positions32(self.mesh, self.base32)
 
 
+# What the last stroke commit left: (mesh pointer, fingerprint of its sculpt state).
+_LAST_COMMIT = {"key": None}
+
+
+def sculpt_state_fingerprint(mesh):
+    """CRC-32 over what Blender's sculpt steps change: positions, mask, face sets, hiding."""
+    crc = zlib.crc32(read_positions32(mesh).data)
+    for name in (".sculpt_mask", ".sculpt_face_set", ".hide_vert", ".hide_poly"):
+        attr = mesh.attributes.get(name)
+        if attr is not None:
+            dtype = {'FLOAT': np.float32, 'INT': np.int32, 'BOOLEAN': bool}.get(attr.data_type)
+            if dtype is not None:
+                buf = np.empty(len(attr.data), dtype=dtype)
+                attr.data.foreach_get("value", buf)
+                crc = zlib.crc32(buf.data, crc)
+    return (mesh.as_pointer(), crc)
+
+
+def push_undo_base(obj):
+    """Before a stroke's commit: push a Global undo step holding the pre-stroke state, unless the
+    mesh is exactly as the previous stroke's commit left it (then that step already holds it).
+
+    Why: the stroke's own step is a Global (memfile) step. Right after one of Blender's Sculpt
+    steps (a brush stroke, a filter), undoing a Global step restores nothing — the memfile it goes
+    back to predates the Sculpt step — and the next undo then jumps over both (measured headless
+    with Mesh Filter, ``test_brush_undo.py``). With this base step every undo lands on the right
+    positions; the cost is one extra, invisible undo step after a Blender brush.
+    """
+    import bpy
+
+    if _LAST_COMMIT["key"] == sculpt_state_fingerprint(obj.data):
+        return False
+    bpy.ops.ed.undo_push(message="Enhance: before stroke")
+    return True
+
+
+def note_commit(obj):
+    """After a stroke's commit: remember the state it left (see :func:`push_undo_base`)."""
+    _LAST_COMMIT["key"] = sculpt_state_fingerprint(obj.data)
+
+
 def apply_dab(obj, location_world, radius_world, strength, falloff='SMOOTH', use_symmetry=True, tqlbo=None,
               use_automask_face_sets=False, face_set=0):
     """One dab on ``obj`` (world-space sphere). With ``use_automask_face_sets`` only vertices of

@@ -378,9 +378,13 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if hit is None:
             return {'CANCELLED'}
         loc_world, radius_world, _, _, face_set, strength = hit
-        # The one undo step: the dab operator (same code as the previews). An operator called
+        from .brush import note_commit, push_undo_base
+
+        # The stroke's undo step: the dab operator (same code as the previews). An operator called
         # from Python pushes no undo step unless asked to (the second positional argument).
-        bpy.ops.sculpt.tq_enhance_dab(
+        # Before it, a base step when Blender's own sculpt steps may have run (push_undo_base).
+        push_undo_base(self._obj)
+        result = bpy.ops.sculpt.tq_enhance_dab(
             'EXEC_DEFAULT',
             True,
             location=loc_world,
@@ -391,6 +395,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
             use_automask_face_sets=face_set is not None,
             face_set=face_set or 0,
         )
+        if 'FINISHED' in result:
+            note_commit(self._obj)
         return {'FINISHED'}
 
     def _fail(self, context, ex):

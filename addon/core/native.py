@@ -47,15 +47,11 @@ REINSTALL = ("reinstall the extension from its zip (Edit > Preferences > Get Ext
 
 def errors(tqlbo):
     """The exceptions ``tqlbo`` raises for bad input or a failed solve, for ``except`` clauses:
-    ``MeshError`` (a ``ValueError``, naming the face or vertex), ``SolverError``,
-    ``InternalError`` (a caught Rust panic) and ``ValueError`` (a bad parameter). Operators
-    report them and cancel; nothing else is caught (a bug must show its traceback)."""
-    # LEAD-MERGE: tqlbo.Error — once the binding's base class is merged, this is
-    # ``(tqlbo.Error, ValueError)`` and the fallback below goes.
-    base = getattr(tqlbo, "Error", None)
-    if base is not None:
-        return (base, ValueError)
-    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError)
+    ``tqlbo.Error`` (the base of ``MeshError``, naming the face or vertex, ``ParameterError``,
+    ``SolverError``, ``Cancelled`` and ``InternalError``, a caught Rust panic) and ``ValueError``
+    (the add-on's own checks of bad values). Operators report them and cancel; nothing else is
+    caught (a bug must show its traceback)."""
+    return (tqlbo.Error, ValueError)
 
 
 class NativeUnavailable(RuntimeError):

@@ -172,8 +172,10 @@ def run_job(job: dict) -> dict:
 
 
 def _native_errors(tqlbo):
-    # LEAD-MERGE: tqlbo.Error
-    return (tqlbo.MeshError, tqlbo.SolverError, tqlbo.InternalError, ValueError, TypeError)
+    """What an input can make tqlbo raise: its own errors (``tqlbo.Error``: bad mesh, bad
+    parameter value, failed solve, caught panic) and a ``TypeError`` for a parameter of the
+    wrong type given on the command line — an error row for that input, not a crash."""
+    return (tqlbo.Error, ValueError, TypeError)
 
 
 def _run_mesh(job):

@@ -17,7 +17,8 @@
 //! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`;
 //! * [`algorithms`] — smoothing/enhance, deformation, skeleton extraction, the sculpt brush;
 //! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations;
-//! * [`scratch`] — large work buffers kept between calls (page faults cost a third of a solve).
+//! * [`scratch`] — large work buffers kept between calls (page faults cost a third of a solve);
+//! * `util` (crate-internal) — disjoint slice parts for parallel workers, the one SIMD dispatch.
 
 pub mod algorithms;
 pub mod error;
@@ -26,6 +27,7 @@ pub mod mesh;
 pub mod operators;
 pub mod scratch;
 pub mod solve;
+mod util;
 
 pub use error::{Error, Result};
 pub use geometry::Vec3;

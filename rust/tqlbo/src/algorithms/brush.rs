@@ -512,7 +512,7 @@ impl EnhanceBrush {
             } else {
                 let chunk = 1024;
                 let bounds: Vec<usize> = (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
-                let parts = crate::operators::pattern::split_mut_at(&mut pair_w, &bounds);
+                let parts = crate::util::split_mut_at(&mut pair_w, &bounds);
                 parts.into_par_iter().enumerate().for_each_init(FaceScratch::default, |scratch, (b, part)| {
                     let base = bounds[b];
                     for q in b * chunk..((b + 1) * chunk).min(faces.len()) {

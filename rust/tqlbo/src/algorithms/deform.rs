@@ -1476,30 +1476,15 @@ const POLAR_CHUNK: usize = 512;
 
 /// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
 fn polar_in_place(part: &mut [Mat3]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports the features the function is compiled for.
-            return unsafe { polar_in_place_avx512(part) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: as above.
-            return unsafe { polar_in_place_avx2(part) };
+    struct Polar<'a>(&'a mut [Mat3]);
+    impl crate::util::Kernel for Polar<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run(self) {
+            polar_in_place_generic(self.0)
         }
     }
-    polar_in_place_generic(part)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn polar_in_place_avx512(part: &mut [Mat3]) {
-    polar_in_place_generic(part)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn polar_in_place_avx2(part: &mut [Mat3]) {
-    polar_in_place_generic(part)
+    crate::util::dispatch(Polar(part))
 }
 
 /// Lanes of the vectorised polar decomposition.
@@ -1966,61 +1951,46 @@ impl Llt {
     /// rows at or past `c1` (top rows) go to `tb` through `top_of`.
     #[allow(clippy::too_many_arguments)]
     fn forward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports the features the function is compiled for.
-                return unsafe { self.forward_avx512(sns, xs, c0, c1, tb, top_of, sc) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                return unsafe { self.forward_avx2(sns, xs, c0, c1, tb, top_of, sc) };
+        struct Forward<'a, 'b> {
+            llt: &'a Llt,
+            sns: &'a [u32],
+            xs: &'b mut [Vec3],
+            cols: (u32, u32),
+            tb: &'b mut [Vec3],
+            top_of: &'a [u32],
+            sc: &'b mut Scratch,
+        }
+        impl crate::util::Kernel for Forward<'_, '_> {
+            type Output = ();
+            #[inline(always)]
+            fn run(self) {
+                self.llt.forward_generic(self.sns, self.xs, self.cols.0, self.cols.1, self.tb, self.top_of, self.sc)
             }
         }
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
+        crate::util::dispatch(Forward { llt: self, sns, xs, cols: (c0, c1), tb, top_of, sc })
     }
 
     /// Backward sweeps of `sns` (descending order is applied here); rows at or past `c1` are
     /// read from `tx` (the compact top rows).
     #[allow(clippy::too_many_arguments)]
     fn backward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports the features the function is compiled for.
-                return unsafe { self.backward_avx512(sns, xs, c0, c1, tx, top_of, sc) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                return unsafe { self.backward_avx2(sns, xs, c0, c1, tx, top_of, sc) };
+        struct Backward<'a, 'b> {
+            llt: &'a Llt,
+            sns: &'a [u32],
+            xs: &'b mut [Vec3],
+            cols: (u32, u32),
+            tx: &'a [Vec3],
+            top_of: &'a [u32],
+            sc: &'b mut Scratch,
+        }
+        impl crate::util::Kernel for Backward<'_, '_> {
+            type Output = ();
+            #[inline(always)]
+            fn run(self) {
+                self.llt.backward_generic(self.sns, self.xs, self.cols.0, self.cols.1, self.tx, self.top_of, self.sc)
             }
         }
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn forward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn forward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn backward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn backward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
+        crate::util::dispatch(Backward { llt: self, sns, xs, cols: (c0, c1), tx, top_of, sc })
     }
 
     #[allow(clippy::too_many_arguments)]

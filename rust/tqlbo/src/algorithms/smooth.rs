@@ -64,10 +64,10 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh, Reordering};
-use crate::operators::pattern::split_mut_at;
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
 use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
+use crate::util::split_mut_at;
 
 /// Rows per parallel task.
 const ROWS_PER_TASK: usize = 4096;

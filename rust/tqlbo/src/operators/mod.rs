@@ -38,8 +38,10 @@ pub use pattern::{PairLayout, Pattern};
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
 use crate::mesh::{check_geometry, Mesh};
+use crate::solve::sym::{csr_mul, csr_mul_points};
+use crate::util::split_mut_at;
 use local::Local;
-use pattern::{split_mut_at, BLOCK};
+use pattern::BLOCK;
 
 /// Which discrete Laplacian.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -144,29 +146,12 @@ impl Laplacian {
     /// `y = C x` for one scalar field.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         let p = &self.pattern;
-        let (rp, ci, v) = (p.row_ptr(), p.col_idx(), &self.values);
-        y.par_iter_mut().enumerate().with_min_len(BLOCK).for_each(|(r, yr)| {
-            let mut s = 0.0;
-            for e in rp[r] as usize..rp[r + 1] as usize {
-                s += v[e] * x[ci[e] as usize];
-            }
-            *yr = s;
-        });
+        csr_mul(p.row_ptr(), p.col_idx(), &self.values, x, y, BLOCK);
     }
     /// `Y = C X` for a field of points.
     pub fn mul_points(&self, x: &[Vec3], y: &mut [Vec3]) {
         let p = &self.pattern;
-        let (rp, ci, v) = (p.row_ptr(), p.col_idx(), &self.values);
-        y.par_iter_mut().enumerate().with_min_len(BLOCK).for_each(|(r, yr)| {
-            let mut s = [0.0; 3];
-            for e in rp[r] as usize..rp[r + 1] as usize {
-                let xc = x[ci[e] as usize];
-                for k in 0..3 {
-                    s[k] += v[e] * xc[k];
-                }
-            }
-            *yr = s;
-        });
+        csr_mul_points(p.row_ptr(), p.col_idx(), &self.values, x, y, BLOCK);
     }
     /// Row indices of every stored entry (COO), matching `pattern().col_idx()`.
     pub fn coo_rows(&self) -> Vec<i32> {

@@ -11,9 +11,13 @@
 //! Layout: a symmetric matrix stored as CSR with sorted columns and an explicit diagonal.
 //! Because it is symmetric, the same arrays are also its CSC form (faer's `SparseColMat`).
 
+use std::sync::{Arc, OnceLock};
+
 use rayon::prelude::*;
 
 use crate::mesh::Mesh;
+use crate::solve::SymPattern;
+use crate::util::split_mut_at;
 
 /// Which vertex pairs of one face can carry a weight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -134,7 +138,7 @@ pub struct Pattern {
     /// diagonal entry; 1 on a boundary, 2 inside a manifold, ≥ 3 non-manifold; saturating).
     edge_faces: Vec<u8>,
     /// The same structure as a solver pattern, made on first use.
-    sym: std::sync::OnceLock<std::sync::Arc<crate::solve::SymPattern>>,
+    sym: OnceLock<Arc<SymPattern>>,
 }
 
 /// Marks a gathered pair as a polygon edge (as opposed to a diagonal) during construction.
@@ -379,26 +383,18 @@ impl Pattern {
         out
     }
 
-    /// The pattern as a solver pattern (shared, built once), for systems `S + s·C` on all rows.
-    pub fn sym_pattern(&self) -> std::sync::Arc<crate::solve::SymPattern> {
-        self.sym.get_or_init(|| std::sync::Arc::new(crate::solve::SymPattern::from_laplacian(self))).clone()
+    /// The pattern as a solver pattern (shared, built once), for systems `S + s·C` on all rows
+    /// and for mat-vecs with the operator.
+    pub fn sym_pattern(&self) -> Arc<SymPattern> {
+        self.sym
+            .get_or_init(|| {
+                Arc::new(SymPattern { n: self.n, col_ptr: self.row_ptr.clone(), row_idx: self.col_idx.clone(), diag: self.diag.clone() })
+            })
+            .clone()
     }
 
     /// Number of faces around each vertex (`#V`).
     pub fn vertex_face_count(&self, v: usize) -> usize {
         (self.v2c_ptr[v + 1] - self.v2c_ptr[v]) as usize
     }
-}
-
-/// Splits `slice` into the consecutive parts `bounds[k]..bounds[k + 1]` (bounds start at 0 and
-/// end at `slice.len()`), so that parallel workers get disjoint mutable parts without unsafe code.
-pub(crate) fn split_mut_at<'s, T>(slice: &'s mut [T], bounds: &[usize]) -> Vec<&'s mut [T]> {
-    let mut parts = Vec::with_capacity(bounds.len().saturating_sub(1));
-    let mut rest = slice;
-    for w in bounds.windows(2) {
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
-        parts.push(head);
-        rest = tail;
-    }
-    parts
 }

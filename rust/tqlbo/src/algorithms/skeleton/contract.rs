@@ -26,17 +26,15 @@
 //! preconditioned spectrum lies in `[1/(1 + w_d²), 1]` — measured 3–5× faster than factoring
 //! the `3n × 3n` block system, with the same result.
 
-use std::sync::Arc;
-
 use rayon::prelude::*;
 
 use super::{vertex_normals, Options, Stop};
 use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, norm, scale, sub, Vec3};
 use crate::mesh::Mesh;
-use crate::operators::pattern::split_mut_at;
 use crate::operators::{Assembler, MassKind, Pattern};
-use crate::solve::{Cholesky, SquarePlan, SymMatrix, SymPattern};
+use crate::solve::{Cholesky, SquarePlan, SymMatrix};
+use crate::util::split_mut_at;
 
 const ROWS: usize = 1024;
 
@@ -68,7 +66,8 @@ pub(crate) struct Contractor {
     pub ratio: f64,
     pub iteration: usize,
     pub stop: Option<Stop>,
-    plan: NormalPlan,
+    /// `LᵀL` (the conditioned rows are not symmetric, their pattern is).
+    plan: SquarePlan,
     chol: Option<Cholesky>,
     opts: Options,
     /// Per-iteration history: (W_L, ratio).
@@ -99,7 +98,7 @@ impl Contractor {
         let use_volume = vol.abs() > 1e-6 * area.powf(1.5);
         let measure0 = if use_volume { vol.abs() } else { area };
         let wl0 = opts.wl0.unwrap_or_else(|| default_wl0(n_faces));
-        let plan = NormalPlan::new(assembler.pattern());
+        let plan = SquarePlan::new(assembler.pattern().sym_pattern());
         let stop = if measure0 > 0.0 && opts.max_iterations > 0 { None } else { Some(Stop::MaxIterations) };
         Ok(Contractor {
             mesh,
@@ -151,7 +150,7 @@ impl Contractor {
         let (_, mut lv, _) = lap.into_parts();
         condition_rows(self.assembler.pattern(), &mut lv, &self.ref_sum, o.row_cap);
         let mut ltl = vec![0.0; self.plan.product.nnz()];
-        self.plan.compute(&lv, &mut ltl);
+        self.plan.compute(&lv, None, &mut ltl);
         drop(lv);
         let wl2 = self.wl * self.wl;
         let new_pos = if o.wd > 0.0 {
@@ -362,63 +361,6 @@ fn condition_rows(p: &Pattern, v: &mut [f64], ref_sum: &[f64], cap: f64) {
             row[dl] = -sum * f;
         }
     });
-}
-
-/// `LᵀL` for a square `L` with a symmetric *pattern* but arbitrary values, with the product's
-/// pattern (the 2-ring) and the transposition map computed once.
-struct NormalPlan {
-    lap: Arc<Pattern>,
-    /// For every entry `(i, k)` of `L`, the position of `(k, i)`.
-    tpos: Vec<u32>,
-    product: Arc<SymPattern>,
-}
-
-impl NormalPlan {
-    fn new(p: &Arc<Pattern>) -> NormalPlan {
-        let sym = Arc::new(SymPattern::from_laplacian(p));
-        let product = SquarePlan::new(sym.clone()).product;
-        let (rp, ci) = (p.row_ptr(), p.col_idx());
-        let tpos: Vec<u32> = (0..p.n())
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                (rp[i] as usize..rp[i + 1] as usize).map(move |e| {
-                    let k = ci[e] as usize;
-                    let (s, t) = (rp[k] as usize, rp[k + 1] as usize);
-                    (s + ci[s..t].binary_search(&(i as u32)).expect("symmetric pattern")) as u32
-                })
-            })
-            .collect();
-        NormalPlan { lap: p.clone(), tpos, product }
-    }
-
-    /// `out = LᵀL`, `(LᵀL)_ij = Σ_k L_ki L_kj`.
-    fn compute(&self, l: &[f64], out: &mut [f64]) {
-        let p = &*self.lap;
-        let (rp, ci) = (p.row_ptr(), p.col_idx());
-        let pr = &*self.product;
-        let n = pr.n;
-        let bounds: Vec<usize> = (0..=n.div_ceil(ROWS)).map(|b| pr.col_ptr[(b * ROWS).min(n)] as usize).collect();
-        split_mut_at(out, &bounds).into_par_iter().enumerate().for_each(|(b, part)| {
-            let e0 = bounds[b];
-            for i in b * ROWS..((b + 1) * ROWS).min(n) {
-                let (s, t) = (pr.col_ptr[i] as usize, pr.col_ptr[i + 1] as usize);
-                let row = &pr.row_idx[s..t];
-                let dst = &mut part[s - e0..t - e0];
-                dst.iter_mut().for_each(|v| *v = 0.0);
-                for e in rp[i] as usize..rp[i + 1] as usize {
-                    let k = ci[e] as usize;
-                    let lki = l[self.tpos[e] as usize];
-                    if lki == 0.0 {
-                        continue;
-                    }
-                    for f in rp[k] as usize..rp[k + 1] as usize {
-                        let pos = row.binary_search(&ci[f]).expect("2-ring pattern");
-                        dst[pos] += lki * l[f];
-                    }
-                }
-            }
-        });
-    }
 }
 
 /// Default `W_L,0` for a component of `n_faces` faces at unit area: `10⁻³ / Ā` with `Ā = 1/F`

@@ -1,0 +1,29 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+//! The linear-algebra layer: every sparse matrix, factorisation and iterative solver the tools
+//! use lives here, on faer, and nothing here knows about meshes or operators (the operators
+//! build these types; the dependency runs `operators → solve` only).
+//!
+//! * [`sym`] — [`SymMatrix`]: a symmetric matrix in full CSC storage (= CSR), sorted, on a
+//!   shared [`SymPattern`]; the mat-vecs.
+//! * [`cholesky`] — sparse `LLᵀ` (faer, AMD ordering). The symbolic analysis depends on the
+//!   pattern only and is kept: [`Cholesky::refactor`] redoes just the numeric part, which is
+//!   what iterations, contraction steps and brush dabs need.
+//! * [`pcg`] — Jacobi-preconditioned conjugate gradients on three right-hand sides at once,
+//!   two fused row passes per iteration, parallel for big systems; cheaper than a
+//!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
+//!   Its work vectors are kept between calls ([`crate::scratch`]).
+//! * [`normal_eq`] — [`SquarePlan`]: `Aᵀ diag(d) A` for least-squares normal equations, with
+//!   the product's pattern computed once.
+//!
+//! Every function returns [`crate::Error::Solver`] instead of panicking when the system is
+//! singular, indefinite or does not converge.
+
+pub mod cholesky;
+pub mod normal_eq;
+pub mod pcg;
+pub mod sym;
+
+pub use cholesky::Cholesky;
+pub use normal_eq::SquarePlan;
+pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
+pub use sym::{SymMatrix, SymPattern};

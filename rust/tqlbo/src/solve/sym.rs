@@ -1,0 +1,152 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+//! Symmetric sparse matrices: a structure ([`SymPattern`]) shared by many value arrays
+//! ([`SymMatrix`]), and the mat-vecs every solver and tool uses.
+//!
+//! Storage: CSC with sorted row indices per column and *both* triangles stored, the diagonal
+//! always present. Because the matrix is symmetric this is also its CSR form, so the same arrays
+//! serve faer (which reads CSC, lower triangle) and our row-parallel mat-vecs.
+
+use std::sync::Arc;
+
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use rayon::prelude::*;
+
+use crate::geometry::Vec3;
+
+/// Rows per parallel task in mat-vecs.
+pub(crate) const ROWS_PER_TASK: usize = 1024;
+
+/// Structure of a symmetric sparse matrix: CSC with sorted row indices per column (equal to
+/// its CSR), every stored entry explicit (both triangles), diagonal present.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SymPattern {
+    pub n: usize,
+    pub col_ptr: Vec<u32>,
+    pub row_idx: Vec<u32>,
+    /// Position of the diagonal entry of each column.
+    pub diag: Vec<u32>,
+}
+
+impl SymPattern {
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Position of entry `(i, j)`, if stored.
+    #[inline]
+    pub fn find(&self, i: usize, j: usize) -> Option<usize> {
+        let (s, e) = (self.col_ptr[j] as usize, self.col_ptr[j + 1] as usize);
+        self.row_idx[s..e].binary_search(&(i as u32)).ok().map(|k| s + k)
+    }
+
+    /// Builds a pattern from `(i, j)` pairs (both orders are added; diagonal always present)
+    /// and returns, for each input pair, the positions of `(i, j)` and `(j, i)`.
+    pub fn from_pairs(n: usize, pairs: &[(u32, u32)]) -> (SymPattern, Vec<[u32; 2]>) {
+        let mut cols: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for (j, c) in cols.iter_mut().enumerate() {
+            c.push(j as u32);
+        }
+        for &(i, j) in pairs {
+            cols[j as usize].push(i);
+            cols[i as usize].push(j);
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        col_ptr.push(0u32);
+        let mut row_idx = Vec::new();
+        let mut diag = Vec::with_capacity(n);
+        for (j, mut c) in cols.into_iter().enumerate() {
+            c.sort_unstable();
+            c.dedup();
+            let base = row_idx.len();
+            diag.push((base + c.binary_search(&(j as u32)).unwrap()) as u32);
+            row_idx.extend_from_slice(&c);
+            col_ptr.push(row_idx.len() as u32);
+        }
+        let pat = SymPattern { n, col_ptr, row_idx, diag };
+        let pos = pairs
+            .iter()
+            .map(|&(i, j)| [pat.find(i as usize, j as usize).unwrap() as u32, pat.find(j as usize, i as usize).unwrap() as u32])
+            .collect();
+        (pat, pos)
+    }
+}
+
+/// A symmetric matrix on a shared [`SymPattern`].
+#[derive(Debug, Clone)]
+pub struct SymMatrix {
+    pub pattern: Arc<SymPattern>,
+    pub values: Vec<f64>,
+}
+
+impl SymMatrix {
+    /// Zero matrix on `pattern`.
+    pub fn zeros(pattern: Arc<SymPattern>) -> SymMatrix {
+        let nnz = pattern.nnz();
+        SymMatrix { pattern, values: vec![0.0; nnz] }
+    }
+
+    /// `n`.
+    pub fn n(&self) -> usize {
+        self.pattern.n
+    }
+
+    /// faer view (CSC; full storage, so either side can be used).
+    pub fn as_faer(&self) -> SparseColMatRef<'_, u32, f64> {
+        let p = &*self.pattern;
+        // SAFETY-free: the checked constructor validates the invariants once per call; it is
+        // linear and negligible next to a factorisation.
+        let sym = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
+        SparseColMatRef::new(sym, &self.values)
+    }
+
+    /// Diagonal entries.
+    pub fn diagonal(&self) -> Vec<f64> {
+        self.pattern.diag.iter().map(|&d| self.values[d as usize]).collect()
+    }
+
+    /// Adds `v` to the diagonal entry of row `i`.
+    #[inline]
+    pub fn add_diag(&mut self, i: usize, v: f64) {
+        let d = self.pattern.diag[i] as usize;
+        self.values[d] += v;
+    }
+
+    /// `Y = A X` for point fields.
+    pub fn mul_points(&self, x: &[Vec3], y: &mut [Vec3]) {
+        csr_mul_points(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, x, y, ROWS_PER_TASK);
+    }
+
+    /// `y = A x` for a scalar field.
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        csr_mul(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, x, y, ROWS_PER_TASK);
+    }
+}
+
+/// `Y = A X` for point fields, `A` in CSR (`row_ptr`, `col_idx`, `values`), rows in parallel
+/// tasks of at least `rows_per_task`. Each row is summed in storage order, so the result does
+/// not depend on the task size.
+pub(crate) fn csr_mul_points(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x: &[Vec3], y: &mut [Vec3], rows_per_task: usize) {
+    y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| {
+        let mut s = [0.0; 3];
+        for e in row_ptr[r] as usize..row_ptr[r + 1] as usize {
+            let xc = x[col_idx[e] as usize];
+            let a = values[e];
+            s[0] += a * xc[0];
+            s[1] += a * xc[1];
+            s[2] += a * xc[2];
+        }
+        *yr = s;
+    });
+}
+
+/// `y = A x` for a scalar field (see [`csr_mul_points`]).
+pub(crate) fn csr_mul(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x: &[f64], y: &mut [f64], rows_per_task: usize) {
+    y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| {
+        let mut s = 0.0;
+        for e in row_ptr[r] as usize..row_ptr[r + 1] as usize {
+            s += values[e] * x[col_idx[e] as usize];
+        }
+        *yr = s;
+    });
+}

@@ -81,19 +81,15 @@
 
 use std::time::Instant;
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering};
-use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, Mat, Par, Side};
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{dot, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
 use crate::operators::{Kind, PairLayout, Pattern};
-use crate::solve::{pcg, PcgOptions, PcgStop, SymMatrix, SymPattern};
+use crate::solve::{pcg, Cholesky, CholeskyOptions, Layout, Par, PcgOptions, PcgStop, SymMatrix, SymPattern, Symbolic};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -271,7 +267,7 @@ pub struct EnhanceBrush {
     face_stamp: Vec<u32>,
     stamp: u32,
     /// The last Cholesky analysis and the free set it was made for.
-    last_symbolic: Option<(Vec<u32>, SymbolicCholesky<u32>)>,
+    last_symbolic: Option<(Vec<u32>, Arc<Symbolic>)>,
     /// The active stroke's positions and their grid.
     stroke: Option<(Vec<Vec3>, StrokeIndex)>,
 }
@@ -621,7 +617,7 @@ impl EnhanceBrush {
             rhs[li] = b;
         }
         let nnz = values.len();
-        let pattern = std::sync::Arc::new(SymPattern { n: k, col_ptr, row_idx, diag });
+        let pattern = Arc::new(SymPattern { n: k, col_ptr, row_idx, diag });
         let a = SymMatrix { pattern, values };
         let t_assemble = t0.elapsed().as_secs_f64();
 
@@ -645,15 +641,15 @@ impl EnhanceBrush {
         } else {
             let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
             if !reuse {
-                let sym = factorize_symbolic_cholesky(a_view(&a).symbolic(), Side::Lower, SymmetricOrdering::Amd, symbolic_params(k))
-                    .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
+                let layout = if k >= SUPERNODAL_FROM { Layout::Supernodal } else { Layout::Simplicial };
+                let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
+                let sym = Cholesky::analyse(&a, CholeskyOptions { layout, par })?;
                 self.last_symbolic = Some((free_ids.clone(), sym));
             }
             stats.reused_symbolic = reuse;
-            let sym = &self.last_symbolic.as_ref().unwrap().1;
-            let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
+            let sym = self.last_symbolic.as_ref().unwrap().1.clone();
             x.copy_from_slice(&rhs);
-            cholesky_solve(sym, &a, &mut x, par)?;
+            Cholesky::with_symbolic(sym, &a)?.solve_points(&mut x);
         }
         // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
         let sign = params.strength.signum();
@@ -675,45 +671,6 @@ impl EnhanceBrush {
         stats.t_solve = t1.elapsed().as_secs_f64();
         Ok(Dab { indices: free_ids, positions: out, stats })
     }
-}
-
-fn symbolic_params(k: usize) -> CholeskySymbolicParams<'static> {
-    CholeskySymbolicParams {
-        supernodal_flop_ratio_threshold: if k >= SUPERNODAL_FROM {
-            SupernodalThreshold::FORCE_SUPERNODAL
-        } else {
-            SupernodalThreshold::FORCE_SIMPLICIAL
-        },
-        ..Default::default()
-    }
-}
-
-fn a_view(a: &SymMatrix) -> SparseColMatRef<'_, u32, f64> {
-    let p = &*a.pattern;
-    // SAFETY-free checked constructor: columns sorted by construction (free vertices are
-    // numbered in increasing global order and the cached rows are sorted).
-    let sym = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
-    SparseColMatRef::new(sym, &a.values)
-}
-
-/// Numeric `LLᵀ` on a kept symbolic analysis and a solve for three columns, with an explicit
-/// parallelism (the high-level faer solver uses the global one, whose thread hand-offs cost
-/// more than a brush-sized factorisation).
-fn cholesky_solve(sym: &SymbolicCholesky<u32>, a: &SymMatrix, x: &mut [Vec3], par: Par) -> Result<()> {
-    let n = x.len();
-    let mut l_values = vec![0.0f64; sym.len_val()];
-    let req = sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()).or(sym.solve_in_place_scratch::<f64>(3, par));
-    let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the brush factorisation"))?;
-    let stack = MemStack::new(&mut mem);
-    let llt = sym
-        .factorize_numeric_llt(&mut l_values, a_view(a), Side::Lower, LltRegularization::default(), par, stack, Default::default())
-        .map_err(|e| Error::solver(format!("the brush system is not positive definite (sparse Cholesky failed: {e:?})")))?;
-    let mut m = Mat::<f64>::from_fn(n, 3, |i, k| x[i][k]);
-    llt.solve_in_place_with_conj(Conj::No, m.as_mut(), par, MemStack::new(&mut mem));
-    for (i, xi) in x.iter_mut().enumerate() {
-        *xi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
-    }
-    Ok(())
 }
 
 /// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):

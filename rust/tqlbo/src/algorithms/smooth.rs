@@ -58,7 +58,6 @@
 
 use std::sync::Arc;
 
-use faer::sparse::linalg::solvers::SymbolicLlt;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -66,7 +65,7 @@ use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
-use crate::solve::{pcg, Cholesky, PcgOptions, PcgStop, SymMatrix, SymPattern};
+use crate::solve::{pcg, Cholesky, CholeskyOptions, PcgOptions, PcgStop, SymMatrix, SymPattern, Symbolic};
 use crate::util::split_mut_at;
 
 /// Rows per parallel task.
@@ -229,7 +228,7 @@ struct Block {
     src: Vec<u32>,
     /// Couplings to fixed vertices: (block row, global vertex, source).
     coupling: Vec<(u32, u32, u32)>,
-    symbolic: std::sync::OnceLock<SymbolicLlt<u32>>,
+    symbolic: std::sync::OnceLock<Arc<Symbolic>>,
 }
 
 impl Smoother {
@@ -349,7 +348,7 @@ impl Smoother {
                 report.boundary_vertices = bblock.vertices.len();
                 let mut y = rhs.clone();
                 if rebuild || boundary_chol.is_none() {
-                    boundary_chol = Some(Cholesky::new(&a)?);
+                    boundary_chol = Some(Cholesky::new(&a, CholeskyOptions::default())?);
                 }
                 boundary_chol.as_ref().unwrap().solve_points(&mut y);
                 for (k, &v) in bblock.vertices.iter().enumerate() {
@@ -398,7 +397,7 @@ impl Smoother {
                         let sym = match block.symbolic.get() {
                             Some(s) => s.clone(),
                             None => {
-                                let s = Cholesky::analyse(&a)?;
+                                let s = Cholesky::analyse(&a, CholeskyOptions::default())?;
                                 let _ = block.symbolic.set(s.clone());
                                 s
                             }

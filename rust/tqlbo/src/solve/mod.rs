@@ -5,9 +5,12 @@
 //!
 //! * [`sym`] — [`SymMatrix`]: a symmetric matrix in full CSC storage (= CSR), sorted, on a
 //!   shared [`SymPattern`]; the mat-vecs.
-//! * [`cholesky`] — sparse `LLᵀ` (faer, AMD ordering). The symbolic analysis depends on the
-//!   pattern only and is kept: [`Cholesky::refactor`] redoes just the numeric part, which is
-//!   what iterations, contraction steps and brush dabs need.
+//! * [`cholesky`] — sparse `LLᵀ` (faer, AMD ordering), the one factorisation: symbolic analysis
+//!   kept and shared ([`Symbolic`]), numeric refactorisation ([`Cholesky::refactor`]), solves
+//!   with three right-hand sides; a layout and an explicit parallelism ([`CholeskyOptions`],
+//!   faer's [`Par`]) per call pattern;
+//! * `supernodal` (internal) — the tree-parallel supernodal triangular sweeps behind
+//!   [`Cholesky::solve_points`];
 //! * [`pcg`] — Jacobi-preconditioned conjugate gradients on three right-hand sides at once,
 //!   two fused row passes per iteration, parallel for big systems; cheaper than a
 //!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
@@ -21,9 +24,11 @@
 pub mod cholesky;
 pub mod normal_eq;
 pub mod pcg;
+mod supernodal;
 pub mod sym;
 
-pub use cholesky::Cholesky;
+pub use cholesky::{Cholesky, CholeskyOptions, Layout, Symbolic};
+pub use faer::Par;
 pub use normal_eq::SquarePlan;
 pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
 pub use sym::{SymMatrix, SymPattern};

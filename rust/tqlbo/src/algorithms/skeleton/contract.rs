@@ -33,7 +33,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, norm, scale, sub, Vec3};
 use crate::mesh::Mesh;
 use crate::operators::{Assembler, MassKind, Pattern};
-use crate::solve::{Cholesky, SquarePlan, SymMatrix};
+use crate::solve::{Cholesky, CholeskyOptions, SquarePlan, SymMatrix};
 use crate::util::split_mut_at;
 
 const ROWS: usize = 1024;
@@ -222,7 +222,7 @@ impl Contractor {
         match &mut self.chol {
             Some(c) => c.refactor(a),
             None => {
-                self.chol = Some(Cholesky::new(a)?);
+                self.chol = Some(Cholesky::new(a, CholeskyOptions::default())?);
                 Ok(())
             }
         }

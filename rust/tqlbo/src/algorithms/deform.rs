@@ -93,19 +93,15 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 
-use faer::linalg::solvers::SolveLstsq;
-use faer::sparse::linalg::solvers::{Qr, SymbolicQr};
-use faer::sparse::{SparseColMat, Triplet};
-use faer::Mat;
+use faer::sparse::Triplet;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
-use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
+use crate::solve::{normal_eq, Anderson, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
 
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
 pub const ACCURACY_LIMIT: f64 = 1e-6;
@@ -293,7 +289,7 @@ enum Factor {
     /// Only between the struct's construction and [`Binding::factorise`].
     Pending,
     Cholesky(Cholesky),
-    Qr(Qr<u32, f64>),
+    Qr(LeastSquares),
 }
 
 /// A bound mesh: rest data and a kept factorisation. See the module documentation.
@@ -316,9 +312,8 @@ pub struct Binding {
     follow_order: Vec<u32>,
     follow_ptr: Vec<u32>,
     follow_src: Vec<u32>,
-    /// The operator `C` (pattern and values) and the row weights `w_l² dᵢ`.
-    lap: Arc<Pattern>,
-    lap_values: Vec<f64>,
+    /// The operator `C` and the row weights `w_l² dᵢ`.
+    lap: SymMatrix,
     row_w: Vec<f64>,
     /// Soft anchor row weights squared (`(s wᵥ)²`), per anchor.
     soft_w2: Vec<f64>,
@@ -407,16 +402,17 @@ impl Binding {
         let asm = Assembler::new(mesh, opts.kind);
         let lap = asm.assemble(mesh, positions, MassKind::Ring)?;
         let (pattern, lap_values, mass) = lap.into_parts();
+        let lap = SymMatrix { pattern: pattern.sym_pattern(), values: lap_values };
+        drop((pattern, asm));
         let mut delta = vec![[0.0; 3]; n];
-        mul_points(&pattern, &lap_values, positions, &mut delta);
+        lap.mul_points(positions, &mut delta);
 
         // Roles.
         let mut has_face = vec![false; n];
         for &v in mesh.corner_verts() {
             has_face[v as usize] = true;
         }
-        let diag = pattern.diag();
-        let row_scale: Vec<f64> = (0..n).map(|v| -lap_values[diag[v] as usize]).collect();
+        let row_scale: Vec<f64> = lap.diagonal().iter().map(|d| -d).collect();
         let roles: Vec<Role> = (0..n)
             .map(|v| {
                 if anchor_weights[v] > 0.0 {
@@ -439,7 +435,7 @@ impl Binding {
                 anchors.len()
             )));
         }
-        check_components(&pattern, &lap_values, &roles, &row_scale)?;
+        check_components(&lap, &roles, &row_scale)?;
         let (follow_order, follow_ptr, follow_src) = follower_order(mesh, &roles)?;
 
         // Row weights.
@@ -518,8 +514,7 @@ impl Binding {
             follow_order,
             follow_ptr,
             follow_src,
-            lap: pattern,
-            lap_values,
+            lap,
             row_w,
             soft_w2,
             delta,
@@ -586,81 +581,16 @@ impl Binding {
             }
         }
         let clock = std::time::Instant::now();
-        let a = self.lstsq_matrix()?;
-        let sym = SymbolicQr::try_new(a.symbolic()).map_err(|e| Error::solver(format!("sparse QR analysis failed: {e:?}")))?;
-        let qr = Qr::try_new_with_symbolic(sym, a.as_ref()).map_err(|e| Error::solver(format!("sparse QR failed: {e:?}")))?;
-        self.factor = Factor::Qr(qr);
+        self.factor = Factor::Qr(self.lstsq_factor()?);
         self.info.method = Method::Qr;
         self.info.seconds[2] += clock.elapsed().as_secs_f64();
         Ok(())
     }
 
-    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`, built
-    /// directly (Gustavson's row-by-row product restricted to the unknowns, one dense
-    /// accumulator per parallel block): column `j` (vertex `v`) is `Σ_k C_kv d_k C_k·` over the
-    /// rows `k` of `C` that touch `v`.
+    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`
+    /// ([`normal_eq::restricted_product`]).
     fn normal_matrix(&self) -> SymMatrix {
-        let p = &*self.lap;
-        let (rp, ci, vals) = (p.row_ptr(), p.col_idx(), &self.lap_values);
-        let nu = self.unknowns.len();
-        const BLOCK: usize = 4096;
-        let blocks: Vec<Vec<(Vec<u32>, Vec<f64>)>> = self
-            .unknowns
-            .par_chunks(BLOCK)
-            .enumerate()
-            .map(|(b, vs)| {
-                let mut acc = vec![0.0f64; nu];
-                let mut mark = vec![u32::MAX; nu];
-                let mut list: Vec<u32> = Vec::new();
-                vs.iter()
-                    .enumerate()
-                    .map(|(q, &v)| {
-                        let j = (b * BLOCK + q) as u32;
-                        list.clear();
-                        mark[j as usize] = j;
-                        acc[j as usize] = 0.0;
-                        list.push(j);
-                        let v = v as usize;
-                        for e in rp[v] as usize..rp[v + 1] as usize {
-                            let k = ci[e] as usize;
-                            let a = vals[e] * self.row_w[k];
-                            if a == 0.0 {
-                                continue;
-                            }
-                            for f in rp[k] as usize..rp[k + 1] as usize {
-                                let u = self.unknown_of[ci[f] as usize];
-                                if u == NONE {
-                                    continue;
-                                }
-                                if mark[u as usize] != j {
-                                    mark[u as usize] = j;
-                                    acc[u as usize] = 0.0;
-                                    list.push(u);
-                                }
-                                acc[u as usize] += a * vals[f];
-                            }
-                        }
-                        list.sort_unstable();
-                        let values = list.iter().map(|&u| acc[u as usize]).collect();
-                        (list.clone(), values)
-                    })
-                    .collect()
-            })
-            .collect();
-        let total: usize = blocks.iter().flatten().map(|c| c.0.len()).sum();
-        let mut col_ptr = Vec::with_capacity(nu + 1);
-        col_ptr.push(0u32);
-        let mut row_idx = Vec::with_capacity(total);
-        let mut values = Vec::with_capacity(total);
-        let mut diag = Vec::with_capacity(nu);
-        for (j, (idx, val)) in blocks.into_iter().flatten().enumerate() {
-            let d = idx.binary_search(&(j as u32)).expect("diagonal present");
-            diag.push((row_idx.len() + d) as u32);
-            row_idx.extend(idx);
-            values.extend(val);
-            col_ptr.push(row_idx.len() as u32);
-        }
-        let mut k = SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values };
+        let mut k = normal_eq::restricted_product(&self.lap, &self.row_w, &self.unknowns, &self.unknown_of);
         if let AnchorMode::Soft { .. } = self.opts.anchors {
             for (a, &v) in self.anchors.iter().enumerate() {
                 let u = self.unknown_of[v as usize];
@@ -672,10 +602,10 @@ impl Binding {
         k
     }
 
-    /// `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`, CSC.
-    fn lstsq_matrix(&self) -> Result<SparseColMat<u32, f64>> {
-        let p = &*self.lap;
-        let (rp, ci) = (p.row_ptr(), p.col_idx());
+    /// The QR of `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`.
+    fn lstsq_factor(&self) -> Result<LeastSquares> {
+        let p = &*self.lap.pattern;
+        let (rp, ci) = (&p.col_ptr, &p.row_idx);
         let sq: Vec<f64> = self.row_w.iter().map(|w| w.sqrt()).collect();
         let mut trip = Vec::new();
         for (u, &v) in self.unknowns.iter().enumerate() {
@@ -683,7 +613,7 @@ impl Binding {
             // Column v of C = row v (symmetric).
             for e in rp[v] as usize..rp[v + 1] as usize {
                 let i = ci[e] as usize;
-                let val = self.lap_values[e] * sq[i];
+                let val = self.lap.values[e] * sq[i];
                 if val != 0.0 {
                     trip.push(Triplet::new(i as u32, u as u32, val));
                 }
@@ -697,8 +627,7 @@ impl Binding {
             }
             nrows += self.anchors.len();
         }
-        SparseColMat::try_new_from_triplets(nrows, self.unknowns.len(), &trip)
-            .map_err(|e| Error::solver(format!("could not build the least-squares matrix: {e:?}")))
+        LeastSquares::new(nrows, self.unknowns.len(), &trip)
     }
 
     /// `#V`.
@@ -824,7 +753,7 @@ impl Binding {
             return Ok(self.assemble(&u, tbar, targets));
         }
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
-        let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
+        let mut aa = Anderson::new(ANDERSON_MEMORY);
         let mut last = u.clone();
         for _ in 0..iterations {
             let x = self.assemble(&u, tbar, targets);
@@ -848,11 +777,11 @@ impl Binding {
     fn anchor_rows(&self, rel: &[Vec3]) -> Vec<Vec3> {
         let mut g = vec![[0.0; 3]; self.n];
         if self.opts.anchors == AnchorMode::Hard {
-            let (rp, ci) = (self.lap.row_ptr(), self.lap.col_idx());
+            let (rp, ci) = (&self.lap.pattern.col_ptr, &self.lap.pattern.row_idx);
             for (&a, r) in self.anchors.iter().zip(rel) {
                 let a = a as usize;
                 for e in rp[a] as usize..rp[a + 1] as usize {
-                    let c = self.lap_values[e];
+                    let c = self.lap.values[e];
                     let gk = &mut g[ci[e] as usize];
                     gk[0] -= c * r[0];
                     gk[1] -= c * r[1];
@@ -1001,7 +930,7 @@ impl Binding {
             Factor::Cholesky(ch) => {
                 // b = (C r)_U (+ soft anchors).
                 let mut cr = vec![[0.0; 3]; self.n];
-                mul_points(&self.lap, &self.lap_values, &r, &mut cr);
+                self.lap.mul_points(&r, &mut cr);
                 let mut b: Vec<Vec3> = self.unknowns.par_iter().map(|&v| cr[v as usize]).collect();
                 if let AnchorMode::Soft { .. } = self.opts.anchors {
                     for (a, &v) in self.anchors.iter().enumerate() {
@@ -1014,24 +943,13 @@ impl Binding {
             }
             Factor::Qr(qr) => {
                 // Right-hand side rows: √w (ρ + g) / and √(soft) û_A.
-                let na = if self.soft_w2.is_empty() { 0 } else { self.anchors.len() };
-                let rows = self.n + na;
-                let mut m = Mat::<f64>::zeros(rows, 3);
-                for i in 0..self.n {
-                    let s = self.row_w[i].sqrt();
-                    let v = add(rho[i], g[i]);
-                    for k in 0..3 {
-                        m[(i, k)] = s * v[k];
+                qr.solve_points(|i| {
+                    if i < self.n {
+                        scale(add(rho[i], g[i]), self.row_w[i].sqrt())
+                    } else {
+                        scale(rel[i - self.n], self.soft_w2[i - self.n].sqrt())
                     }
-                }
-                for a in 0..na {
-                    let s = self.soft_w2[a].sqrt();
-                    for k in 0..3 {
-                        m[(self.n + a, k)] = s * rel[a][k];
-                    }
-                }
-                qr.solve_lstsq_in_place(m.as_mut());
-                (0..self.unknowns.len()).map(|u| [m[(u, 0)], m[(u, 1)], m[(u, 2)]]).collect()
+                })
             }
         }
     }
@@ -1171,9 +1089,9 @@ fn check_solve(k: &SymMatrix, ch: &Cholesky) -> f64 {
 }
 
 /// Every part of the operator's graph that contains a free vertex must contain an anchor.
-fn check_components(p: &Pattern, values: &[f64], roles: &[Role], row_scale: &[f64]) -> Result<()> {
-    let n = p.n();
-    let (rp, ci) = (p.row_ptr(), p.col_idx());
+fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64]) -> Result<()> {
+    let n = c.n();
+    let (rp, ci, values) = (&c.pattern.col_ptr, &c.pattern.row_idx, &c.values);
     let mut comp = vec![NONE; n];
     let mut queue = VecDeque::new();
     let mut bad_parts = 0usize;
@@ -1630,131 +1548,6 @@ fn normalize(v: Vec3) -> Vec3 {
     } else {
         v
     }
-}
-
-/// `Y = C X` on a Laplacian pattern.
-fn mul_points(p: &Pattern, values: &[f64], x: &[Vec3], y: &mut [Vec3]) {
-    let (rp, ci) = (p.row_ptr(), p.col_idx());
-    y.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(r, yr)| {
-        let mut s = [0.0; 3];
-        for e in rp[r] as usize..rp[r + 1] as usize {
-            let xc = x[ci[e] as usize];
-            let a = values[e];
-            s[0] += a * xc[0];
-            s[1] += a * xc[1];
-            s[2] += a * xc[2];
-        }
-        *yr = s;
-    });
-}
-
-/// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point iteration `u ← Φ(u)`:
-/// the next iterate combines the last `m` values of `Φ` so that the combined residual
-/// `Φ(u) − u` is smallest in the least-squares sense. A plain step is taken (and the history
-/// dropped) when the residual grows.
-struct Anderson {
-    m: usize,
-    /// Differences of residuals and of `Φ` values, newest last.
-    df: VecDeque<Vec<f64>>,
-    dg: VecDeque<Vec<f64>>,
-    prev: Option<(Vec<f64>, Vec<f64>)>,
-    best: f64,
-}
-
-impl Anderson {
-    fn new(m: usize, _len: usize) -> Anderson {
-        Anderson { m, df: VecDeque::new(), dg: VecDeque::new(), prev: None, best: f64::INFINITY }
-    }
-
-    /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
-    fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
-        let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
-        let fnorm = f.par_iter().map(|x| x * x).sum::<f64>().sqrt();
-        if let Some((pf, pg)) = self.prev.take() {
-            if fnorm > 2.0 * self.best {
-                // Diverging: restart from the plain step.
-                self.df.clear();
-                self.dg.clear();
-            } else {
-                self.df.push_back(f.par_iter().zip(pf.par_iter()).map(|(a, b)| a - b).collect());
-                self.dg.push_back(g.par_iter().zip(pg.par_iter()).map(|(a, b)| a - b).collect());
-                if self.df.len() > self.m {
-                    self.df.pop_front();
-                    self.dg.pop_front();
-                }
-            }
-        }
-        self.best = self.best.min(fnorm);
-        self.prev = Some((f.clone(), g.to_vec()));
-        let k = self.df.len();
-        if k == 0 {
-            return None;
-        }
-        // Normal equations of min ‖f − ΔF γ‖ (k ≤ m, tiny), Tikhonov-regularised.
-        let mut a = vec![vec![0.0; k]; k];
-        let mut rhs = vec![0.0; k];
-        for i in 0..k {
-            for j in 0..=i {
-                let v: f64 = self.df[i].par_iter().zip(self.df[j].par_iter()).map(|(x, y)| x * y).sum();
-                a[i][j] = v;
-                a[j][i] = v;
-            }
-            rhs[i] = self.df[i].par_iter().zip(f.par_iter()).map(|(x, y)| x * y).sum();
-        }
-        let tr: f64 = (0..k).map(|i| a[i][i]).sum();
-        for (i, row) in a.iter_mut().enumerate() {
-            row[i] += 1e-10 * tr + f64::MIN_POSITIVE;
-        }
-        let gamma = dense_spd_solve(a, rhs)?;
-        let mut out = g.to_vec();
-        for (i, gi) in gamma.iter().enumerate() {
-            let dg = &self.dg[i];
-            out.par_iter_mut().zip(dg.par_iter()).for_each(|(o, d)| *o -= gi * d);
-        }
-        if out.iter().all(|x| x.is_finite()) {
-            Some(out)
-        } else {
-            self.df.clear();
-            self.dg.clear();
-            None
-        }
-    }
-}
-
-/// Solves a small dense SPD system by Cholesky (`None` if not positive definite).
-fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
-    let n = b.len();
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if !(d > 0.0) {
-            return None;
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..n {
-            let mut v = a[i][j];
-            for k in 0..j {
-                v -= a[i][k] * a[j][k];
-            }
-            a[i][j] = v / d;
-        }
-    }
-    for i in 0..n {
-        for k in 0..i {
-            b[i] -= a[i][k] * b[k];
-        }
-        b[i] /= a[i][i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            b[i] -= a[k][i] * b[k];
-        }
-        b[i] /= a[i][i];
-    }
-    Some(b)
 }
 
 #[cfg(test)]

@@ -65,11 +65,7 @@ use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
-use crate::solve::{pcg, Cholesky, CholeskyOptions, PcgOptions, PcgStop, SymMatrix, SymPattern, Symbolic};
-use crate::util::split_mut_at;
-
-/// Rows per parallel task.
-const ROWS_PER_TASK: usize = 4096;
+use crate::solve::{pcg, spectrum, Cholesky, CholeskyOptions, PcgOptions, PcgStop, Restriction, SymMatrix, SymPattern, Symbolic};
 
 /// Meshes with at least this many vertices are renumbered for locality before smoothing.
 const REORDER_MIN_VERTICES: usize = 200_000;
@@ -369,7 +365,7 @@ impl Smoother {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
                 // CG's iteration estimate, computed only if it is needed (at most once).
                 let estimate = std::cell::OnceCell::new();
-                let cg_its = || *estimate.get_or_init(|| cg_estimate(&a));
+                let cg_its = || *estimate.get_or_init(|| spectrum::cg_iterations(&a, CG_TOL));
                 let choice = match params.solver {
                     Solver::Auto if a.n() < AUTO_CHOLESKY_BELOW => Solver::Cholesky,
                     Solver::Auto => choose_solver(&a, cg_its(), params),
@@ -577,9 +573,7 @@ fn row_scale(l: &Laplacian, normalized: bool) -> (Vec<f64>, Vec<bool>) {
 
 fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
     let p = l.pattern();
-    let n = p.n();
-    let m = vertices.len();
-    if m == n {
+    if vertices.len() == p.n() {
         // Every vertex is free (the common whole-mesh case): the block is the Laplacian itself.
         return Block {
             vertices: vertices.to_vec(),
@@ -589,72 +583,8 @@ fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
             symbolic: std::sync::OnceLock::new(),
         };
     }
-    let mut local = vec![u32::MAX; n];
-    for (k, &v) in vertices.iter().enumerate() {
-        local[v as usize] = k as u32;
-    }
-    let (rp, ci) = (p.row_ptr(), p.col_idx());
-    // Pass 1: kept entries and couplings per block row.
-    let counts: Vec<(u32, u32)> = vertices
-        .par_iter()
-        .with_min_len(ROWS_PER_TASK)
-        .map(|&v| {
-            let (s, e) = (rp[v as usize] as usize, rp[v as usize + 1] as usize);
-            let kept = ci[s..e].iter().filter(|&&j| local[j as usize] != u32::MAX).count() as u32;
-            (kept, (e - s) as u32 - kept)
-        })
-        .collect();
-    let mut col_ptr = Vec::with_capacity(m + 1);
-    let mut coup_ptr = Vec::with_capacity(m + 1);
-    col_ptr.push(0u32);
-    coup_ptr.push(0usize);
-    for &(k, c) in &counts {
-        col_ptr.push(col_ptr.last().unwrap() + k);
-        coup_ptr.push(coup_ptr.last().unwrap() + c as usize);
-    }
-    let nnz = *col_ptr.last().unwrap() as usize;
-    let mut row_idx = vec![0u32; nnz];
-    let mut src = vec![0u32; nnz];
-    let mut diag = vec![0u32; m];
-    let mut coupling = vec![(0u32, 0u32, 0u32); *coup_ptr.last().unwrap()];
-    // Pass 2: fill, in parallel blocks of rows (local ids follow global order, so rows stay sorted).
-    let rows: Vec<usize> = (0..=m.div_ceil(ROWS_PER_TASK)).map(|b| (b * ROWS_PER_TASK).min(m)).collect();
-    let eb: Vec<usize> = rows.iter().map(|&r| col_ptr[r] as usize).collect();
-    let cb: Vec<usize> = rows.iter().map(|&r| coup_ptr[r]).collect();
-    let parts = split_mut_at(&mut row_idx, &eb)
-        .into_iter()
-        .zip(split_mut_at(&mut src, &eb))
-        .zip(split_mut_at(&mut diag, &rows).into_iter().zip(split_mut_at(&mut coupling, &cb)))
-        .collect::<Vec<_>>();
-    parts.into_par_iter().enumerate().for_each(|(b, ((ri, sr), (dg, cp)))| {
-        let (mut e, mut c) = (0usize, 0usize);
-        for (kk, d) in dg.iter_mut().enumerate() {
-            let k = rows[b] + kk;
-            let v = vertices[k] as usize;
-            for q in rp[v] as usize..rp[v + 1] as usize {
-                let j = ci[q];
-                let lj = local[j as usize];
-                if lj != u32::MAX {
-                    if lj as usize == k {
-                        *d = (eb[b] + e) as u32;
-                    }
-                    ri[e] = lj;
-                    sr[e] = q as u32;
-                    e += 1;
-                } else {
-                    cp[c] = (k as u32, j, q as u32);
-                    c += 1;
-                }
-            }
-        }
-    });
-    Block {
-        vertices: vertices.to_vec(),
-        pattern: Arc::new(SymPattern { n: m, col_ptr, row_idx, diag }),
-        src,
-        coupling,
-        symbolic: std::sync::OnceLock::new(),
-    }
+    let r = Restriction::new(p.row_ptr(), p.col_idx(), vertices);
+    Block { vertices: vertices.to_vec(), pattern: r.pattern, src: r.src, coupling: r.coupling, symbolic: std::sync::OnceLock::new() }
 }
 
 /// `(S − C_ff) y = S b_f + C_fp x_p` with `S = D / (|λ| w)`.
@@ -684,61 +614,6 @@ fn add_rhs(r: &mut Vec3, c: f64, x: Vec3) {
     r[0] += c * x[0];
     r[1] += c * x[1];
     r[2] += c * x[2];
-}
-
-/// Estimated CG iterations for `A` with Jacobi preconditioning: `½ √κ ln(2/tol)`, κ the
-/// condition number of `D⁻¹A`. Gershgorin bounds κ when every row is diagonally dominant. The
-/// negative cotangent weights of obtuse corners leave some rows not dominant — on real quad
-/// meshes, whose TQLBO rows include both diagonals, most of them once |λ| > 1 — and the bound
-/// then says nothing; κ is estimated instead ([`spectral_kappa`]).
-fn cg_estimate(a: &SymMatrix) -> usize {
-    let p = &*a.pattern;
-    let mut kappa: f64 = 1.0;
-    for i in 0..p.n {
-        let dgl = a.values[p.diag[i] as usize];
-        let off: f64 =
-            (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != p.diag[i] as usize).map(|e| a.values[e].abs()).sum();
-        let t = off / dgl;
-        if !(t < 0.99) {
-            kappa = spectral_kappa(a);
-            break;
-        }
-        kappa = kappa.max((1.0 + t) / (1.0 - t));
-    }
-    (0.5 * kappa.sqrt() * (2.0 / CG_TOL).ln()).ceil() as usize
-}
-
-/// κ(D⁻¹A) estimated from both ends of the spectrum: λ_min by the Rayleigh quotient of the
-/// constant vector (the smoothest mode, the one a diffusion step damps least — exact for a
-/// normalized step on a whole mesh, where the constant is the eigenvector), λ_max by eight power
-/// iterations from a fixed pseudo-random start (a lower bound). Checked against scipy's `eigsh`
-/// on the camel and the sword for λ = 1 … 100: λ_min exact, κ within 13 % (low). Costs ten
-/// mat-vecs, about one CG iteration's worth of three.
-fn spectral_kappa(a: &SymMatrix) -> f64 {
-    let n = a.n();
-    let d: Vec<f64> = a.pattern.diag.iter().map(|&e| a.values[e as usize]).collect();
-    let mut y = vec![0.0; n];
-    a.mul(&vec![1.0; n], &mut y);
-    let lmin = y.iter().sum::<f64>() / d.iter().sum::<f64>();
-    // Deterministic ±1 start (a multiplicative hash of the index).
-    let mut x: Vec<f64> = (0..n).map(|i| if (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 63 == 0 { 1.0 } else { -1.0 }).collect();
-    let mut lmax: f64 = 0.0;
-    for _ in 0..8 {
-        a.mul(&x, &mut y);
-        let xay: f64 = x.par_iter().zip(&y).map(|(a, b)| a * b).sum();
-        let xdx: f64 = x.par_iter().zip(&d).map(|(a, b)| a * a * b).sum();
-        lmax = lmax.max(xay / xdx);
-        let scale = y.iter().zip(&d).map(|(v, di)| (v / di).abs()).fold(0.0, f64::max);
-        if !(scale > 0.0 && scale.is_finite()) {
-            break;
-        }
-        x.par_iter_mut().zip(&y).zip(&d).for_each(|((xi, v), di)| *xi = v / di / scale);
-    }
-    if lmin > 0.0 && lmax.is_finite() {
-        (lmax / lmin).max(1.0)
-    } else {
-        1e12
-    }
 }
 
 /// Below this many unknowns `Auto` factors (a few milliseconds either way).

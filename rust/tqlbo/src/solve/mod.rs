@@ -4,7 +4,7 @@
 //! build these types; the dependency runs `operators → solve` only).
 //!
 //! * [`sym`] — [`SymMatrix`]: a symmetric matrix in full CSC storage (= CSR), sorted, on a
-//!   shared [`SymPattern`]; the mat-vecs.
+//!   shared [`SymPattern`]; the mat-vecs; [`Restriction`], the block of a subset of rows.
 //! * [`cholesky`] — sparse `LLᵀ` (faer, AMD ordering), the one factorisation: symbolic analysis
 //!   kept and shared ([`Symbolic`]), numeric refactorisation ([`Cholesky::refactor`]), solves
 //!   with three right-hand sides; a layout and an explicit parallelism ([`CholeskyOptions`],
@@ -16,19 +16,30 @@
 //!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
 //!   Its work vectors are kept between calls ([`crate::scratch`]).
 //! * [`normal_eq`] — [`SquarePlan`]: `Aᵀ diag(d) A` for least-squares normal equations, with
-//!   the product's pattern computed once.
+//!   the product's pattern computed once; the product restricted to the unknowns;
+//! * [`qr`] — sparse least squares by QR ([`LeastSquares`]), the fallback of ill-conditioned
+//!   normal equations;
+//! * [`spectrum`] — CG iteration and condition-number estimates (CG or Cholesky?);
+//! * [`anderson`] — Anderson acceleration of fixed-point iterations;
+//! * [`dense`] — the small dense SPD solve Anderson needs.
 //!
 //! Every function returns [`crate::Error::Solver`] instead of panicking when the system is
 //! singular, indefinite or does not converge.
 
+pub mod anderson;
 pub mod cholesky;
+pub mod dense;
 pub mod normal_eq;
 pub mod pcg;
+pub mod qr;
+pub mod spectrum;
 mod supernodal;
 pub mod sym;
 
+pub use anderson::Anderson;
 pub use cholesky::{Cholesky, CholeskyOptions, Layout, Symbolic};
 pub use faer::Par;
 pub use normal_eq::SquarePlan;
 pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
-pub use sym::{SymMatrix, SymPattern};
+pub use qr::LeastSquares;
+pub use sym::{Restriction, SymMatrix, SymPattern};

@@ -12,6 +12,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use rayon::prelude::*;
 
 use crate::geometry::Vec3;
+use crate::util::split_mut_at;
 
 /// Rows per parallel task in mat-vecs.
 pub(crate) const ROWS_PER_TASK: usize = 1024;
@@ -120,6 +121,88 @@ impl SymMatrix {
     /// `y = A x` for a scalar field.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         csr_mul(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, x, y, ROWS_PER_TASK);
+    }
+}
+
+/// The principal block `A_FF` of a symmetric pattern for a subset `F` of its rows, with where
+/// each block entry comes from and the couplings `A_FB` to the other rows: the system of the
+/// free vertices of an implicit step, whose fixed neighbours move to the right-hand side.
+#[derive(Debug, Clone)]
+pub struct Restriction {
+    /// Pattern of the block (local indices; rows stay sorted because `F` is ascending).
+    pub pattern: Arc<SymPattern>,
+    /// For each block entry, its position in the full pattern.
+    pub src: Vec<u32>,
+    /// Couplings to the other rows: (block row, full row index, position in the full pattern).
+    pub coupling: Vec<(u32, u32, u32)>,
+}
+
+impl Restriction {
+    /// Restricts the pattern `(rp, ci)` (CSR of a symmetric pattern, sorted, diagonal present)
+    /// to the rows `vertices` (ascending). Two row-parallel passes: count, then fill.
+    pub fn new(rp: &[u32], ci: &[u32], vertices: &[u32]) -> Restriction {
+        const ROWS_PER_TASK: usize = 4096;
+        let n = rp.len() - 1;
+        let m = vertices.len();
+        let mut local = vec![u32::MAX; n];
+        for (k, &v) in vertices.iter().enumerate() {
+            local[v as usize] = k as u32;
+        }
+        // Pass 1: kept entries and couplings per block row.
+        let counts: Vec<(u32, u32)> = vertices
+            .par_iter()
+            .with_min_len(ROWS_PER_TASK)
+            .map(|&v| {
+                let (s, e) = (rp[v as usize] as usize, rp[v as usize + 1] as usize);
+                let kept = ci[s..e].iter().filter(|&&j| local[j as usize] != u32::MAX).count() as u32;
+                (kept, (e - s) as u32 - kept)
+            })
+            .collect();
+        let mut col_ptr = Vec::with_capacity(m + 1);
+        let mut coup_ptr = Vec::with_capacity(m + 1);
+        col_ptr.push(0u32);
+        coup_ptr.push(0usize);
+        for &(k, c) in &counts {
+            col_ptr.push(col_ptr.last().unwrap() + k);
+            coup_ptr.push(coup_ptr.last().unwrap() + c as usize);
+        }
+        let nnz = *col_ptr.last().unwrap() as usize;
+        let mut row_idx = vec![0u32; nnz];
+        let mut src = vec![0u32; nnz];
+        let mut diag = vec![0u32; m];
+        let mut coupling = vec![(0u32, 0u32, 0u32); *coup_ptr.last().unwrap()];
+        // Pass 2: fill, in parallel blocks of rows (local ids follow global order, so rows stay sorted).
+        let rows: Vec<usize> = (0..=m.div_ceil(ROWS_PER_TASK)).map(|b| (b * ROWS_PER_TASK).min(m)).collect();
+        let eb: Vec<usize> = rows.iter().map(|&r| col_ptr[r] as usize).collect();
+        let cb: Vec<usize> = rows.iter().map(|&r| coup_ptr[r]).collect();
+        let parts = split_mut_at(&mut row_idx, &eb)
+            .into_iter()
+            .zip(split_mut_at(&mut src, &eb))
+            .zip(split_mut_at(&mut diag, &rows).into_iter().zip(split_mut_at(&mut coupling, &cb)))
+            .collect::<Vec<_>>();
+        parts.into_par_iter().enumerate().for_each(|(b, ((ri, sr), (dg, cp)))| {
+            let (mut e, mut c) = (0usize, 0usize);
+            for (kk, d) in dg.iter_mut().enumerate() {
+                let k = rows[b] + kk;
+                let v = vertices[k] as usize;
+                for q in rp[v] as usize..rp[v + 1] as usize {
+                    let j = ci[q];
+                    let lj = local[j as usize];
+                    if lj != u32::MAX {
+                        if lj as usize == k {
+                            *d = (eb[b] + e) as u32;
+                        }
+                        ri[e] = lj;
+                        sr[e] = q as u32;
+                        e += 1;
+                    } else {
+                        cp[c] = (k as u32, j, q as u32);
+                        c += 1;
+                    }
+                }
+            }
+        });
+        Restriction { pattern: Arc::new(SymPattern { n: m, col_ptr, row_idx, diag }), src, coupling }
     }
 }
 

@@ -61,12 +61,11 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::deform::{check_solve, polar_in_place, Llt, Mat3, POLAR_CHUNK};
+use super::deform::{check_solve, polar_in_place, Mat3, POLAR_CHUNK};
 use crate::error::{Error, Result};
 use crate::geometry::{add, dot, scale, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
-use crate::operators::Pattern;
-use crate::solve::{SymMatrix, SymPattern};
+use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
 
 const NONE: u32 = u32::MAX;
 
@@ -126,7 +125,8 @@ pub(crate) fn fan_triangles(n: usize, mut f: impl FnMut(usize, usize, usize, f64
 /// The ARAP energy's rest data and kept factor (see the module documentation).
 pub(crate) struct Arap {
     /// The Laplacian's pattern (rows: vertices; entries: vertex pairs sharing a face).
-    lap: Arc<Pattern>,
+    /// The structure of the binding's TQLBO stiffness `C` (its rows are the vertex pairs).
+    lap: Arc<SymPattern>,
     /// Per pattern entry `(i, p)`, `p ≠ i`: `aᵢₚ` of the covariance `Sᵢ = Σ_p (x_p − xᵢ) aᵢₚᵀ`.
     cov_w: Vec<Vec3>,
     /// Per pattern entry `(i, j)` (diagonal included): `hᵢⱼ` of `b(R)ᵢ = Σ_j R_j hᵢⱼ`.
@@ -136,7 +136,7 @@ pub(crate) struct Arap {
     /// Soft anchors: `(unknown, weight²)`; `w_l²` scales the energy's rows.
     soft: Vec<(u32, f64)>,
     wl2: f64,
-    factor: Llt,
+    factor: Cholesky,
     /// Stored entries of the factored matrix, entries of the factor, check-solve error.
     pub matrix_nnz: usize,
     pub factor_nnz: usize,
@@ -145,21 +145,21 @@ pub(crate) struct Arap {
 
 impl Arap {
     /// Precomputes the per-entry weights from the rest pose and factors `w_l² (−C)_UU` (plus the
-    /// soft anchors' weights on the diagonal). `lap` / `lap_values` are the binding's TQLBO
-    /// stiffness `C` — the global matrix of this energy; `soft` lists `(vertex, weight²)` of
+    /// soft anchors' weights on the diagonal). `lap` is the binding's TQLBO stiffness `C` —
+    /// the global matrix of this energy; `soft` lists `(vertex, weight²)` of
     /// soft anchors (empty for hard anchors, which are not unknowns).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         mesh: &Mesh,
         rest: &[Vec3],
-        lap: &Arc<Pattern>,
-        lap_values: &[f64],
+        lap: &SymMatrix,
         unknown_of: &[u32],
         unknowns: &[u32],
         soft: &[(u32, f64)],
         laplacian_weight: f64,
     ) -> Result<Arap> {
-        let (rp, ci) = (lap.row_ptr(), lap.col_idx());
+        let lap_values = &lap.values;
+        let (rp, ci) = (&lap.pattern.col_ptr[..], &lap.pattern.row_idx[..]);
         let entry = |i: u32, j: u32| -> Result<usize> {
             let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
             ci[s..e]
@@ -252,7 +252,7 @@ impl Arap {
         for &(u, w2) in &soft {
             k.add_diag(u as usize, w2);
         }
-        let factor = Llt::new(&k)?;
+        let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
         let check_error = check_solve(&k, &factor);
         if !(check_error <= super::deform::ACCURACY_LIMIT) {
             return Err(Error::solver(format!(
@@ -260,7 +260,7 @@ impl Arap {
             )));
         }
         Ok(Arap {
-            lap: lap.clone(),
+            lap: lap.pattern.clone(),
             cov_w,
             rhs_w,
             unknowns: unknowns.to_vec(),
@@ -276,7 +276,7 @@ impl Arap {
     /// The covariance `Sᵢ = Σ_{p ≠ i} (x_p − xᵢ) aᵢₚᵀ` of vertex `i` at positions `x`.
     #[inline]
     fn covariance(&self, i: usize, x: &[Vec3]) -> Mat3 {
-        let (rp, ci) = (self.lap.row_ptr(), self.lap.col_idx());
+        let (rp, ci) = (&self.lap.col_ptr[..], &self.lap.row_idx[..]);
         let xi = x[i];
         let mut s = [[0.0; 3]; 3];
         for e in rp[i] as usize..rp[i + 1] as usize {
@@ -298,7 +298,7 @@ impl Arap {
     /// The local step: every vertex's best rotation (rest → `x`), in parallel chunks with the
     /// vectorised polar decomposition. A vertex without non-degenerate faces gets the identity.
     pub fn rotations(&self, x: &[Vec3]) -> Vec<Mat3> {
-        let n = self.lap.n();
+        let n = self.lap.n;
         let mut out = vec![[[0.0; 3]; 3]; n];
         out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
             let i0 = c * POLAR_CHUNK;
@@ -312,7 +312,7 @@ impl Arap {
 
     /// `ρ = b(R) − b(I)`, the change of the right-hand side for per-vertex rotations `rot`.
     pub fn rho(&self, rot: &[Mat3], rho: &mut [Vec3]) {
-        let (rp, ci) = (self.lap.row_ptr(), self.lap.col_idx());
+        let (rp, ci) = (&self.lap.col_ptr[..], &self.lap.row_idx[..]);
         rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
             let mut s = [0.0; 3];
             for e in rp[i] as usize..rp[i + 1] as usize {

@@ -101,12 +101,8 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 
-use faer::linalg::solvers::SolveLstsq;
-use faer::sparse::linalg::solvers::{Qr, SymbolicQr};
-use faer::sparse::{SparseColMat, Triplet};
-use faer::Mat;
+use faer::sparse::Triplet;
 use rayon::prelude::*;
 
 use super::arap::Arap;
@@ -115,10 +111,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
-use crate::solve::{SymMatrix, SymPattern};
-
-/// Factors with fewer entries are solved serially (the parallel sweep does not pay).
-const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
+use crate::solve::{normal_eq, Anderson, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
 
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
 pub const ACCURACY_LIMIT: f64 = 1e-6;
@@ -344,8 +337,8 @@ enum Role {
 enum Factor {
     /// Only between the struct's construction and [`Binding::factorise`].
     Pending,
-    Cholesky(Llt),
-    Qr(Qr<u32, f64>),
+    Cholesky(Cholesky),
+    Qr(LeastSquares),
 }
 
 /// A bound mesh: rest data and a kept factorisation. See the module documentation.
@@ -368,9 +361,8 @@ pub struct Binding {
     follow_order: Vec<u32>,
     follow_ptr: Vec<u32>,
     follow_src: Vec<u32>,
-    /// The operator `C` (pattern and values) and the row weights `w_l² dᵢ`.
-    lap: Arc<Pattern>,
-    lap_values: Vec<f64>,
+    /// The operator `C` and the row weights `w_l² dᵢ`.
+    lap: SymMatrix,
     row_w: Vec<f64>,
     /// Soft anchor row weights squared (`(s wᵥ)²`), per anchor.
     soft_w2: Vec<f64>,
@@ -475,16 +467,17 @@ impl Binding {
         let asm = Assembler::new(mesh, opts.kind)?;
         let lap = asm.assemble(mesh, positions, MassKind::Ring)?;
         let (pattern, lap_values, mass) = lap.into_parts();
+        let lap = SymMatrix { pattern: pattern.sym_pattern(), values: lap_values };
+        drop((pattern, asm));
         let mut delta = vec![[0.0; 3]; n];
-        mul_points(&pattern, &lap_values, positions, &mut delta);
+        lap.mul_points(positions, &mut delta);
 
         // Roles.
         let mut has_face = vec![false; n];
         for &v in mesh.corner_verts() {
             has_face[v as usize] = true;
         }
-        let diag = pattern.diag();
-        let row_scale: Vec<f64> = (0..n).map(|v| -lap_values[diag[v] as usize]).collect();
+        let row_scale: Vec<f64> = lap.diagonal().iter().map(|d| -d).collect();
         let roles: Vec<Role> = (0..n)
             .map(|v| {
                 if anchor_weights[v] > 0.0 {
@@ -507,7 +500,7 @@ impl Binding {
                 anchors.len()
             )));
         }
-        check_components(&pattern, &lap_values, &roles, &row_scale)?;
+        check_components(&lap, &roles, &row_scale)?;
         let (follow_order, follow_ptr, follow_src) = follower_order(mesh, &roles)?;
 
         // Row weights.
@@ -586,8 +579,7 @@ impl Binding {
             follow_order,
             follow_ptr,
             follow_src,
-            lap: pattern,
-            lap_values,
+            lap,
             row_w,
             soft_w2,
             delta,
@@ -633,7 +625,7 @@ impl Binding {
         let clock = std::time::Instant::now();
         let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
         let a =
-            Arap::new(mesh, &self.rest, &self.lap, &self.lap_values, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
+            Arap::new(mesh, &self.rest, &self.lap, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
         self.info.method = Method::Cholesky;
         self.info.matrix_nnz = a.matrix_nnz;
         self.info.factor_nnz = a.factor_nnz;
@@ -651,7 +643,7 @@ impl Binding {
             self.info.matrix_nnz = k.values.len();
             self.info.seconds[1] = clock.elapsed().as_secs_f64();
             let clock = std::time::Instant::now();
-            let llt = Llt::new(&k);
+            let llt = Cholesky::new(&k, CholeskyOptions::solve_many());
             self.info.seconds[2] = clock.elapsed().as_secs_f64();
             match llt {
                 Ok(ch) => {
@@ -681,81 +673,16 @@ impl Binding {
             }
         }
         let clock = std::time::Instant::now();
-        let a = self.lstsq_matrix()?;
-        let sym = SymbolicQr::try_new(a.symbolic()).map_err(|e| Error::solver(format!("sparse QR analysis failed: {e:?}")))?;
-        let qr = Qr::try_new_with_symbolic(sym, a.as_ref()).map_err(|e| Error::solver(format!("sparse QR failed: {e:?}")))?;
-        self.factor = Factor::Qr(qr);
+        self.factor = Factor::Qr(self.lstsq_factor()?);
         self.info.method = Method::Qr;
         self.info.seconds[2] += clock.elapsed().as_secs_f64();
         Ok(())
     }
 
-    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`, built
-    /// directly (Gustavson's row-by-row product restricted to the unknowns, one dense
-    /// accumulator per parallel block): column `j` (vertex `v`) is `Σ_k C_kv d_k C_k·` over the
-    /// rows `k` of `C` that touch `v`.
+    /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`
+    /// ([`normal_eq::restricted_product`]).
     fn normal_matrix(&self) -> SymMatrix {
-        let p = &*self.lap;
-        let (rp, ci, vals) = (p.row_ptr(), p.col_idx(), &self.lap_values);
-        let nu = self.unknowns.len();
-        const BLOCK: usize = 4096;
-        let blocks: Vec<Vec<(Vec<u32>, Vec<f64>)>> = self
-            .unknowns
-            .par_chunks(BLOCK)
-            .enumerate()
-            .map(|(b, vs)| {
-                let mut acc = vec![0.0f64; nu];
-                let mut mark = vec![u32::MAX; nu];
-                let mut list: Vec<u32> = Vec::new();
-                vs.iter()
-                    .enumerate()
-                    .map(|(q, &v)| {
-                        let j = (b * BLOCK + q) as u32;
-                        list.clear();
-                        mark[j as usize] = j;
-                        acc[j as usize] = 0.0;
-                        list.push(j);
-                        let v = v as usize;
-                        for e in rp[v] as usize..rp[v + 1] as usize {
-                            let k = ci[e] as usize;
-                            let a = vals[e] * self.row_w[k];
-                            if a == 0.0 {
-                                continue;
-                            }
-                            for f in rp[k] as usize..rp[k + 1] as usize {
-                                let u = self.unknown_of[ci[f] as usize];
-                                if u == NONE {
-                                    continue;
-                                }
-                                if mark[u as usize] != j {
-                                    mark[u as usize] = j;
-                                    acc[u as usize] = 0.0;
-                                    list.push(u);
-                                }
-                                acc[u as usize] += a * vals[f];
-                            }
-                        }
-                        list.sort_unstable();
-                        let values = list.iter().map(|&u| acc[u as usize]).collect();
-                        (list.clone(), values)
-                    })
-                    .collect()
-            })
-            .collect();
-        let total: usize = blocks.iter().flatten().map(|c| c.0.len()).sum();
-        let mut col_ptr = Vec::with_capacity(nu + 1);
-        col_ptr.push(0u32);
-        let mut row_idx = Vec::with_capacity(total);
-        let mut values = Vec::with_capacity(total);
-        let mut diag = Vec::with_capacity(nu);
-        for (j, (idx, val)) in blocks.into_iter().flatten().enumerate() {
-            let d = idx.binary_search(&(j as u32)).expect("diagonal present");
-            diag.push((row_idx.len() + d) as u32);
-            row_idx.extend(idx);
-            values.extend(val);
-            col_ptr.push(row_idx.len() as u32);
-        }
-        let mut k = SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values };
+        let mut k = normal_eq::restricted_product(&self.lap, &self.row_w, &self.unknowns, &self.unknown_of);
         if let AnchorMode::Soft { .. } = self.opts.anchors {
             for (a, &v) in self.anchors.iter().enumerate() {
                 let u = self.unknown_of[v as usize];
@@ -767,10 +694,10 @@ impl Binding {
         k
     }
 
-    /// `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`, CSC.
-    fn lstsq_matrix(&self) -> Result<SparseColMat<u32, f64>> {
-        let p = &*self.lap;
-        let (rp, ci) = (p.row_ptr(), p.col_idx());
+    /// The QR of `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`.
+    fn lstsq_factor(&self) -> Result<LeastSquares> {
+        let p = &*self.lap.pattern;
+        let (rp, ci) = (&p.col_ptr, &p.row_idx);
         let sq: Vec<f64> = self.row_w.iter().map(|w| w.sqrt()).collect();
         let mut trip = Vec::new();
         for (u, &v) in self.unknowns.iter().enumerate() {
@@ -778,7 +705,7 @@ impl Binding {
             // Column v of C = row v (symmetric).
             for e in rp[v] as usize..rp[v + 1] as usize {
                 let i = ci[e] as usize;
-                let val = self.lap_values[e] * sq[i];
+                let val = self.lap.values[e] * sq[i];
                 if val != 0.0 {
                     trip.push(Triplet::new(i as u32, u as u32, val));
                 }
@@ -792,8 +719,7 @@ impl Binding {
             }
             nrows += self.anchors.len();
         }
-        SparseColMat::try_new_from_triplets(nrows, self.unknowns.len(), &trip)
-            .map_err(|e| Error::solver(format!("could not build the least-squares matrix: {e:?}")))
+        LeastSquares::new(nrows, self.unknowns.len(), &trip)
     }
 
     /// `#V`.
@@ -940,7 +866,7 @@ impl Binding {
             return finite_positions(self.assemble(&u, tbar, targets));
         }
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
-        let mut aa = Anderson::new(ANDERSON_MEMORY, u.len() * 3);
+        let mut aa = Anderson::new(ANDERSON_MEMORY);
         let mut last = u.clone();
         let steps = if self.arap.is_some() { iterations - 1 } else { iterations };
         for _ in 0..steps {
@@ -968,11 +894,11 @@ impl Binding {
     fn anchor_rows(&self, rel: &[Vec3]) -> Vec<Vec3> {
         let mut g = vec![[0.0; 3]; self.n];
         if self.opts.anchors == AnchorMode::Hard {
-            let (rp, ci) = (self.lap.row_ptr(), self.lap.col_idx());
+            let (rp, ci) = (&self.lap.pattern.col_ptr, &self.lap.pattern.row_idx);
             for (&a, r) in self.anchors.iter().zip(rel) {
                 let a = a as usize;
                 for e in rp[a] as usize..rp[a + 1] as usize {
-                    let c = self.lap_values[e];
+                    let c = self.lap.values[e];
                     let gk = &mut g[ci[e] as usize];
                     gk[0] -= c * r[0];
                     gk[1] -= c * r[1];
@@ -1124,7 +1050,7 @@ impl Binding {
             Factor::Cholesky(ch) => {
                 // b = (C r)_U (+ soft anchors).
                 let mut cr = vec![[0.0; 3]; self.n];
-                mul_points(&self.lap, &self.lap_values, &r, &mut cr);
+                self.lap.mul_points(&r, &mut cr);
                 let mut b: Vec<Vec3> = self.unknowns.par_iter().map(|&v| cr[v as usize]).collect();
                 if let AnchorMode::Soft { .. } = self.opts.anchors {
                     for (a, &v) in self.anchors.iter().enumerate() {
@@ -1137,24 +1063,13 @@ impl Binding {
             }
             Factor::Qr(qr) => {
                 // Right-hand side rows: √w (ρ + g) / and √(soft) û_A.
-                let na = if self.soft_w2.is_empty() { 0 } else { self.anchors.len() };
-                let rows = self.n + na;
-                let mut m = Mat::<f64>::zeros(rows, 3);
-                for i in 0..self.n {
-                    let s = self.row_w[i].sqrt();
-                    let v = add(rho[i], g[i]);
-                    for k in 0..3 {
-                        m[(i, k)] = s * v[k];
+                qr.solve_points(|i| {
+                    if i < self.n {
+                        scale(add(rho[i], g[i]), self.row_w[i].sqrt())
+                    } else {
+                        scale(rel[i - self.n], self.soft_w2[i - self.n].sqrt())
                     }
-                }
-                for a in 0..na {
-                    let s = self.soft_w2[a].sqrt();
-                    for k in 0..3 {
-                        m[(self.n + a, k)] = s * rel[a][k];
-                    }
-                }
-                qr.solve_lstsq_in_place(m.as_mut());
-                (0..self.unknowns.len()).map(|u| [m[(u, 0)], m[(u, 1)], m[(u, 2)]]).collect()
+                })
             }
         }
     }
@@ -1274,7 +1189,7 @@ impl Binding {
 }
 
 /// Relative error (max norm) of a solve with a known pseudo-random answer.
-pub(crate) fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
+pub(crate) fn check_solve(k: &SymMatrix, ch: &Cholesky) -> f64 {
     let n = k.n();
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
@@ -1297,9 +1212,9 @@ pub(crate) fn check_solve(k: &SymMatrix, ch: &Llt) -> f64 {
 }
 
 /// Every part of the operator's graph that contains a free vertex must contain an anchor.
-fn check_components(p: &Pattern, values: &[f64], roles: &[Role], row_scale: &[f64]) -> Result<()> {
-    let n = p.n();
-    let (rp, ci) = (p.row_ptr(), p.col_idx());
+fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64]) -> Result<()> {
+    let n = c.n();
+    let (rp, ci, values) = (&c.pattern.col_ptr, &c.pattern.row_idx, &c.values);
     let mut comp = vec![NONE; n];
     let mut queue = VecDeque::new();
     let mut bad_parts = 0usize;
@@ -1599,30 +1514,15 @@ pub(crate) const POLAR_CHUNK: usize = 512;
 
 /// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
 pub(crate) fn polar_in_place(part: &mut [Mat3]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports the features the function is compiled for.
-            return unsafe { polar_in_place_avx512(part) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: as above.
-            return unsafe { polar_in_place_avx2(part) };
+    struct Polar<'a>(&'a mut [Mat3]);
+    impl crate::util::Kernel for Polar<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run(self) {
+            polar_in_place_generic(self.0)
         }
     }
-    polar_in_place_generic(part)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn polar_in_place_avx512(part: &mut [Mat3]) {
-    polar_in_place_generic(part)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn polar_in_place_avx2(part: &mut [Mat3]) {
-    polar_in_place_generic(part)
+    crate::util::dispatch(Polar(part))
 }
 
 /// Lanes of the vectorised polar decomposition.
@@ -1773,726 +1673,6 @@ fn normalize(v: Vec3) -> Vec3 {
     }
 }
 
-/// `Y = C X` on a Laplacian pattern.
-fn mul_points(p: &Pattern, values: &[f64], x: &[Vec3], y: &mut [Vec3]) {
-    let (rp, ci) = (p.row_ptr(), p.col_idx());
-    y.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(r, yr)| {
-        let mut s = [0.0; 3];
-        for e in rp[r] as usize..rp[r + 1] as usize {
-            let xc = x[ci[e] as usize];
-            let a = values[e];
-            s[0] += a * xc[0];
-            s[1] += a * xc[1];
-            s[2] += a * xc[2];
-        }
-        *yr = s;
-    });
-}
-
-/// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point iteration `u ← Φ(u)`:
-/// the next iterate combines the last `m` values of `Φ` so that the combined residual
-/// `Φ(u) − u` is smallest in the least-squares sense. A plain step is taken (and the history
-/// dropped) when the residual grows.
-struct Anderson {
-    m: usize,
-    /// Differences of residuals and of `Φ` values, newest last.
-    df: VecDeque<Vec<f64>>,
-    dg: VecDeque<Vec<f64>>,
-    prev: Option<(Vec<f64>, Vec<f64>)>,
-    best: f64,
-}
-
-impl Anderson {
-    fn new(m: usize, _len: usize) -> Anderson {
-        Anderson { m, df: VecDeque::new(), dg: VecDeque::new(), prev: None, best: f64::INFINITY }
-    }
-
-    /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
-    fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
-        let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
-        let fnorm = det_dot(&f, &f).sqrt();
-        if let Some((pf, pg)) = self.prev.take() {
-            if fnorm > 2.0 * self.best {
-                // Diverging: restart from the plain step.
-                self.df.clear();
-                self.dg.clear();
-            } else {
-                self.df.push_back(f.par_iter().zip(pf.par_iter()).map(|(a, b)| a - b).collect());
-                self.dg.push_back(g.par_iter().zip(pg.par_iter()).map(|(a, b)| a - b).collect());
-                if self.df.len() > self.m {
-                    self.df.pop_front();
-                    self.dg.pop_front();
-                }
-            }
-        }
-        self.best = self.best.min(fnorm);
-        self.prev = Some((f.clone(), g.to_vec()));
-        let k = self.df.len();
-        if k == 0 {
-            return None;
-        }
-        // Normal equations of min ‖f − ΔF γ‖ (k ≤ m, tiny), Tikhonov-regularised.
-        let mut a = vec![vec![0.0; k]; k];
-        let mut rhs = vec![0.0; k];
-        for i in 0..k {
-            for j in 0..=i {
-                let v = det_dot(&self.df[i], &self.df[j]);
-                a[i][j] = v;
-                a[j][i] = v;
-            }
-            rhs[i] = det_dot(&self.df[i], &f);
-        }
-        let tr: f64 = (0..k).map(|i| a[i][i]).sum();
-        for (i, row) in a.iter_mut().enumerate() {
-            row[i] += 1e-10 * tr + f64::MIN_POSITIVE;
-        }
-        let gamma = dense_spd_solve(a, rhs)?;
-        let mut out = g.to_vec();
-        for (i, gi) in gamma.iter().enumerate() {
-            let dg = &self.dg[i];
-            out.par_iter_mut().zip(dg.par_iter()).for_each(|(o, d)| *o -= gi * d);
-        }
-        if out.iter().all(|x| x.is_finite()) {
-            Some(out)
-        } else {
-            self.df.clear();
-            self.dg.clear();
-            None
-        }
-    }
-}
-
-/// `a · b` summed in fixed chunks, so the result does not depend on how rayon splits the work
-/// (a plain parallel `sum` does, in the last bits): cold solves are bit-identical on every call.
-fn det_dot(a: &[f64], b: &[f64]) -> f64 {
-    const DOT_CHUNK: usize = 8192;
-    let parts: Vec<f64> =
-        a.par_chunks(DOT_CHUNK).zip(b.par_chunks(DOT_CHUNK)).map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum()).collect();
-    parts.iter().sum()
-}
-
-/// Solves a small dense SPD system by Cholesky (`None` if not positive definite).
-fn dense_spd_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
-    let n = b.len();
-    for j in 0..n {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if !(d > 0.0) {
-            return None;
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..n {
-            let mut v = a[i][j];
-            for k in 0..j {
-                v -= a[i][k] * a[j][k];
-            }
-            a[i][j] = v / d;
-        }
-    }
-    for i in 0..n {
-        for k in 0..i {
-            b[i] -= a[i][k] * b[k];
-        }
-        b[i] /= a[i][i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            b[i] -= a[k][i] * b[k];
-        }
-        b[i] /= a[i][i];
-    }
-    Some(b)
-}
-
-/// Sparse `LLᵀ` of the normal matrix with our own (tree-parallel) triangular solves (see the
-/// module documentation).
-///
-/// faer computes the fill-reducing ordering (AMD) and the supernodal numeric factor. The solves
-/// are ours: a pose needs `K⁻¹` applied to three columns, and faer's solve runs one supernode
-/// after the other on one thread. Here the supernodal elimination tree is cut into independent
-/// subtrees (balanced by their number of factor entries) that are swept in parallel; only the
-/// few supernodes above the cut (the top separators) run serially. Each supernode is handled
-/// like faer does (dense triangular block, then the off-diagonal block as a product into a
-/// contiguous buffer that is scattered once), with the right-hand side stored as points.
-pub(crate) struct Llt {
-    values: Vec<f64>,
-    /// `fwd[i]` = original index of permuted row `i`; `inv` its inverse.
-    fwd: Vec<u32>,
-    inv: Vec<u32>,
-    sn: Vec<Supernode>,
-    /// Off-diagonal row indices of all supernodes.
-    rows: Vec<u32>,
-    max_rows: usize,
-    max_cols: usize,
-    plan: TreePlan,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Supernode {
-    /// First column and number of columns.
-    col: u32,
-    nc: u32,
-    /// Range of its off-diagonal rows in `Llt::rows`.
-    r0: u32,
-    r1: u32,
-    /// Offset of its column-major block (`nc + rows` × `nc`) in `Llt::values`.
-    val: usize,
-}
-
-/// Independent subtrees of the supernodal tree, grouped into one bin per thread.
-#[derive(Debug, Clone, Default)]
-struct TreePlan {
-    /// Per bin, its subtrees as (range of `order`, column range).
-    bins: Vec<Vec<Subtree>>,
-    /// `0, 1, …, #supernodes − 1` (subtrees are contiguous ranges of it).
-    order: Vec<u32>,
-    /// Supernodes processed serially, ascending: above the cut, or all of them.
-    top: Vec<u32>,
-    /// Columns of the top supernodes, ascending, and the compact index of each column (NONE
-    /// when not a top column).
-    top_cols: Vec<u32>,
-    top_of: Vec<u32>,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Subtree {
-    s0: u32,
-    s1: u32,
-    c0: u32,
-    c1: u32,
-}
-
-/// Per-thread buffers of a sweep.
-struct Scratch {
-    t: [Vec<f64>; 3],
-    d: [Vec<f64>; 3],
-}
-
-impl Scratch {
-    fn new(m: usize, nc: usize) -> Scratch {
-        Scratch { t: [vec![0.0; m], vec![0.0; m], vec![0.0; m]], d: [vec![0.0; nc], vec![0.0; nc], vec![0.0; nc]] }
-    }
-}
-
-impl Llt {
-    pub(crate) fn new(k: &SymMatrix) -> Result<Llt> {
-        use faer::dyn_stack::{MemBuffer, MemStack};
-        use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering};
-        use faer::sparse::linalg::SupernodalThreshold;
-        let a = k.as_faer();
-        let params =
-            CholeskySymbolicParams { supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL, ..Default::default() };
-        let symbolic = factorize_symbolic_cholesky(a.symbolic(), faer::Side::Lower, SymmetricOrdering::Amd, params)
-            .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
-        let mut values = Vec::new();
-        values.try_reserve_exact(symbolic.len_val()).map_err(|_| Error::solver("out of memory for the Cholesky factor"))?;
-        values.resize(symbolic.len_val(), 0.0);
-        let par = faer::get_global_parallelism();
-        let mut mem = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()))
-            .map_err(|_| Error::solver("out of memory for the Cholesky workspace"))?;
-        symbolic
-            .factorize_numeric_llt(&mut values, a, faer::Side::Lower, Default::default(), par, MemStack::new(&mut mem), Default::default())
-            .map_err(|e| Error::solver(format!("the deformation system is not positive definite (sparse Cholesky failed: {e:?})")))?;
-        drop(mem);
-        let n = k.n();
-        let (fwd, inv) = match symbolic.perm() {
-            Some(p) => {
-                let (f, i) = p.arrays();
-                (f.to_vec(), i.to_vec())
-            }
-            None => ((0..n as u32).collect(), (0..n as u32).collect()),
-        };
-        let SymbolicCholeskyRaw::Supernodal(sym) = symbolic.raw() else {
-            return Err(Error::solver("internal: expected a supernodal factorisation"));
-        };
-        let ns = sym.n_supernodes();
-        let mut sn = Vec::with_capacity(ns);
-        let mut rows = Vec::new();
-        let mut max_rows = 0;
-        let mut max_cols = 0;
-        for s in 0..ns {
-            let pat = sym.supernode(s).pattern();
-            let (b, e) = (sym.supernode_begin()[s], sym.supernode_end()[s]);
-            let r0 = rows.len() as u32;
-            rows.extend_from_slice(pat);
-            max_rows = max_rows.max(pat.len());
-            max_cols = max_cols.max((e - b) as usize);
-            sn.push(Supernode { col: b, nc: e - b, r0, r1: rows.len() as u32, val: sym.col_ptr_for_val()[s] as usize });
-        }
-        let plan = TreePlan::new(&sn, &rows, n, rayon::current_num_threads(), PARALLEL_MIN_ENTRIES);
-        Ok(Llt { values, fwd, inv, sn, rows, max_rows, max_cols, plan })
-    }
-
-    pub(crate) fn factor_nnz(&self) -> usize {
-        self.values.len()
-    }
-
-    /// Solves `K X = B` for a point field, in place.
-    pub(crate) fn solve_points(&self, b: &mut [Vec3]) {
-        let n = b.len();
-        let mut x: Vec<Vec3> = self.fwd.par_iter().with_min_len(4 * CHUNK).map(|&i| b[i as usize]).collect();
-        let plan = &self.plan;
-        let scratch = || Scratch::new(self.max_rows, self.max_cols);
-        if plan.bins.is_empty() {
-            let mut sc = scratch();
-            self.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
-            self.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
-        } else {
-            let nt = plan.top_cols.len();
-            // Forward: subtrees in parallel (their updates of top rows into private buffers).
-            let bufs: Vec<Vec<Vec3>> = self
-                .split(&mut x)
-                .into_par_iter()
-                .map(|parts| {
-                    let mut buf = vec![[0.0; 3]; nt];
-                    let mut sc = scratch();
-                    for (st, xs) in parts {
-                        self.forward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &mut buf, &plan.top_of, &mut sc);
-                    }
-                    buf
-                })
-                .collect();
-            for buf in &bufs {
-                for (t, &c) in plan.top_cols.iter().enumerate() {
-                    x[c as usize] = add(x[c as usize], buf[t]);
-                }
-            }
-            // Top supernodes, serially, both sweeps.
-            let mut sc = scratch();
-            self.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
-            self.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
-            // Backward: subtrees in parallel, reading the finished top rows.
-            let top_x: Vec<Vec3> = plan.top_cols.iter().map(|&c| x[c as usize]).collect();
-            self.split(&mut x).into_par_iter().for_each(|parts| {
-                let mut sc = scratch();
-                for (st, xs) in parts {
-                    self.backward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &top_x, &plan.top_of, &mut sc);
-                }
-            });
-        }
-        b.par_iter_mut().with_min_len(4 * CHUNK).zip(self.inv.par_iter()).for_each(|(bj, &i)| *bj = x[i as usize]);
-    }
-
-    /// Splits `x` into the column ranges of each bin's subtrees.
-    fn split<'x>(&self, x: &'x mut [Vec3]) -> Vec<Vec<(Subtree, &'x mut [Vec3])>> {
-        let mut all: Vec<(usize, Subtree)> =
-            self.plan.bins.iter().enumerate().flat_map(|(b, v)| v.iter().map(move |&st| (b, st))).collect();
-        all.sort_by_key(|(_, st)| st.c0);
-        let mut out: Vec<Vec<(Subtree, &'x mut [Vec3])>> = (0..self.plan.bins.len()).map(|_| Vec::new()).collect();
-        let mut rest = x;
-        let mut at = 0usize;
-        for (b, st) in all {
-            let (_, tail) = std::mem::take(&mut rest).split_at_mut(st.c0 as usize - at);
-            let (mine, tail) = tail.split_at_mut((st.c1 - st.c0) as usize);
-            out[b].push((st, mine));
-            rest = tail;
-            at = st.c1 as usize;
-        }
-        out
-    }
-
-    /// Forward sweeps of the supernodes `sns` (ascending) on `xs` = columns `c0..c1`; updates of
-    /// rows at or past `c1` (top rows) go to `tb` through `top_of`.
-    #[allow(clippy::too_many_arguments)]
-    fn forward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports the features the function is compiled for.
-                return unsafe { self.forward_avx512(sns, xs, c0, c1, tb, top_of, sc) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                return unsafe { self.forward_avx2(sns, xs, c0, c1, tb, top_of, sc) };
-            }
-        }
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
-    }
-
-    /// Backward sweeps of `sns` (descending order is applied here); rows at or past `c1` are
-    /// read from `tx` (the compact top rows).
-    #[allow(clippy::too_many_arguments)]
-    fn backward(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU supports the features the function is compiled for.
-                return unsafe { self.backward_avx512(sns, xs, c0, c1, tx, top_of, sc) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: as above.
-                return unsafe { self.backward_avx2(sns, xs, c0, c1, tx, top_of, sc) };
-            }
-        }
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn forward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn forward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.forward_generic(sns, xs, c0, c1, tb, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn backward_avx512(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn backward_avx2(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        self.backward_generic(sns, xs, c0, c1, tx, top_of, sc)
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn forward_generic(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tb: &mut [Vec3], top_of: &[u32], sc: &mut Scratch) {
-        for &s in sns {
-            let sn = self.sn[s as usize];
-            let nc = sn.nc as usize;
-            let pat = &self.rows[sn.r0 as usize..sn.r1 as usize];
-            let m = pat.len();
-            let nr = nc + m;
-            let vals = &self.values[sn.val..sn.val + nr * nc];
-            let first = (sn.col - c0) as usize;
-            let [d0, d1, d2] = &mut sc.d;
-            let (d0, d1, d2) = (&mut d0[..nc], &mut d1[..nc], &mut d2[..nc]);
-            for (j, x) in xs[first..first + nc].iter().enumerate() {
-                d0[j] = x[0];
-                d1[j] = x[1];
-                d2[j] = x[2];
-            }
-            // Diagonal block: L₁₁ y = x_top (column axpys).
-            for j in 0..nc {
-                let col = &vals[j * nr..j * nr + nc];
-                let inv = 1.0 / col[j];
-                let y = [d0[j] * inv, d1[j] * inv, d2[j] * inv];
-                d0[j] = y[0];
-                d1[j] = y[1];
-                d2[j] = y[2];
-                axpy3(&col[j + 1..], y, &mut d0[j + 1..], &mut d1[j + 1..], &mut d2[j + 1..]);
-            }
-            for (j, x) in xs[first..first + nc].iter_mut().enumerate() {
-                *x = [d0[j], d1[j], d2[j]];
-            }
-            if m == 0 {
-                continue;
-            }
-            // Off-diagonal block: t = L₂₁ y, four columns at a time.
-            let [t0, t1, t2] = &mut sc.t;
-            let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
-            t0.fill(0.0);
-            t1.fill(0.0);
-            t2.fill(0.0);
-            let mut j = 0;
-            while j + 4 <= nc {
-                let l = [
-                    &vals[j * nr + nc..(j + 1) * nr],
-                    &vals[(j + 1) * nr + nc..(j + 2) * nr],
-                    &vals[(j + 2) * nr + nc..(j + 3) * nr],
-                    &vals[(j + 3) * nr + nc..(j + 4) * nr],
-                ];
-                let y = [
-                    [d0[j], d0[j + 1], d0[j + 2], d0[j + 3]],
-                    [d1[j], d1[j + 1], d1[j + 2], d1[j + 3]],
-                    [d2[j], d2[j + 1], d2[j + 2], d2[j + 3]],
-                ];
-                gemv3x4(l, y, t0, t1, t2);
-                j += 4;
-            }
-            while j < nc {
-                axpy3(&vals[j * nr + nc..(j + 1) * nr], [-d0[j], -d1[j], -d2[j]], t0, t1, t2);
-                j += 1;
-            }
-            for (idx, &p) in pat.iter().enumerate() {
-                let dst = if p < c1 { &mut xs[(p - c0) as usize] } else { &mut tb[top_of[p as usize] as usize] };
-                dst[0] -= t0[idx];
-                dst[1] -= t1[idx];
-                dst[2] -= t2[idx];
-            }
-        }
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn backward_generic(&self, sns: &[u32], xs: &mut [Vec3], c0: u32, c1: u32, tx: &[Vec3], top_of: &[u32], sc: &mut Scratch) {
-        for &s in sns.iter().rev() {
-            let sn = self.sn[s as usize];
-            let nc = sn.nc as usize;
-            let pat = &self.rows[sn.r0 as usize..sn.r1 as usize];
-            let m = pat.len();
-            let nr = nc + m;
-            let vals = &self.values[sn.val..sn.val + nr * nc];
-            let first = (sn.col - c0) as usize;
-            let [d0, d1, d2] = &mut sc.d;
-            let (d0, d1, d2) = (&mut d0[..nc], &mut d1[..nc], &mut d2[..nc]);
-            for (j, x) in xs[first..first + nc].iter().enumerate() {
-                d0[j] = x[0];
-                d1[j] = x[1];
-                d2[j] = x[2];
-            }
-            if m > 0 {
-                let [t0, t1, t2] = &mut sc.t;
-                let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
-                for (idx, &p) in pat.iter().enumerate() {
-                    let v = if p < c1 { xs[(p - c0) as usize] } else { tx[top_of[p as usize] as usize] };
-                    t0[idx] = v[0];
-                    t1[idx] = v[1];
-                    t2[idx] = v[2];
-                }
-                // x_top −= L₂₁ᵀ t, four columns at a time.
-                let mut j = 0;
-                while j + 4 <= nc {
-                    let l = [
-                        &vals[j * nr + nc..(j + 1) * nr],
-                        &vals[(j + 1) * nr + nc..(j + 2) * nr],
-                        &vals[(j + 2) * nr + nc..(j + 3) * nr],
-                        &vals[(j + 3) * nr + nc..(j + 4) * nr],
-                    ];
-                    let acc = dot3x4(l, t0, t1, t2);
-                    for q in 0..4 {
-                        d0[j + q] -= acc[q][0];
-                        d1[j + q] -= acc[q][1];
-                        d2[j + q] -= acc[q][2];
-                    }
-                    j += 4;
-                }
-                while j < nc {
-                    let acc = dot3(&vals[j * nr + nc..(j + 1) * nr], t0, t1, t2);
-                    d0[j] -= acc[0];
-                    d1[j] -= acc[1];
-                    d2[j] -= acc[2];
-                    j += 1;
-                }
-            }
-            // Diagonal block: L₁₁ᵀ y = x_top (column dots).
-            for j in (0..nc).rev() {
-                let col = &vals[j * nr..j * nr + nc];
-                let acc = dot3(&col[j + 1..], &d0[j + 1..], &d1[j + 1..], &d2[j + 1..]);
-                let inv = 1.0 / col[j];
-                d0[j] = (d0[j] - acc[0]) * inv;
-                d1[j] = (d1[j] - acc[1]) * inv;
-                d2[j] = (d2[j] - acc[2]) * inv;
-            }
-            for (j, x) in xs[first..first + nc].iter_mut().enumerate() {
-                *x = [d0[j], d1[j], d2[j]];
-            }
-        }
-    }
-}
-
-/// `t_k −= l · y_k` for the three coordinates.
-#[inline(always)]
-fn axpy3(l: &[f64], y: Vec3, t0: &mut [f64], t1: &mut [f64], t2: &mut [f64]) {
-    let m = l.len();
-    let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
-    for i in 0..m {
-        t0[i] -= l[i] * y[0];
-        t1[i] -= l[i] * y[1];
-        t2[i] -= l[i] * y[2];
-    }
-}
-
-/// Lanes of the unrolled reductions (independent partial sums the compiler can vectorise).
-const LANES: usize = 8;
-
-/// `(l·t0, l·t1, l·t2)`.
-#[inline(always)]
-fn dot3(l: &[f64], t0: &[f64], t1: &[f64], t2: &[f64]) -> Vec3 {
-    let m = l.len();
-    let (t0, t1, t2) = (&t0[..m], &t1[..m], &t2[..m]);
-    let (mut a0, mut a1, mut a2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-    let full = m - m % LANES;
-    for i in (0..full).step_by(LANES) {
-        let lc: &[f64; LANES] = l[i..i + LANES].try_into().unwrap();
-        let u0: &[f64; LANES] = t0[i..i + LANES].try_into().unwrap();
-        let u1: &[f64; LANES] = t1[i..i + LANES].try_into().unwrap();
-        let u2: &[f64; LANES] = t2[i..i + LANES].try_into().unwrap();
-        for k in 0..LANES {
-            a0[k] += lc[k] * u0[k];
-            a1[k] += lc[k] * u1[k];
-            a2[k] += lc[k] * u2[k];
-        }
-    }
-    let mut out = [hsum(&a0), hsum(&a1), hsum(&a2)];
-    for i in full..m {
-        out[0] += l[i] * t0[i];
-        out[1] += l[i] * t1[i];
-        out[2] += l[i] * t2[i];
-    }
-    out
-}
-
-#[inline(always)]
-fn hsum(a: &[f64; LANES]) -> f64 {
-    ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]))
-}
-
-/// [`dot3`] for four columns at once (the right-hand side is loaded once).
-#[inline(always)]
-fn dot3x4(l: [&[f64]; 4], t0: &[f64], t1: &[f64], t2: &[f64]) -> [Vec3; 4] {
-    let m = t0.len();
-    let (t1, t2) = (&t1[..m], &t2[..m]);
-    let l = [&l[0][..m], &l[1][..m], &l[2][..m], &l[3][..m]];
-    let mut acc = [[0.0f64; LANES]; 12];
-    let full = m - m % LANES;
-    for i in (0..full).step_by(LANES) {
-        let u0: &[f64; LANES] = t0[i..i + LANES].try_into().unwrap();
-        let u1: &[f64; LANES] = t1[i..i + LANES].try_into().unwrap();
-        let u2: &[f64; LANES] = t2[i..i + LANES].try_into().unwrap();
-        for q in 0..4 {
-            let lc: &[f64; LANES] = l[q][i..i + LANES].try_into().unwrap();
-            for k in 0..LANES {
-                acc[3 * q][k] += lc[k] * u0[k];
-                acc[3 * q + 1][k] += lc[k] * u1[k];
-                acc[3 * q + 2][k] += lc[k] * u2[k];
-            }
-        }
-    }
-    let mut out = [[0.0; 3]; 4];
-    for q in 0..4 {
-        out[q] = [hsum(&acc[3 * q]), hsum(&acc[3 * q + 1]), hsum(&acc[3 * q + 2])];
-        for i in full..m {
-            out[q][0] += l[q][i] * t0[i];
-            out[q][1] += l[q][i] * t1[i];
-            out[q][2] += l[q][i] * t2[i];
-        }
-    }
-    out
-}
-
-/// `t_k += Σ_q l_q · y_k[q]` for four columns (forward off-diagonal product).
-#[inline(always)]
-fn gemv3x4(l: [&[f64]; 4], y: [[f64; 4]; 3], t0: &mut [f64], t1: &mut [f64], t2: &mut [f64]) {
-    let m = t0.len();
-    let (t1, t2) = (&mut t1[..m], &mut t2[..m]);
-    let l = [&l[0][..m], &l[1][..m], &l[2][..m], &l[3][..m]];
-    let full = m - m % LANES;
-    for i in (0..full).step_by(LANES) {
-        let l0: &[f64; LANES] = l[0][i..i + LANES].try_into().unwrap();
-        let l1: &[f64; LANES] = l[1][i..i + LANES].try_into().unwrap();
-        let l2: &[f64; LANES] = l[2][i..i + LANES].try_into().unwrap();
-        let l3: &[f64; LANES] = l[3][i..i + LANES].try_into().unwrap();
-        let u0: &mut [f64; LANES] = (&mut t0[i..i + LANES]).try_into().unwrap();
-        for k in 0..LANES {
-            u0[k] += l0[k] * y[0][0] + l1[k] * y[0][1] + l2[k] * y[0][2] + l3[k] * y[0][3];
-        }
-        let u1: &mut [f64; LANES] = (&mut t1[i..i + LANES]).try_into().unwrap();
-        for k in 0..LANES {
-            u1[k] += l0[k] * y[1][0] + l1[k] * y[1][1] + l2[k] * y[1][2] + l3[k] * y[1][3];
-        }
-        let u2: &mut [f64; LANES] = (&mut t2[i..i + LANES]).try_into().unwrap();
-        for k in 0..LANES {
-            u2[k] += l0[k] * y[2][0] + l1[k] * y[2][1] + l2[k] * y[2][2] + l3[k] * y[2][3];
-        }
-    }
-    for i in full..m {
-        let (a, b, c, d) = (l[0][i], l[1][i], l[2][i], l[3][i]);
-        t0[i] += a * y[0][0] + b * y[0][1] + c * y[0][2] + d * y[0][3];
-        t1[i] += a * y[1][0] + b * y[1][1] + c * y[1][2] + d * y[1][3];
-        t2[i] += a * y[2][0] + b * y[2][1] + c * y[2][2] + d * y[2][3];
-    }
-}
-
-impl TreePlan {
-    /// Cuts the supernodal tree into subtrees for `threads` workers (serial plan when that does
-    /// not pay: one thread, a small factor, or a numbering that is not a postorder).
-    fn new(sn: &[Supernode], rows: &[u32], n: usize, threads: usize, min_entries: u64) -> TreePlan {
-        let ns = sn.len();
-        let work: Vec<u64> = sn.iter().map(|s| s.nc as u64 * (s.nc as u64 + (s.r1 - s.r0) as u64)).collect();
-        let total: u64 = work.iter().sum();
-        let serial = TreePlan { top_of: vec![NONE; n], top: (0..ns as u32).collect(), ..Default::default() };
-        if threads < 2 || total < min_entries {
-            return serial;
-        }
-        let mut sn_of_col = vec![0u32; n];
-        for (s, x) in sn.iter().enumerate() {
-            sn_of_col[x.col as usize..(x.col + x.nc) as usize].iter_mut().for_each(|c| *c = s as u32);
-        }
-        let mut parent = vec![NONE; ns];
-        let mut children: Vec<Vec<u32>> = vec![Vec::new(); ns];
-        for (s, x) in sn.iter().enumerate() {
-            if x.r1 > x.r0 {
-                let p = sn_of_col[rows[x.r0 as usize] as usize];
-                parent[s] = p;
-                children[p as usize].push(s as u32);
-            }
-        }
-        // Subtree work and first descendant; a postorder has contiguous subtrees.
-        let mut sub = work.clone();
-        let mut first: Vec<u32> = (0..ns as u32).collect();
-        let mut count = vec![1u32; ns];
-        for s in 0..ns {
-            let p = parent[s];
-            if p != NONE {
-                if (p as usize) <= s {
-                    return serial;
-                }
-                let p = p as usize;
-                sub[p] += sub[s];
-                first[p] = first[p].min(first[s]);
-                count[p] += count[s];
-            }
-        }
-        if (0..ns).any(|s| s as u32 - first[s] + 1 != count[s]) {
-            return serial;
-        }
-        // Greedy cut: split the heaviest subtree until all are small or the top gets heavy.
-        let mut roots: Vec<u32> = (0..ns as u32).filter(|&s| parent[s as usize] == NONE).collect();
-        let mut top = Vec::new();
-        let mut top_work = 0u64;
-        let target = total / (4 * threads as u64);
-        while let Some((i, &r)) = roots.iter().enumerate().max_by_key(|(_, &r)| sub[r as usize]) {
-            if sub[r as usize] <= target || top_work + work[r as usize] > total / 5 {
-                break;
-            }
-            roots.swap_remove(i);
-            top.push(r);
-            top_work += work[r as usize];
-            roots.extend_from_slice(&children[r as usize]);
-        }
-        if top.is_empty() && roots.len() < 2 {
-            return serial;
-        }
-        // Longest-processing-time assignment of subtrees to bins.
-        roots.sort_by_key(|&r| std::cmp::Reverse(sub[r as usize]));
-        let mut bins: Vec<Vec<Subtree>> = vec![Vec::new(); threads];
-        let mut load = vec![0u64; threads];
-        for r in roots {
-            let b = (0..threads).min_by_key(|&b| load[b]).unwrap();
-            load[b] += sub[r as usize];
-            let s0 = first[r as usize];
-            let c0 = sn[s0 as usize].col;
-            let c1 = sn[r as usize].col + sn[r as usize].nc;
-            bins[b].push(Subtree { s0, s1: r + 1, c0, c1 });
-        }
-        bins.retain(|b| !b.is_empty());
-        top.sort_unstable();
-        let mut top_cols = Vec::new();
-        for &s in &top {
-            let x = sn[s as usize];
-            top_cols.extend(x.col..x.col + x.nc);
-        }
-        top_cols.sort_unstable();
-        let mut top_of = vec![NONE; n];
-        for (t, &c) in top_cols.iter().enumerate() {
-            top_of[c as usize] = t as u32;
-        }
-        TreePlan { bins, order: (0..ns as u32).collect(), top, top_cols, top_of }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -2509,85 +1689,6 @@ mod tests {
             }
         }
         r
-    }
-
-    /// `(L² + εI)` of an `m × m` grid graph Laplacian: SPD, 2-ring pattern like the real system.
-    fn grid_bilaplacian(m: usize) -> SymMatrix {
-        let n = m * m;
-        let id = |i: usize, j: usize| i * m + j;
-        let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-        for i in 0..m {
-            for j in 0..m {
-                let mut nb = Vec::new();
-                if i > 0 {
-                    nb.push(id(i - 1, j));
-                }
-                if i + 1 < m {
-                    nb.push(id(i + 1, j));
-                }
-                if j > 0 {
-                    nb.push(id(i, j - 1));
-                }
-                if j + 1 < m {
-                    nb.push(id(i, j + 1));
-                }
-                lap[id(i, j)].push((id(i, j), -(nb.len() as f64)));
-                for w in nb {
-                    lap[id(i, j)].push((w, 1.0));
-                }
-            }
-        }
-        let mut dense = std::collections::BTreeMap::new();
-        for r in 0..n {
-            for &(k, a) in &lap[r] {
-                for &(c, b) in &lap[k] {
-                    *dense.entry((c, r)).or_insert(0.0) += a * b;
-                }
-            }
-            *dense.entry((r, r)).or_insert(0.0) += 1e-3;
-        }
-        let pairs: Vec<(u32, u32)> = dense.keys().filter(|(i, j)| i < j).map(|&(i, j)| (i as u32, j as u32)).collect();
-        let (pat, _) = SymPattern::from_pairs(n, &pairs);
-        let pat = Arc::new(pat);
-        let mut k = SymMatrix::zeros(pat.clone());
-        for (&(i, j), &v) in &dense {
-            let e = pat.find(i, j).unwrap();
-            k.values[e] = v;
-        }
-        k
-    }
-
-    #[test]
-    fn tree_parallel_solve_matches_faer() {
-        use faer::linalg::solvers::Solve;
-        let k = grid_bilaplacian(60);
-        let n = k.n();
-        let b: Vec<Vec3> = (0..n).map(|i| [(i % 7) as f64 - 3.0, (i % 3) as f64, ((i * 13) % 11) as f64 * 0.1]).collect();
-        let reference = {
-            let llt = faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(
-                faer::sparse::linalg::solvers::SymbolicLlt::try_new(k.as_faer().symbolic(), faer::Side::Lower).unwrap(),
-                k.as_faer(),
-                faer::Side::Lower,
-            )
-            .unwrap();
-            let mut m = Mat::<f64>::from_fn(n, 3, |i, j| b[i][j]);
-            llt.solve_in_place(m.as_mut());
-            m
-        };
-        let mut llt = Llt::new(&k).unwrap();
-        for threads in [1, 2, 3, 8] {
-            llt.plan = TreePlan::new(&llt.sn, &llt.rows, n, threads, 0);
-            if threads > 1 {
-                assert!(!llt.plan.bins.is_empty(), "no parallel plan for {threads} threads");
-                assert!(llt.plan.top.len() < llt.sn.len());
-            }
-            let mut x = b.clone();
-            llt.solve_points(&mut x);
-            let top = (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| reference[(i, c)].abs()).fold(0.0, f64::max);
-            let err =
-                (0..n).flat_map(|i| (0..3).map(move |c| (i, c))).map(|(i, c)| (x[i][c] - reference[(i, c)]).abs()).fold(0.0, f64::max);
-            assert!(err <= 1e-10 * top, "{threads} threads: error {err:e} (top {top:e})");
-        }
     }
 
     #[test]

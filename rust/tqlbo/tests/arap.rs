@@ -13,7 +13,7 @@ use std::sync::Arc;
 use common::*;
 use tqlbo::algorithms::deform::*;
 use tqlbo::geometry::{add, bbox_diagonal, norm, scale, sub, TriangleCotan};
-use tqlbo::solve::{Cholesky, SymMatrix, SymPattern};
+use tqlbo::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
 use tqlbo::{Kind, Mesh, Vec3};
 
 type M3 = [[f64; 3]; 3];
@@ -164,7 +164,7 @@ fn reference(pos: &[Vec3], mesh: &Mesh, anchors: &[u32], targets: &[Vec3], k: us
             }
         }
     }
-    let ch = Cholesky::new(&l).unwrap();
+    let ch = Cholesky::new(&l, CholeskyOptions::default()).unwrap();
     let mut x = pos.to_vec();
     for (&a, t) in anchors.iter().zip(targets) {
         x[a as usize] = *t;

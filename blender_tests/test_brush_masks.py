@@ -29,7 +29,7 @@ def core_dab(tqlbo, brush, obj, loc_world, r, strength):
     base = positions(mesh)
     cv, fo = read_topology(mesh)
     c_local, r_local = brush.local_sphere(obj, np.asarray(loc_world, dtype=np.float32), float(np.float32(r)))
-    return tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, strength)
+    return tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, strength=strength)
 
 
 def test_mask_protects_and_partial_mask_scales_exactly(bpy, tqlbo, brush):

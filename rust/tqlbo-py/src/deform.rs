@@ -293,6 +293,7 @@ impl DeformBinding {
         d.set_item("seconds", i.seconds.to_vec())?;
         d.set_item("laplacian", o.kind.name())?;
         d.set_item("rotation", o.rotation.name())?;
+        d.set_item("energy", o.energy.name())?;
         d.set_item(
             "anchors",
             match o.anchors {

@@ -148,7 +148,7 @@ def entry_points(V, cv, fo, s):
     t = P[b.anchors] + np.where(P[b.anchors, :1] > 0, [[0.0, 0.7 * s, 0.0]], 0.0)
     out["deform"] = b.solve(t, iterations=3) / s
     br = tqlbo.EnhanceBrush(P, cv, fo)
-    _idx, pos = br.dab(P, P[7], 1.2 * s, -5.0, "smooth", "cholesky")
+    _idx, pos = br.dab(P, P[7], 1.2 * s, strength=-5.0, falloff="smooth", solver="cholesky")
     out["brush"] = pos / s
     sk = tqlbo.skeleton(P, cv, fo)
     out["skeleton"] = sk.nodes / s
@@ -172,7 +172,7 @@ def test_coordinates_out_of_range_raise_mesh_error(ellipsoid, tool, s):
         "laplacian": lambda: tqlbo.laplacian(P, cv, fo),
         "smooth": lambda: tqlbo.smooth(P, cv, fo, lambda_factor=2.0),
         "deform": lambda: tqlbo.DeformBinding(P, cv, fo, w),
-        "brush": lambda: tqlbo.EnhanceBrush(P, cv, fo).dab(P, P[7], 1.2 * s, -5.0, "smooth", "cholesky"),
+        "brush": lambda: tqlbo.EnhanceBrush(P, cv, fo).dab(P, P[7], 1.2 * s, strength=-5.0, falloff="smooth", solver="cholesky"),
         "skeleton": lambda: tqlbo.skeleton(P, cv, fo),
     }
     with pytest.raises(tqlbo.MeshError, match="supported range"):

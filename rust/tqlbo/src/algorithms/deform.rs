@@ -624,8 +624,7 @@ impl Binding {
     fn bind_arap(&mut self, mesh: &Mesh) -> Result<()> {
         let clock = std::time::Instant::now();
         let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
-        let a =
-            Arap::new(mesh, &self.rest, &self.lap, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
+        let a = Arap::new(mesh, &self.rest, &self.lap, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
         self.info.method = Method::Cholesky;
         self.info.matrix_nnz = a.matrix_nnz;
         self.info.factor_nnz = a.factor_nnz;

@@ -98,7 +98,9 @@ use faer::sparse::Triplet;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3};
+use crate::geometry::mat3::{add_outer, mat_mul_bt, mat_vec, outer};
+use crate::geometry::{add, best_rotations_in_place, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3, IDENTITY};
+pub use crate::geometry::{best_rotation, Mat3};
 use crate::mesh::{check_geometry, check_positions, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
 use crate::solve::{normal_eq, Anderson, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
@@ -115,12 +117,10 @@ const ANDERSON_MEMORY: usize = 5;
 /// Rows per parallel task.
 const CHUNK: usize = 1024;
 
+/// Vertices per parallel task of the vectorised polar decompositions.
+const POLAR_CHUNK: usize = 512;
+
 const NONE: u32 = u32::MAX;
-
-/// A 3×3 matrix, row-major (`m[row][col]`).
-pub type Mat3 = [[f64; 3]; 3];
-
-const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
 /// How anchors enter the system.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -850,7 +850,7 @@ impl Binding {
                     }
                 }
             }
-            polar_in_place(part);
+            best_rotations_in_place(part);
         });
         Some(rot)
     }
@@ -1021,7 +1021,7 @@ impl Binding {
         for (k, m) in out.iter_mut().enumerate() {
             *m = self.covariance(i0 + k, cur, normals);
         }
-        polar_in_place(out);
+        best_rotations_in_place(out);
     }
 
     /// The best-fit covariance `Sᵢ = nᵢ n⁰ᵢᵀ + Σⱼ (xⱼ − xᵢ) e⁰ᵢⱼᵀ/|e⁰ᵢⱼ|²` (zero without neighbours).
@@ -1303,359 +1303,4 @@ fn tangent_frames(x: &[Vec3], normals: &[Vec3], nb_ptr: &[u32], nb_idx: &[u32]) 
             }
         })
         .unzip()
-}
-
-#[inline]
-fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
-    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
-}
-
-/// `A Bᵀ`.
-#[inline]
-fn mat_mul_bt(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut r = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = dot(a[i], b[j]);
-        }
-    }
-    r
-}
-
-#[inline]
-fn outer(a: Vec3, b: Vec3) -> Mat3 {
-    [scale(b, a[0]), scale(b, a[1]), scale(b, a[2])]
-}
-
-#[inline]
-fn add_outer(m: &mut Mat3, a: Vec3, b: Vec3) {
-    for i in 0..3 {
-        for j in 0..3 {
-            m[i][j] += a[i] * b[j];
-        }
-    }
-}
-
-/// The proper rotation `R` maximising `tr(Rᵀ S)` (the rotation part of the polar
-/// decomposition of `S`, with the determinant fixed to +1 as in Kabsch's algorithm). `S` maps
-/// rest to deformed (`S = Σ e eᵀ₀`), so `R e₀ ≈ e`. Identity when `S` has rank below 2.
-pub fn best_rotation(s: &Mat3) -> Mat3 {
-    polar_newton(s).unwrap_or_else(|| best_rotation_svd(s))
-}
-
-/// The orthogonal polar factor of `S` by Newton's iteration `X ← ½(γX + γ⁻¹X⁻ᵀ)` with
-/// Higham's Frobenius scaling `γ`; quadratic convergence, typically 4–6 steps of a 3×3
-/// cofactor matrix, several times cheaper than a 3×3 eigen-decomposition. `None` when
-/// `det S ≤ 0` (the polar factor would be a reflection) or the iteration stalls; the caller then
-/// uses the SVD route with the determinant fixed.
-fn polar_newton(s: &Mat3) -> Option<Mat3> {
-    let fro = |m: &Mat3| m.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
-    let scale0 = fro(s);
-    if !(scale0 > 0.0 && scale0.is_finite()) {
-        return None;
-    }
-    let mut x = [[0.0; 3]; 3];
-    for r in 0..3 {
-        for c in 0..3 {
-            x[r][c] = s[r][c] / scale0;
-        }
-    }
-    for it in 0..20 {
-        // Cofactor matrix: cof(X) = det(X) X⁻ᵀ.
-        let cof = [cross(x[1], x[2]), cross(x[2], x[0]), cross(x[0], x[1])];
-        let det = dot(x[0], cof[0]);
-        if !(det > 1e-30) {
-            return None;
-        }
-        let inv_det = 1.0 / det;
-        let g = if it < 4 { (fro(&cof) * inv_det.abs() / fro(&x)).sqrt() } else { 1.0 };
-        let (a, b) = (0.5 * g, 0.5 * inv_det / g);
-        let mut next = [[0.0; 3]; 3];
-        let mut diff = 0.0;
-        for r in 0..3 {
-            for c in 0..3 {
-                next[r][c] = a * x[r][c] + b * cof[r][c];
-                diff += (next[r][c] - x[r][c]).powi(2);
-            }
-        }
-        x = next;
-        if diff < 1e-16 {
-            return Some(x);
-        }
-    }
-    None
-}
-
-/// Vertices per parallel task of the vectorised polar decompositions.
-const POLAR_CHUNK: usize = 512;
-
-/// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity).
-fn polar_in_place(part: &mut [Mat3]) {
-    struct Polar<'a>(&'a mut [Mat3]);
-    impl crate::util::Kernel for Polar<'_> {
-        type Output = ();
-        #[inline(always)]
-        fn run(self) {
-            polar_in_place_generic(self.0)
-        }
-    }
-    crate::util::dispatch(Polar(part))
-}
-
-/// Lanes of the vectorised polar decomposition.
-const PL: usize = 8;
-
-#[inline(always)]
-fn polar_in_place_generic(part: &mut [Mat3]) {
-    for group in part.chunks_mut(PL) {
-        let n = group.len();
-        // Element-major, lane-minor: x[e][l] is element e (row-major) of matrix l.
-        let mut x = [[0.0f64; PL]; 9];
-        for (l, m) in group.iter().enumerate() {
-            for e in 0..9 {
-                x[e][l] = m[e / 3][e % 3];
-            }
-        }
-        for l in n..PL {
-            for e in 0..9 {
-                x[e][l] = if e % 4 == 0 { 1.0 } else { 0.0 };
-            }
-        }
-        let mut ok = [true; PL];
-        let mut fro = [0.0f64; PL];
-        for l in 0..PL {
-            fro[l] = (0..9).map(|e| x[e][l] * x[e][l]).sum::<f64>().sqrt();
-            if !(fro[l] > 0.0 && fro[l].is_finite()) {
-                ok[l] = false;
-                fro[l] = 1.0;
-            }
-        }
-        for e in 0..9 {
-            for l in 0..PL {
-                x[e][l] /= fro[l];
-            }
-        }
-        // Scaled Newton X ← ½(γX + γ⁻¹X⁻ᵀ), a fixed number of steps for every lane.
-        for it in 0..POLAR_STEPS {
-            let mut c = [[0.0f64; PL]; 9];
-            for l in 0..PL {
-                c[0][l] = x[4][l] * x[8][l] - x[5][l] * x[7][l];
-                c[1][l] = x[5][l] * x[6][l] - x[3][l] * x[8][l];
-                c[2][l] = x[3][l] * x[7][l] - x[4][l] * x[6][l];
-                c[3][l] = x[7][l] * x[2][l] - x[8][l] * x[1][l];
-                c[4][l] = x[8][l] * x[0][l] - x[6][l] * x[2][l];
-                c[5][l] = x[6][l] * x[1][l] - x[7][l] * x[0][l];
-                c[6][l] = x[1][l] * x[5][l] - x[2][l] * x[4][l];
-                c[7][l] = x[2][l] * x[3][l] - x[0][l] * x[5][l];
-                c[8][l] = x[0][l] * x[4][l] - x[1][l] * x[3][l];
-            }
-            let mut a = [0.0f64; PL];
-            let mut b = [0.0f64; PL];
-            for l in 0..PL {
-                let det = x[0][l] * c[0][l] + x[1][l] * c[1][l] + x[2][l] * c[2][l];
-                if !(det > 1e-30) {
-                    ok[l] = false;
-                }
-                let inv = 1.0 / if det > 1e-30 { det } else { 1.0 };
-                let g = if it < 4 {
-                    let fx: f64 = (0..9).map(|e| x[e][l] * x[e][l]).sum();
-                    let fc: f64 = (0..9).map(|e| c[e][l] * c[e][l]).sum();
-                    (fc.sqrt() * inv / fx.sqrt()).sqrt()
-                } else {
-                    1.0
-                };
-                a[l] = 0.5 * g;
-                b[l] = 0.5 * inv / g;
-            }
-            let mut change = [0.0f64; PL];
-            for e in 0..9 {
-                for l in 0..PL {
-                    let next = a[l] * x[e][l] + b[l] * c[e][l];
-                    change[l] += (next - x[e][l]) * (next - x[e][l]);
-                    x[e][l] = next;
-                }
-            }
-            // Quadratic convergence: a step that changed every lane by < 1e-12 left them
-            // orthogonal to rounding (checked below anyway). Near-rigid one-rings — the usual
-            // case — get there in 4–5 of the POLAR_STEPS.
-            if change.iter().all(|&d| d < 1e-24) {
-                break;
-            }
-        }
-        for (l, m) in group.iter_mut().enumerate() {
-            let r: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| x[3 * i + j][l]));
-            // Converged means orthogonal to rounding; otherwise (reflection, rank < 3, or slow
-            // convergence) the careful scalar route.
-            let mut err = 0.0f64;
-            for i in 0..3 {
-                for j in 0..3 {
-                    let d = dot(r[i], r[j]) - if i == j { 1.0 } else { 0.0 };
-                    err = err.max(d.abs());
-                }
-            }
-            *m = if ok[l] && err < 1e-10 && r.iter().flatten().all(|v| v.is_finite()) {
-                r
-            } else if m.iter().flatten().all(|&v| v == 0.0) {
-                IDENTITY
-            } else {
-                best_rotation(m)
-            };
-        }
-    }
-}
-
-/// Newton steps at most of the vectorised polar decomposition (quadratic convergence: enough
-/// for condition numbers up to ~1e4; lanes that are not orthogonal afterwards are redone).
-const POLAR_STEPS: usize = 8;
-
-/// [`best_rotation`] through the eigen-decomposition of `SᵀS` (handles rank 2 and reflections).
-fn best_rotation_svd(s: &Mat3) -> Mat3 {
-    // SᵀS = V Σ² Vᵀ; uₖ = S vₖ / σₖ for the two largest; the third axes are cross products, so
-    // both frames are right-handed and R = U Vᵀ is a rotation.
-    let mut sts = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            sts[i][j] = s[0][i] * s[0][j] + s[1][i] * s[1][j] + s[2][i] * s[2][j];
-        }
-    }
-    let (vals, vecs) = sym3_eigen(sts);
-    if !(vals[2] > 0.0) || !(vals[1] > 1e-20 * vals[2]) {
-        return IDENTITY;
-    }
-    let va = [vecs[0][2], vecs[1][2], vecs[2][2]];
-    let vb0 = [vecs[0][1], vecs[1][1], vecs[2][1]];
-    let vb = normalize(sub(vb0, scale(va, dot(vb0, va))));
-    let vc = cross(va, vb);
-    let ua = normalize(mat_vec(s, va));
-    let ub0 = mat_vec(s, vb);
-    let ub = normalize(sub(ub0, scale(ua, dot(ub0, ua))));
-    let uc = cross(ua, ub);
-    let mut r = outer(ua, va);
-    add_outer(&mut r, ub, vb);
-    add_outer(&mut r, uc, vc);
-    if r.iter().flatten().all(|x| x.is_finite()) {
-        r
-    } else {
-        IDENTITY
-    }
-}
-
-#[inline]
-fn normalize(v: Vec3) -> Vec3 {
-    let l = norm(v);
-    if l > 0.0 {
-        scale(v, 1.0 / l)
-    } else {
-        v
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn rot(axis: Vec3, angle: f64) -> Mat3 {
-        let a = normalize(axis);
-        let (s, c) = angle.sin_cos();
-        let k = [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]];
-        let mut r = IDENTITY;
-        for i in 0..3 {
-            for j in 0..3 {
-                let kk: f64 = (0..3).map(|m| k[i][m] * k[m][j]).sum();
-                r[i][j] += s * k[i][j] + (1.0 - c) * kk;
-            }
-        }
-        r
-    }
-
-    #[test]
-    fn newton_polar_matches_the_svd_route() {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
-        for _ in 0..200 {
-            let r = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
-            // A rotation times a random SPD stretch.
-            let a = [[rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()]];
-            let mut p = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    p[i][j] = (0..3).map(|k| a[k][i] * a[k][j]).sum::<f64>() + if i == j { 0.3 } else { 0.0 };
-                }
-            }
-            let mut s = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    s[i][j] = (0..3).map(|k| r[i][k] * p[k][j]).sum();
-                }
-            }
-            let newton = polar_newton(&s).expect("det > 0");
-            let svd = best_rotation_svd(&s);
-            for i in 0..3 {
-                for j in 0..3 {
-                    assert!((newton[i][j] - r[i][j]).abs() < 1e-9, "{newton:?} vs {r:?}");
-                    assert!((svd[i][j] - r[i][j]).abs() < 1e-9, "{svd:?} vs {r:?}");
-                }
-            }
-        }
-        // A reflection: Newton declines, the SVD route returns a proper rotation.
-        let refl = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
-        assert!(polar_newton(&refl).is_none());
-    }
-
-    #[test]
-    fn vectorised_polar_matches_the_scalar_one() {
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
-        // Random matrices (some with negative determinant), a planar (rank 2) one, a zero one,
-        // an ill-conditioned one; 37 of them so the last lane group is partial.
-        let mut mats: Vec<Mat3> = (0..34).map(|_| std::array::from_fn(|_| std::array::from_fn(|_| rnd()))).collect();
-        mats.push([[1.0, 0.2, 0.0], [0.1, 1.0, 0.0], [0.0, 0.0, 0.0]]);
-        mats.push([[0.0; 3]; 3]);
-        mats.push([[1.0, 0.0, 0.0], [0.0, 1e-5, 0.0], [0.0, 0.0, 1.0]]);
-        let mut got = mats.clone();
-        polar_in_place(&mut got);
-        for (m, r) in mats.iter().zip(&got) {
-            let expect = if m.iter().flatten().all(|&v| v == 0.0) { IDENTITY } else { best_rotation(m) };
-            for i in 0..3 {
-                for j in 0..3 {
-                    assert!((r[i][j] - expect[i][j]).abs() < 1e-8, "{m:?}: {r:?} vs {expect:?}");
-                }
-            }
-            let det = dot(r[0], cross(r[1], r[2]));
-            assert!((det - 1.0).abs() < 1e-9);
-        }
-    }
-
-    #[test]
-    fn best_rotation_recovers_rotations_even_from_planar_rings() {
-        let r = rot([0.3, -1.0, 0.5], 2.4);
-        // Planar edge set (rank 2 covariance) and a full one.
-        for edges in [vec![[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [-1.0, -1.0, 0.0]], vec![[1.0, 0.2, 0.1], [0.0, 1.0, 0.3], [0.2, 0.1, 1.0]]] {
-            let mut s = [[0.0; 3]; 3];
-            for e in &edges {
-                add_outer(&mut s, mat_vec(&r, *e), *e);
-            }
-            let got = best_rotation(&s);
-            for i in 0..3 {
-                for j in 0..3 {
-                    assert!((got[i][j] - r[i][j]).abs() < 1e-12, "{got:?} vs {r:?}");
-                }
-            }
-        }
-        // A reflection-only covariance still yields a proper rotation.
-        let s = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.5]];
-        let got = best_rotation(&s);
-        let det = dot(got[0], cross(got[1], got[2]));
-        assert!((det - 1.0).abs() < 1e-12);
-    }
 }

@@ -1,10 +1,16 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-//! Small fixed-size geometry: 3-vectors, the per-triangle cotangent kernel, triangle masses and
-//! a symmetric 3×3 eigensolver.
+//! Small fixed-size geometry: 3-vectors, the per-triangle cotangent kernel, triangle masses, a
+//! symmetric 3×3 eigensolver, 3×3 matrices ([`mat3`]) and best-fit rotations ([`polar`]).
 //!
 //! Degeneracy is decided relative to each element's own size, never with an absolute epsilon:
 //! cotangents are scale-invariant, so a well-shaped triangle with 1e-9 long edges is as good as
 //! one with 1e+9 long edges, and a collinear triangle is degenerate at every scale.
+
+pub mod mat3;
+pub mod polar;
+
+pub use mat3::{Mat3, IDENTITY};
+pub use polar::{best_rotation, best_rotations_in_place};
 
 /// A point or vector in R³.
 pub type Vec3 = [f64; 3];

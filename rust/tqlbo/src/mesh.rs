@@ -23,7 +23,7 @@ use std::borrow::Cow;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::Vec3;
+use crate::geometry::{add, cross, norm, scale, sub, Vec3};
 
 /// Validated face connectivity. Borrowed from the caller's arrays where their layout allows it.
 #[derive(Debug, Clone)]
@@ -273,6 +273,14 @@ impl<'a> Mesh<'a> {
         (ptr, out)
     }
 
+    /// Vertex → face incidence: the faces around each vertex, ascending (the faces of
+    /// [`Mesh::vertex_corners`]' corners).
+    pub fn vertex_faces(&self) -> VertexFaces {
+        let (ptr, corners) = self.vertex_corners();
+        let c2f = self.corner_faces();
+        VertexFaces { ptr, faces: corners.iter().map(|&c| c2f[c as usize]).collect() }
+    }
+
     /// Corner → face map (`#C`).
     pub fn corner_faces(&self) -> Vec<u32> {
         let fo = self.face_offsets();
@@ -299,15 +307,14 @@ impl<'a> Mesh<'a> {
     pub fn locality_order(&self) -> Reordering {
         let n = self.n_vertices;
         let nf = self.n_faces();
-        let (v2c_ptr, v2c) = self.vertex_corners();
-        let c2f = self.corner_faces();
+        let vf = self.vertex_faces();
         let mut seen = vec![false; n];
         let mut face_done = vec![false; nf];
         let mut order: Vec<u32> = Vec::with_capacity(n);
         let mut faces: Vec<u32> = Vec::with_capacity(nf);
         let mut head = 0usize;
         for seed in 0..n {
-            if seen[seed] || v2c_ptr[seed] == v2c_ptr[seed + 1] {
+            if seen[seed] || vf.of(seed).is_empty() {
                 continue;
             }
             seen[seed] = true;
@@ -315,8 +322,7 @@ impl<'a> Mesh<'a> {
             while head < order.len() {
                 let v = order[head] as usize;
                 head += 1;
-                for &c in &v2c[v2c_ptr[v] as usize..v2c_ptr[v + 1] as usize] {
-                    let f = c2f[c as usize];
+                for &f in vf.of(v) {
                     if face_done[f as usize] {
                         continue;
                     }
@@ -350,6 +356,62 @@ impl<'a> Mesh<'a> {
         }
         Mesh { n_vertices: self.n_vertices, corner_verts: Cow::Owned(cv), face_offsets: Cow::Owned(fo) }
     }
+}
+
+/// Vertex → face incidence (CSR, see [`Mesh::vertex_faces`]): `#V + 1` offsets and `#C`
+/// face indices, each vertex's faces ascending (a vertex appears once per face).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct VertexFaces {
+    ptr: Vec<u32>,
+    faces: Vec<u32>,
+}
+
+impl VertexFaces {
+    /// The faces around vertex `v`, ascending.
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.faces[self.ptr[v] as usize..self.ptr[v + 1] as usize]
+    }
+    /// `#V`.
+    pub fn n_vertices(&self) -> usize {
+        self.ptr.len() - 1
+    }
+}
+
+/// Area-weighted vertex normals (`#V`, not normalised): per vertex the sum of its faces'
+/// vector areas ([`crate::geometry::polygon_vector_area`], the fan from the first corner),
+/// summed in ascending face order. Faces in parallel blocks, then vertices.
+pub fn vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Vec<Vec3> {
+    const PER_TASK: usize = 1024;
+    let (cv, fo) = (mesh.corner_verts(), mesh.face_offsets());
+    let face_area: Vec<Vec3> = (0..mesh.n_faces())
+        .into_par_iter()
+        .with_min_len(PER_TASK)
+        .map(|f| {
+            let face = &cv[fo[f] as usize..fo[f + 1] as usize];
+            let o = x[face[0] as usize];
+            let mut s = [0.0; 3];
+            for k in 1..face.len() - 1 {
+                s = add(s, cross(sub(x[face[k] as usize], o), sub(x[face[k + 1] as usize], o)));
+            }
+            scale(s, 0.5)
+        })
+        .collect();
+    (0..x.len())
+        .into_par_iter()
+        .with_min_len(PER_TASK)
+        .map(|v| faces.of(v).iter().fold([0.0; 3], |s, &f| add(s, face_area[f as usize])))
+        .collect()
+}
+
+/// Unit vertex normals: [`vertex_normals`] normalised, zero where the sum vanishes.
+pub fn unit_vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Vec<Vec3> {
+    let mut n = vertex_normals(mesh, faces, x);
+    n.par_iter_mut().with_min_len(1024).for_each(|s| {
+        let l = norm(*s);
+        *s = if l > 0.0 { scale(*s, 1.0 / l) } else { [0.0; 3] };
+    });
+    n
 }
 
 /// Face-type census of a mesh.
@@ -469,5 +531,36 @@ impl DisjointSets {
         let (lo, hi) = if a < b { (a, b) } else { (b, a) };
         self.parent[hi as usize] = lo;
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vertex_faces_and_normals_of_a_cube() {
+        // Unit cube, outward quads.
+        let x: Vec<Vec3> = (0..8).map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64]).collect();
+        let quads = [[0u32, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let mesh = Mesh::from_polygons(8, &quads).unwrap();
+        let vf = mesh.vertex_faces();
+        assert_eq!(vf.n_vertices(), 8);
+        for v in 0..8 {
+            let f = vf.of(v);
+            assert_eq!(f.len(), 3);
+            assert!(f.windows(2).all(|w| w[0] < w[1]));
+            assert!(f.iter().all(|&f| quads[f as usize].contains(&(v as u32))));
+        }
+        let n = vertex_normals(&mesh, &vf, &x);
+        let u = unit_vertex_normals(&mesh, &vf, &x);
+        for v in 0..8 {
+            // Three unit faces: the sum of their vector areas is (±1, ±1, ±1), outward.
+            let out: Vec3 = std::array::from_fn(|k| x[v][k] * 2.0 - 1.0);
+            assert_eq!(n[v], out);
+            for k in 0..3 {
+                assert!((u[v][k] - out[k] / 3f64.sqrt()).abs() < 1e-15);
+            }
+        }
     }
 }

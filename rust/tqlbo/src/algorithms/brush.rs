@@ -86,9 +86,10 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::{dot, sub, TriangleCotan, Vec3};
+use crate::geometry::{dot, sub, Vec3};
 use crate::mesh::Mesh;
-use crate::operators::{Kind, PairLayout, Pattern};
+use crate::mesh::VertexFaces;
+use crate::operators::{FaceWeights, Kind, PairLayout, Pattern};
 use crate::solve::{pcg, Cholesky, CholeskyOptions, Layout, Par, PcgOptions, PcgStop, SymMatrix, SymPattern, Symbolic};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
@@ -251,9 +252,8 @@ pub struct EnhanceBrush {
     mesh: Mesh<'static>,
     kind: Kind,
     layout: PairLayout,
-    /// Vertex → faces (CSR).
-    v2f_ptr: Vec<u32>,
-    v2f: Vec<u32>,
+    /// Vertex → faces.
+    faces: VertexFaces,
     /// The operator's neighbour pattern (CSR, sorted, diagonal included).
     row_ptr: Vec<u32>,
     col_idx: Vec<u32>,
@@ -294,23 +294,7 @@ impl EnhanceBrush {
         let mesh = mesh.clone().into_owned();
         let n = mesh.n_vertices();
         let nf = mesh.n_faces();
-        // Vertex → faces.
-        let mut v2f_ptr = vec![0u32; n + 1];
-        for &v in mesh.corner_verts() {
-            v2f_ptr[v as usize + 1] += 1;
-        }
-        for v in 0..n {
-            v2f_ptr[v + 1] += v2f_ptr[v];
-        }
-        let mut fill = v2f_ptr[..n].to_vec();
-        let mut v2f = vec![0u32; mesh.n_corners()];
-        for (f, face) in mesh.faces().enumerate() {
-            for &v in face {
-                v2f[fill[v as usize] as usize] = f as u32;
-                fill[v as usize] += 1;
-            }
-        }
-        drop(fill);
+        let faces = mesh.vertex_faces();
         let layout = kind.layout();
         let pattern = Pattern::new(&mesh, layout);
         let row_ptr = pattern.row_ptr().to_vec();
@@ -338,8 +322,7 @@ impl EnhanceBrush {
             mesh,
             kind,
             layout,
-            v2f_ptr,
-            v2f,
+            faces,
             row_ptr,
             col_idx,
             face_pairs,
@@ -464,7 +447,7 @@ impl EnhanceBrush {
         }
         let mut faces: Vec<u32> = Vec::new();
         for &(v, _) in free {
-            for &f in &self.v2f[self.v2f_ptr[v as usize] as usize..self.v2f_ptr[v as usize + 1] as usize] {
+            for &f in self.faces.of(v as usize) {
                 if self.face_stamp[f as usize] != self.stamp {
                     self.face_stamp[f as usize] = self.stamp;
                     faces.push(f);
@@ -493,12 +476,9 @@ impl EnhanceBrush {
         }
         let mut pair_w = vec![0.0f64; *offsets.last().unwrap()];
         {
-            let eval = |f: u32, out: &mut [f64], scratch: &mut FaceScratch| {
-                let face = mesh.face(f as usize);
-                face_pair_weights(kind, layout, face, positions, scratch, out);
-            };
+            let eval = |f: u32, out: &mut [f64], scratch: &mut FaceWeights| scratch.eval(kind, mesh.face(f as usize), positions, out);
             if faces.len() < PAR_FACES {
-                let mut scratch = FaceScratch::default();
+                let mut scratch = FaceWeights::default();
                 let mut rest = &mut pair_w[..];
                 for (q, &f) in faces.iter().enumerate() {
                     let (head, tail) = std::mem::take(&mut rest).split_at_mut(offsets[q + 1] - offsets[q]);
@@ -509,7 +489,7 @@ impl EnhanceBrush {
                 let chunk = 1024;
                 let bounds: Vec<usize> = (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
                 let parts = crate::util::split_mut_at(&mut pair_w, &bounds);
-                parts.into_par_iter().enumerate().for_each_init(FaceScratch::default, |scratch, (b, part)| {
+                parts.into_par_iter().enumerate().for_each_init(FaceWeights::default, |scratch, (b, part)| {
                     let base = bounds[b];
                     for q in b * chunk..((b + 1) * chunk).min(faces.len()) {
                         eval(faces[q], &mut part[offsets[q] - base..offsets[q + 1] - base], scratch);
@@ -808,73 +788,4 @@ fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {
         return Err(Error::param(format!("the brush centre must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
     }
     Ok(())
-}
-
-/// Scratch for one face's dense local weights.
-#[derive(Debug, Default)]
-struct FaceScratch {
-    x: Vec<Vec3>,
-    w: Vec<f64>,
-}
-
-impl FaceScratch {
-    #[inline]
-    fn add_triangle(&mut self, n: usize, i: usize, j: usize, k: usize, weight: f64) {
-        let t = TriangleCotan::new(self.x[i], self.x[j], self.x[k]);
-        let h = 0.5 * weight;
-        let mut add = |a: usize, b: usize, v: f64| {
-            let (a, b) = if a < b { (a, b) } else { (b, a) };
-            self.w[a * n + b] += v;
-        };
-        add(j, k, h * t.cot[0]);
-        add(i, k, h * t.cot[1]);
-        add(i, j, h * t.cot[2]);
-    }
-}
-
-/// The stiffness weights of one face for the pairs of `layout`, in its canonical order —
-/// the same per-face terms the global assembler (`operators`) sums, so a dab's rows equal the
-/// rows of the whole-mesh operator (tested).
-fn face_pair_weights(kind: Kind, layout: PairLayout, face: &[u32], positions: &[Vec3], s: &mut FaceScratch, out: &mut [f64]) {
-    let n = face.len();
-    s.x.clear();
-    s.x.extend(face.iter().map(|&v| positions[v as usize]));
-    s.w.clear();
-    s.w.resize(n * n, 0.0);
-    match kind {
-        Kind::Tqlbo | Kind::Polygon => match n {
-            3 => s.add_triangle(n, 0, 1, 2, 1.0),
-            4 => {
-                s.add_triangle(n, 0, 1, 2, 0.5);
-                s.add_triangle(n, 0, 2, 3, 0.5);
-                s.add_triangle(n, 0, 1, 3, 0.5);
-                s.add_triangle(n, 1, 2, 3, 0.5);
-            }
-            _ => {
-                let wt = 1.0 / n as f64;
-                for r in 0..n {
-                    for k in 1..n - 1 {
-                        s.add_triangle(n, r, (r + k) % n, (r + k + 1) % n, wt);
-                    }
-                }
-            }
-        },
-        Kind::Cotan => {
-            for k in 1..n - 1 {
-                s.add_triangle(n, 0, k, k + 1, 1.0);
-            }
-        }
-        Kind::Uniform => {
-            for a in 0..n {
-                let b = (a + 1) % n;
-                let (a, b) = if a < b { (a, b) } else { (b, a) };
-                s.w[a * n + b] = 1.0;
-            }
-        }
-    }
-    let mut p = 0;
-    layout.for_each(n, |a, b| {
-        out[p] = s.w[a * n + b];
-        p += 1;
-    });
 }

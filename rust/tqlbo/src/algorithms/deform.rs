@@ -101,7 +101,7 @@ use crate::error::{Error, Result};
 use crate::geometry::mat3::{add_outer, mat_mul_bt, mat_vec, outer};
 use crate::geometry::{add, best_rotations_in_place, cross, dot, norm, norm2, scale, sub, sym3_eigen, Vec3, IDENTITY};
 pub use crate::geometry::{best_rotation, Mat3};
-use crate::mesh::{check_geometry, check_positions, Mesh};
+use crate::mesh::{check_geometry, check_positions, unit_vertex_normals, Mesh, VertexFaces};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
 use crate::solve::{normal_eq, Anderson, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
 
@@ -300,8 +300,8 @@ pub struct Binding {
     n_corners: usize,
     hash: u64,
     rest: Vec<Vec3>,
-    corner_verts: Vec<u32>,
-    face_offsets: Vec<u32>,
+    /// The bound connectivity (for normals).
+    mesh: Mesh<'static>,
     anchors: Vec<u32>,
     anchor_w: Vec<f64>,
     roles: Vec<Role>,
@@ -325,8 +325,7 @@ pub struct Binding {
     /// zero-length edges): the best-fit covariance is `Σ (xⱼ − xᵢ) ⊗ this`.
     nb_w: Vec<Vec3>,
     /// Vertex → faces (CSR) for normals.
-    vf_ptr: Vec<u32>,
-    vf_idx: Vec<u32>,
+    vf: VertexFaces,
     rest_normals: Vec<Vec3>,
     /// Tangent-edge estimator: the chosen neighbour and the rest frame (columns n, t, n×t).
     tangent_nb: Vec<u32>,
@@ -487,10 +486,8 @@ impl Binding {
             })
             .collect();
         drop(edges);
-        let (vf_ptr, vf_idx) = vertex_faces(mesh);
-        let corner_verts = mesh.corner_verts().to_vec();
-        let face_offsets = mesh.face_offsets().to_vec();
-        let rest_normals = vertex_normals(&corner_verts, &face_offsets, &vf_ptr, &vf_idx, positions);
+        let vf = mesh.vertex_faces();
+        let rest_normals = unit_vertex_normals(mesh, &vf, positions);
         let (tangent_nb, rest_frames) = if opts.rotation == Rotation::TangentEdge {
             tangent_frames(positions, &rest_normals, &nb_ptr, &nb_idx)
         } else {
@@ -504,8 +501,7 @@ impl Binding {
             n_corners: mesh.n_corners(),
             hash: mesh.connectivity_hash(),
             rest: positions.to_vec(),
-            corner_verts,
-            face_offsets,
+            mesh: mesh.clone().into_owned(),
             anchors,
             anchor_w,
             roles,
@@ -521,8 +517,7 @@ impl Binding {
             nb_ptr,
             nb_idx,
             nb_w,
-            vf_ptr,
-            vf_idx,
+            vf,
             rest_normals,
             tangent_nb,
             rest_frames,
@@ -985,7 +980,7 @@ impl Binding {
     fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) {
         if self.opts.rotation == Rotation::BestFit {
             // As `rotations`, but each chunk's rotations are used at once (no `#V` matrices).
-            let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+            let normals = unit_vertex_normals(&self.mesh, &self.vf, cur);
             rho.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
                 let i0 = c * POLAR_CHUNK;
                 let mut rot = vec![IDENTITY; part.len()];
@@ -1005,7 +1000,7 @@ impl Binding {
 
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
     pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
-        let normals = vertex_normals(&self.corner_verts, &self.face_offsets, &self.vf_ptr, &self.vf_idx, cur);
+        let normals = unit_vertex_normals(&self.mesh, &self.vf, cur);
         if self.opts.rotation == Rotation::BestFit {
             // Covariances first, then their polar factors four at a time (vectorised).
             let mut out = vec![IDENTITY; self.n];
@@ -1205,61 +1200,6 @@ fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
         ptr.push(idx.len() as u32);
     }
     (ptr, idx)
-}
-
-fn vertex_faces(mesh: &Mesh) -> (Vec<u32>, Vec<u32>) {
-    let n = mesh.n_vertices();
-    let mut ptr = vec![0u32; n + 1];
-    for &v in mesh.corner_verts() {
-        ptr[v as usize + 1] += 1;
-    }
-    for v in 0..n {
-        ptr[v + 1] += ptr[v];
-    }
-    let mut fill = ptr[..n].to_vec();
-    let mut idx = vec![0u32; mesh.n_corners()];
-    for (f, face) in mesh.faces().enumerate() {
-        for &v in face {
-            idx[fill[v as usize] as usize] = f as u32;
-            fill[v as usize] += 1;
-        }
-    }
-    (ptr, idx)
-}
-
-/// Unit vertex normals: the sum of the incident faces' vector areas, normalised (zero when the
-/// sum vanishes).
-fn vertex_normals(cv: &[u32], fo: &[u32], vf_ptr: &[u32], vf_idx: &[u32], x: &[Vec3]) -> Vec<Vec3> {
-    let nf = fo.len() - 1;
-    let face_n: Vec<Vec3> = (0..nf)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|f| {
-            let face = &cv[fo[f] as usize..fo[f + 1] as usize];
-            let o = x[face[0] as usize];
-            let mut s = [0.0; 3];
-            for k in 1..face.len() - 1 {
-                s = add(s, cross(sub(x[face[k] as usize], o), sub(x[face[k + 1] as usize], o)));
-            }
-            s
-        })
-        .collect();
-    (0..x.len())
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|v| {
-            let mut s = [0.0; 3];
-            for &f in &vf_idx[vf_ptr[v] as usize..vf_ptr[v + 1] as usize] {
-                s = add(s, face_n[f as usize]);
-            }
-            let l = norm(s);
-            if l > 0.0 {
-                scale(s, 1.0 / l)
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect()
 }
 
 /// The orthonormal frame (columns `n`, `t`, `n × t`) of a normal and an edge projected into

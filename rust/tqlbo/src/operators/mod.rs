@@ -231,34 +231,9 @@ impl Assembler {
             let mut c = 0usize;
             for f in face_blocks[b]..face_blocks[b + 1] {
                 let face = mesh.face(f);
-                if kind == Kind::Tqlbo && face.len() <= 4 {
-                    let p = |i: usize| positions[face[i] as usize];
-                    let n = face.len();
-                    if n == 3 {
-                        tqlbo::triangle_into([p(0), p(1), p(2)], mass, &mut pw[k..k + 3], &mut cm[c..c + 3]);
-                    } else {
-                        tqlbo::quad_into([p(0), p(1), p(2), p(3)], mass, &mut pw[k..k + 6], &mut cm[c..c + 4]);
-                    }
-                    k += layout.count(n);
-                    c += n;
-                    continue;
-                }
-                l.load(face, positions);
-                match kind {
-                    Kind::Tqlbo => tqlbo::average_of_fans(l, mass),
-                    Kind::Cotan => cotan::fan(l, mass),
-                    Kind::Uniform => uniform::mass_only(l, mass),
-                    Kind::Polygon => polygon::virtual_refinement(l, mass),
-                }
-                if mass == MassKind::Barycentric {
-                    mass::barycentric(l);
-                }
-                let n = l.n;
-                layout.for_each(n, |a, bb| {
-                    pw[k] = l.w[a * n + bb];
-                    k += 1;
-                });
-                cm[c..c + n].copy_from_slice(&l.m);
+                let (n, np) = (face.len(), layout.count(face.len()));
+                face_into(kind, mass, face, positions, l, &mut pw[k..k + np], &mut cm[c..c + n]);
+                k += np;
                 c += n;
             }
         });
@@ -269,6 +244,65 @@ impl Assembler {
         let mut m = vec![0.0f64; mesh.n_vertices()];
         self.pattern.gather_corners(&corner_m, &mut m);
         Ok(Laplacian { pattern: self.pattern.clone(), values, mass: m })
+    }
+}
+
+/// One face's contribution to the operator `kind`: its pair weights in the canonical order of
+/// `kind.layout()` (`pw`, [`PairLayout::count`] entries) and its corners' share of the lumped
+/// `mass` (`cm`, one per corner). The one per-face kernel: the assembler gathers its output
+/// into the global pattern, the brush into the rows of a dab. (For [`Kind::Uniform`] the
+/// weights are ignored: the gather puts 1 on every edge.)
+#[inline]
+pub(crate) fn face_into(kind: Kind, mass: MassKind, face: &[u32], positions: &[Vec3], l: &mut Local, pw: &mut [f64], cm: &mut [f64]) {
+    if kind == Kind::Tqlbo && face.len() <= 4 {
+        // The two commonest faces without the dense scratch (same values).
+        let p = |i: usize| positions[face[i] as usize];
+        if face.len() == 3 {
+            tqlbo::triangle_into([p(0), p(1), p(2)], mass, pw, cm);
+        } else {
+            tqlbo::quad_into([p(0), p(1), p(2), p(3)], mass, pw, cm);
+        }
+        return;
+    }
+    l.load(face, positions);
+    match kind {
+        Kind::Tqlbo => tqlbo::average_of_fans(l, mass),
+        Kind::Cotan => cotan::fan(l, mass),
+        Kind::Uniform => uniform::mass_only(l, mass),
+        Kind::Polygon => polygon::virtual_refinement(l, mass),
+    }
+    if mass == MassKind::Barycentric {
+        mass::barycentric(l);
+    }
+    let n = l.n;
+    let mut k = 0;
+    kind.layout().for_each(n, |a, b| {
+        pw[k] = l.w[a * n + b];
+        k += 1;
+    });
+    cm.copy_from_slice(&l.m);
+}
+
+/// Scratch for evaluating one face's stiffness weights at a time (outside the assembler).
+#[derive(Debug, Default)]
+pub(crate) struct FaceWeights {
+    local: Local,
+    mass: Vec<f64>,
+}
+
+impl FaceWeights {
+    /// The stiffness weights of `face` for `kind`'s pairs, in its layout's canonical order —
+    /// the terms [`Assembler::assemble`] sums ([`face_into`]), so rows built from them equal
+    /// the whole-mesh operator's. [`Kind::Uniform`]: 1 per pair (an edge).
+    #[inline]
+    pub(crate) fn eval(&mut self, kind: Kind, face: &[u32], positions: &[Vec3], out: &mut [f64]) {
+        if kind == Kind::Uniform {
+            out.fill(1.0);
+            return;
+        }
+        self.mass.clear();
+        self.mass.resize(face.len(), 0.0);
+        face_into(kind, MassKind::Ring, face, positions, &mut self.local, out, &mut self.mass);
     }
 }
 

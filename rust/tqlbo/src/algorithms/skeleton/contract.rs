@@ -28,10 +28,10 @@
 
 use rayon::prelude::*;
 
-use super::{vertex_normals, Options, Stop};
+use super::{Options, Stop};
 use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, norm, scale, sub, Vec3};
-use crate::mesh::Mesh;
+use crate::mesh::{vertex_normals, Mesh, VertexFaces};
 use crate::operators::{Assembler, MassKind, Pattern};
 use crate::solve::{Cholesky, CholeskyOptions, SquarePlan, SymMatrix};
 use crate::util::split_mut_at;
@@ -56,6 +56,8 @@ pub fn volume_and_area(mesh: &Mesh, pos: &[Vec3]) -> (f64, f64) {
 /// The per-component contraction state.
 pub(crate) struct Contractor {
     mesh: Mesh<'static>,
+    /// Vertex → faces, for the plane constraint's normals.
+    faces: VertexFaces,
     assembler: Assembler,
     pub pos: Vec<Vec3>,
     area0: Vec<f64>,
@@ -101,6 +103,7 @@ impl Contractor {
         let plan = SquarePlan::new(assembler.pattern().sym_pattern());
         let stop = if measure0 > 0.0 && opts.max_iterations > 0 { None } else { Some(Stop::MaxIterations) };
         Ok(Contractor {
+            faces: mesh.vertex_faces(),
             mesh,
             assembler,
             pos,
@@ -155,7 +158,7 @@ impl Contractor {
         let wl2 = self.wl * self.wl;
         let new_pos = if o.wd > 0.0 {
             // Unit normals (None where the one-ring is degenerate: no plane constraint there).
-            let normals: Vec<Option<Vec3>> = vertex_normals(&self.mesh, &self.pos)
+            let normals: Vec<Option<Vec3>> = vertex_normals(&self.mesh, &self.faces, &self.pos)
                 .iter()
                 .map(|nv| {
                     let l = norm(*nv);

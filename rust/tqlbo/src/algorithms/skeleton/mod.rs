@@ -536,21 +536,6 @@ fn triangulate(mesh: &Mesh, pos: &[Vec3]) -> Vec<[u32; 3]> {
     tris
 }
 
-/// Area-weighted vertex normals (not normalised) of polygons at `pos`.
-pub(crate) fn vertex_normals(mesh: &Mesh, pos: &[Vec3]) -> Vec<Vec3> {
-    let mut nrm = vec![[0.0; 3]; pos.len()];
-    let mut corners = Vec::new();
-    for f in mesh.faces() {
-        corners.clear();
-        corners.extend(f.iter().map(|&v| pos[v as usize]));
-        let a = crate::geometry::polygon_vector_area(&corners);
-        for &v in f {
-            nrm[v as usize] = add(nrm[v as usize], a);
-        }
-    }
-    nrm
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

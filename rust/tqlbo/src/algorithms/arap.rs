@@ -61,8 +61,9 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::deform::{check_solve, polar_in_place, Mat3, POLAR_CHUNK};
+use super::deform::{check_solve, Mat3, POLAR_CHUNK};
 use crate::error::{Error, Result};
+use crate::geometry::best_rotations_in_place;
 use crate::geometry::{add, dot, scale, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
 use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
@@ -305,7 +306,7 @@ impl Arap {
             for (k, m) in part.iter_mut().enumerate() {
                 *m = self.covariance(i0 + k, x);
             }
-            polar_in_place(part);
+            best_rotations_in_place(part);
         });
         out
     }

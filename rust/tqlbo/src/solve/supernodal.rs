@@ -13,8 +13,7 @@
 //! scattered once), with the right-hand side stored as points and the three coordinates
 //! processed together by kernels compiled for AVX-512 / AVX2 ([`crate::util::dispatch`]).
 //!
-//! On the deformation's 2-ring systems this made a pose at ~90k vertices ~25 ms instead of
-//! ~60 ms with faer's solve (two cores). The layout ([`Supernodal`]) depends on the symbolic
+//! The layout ([`Supernodal`]) depends on the symbolic
 //! analysis only and is built once per analysis; factors with fewer than
 //! [`PARALLEL_MIN_ENTRIES`] entries, or a serial [`faer::Par`], get a serial plan (no rayon
 //! call at all, which matters on foreign threads).

@@ -1,0 +1,214 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+//! Bind: everything a pose needs that does not depend on the pose — checks (errors before any
+//! work), the operator and the differential coordinates, the role of every vertex, the
+//! unknowns, the row weights, the rest data of the local step, the factor and the guidance.
+
+use rayon::prelude::*;
+
+use super::components::{check_components, follower_order};
+use super::rotations::tangent_frames;
+use super::system::Factor;
+use super::{AnchorMode, BindInfo, Binding, Method, Options, Role, Rotation, RowWeighting, NONE};
+use crate::error::{Error, Result};
+use crate::geometry::{norm2, scale, sub, Vec3};
+use crate::mesh::{check_geometry, unit_vertex_normals, Mesh};
+use crate::operators::{Assembler, MassKind, PairLayout, Pattern};
+use crate::solve::SymMatrix;
+
+impl Binding {
+    /// Binds `mesh` at rest positions `positions` with one anchor weight per vertex
+    /// (`> 0`: anchor). Fails with a clear message (and does no factorisation) when there is
+    /// no anchor, every vertex is an anchor, or a connected part has no anchor.
+    pub fn new(mesh: &Mesh, positions: &[Vec3], anchor_weights: &[f64], opts: Options) -> Result<Binding> {
+        check_geometry(mesh, positions)?;
+        let n = mesh.n_vertices();
+        if anchor_weights.len() != n {
+            return Err(Error::param(format!("{} anchor weights given for a mesh of {n} vertices", anchor_weights.len())));
+        }
+        if let Some(v) = anchor_weights.iter().position(|w| !w.is_finite()) {
+            return Err(Error::param(format!("anchor weight of vertex {v} is not finite ({})", anchor_weights[v])));
+        }
+        if !(opts.laplacian_weight.is_finite() && opts.laplacian_weight > 0.0) {
+            return Err(Error::param(format!("laplacian_weight must be positive and finite, got {}", opts.laplacian_weight)));
+        }
+        if let AnchorMode::Soft { strength } = opts.anchors {
+            if !(strength.is_finite() && strength > 0.0) {
+                return Err(Error::param(format!("soft anchor strength must be positive and finite, got {strength}")));
+            }
+        }
+        let anchors: Vec<u32> = (0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0).collect();
+        if anchors.is_empty() {
+            return Err(Error::param(
+                "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
+            ));
+        }
+        let n_faces = mesh.n_faces();
+        if n_faces == 0 {
+            return Err(Error::mesh("the mesh has no faces: nothing to deform"));
+        }
+
+        // Operator, its row weights and the differential coordinates.
+        let clock = std::time::Instant::now();
+        let asm = Assembler::new(mesh, opts.kind);
+        let lap = asm.assemble(mesh, positions, MassKind::Ring)?;
+        let (pattern, lap_values, mass) = lap.into_parts();
+        let lap = SymMatrix { pattern: pattern.sym_pattern(), values: lap_values };
+        drop((pattern, asm));
+        let mut delta = vec![[0.0; 3]; n];
+        lap.mul_points(positions, &mut delta);
+
+        // Roles.
+        let mut has_face = vec![false; n];
+        for &v in mesh.corner_verts() {
+            has_face[v as usize] = true;
+        }
+        let row_scale: Vec<f64> = lap.diagonal().iter().map(|d| -d).collect();
+        let roles: Vec<Role> = (0..n)
+            .map(|v| {
+                if anchor_weights[v] > 0.0 {
+                    Role::Anchor
+                } else if !has_face[v] {
+                    Role::Loose
+                } else if row_scale[v] > 0.0 {
+                    Role::Free
+                } else {
+                    Role::Follower
+                }
+            })
+            .collect();
+        let n_free = roles.iter().filter(|&&r| r == Role::Free).count();
+        let n_follow = roles.iter().filter(|&&r| r == Role::Follower).count();
+        if n_free + n_follow == 0 {
+            return Err(Error::param(format!(
+                "every vertex with faces is an anchor ({} anchors of {n} vertices): nothing is left to deform; \
+                 remove some vertices from the anchor group",
+                anchors.len()
+            )));
+        }
+        check_components(&lap, &roles, &row_scale)?;
+        // Edge neighbours: the followers' sources, the best-fit covariances, the anchor groups.
+        let (nb_ptr, nb_idx) = neighbours(&Pattern::new(mesh, PairLayout::Edges));
+        let (follow_order, follow_ptr, follow_src) = follower_order(&roles, &nb_ptr, &nb_idx)?;
+
+        // Row weights.
+        let wl2 = opts.laplacian_weight * opts.laplacian_weight;
+        let row_w: Vec<f64> = match opts.weighting {
+            RowWeighting::Stiffness => vec![wl2; n],
+            RowWeighting::Area => {
+                let active: Vec<f64> = mass.iter().copied().filter(|&m| m > 0.0).collect();
+                let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
+                mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }).collect()
+            }
+        };
+
+        // Unknowns.
+        let is_unknown = |r: Role| match opts.anchors {
+            AnchorMode::Hard => r == Role::Free,
+            AnchorMode::Soft { .. } => r == Role::Free || r == Role::Anchor,
+        };
+        let mut unknown_of = vec![NONE; n];
+        let mut unknowns = Vec::new();
+        for v in 0..n {
+            if is_unknown(roles[v]) {
+                unknown_of[v] = unknowns.len() as u32;
+                unknowns.push(v as u32);
+            }
+        }
+        let anchor_w: Vec<f64> = anchors.iter().map(|&a| anchor_weights[a as usize]).collect();
+        let soft_w2: Vec<f64> = match opts.anchors {
+            AnchorMode::Hard => Vec::new(),
+            AnchorMode::Soft { strength } => anchor_w.iter().map(|w| (strength * w).powi(2)).collect(),
+        };
+
+        // Rest data of the local step.
+        let nb_w: Vec<Vec3> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                let (nb_idx, positions) = (&nb_idx, positions);
+                (nb_ptr[i] as usize..nb_ptr[i + 1] as usize).map(move |e| {
+                    let e0 = sub(positions[nb_idx[e] as usize], positions[i]);
+                    let l2 = norm2(e0);
+                    if l2 > 0.0 {
+                        scale(e0, 1.0 / l2)
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+            })
+            .collect();
+        let vf = mesh.vertex_faces();
+        let rest_normals = unit_vertex_normals(mesh, &vf, positions);
+        let (tangent_nb, rest_frames) = if opts.rotation == Rotation::TangentEdge {
+            tangent_frames(positions, &rest_normals, &nb_ptr, &nb_idx)
+        } else {
+            (Vec::new(), Vec::new())
+        };
+
+        let mut b = Binding {
+            opts,
+            n,
+            n_faces,
+            n_corners: mesh.n_corners(),
+            hash: mesh.connectivity_hash(),
+            rest: positions.to_vec(),
+            mesh: mesh.clone().into_owned(),
+            anchors,
+            anchor_w,
+            roles,
+            unknown_of,
+            unknowns,
+            follow_order,
+            follow_ptr,
+            follow_src,
+            lap,
+            row_w,
+            soft_w2,
+            delta,
+            nb_ptr,
+            nb_idx,
+            nb_w,
+            vf,
+            rest_normals,
+            tangent_nb,
+            rest_frames,
+            factor: Factor::Pending,
+            guidance: None,
+            info: BindInfo {
+                method: Method::Qr,
+                unknowns: 0,
+                matrix_nnz: 0,
+                factor_nnz: 0,
+                check_error: f64::NAN,
+                anchor_groups: 0,
+                seconds: [0.0; 4],
+            },
+        };
+        b.info.unknowns = b.unknowns.len();
+        b.info.seconds[0] = clock.elapsed().as_secs_f64();
+        b.factorise()?;
+        if b.opts.rotation != Rotation::None && b.opts.guidance {
+            let clock = std::time::Instant::now();
+            b.build_guidance();
+            b.info.seconds[3] += clock.elapsed().as_secs_f64();
+        }
+        b.info.anchor_groups = b.guidance.as_ref().map_or(0, |g| g.n_groups);
+        Ok(b)
+    }
+}
+
+/// Off-diagonal neighbours per row of a pattern (CSR).
+fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
+    let (rp, ci, d) = (p.row_ptr(), p.col_idx(), p.diag());
+    let mut ptr = Vec::with_capacity(p.n() + 1);
+    ptr.push(0u32);
+    let mut idx = Vec::with_capacity(p.nnz() - p.n());
+    for v in 0..p.n() {
+        for e in rp[v] as usize..rp[v + 1] as usize {
+            if e != d[v] as usize {
+                idx.push(ci[e]);
+            }
+        }
+        ptr.push(idx.len() as u32);
+    }
+    (ptr, idx)
+}

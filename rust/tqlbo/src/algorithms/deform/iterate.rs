@@ -1,0 +1,123 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+//! A pose: the local/global iteration `u ← Φ(u)` = solve(ρ(rotations at u)) on the
+//! displacements, from the guided (or warm-started) first solve, Anderson-accelerated
+//! ([`crate::solve::Anderson`], memory [`ANDERSON_MEMORY`]); and the positions of every vertex
+//! from the unknowns' displacements (anchors at their targets, followers after their
+//! neighbours).
+
+use rayon::prelude::*;
+
+use super::{AnchorMode, Binding, Role, Rotation, CHUNK, NONE};
+use crate::error::{Error, Result};
+use crate::geometry::mat3::mat_vec;
+use crate::geometry::{add, scale, sub, Vec3};
+use crate::mesh::check_positions;
+use crate::solve::Anderson;
+
+/// Number of previous iterates Anderson acceleration combines.
+const ANDERSON_MEMORY: usize = 5;
+
+impl Binding {
+    /// Positions of the whole mesh for new anchor positions (`#anchors`, in the order of
+    /// [`Binding::anchors`]), with `iterations` rotation updates after the first solve.
+    pub fn solve(&self, targets: &[Vec3], iterations: usize) -> Result<Vec<Vec3>> {
+        self.solve_from(targets, iterations, None)
+    }
+
+    /// Like [`Binding::solve`], but when `guess` (`#V` positions, e.g. the previous pose) is
+    /// given the first solve already uses rotations estimated from it: in an interactive
+    /// session one solve per update then refines the pose continuously.
+    pub fn solve_from(&self, targets: &[Vec3], iterations: usize, guess: Option<&[Vec3]>) -> Result<Vec<Vec3>> {
+        let na = self.anchors.len();
+        if targets.len() != na {
+            return Err(Error::param(format!("{} anchor positions given for {na} anchors", targets.len())));
+        }
+        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
+        if let Some(g) = guess {
+            if g.len() != self.n {
+                return Err(Error::param(format!("guess has {} positions for a mesh of {} vertices", g.len(), self.n)));
+            }
+            check_positions(g).map_err(|e| Error::param(format!("guess: {e}")))?;
+        }
+        if iterations > 1000 {
+            return Err(Error::param(format!("iterations must be at most 1000, got {iterations}")));
+        }
+
+        // Anchor displacements and their weighted mean.
+        let disp: Vec<Vec3> = self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])).collect();
+        let wsum: f64 = self.anchor_w.iter().sum();
+        let mut tbar = [0.0; 3];
+        for (d, w) in disp.iter().zip(&self.anchor_w) {
+            tbar = add(tbar, scale(*d, *w));
+        }
+        tbar = scale(tbar, 1.0 / wsum);
+        let rel: Vec<Vec3> = disp.iter().map(|d| sub(*d, tbar)).collect();
+
+        // g = −C_·A û_A (hard anchors' contribution to every row), computed once.
+        let g = self.anchor_rows(&rel);
+
+        let mut rho = vec![[0.0; 3]; self.n];
+        let rotate = self.opts.rotation != Rotation::None;
+        // First solve: rotations from the guess, else blended from the anchor groups' rigid
+        // fits, else none.
+        if rotate {
+            match guess {
+                Some(cur) => self.rotated_change(cur, &mut rho),
+                None => {
+                    if let Some(rot) = self.guided_rotations(targets) {
+                        rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
+                            let d = self.delta[i];
+                            *r = sub(mat_vec(&rot[i], d), d);
+                        });
+                    }
+                }
+            }
+        }
+        let mut u = self.solve_displacement(&rho, &g, &rel);
+        if !rotate || iterations == 0 {
+            return Ok(self.assemble(&u, tbar, targets));
+        }
+        // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
+        let mut aa = Anderson::new(ANDERSON_MEMORY);
+        let mut last = u.clone();
+        for _ in 0..iterations {
+            let x = self.assemble(&u, tbar, targets);
+            self.rotated_change(&x, &mut rho);
+            let v = self.solve_displacement(&rho, &g, &rel);
+            let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
+            last = v;
+            u = match next {
+                Some(w) => bytemuck::cast_slice(&w).to_vec(),
+                None => last.clone(),
+            };
+        }
+        Ok(self.assemble(&last, tbar, targets))
+    }
+
+    /// Full positions from the unknowns' displacement `u`.
+    pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Vec<Vec3> {
+        let mut x: Vec<Vec3> = self.rest.clone();
+        x.par_iter_mut().zip(self.unknown_of.par_iter()).zip(self.roles.par_iter()).for_each(|((xv, &uv), &role)| {
+            if uv != NONE {
+                *xv = add(add(*xv, tbar), u[uv as usize]);
+            } else if role == Role::Follower {
+                *xv = add(*xv, tbar);
+            }
+        });
+        if self.opts.anchors == AnchorMode::Hard {
+            for (&a, t) in self.anchors.iter().zip(targets) {
+                x[a as usize] = *t;
+            }
+        }
+        // Followers: mean displacement of their placed neighbours, in order.
+        for (k, &v) in self.follow_order.iter().enumerate() {
+            let src = &self.follow_src[self.follow_ptr[k] as usize..self.follow_ptr[k + 1] as usize];
+            let mut d = [0.0; 3];
+            for &s in src {
+                d = add(d, sub(x[s as usize], self.rest[s as usize]));
+            }
+            x[v as usize] = add(self.rest[v as usize], scale(d, 1.0 / src.len() as f64));
+        }
+        x
+    }
+}

@@ -55,17 +55,25 @@
 //! `M⁻¹C`, whose step on the unit sphere has the closed form radius `1/(1 + 2|λ|)`); it
 //! classifies boundary edges by vertex edge/face counts (here: edges not shared by exactly
 //! two faces). On pure-triangle and pure-quad meshes with `use_normalized` the two agree.
+//!
+//! Files: `mod.rs` (this overview, the parameters, the iteration), `system.rs` (the boundary
+//! and interior systems in SPD form), `volume.rs` (signed volume and its preservation); the
+//! solvers and the CG-or-Cholesky estimates are [`crate::solve`].
+
+mod system;
+mod volume;
 
 use std::sync::Arc;
 
-use rayon::prelude::*;
-
 use crate::error::{Error, Result};
-use crate::geometry::{norm, sub, Vec3};
+use crate::geometry::Vec3;
 use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
-use crate::solve::{pcg, spectrum, Cholesky, CholeskyOptions, PcgOptions, PcgStop, Restriction, SymMatrix, SymPattern, Symbolic};
+use crate::solve::{pcg, spectrum, Cholesky, CholeskyOptions, PcgOptions, PcgStop, SymMatrix};
+use system::{build_interior_block, interior_system, row_scale, Block};
+pub use volume::signed_volume;
+use volume::{face_centroid, preserve_volume};
 
 /// Meshes with at least this many vertices are renumbered for locality before smoothing.
 const REORDER_MIN_VERTICES: usize = 200_000;
@@ -211,20 +219,6 @@ pub struct Smoother {
     interior_cache: Option<(Vec<u32>, Arc<Block>)>,
     /// Bounding-box diagonal of the positions being smoothed (CG's stopping scale).
     scale: f64,
-}
-
-/// The free-vertex block of a symmetric system restricted from a larger pattern.
-struct Block {
-    /// Global vertex id of each unknown.
-    vertices: Vec<u32>,
-    /// Pattern of the block.
-    pattern: Arc<SymPattern>,
-    /// For each block entry, where its coefficient comes from (a Laplacian entry or an edge);
-    /// empty when the block is the whole Laplacian (entry `e` comes from entry `e`).
-    src: Vec<u32>,
-    /// Couplings to fixed vertices: (block row, global vertex, source).
-    coupling: Vec<(u32, u32, u32)>,
-    symbolic: std::sync::OnceLock<Arc<Symbolic>>,
 }
 
 impl Smoother {
@@ -456,82 +450,6 @@ impl Smoother {
         self.interior_cache = Some((key, block.clone()));
         block
     }
-
-    /// Symmetric form of the boundary-curve system, or `None` when nothing is free.
-    /// Clears `free` for boundary vertices left without usable edges.
-    fn boundary_system(&self, b: &[Vec3], w: &[f64], lam_b: f64, free: &mut [bool]) -> Option<(Block, SymMatrix, Vec<Vec3>)> {
-        if lam_b == 0.0 {
-            return None;
-        }
-        let n = b.len();
-        // Inverse edge lengths; zero-length edges carry no weight.
-        let inv: Vec<f64> = self
-            .boundary_edges
-            .iter()
-            .map(|e| {
-                let len = norm(sub(b[e[0] as usize], b[e[1] as usize]));
-                if len > 0.0 && (1.0 / len).is_finite() {
-                    1.0 / len
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let mut e_sum = vec![0.0; n];
-        for (e, &c) in self.boundary_edges.iter().zip(&inv) {
-            e_sum[e[0] as usize] += c;
-            e_sum[e[1] as usize] += c;
-        }
-        for i in 0..n {
-            if free[i] && !(e_sum[i] > 0.0) {
-                free[i] = false;
-            }
-        }
-        let vertices: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
-        if vertices.is_empty() {
-            return None;
-        }
-        let mut local = vec![u32::MAX; n];
-        for (k, &v) in vertices.iter().enumerate() {
-            local[v as usize] = k as u32;
-        }
-        let pairs: Vec<(u32, u32)> = self
-            .boundary_edges
-            .iter()
-            .zip(&inv)
-            .filter(|(e, &c)| c > 0.0 && local[e[0] as usize] != u32::MAX && local[e[1] as usize] != u32::MAX)
-            .map(|(e, _)| (local[e[0] as usize], local[e[1] as usize]))
-            .collect();
-        let (pattern, _) = SymPattern::from_pairs(vertices.len(), &pairs);
-        let pattern = Arc::new(pattern);
-        let mut a = SymMatrix::zeros(pattern.clone());
-        let mut rhs: Vec<Vec3> = vec![[0.0; 3]; vertices.len()];
-        for (k, &v) in vertices.iter().enumerate() {
-            let v = v as usize;
-            let s = e_sum[v] / (2.0 * lam_b * w[v]);
-            a.add_diag(k, s + e_sum[v]);
-            rhs[k] = [s * b[v][0], s * b[v][1], s * b[v][2]];
-        }
-        for (e, &c) in self.boundary_edges.iter().zip(&inv) {
-            if c == 0.0 {
-                continue;
-            }
-            let (i, j) = (e[0] as usize, e[1] as usize);
-            match (local[i], local[j]) {
-                (u32::MAX, u32::MAX) => {}
-                (li, u32::MAX) => add_rhs(&mut rhs[li as usize], c, b[j]),
-                (u32::MAX, lj) => add_rhs(&mut rhs[lj as usize], c, b[i]),
-                (li, lj) => {
-                    let p1 = pattern.find(li as usize, lj as usize).unwrap();
-                    let p2 = pattern.find(lj as usize, li as usize).unwrap();
-                    a.values[p1] -= c;
-                    a.values[p2] -= c;
-                }
-            }
-        }
-        let block = Block { vertices, pattern, src: Vec::new(), coupling: Vec::new(), symbolic: std::sync::OnceLock::new() };
-        Some((block, a, rhs))
-    }
 }
 
 /// One-shot smoothing (see [`Smoother::smooth`]).
@@ -561,59 +479,6 @@ fn clamp_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
             Ok(w.iter().map(|x| x.clamp(0.0, 1.0)).collect())
         }
     }
-}
-
-/// Row scale of the operator (`D` for normalized, `M` for area-weighted) and whether each row
-/// can move (positive, finite scale).
-fn row_scale(l: &Laplacian, normalized: bool) -> (Vec<f64>, Vec<bool>) {
-    let d = if normalized { l.weight_sums() } else { l.mass().to_vec() };
-    let usable = d.iter().zip(l.weight_sums()).map(|(&s, ws)| s > 0.0 && s.is_finite() && ws > 0.0).collect();
-    (d, usable)
-}
-
-fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
-    let p = l.pattern();
-    if vertices.len() == p.n() {
-        // Every vertex is free (the common whole-mesh case): the block is the Laplacian itself.
-        return Block {
-            vertices: vertices.to_vec(),
-            pattern: p.sym_pattern(),
-            src: Vec::new(),
-            coupling: Vec::new(),
-            symbolic: std::sync::OnceLock::new(),
-        };
-    }
-    let r = Restriction::new(p.row_ptr(), p.col_idx(), vertices);
-    Block { vertices: vertices.to_vec(), pattern: r.pattern, src: r.src, coupling: r.coupling, symbolic: std::sync::OnceLock::new() }
-}
-
-/// `(S − C_ff) y = S b_f + C_fp x_p` with `S = D / (|λ| w)`.
-fn interior_system(block: &Block, l: &Laplacian, d: &[f64], w: &[f64], lam: f64, b: &[Vec3], fixed: &[Vec3]) -> (SymMatrix, Vec<Vec3>) {
-    let c = l.values();
-    let mut a = SymMatrix { pattern: block.pattern.clone(), values: scratch::take_f64(block.pattern.nnz()) };
-    if block.src.is_empty() {
-        a.values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
-    } else {
-        a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
-    }
-    let mut rhs = scratch::take_vec3(block.vertices.len());
-    for (k, &v) in block.vertices.iter().enumerate() {
-        let v = v as usize;
-        let s = d[v] / (lam * w[v]);
-        a.add_diag(k, s);
-        rhs[k] = [s * b[v][0], s * b[v][1], s * b[v][2]];
-    }
-    for &(k, j, e) in &block.coupling {
-        add_rhs(&mut rhs[k as usize], c[e as usize], fixed[j as usize]);
-    }
-    (a, rhs)
-}
-
-#[inline]
-fn add_rhs(r: &mut Vec3, c: f64, x: Vec3) {
-    r[0] += c * x[0];
-    r[1] += c * x[1];
-    r[2] += c * x[2];
 }
 
 /// Below this many unknowns `Auto` factors (a few milliseconds either way).
@@ -647,118 +512,5 @@ fn step(x: &mut Vec3, sol: Vec3, sign: f64, axes: [bool; 3]) {
         if axes[k] {
             x[k] += sign * (sol[k] - x[k]);
         }
-    }
-}
-
-/// Mean of the vertices that belong to faces.
-fn face_centroid(x: &[Vec3], has_face: &[bool]) -> Vec3 {
-    let mut s = [0.0; 3];
-    let mut n = 0usize;
-    for (p, &h) in x.iter().zip(has_face) {
-        if h {
-            s = crate::geometry::add(s, *p);
-            n += 1;
-        }
-    }
-    if n == 0 {
-        s
-    } else {
-        crate::geometry::scale(s, 1.0 / n as f64)
-    }
-}
-
-/// Signed volume of the cones from `c` over every face (fan-triangulated).
-pub fn signed_volume(mesh: &Mesh, x: &[Vec3], c: Vec3) -> f64 {
-    let fo = mesh.face_offsets();
-    (0..mesh.n_faces())
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|f| {
-            let face = &mesh.corner_verts()[fo[f] as usize..fo[f + 1] as usize];
-            let a = sub(x[face[0] as usize], c);
-            let mut v = 0.0;
-            for k in 1..face.len() - 1 {
-                let p = sub(x[face[k] as usize], c);
-                let q = sub(x[face[k + 1] as usize], c);
-                v += crate::geometry::dot(a, crate::geometry::cross(p, q));
-            }
-            v / 6.0
-        })
-        .sum()
-}
-
-/// Scales the `moved` vertices about `c` on the enabled axes so the signed volume returns to
-/// `v0`. The volume as a function of the scale factor β is a cubic; it is sampled at four
-/// points and solved by safeguarded Newton from the uniform-scale guess `(v0/v1)^⅓`.
-fn preserve_volume(mesh: &Mesh, x: &mut [Vec3], moved: &[bool], has_face: &[bool], axes: [bool; 3], c: Vec3, v0: f64) {
-    let scaled = |beta: f64, x: &[Vec3]| -> Vec<Vec3> {
-        x.iter()
-            .zip(moved)
-            .map(|(p, &m)| {
-                if !m {
-                    return *p;
-                }
-                let mut q = *p;
-                for k in 0..3 {
-                    if axes[k] {
-                        q[k] = c[k] + beta * (p[k] - c[k]);
-                    }
-                }
-                q
-            })
-            .collect()
-    };
-    let v1 = signed_volume(mesh, x, c);
-    if !(v0.abs() > 0.0) || !(v1.abs() > 0.0) || v0.signum() != v1.signum() {
-        return;
-    }
-    let all_free = moved.iter().zip(has_face).all(|(&m, &h)| m || !h) && axes == [true; 3];
-    let guess = (v0 / v1).cbrt();
-    let beta = if all_free {
-        guess
-    } else {
-        // Cubic through four samples (Lagrange), then Newton.
-        let nodes = [0.0, 1.0, 2.0, -1.0];
-        let vals: Vec<f64> = nodes.iter().map(|&t| signed_volume(mesh, &scaled(t, x), c)).collect();
-        let poly = |t: f64| -> (f64, f64) {
-            let mut f = 0.0;
-            let mut df = 0.0;
-            for i in 0..4 {
-                let mut li = 1.0;
-                let mut dli = 0.0;
-                for j in 0..4 {
-                    if j != i {
-                        let den = nodes[i] - nodes[j];
-                        dli = dli * (t - nodes[j]) / den + li / den;
-                        li *= (t - nodes[j]) / den;
-                    }
-                }
-                f += vals[i] * li;
-                df += vals[i] * dli;
-            }
-            (f - v0, df)
-        };
-        let mut t = guess;
-        for _ in 0..50 {
-            let (f, df) = poly(t);
-            if df == 0.0 || !df.is_finite() {
-                break;
-            }
-            let nt = t - f / df;
-            if !nt.is_finite() || nt <= 0.0 {
-                t *= 0.5;
-                continue;
-            }
-            if (nt - t).abs() <= 1e-15 * t.abs() {
-                t = nt;
-                break;
-            }
-            t = nt;
-        }
-        t
-    };
-    if beta.is_finite() && beta > 0.0 {
-        let y = scaled(beta, x);
-        x.copy_from_slice(&y);
     }
 }

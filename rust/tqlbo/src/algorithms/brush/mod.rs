@@ -51,6 +51,10 @@
 //!   once and buckets them in a column grid, so each dab of a Drag Dot drag (which always dabs
 //!   on the positions the stroke started from) finds its vertices in time proportional to the
 //!   sphere. With a stroke, a dab costs O(vertices in the sphere) throughout.
+//! * **Files.** `mod.rs` (this overview, the parameters and the brush's API), `system.rs` (the
+//!   free rows and the SPD system of one dab, solved), `grid.rs` (the sphere test and the
+//!   stroke's column grid). The linear algebra is [`crate::solve`]; the per-face weights are the
+//!   operators' own kernel ([`crate::operators`]).
 //! * **Cached topology.** [`EnhanceBrush::new`] builds, once per topology, the vertex → face
 //!   map and the operator's neighbour pattern (each row's sorted neighbour list). A dab then
 //!   evaluates the per-face weights only for faces touching a free vertex, and scatters them
@@ -81,16 +85,19 @@
 
 use std::time::Instant;
 
+mod grid;
+mod system;
+
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::{dot, sub, Vec3};
-use crate::mesh::Mesh;
-use crate::mesh::VertexFaces;
-use crate::operators::{FaceWeights, Kind, PairLayout, Pattern};
-use crate::solve::{pcg, Cholesky, CholeskyOptions, Layout, Par, PcgOptions, PcgStop, SymMatrix, SymPattern, Symbolic};
+use crate::geometry::Vec3;
+use crate::mesh::{Mesh, VertexFaces};
+use crate::operators::{Kind, PairLayout, Pattern};
+use crate::solve::Symbolic;
+use grid::{sphere_test, StrokeIndex};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -185,9 +192,6 @@ impl BrushSolver {
 /// grows like `√|λ|` until it saturates, Cholesky's cost does not depend on `λ`; measured
 /// crossover on brush-sized dabs, see `docs/brush.md`).
 pub const AUTO_PCG_UP_TO: f64 = 25.0;
-/// Cholesky uses the supernodal factorisation from this many free vertices on (simplicial
-/// below: measured faster on small dabs).
-const SUPERNODAL_FROM: usize = 1000;
 /// PCG stops when its error bound is below this fraction of the radius (far below a float32
 /// position's precision).
 pub const PCG_TOLERANCE: f64 = 1e-7;
@@ -274,15 +278,11 @@ pub struct EnhanceBrush {
 
 const NOT_FREE: u32 = u32::MAX;
 const NO_SLOT: u16 = u16::MAX;
-/// Below this many faces a dab evaluates face weights on one thread.
-const PAR_FACES: usize = 4096;
 /// Below this many free vertices the solvers run on the calling thread: a rayon hand-off
 /// from a foreign (Python, Blender) thread costs tens of microseconds per parallel call.
 const PAR_ROWS: usize = 20_000;
 /// Below this many vertices the sphere scan runs on the calling thread.
 const PAR_SCAN: usize = 200_000;
-/// PCG iteration cap.
-const PCG_MAX_ITER: usize = 20_000;
 
 impl EnhanceBrush {
     /// Caches the topology of `mesh` for brushing with operator `kind` (`Tqlbo`, `Cotan` or
@@ -431,349 +431,6 @@ impl EnhanceBrush {
         let mut dab = result?;
         dab.stats.t_find = t_find;
         Ok(dab)
-    }
-
-    fn solve_free(&mut self, positions: &[Vec3], free: &[(u32, f64)], params: &DabParams) -> Result<Dab> {
-        let t0 = Instant::now();
-        let k = free.len();
-        for (l, &(v, _)) in free.iter().enumerate() {
-            self.local[v as usize] = l as u32;
-        }
-        // Faces touching a free vertex, each once.
-        self.stamp = self.stamp.wrapping_add(1);
-        if self.stamp == 0 {
-            self.face_stamp.iter_mut().for_each(|s| *s = 0);
-            self.stamp = 1;
-        }
-        let mut faces: Vec<u32> = Vec::new();
-        for &(v, _) in free {
-            for &f in self.faces.of(v as usize) {
-                if self.face_stamp[f as usize] != self.stamp {
-                    self.face_stamp[f as usize] = self.stamp;
-                    faces.push(f);
-                }
-            }
-        }
-        // Every corner of those faces enters the system: it must be finite.
-        for &f in &faces {
-            for &v in self.mesh.face(f as usize) {
-                let p = positions[v as usize];
-                if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                    return Err(Error::mesh(format!("vertex {v} has a non-finite coordinate ({}, {}, {})", p[0], p[1], p[2])));
-                }
-            }
-        }
-
-        // Per-face pair weights, in the layout's canonical order.
-        let layout = self.layout;
-        let kind = self.kind;
-        let mesh = &self.mesh;
-        let mut offsets = Vec::with_capacity(faces.len() + 1);
-        offsets.push(0usize);
-        for &f in &faces {
-            let c = layout.count(mesh.face(f as usize).len());
-            offsets.push(offsets.last().unwrap() + c);
-        }
-        let mut pair_w = vec![0.0f64; *offsets.last().unwrap()];
-        {
-            let eval = |f: u32, out: &mut [f64], scratch: &mut FaceWeights| scratch.eval(kind, mesh.face(f as usize), positions, out);
-            if faces.len() < PAR_FACES {
-                let mut scratch = FaceWeights::default();
-                let mut rest = &mut pair_w[..];
-                for (q, &f) in faces.iter().enumerate() {
-                    let (head, tail) = std::mem::take(&mut rest).split_at_mut(offsets[q + 1] - offsets[q]);
-                    eval(f, head, &mut scratch);
-                    rest = tail;
-                }
-            } else {
-                let chunk = 1024;
-                let bounds: Vec<usize> = (0..=faces.len().div_ceil(chunk)).map(|b| offsets[(b * chunk).min(faces.len())]).collect();
-                let parts = crate::util::split_mut_at(&mut pair_w, &bounds);
-                parts.into_par_iter().enumerate().for_each_init(FaceWeights::default, |scratch, (b, part)| {
-                    let base = bounds[b];
-                    for q in b * chunk..((b + 1) * chunk).min(faces.len()) {
-                        eval(faces[q], &mut part[offsets[q] - base..offsets[q + 1] - base], scratch);
-                    }
-                });
-            }
-        }
-
-        // Local rows: each free vertex's cached pattern row; weights scattered by binary search.
-        let rp = &self.row_ptr;
-        let ci = &self.col_idx;
-        let mut lrow = Vec::with_capacity(k + 1);
-        lrow.push(0usize);
-        for &(v, _) in free {
-            let v = v as usize;
-            lrow.push(lrow.last().unwrap() + (rp[v + 1] - rp[v]) as usize);
-        }
-        let mut w_row = vec![0.0f64; *lrow.last().unwrap()];
-        let local = &self.local;
-        let add = |i: u32, j: u32, slot: u16, w: f64, w_row: &mut [f64]| {
-            let li = local[i as usize];
-            if li == NOT_FREE {
-                return;
-            }
-            let pos = if slot != NO_SLOT {
-                slot as usize
-            } else {
-                let (s, e) = (rp[i as usize] as usize, rp[i as usize + 1] as usize);
-                // The pattern holds every pair of every face: the search cannot fail.
-                match ci[s..e].binary_search(&j) {
-                    Ok(pos) => pos,
-                    Err(_) => return,
-                }
-            };
-            w_row[lrow[li as usize] + pos] += w;
-        };
-        let slots = &self.pair_slot;
-        for (q, &f) in faces.iter().enumerate() {
-            let face = mesh.face(f as usize);
-            let w = &pair_w[offsets[q]..offsets[q + 1]];
-            let sl = &slots[self.face_pairs[f as usize] as usize..self.face_pairs[f as usize + 1] as usize];
-            let mut p = 0;
-            layout.for_each(face.len(), |a, b| {
-                let (i, j) = (face[a], face[b]);
-                add(i, j, sl[p][0], w[p], &mut w_row);
-                add(j, i, sl[p][1], w[p], &mut w_row);
-                p += 1;
-            });
-        }
-        if kind == Kind::Uniform {
-            // The uniform Laplacian has weight 1 per edge, however many faces share it.
-            w_row.iter_mut().for_each(|w| *w = if *w > 0.0 { 1.0 } else { 0.0 });
-        }
-
-        // Weight sums and the fixed-free split.
-        let mut dsum = vec![0.0f64; k];
-        for li in 0..k {
-            let v = free[li].0 as usize;
-            let s: f64 = (lrow[li]..lrow[li + 1]).filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v).map(|e| w_row[e]).sum();
-            dsum[li] = s;
-        }
-        let movable: Vec<bool> = dsum.iter().map(|&d| d > 0.0 && d.is_finite()).collect();
-
-        // The SPD system (diag(D/W) − |λ| C_II) X = diag(D/W) V_I + |λ| C_IB V_B.
-        let lam = params.strength.abs();
-        let mut col_ptr = Vec::with_capacity(k + 1);
-        col_ptr.push(0u32);
-        let mut row_idx: Vec<u32> = Vec::with_capacity(w_row.len());
-        let mut diag = Vec::with_capacity(k);
-        let mut values: Vec<f64> = Vec::with_capacity(w_row.len());
-        let mut rhs = vec![[0.0f64; 3]; k];
-        for li in 0..k {
-            let (v, wv) = free[li];
-            let v = v as usize;
-            let base = rp[v] as usize;
-            let pv = positions[v];
-            let d_over_w = dsum[li] / wv;
-            let mut b = if movable[li] { [d_over_w * pv[0], d_over_w * pv[1], d_over_w * pv[2]] } else { pv };
-            for e in lrow[li]..lrow[li + 1] {
-                let j = ci[base + e - lrow[li]] as usize;
-                if j == v {
-                    diag.push(row_idx.len() as u32);
-                    row_idx.push(li as u32);
-                    values.push(if movable[li] { d_over_w + lam * dsum[li] } else { 1.0 });
-                    continue;
-                }
-                let lj = local[j];
-                let w = w_row[e];
-                if lj == NOT_FREE || !movable[lj as usize] {
-                    if movable[li] {
-                        let pj = positions[j];
-                        b = [b[0] + lam * w * pj[0], b[1] + lam * w * pj[1], b[2] + lam * w * pj[2]];
-                    }
-                    if lj != NOT_FREE {
-                        // Keep the entry (as zero) so the pattern only depends on the free set.
-                        row_idx.push(lj);
-                        values.push(0.0);
-                    }
-                } else {
-                    row_idx.push(lj);
-                    values.push(if movable[li] { -lam * w } else { 0.0 });
-                }
-            }
-            col_ptr.push(row_idx.len() as u32);
-            rhs[li] = b;
-        }
-        let nnz = values.len();
-        let pattern = Arc::new(SymPattern { n: k, col_ptr, row_idx, diag });
-        let a = SymMatrix { pattern, values };
-        let t_assemble = t0.elapsed().as_secs_f64();
-
-        // Solve.
-        let t1 = Instant::now();
-        let use_pcg = match params.solver {
-            BrushSolver::Pcg => true,
-            BrushSolver::Cholesky => false,
-            BrushSolver::Auto => params.strength.abs() <= AUTO_PCG_UP_TO,
-        };
-        let mut x: Vec<Vec3> = free.iter().map(|&(v, _)| positions[v as usize]).collect();
-        let mut stats = DabStats { free: k, faces: faces.len(), nnz, used_pcg: use_pcg, ..Default::default() };
-        let free_ids: Vec<u32> = free.iter().map(|&(v, _)| v).collect();
-        if use_pcg {
-            // Position corrections below PCG_TOLERANCE · r / (1 + |λ|) per row bound the
-            // error by about PCG_TOLERANCE · r (the Jacobi-scaled system's smallest
-            // eigenvalue is at least 1 / (1 + |λ|)).
-            let tol_abs = PCG_TOLERANCE * params.radius / (1.0 + lam);
-            let opts = PcgOptions { stop: PcgStop::JacobiCorrection(tol_abs), max_iter: PCG_MAX_ITER, parallel: k > PAR_ROWS };
-            stats.iterations = pcg(&a, &rhs, &mut x, opts)?.iterations;
-        } else {
-            let reuse = matches!(&self.last_symbolic, Some((ids, _)) if *ids == free_ids);
-            if !reuse {
-                let layout = if k >= SUPERNODAL_FROM { Layout::Supernodal } else { Layout::Simplicial };
-                let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
-                let sym = Cholesky::analyse(&a, CholeskyOptions { layout, par })?;
-                self.last_symbolic = Some((free_ids.clone(), sym));
-            }
-            stats.reused_symbolic = reuse;
-            let sym = self.last_symbolic.as_ref().unwrap().1.clone();
-            x.copy_from_slice(&rhs);
-            Cholesky::with_symbolic(sym, &a)?.solve_points(&mut x);
-        }
-        // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
-        let sign = params.strength.signum();
-        let mut out = Vec::with_capacity(k);
-        for li in 0..k {
-            let pv = positions[free[li].0 as usize];
-            if !movable[li] {
-                out.push(pv);
-                continue;
-            }
-            let xi = x[li];
-            let p = if sign > 0.0 { xi } else { [pv[0] - (xi[0] - pv[0]), pv[1] - (xi[1] - pv[1]), pv[2] - (xi[2] - pv[2])] };
-            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-                return Err(Error::solver(format!("the brush solve gave a non-finite position at vertex {}", free[li].0)));
-            }
-            out.push(p);
-        }
-        stats.t_assemble = t_assemble;
-        stats.t_solve = t1.elapsed().as_secs_f64();
-        Ok(Dab { indices: free_ids, positions: out, stats })
-    }
-}
-
-/// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
-/// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
-fn sphere_test(centers: &[Vec3], radius: f64, falloff: Falloff) -> impl Fn(usize, &Vec3) -> Option<(u32, f64)> + Sync + '_ {
-    let r2 = radius * radius;
-    let inv_r = 1.0 / radius;
-    move |i, p| {
-        let mut best = f64::INFINITY;
-        for c in centers {
-            let d = sub(*p, *c);
-            best = best.min(dot(d, d));
-        }
-        // NaN positions are rejected too, and then stay fixed.
-        if best.is_nan() || best >= r2 {
-            return None;
-        }
-        let w = falloff.eval(best.sqrt() * inv_r);
-        (w > 0.0).then_some((i as u32, w))
-    }
-}
-
-/// A column grid over fixed positions: vertices bucketed by their cell in the plane of the two
-/// widest bounding-box axes, each column sorted by the third coordinate. A sphere query visits
-/// the columns under the sphere's square and, in each, the slice of the sphere's height.
-#[derive(Debug)]
-struct StrokeIndex {
-    /// The two grid axes and the sorted axis.
-    axes: [usize; 3],
-    origin: [f64; 2],
-    inv_cell: f64,
-    dims: [usize; 2],
-    col_start: Vec<u32>,
-    ids: Vec<u32>,
-    height: Vec<f64>,
-}
-
-/// Vertices per occupied column the grid aims at.
-const PER_COLUMN: f64 = 16.0;
-/// Largest grid side.
-const MAX_COLUMNS: usize = 4096;
-
-impl StrokeIndex {
-    fn new(positions: &[Vec3]) -> StrokeIndex {
-        let n = positions.len();
-        let (lo, hi) = crate::geometry::bbox(positions);
-        let ext: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).collect();
-        let mut axes = [0usize, 1, 2];
-        axes.sort_by(|&a, &b| ext[b].partial_cmp(&ext[a]).unwrap_or(std::cmp::Ordering::Equal));
-        let (ea, eb) = (ext[axes[0]], ext[axes[1]]);
-        // A surface's vertices spread over roughly the projected area: aim at PER_COLUMN per cell.
-        let area = (ea * eb).max(ea * ea * 1e-6).max(f64::MIN_POSITIVE);
-        let mut cell = (area * PER_COLUMN / n.max(1) as f64).sqrt();
-        if !(cell > 0.0 && cell.is_finite()) {
-            cell = 1.0;
-        }
-        cell = cell.max(ea / MAX_COLUMNS as f64).max(eb / MAX_COLUMNS as f64);
-        let inv_cell = 1.0 / cell;
-        let dims = [((ea * inv_cell) as usize + 1).min(MAX_COLUMNS), ((eb * inv_cell) as usize + 1).min(MAX_COLUMNS)];
-        let origin = [lo[axes[0]], lo[axes[1]]];
-        let column = |p: &Vec3| -> usize {
-            let a = (((p[axes[0]] - origin[0]) * inv_cell) as usize).min(dims[0] - 1);
-            let b = (((p[axes[1]] - origin[1]) * inv_cell) as usize).min(dims[1] - 1);
-            a * dims[1] + b
-        };
-        let mut col_start = vec![0u32; dims[0] * dims[1] + 1];
-        for p in positions {
-            col_start[column(p) + 1] += 1;
-        }
-        for c in 0..dims[0] * dims[1] {
-            col_start[c + 1] += col_start[c];
-        }
-        let mut fill = col_start.clone();
-        let mut ids = vec![0u32; n];
-        for (i, p) in positions.iter().enumerate() {
-            let c = column(p);
-            ids[fill[c] as usize] = i as u32;
-            fill[c] += 1;
-        }
-        let h = axes[2];
-        for c in 0..dims[0] * dims[1] {
-            let col = &mut ids[col_start[c] as usize..col_start[c + 1] as usize];
-            col.sort_unstable_by(|&x, &y| positions[x as usize][h].total_cmp(&positions[y as usize][h]));
-        }
-        let height = ids.iter().map(|&i| positions[i as usize][h]).collect();
-        StrokeIndex { axes, origin, inv_cell, dims, col_start, ids, height }
-    }
-
-    /// The same set (and weights) as [`EnhanceBrush::free_vertices`] on the indexed positions.
-    fn free_vertices(&self, positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
-        let test = sphere_test(centers, radius, falloff);
-        let [a, b, h] = self.axes;
-        let cell_of = |x: f64, k: usize| -> usize {
-            let t = (x - self.origin[k]) * self.inv_cell;
-            if t <= 0.0 {
-                0
-            } else {
-                (t as usize).min(self.dims[k] - 1)
-            }
-        };
-        let mut cand: Vec<u32> = Vec::new();
-        for c in centers {
-            let (a0, a1) = (cell_of(c[a] - radius, 0), cell_of(c[a] + radius, 0));
-            let (b0, b1) = (cell_of(c[b] - radius, 1), cell_of(c[b] + radius, 1));
-            let (z0, z1) = (c[h] - radius, c[h] + radius);
-            for ia in a0..=a1 {
-                for ib in b0..=b1 {
-                    let col = ia * self.dims[1] + ib;
-                    let (s, e) = (self.col_start[col] as usize, self.col_start[col + 1] as usize);
-                    let hs = &self.height[s..e];
-                    let first = hs.partition_point(|&z| z < z0);
-                    let last = hs.partition_point(|&z| z <= z1);
-                    cand.extend_from_slice(&self.ids[s + first..s + last]);
-                }
-            }
-        }
-        if centers.len() > 1 {
-            cand.sort_unstable();
-            cand.dedup();
-        } else {
-            cand.sort_unstable();
-        }
-        cand.into_iter().filter_map(|i| test(i as usize, &positions[i as usize])).collect()
     }
 }
 

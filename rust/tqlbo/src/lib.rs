@@ -11,14 +11,20 @@
 //! positions. Nothing here panics on bad input: every public function validates and returns
 //! [`Error`].
 //!
-//! Modules:
-//! * [`mesh`] — validated connectivity;
-//! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen);
-//! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`;
-//! * [`algorithms`] — smoothing/enhance, deformation, skeleton extraction, the sculpt brush;
-//! * [`solve`] — sparse Cholesky with kept symbolic analysis, Jacobi-PCG, normal equations;
+//! Modules, in the order data flows through them (each depends only on those above it):
+//! * `util` (crate-internal) — disjoint slice parts for parallel workers, the one SIMD dispatch;
+//! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen, 3×3 matrices, the
+//!   best-fit rotation and its batched SIMD polar decomposition);
+//! * [`mesh`] — validated connectivity and what follows from it alone (edge table, vertex →
+//!   face map, locality order, disjoint sets) and the vertex normals;
 //! * [`scratch`] — large work buffers kept between calls (page faults cost a third of a solve);
-//! * `util` (crate-internal) — disjoint slice parts for parallel workers, the one SIMD dispatch.
+//! * [`solve`] — the linear-algebra layer, independent of the operators: symmetric sparse
+//!   matrices, the one sparse Cholesky (kept symbolic analysis, tree-parallel supernodal solves),
+//!   Jacobi-PCG, normal equations, sparse QR, Anderson acceleration, spectral estimates;
+//! * [`operators`] — the Laplacians: stiffness `C` (symmetric, NSD) and lumped mass `M`, and the
+//!   one per-face kernel;
+//! * [`algorithms`] — smoothing/enhance, deformation, skeleton extraction, the sculpt brush: the
+//!   tools' logic only, on the layers above.
 
 pub mod algorithms;
 pub mod error;

@@ -186,7 +186,7 @@ impl DeformBinding {
         let targets = Positions::extract(anchor_positions, "anchor_positions")?;
         let (initial, guess) = (initial.filter(|g| !g.is_none()), guess.filter(|g| !g.is_none()));
         if initial.is_some() && guess.is_some() {
-            return Err(pyo3::exceptions::PyTypeError::new_err("give initial= or its former name guess=, not both"));
+            return Err(crate::error::ParameterError::new_err("give initial= or its former name guess=, not both"));
         }
         let name = if initial.is_some() { "initial" } else { "guess" };
         let guess = initial.or(guess).map(|g| Positions::extract(g, name)).transpose()?;

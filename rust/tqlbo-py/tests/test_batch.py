@@ -307,6 +307,27 @@ def test_a_dying_worker_costs_only_its_own_input(models_dir, tmp_path):
     assert sorted(p.name for p in (tmp_path / "o").glob("*.obj")) == ["a.smooth.obj", "b.smooth.obj", "c.smooth.obj"]
 
 
+def test_a_job_redone_after_a_pool_break_reports_its_own_runs_output_as_ok(models_dir, tmp_path):
+    # The race the test above can hit: a worker finishes an input (output and sidecar in place)
+    # but its record dies with the pool another worker broke; the runner redoes the job alone.
+    # That redo must say "ok" (made by this run), while a later run says "skipped".
+    from tqlbo.batch.jobs import run_job
+    from tqlbo.batch.plan import plan_jobs
+
+    d = tmp_path / "in"
+    d.mkdir()
+    shutil.copy(models_dir / "penguin_control_mesh.obj", d / "a.obj")
+    (tmp_path / "o").mkdir()
+    (job,) = plan_jobs([d], tmp_path / "o", "smooth", tqlbo.batch.defaults("smooth")).jobs
+    first = run_job({**job, "run": "run-1"})
+    assert first["status"] == "ok"
+    redo = run_job({**job, "run": "run-1"})
+    assert redo["status"] == "ok" and "this run" in redo["message"]
+    assert redo["outputs"] == first["outputs"] and redo["vertices"] == first["vertices"]
+    assert run_job({**job, "run": "run-2"})["status"] == "skipped"
+    assert run_job(job)["status"] == "skipped"
+
+
 def test_solver_errors_name_the_file(models_dir, tmp_path):
     src = models_dir / "penguin_control_mesh.obj"
     assert cli("smooth", src, "--out", tmp_path, "--workers", 1, "--lambda_factor", 1e9, "-q") == 1

@@ -135,6 +135,12 @@ def run_job(job: dict) -> dict:
 
         digest = sha256_of(job["input"])
         if not job.get("force") and (meta := _recorded(job, digest)) is not None:
+            if job.get("run") is not None and meta.get("run") == job["run"]:
+                # Made earlier in this same run by a worker whose record was lost when another
+                # worker died and took the pool down (the runner redoes such jobs one by one).
+                return _record(job, status="ok", message="done in this run (record recovered after a worker died)",
+                               outputs=meta["outputs"], vertices=meta.get("vertices"), faces=meta.get("faces"),
+                               seconds=meta.get("seconds", 0.0), tqlbo_version=meta.get("tqlbo_version"))
             return _record(job, status="skipped", message="up to date (recorded parameters match; --force redoes)",
                            outputs=meta["outputs"], vertices=meta.get("vertices"), faces=meta.get("faces"),
                            tqlbo_version=meta.get("tqlbo_version"))
@@ -152,7 +158,7 @@ def run_job(job: dict) -> dict:
             "vertex_group": job.get("vertex_group"),
             "input": str(job["input"]), "input_sha256": digest, "outputs": out["outputs"],
             "vertices": out["vertices"], "faces": out["faces"], "tqlbo_version": tqlbo.__version__,
-            "seconds": seconds,
+            "seconds": seconds, "run": job.get("run"),
         })
         return _record(job, status=out.get("status", "ok"), message=out.get("message", ""), outputs=out["outputs"],
                        vertices=out["vertices"], faces=out["faces"], seconds=seconds, tqlbo_version=tqlbo.__version__)

@@ -10,7 +10,9 @@ broken), each with ``RAYON_NUM_THREADS = max(1, cores // workers)`` in its envir
 start, so workers × threads never exceeds the cores. Workers ignore SIGINT; on Ctrl-C the
 parent cancels what has not started, terminates the workers, removes their temporary files
 and reports the unfinished inputs as ``interrupted``. A worker that dies (segfault, OOM kill)
-turns the inputs it held into error rows; the others go on in a fresh pool.
+turns the inputs it held into error rows; the others go on in a fresh pool (one by one; an input
+whose output that run had already completed before the pool broke reports ``ok``: the sidecar
+records the run's token).
 
 Dask: ``Client(address)``; jobs are submitted with ``pure=False`` and keys naming the input.
 When a worker dies the scheduler re-runs its tasks elsewhere (``allowed-failures``, default 3,
@@ -25,6 +27,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import uuid
 from pathlib import Path
 
 from .jobs import run_job
@@ -65,6 +68,10 @@ def run_local(jobs, workers, fn=run_job):
     threads = threads_per_worker(workers)
     saved = os.environ.get("RAYON_NUM_THREADS")
     os.environ["RAYON_NUM_THREADS"] = str(threads)  # inherited by the spawned workers
+    # A token naming this run: a job redone after a pool break that finds its output already
+    # made by this run (its worker finished, but the record died with the pool) reports "ok".
+    run = uuid.uuid4().hex
+    jobs = [{**j, "run": j.get("run") or run} for j in jobs]
     pool = cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs))), mp_context=mp.get_context("spawn"),
                                   initializer=_ignore_sigint)
     lost = []
@@ -135,8 +142,8 @@ def run_dask(jobs, client, threads=None):
 
     from .jobs import _record
 
-    if threads:
-        jobs = [{**j, "threads": threads} for j in jobs]
+    run = uuid.uuid4().hex  # as in run_local: a task re-run after its worker died reports "ok"
+    jobs = [{**j, "run": j.get("run") or run, **({"threads": threads} if threads else {})} for j in jobs]
     keys = [f"tqlbo-{j['tool']}-{i}-{Path(j['input']).name}" for i, j in enumerate(jobs)]
     futures = client.map(run_job, jobs, key=keys, pure=False)
     by_key = dict(zip(keys, jobs, strict=True))

@@ -12,6 +12,7 @@ use std::collections::VecDeque;
 use rayon::prelude::*;
 
 use super::dense::spd_solve;
+use super::dot::det_dot;
 
 /// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point iteration `u ← Φ(u)`:
 /// the next iterate combines the last `m` values of `Φ` so that the combined residual
@@ -85,14 +86,4 @@ impl Anderson {
             None
         }
     }
-}
-
-/// `a · b` summed in fixed chunks, so the result does not depend on how rayon splits the work
-/// (a plain parallel `sum` does, in the last bits): Deform's cold solves are bit-identical on
-/// every call.
-fn det_dot(a: &[f64], b: &[f64]) -> f64 {
-    const DOT_CHUNK: usize = 8192;
-    let parts: Vec<f64> =
-        a.par_chunks(DOT_CHUNK).zip(b.par_chunks(DOT_CHUNK)).map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum()).collect();
-    parts.iter().sum()
 }

@@ -41,11 +41,12 @@ use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::{Conj, Mat, Par, Side};
+use rayon::prelude::*;
 
 use super::supernodal::Supernodal;
 use super::sym::{SymMatrix, SymPattern};
 use crate::error::{Error, Result};
-use crate::geometry::Vec3;
+use crate::geometry::{norm, sub, Vec3};
 
 /// Which numeric layout the factor uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -202,6 +203,49 @@ impl Cholesky {
         }
     }
 
+    /// Solves `A X = B` for a point field with one step of iterative refinement: `X = L⁻ᵀL⁻¹B`,
+    /// then `X += L⁻ᵀL⁻¹(B − A X)` with the residual computed from `a`, the matrix this factor
+    /// was made of. Worth its mat-vec and second pair of sweeps where the matrix is badly
+    /// conditioned (the skeleton's `W_L² LᵀL + W_H²` grows to condition numbers ~1e12 as the
+    /// contraction proceeds): it recovers the digits the factorisation's rounding lost.
+    pub fn solve_points_refined(&self, a: &SymMatrix, b: &[Vec3]) -> Vec<Vec3> {
+        let mut x = b.to_vec();
+        self.solve_points(&mut x);
+        let mut r = vec![[0.0; 3]; x.len()];
+        a.mul_points(&x, &mut r);
+        r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = [bi[0] - ri[0], bi[1] - ri[1], bi[2] - ri[2]]);
+        self.solve_points(&mut r);
+        x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, ri)| *xi = [xi[0] + ri[0], xi[1] + ri[1], xi[2] + ri[2]]);
+        x
+    }
+
+    /// Relative error (max norm over the points) of a solve with a known pseudo-random answer
+    /// `Z`: `max‖X − Z‖ / max‖Z‖` for `X = A⁻¹(A Z)`, `a` the matrix this factor was made of;
+    /// infinity when the solve is not finite. The bind-time accuracy check of a factor that
+    /// will be solved many times (Deform, its ARAP energy): a factor this inaccurate is
+    /// replaced (QR) or refused. The answer is the same on every call (a fixed xorshift seed).
+    pub fn check_error(&self, a: &SymMatrix) -> f64 {
+        let n = a.n();
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let z: Vec<Vec3> = (0..n).map(|_| [next(), next(), next()]).collect();
+        let mut b = vec![[0.0; 3]; n];
+        a.mul_points(&z, &mut b);
+        self.solve_points(&mut b);
+        let err = b.iter().zip(&z).fold(0.0f64, |m, (x, y)| m.max(norm(sub(*x, *y))));
+        let top = z.iter().fold(0.0f64, |m, y| m.max(norm(*y)));
+        if err.is_finite() {
+            err / top
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// Solves `A x = b` in place (faer's solve).
     pub fn solve(&self, b: &mut [f64]) {
         let mut m = Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
@@ -221,7 +265,7 @@ impl Cholesky {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// `(L² + εI)` of an `m × m` grid graph Laplacian: SPD, 2-ring pattern like the real system.

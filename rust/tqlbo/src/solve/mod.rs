@@ -7,10 +7,16 @@
 //!   shared [`SymPattern`]; the mat-vecs; [`Restriction`], the block of a subset of rows.
 //! * [`cholesky`] — sparse `LLᵀ` (faer, AMD ordering), the one factorisation: symbolic analysis
 //!   kept and shared ([`Symbolic`]), numeric refactorisation ([`Cholesky::refactor`]), solves
-//!   with three right-hand sides; a layout and an explicit parallelism ([`CholeskyOptions`],
+//!   with three right-hand sides (also with one step of iterative refinement,
+//!   [`Cholesky::solve_points_refined`]), the bind-time accuracy check
+//!   ([`Cholesky::check_error`]); a layout and an explicit parallelism ([`CholeskyOptions`],
 //!   faer's [`Par`]) per call pattern;
 //! * `supernodal` (internal) — the tree-parallel supernodal triangular sweeps behind
 //!   [`Cholesky::solve_points`];
+//! * [`operator_cg`] — preconditioned conjugate gradients for an SPD operator given as a
+//!   function on a point field (coupled coordinates), e.g. a factor's correction: the
+//!   skeleton's plane-constrained contraction, preconditioned by a [`Cholesky`];
+//! * [`dot`] — dot products summed in a fixed order (results independent of the thread count);
 //! * [`pcg`] — Jacobi-preconditioned conjugate gradients on three right-hand sides at once,
 //!   two fused row passes per iteration, parallel for big systems; cheaper than a
 //!   factorisation for mild, well-conditioned systems (`I + λL` with moderate λ), memory-light.
@@ -24,12 +30,15 @@
 //! * [`dense`] — the small dense SPD solve Anderson needs.
 //!
 //! Every function returns [`crate::Error::Solver`] instead of panicking when the system is
-//! singular, indefinite or does not converge.
+//! singular, indefinite or does not converge ([`operator_cg`] reports why it stopped and
+//! leaves the acceptance to its caller).
 
 pub mod anderson;
 pub mod cholesky;
 pub mod dense;
+pub mod dot;
 pub mod normal_eq;
+pub mod operator_cg;
 pub mod pcg;
 pub mod qr;
 pub mod spectrum;
@@ -40,6 +49,7 @@ pub use anderson::Anderson;
 pub use cholesky::{Cholesky, CholeskyOptions, Layout, Symbolic};
 pub use faer::Par;
 pub use normal_eq::SquarePlan;
+pub use operator_cg::{operator_cg, CgStop, OperatorCgOptions, OperatorCgReport};
 pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
 pub use qr::LeastSquares;
 pub use sym::{Restriction, SymMatrix, SymPattern};

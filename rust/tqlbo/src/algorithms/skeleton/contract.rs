@@ -22,9 +22,10 @@
 //!
 //! Without the plane constraint the three coordinates share one `n × n` matrix. With it, the
 //! system is `A = B ⊗ I₃ − blockdiag(W_D² n nᵀ)` with `B = W_L² LᵀL + diag(W_H² + W_D²)`; it is
-//! solved by conjugate gradients preconditioned with the factor of `B` (the same pattern), whose
-//! preconditioned spectrum lies in `[1/(1 + w_d²), 1]` — measured 3–5× faster than factoring
-//! the `3n × 3n` block system, with the same result.
+//! solved by conjugate gradients ([`crate::solve::operator_cg`]) preconditioned with the factor
+//! of `B` (the same pattern), whose preconditioned spectrum lies in `[1/(1 + w_d²), 1]` —
+//! measured 3–5× faster than factoring the `3n × 3n` block system, with the same result. The
+//! linear algebra (factor, refined solve, CG) is `solve/`'s; this file builds the systems.
 
 use rayon::prelude::*;
 
@@ -33,7 +34,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, norm, scale, sub, Vec3};
 use crate::mesh::{vertex_normals, Mesh, VertexFaces};
 use crate::operators::{Assembler, MassKind, Pattern};
-use crate::solve::{Cholesky, CholeskyOptions, SquarePlan, SymMatrix};
+use crate::solve::{operator_cg, CgStop, Cholesky, CholeskyOptions, OperatorCgOptions, SquarePlan, SymMatrix};
 use crate::util::split_mut_at;
 
 const ROWS: usize = 1024;
@@ -231,26 +232,21 @@ impl Contractor {
         }
     }
 
-    /// Cholesky solve of three right-hand sides plus one step of iterative refinement.
+    /// Cholesky solve of three right-hand sides plus one step of iterative refinement
+    /// ([`Cholesky::solve_points_refined`]).
     fn solve_points(&mut self, a: &SymMatrix, b: &[Vec3]) -> Result<Vec<Vec3>> {
         self.factor(a)?;
-        let chol = self.chol.as_ref().unwrap();
-        let mut x = b.to_vec();
-        chol.solve_points(&mut x);
-        let mut r = vec![[0.0; 3]; x.len()];
-        a.mul_points(&x, &mut r);
-        r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = [bi[0] - ri[0], bi[1] - ri[1], bi[2] - ri[2]]);
-        chol.solve_points(&mut r);
-        x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, ri)| *xi = [xi[0] + ri[0], xi[1] + ri[1], xi[2] + ri[2]]);
-        Ok(x)
+        Ok(self.chol.as_ref().unwrap().solve_points_refined(a, b))
     }
 
     /// The coupled system of the plane constraint, `A X = b` with
     /// `A = B ⊗ I₃ − blockdiag(W_D,i² n_i n_iᵀ)` and `B = W_L² LᵀL + diag(W_H² + W_D²)`:
-    /// conjugate gradients on the 3-vector field, preconditioned by the Cholesky factor of `B`
-    /// (same pattern as without the constraint, so the symbolic analysis is shared). With
-    /// `W_D,i = w_d·W_H,i` the preconditioned spectrum lies in `[1/(1 + w_d²), 1]`: a handful of
-    /// iterations, each one 3-column triangular solve, instead of a `3n × 3n` factorisation.
+    /// conjugate gradients on the 3-vector field ([`operator_cg`]), preconditioned by the
+    /// Cholesky factor of `B` (same pattern as without the constraint, so the symbolic analysis
+    /// is shared) and started at `B⁻¹ b`. With `W_D,i = w_d·W_H,i` the preconditioned spectrum
+    /// lies in `[1/(1 + w_d²), 1]`: a handful of iterations, each one 3-column triangular
+    /// solve, instead of a `3n × 3n` factorisation. Converged at a relative residual of 1e-11;
+    /// a breakdown or the iteration limit is accepted down to 1e-6 (as far as rounding allows).
     fn solve_planes(&mut self, bm: &SymMatrix, wd2: &[f64], normals: &[Option<Vec3>], b: &[Vec3]) -> Result<Vec<Vec3>> {
         self.factor(bm)?;
         let chol = self.chol.as_ref().unwrap();
@@ -265,48 +261,14 @@ impl Contractor {
                 }
             });
         };
-        let fdot = |a: &[Vec3], b: &[Vec3]| -> f64 { a.par_iter().zip(b.par_iter()).map(|(x, y)| dot(*x, *y)).sum() };
-        let n = b.len();
         let mut x = b.to_vec();
         chol.solve_points(&mut x);
-        let mut r = vec![[0.0; 3]; n];
-        apply(&x, &mut r);
-        r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = sub(*bi, *ri));
-        let bnorm = fdot(b, b).sqrt().max(f64::MIN_POSITIVE);
-        let mut z = r.clone();
-        chol.solve_points(&mut z);
-        let mut p = z.clone();
-        let mut rz = fdot(&r, &z);
-        let mut q = vec![[0.0; 3]; n];
-        for _ in 0..200 {
-            if fdot(&r, &r).sqrt() <= 1e-11 * bnorm {
-                return Ok(x);
-            }
-            apply(&p, &mut q);
-            let pq = fdot(&p, &q);
-            if !(pq > 0.0) {
-                break;
-            }
-            let alpha = rz / pq;
-            x.par_iter_mut()
-                .zip(p.par_iter())
-                .for_each(|(xi, pi)| *xi = [xi[0] + alpha * pi[0], xi[1] + alpha * pi[1], xi[2] + alpha * pi[2]]);
-            r.par_iter_mut()
-                .zip(q.par_iter())
-                .for_each(|(ri, qi)| *ri = [ri[0] - alpha * qi[0], ri[1] - alpha * qi[1], ri[2] - alpha * qi[2]]);
-            z.copy_from_slice(&r);
-            chol.solve_points(&mut z);
-            let rz_new = fdot(&r, &z);
-            let beta = rz_new / rz;
-            rz = rz_new;
-            p.par_iter_mut()
-                .zip(z.par_iter())
-                .for_each(|(pi, zi)| *pi = [zi[0] + beta * pi[0], zi[1] + beta * pi[1], zi[2] + beta * pi[2]]);
+        let rep =
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 });
+        if rep.stop == CgStop::Converged || rep.relative_residual <= 1e-6 {
+            return Ok(x);
         }
-        let rel = fdot(&r, &r).sqrt() / bnorm;
-        if rel <= 1e-6 {
-            return Ok(x); // converged as far as rounding allows
-        }
+        let rel = rep.relative_residual;
         Err(Error::solver(format!("the plane-constrained contraction solve did not converge (relative residual {rel:.1e})")))
     }
 }

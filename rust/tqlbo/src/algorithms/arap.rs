@@ -61,7 +61,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::deform::{check_solve, Mat3, POLAR_CHUNK};
+use super::deform::{Mat3, POLAR_CHUNK};
 use crate::error::{Error, Result};
 use crate::geometry::best_rotations_in_place;
 use crate::geometry::{add, dot, scale, sub, TriangleCotan, Vec3};
@@ -254,7 +254,7 @@ impl Arap {
             k.add_diag(u as usize, w2);
         }
         let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
-        let check_error = check_solve(&k, &factor);
+        let check_error = factor.check_error(&k);
         if !(check_error <= super::deform::ACCURACY_LIMIT) {
             return Err(Error::solver(format!(
                 "the ARAP system is too ill-conditioned for its Cholesky factor (check solve relative error {check_error:.1e})"

@@ -117,7 +117,6 @@ mod system;
 pub use crate::geometry::{best_rotation, Mat3};
 pub use guidance::MAX_GUIDANCE_GROUPS;
 pub use options::{AnchorMode, BindInfo, Energy, Method, Options, Rotation, RowWeighting, SolverChoice, SCALE_FACTOR_RANGE};
-pub(crate) use system::check_solve;
 pub use system::ACCURACY_LIMIT;
 
 use super::arap::Arap;

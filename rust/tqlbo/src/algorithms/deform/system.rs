@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::{AnchorMode, Binding, Method, SolverChoice, NONE};
 use crate::error::{Error, Result};
-use crate::geometry::{add, norm, scale, sub, Vec3};
+use crate::geometry::{add, scale, Vec3};
 use crate::solve::{normal_eq, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
 
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
@@ -45,7 +45,7 @@ impl Binding {
                 Ok(ch) => {
                     self.info.factor_nnz = ch.factor_nnz();
                     let clock = std::time::Instant::now();
-                    let err = check_solve(&k, &ch);
+                    let err = ch.check_error(&k);
                     if !err.is_finite() {
                         // Overflow or NaN in the factor: QR on the same numbers would not fare better.
                         return Err(Error::solver(
@@ -175,28 +175,5 @@ impl Binding {
                 })
             }
         }
-    }
-}
-
-/// Relative error (max norm) of a solve with a known pseudo-random answer.
-pub(crate) fn check_solve(k: &SymMatrix, ch: &Cholesky) -> f64 {
-    let n = k.n();
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut next = || {
-        state ^= state >> 12;
-        state ^= state << 25;
-        state ^= state >> 27;
-        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    let z: Vec<Vec3> = (0..n).map(|_| [next(), next(), next()]).collect();
-    let mut b = vec![[0.0; 3]; n];
-    k.mul_points(&z, &mut b);
-    ch.solve_points(&mut b);
-    let err = b.iter().zip(&z).fold(0.0f64, |m, (x, y)| m.max(norm(sub(*x, *y))));
-    let top = z.iter().fold(0.0f64, |m, y| m.max(norm(*y)));
-    if err.is_finite() {
-        err / top
-    } else {
-        f64::INFINITY
     }
 }

@@ -12,7 +12,7 @@
 use numpy::{PyArrayDescrMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::error::{MeshError, ParameterError};
+use crate::error::{run, MeshError, ParameterError};
 
 /// `numpy.asarray(obj)` (or `numpy.ascontiguousarray(obj, dtype)`), its errors named.
 fn convert<'py>(
@@ -185,6 +185,36 @@ impl<'py> MeshArgs<'py> {
             self.face_offsets.as_slice().expect("checked contiguous"),
         )
     }
+
+    /// Validates the connectivity into a core [`tqlbo::Mesh`] (with
+    /// [`tqlbo::mesh::check_geometry`] on the positions too when `check_geometry`) and runs `f`
+    /// on the mesh and the positions — all with the GIL released, errors mapped as by
+    /// [`run`]. The one way a binding builds a mesh from the three arrays.
+    pub fn with_mesh<'a, T, F>(&'a self, py: Python<'_>, check_geometry: bool, f: F) -> PyResult<T>
+    where
+        F: FnOnce(tqlbo::Mesh<'a>, &'a [[f64; 3]]) -> tqlbo::Result<T> + Send,
+        T: Send,
+    {
+        let (p, cv, fo) = self.views();
+        run(py, || {
+            let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
+            if check_geometry {
+                tqlbo::mesh::check_geometry(&mesh, p)?;
+            }
+            f(mesh, p)
+        })
+    }
+}
+
+/// [`MeshArgs::extract`] then [`MeshArgs::with_mesh`]: the constructors' mesh, from the three
+/// arrays to the core object built on it (`positions` only borrowed while `f` runs).
+pub fn on_mesh<'py, T, F>(py: Python<'py>, arrays: [&Bound<'py, PyAny>; 3], check_geometry: bool, f: F) -> PyResult<T>
+where
+    F: for<'a> FnOnce(tqlbo::Mesh<'a>, &'a [[f64; 3]]) -> tqlbo::Result<T> + Send,
+    T: Send,
+{
+    let [positions, corner_verts, face_offsets] = arrays;
+    MeshArgs::extract(positions, corner_verts, face_offsets)?.with_mesh(py, check_geometry, f)
 }
 
 /// `(n, 3)` float64 numpy array from rows (one copy, into numpy's buffer).

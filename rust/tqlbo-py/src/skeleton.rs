@@ -9,7 +9,7 @@ use pyo3::types::{PyDict, PyList};
 
 use tqlbo::algorithms::skeleton as sk;
 
-use crate::arrays::{points, MeshArgs};
+use crate::arrays::{on_mesh, points, MeshArgs};
 use crate::error::{run, to_py, InternalError};
 use crate::params::{callback, info_dict, options, parse, Reporter};
 use crate::shared::Shared;
@@ -253,10 +253,8 @@ pub fn skeleton<'py>(
     let progress = callback(progress)?;
     let o = parse::<SkeletonOptions>("skeleton", options)?.core()?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-    let (p, cv, fo) = args.views();
     let mut reporter = Reporter::new(py, "skeleton", progress);
-    let result = run(py, || {
-        let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
+    let result = args.with_mesh(py, false, |mesh, p| {
         sk::skeleton(&mesh, p, &o, &mut |pr| reporter.report(pr.iteration, pr.max_iterations, pr.fraction, |d| skeleton_keys(d, &pr)))
     });
     output(py, reporter.finish(result)?)
@@ -301,12 +299,7 @@ impl Contraction {
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let o = parse::<SkeletonOptions>("SkeletonContraction", options)?.core()?;
-        let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-        let (p, cv, fo) = args.views();
-        let inner = run(py, || {
-            let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
-            sk::Contraction::new(&mesh, p, &o)
-        })?;
+        let inner = on_mesh(py, [positions, corner_verts, face_offsets], false, |mesh, p| sk::Contraction::new(&mesh, p, &o))?;
         Ok(Contraction { inner: Shared::new("SkeletonContraction", Some(inner)) })
     }
 

@@ -7,7 +7,7 @@ use pyo3::types::{PyDict, PyTuple};
 
 use tqlbo::algorithms::smooth::{SmoothParams, SmoothReport, Smoother as CoreSmoother, Solver};
 
-use crate::arrays::{points, scalars, MeshArgs, Positions};
+use crate::arrays::{on_mesh, points, scalars, MeshArgs, Positions};
 use crate::error::{run, to_py};
 use crate::params::{callback, options, parse, Reporter};
 use crate::shared::Shared;
@@ -205,10 +205,8 @@ pub fn smooth<'py>(
     let (kind, o): (KindOption, SmoothOptions) = parse("smooth", options)?;
     let kind = kind.kind()?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-    let (p, cv, fo) = args.views();
-    let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
-    let mut smoother = run(py, || CoreSmoother::new(mesh, kind))?;
-    run_smooth(py, &mut smoother, p, weights, &o, progress)
+    let mut smoother = args.with_mesh(py, false, |mesh, _| CoreSmoother::new(mesh.into_owned(), kind))?;
+    run_smooth(py, &mut smoother, args.positions.as_rows(), weights, &o, progress)
 }
 
 /// Smoothing state for one topology, for repeated calls (families of shapes, the same
@@ -236,13 +234,7 @@ impl Smoother {
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let kind = parse::<KindOption>("Smoother", options)?.kind()?;
-        let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-        let (p, cv, fo) = args.views();
-        let inner = run(py, || {
-            let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
-            tqlbo::mesh::check_geometry(&mesh, p)?;
-            CoreSmoother::new(mesh, kind)
-        })?;
+        let inner = on_mesh(py, [positions, corner_verts, face_offsets], true, |mesh, _| CoreSmoother::new(mesh, kind))?;
         Ok(Smoother { n_vertices: inner.n_vertices(), inner: Shared::new("Smoother", inner), laplacian: kind.name() })
     }
 

@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyTuple};
 
 use tqlbo::algorithms::brush::{BrushSolver, Dab, DabParams, DabStats, EnhanceBrush as CoreBrush, Falloff};
 
-use crate::arrays::{centers, points, MeshArgs, Positions};
+use crate::arrays::{centers, on_mesh, points, Positions};
 use crate::error::{run, to_py};
 use crate::params::{number, options, parse};
 use crate::shared::Shared;
@@ -87,13 +87,8 @@ impl EnhanceBrush {
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let kind = parse::<KindOption>("EnhanceBrush", options)?.kind()?;
-        let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-        let (p, cv, fo) = args.views();
-        let (brush, hash) = run(py, || {
-            let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
-            tqlbo::mesh::check_geometry(&mesh, p)?;
-            let hash = mesh.connectivity_hash();
-            Ok((CoreBrush::new(&mesh, kind)?, hash))
+        let (brush, hash) = on_mesh(py, [positions, corner_verts, face_offsets], true, |mesh, _| {
+            Ok((CoreBrush::new(&mesh, kind)?, mesh.connectivity_hash()))
         })?;
         let (n_vertices, laplacian) = (brush.n_vertices(), brush.kind().name());
         Ok(EnhanceBrush { state: Shared::new("EnhanceBrush", State { brush, stats: DabStats::default() }), n_vertices, hash, laplacian })

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use tqlbo::geometry::{norm, sub};
 use tqlbo::{Mesh, Vec3};
 
 /// A tiny deterministic PRNG (xorshift64*), so tests need no extra dependency.
@@ -249,4 +250,44 @@ pub fn components(mesh: &Mesh) -> usize {
         }
     }
     roots.len()
+}
+
+// --- Deformation helpers (tests/deform.rs, tests/arap.rs) ---------------------------------------
+
+pub type M3 = [[f64; 3]; 3];
+
+/// The rotation by `angle` (radians) about `axis` (any length), Rodrigues' formula.
+pub fn rotation(axis: Vec3, angle: f64) -> M3 {
+    let l = norm(axis);
+    let a = [axis[0] / l, axis[1] / l, axis[2] / l];
+    let (s, c) = angle.sin_cos();
+    let t = 1.0 - c;
+    [
+        [c + a[0] * a[0] * t, a[0] * a[1] * t - a[2] * s, a[0] * a[2] * t + a[1] * s],
+        [a[1] * a[0] * t + a[2] * s, c + a[1] * a[1] * t, a[1] * a[2] * t - a[0] * s],
+        [a[2] * a[0] * t - a[1] * s, a[2] * a[1] * t + a[0] * s, c + a[2] * a[2] * t],
+    ]
+}
+
+/// `r p`.
+pub fn apply(r: &M3, p: Vec3) -> Vec3 {
+    [
+        r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2],
+        r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2],
+        r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2],
+    ]
+}
+
+/// Largest distance between corresponding points.
+pub fn max_dist(a: &[Vec3], b: &[Vec3]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| norm(sub(*p, *q))).fold(0.0, f64::max)
+}
+
+/// Weights 1 for vertices whose coordinate `axis` is in the lowest or highest `frac` of the
+/// bounding box (two anchor caps).
+pub fn end_caps(pos: &[Vec3], axis: usize, frac: f64) -> Vec<f64> {
+    let lo = pos.iter().map(|p| p[axis]).fold(f64::INFINITY, f64::min);
+    let hi = pos.iter().map(|p| p[axis]).fold(f64::NEG_INFINITY, f64::max);
+    let len = hi - lo;
+    pos.iter().map(|p| if p[axis] < lo + frac * len || p[axis] > hi - frac * len { 1.0 } else { 0.0 }).collect()
 }

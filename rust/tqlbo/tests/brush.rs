@@ -45,6 +45,11 @@ fn diag_len(pos: &[Vec3]) -> f64 {
 /// The thesis step written out literally (non-symmetric form, dense LU): for free rows,
 /// `x_i − |λ| W_i Σ_j (C_ij / D_i) x_j ... = v_i`, with the whole-mesh operator.
 fn reference(pos: &[Vec3], mesh: &Mesh, kind: Kind, centers: &[Vec3], p: &DabParams) -> (Vec<u32>, Vec<Vec3>) {
+    reference_fixed(pos, mesh, kind, centers, p, &[])
+}
+
+/// [`reference`] with the vertices of `fixed` taken as constraints (never free).
+fn reference_fixed(pos: &[Vec3], mesh: &Mesh, kind: Kind, centers: &[Vec3], p: &DabParams, fixed: &[bool]) -> (Vec<u32>, Vec<Vec3>) {
     let lap = laplacian(mesh, pos, kind, MassKind::Ring).unwrap();
     let pat = lap.pattern();
     let vals = lap.values();
@@ -52,7 +57,7 @@ fn reference(pos: &[Vec3], mesh: &Mesh, kind: Kind, centers: &[Vec3], p: &DabPar
         .filter_map(|i| {
             let d = centers.iter().map(|c| norm(sub(pos[i], *c))).fold(f64::INFINITY, f64::min);
             let w = p.falloff.eval(d / p.radius);
-            (d < p.radius && w > 0.0).then_some((i as u32, w))
+            (d < p.radius && w > 0.0 && !fixed.get(i).copied().unwrap_or(false)).then_some((i as u32, w))
         })
         .collect();
     let k = free.len();
@@ -451,5 +456,60 @@ fn stroke_dabs_equal_plain_dabs_bit_for_bit() {
         brush.end_stroke();
         assert!(!brush.in_stroke());
         assert!(brush.begin_stroke(&pos[1..]).is_err());
+    }
+}
+
+#[test]
+fn fixed_vertices_stay_and_act_as_constraints() {
+    // A fixed-vertex set (hidden / fully masked vertices in the add-on): fixed vertices are not
+    // unknowns — bit-identical, not listed — and the rest equals the thesis step with them as
+    // constraints (the dense reference with those vertices taken out of the free set).
+    for (name, vid) in [("camel.obj", 1234usize), ("spot_quadrangulated.obj", 700), ("mixed_faring_hybrid_open.obj", 900)] {
+        let (pos, mesh) = model(name);
+        let r = 0.08 * diag_len(&pos);
+        let c = [pos[vid]];
+        // Fix a band through the sphere (every vertex with x inside a slab around the centre)
+        // plus a scattered tenth of the others.
+        let mut rng = Rng::new(5);
+        let fixed: Vec<bool> = pos.iter().map(|q| (q[0] - c[0][0]).abs() < 0.15 * r || rng.uniform() < 0.1).collect();
+        for kind in [Kind::Tqlbo, Kind::Cotan, Kind::Uniform] {
+            for solver in [BrushSolver::Cholesky, BrushSolver::Pcg] {
+                let p = DabParams { radius: r, strength: -10.0, falloff: Falloff::Smooth, solver };
+                let mut brush = EnhanceBrush::new(&mesh, kind).unwrap();
+                let plain = brush.dab(&pos, &c, &p).unwrap();
+                let dab = brush.dab_with_fixed(&pos, &c, &p, &fixed).unwrap();
+                let n_fixed_inside = plain.indices.iter().filter(|&&i| fixed[i as usize]).count();
+                assert!(n_fixed_inside > 10, "{name}: the test should fix vertices inside the sphere");
+                assert_eq!(dab.indices.len() + n_fixed_inside, plain.indices.len(), "{name} {kind:?}: free set");
+                assert!(dab.indices.iter().all(|&i| !fixed[i as usize]), "{name}: a fixed vertex is listed");
+                let after = apply(&pos, &dab);
+                for i in 0..pos.len() {
+                    if fixed[i] {
+                        assert_eq!(after[i].map(f64::to_bits), pos[i].map(f64::to_bits), "{name}: fixed vertex {i} moved");
+                    }
+                }
+                let (ri, rp) = reference_fixed(&pos, &mesh, kind, &c, &p, &fixed);
+                assert_eq!(dab.indices, ri, "{name} {kind:?}: free set differs from the reference");
+                let err = max_diff(&dab.positions, &rp);
+                let tol = if solver == BrushSolver::Cholesky { 1e-9 } else { 1e-6 };
+                assert!(err < tol * r, "{name} {kind:?} {solver:?}: differs from the constrained reference by {err:e}");
+                // And it is not the unconstrained dab restricted: the constraint changes the neighbours.
+                let unconstrained: Vec<Vec3> = dab.indices.iter().map(|&i| apply(&pos, &plain)[i as usize]).collect();
+                assert!(max_diff(&dab.positions, &unconstrained) > 1e-4 * r, "{name} {kind:?}: the fixed set changed nothing");
+                // The stroke path gives the same, bit for bit.
+                brush.begin_stroke(&pos).unwrap();
+                let s = brush.stroke_dab_with_fixed(&c, &p, &fixed).unwrap();
+                brush.end_stroke();
+                assert_eq!(s.indices, dab.indices);
+                assert_eq!(s.positions, dab.positions);
+            }
+        }
+        // Everything fixed: nothing moves; a wrong length is an error, not a panic.
+        let mut brush = EnhanceBrush::new(&mesh, Kind::Tqlbo).unwrap();
+        let p = params(r, -10.0);
+        assert!(brush.dab_with_fixed(&pos, &c, &p, &vec![true; pos.len()]).unwrap().indices.is_empty());
+        assert!(brush.dab_with_fixed(&pos, &c, &p, &[true, false]).is_err());
+        brush.begin_stroke(&pos).unwrap();
+        assert!(brush.stroke_dab_with_fixed(&c, &p, &vec![false; pos.len() + 1]).is_err());
     }
 }

@@ -78,6 +78,11 @@
 //!   the spheres, `W_i` the largest falloff weight over the centres. Overlapping mirrored spheres
 //!   (a dab on the mirror plane) are therefore treated once, not twice, and on a mirror-symmetric
 //!   mesh the result is mirror-symmetric to rounding — which two sequential dabs are not.
+//! * **Fixed vertices** ([`EnhanceBrush::dab_with_fixed`]: hidden or fully masked vertices in
+//!   the add-on). Taken out of the free set after the sphere test, so they are boundary like
+//!   the vertices outside the sphere: not unknowns, bit-identical, and their free neighbours
+//!   feel them as a Dirichlet constraint. Masking *after* the solve (scaling the displacement)
+//!   cannot give that: a protected vertex would still pull its neighbours along as an unknown.
 //! * **Vertices that cannot move.** A free vertex whose weight sum `D_i` is not positive (a loose
 //!   vertex, or one whose faces are all degenerate) is kept fixed: it gets an identity row, and
 //!   its couplings move to the right-hand side of its neighbours, so the pattern (and a kept
@@ -364,6 +369,16 @@ impl EnhanceBrush {
     /// move, and the result lists exactly those. A dab that frees no vertex (it hits nothing,
     /// or `strength` is 0) returns an empty result.
     pub fn dab(&mut self, positions: &[Vec3], centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        self.dab_with_fixed(positions, centers, params, &[])
+    }
+
+    /// [`EnhanceBrush::dab`] with a fixed-vertex set: `fixed[i]` true keeps vertex `i` where it
+    /// is even inside the sphere. A fixed vertex is not an unknown: it is a Dirichlet boundary of
+    /// the dab like the neighbours outside the sphere (its couplings go to the right-hand side),
+    /// so it keeps its coordinates bit for bit, is not listed in the result, and its free
+    /// neighbours move as they would beside the rim. `fixed` is empty (nothing fixed) or has one
+    /// entry per vertex. What the sculptor protected (hidden vertices, mask 1) is passed here.
+    pub fn dab_with_fixed(&mut self, positions: &[Vec3], centers: &[Vec3], params: &DabParams, fixed: &[bool]) -> Result<Dab> {
         let n = self.mesh.n_vertices();
         if positions.len() != n {
             return Err(Error::mesh(format!(
@@ -372,11 +387,13 @@ impl EnhanceBrush {
             )));
         }
         check_params(centers, params)?;
+        self.check_fixed(fixed)?;
         let t0 = Instant::now();
         if params.strength == 0.0 || centers.is_empty() {
             return Ok(Dab::default());
         }
-        let free = Self::free_vertices(positions, centers, params.radius, params.falloff);
+        let mut free = Self::free_vertices(positions, centers, params.radius, params.falloff);
+        drop_fixed(&mut free, fixed);
         self.dab_free(positions, free, params, t0.elapsed().as_secs_f64())
     }
 
@@ -404,7 +421,14 @@ impl EnhanceBrush {
     /// A dab on the positions of the active stroke; the same result as [`EnhanceBrush::dab`]
     /// with those positions, bit for bit.
     pub fn stroke_dab(&mut self, centers: &[Vec3], params: &DabParams) -> Result<Dab> {
+        self.stroke_dab_with_fixed(centers, params, &[])
+    }
+
+    /// [`EnhanceBrush::stroke_dab`] with a fixed-vertex set (see [`EnhanceBrush::dab_with_fixed`]);
+    /// the same result as `dab_with_fixed` on the stroke's positions, bit for bit.
+    pub fn stroke_dab_with_fixed(&mut self, centers: &[Vec3], params: &DabParams, fixed: &[bool]) -> Result<Dab> {
         check_params(centers, params)?;
+        self.check_fixed(fixed)?;
         let Some((positions, index)) = self.stroke.take() else {
             return Err(Error::param("stroke_dab needs a stroke: call begin_stroke first"));
         };
@@ -412,11 +436,20 @@ impl EnhanceBrush {
         let result = if params.strength == 0.0 || centers.is_empty() {
             Ok(Dab::default())
         } else {
-            let free = index.free_vertices(&positions, centers, params.radius, params.falloff);
+            let mut free = index.free_vertices(&positions, centers, params.radius, params.falloff);
+            drop_fixed(&mut free, fixed);
             self.dab_free(&positions, free, params, t0.elapsed().as_secs_f64())
         };
         self.stroke = Some((positions, index));
         result
+    }
+
+    fn check_fixed(&self, fixed: &[bool]) -> Result<()> {
+        let n = self.mesh.n_vertices();
+        if !fixed.is_empty() && fixed.len() != n {
+            return Err(Error::param(format!("the fixed-vertex set has {} entries for a mesh of {n} vertices", fixed.len())));
+        }
+        Ok(())
     }
 
     fn dab_free(&mut self, positions: &[Vec3], free: Vec<(u32, f64)>, params: &DabParams, t_find: f64) -> Result<Dab> {
@@ -431,6 +464,13 @@ impl EnhanceBrush {
         let mut dab = result?;
         dab.stats.t_find = t_find;
         Ok(dab)
+    }
+}
+
+/// Removes the fixed vertices from the free set (they become boundary, like the rim).
+fn drop_fixed(free: &mut Vec<(u32, f64)>, fixed: &[bool]) {
+    if !fixed.is_empty() {
+        free.retain(|&(v, _)| !fixed[v as usize]);
     }
 }
 

@@ -138,6 +138,29 @@ pub fn scalars<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<P
     Ok(a)
 }
 
+/// A contiguous 1-D bool array of `n` values (one per vertex), borrowed when it is one; lists
+/// and non-contiguous arrays are converted, other dtypes refused (no silent `!= 0`).
+pub fn flags<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<PyReadonlyArray1<'py, bool>> {
+    let a = match obj.extract::<PyReadonlyArray1<'py, bool>>() {
+        Ok(a) if a.is_c_contiguous() => a,
+        _ => {
+            let a = convert(obj, None, name, param_err)?;
+            if a.ndim() != 1 || a.dtype().kind() != b'b' {
+                return Err(ParameterError::new_err(format!(
+                    "{name} must be a 1-D bool array (one value per vertex), got shape {} and dtype {}",
+                    shape_str(a.shape()),
+                    a.dtype()
+                )));
+            }
+            convert(a.as_any(), Some("bool"), name, param_err)?.extract::<PyReadonlyArray1<'py, bool>>()?
+        }
+    };
+    if a.len() != n {
+        return Err(ParameterError::new_err(format!("{name} has {} entries, expected {n} (one per vertex)", a.len())));
+    }
+    Ok(a)
+}
+
 /// Brush centres: `(3,)` or `(m, 3)` numbers.
 pub fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
     // Fast path (a dab per mouse event): a float64 array of shape (m, 3) or (3,).

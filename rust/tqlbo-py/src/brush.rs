@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyTuple};
 
 use tqlbo::algorithms::brush::{BrushSolver, Dab, DabParams, DabStats, EnhanceBrush as CoreBrush, Falloff};
 
-use crate::arrays::{centers, points, MeshArgs, Positions};
+use crate::arrays::{centers, flags, points, MeshArgs, Positions};
 use crate::error::{run, to_py};
 use crate::params::{number, options, parse};
 use crate::shared::Shared;
@@ -156,37 +156,43 @@ impl EnhanceBrush {
     ///     Per-vertex weight ``W = f(distance / radius)`` inside the implicit system: 1 at the
     ///     centre, 0 at the rim; the displacement is proportional to it.
     /// solver : {"auto", "cholesky", "pcg"}
+    /// fixed : (N,) bool array or None
+    ///     Vertices that must not move (hidden, fully masked): not unknowns of the dab but a
+    ///     fixed boundary like the vertices outside the sphere, so they keep their coordinates
+    ///     bit for bit and are not returned, and their neighbours move as beside the rim.
     ///
     /// Returns
     /// -------
     /// indices : (k,) int32, increasing — the vertices inside the sphere(s).
     /// new_positions : (k, 3) float64 — their new coordinates. Every other vertex is unchanged.
     /// A dab that hits nothing returns empty arrays.
-    #[pyo3(signature = (positions, center, radius, **options))]
+    #[pyo3(signature = (positions, center, radius, *, fixed=None, **options))]
     fn dab<'py>(
         &self,
         py: Python<'py>,
         positions: &Bound<'py, PyAny>,
         center: &Bound<'py, PyAny>,
         radius: &Bound<'py, PyAny>,
+        fixed: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let (p, dab) = self.plain_dab(py, "EnhanceBrush.dab", positions, center, radius, options)?;
+        let (p, dab) = self.plain_dab(py, "EnhanceBrush.dab", positions, center, radius, fixed, options)?;
         drop(p);
         dab_tuple(py, dab)
     }
 
     /// Like :meth:`dab`, but returns a new ``(N, 3)`` float64 array with the dab applied.
-    #[pyo3(signature = (positions, center, radius, **options))]
+    #[pyo3(signature = (positions, center, radius, *, fixed=None, **options))]
     fn apply<'py>(
         &self,
         py: Python<'py>,
         positions: &Bound<'py, PyAny>,
         center: &Bound<'py, PyAny>,
         radius: &Bound<'py, PyAny>,
+        fixed: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (p, dab) = self.plain_dab(py, "EnhanceBrush.apply", positions, center, radius, options)?;
+        let (p, dab) = self.plain_dab(py, "EnhanceBrush.apply", positions, center, radius, fixed, options)?;
         let mut out = p.as_rows().to_vec();
         for (&i, q) in dab.indices.iter().zip(&dab.positions) {
             out[i as usize] = *q;
@@ -206,19 +212,22 @@ impl EnhanceBrush {
     }
 
     /// :meth:`dab` on the positions given to :meth:`begin_stroke`; ``(indices, new_positions)``.
-    #[pyo3(signature = (center, radius, **options))]
+    #[pyo3(signature = (center, radius, *, fixed=None, **options))]
     fn stroke_dab<'py>(
         &self,
         py: Python<'py>,
         center: &Bound<'py, PyAny>,
         radius: &Bound<'py, PyAny>,
+        fixed: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         let o: DabOptions = parse("EnhanceBrush.stroke_dab", options)?;
         let c = centers(center)?;
         let params = o.params(number(radius, "radius")?)?;
+        let fixed = self.fixed(fixed)?;
+        let f = fixed.as_ref().map_or(Ok(&[][..]), |a| a.as_slice())?;
         let dab = self.state.with(py, |st| {
-            let dab = run(py, || st.brush.stroke_dab(&c, &params))?;
+            let dab = run(py, || st.brush.stroke_dab_with_fixed(&c, &params, f))?;
             st.stats = dab.stats;
             Ok(dab)
         })?;
@@ -253,19 +262,29 @@ impl EnhanceBrush {
         positions: &Bound<'py, PyAny>,
         center: &Bound<'py, PyAny>,
         radius: &Bound<'py, PyAny>,
+        fixed: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<(Positions<'py>, Dab)> {
         let o: DabOptions = parse(function, options)?;
         let pos = Positions::extract(positions, "positions")?;
         let c = centers(center)?;
         let params = o.params(number(radius, "radius")?)?;
+        let fixed = self.fixed(fixed)?;
+        let f = fixed.as_ref().map_or(Ok(&[][..]), |a| a.as_slice())?;
         let p = pos.as_rows();
         let dab = self.state.with(py, |st| {
-            let dab = run(py, || st.brush.dab(p, &c, &params))?;
+            let dab = run(py, || st.brush.dab_with_fixed(p, &c, &params, f))?;
             st.stats = dab.stats;
             Ok(dab)
         })?;
         Ok((pos, dab))
+    }
+}
+
+impl EnhanceBrush {
+    /// The `fixed=` keyword: None, or one bool per vertex (borrowed).
+    fn fixed<'py>(&self, fixed: Option<&Bound<'py, PyAny>>) -> PyResult<Option<numpy::PyReadonlyArray1<'py, bool>>> {
+        fixed.filter(|f| !f.is_none()).map(|f| flags(f, "fixed", self.n_vertices)).transpose()
     }
 }
 

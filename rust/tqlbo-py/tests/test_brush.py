@@ -12,12 +12,13 @@ from shapes import cube_sphere, load_obj
 igl = pytest.importorskip("igl")
 
 
-def reference(V, F, center, radius, lam, falloff=lambda t: 1 - t * t * (3 - 2 * t)):
-    """Thesis eq. 3-8 on the free vertices with libigl's cotmatrix (peer implementation)."""
+def reference(V, F, center, radius, lam, falloff=lambda t: 1 - t * t * (3 - 2 * t), keep=None):
+    """Thesis eq. 3-8 on the free vertices with libigl's cotmatrix (peer implementation);
+    ``keep``: vertices held as constraints (never free)."""
     C = igl.cotmatrix(V, F).tocsr()
     D = -C.diagonal()
     d = np.linalg.norm(V - center, axis=1)
-    free = np.flatnonzero(d < radius)
+    free = np.flatnonzero((d < radius) & (True if keep is None else ~keep))
     w = falloff(d[free] / radius)
     free, w = free[w > 0], w[w > 0]
     fixed = np.setdiff1d(np.arange(len(V)), free)
@@ -139,3 +140,37 @@ def test_stroke_dabs_equal_plain_dabs(camel):
         np.testing.assert_array_equal(a[1], b[1])
     brush.end_stroke()
     assert not brush.in_stroke
+
+
+def test_fixed_vertices_are_constraints_like_libigl_reference(camel):
+    V, cv, fo, F = camel
+    brush = tqlbo.EnhanceBrush(V, cv, fo)
+    r = 0.1 * np.linalg.norm(V.max(0) - V.min(0))
+    c = V[2500]
+    d = np.linalg.norm(V - c, axis=1)
+    fixed = (d < 0.6 * r) & (np.arange(len(V)) % 4 == 0)
+    idx0, new0 = brush.dab(V, c, r, strength=-20.0, solver="cholesky")
+    idx, newp = brush.dab(V, c, r, strength=-20.0, solver="cholesky", fixed=fixed)
+    ridx, rnew = reference(V, F, c, r, -20.0, keep=fixed)
+    np.testing.assert_array_equal(idx, ridx)
+    assert not fixed[idx].any() and len(idx) == len(idx0) - fixed[idx0].sum() and fixed[idx0].sum() > 20
+    assert np.abs(newp - rnew).max() < 1e-9 * r
+    # Not the unconstrained dab: the fixed vertices hold their neighbours back.
+    assert np.abs(newp - new0[np.isin(idx0, idx)]).max() > 1e-3 * r
+    # apply() keeps the fixed vertices bit for bit; the stroke gives the same bits.
+    out = brush.apply(V, c, r, strength=-20.0, fixed=fixed)
+    assert out[fixed].tobytes() == V[fixed].tobytes()
+    brush.begin_stroke(V)
+    sidx, snew = brush.stroke_dab(c, r, strength=-20.0, fixed=fixed)
+    brush.end_stroke()
+    np.testing.assert_array_equal(sidx, brush.dab(V, c, r, strength=-20.0, fixed=fixed)[0])
+    assert snew.tobytes() == brush.dab(V, c, r, strength=-20.0, fixed=fixed)[1].tobytes()
+    # Fixing only vertices outside the sphere changes nothing; None is no fixed set; a list works.
+    outside = d >= r
+    assert brush.dab(V, c, r, strength=-20.0, fixed=outside)[1].tobytes() == brush.dab(V, c, r, strength=-20.0)[1].tobytes()
+    assert brush.dab(V, c, r, strength=-20.0, fixed=None)[1].tobytes() == brush.dab(V, c, r, strength=-20.0)[1].tobytes()
+    np.testing.assert_array_equal(brush.dab(V, c, r, fixed=list(fixed))[0], brush.dab(V, c, r, fixed=fixed)[0])
+    # Bad fixed sets: a ParameterError naming the array, positions untouched.
+    for bad in (fixed[:-1], fixed.astype(np.float32), fixed.reshape(-1, 1), "x"):
+        with pytest.raises(tqlbo.ParameterError, match="fixed"):
+            brush.dab(V, c, r, fixed=bad)

@@ -305,6 +305,7 @@ class EnhanceBrush:
         center: ArrayLike,
         radius: float,
         *,
+        fixed: ArrayLike | None = None,
         strength: float = -10.0,
         falloff: _Falloff = "smooth",
         solver: _BrushSolver = "auto",
@@ -315,12 +316,20 @@ class EnhanceBrush:
         center: ArrayLike,
         radius: float,
         *,
+        fixed: ArrayLike | None = None,
         strength: float = -10.0,
         falloff: _Falloff = "smooth",
         solver: _BrushSolver = "auto",
     ) -> _Points: ...
     def begin_stroke(self, positions: ArrayLike) -> None: ...
     def stroke_dab(
-        self, center: ArrayLike, radius: float, *, strength: float = -10.0, falloff: _Falloff = "smooth", solver: _BrushSolver = "auto"
+        self,
+        center: ArrayLike,
+        radius: float,
+        *,
+        fixed: ArrayLike | None = None,
+        strength: float = -10.0,
+        falloff: _Falloff = "smooth",
+        solver: _BrushSolver = "auto",
     ) -> tuple[_Indices, _Points]: ...
     def end_stroke(self) -> None: ...

@@ -3,7 +3,10 @@
 (``.sculpt_mask``: a vertex moves by 1 − mask of its displacement), hidden vertices and the
 vertices of hidden faces (``.hide_vert``, ``.hide_poly``), and *Face Sets* auto-masking
 (``.sculpt_face_set``). Protected vertices are bit-identical; partial masks scale the core's
-displacement exactly (one float32 rounding); symmetry and masks combine.
+displacement exactly (one float32 rounding); symmetry and masks combine. Fully protected
+vertices (mask 1, hidden, outside the auto-masked face set) are the core's ``fixed=`` set: not
+unknowns of the dab, so their neighbours move as if they were fixed (the references below are
+core dabs with that fixed set, and differ from the unprotected dab).
 """
 
 import numpy as np
@@ -23,13 +26,30 @@ def set_attribute(mesh, name, domain, data_type, values):
     attr.data.foreach_set("value", np.ascontiguousarray(values))
 
 
-def core_dab(tqlbo, brush, obj, loc_world, r, strength):
-    """The unmasked dab the operator computes, in float64 (before its float32 rounding)."""
+def core_dab(tqlbo, brush, obj, loc_world, r, strength, fixed=None):
+    """The dab the operator computes before masks scale it, in float64 (before its float32
+    rounding); ``fixed``: the vertices the core keeps as constraints."""
     mesh = obj.data
     base = positions(mesh)
     cv, fo = read_topology(mesh)
     c_local, r_local = brush.local_sphere(obj, np.asarray(loc_world, dtype=np.float32), float(np.float32(r)))
-    return tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, strength=strength)
+    return tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), c_local, r_local, strength=strength,
+                                                  fixed=fixed)
+
+
+def assert_neighbours_feel_the_constraint(mesh, base, fixed, constrained, unconstrained):
+    """Free vertices next to a fixed one moved as beside a fixed vertex, not as in the
+    unprotected dab: the constrained and unconstrained dabs differ there."""
+    cv, fo = read_topology(mesh)
+    corner_faces = np.repeat(np.arange(len(fo) - 1), np.diff(fo))
+    face_has_fixed = np.zeros(len(fo) - 1, dtype=bool)
+    np.logical_or.at(face_has_fixed, corner_faces, fixed[cv])
+    near = np.zeros(len(base), dtype=bool)
+    near[cv[face_has_fixed[corner_faces]]] = True
+    near &= ~fixed & np.any(constrained.astype(np.float32) != base, axis=1)
+    assert near.sum() > 10
+    differ = np.any(constrained[near].astype(np.float32) != unconstrained[near].astype(np.float32), axis=1)
+    assert differ.mean() > 0.5, f"only {differ.sum()} of {near.sum()} neighbours of fixed vertices feel them"
 
 
 def test_mask_protects_and_partial_mask_scales_exactly(bpy, tqlbo, brush):
@@ -39,18 +59,20 @@ def test_mask_protects_and_partial_mask_scales_exactly(bpy, tqlbo, brush):
     b64 = base.astype(np.float64)
     loc = world(obj, base[2500])
     r = 0.1 * diag(base)
-    ref = core_dab(tqlbo, brush, obj, loc, r, -20.0)
-    moved = np.any(ref.astype(np.float32) != base, axis=1)
-    assert moved.sum() > 100
     rng = np.random.default_rng(7)
     mask = rng.choice(np.array([0.0, 0.25, 0.5, 0.9, 1.0], dtype=np.float32), len(base))
+    unprotected = core_dab(tqlbo, brush, obj, loc, r, -20.0)
+    ref = core_dab(tqlbo, brush, obj, loc, r, -20.0, fixed=mask == 1.0)
+    assert_neighbours_feel_the_constraint(mesh, base, mask == 1.0, ref, unprotected)
+    moved = np.any(ref.astype(np.float32) != base, axis=1)
+    assert moved.sum() > 100
     set_attribute(mesh, ".sculpt_mask", 'POINT', 'FLOAT', mask)
     assert dab(bpy, location=loc, radius=r, strength=-20.0) == {'FINISHED'}
     after = positions(mesh)
     one = mask == 1.0
     assert after[one].tobytes() == base[one].tobytes(), "mask 1 must leave the vertex bit-identical"
     zero = mask == 0.0
-    assert np.array_equal(after[zero], ref[zero].astype(np.float32)), "mask 0 is the unmasked dab"
+    assert np.array_equal(after[zero], ref[zero].astype(np.float32)), "mask 0 is the dab with mask-1 vertices fixed"
     f = 1.0 - mask.astype(np.float64)
     expect = (b64 + f[:, None] * (ref - b64)).astype(np.float32)
     assert np.array_equal(after[~one], expect[~one])
@@ -83,7 +105,6 @@ def test_hidden_vertices_and_faces_stay_bit_identical(bpy, tqlbo, brush):
     base = positions(mesh)
     loc = world(obj, base[2500])
     r = 0.1 * diag(base)
-    ref = core_dab(tqlbo, brush, obj, loc, r, -20.0).astype(np.float32)
     d = np.linalg.norm(base - base[2500], axis=1)
     hide_vert = (d < 0.5 * r) & (np.arange(len(base)) % 3 == 0)
     cv, fo = read_topology(mesh)
@@ -95,7 +116,11 @@ def test_hidden_vertices_and_faces_stay_bit_identical(bpy, tqlbo, brush):
     of_hidden_face[cv[np.repeat(hide_poly, np.diff(fo))]] = True
     protected = hide_vert | of_hidden_face
     inside = d < r
-    assert (protected & inside & np.any(ref != base, axis=1)).sum() > 50
+    unprotected = core_dab(tqlbo, brush, obj, loc, r, -20.0)
+    assert (protected & inside & np.any(unprotected.astype(np.float32) != base, axis=1)).sum() > 50
+    ref64 = core_dab(tqlbo, brush, obj, loc, r, -20.0, fixed=protected)
+    assert_neighbours_feel_the_constraint(mesh, base, protected, ref64, unprotected)
+    ref = ref64.astype(np.float32)
     assert dab(bpy, location=loc, radius=r, strength=-20.0) == {'FINISHED'}
     after = positions(mesh)
     assert after[protected].tobytes() == base[protected].tobytes()
@@ -128,6 +153,7 @@ def test_face_sets_automask_moves_only_the_face_set_under_the_cursor(bpy, tqlbo,
     for face_set in (7, 3):
         members = np.zeros(len(base), dtype=bool)
         members[cv[fsets[corner_faces] == face_set]] = True
+        ref = core_dab(tqlbo, brush, obj, loc, r, -30.0, fixed=~members).astype(np.float32)
         assert dab(bpy, location=loc, radius=r, strength=-30.0, use_automask_face_sets=True,
                    face_set=face_set) == {'FINISHED'}
         after = positions(mesh)
@@ -155,13 +181,20 @@ def test_masks_combine_with_symmetry(bpy, brush, tqlbo):
     unmasked = positions(mesh)
     bpy.ops.ed.undo()
     mesh = bpy.context.active_object.data
-    # One side masked: it stays bit-identical, the other side is the symmetric dab's.
+    # One side masked: it stays bit-identical, the other side is the symmetric dab's with the
+    # masked side as a constraint.
     left = base[:, 0] < 0
+    c_local, r_local = brush.local_sphere(obj, np.asarray(loc, dtype=np.float32), float(np.float32(0.5)))
+    centres = brush.mirrored_centres(c_local, (0,))
+    cv, fo = read_topology(mesh)
+    constrained = tqlbo.EnhanceBrush(base, cv, fo).apply(base.astype(np.float64), centres, r_local, strength=-30.0,
+                                                         fixed=left).astype(np.float32)
     set_attribute(mesh, ".sculpt_mask", 'POINT', 'FLOAT', left.astype(np.float32))
     assert dab(bpy, location=loc, radius=0.5, strength=-30.0) == {'FINISHED'}
     after = positions(mesh)
     assert after[left].tobytes() == base[left].tobytes()
-    assert np.array_equal(after[~left], unmasked[~left])
+    assert np.array_equal(after[~left], constrained[~left])
+    assert not np.array_equal(after[~left], unmasked[~left]), "the masked side acts as a constraint"
     assert np.any(after[~left] != base[~left])
     bpy.ops.ed.undo()
     mesh = bpy.context.active_object.data

@@ -29,8 +29,9 @@ Design:
   auto-masking — 0 for vertices with no face in the face set under the cursor
   (``.sculpt_face_set``; a vertex on the border of two sets belongs to both, as in Blender). A
   vertex with factor 0 is written back with its exact old float32 value, a vertex with factor 1
-  gets the core's value unchanged, so unmasked dabs are bit-identical to before. The core still
-  solves the unmasked problem (protected vertices are unknowns there); see docs/brush.md.
+  gets the core's value unchanged, so unmasked dabs are bit-identical to before. Vertices with
+  factor 0 are also passed to the core as ``fixed=``: they are not unknowns of the dab but a
+  fixed boundary like the rim, so their neighbours move as if they were fixed (docs/brush.md).
 * Undo: the operator has ``'UNDO'``: Blender pushes one undo step when it finishes. In Sculpt
   Mode that is a global (memfile) step, which restores the positions bit-exactly (tested).
 """
@@ -240,6 +241,13 @@ def apply_factor(base32, base64, idx, newp, factor):
     return out, int(np.count_nonzero(~fixed))
 
 
+def as_operator_values(location_world, radius_world, strength):
+    """The sphere and strength rounded as ``sculpt.tq_enhance_dab``'s float properties store
+    them (float32), so a preview computes exactly the dab the operator's commit will."""
+    return (tuple(float(x) for x in np.asarray(location_world, dtype=np.float32)), float(np.float32(radius_world)),
+            float(np.float32(strength)))
+
+
 def local_sphere(obj, location_world, radius_world):
     """World-space sphere -> object-space centre and radius (radius / mean scale)."""
     import mathutils
@@ -254,7 +262,7 @@ def local_sphere(obj, location_world, radius_world):
 class DabSession:
     """One stroke on one mesh: base positions kept, previews applied on top of them."""
 
-    def __init__(self, obj, tqlbo, interactive=False):
+    def __init__(self, obj, tqlbo, interactive=False, overlay=False):
         t0 = time.perf_counter()
         self.obj = obj
         self.mesh = obj.data
@@ -267,6 +275,9 @@ class DabSession:
         self.prev = np.zeros(0, dtype=np.int32)
         self.axes = mirror_axes(self.mesh)
         self.factor = protection_factor(self.mesh)
+        # Factor-0 vertices are the core's fixed set (not unknowns); per face set when auto-masking.
+        self.fixed = None if self.factor is None else self.factor <= 0.0
+        self._fixed_of_face_set = {}
         self.keys = ShapeKeyWriter(obj, self.base32)
         self._face_sets = None
         # A drag dabs many times on the same base positions: a stroke grid makes finding the
@@ -274,7 +285,16 @@ class DabSession:
         self.interactive = interactive
         if interactive:
             self.brush.begin_stroke(self.base64)
-        self.timings = {"read": t1 - t0, "topology": t2 - t1, "stroke": time.perf_counter() - t2}
+        t3 = time.perf_counter()
+        # Overlay mode (the Drag Dot tool): previews write nothing; ``self.overlay`` holds the
+        # moved region with the values the release writes, drawn by the tool (brush_overlay).
+        self.overlay = None
+        if overlay:
+            from .brush_overlay import RegionOverlay
+
+            self.overlay = RegionOverlay(self.mesh, self.base32)
+        self.timings = {"read": t1 - t0, "topology": t2 - t1, "stroke": t3 - t2,
+                        "overlay_setup": time.perf_counter() - t3}
 
     def face_sets(self):
         if self._face_sets is None:
@@ -295,16 +315,28 @@ class DabSession:
         face set id, or ``None`` for no face set auto-masking — do not count)."""
         t0 = time.perf_counter()
         centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
-        if self.interactive:
-            idx, newp = self.brush.stroke_dab(centres, radius_local, strength=strength, falloff=falloff.lower())
-        else:
-            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength=strength, falloff=falloff.lower())
-        factor = self.factor
+        factor, fixed = self.factor, self.fixed
         if automask_face_set is not None:
             members = self.face_sets().members(automask_face_set)
             factor = members if factor is None else factor * members
+            fixed = self._fixed_of_face_set.get(automask_face_set)
+            if fixed is None:
+                fixed = self._fixed_of_face_set.setdefault(automask_face_set, factor <= 0.0)
+        if self.interactive:
+            idx, newp = self.brush.stroke_dab(centres, radius_local, strength=strength, falloff=falloff.lower(),
+                                              fixed=fixed)
+        else:
+            idx, newp = self.brush.dab(self.base64, centres, radius_local, strength=strength, falloff=falloff.lower(),
+                                       fixed=fixed)
         newp, moved = apply_factor(self.base32, self.base64, idx, newp, factor)
         t1 = time.perf_counter()
+        if self.overlay is not None:
+            if moved:
+                self.overlay.update(idx, newp)
+            else:
+                self.overlay.clear()
+            self.timings.update(core=t1 - t0, write=time.perf_counter() - t1, update=0.0)
+            return moved
         if len(self.prev) == 0 and moved == 0:
             self.timings.update(core=t1 - t0, write=0.0, update=0.0)
             return 0
@@ -331,6 +363,8 @@ class DabSession:
 
     def restore(self):
         """Put the base positions back (after a preview); no-op when nothing was previewed."""
+        if self.overlay is not None:
+            self.overlay.clear()
         if len(self.prev):
             self.work[self.prev] = self.base32[self.prev]
             self.prev = np.zeros(0, dtype=np.int32)

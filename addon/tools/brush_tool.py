@@ -129,6 +129,29 @@ def _circle(cx, cy, r, color):
     gpu.state.blend_set('NONE')
 
 
+def _draw_overlay(op):
+    """POST_VIEW draw handler of a running stroke: the previewed region (``brush_overlay``)."""
+    session = op._session
+    if session is None or session.overlay is None or bpy.context.region_data is None:
+        return
+    from .brush_overlay import draw
+
+    rv3d = bpy.context.region_data
+    draw(session.overlay, op._obj.matrix_world, rv3d.view_matrix, rv3d.perspective_matrix)
+
+
+def overlay_available():
+    """Whether the GPU overlay preview can be used (its shader compiles here); otherwise the
+    stroke previews by writing the mesh, as before."""
+    try:
+        from .brush_overlay import shader
+
+        shader()
+        return True
+    except Exception:  # no GPU module (background), or a backend that refuses the shader
+        return False
+
+
 def _draw_circle(op):
     """POST_PIXEL draw handler of a running stroke: the brush circle at the cursor."""
     if op._screen_radius is None:
@@ -244,6 +267,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._obj = obj
         self._session = None
         self._handle = None
+        self._overlay_handle = None
         self._hit = None  # (world location, world radius, local centre, local radius, face set or None)
         self._screen_radius = None
         self._mouse = (event.mouse_region_x, event.mouse_region_y)
@@ -257,7 +281,9 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if event.ctrl:
             self._sign = -self._sign
         try:
-            self._session = DabSession(obj, tqlbo, interactive=True)
+            # The preview is a GPU overlay (the mesh is written once, on release) where the
+            # overlay's shader compiles; else each preview writes the mesh (docs/brush.md).
+            self._session = DabSession(obj, tqlbo, interactive=True, overlay=overlay_available())
             # Ray casts go against the surface as it was when the stroke started (object space),
             # not against the preview, so the dot follows the original surface.
             self._bvh = BVHTree.FromObject(obj, context.evaluated_depsgraph_get())
@@ -265,6 +291,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         except Exception as ex:  # restore and report whatever went wrong
             return self._fail(context, ex)
         self._handle = bpy.types.SpaceView3D.draw_handler_add(_draw_circle, (self,), 'WINDOW', 'POST_PIXEL')
+        if self._session.overlay is not None:
+            self._overlay_handle = bpy.types.SpaceView3D.draw_handler_add(_draw_overlay, (self,), 'WINDOW', 'POST_VIEW')
         self._timer = context.window_manager.event_timer_add(TIMER_STEP, window=context.window)
         _STROKE_RUNNING[0] += 1
         context.window_manager.modal_handler_add(self)
@@ -346,11 +374,14 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
             self._screen_radius = radius_px
         else:
             self._screen_radius = self._projected_radius(region, rv3d, loc_world, radius_world)
-        from .brush import local_sphere
+        from .brush import as_operator_values, local_sphere
 
+        # Rounded as the commit's operator properties store them: the preview is then exactly
+        # the dab the release applies (bit for bit).
+        loc_world, radius_world, strength = as_operator_values(loc_world, radius_world, strength)
         center_local, radius_local = local_sphere(self._obj, loc_world, radius_world)
         face_set = self._session.face_set_at(center_local, face) if self.use_automask_face_sets else None
-        return (tuple(loc_world), radius_world, center_local, radius_local, face_set, strength)
+        return (loc_world, radius_world, center_local, radius_local, face_set, strength)
 
     def _dab_size(self):
         """``(signed strength, radius in pixels, radius in scene units)`` of the next dab: the
@@ -418,6 +449,9 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if self._handle is not None:
             bpy.types.SpaceView3D.draw_handler_remove(self._handle, 'WINDOW')
             self._handle = None
+        if getattr(self, "_overlay_handle", None) is not None:
+            bpy.types.SpaceView3D.draw_handler_remove(self._overlay_handle, 'WINDOW')
+            self._overlay_handle = None
         self._session = None
         if context.area is not None:
             context.area.tag_redraw()

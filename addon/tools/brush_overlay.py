@@ -110,6 +110,10 @@ class RegionOverlay:
         self.vt_ptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(flat, minlength=n), out=self.vt_ptr[1:])
         self.vt_tri = (np.argsort(flat, kind="stable") // 3).astype(np.int32)
+        # Stamps for update(): triangle and vertex deduplication, global -> local vertex index.
+        self._tstamp = np.zeros(len(self.tris), dtype=np.int32)
+        self._vstamp = np.zeros(n, dtype=np.int32)
+        self._vlocal = np.zeros(n, dtype=np.int32)
         self.clear()
 
     def clear(self):
@@ -123,39 +127,45 @@ class RegionOverlay:
         self._batch = None
 
     def update(self, idx, new32):
-        """The region of a dab that moved vertices ``idx`` (increasing) to ``new32`` (float32)."""
+        """The region of a dab that moved vertices ``idx`` (increasing) to ``new32`` (float32).
+
+        O(region): the triangles and vertices are deduplicated with stamp arrays kept between
+        updates (the last occurrence of each wins), no sort and no pass over the mesh."""
         if len(idx) == 0:
             self.clear()
             return
         starts, counts = self.vt_ptr[idx], self.vt_ptr[idx + 1] - self.vt_ptr[idx]
         total = int(counts.sum())
         offs = np.repeat(starts - np.concatenate(([0], np.cumsum(counts)[:-1])), counts)
-        tri_ids = np.unique(self.vt_tri[offs + np.arange(total)])
-        tris = self.tris[tri_ids]
-        verts, local = np.unique(tris, return_inverse=True)
-        local = local.reshape(-1, 3).astype(np.int32)
+        tri_all = self.vt_tri[offs + np.arange(total)]
+        order = np.arange(total, dtype=np.int32)
+        self._tstamp[tri_all] = order
+        tri_ids = tri_all[self._tstamp[tri_all] == order]
+        flat = self.tris[tri_ids].reshape(-1)
+        order = np.arange(len(flat), dtype=np.int32)
+        self._vstamp[flat] = order
+        verts = flat[self._vstamp[flat] == order]
+        self._vlocal[verts] = np.arange(len(verts), dtype=np.int32)
+        local = self._vlocal[flat]
         old = self.base32[verts]
         pos = old.copy()
-        moved_local = np.searchsorted(verts, idx)
+        moved_local = self._vlocal[idx]
         pos[moved_local] = new32
         # Normals: every triangle of a moved vertex is in the region, so its normal is complete;
         # the unmoved rim keeps the mesh's own.
-        p64 = pos.astype(np.float64)
-        fn = np.cross(p64[local[:, 1]] - p64[local[:, 0]], p64[local[:, 2]] - p64[local[:, 0]])
-        acc = np.zeros((len(verts), 3))
-        for c in range(3):
-            for k in range(3):
-                acc[:, k] += np.bincount(local[:, c], weights=fn[:, k], minlength=len(verts))
-        nrm = self.base_normals[verts].astype(np.float64)
+        tri = pos[local].reshape(-1, 3, 3)
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        acc = np.stack([np.bincount(local, weights=np.repeat(fn[:, k], 3), minlength=len(verts)) for k in range(3)], 1)
+        nrm = self.base_normals[verts].copy()
         a = acc[moved_local]
         length = np.linalg.norm(a, axis=1)
         ok = length > 0
         nrm[moved_local[ok]] = a[ok] / length[ok, None]
-        self.vertices = verts.astype(np.int32)
+        self.vertices = verts
         self.positions = pos
         self.old = old
-        self.normals = nrm.astype(np.float32)
-        self.indices = local
+        self.normals = nrm
+        self.indices = local.reshape(-1, 3)
         self.version += 1
         self._batch = None
 

@@ -154,11 +154,11 @@ class RegionOverlay:
         # Normals: every triangle of a moved vertex is in the region, so its normal is complete;
         # the unmoved rim keeps the mesh's own.
         tri = pos[local].reshape(-1, 3, 3)
-        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        acc = np.stack([np.bincount(local, weights=np.repeat(fn[:, k], 3), minlength=len(verts)) for k in range(3)], 1)
+        e1, e2 = (tri[:, 1] - tri[:, 0]).T, (tri[:, 2] - tri[:, 0]).T
+        fn = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0])
+        a = np.stack([np.bincount(local, weights=np.repeat(c, 3), minlength=len(verts))[moved_local] for c in fn], 1)
         nrm = self.base_normals[verts].copy()
-        a = acc[moved_local]
-        length = np.linalg.norm(a, axis=1)
+        length = np.sqrt(np.einsum("ij,ij->i", a, a))
         ok = length > 0
         nrm[moved_local[ok]] = a[ok] / length[ok, None]
         self.vertices = verts

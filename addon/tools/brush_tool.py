@@ -2,10 +2,15 @@
 """The Enhance sculpt tool: a Sculpt Mode ``WorkSpaceTool`` whose left-click starts a Drag Dot stroke.
 
 Drag Dot (thesis §3.5): press places the dab under the cursor (ray cast against the mesh as it
-was when the stroke started), dragging moves it and shows the result at the new spot (the
-previous preview is restored first, so dabs never accumulate), release commits one dab as one
-undo step by calling ``sculpt.tq_enhance_dab`` — the operator headless tests exercise — and Esc
-or right-click cancels, putting the positions back. Any error restores the positions too.
+was when the stroke started), dragging moves it and shows the result at the new spot (dabs
+never accumulate), release commits one dab as one undo step by calling ``sculpt.tq_enhance_dab``
+— the operator headless tests exercise — and Esc or right-click cancels. Any error restores the
+positions. The preview is a GPU overlay of the moved region (``brush_overlay``, a POST_VIEW
+handler): nothing is written to the mesh during the drag — every write from Python makes
+Blender rebuild its sculpt structure, O(mesh) — and the release writes it once. The hit's
+location, radius and strength are rounded to float32 as the operator's properties store them,
+so the overlay shows bit for bit what the release writes. Without a usable GPU module the
+preview writes the mesh instead (the earlier behaviour).
 
 Radius: in screen pixels (converted to scene units at the depth of the hit, like Blender's
 brushes) or in scene units. Shift smooths instead of enhancing, Ctrl inverts the direction.

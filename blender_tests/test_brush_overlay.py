@@ -6,6 +6,8 @@ with masks, hidden vertices, symmetry and Face Sets auto-masking. Its shader com
 where Blender's GPU module is available (headless: after a Workbench render has started it).
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from blender_env import read_topology
@@ -140,3 +142,32 @@ def test_overlay_shader_compiles_and_draws_the_region(bpy, tqlbo, brush, overlay
     # Shaded: lit, not flat (the matcap-like term varies with the normal).
     lum = pixels[covered][:, :3].mean(1)
     assert lum.max() > 0.4 and lum.max() - lum.min() > 0.02
+
+
+def test_tool_previews_in_the_overlay_and_release_writes_it(bpy, tqlbo, brush, addon_module):
+    """The stroke operator's own ``_update`` (preview) and ``_commit`` (release), with a
+    stand-in for the viewport ray cast: the preview writes nothing, the release writes exactly
+    what the overlay showed, as one undo step."""
+    tool = addon_module("tools.brush_tool")
+    op = tool.SCULPT_OT_tq_enhance_stroke
+    obj = sculpt(bpy, import_obj("camel.obj"))
+    base = positions(obj.data)
+    face = 1234
+    loc = world(obj, base[obj.data.polygons[face].vertices[0]]) + 1e-3  # not a float32 value
+    stub = SimpleNamespace(_obj=obj, _session=brush.DabSession(obj, tqlbo, interactive=True, overlay=True),
+                           _hit=None, _settings=bpy.context.scene.tq_enhance_brush, falloff='SMOOTH',
+                           use_symmetry=True, use_automask_face_sets=True)
+    stub._hit_at = lambda *a: op._hit_at(stub, *a)
+    stub._ray_cast = lambda context: stub._hit_at(loc, 0.1 * diag(base), -25.0, face)
+    stub._cleanup = lambda context: stub._session.close()
+    op._update(stub, bpy.context)
+    assert positions(obj.data).tobytes() == base.tobytes(), "the preview must not write the mesh"
+    ov = stub._session.overlay
+    verts, shown = ov.vertices.copy(), ov.positions.copy()
+    assert len(verts) > 100
+    assert op._commit(stub, bpy.context) == {'FINISHED'}
+    after = positions(bpy.context.active_object.data)
+    assert after[verts].tobytes() == shown.tobytes()
+    assert np.isin(np.flatnonzero(np.any(after != base, axis=1)), verts).all()
+    bpy.ops.ed.undo()
+    assert positions(bpy.context.active_object.data).tobytes() == base.tobytes()

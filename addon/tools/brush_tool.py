@@ -379,10 +379,15 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
             self._screen_radius = radius_px
         else:
             self._screen_radius = self._projected_radius(region, rv3d, loc_world, radius_world)
+        return self._hit_at(loc_world, radius_world, strength, face)
+
+    def _hit_at(self, loc_world, radius_world, strength, face):
+        """The hit of a dab at ``loc_world`` (on face ``face``): ``(world location, world radius,
+        local centre, local radius, face set or None, strength)``. Location, radius and strength
+        are rounded as the commit's operator properties store them, so the preview is exactly the
+        dab the release applies (bit for bit)."""
         from .brush import as_operator_values, local_sphere
 
-        # Rounded as the commit's operator properties store them: the preview is then exactly
-        # the dab the release applies (bit for bit).
         loc_world, radius_world, strength = as_operator_values(loc_world, radius_world, strength)
         center_local, radius_local = local_sphere(self._obj, loc_world, radius_world)
         face_set = self._session.face_set_at(center_local, face) if self.use_automask_face_sets else None

@@ -156,7 +156,7 @@ def test_tool_previews_in_the_overlay_and_release_writes_it(bpy, tqlbo, brush, a
     loc = world(obj, base[obj.data.polygons[face].vertices[0]]) + 1e-3  # not a float32 value
     stub = SimpleNamespace(_obj=obj, _session=brush.DabSession(obj, tqlbo, interactive=True, overlay=True),
                            _hit=None, _settings=bpy.context.scene.tq_enhance_brush, falloff='SMOOTH',
-                           use_symmetry=True, use_automask_face_sets=True)
+                           use_symmetry=True, use_automask_face_sets=True, stroke_method='DRAG_DOT')
     stub._hit_at = lambda *a: op._hit_at(stub, *a)
     stub._ray_cast = lambda context: stub._hit_at(loc, 0.1 * diag(base), -25.0, face)
     stub._cleanup = lambda context: stub._session.close()

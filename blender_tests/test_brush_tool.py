@@ -88,6 +88,7 @@ def _stub_stroke(tool, settings, sign=-1.0):
     calls = SimpleNamespace(update=[], commit=[], ray=0)
     stub = SimpleNamespace(
         _events=tool.StrokeEvents(), _mouse=(0, 0), _pressure=1.0, _settings=settings, _sign=sign, _hit=None,
+        stroke_method='DRAG_DOT',
         _session=SimpleNamespace(restore=lambda: None),
     )
     stub._take_sample = lambda: op._take_sample(stub)

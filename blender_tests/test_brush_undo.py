@@ -29,7 +29,7 @@ def run_stroke(bpy, tool, brush, tqlbo, obj, centres_local, r_local, strength):
     last = centres_local[-1]
     loc_world = tuple(world(obj, last))
     stub = SimpleNamespace(
-        _obj=obj, _session=session, _timer=None, _handle=None, falloff='SMOOTH', use_symmetry=True,
+        _obj=obj, _session=session, _timer=None, _handle=None, falloff='SMOOTH', use_symmetry=True, stroke_method='DRAG_DOT',
         # (world location, world radius, local centre, local radius, face set, signed strength)
         _hit=(loc_world, r_local, last, r_local, None, strength),
     )

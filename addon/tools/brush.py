@@ -278,6 +278,7 @@ class DabSession:
         # Factor-0 vertices are the core's fixed set (not unknowns); per face set when auto-masking.
         self.fixed = None if self.factor is None else self.factor <= 0.0
         self._fixed_of_face_set = {}
+        self._acc32 = self._acc64 = self._acc_changed = None  # a Space stroke's positions (accumulate)
         self.keys = ShapeKeyWriter(obj, self.base32)
         self._face_sets = None
         # A drag dabs many times on the same base positions: a stroke grid makes finding the
@@ -295,6 +296,64 @@ class DabSession:
             self.overlay = RegionOverlay(self.mesh, self.base32)
         self.timings = {"read": t1 - t0, "topology": t2 - t1, "stroke": t3 - t2,
                         "overlay_setup": time.perf_counter() - t3}
+
+    def _protection(self, automask_face_set):
+        """``(factor, fixed)`` of a dab: the protection factor (None: nothing protected) and the
+        core's fixed set (factor 0), with Face Sets auto-masking when a face set is given."""
+        factor, fixed = self.factor, self.fixed
+        if automask_face_set is not None:
+            members = self.face_sets().members(automask_face_set)
+            factor = members if factor is None else factor * members
+            fixed = self._fixed_of_face_set.get(automask_face_set)
+            if fixed is None:
+                fixed = self._fixed_of_face_set.setdefault(automask_face_set, factor <= 0.0)
+        return factor, fixed
+
+    def accumulate(self, center_local, radius_local, strength, falloff='SMOOTH', use_symmetry=True,
+                   automask_face_set=None):
+        """Space stroke: one dab on the stroke's *current* positions, kept — dabs add up. Each dab
+        is exactly what ``sculpt.tq_enhance_dab`` would do on the mesh as the previous dabs left
+        it (positions rounded to float32 between dabs, as the mesh stores them; masks scale each
+        dab's displacement from the current positions). Shown like a preview (the overlay of
+        every vertex changed so far, or the mesh written); :meth:`accumulated` is the result.
+        Returns the number of vertices this dab moved."""
+        t0 = time.perf_counter()
+        if self._acc32 is None:
+            self._acc32, self._acc64 = self.base32.copy(), self.base64.copy()
+            self._acc_changed = np.zeros(len(self.base32), dtype=bool)
+        centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
+        factor, fixed = self._protection(automask_face_set)
+        idx, newp = self.brush.dab(self._acc64, centres, radius_local, strength=strength, falloff=falloff.lower(),
+                                   fixed=fixed)
+        newp, moved = apply_factor(self._acc32, self._acc64, idx, newp, factor)
+        t1 = time.perf_counter()
+        if moved == 0:
+            self.timings.update(core=t1 - t0, write=0.0, update=0.0)
+            return 0
+        self._acc32[idx] = newp
+        self._acc64[idx] = newp
+        self._acc_changed[idx] = True
+        changed = np.flatnonzero(self._acc_changed).astype(np.int32)
+        if self.overlay is not None:
+            self.overlay.update(changed, self._acc32[changed])
+        else:
+            self.work[changed] = self._acc32[changed]
+            self.prev = changed
+            self.keys.write(self.work)
+            write_positions32(self.mesh, self.work)
+        self.timings.update(core=t1 - t0, write=time.perf_counter() - t1, update=0.0)
+        return moved
+
+    def accumulated(self):
+        """The Space stroke's positions (float32, a copy), or ``None`` when no dab moved anything."""
+        if self._acc32 is None or not self._acc_changed.any():
+            return None
+        return self._acc32.copy()
+
+    def write(self, positions32):
+        """Write ``positions32`` to the mesh (and the basis shape key with its dependents)."""
+        self.keys.write(positions32)
+        write_positions32(self.mesh, positions32)
 
     def face_sets(self):
         if self._face_sets is None:
@@ -315,13 +374,7 @@ class DabSession:
         face set id, or ``None`` for no face set auto-masking — do not count)."""
         t0 = time.perf_counter()
         centres = mirrored_centres(center_local, self.axes if use_symmetry else ())
-        factor, fixed = self.factor, self.fixed
-        if automask_face_set is not None:
-            members = self.face_sets().members(automask_face_set)
-            factor = members if factor is None else factor * members
-            fixed = self._fixed_of_face_set.get(automask_face_set)
-            if fixed is None:
-                fixed = self._fixed_of_face_set.setdefault(automask_face_set, factor <= 0.0)
+        factor, fixed = self._protection(automask_face_set)
         if self.interactive:
             idx, newp = self.brush.stroke_dab(centres, radius_local, strength=strength, falloff=falloff.lower(),
                                               fixed=fixed)

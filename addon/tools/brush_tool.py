@@ -12,6 +12,10 @@ location, radius and strength are rounded to float32 as the operator's propertie
 so the overlay shows bit for bit what the release writes. Without a usable GPU module the
 preview writes the mesh instead (the earlier behaviour).
 
+*Space* stroke (``stroke_method``): dabs every ``spacing`` % of the on-screen radius along the
+cursor's path, each on the result of the previous ones (``DabSession.accumulate``), shown in the
+overlay and released as one undo step.
+
 Radius: in screen pixels (converted to scene units at the depth of the hit, like Blender's
 brushes) or in scene units. Shift smooths instead of enhancing, Ctrl inverts the direction.
 
@@ -57,6 +61,16 @@ DIRECTION_ITEMS = (
     ('ENHANCE', "Enhance", "Inflate along the reverse curvature direction, keeping the detail (negative λ)"),
     ('SMOOTH', "Smooth", "Laplacian smoothing of the region (positive λ)"),
 )
+STROKE_ITEMS = (
+    ('DRAG_DOT', "Drag Dot", "One dab: press places it, dragging moves it (shown before release), release applies it"),
+    ('SPACE', "Space", "Dabs every Spacing percent of the radius along the stroke, each on the result of the "
+     "previous ones; release applies them as one undo step"),
+)
+#: Space stroke: default spacing (percent of the radius, Blender's brushes default to 10) and the
+#: most dabs one timer tick places (a fast flick is spread over the next ticks, no backlog).
+SPACING_DEFAULT = 10
+MAX_DABS_PER_TICK = 16
+
 RADIUS_UNIT_ITEMS = (
     ('VIEW', "View", "Radius in screen pixels, converted at the depth of the surface under the cursor"),
     ('SCENE', "Scene", "Radius in scene units"),
@@ -247,6 +261,11 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         name="Face Sets", description="Auto-masking: affect only the vertices of the face set under the cursor",
         default=False,
     )
+    stroke_method: EnumProperty(name="Stroke", items=STROKE_ITEMS, default='DRAG_DOT')
+    spacing: IntProperty(
+        name="Spacing", description="Space stroke: a dab every this percentage of the radius along the stroke",
+        default=SPACING_DEFAULT, min=1, max=500, subtype='PERCENTAGE',
+    )
 
     @classmethod
     def poll(cls, context):
@@ -273,6 +292,7 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._session = None
         self._handle = None
         self._overlay_handle = None
+        self._last_dab_mouse = None  # Space stroke: where the last dab was placed (region pixels)
         self._hit = None  # (world location, world radius, local centre, local radius, face set or None)
         self._screen_radius = None
         self._mouse = (event.mouse_region_x, event.mouse_region_y)
@@ -313,9 +333,12 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
                 context.area.tag_redraw()
             elif action == 'COMMIT':
                 if self._take_sample():
-                    # The newest position, not yet solved: where the dab goes (the commit re-runs it).
-                    hit = self._ray_cast(context)
-                    self._hit = hit or self._hit
+                    if self.stroke_method == 'SPACE':
+                        self._space_update(context)  # the dabs up to the release point
+                    else:
+                        # The newest position, not yet solved: where the dab goes (the commit re-runs it).
+                        hit = self._ray_cast(context)
+                        self._hit = hit or self._hit
                 return self._commit(context)
             elif action == 'CANCEL':
                 self._session.restore()
@@ -343,7 +366,10 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
     # --- helpers ----------------------------------------------------------------------------
 
     def _update(self, context):
-        """Ray cast at the cursor; when it hits, preview a dab there."""
+        """Ray cast at the cursor; when it hits, preview a dab there (Space: dabs along the way)."""
+        if self.stroke_method == 'SPACE':
+            self._space_update(context)
+            return
         hit = self._ray_cast(context)
         if hit is None:
             # Off the mesh: keep the last preview (Drag Dot keeps the dot where it was).
@@ -354,6 +380,55 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._hit = hit
         _, _, center_local, radius_local, face_set, strength = hit
         self._session.preview(center_local, radius_local, strength, self.falloff, self.use_symmetry, face_set)
+
+    def _space_update(self, context):
+        """Space stroke: dabs every ``spacing`` % of the on-screen radius along the cursor's path
+        from the last dab to the newest sample (at most MAX_DABS_PER_TICK per tick), each
+        ray-cast and added to the stroke's result (``DabSession.accumulate``)."""
+        target = tuple(float(v) for v in self._mouse)
+        start = getattr(self, "_last_dab_mouse", None)
+        capped = False
+        if start is None:
+            points = [target]
+        else:
+            radius_px = self._screen_radius or float(self._settings.radius_px)
+            step = max(1.0, self.spacing / 100.0 * radius_px)
+            dx, dy = target[0] - start[0], target[1] - start[1]
+            dist = math.hypot(dx, dy)
+            count = int(dist // step)
+            capped = count > MAX_DABS_PER_TICK
+            count = min(count, MAX_DABS_PER_TICK)
+            points = [(start[0] + dx * (k * step / dist), start[1] + dy * (k * step / dist)) for k in range(1, count + 1)]
+        for p in points:
+            self._mouse = p
+            hit = self._ray_cast(context)
+            self._last_dab_mouse = p
+            if hit is None:
+                continue
+            self._hit = hit
+            _, _, center_local, radius_local, face_set, strength = hit
+            self._session.accumulate(center_local, radius_local, strength, self.falloff, self.use_symmetry, face_set)
+        if capped:
+            # The rest of the way waits for the next tick.
+            self._events.pending = self._events.pending or (target, self._pressure)
+        self._mouse = target
+
+    def _commit_space(self, context):
+        """Release of a Space stroke: the dabs' result written once, as one undo step."""
+        from .brush import note_commit, push_undo_base
+
+        session = self._session
+        result = session.accumulated()
+        session.restore()
+        self._cleanup(context)
+        if result is None:
+            return {'CANCELLED'}
+        # As the Drag Dot commit: a base step first when Blender's own sculpt steps may have run.
+        push_undo_base(self._obj)
+        session.write(result)
+        bpy.ops.ed.undo_push(message="TQ Laplacian: Enhance Stroke")
+        note_commit(self._obj)
+        return {'FINISHED'}
 
     def _ray_cast(self, context):
         from bpy_extras import view3d_utils
@@ -413,6 +488,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         return None if a is None or b is None else (b - a).length
 
     def _commit(self, context):
+        if self.stroke_method == 'SPACE':
+            return self._commit_space(context)
         hit = self._hit
         self._session.restore()
         self._cleanup(context)
@@ -505,6 +582,10 @@ class VIEW3D_T_tq_enhance(WorkSpaceTool):
         layout.prop(props, "falloff")
         layout.prop(props, "use_symmetry")
         layout.prop(props, "use_automask_face_sets")
+        row = layout.row(align=True)
+        row.prop(props, "stroke_method")
+        if props.stroke_method == 'SPACE':
+            row.prop(props, "spacing")
 
 
 classes = (

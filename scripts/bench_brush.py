@@ -27,6 +27,15 @@ The thesis (Fig. 3-11, C/C++ inside Blender, AMD quad-core 2.4 GHz) reports 800 
 0.1 s and 2,600 in 0.5 s. Targets here: ≤ 5 ms core at 5k, ≤ 16 ms per drag event at 164k.
 Prints markdown tables, writes ``<out>/bench_brush.{md,json}`` and the plot
 ``docs/images/brush_latency.png`` (matplotlib, if installed).
+
+``--frames`` instead measures drag frames for a 5,000-vertex dab (issue 12, item 4): what each
+way of showing the preview costs (all positions written with and without ``mesh.update()``, in
+Object and Sculpt Mode — the difference is the PBVH rebuild —, the region written through RNA,
+the shape-key path, the GPU overlay's geometry, batch and draw), then the drag frame with and
+without symmetry, masked and unmasked, writing the mesh against the overlay
+(``<out>/bench_brush_frames.{md,json}``). Headless Blender allows the GPU module only after a
+render has made a GPU context, so a tiny Workbench render comes first; the draw then runs on
+software OpenGL. ``--picture`` renders ``docs/images/brush_masked.png`` (Workbench).
 """
 
 import argparse

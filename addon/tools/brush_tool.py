@@ -2,10 +2,19 @@
 """The Enhance sculpt tool: a Sculpt Mode ``WorkSpaceTool`` whose left-click starts a Drag Dot stroke.
 
 Drag Dot (thesis §3.5): press places the dab under the cursor (ray cast against the mesh as it
-was when the stroke started), dragging moves it and shows the result at the new spot (the
-previous preview is restored first, so dabs never accumulate), release commits one dab as one
-undo step by calling ``sculpt.tq_enhance_dab`` — the operator headless tests exercise — and Esc
-or right-click cancels, putting the positions back. Any error restores the positions too.
+was when the stroke started), dragging moves it and shows the result at the new spot (dabs
+never accumulate), release commits one dab as one undo step by calling ``sculpt.tq_enhance_dab``
+— the operator headless tests exercise — and Esc or right-click cancels. Any error restores the
+positions. The preview is a GPU overlay of the moved region (``brush_overlay``, a POST_VIEW
+handler): nothing is written to the mesh during the drag — every write from Python makes
+Blender rebuild its sculpt structure, O(mesh) — and the release writes it once. The hit's
+location, radius and strength are rounded to float32 as the operator's properties store them,
+so the overlay shows bit for bit what the release writes. Without a usable GPU module the
+preview writes the mesh instead (the earlier behaviour).
+
+*Space* stroke (``stroke_method``): dabs every ``spacing`` % of the on-screen radius along the
+cursor's path, each on the result of the previous ones (``DabSession.accumulate``), shown in the
+overlay and released as one undo step.
 
 Radius: in screen pixels (converted to scene units at the depth of the hit, like Blender's
 brushes) or in scene units. Shift smooths instead of enhancing, Ctrl inverts the direction.
@@ -52,6 +61,16 @@ DIRECTION_ITEMS = (
     ('ENHANCE', "Enhance", "Inflate along the reverse curvature direction, keeping the detail (negative λ)"),
     ('SMOOTH', "Smooth", "Laplacian smoothing of the region (positive λ)"),
 )
+STROKE_ITEMS = (
+    ('DRAG_DOT', "Drag Dot", "One dab: press places it, dragging moves it (shown before release), release applies it"),
+    ('SPACE', "Space", "Dabs every Spacing percent of the radius along the stroke, each on the result of the "
+     "previous ones; release applies them as one undo step"),
+)
+#: Space stroke: default spacing (percent of the radius, Blender's brushes default to 10) and the
+#: most dabs one timer tick places (a fast flick is spread over the next ticks, no backlog).
+SPACING_DEFAULT = 10
+MAX_DABS_PER_TICK = 16
+
 RADIUS_UNIT_ITEMS = (
     ('VIEW', "View", "Radius in screen pixels, converted at the depth of the surface under the cursor"),
     ('SCENE', "Scene", "Radius in scene units"),
@@ -127,6 +146,29 @@ def _circle(cx, cy, r, color):
     shader.uniform_float("color", color)
     batch.draw(shader)
     gpu.state.blend_set('NONE')
+
+
+def _draw_overlay(op):
+    """POST_VIEW draw handler of a running stroke: the previewed region (``brush_overlay``)."""
+    session = op._session
+    if session is None or session.overlay is None or bpy.context.region_data is None:
+        return
+    from .brush_overlay import draw
+
+    rv3d = bpy.context.region_data
+    draw(session.overlay, op._obj.matrix_world, rv3d.view_matrix, rv3d.perspective_matrix)
+
+
+def overlay_available():
+    """Whether the GPU overlay preview can be used (its shader compiles here); otherwise the
+    stroke previews by writing the mesh, as before."""
+    try:
+        from .brush_overlay import shader
+
+        shader()
+        return True
+    except Exception:  # no GPU module (background), or a backend that refuses the shader
+        return False
 
 
 def _draw_circle(op):
@@ -219,6 +261,11 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         name="Face Sets", description="Auto-masking: affect only the vertices of the face set under the cursor",
         default=False,
     )
+    stroke_method: EnumProperty(name="Stroke", items=STROKE_ITEMS, default='DRAG_DOT')
+    spacing: IntProperty(
+        name="Spacing", description="Space stroke: a dab every this percentage of the radius along the stroke",
+        default=SPACING_DEFAULT, min=1, max=500, subtype='PERCENTAGE',
+    )
 
     @classmethod
     def poll(cls, context):
@@ -244,6 +291,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._obj = obj
         self._session = None
         self._handle = None
+        self._overlay_handle = None
+        self._last_dab_mouse = None  # Space stroke: where the last dab was placed (region pixels)
         self._hit = None  # (world location, world radius, local centre, local radius, face set or None)
         self._screen_radius = None
         self._mouse = (event.mouse_region_x, event.mouse_region_y)
@@ -257,7 +306,9 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if event.ctrl:
             self._sign = -self._sign
         try:
-            self._session = DabSession(obj, tqlbo, interactive=True)
+            # The preview is a GPU overlay (the mesh is written once, on release) where the
+            # overlay's shader compiles; else each preview writes the mesh (docs/brush.md).
+            self._session = DabSession(obj, tqlbo, interactive=True, overlay=overlay_available())
             # Ray casts go against the surface as it was when the stroke started (object space),
             # not against the preview, so the dot follows the original surface.
             self._bvh = BVHTree.FromObject(obj, context.evaluated_depsgraph_get())
@@ -265,6 +316,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         except Exception as ex:  # restore and report whatever went wrong
             return self._fail(context, ex)
         self._handle = bpy.types.SpaceView3D.draw_handler_add(_draw_circle, (self,), 'WINDOW', 'POST_PIXEL')
+        if self._session.overlay is not None:
+            self._overlay_handle = bpy.types.SpaceView3D.draw_handler_add(_draw_overlay, (self,), 'WINDOW', 'POST_VIEW')
         self._timer = context.window_manager.event_timer_add(TIMER_STEP, window=context.window)
         _STROKE_RUNNING[0] += 1
         context.window_manager.modal_handler_add(self)
@@ -280,9 +333,12 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
                 context.area.tag_redraw()
             elif action == 'COMMIT':
                 if self._take_sample():
-                    # The newest position, not yet solved: where the dab goes (the commit re-runs it).
-                    hit = self._ray_cast(context)
-                    self._hit = hit or self._hit
+                    if self.stroke_method == 'SPACE':
+                        self._space_update(context)  # the dabs up to the release point
+                    else:
+                        # The newest position, not yet solved: where the dab goes (the commit re-runs it).
+                        hit = self._ray_cast(context)
+                        self._hit = hit or self._hit
                 return self._commit(context)
             elif action == 'CANCEL':
                 self._session.restore()
@@ -310,7 +366,10 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
     # --- helpers ----------------------------------------------------------------------------
 
     def _update(self, context):
-        """Ray cast at the cursor; when it hits, preview a dab there."""
+        """Ray cast at the cursor; when it hits, preview a dab there (Space: dabs along the way)."""
+        if self.stroke_method == 'SPACE':
+            self._space_update(context)
+            return
         hit = self._ray_cast(context)
         if hit is None:
             # Off the mesh: keep the last preview (Drag Dot keeps the dot where it was).
@@ -321,6 +380,55 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         self._hit = hit
         _, _, center_local, radius_local, face_set, strength = hit
         self._session.preview(center_local, radius_local, strength, self.falloff, self.use_symmetry, face_set)
+
+    def _space_update(self, context):
+        """Space stroke: dabs every ``spacing`` % of the on-screen radius along the cursor's path
+        from the last dab to the newest sample (at most MAX_DABS_PER_TICK per tick), each
+        ray-cast and added to the stroke's result (``DabSession.accumulate``)."""
+        target = tuple(float(v) for v in self._mouse)
+        start = getattr(self, "_last_dab_mouse", None)
+        capped = False
+        if start is None:
+            points = [target]
+        else:
+            radius_px = self._screen_radius or float(self._settings.radius_px)
+            step = max(1.0, self.spacing / 100.0 * radius_px)
+            dx, dy = target[0] - start[0], target[1] - start[1]
+            dist = math.hypot(dx, dy)
+            count = int(dist // step)
+            capped = count > MAX_DABS_PER_TICK
+            count = min(count, MAX_DABS_PER_TICK)
+            points = [(start[0] + dx * (k * step / dist), start[1] + dy * (k * step / dist)) for k in range(1, count + 1)]
+        for p in points:
+            self._mouse = p
+            hit = self._ray_cast(context)
+            self._last_dab_mouse = p
+            if hit is None:
+                continue
+            self._hit = hit
+            _, _, center_local, radius_local, face_set, strength = hit
+            self._session.accumulate(center_local, radius_local, strength, self.falloff, self.use_symmetry, face_set)
+        if capped:
+            # The rest of the way waits for the next tick.
+            self._events.pending = self._events.pending or (target, self._pressure)
+        self._mouse = target
+
+    def _commit_space(self, context):
+        """Release of a Space stroke: the dabs' result written once, as one undo step."""
+        from .brush import note_commit, push_undo_base
+
+        session = self._session
+        result = session.accumulated()
+        session.restore()
+        self._cleanup(context)
+        if result is None:
+            return {'CANCELLED'}
+        # As the Drag Dot commit: a base step first when Blender's own sculpt steps may have run.
+        push_undo_base(self._obj)
+        session.write(result)
+        bpy.ops.ed.undo_push(message="TQ Laplacian: Enhance Stroke")
+        note_commit(self._obj)
+        return {'FINISHED'}
 
     def _ray_cast(self, context):
         from bpy_extras import view3d_utils
@@ -346,11 +454,19 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
             self._screen_radius = radius_px
         else:
             self._screen_radius = self._projected_radius(region, rv3d, loc_world, radius_world)
-        from .brush import local_sphere
+        return self._hit_at(loc_world, radius_world, strength, face)
 
+    def _hit_at(self, loc_world, radius_world, strength, face):
+        """The hit of a dab at ``loc_world`` (on face ``face``): ``(world location, world radius,
+        local centre, local radius, face set or None, strength)``. Location, radius and strength
+        are rounded as the commit's operator properties store them, so the preview is exactly the
+        dab the release applies (bit for bit)."""
+        from .brush import as_operator_values, local_sphere
+
+        loc_world, radius_world, strength = as_operator_values(loc_world, radius_world, strength)
         center_local, radius_local = local_sphere(self._obj, loc_world, radius_world)
         face_set = self._session.face_set_at(center_local, face) if self.use_automask_face_sets else None
-        return (tuple(loc_world), radius_world, center_local, radius_local, face_set, strength)
+        return (loc_world, radius_world, center_local, radius_local, face_set, strength)
 
     def _dab_size(self):
         """``(signed strength, radius in pixels, radius in scene units)`` of the next dab: the
@@ -372,6 +488,8 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         return None if a is None or b is None else (b - a).length
 
     def _commit(self, context):
+        if self.stroke_method == 'SPACE':
+            return self._commit_space(context)
         hit = self._hit
         self._session.restore()
         self._cleanup(context)
@@ -418,6 +536,9 @@ class SCULPT_OT_tq_enhance_stroke(Operator):
         if self._handle is not None:
             bpy.types.SpaceView3D.draw_handler_remove(self._handle, 'WINDOW')
             self._handle = None
+        if getattr(self, "_overlay_handle", None) is not None:
+            bpy.types.SpaceView3D.draw_handler_remove(self._overlay_handle, 'WINDOW')
+            self._overlay_handle = None
         self._session = None
         if context.area is not None:
             context.area.tag_redraw()
@@ -461,6 +582,10 @@ class VIEW3D_T_tq_enhance(WorkSpaceTool):
         layout.prop(props, "falloff")
         layout.prop(props, "use_symmetry")
         layout.prop(props, "use_automask_face_sets")
+        row = layout.row(align=True)
+        row.prop(props, "stroke_method")
+        if props.stroke_method == 'SPACE':
+            row.prop(props, "spacing")
 
 
 classes = (

@@ -1,9 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Data saved in .blend files: the TQ modifier stack of an object (``Object.tq_smooth_stack``).
 
-The design (a shape key carrying the result, signatures, handlers) is documented in
-``core/stack.py``; this module only declares the PropertyGroups and registers the handlers.
-Changing any parameter of a modifier requests a (debounced) re-evaluation of its object.
+The design (a Geometry Nodes modifier per step reading a helper mesh, a probe object for the
+input, the frame_eval client) is documented in ``core/stack.py``; this module only declares the
+PropertyGroups and registers the handlers. The numeric parameters are animatable (keyframes,
+drivers: read from the evaluated object at every frame); changing one by hand requests a
+(debounced) re-evaluation of its object.
 """
 
 import bpy
@@ -19,13 +21,30 @@ def _changed(self, context):
     stack.request_update(self.id_data)
 
 
+def _renamed(self, context):
+    from .core import stack
+
+    stack.rename_step(self)
+
+
+def _shown(self, context):
+    from .core import stack
+
+    stack.show_step(self)
+    stack.request_update(self.id_data)
+
+
 def _modifier_properties():
-    # Not animatable: the stack is evaluated on parameter changes, not on frame changes.
-    props = parameter_properties(update=_changed, options=set())
+    # Animatable (the default options): evaluate() reads them from the evaluated object.
+    props = parameter_properties(update=_changed)
     props.update(
+        name=StringProperty(name="Name", default="", update=_renamed, options=set()),
         kind=EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH', options=set()),
         show_viewport=BoolProperty(name="Show in Viewport", description="Use this modifier in the stack's result",
-                                   default=True, update=_changed, options=set()),
+                                   default=True, update=_shown, options=set()),
+        helper=PointerProperty(type=bpy.types.Object, name="Helper",
+                               description="Hidden mesh holding this step's last result (read by its Geometry "
+                                           "Nodes modifier)", options=set()),
         show_expanded=BoolProperty(name="Expanded", default=True, options=set()),
         error=StringProperty(name="Error", description="Why the last evaluation of this modifier failed",
                              options=set()),
@@ -44,7 +63,8 @@ class TQ_SmoothStack(PropertyGroup):
 
     modifiers: CollectionProperty(type=TQ_SmoothStackModifier)
     active_index: IntProperty(name="Active Modifier", default=0, options=set())
-    result_key: StringProperty(name="Result Key", description="Shape key holding the stack's result",
+    result_key: StringProperty(name="Result Key", description="Shape key of the stack of earlier versions "
+                               "(converted on load)",
                                default="", options=set())
     created_basis: BoolProperty(description="The Basis key was created by the stack (removed with it)",
                                 default=False, options=set())
@@ -53,6 +73,11 @@ class TQ_SmoothStack(PropertyGroup):
     topology: StringProperty(description="Counts and connectivity hash at the last evaluation", default="",
                              options=set())
     status: StringProperty(name="Status", default="", options=set())
+    probe: PointerProperty(type=bpy.types.Object, name="Probe",
+                           description="Hidden object evaluating the modifiers above the TQ steps", options=set())
+    owner: PointerProperty(type=bpy.types.Object, name="Owner",
+                           description="On a helper or probe object: the object whose TQ stack it serves",
+                           options=set())
     status_level: StringProperty(default='INFO', options=set())
 
 

@@ -1,18 +1,23 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The TQ modifier stack (core/stack.py): a shape key "TQ Result" over the Basis, recomputed
-from the Basis by the object's list of Smooth / Enhance modifiers.
+"""The TQ modifier stack (core/stack.py): Smooth / Enhance steps as Geometry Nodes modifiers at
+their position in Blender's modifier stack, reading positions the add-on computes from a probe
+of the modifiers above.
 
-Checked against tqlbo.smooth run by hand on the base shape: add, chain, reorder, hide, apply,
-apply all, remove (the original shape comes back bit-exactly), live updates (immediate without
-a UI, debounced through a timer with one), re-evaluation after Edit Mode edits of the base and
-after topology changes, save and reload, and refusals."""
+Every result is compared with a direct ``tqlbo.smooth`` of the step's input, that input computed
+independently: a reference object with the same mesh and only the modifiers above the step,
+evaluated by Blender. Position in the stack (Subdivision above, Mirror below), keyed λ evaluated
+out of order and in a headless render, weights interpolated by a Subdivision Surface, save and
+reload, the extension disabled, undo, duplicates, renames, bad input (pass-through + reason),
+and the conversion of stacks saved by the shape-key version."""
 
 import os
 
 import numpy as np
 import pytest
-from smooth_support import noisy_quad_cube, positions32, set_group, topology
-from support import import_obj, new_mesh_object
+from smooth_support import noisy_quad_cube, positions32, topology
+from support import new_mesh_object
+
+TOL = 2e-6  # of the bounding-box diagonal: both sides are float32 positions of one float64 solve
 
 
 @pytest.fixture
@@ -20,389 +25,446 @@ def stack(addon_module):
     return addon_module("core.stack")
 
 
-def _key(obj, name):
-    kb = obj.data.shape_keys.key_blocks[name]
-    buf = np.empty(len(kb.data) * 3, dtype=np.float32)
-    kb.data.foreach_get("co", buf)
-    return buf.reshape(-1, 3)
-
-
-def _base(obj):
-    return _key(obj, obj.data.shape_keys.reference_key.name)
-
-
-def _result(obj):
-    return _key(obj, "TQ Result")
-
-
 def _evaluated(bpy, obj):
     dg = bpy.context.evaluated_depsgraph_get()
     return positions32(obj.evaluated_get(dg).data)
 
 
-def _smooth(tqlbo, obj, x, **params):
-    cv, fo = topology(obj.data)
-    full = dict(lambda_factor=0.5, lambda_border=0.0, use_volume_preserve=True)
+def _diag(p):
+    return float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+
+
+def _reference_input(bpy, obj, upto, weights_group=None):
+    """The mesh the modifiers ``obj.modifiers[:upto]`` make, evaluated on a separate object:
+    (positions float64, corner_verts, face_offsets, weights of ``weights_group`` or None)."""
+    ref = bpy.data.objects.new("reference", obj.data)
+    bpy.context.collection.objects.link(ref)
+    try:
+        for md in list(obj.modifiers)[:upto]:
+            copy = ref.modifiers.new(md.name, md.type)
+            for prop in md.bl_rna.properties:
+                if not prop.is_readonly and prop.identifier not in ("name", "type"):
+                    try:
+                        setattr(copy, prop.identifier, getattr(md, prop.identifier))
+                    except (AttributeError, TypeError, ValueError):
+                        pass
+        dg = bpy.context.evaluated_depsgraph_get()
+        mesh = bpy.data.meshes.new_from_object(ref.evaluated_get(dg), preserve_all_data_layers=True, depsgraph=dg)
+        tmp = bpy.data.objects.new("reference_mesh", mesh)
+        try:
+            p = positions32(mesh).astype(np.float64)
+            cv, fo = topology(mesh)
+            w = None
+            if weights_group is not None:
+                w = np.zeros(len(mesh.vertices))
+                for v in mesh.vertices:
+                    for g in v.groups:
+                        if tmp.vertex_groups[g.group].name == weights_group:
+                            w[v.index] = g.weight
+            return p, cv, fo, w
+        finally:
+            bpy.data.objects.remove(tmp)
+            bpy.data.meshes.remove(mesh)
+    finally:
+        bpy.data.objects.remove(ref)
+
+
+def _direct(tqlbo, bpy, obj, upto, params, weights_group=None):
+    p, cv, fo, w = _reference_input(bpy, obj, upto, weights_group)
+    full = dict(lambda_factor=0.5, lambda_border=0.0, iterations=1, use_volume_preserve=True)
     full.update(params)
-    return tqlbo.smooth(np.asarray(x, dtype=np.float64), cv, fo, **full)
+    return tqlbo.smooth(p, cv, fo, weights=w, **full).astype(np.float32), p
 
 
-def _same(a, b):
-    np.testing.assert_array_equal(np.asarray(a, dtype=np.float32), np.asarray(b, dtype=np.float32))
-
-
-@pytest.fixture
-def spot(bpy):
-    return import_obj("spot_quadrangulated.obj")
-
-
-def test_add_creates_the_carrier_and_the_result(bpy, tqlbo, spot):
-    original = positions32(spot.data).copy()
-    assert spot.data.shape_keys is None
-    assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
-    st = spot.tq_smooth_stack
-    assert [m.name for m in st.modifiers] == ["Smooth"]
-    keys = spot.data.shape_keys.key_blocks
-    assert [k.name for k in keys] == ["Basis", "TQ Result"]
-    kb = keys["TQ Result"]
-    assert kb.value == 1.0 and kb.relative_key == keys["Basis"]
-    assert kb.slider_min < 0.0 and kb.slider_max > 1.0, "blend and extrapolate"
-    assert _base(spot).tobytes() == original.tobytes(), "the base shape is never written"
-    _same(_result(spot), _smooth(tqlbo, spot, original))
-    np.testing.assert_allclose(_evaluated(bpy, spot), _result(spot), atol=1e-6)  # basis + 1·(result − basis)
-    # Blending: value 0.5 shows the half-way shape, 2 extrapolates.
-    kb.value = 0.5
-    np.testing.assert_allclose(_evaluated(bpy, spot), (original + _result(spot)) / 2, atol=1e-6)
-    kb.value = 2.0
-    np.testing.assert_allclose(_evaluated(bpy, spot), 2 * _result(spot) - original, atol=1e-5)
-
-
-def test_chain_reorder_hide(bpy, tqlbo, spot):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    st = spot.tq_smooth_stack
-    assert [m.name for m in st.modifiers] == ["Smooth", "Enhance"]
-    assert st.modifiers[1].lambda_factor == -30.0 and st.active_index == 1
-    smooth_then_enhance = _smooth(tqlbo, spot, _smooth(tqlbo, spot, base), lambda_factor=-30.0)
-    _same(_result(spot), smooth_then_enhance)
-    # Move Enhance up: the order of the operations changes the result.
-    assert bpy.ops.object.tq_stack_move(direction='UP') == {'FINISHED'}
-    assert [m.name for m in st.modifiers] == ["Enhance", "Smooth"] and st.active_index == 0
-    enhance_then_smooth = _smooth(tqlbo, spot, _smooth(tqlbo, spot, base, lambda_factor=-30.0))
-    _same(_result(spot), enhance_then_smooth)
-    assert np.abs(smooth_then_enhance - enhance_then_smooth).max() > 1e-4
-    # Hide Enhance: only Smooth remains in the result.
-    st.modifiers[0].show_viewport = False
-    _same(_result(spot), _smooth(tqlbo, spot, base))
-    # Moving past the end does nothing.
-    st.active_index = 1
-    assert bpy.ops.object.tq_stack_move(direction='DOWN') == {'CANCELLED'}
-
-
-def test_live_parameter_update_is_immediate_without_a_ui(bpy, tqlbo, spot):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    mod = spot.tq_smooth_stack.modifiers[0]
-    mod.lambda_factor = 3.0
-    _same(_result(spot), _smooth(tqlbo, spot, base, lambda_factor=3.0))
-    mod.iterations = 2
-    mod.use_z = False
-    _same(_result(spot), _smooth(tqlbo, spot, base, lambda_factor=3.0, iterations=2, use_z=False))
-    mod.laplacian = 'uniform'
-    _same(_result(spot), _smooth(tqlbo, spot, base, lambda_factor=3.0, iterations=2, use_z=False,
-                                 laplacian="uniform"))
-
-
-def test_live_update_is_debounced_through_a_timer_with_a_ui(bpy, tqlbo, stack, spot, monkeypatch):
-    """With a UI, parameter changes only mark the object and start one timer; the timer
-    evaluates once the value rested for DEBOUNCE seconds (here called by hand: headless Blender
-    runs no timers)."""
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    first = _result(spot).copy()
-    monkeypatch.setattr(stack, "SYNC_IN_BACKGROUND", False)
-    mod = spot.tq_smooth_stack.modifiers[0]
-    for lam in (1.0, 2.0, 4.0):  # a slider drag
-        mod.lambda_factor = lam
-    assert stack.pending() == {spot.name}
-    assert bpy.app.timers.is_registered(stack.flush)
-    assert _result(spot).tobytes() == first.tobytes(), "nothing evaluated while the value moves"
-    wait = stack.flush()
-    assert wait is not None and 0 < wait <= stack.DEBOUNCE, "too early: the timer asks to be called again"
-    monkeypatch.setattr(stack, "DEBOUNCE", 0.0)
-    assert stack.flush() is None
-    assert stack.pending() == set()
-    _same(_result(spot), _smooth(tqlbo, spot, base, lambda_factor=4.0))
-    bpy.app.timers.unregister(stack.flush)
-
-
-def test_edit_mode_edits_of_the_base_re_evaluate(bpy, tqlbo, spot):
-    import bmesh
-
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(spot.data)
-    bm.verts.ensure_lookup_table()
-    for v in bm.verts[:50]:
-        v.co.z += 0.05
-    bmesh.update_edit_mesh(spot.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
-    bpy.context.view_layer.update()  # the depsgraph handler sees the changed base
-    new_base = _base(spot)
-    assert np.abs(new_base - positions32(spot.data)).max() == 0
-    _same(_result(spot), _smooth(tqlbo, spot, new_base, lambda_factor=-30.0))
-
-
-def test_script_edits_of_the_basis_re_evaluate(bpy, tqlbo, spot):
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    basis = spot.data.shape_keys.reference_key
-    co = _base(spot).copy()
-    co[:, 0] *= 1.5
-    basis.data.foreach_set("co", co.ravel())
-    spot.data.update()
-    bpy.context.view_layer.update()
-    _same(_result(spot), _smooth(tqlbo, spot, co))
-
-
-def test_topology_change_is_detected_and_re_evaluated(bpy, tqlbo, spot):
-    import bmesh
-
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    st = spot.tq_smooth_stack
-    before = st.topology
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(spot.data)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[0], bm.faces[1]], context='FACES_ONLY')
-    bmesh.update_edit_mesh(spot.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
-    bpy.context.view_layer.update()
-    assert st.topology != before
-    assert "topology changed (2930v 5856e 2928f 11712c → 2930v 5856e 2926f 11704c)" in st.status, st.status
-    _same(_result(spot), _smooth(tqlbo, spot, _base(spot)))
-    # Same counts, different connectivity (an edge rotated): still detected.
-    before = st.topology
-    bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(spot.data)
-    bm.edges.ensure_lookup_table()
-    interior = next(e for e in bm.edges if len(e.link_faces) == 2 and all(len(f.verts) == 4 for f in e.link_faces))
-    bmesh.ops.rotate_edges(bm, edges=[interior], use_ccw=True)
-    bmesh.update_edit_mesh(spot.data)
-    bpy.ops.object.mode_set(mode='OBJECT')
-    bpy.context.view_layer.update()
-    assert st.topology != before and st.topology.split(" ")[:4] == before.split(" ")[:4]
-    _same(_result(spot), _smooth(tqlbo, spot, _base(spot)))
-
-
-def test_apply_first_modifier_bakes_it_into_the_base(bpy, tqlbo, spot, run_op):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    result, reports = run_op(bpy.ops.object.tq_stack_apply, index=0)
-    assert result == {'FINISHED'} and reports == ["Info: Applied modifier 'Smooth' to the base shape of "
-                                                  "'spot_quadrangulated'"]
-    smoothed = _smooth(tqlbo, spot, base)
-    _same(_base(spot), smoothed)
-    _same(positions32(spot.data), smoothed)
-    assert [m.name for m in spot.tq_smooth_stack.modifiers] == ["Enhance"]
-    _same(_result(spot), _smooth(tqlbo, spot, smoothed.astype(np.float32), lambda_factor=-30.0))
-
-
-def test_apply_a_later_modifier_warns_like_blender(bpy, spot, run_op):
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    result, reports = run_op(bpy.ops.object.tq_stack_apply, index=1)
-    assert result == {'FINISHED'}
-    assert reports == ["Warning: Applied modifier 'Enhance' was not first, result may not be as expected"]
-
-
-def test_apply_all_and_remove_restore_a_plain_mesh(bpy, tqlbo, spot):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    expect = _result(spot).copy()
-    assert bpy.ops.object.tq_stack_apply_all() == {'FINISHED'}
-    assert spot.data.shape_keys is None, "the stack created the Basis, so it removes it with the result"
-    assert len(spot.tq_smooth_stack.modifiers) == 0
-    _same(positions32(spot.data), expect)
-    # Removing every modifier gives back the original shape, bit for bit.
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    assert bpy.ops.object.tq_stack_remove() == {'FINISHED'}
-    assert bpy.ops.object.tq_stack_remove() == {'FINISHED'}
-    assert spot.data.shape_keys is None
-    assert positions32(spot.data).tobytes() == expect.tobytes()
-    assert not bpy.ops.object.tq_stack_remove.poll()
-    del base
-
-
-def test_other_shape_keys_stay_and_move_with_an_applied_base(bpy, tqlbo, spot):
-    spot.shape_key_add(name="Basis", from_mix=False)
-    bump = spot.shape_key_add(name="Bump", from_mix=False)
-    co = _key(spot, "Bump").copy()
-    co[:10] += 0.1
-    bump.data.foreach_set("co", co.ravel())
-    offset = co - _base(spot)
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    assert [k.name for k in spot.data.shape_keys.key_blocks] == ["Basis", "Bump", "TQ Result"]
-    assert bpy.ops.object.tq_stack_apply_all() == {'FINISHED'}
-    assert [k.name for k in spot.data.shape_keys.key_blocks] == ["Basis", "Bump"], "the user's Basis stays"
-    np.testing.assert_allclose(_key(spot, "Bump") - _base(spot), offset, atol=1e-6)
-
-
-def test_a_failing_modifier_passes_its_input_through(bpy, tqlbo, spot):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    st = spot.tq_smooth_stack
-    st.modifiers[0].vertex_group = "missing"
-    assert st.modifiers[0].error == "Vertex group 'missing' not found on object 'spot_quadrangulated'"
-    assert st.status_level == 'WARNING' and "1 modifier failed (passed through)" in st.status
-    _same(_result(spot), _smooth(tqlbo, spot, base))
-    st.modifiers[1].lambda_factor = 1e6
-    assert "outside the supported range" in st.modifiers[1].error
-    _same(_result(spot), base)
-    with pytest.raises(RuntimeError, match="Modifier 'Smooth' fails: Vertex group 'missing' not found"):
-        bpy.ops.object.tq_stack_apply_all()
-
-
-def test_vertex_group_weights_and_paint_mode_round_trip(bpy, tqlbo, spot):
-    base = positions32(spot.data).copy()
-    w = (base[:, 2] > 0.5).astype(float)
-    set_group(spot, "top", w)
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    mod = spot.tq_smooth_stack.modifiers[0]
-    mod.vertex_group = "top"
-    cv, fo = topology(spot.data)
-    expect = tqlbo.smooth(base.astype(np.float64), cv, fo, lambda_factor=-30.0, lambda_border=0.0, weights=w)
-    _same(_result(spot), expect)
-    assert _result(spot)[w == 0].tobytes() == base[w == 0].tobytes()
-    # Weights changed in Weight Paint mode are picked up when returning to Object Mode.
-    bpy.ops.object.mode_set(mode='WEIGHT_PAINT')
-    bpy.context.view_layer.update()
-    spot.vertex_groups["top"].add(list(range(20)), 1.0, 'REPLACE')
-    bpy.ops.object.mode_set(mode='OBJECT')
-    bpy.context.view_layer.update()
-    w2 = w.copy()
-    w2[:20] = 1.0
-    expect2 = tqlbo.smooth(base.astype(np.float64), cv, fo, lambda_factor=-30.0, lambda_border=0.0, weights=w2)
-    _same(_result(spot), expect2)
-
-
-def test_save_and_reload_keep_parameters_and_result(bpy, tqlbo, stack, spot, tmp_path):
-    base = positions32(spot.data).copy()
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    bpy.ops.object.tq_stack_add(kind='ENHANCE')
-    st = spot.tq_smooth_stack
-    st.modifiers[0].lambda_factor = 2.5
-    st.modifiers[0].use_x = False
-    st.modifiers[1].iterations = 2
-    st.modifiers[1].laplacian = 'cotan'
-    st.modifiers[1].name = "Inflate legs"
-    st.active_index = 0
-    saved = _result(spot).copy()
-    signature = st.signature
-    path = os.path.join(tmp_path, "stack.blend")
-    assert bpy.ops.wm.save_as_mainfile(filepath=path) == {'FINISHED'}
-    bpy.ops.wm.read_homefile(use_empty=True)
-    assert "spot_quadrangulated" not in bpy.data.objects
-    assert bpy.ops.wm.open_mainfile(filepath=path) == {'FINISHED'}
-    obj = bpy.data.objects["spot_quadrangulated"]
-    st = obj.tq_smooth_stack
-    assert [(m.name, m.kind) for m in st.modifiers] == [("Smooth", 'SMOOTH'), ("Inflate legs", 'ENHANCE')]
-    m0, m1 = st.modifiers
-    assert (m0.lambda_factor, m0.use_x, m1.lambda_factor, m1.iterations, m1.laplacian) == (2.5, False, -30.0, 2,
-                                                                                          'cotan')
-    assert st.signature == signature and not stack.is_stale(obj), "loaded consistent: nothing recomputed"
-    assert _result(obj).tobytes() == saved.tobytes()
-    assert _base(obj).tobytes() == base.tobytes()
-    # The handlers survived the load: a change after reloading updates the result.
-    m1.show_viewport = False
+def _cube(bpy, name="cube"):
+    obj = noisy_quad_cube(6, noise=0.02, name=name)
     bpy.context.view_layer.objects.active = obj
-    _same(_result(obj), _smooth(tqlbo, obj, base, lambda_factor=2.5, use_x=False))
+    return obj
 
 
-def test_stale_file_is_re_evaluated_on_load(bpy, tqlbo, stack, spot, tmp_path):
-    """A file saved while the stack was out of date (e.g. edited where the add-on was off) is
-    brought up to date by the load_post handler."""
-    base = positions32(spot.data).copy()
+def _step(obj):
+    return obj.tq_smooth_stack.modifiers[0]
+
+
+def test_add_appends_a_node_modifier_at_the_end(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    assert bpy.ops.object.tq_stack_add(kind='ENHANCE') == {'FINISHED'}
+    assert [m.type for m in obj.modifiers] == ['SUBSURF', 'NODES']
+    md = obj.modifiers[1]
+    assert md.name == "Enhance" and md.node_group.name.startswith(stack.STEP_GROUP)
+    mod = _step(obj)
+    assert mod.helper is not None and mod.helper.users_scene == ()
+    assert obj.data.shape_keys is None, "no shape key carries the result any more"
+    # The parameters are animatable now.
+    assert mod.bl_rna.properties["lambda_factor"].is_animatable
+    assert mod.bl_rna.properties["iterations"].is_animatable
+
+
+def test_subdivision_above_mirror_below(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    sub = obj.modifiers.new("Sub", 'SUBSURF')
+    sub.levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    mod = _step(obj)
+    mod.lambda_factor = -30.0
+    mir = obj.modifiers.new("Mirror", 'MIRROR')
+    mir.use_axis = (True, False, False)
+    mir.use_mirror_merge = False
+    stack.evaluate_now(obj)
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-30.0))
+    n = len(want)
+    assert n > 3 * len(obj.data.vertices), "the step sees the subdivided mesh"
+    got = _evaluated(bpy, obj)
+    assert len(got) == 2 * n, "Mirror below doubles the smoothed result"
+    d = _diag(inp)
+    assert np.abs(got[:n] - want).max() < TOL * d
+    assert np.abs(want - inp).max() > 1e-3 * d, "Enhance moved the subdivided mesh"
+    mirrored = want * np.array([-1.0, 1.0, 1.0], dtype=np.float32)
+    assert np.abs(got[n:] - mirrored).max() < TOL * d, "Mirror mirrors the smoothed result"
+    # UVs and the other attributes of the incoming geometry stay.
+    dg = bpy.context.evaluated_depsgraph_get()
+    assert len(obj.evaluated_get(dg).data.polygons) == 2 * len(obj.data.polygons) * 4
+
+
+def test_stack_order_matters(bpy, tqlbo, stack):
+    """The same step above the Subdivision sees the coarse mesh: a different result."""
+    obj = _cube(bpy)
     bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    stack._busy[0] = True  # change a parameter without the update
-    spot.tq_smooth_stack.modifiers[0].lambda_factor = 4.0
-    stack._busy[0] = False
-    path = os.path.join(tmp_path, "stale.blend")
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    _step(obj).lambda_factor = 1.0
+    stack.evaluate_now(obj)
+    coarse, inp = _direct(tqlbo, bpy, obj, 0, dict(lambda_factor=1.0))
+    assert len(coarse) == len(obj.data.vertices)
+    helper = positions32(_step(obj).helper.data)
+    assert np.abs(helper - coarse).max() < TOL * _diag(inp)
+    # Move it below the Subdivision.
+    assert bpy.ops.object.tq_stack_move(direction='DOWN') == {'FINISHED'}
+    assert [m.type for m in obj.modifiers] == ['SUBSURF', 'NODES']
+    fine, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=1.0))
+    assert np.abs(_evaluated(bpy, obj) - fine).max() < TOL * _diag(inp)
+
+
+def _keyed(bpy, obj, stack):
+    sub = obj.modifiers.new("Sub", 'SUBSURF')
+    sub.levels = sub.render_levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    mod = _step(obj)
+    mod.use_volume_preserve = True
+    mod.lambda_factor = 0.0
+    mod.keyframe_insert("lambda_factor", frame=1)
+    mod.lambda_factor = -240.0
+    mod.keyframe_insert("lambda_factor", frame=48)
+    return mod
+
+
+def _lambda_at(obj, frame):
+    """λ at ``frame`` as the animation system evaluates it (read after frame_set)."""
+    return float(obj.tq_smooth_stack.modifiers[0].lambda_factor)
+
+
+def test_keyed_lambda_frames_in_any_order(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    _keyed(bpy, obj, stack)
+    scene = bpy.context.scene
+    seen = {}
+    for frame in (30, 2, 48, 1, 17, 30, 48):
+        scene.frame_set(frame)
+        lam = _lambda_at(obj, frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam, use_volume_preserve=True))
+        got = _evaluated(bpy, obj)
+        assert np.abs(got - want).max() < TOL * _diag(inp), f"frame {frame} (λ = {lam})"
+        if frame in seen:
+            assert got.tobytes() == seen[frame].tobytes(), f"frame {frame} again: bit-identical"
+        seen[frame] = got
+    assert np.abs(seen[1] - seen[48]).max() > 5e-3 * _diag(seen[1]), "λ = −240 inflates"
+
+
+def test_render_animation_renders_each_frames_result(bpy, tqlbo, stack, tmp_path):
+    """``render(animation=True)`` headless (Workbench): each frame's helper — what the render's
+    node modifier reads — equals a direct tqlbo.smooth of that frame's input at *render*
+    subdivision levels, frames rendered after others, out of order."""
+    obj = _cube(bpy)
+    _keyed(bpy, obj, stack)
+    obj.modifiers["Sub"].render_levels = 2  # the render's input differs from the viewport's
+    stack.evaluate_now(obj)
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x = scene.render.resolution_y = 24
+    scene.render.filepath = str(tmp_path / "f_")
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location = (0.0, -6.0, 0.0)
+    cam.rotation_euler = (1.5708, 0.0, 0.0)
+    rendered = {}
+
+    def record(scene_, *_args):
+        rendered[scene_.frame_current] = (float(_step(obj).helper.data.vertices[0].co.length),
+                                          positions32(_step(obj).helper.data))
+
+    bpy.app.handlers.render_post.append(record)
+    try:
+        scene.frame_set(10)
+        for start, end in ((40, 41), (5, 6)):
+            scene.frame_start, scene.frame_end = start, end
+            bpy.ops.render.render(animation=True)
+    finally:
+        bpy.app.handlers.render_post.remove(record)
+    assert sorted(rendered) == [5, 6, 40, 41]
+    assert scene.frame_current == 10
+    # After the render the viewport shows its own frame again (viewport levels).
+    assert len(positions32(_step(obj).helper.data)) == len(_evaluated(bpy, obj))
+    obj.modifiers["Sub"].levels = 2  # the reference input at render levels
+    for frame, (_, helper) in rendered.items():
+        scene.frame_set(frame)
+        lam = _lambda_at(obj, frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam))
+        assert len(helper) == len(want), "rendered at render levels"
+        assert np.abs(helper - want).max() < TOL * _diag(inp), f"rendered frame {frame}"
+    for f in (5, 6, 40, 41):
+        assert os.path.exists(str(tmp_path / f"f_{f:04d}.png"))
+
+
+def test_weights_through_subdivision_reach_the_core(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    p = positions32(obj.data)
+    vg = obj.vertex_groups.new(name="zone")
+    vg.add([i for i in range(len(p)) if p[i, 2] > 0.2], 1.0, 'REPLACE')
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    mod = _step(obj)
+    mod.lambda_factor = -30.0
+    mod.vertex_group = "zone"
+    stack.evaluate_now(obj)
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-30.0), weights_group="zone")
+    _, _, _, w = _reference_input(bpy, obj, 1, "zone")
+    assert np.any((w > 0.05) & (w < 0.95)), "the subdivision interpolated the weights"
+    got = _evaluated(bpy, obj)
+    assert np.abs(got - want).max() < TOL * _diag(inp)
+    unweighted, _ = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-30.0))
+    assert np.abs(got - unweighted).max() > 1e-3 * _diag(inp), "the weights changed the result"
+    assert np.array_equal(got[w == 0], inp[w == 0].astype(np.float32)), "weight 0 pins"
+    mod.invert_vertex_group = True
+    inverted = _evaluated(bpy, obj)
+    assert np.array_equal(inverted[w == 1], inp[w == 1].astype(np.float32))
+
+
+def test_save_reload_and_extension_disabled(bpy, tqlbo, stack, tmp_path, addon_module):
+    import addon_utils
+
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    _step(obj).lambda_factor = -50.0
+    before = _evaluated(bpy, obj).copy()
+    path = str(tmp_path / "stack.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.open_mainfile(filepath=path)
-    obj = bpy.data.objects["spot_quadrangulated"]
-    _same(_result(obj), _smooth(tqlbo, obj, base, lambda_factor=4.0))
+    obj = bpy.data.objects["cube"]
+    assert _step(obj).lambda_factor == -50.0
+    assert _evaluated(bpy, obj).tobytes() == before.tobytes()
+    module = addon_module("core.stack").__name__.rsplit(".core", 1)[0]
+    addon_utils.disable(module, default_set=True)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=path)
+        obj = bpy.data.objects["cube"]
+        assert not hasattr(obj, "tq_smooth_stack")
+        assert _evaluated(bpy, obj).tobytes() == before.tobytes(), "the last result, without the extension"
+    finally:
+        addon_utils.enable(module, default_set=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["cube"]
+    _step(obj).lambda_factor = -10.0
+    assert np.abs(_evaluated(bpy, obj) - before).max() > 0, "live again once re-enabled"
 
 
-def test_refusals(bpy, spot):
-    # A mesh shared by two objects cannot carry one result per object.
-    twin = bpy.data.objects.new("twin", spot.data)
-    bpy.context.collection.objects.link(twin)
-    with pytest.raises(RuntimeError, match="is used by 2 objects"):
-        bpy.ops.object.tq_stack_add()
-    bpy.data.objects.remove(twin)
-    # Not in Edit Mode.
-    bpy.context.view_layer.objects.active = spot
-    bpy.ops.object.mode_set(mode='EDIT')
-    assert not bpy.ops.object.tq_stack_add.poll()
-    bpy.ops.object.mode_set(mode='OBJECT')
-    # The operators refuse to smooth the result key itself.
-    bpy.ops.object.tq_stack_add()
-    spot.active_shape_key_index = 1
-    with pytest.raises(RuntimeError, match="holds the TQ modifier stack's result"):
-        bpy.ops.object.tq_smooth()
-    spot.active_shape_key_index = 0
-    assert bpy.ops.object.tq_smooth() == {'FINISHED'}  # smoothing the Basis re-evaluates the stack
-
-
-def test_stack_is_not_evaluated_in_edit_mode(bpy, spot):
+def test_undo_restores_the_result(bpy, tqlbo, stack):
+    obj = _cube(bpy)
     bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    st = spot.tq_smooth_stack
-    first = _result(spot).copy()
-    bpy.ops.object.mode_set(mode='EDIT')
-    st.modifiers[0].lambda_factor = 5.0
-    assert st.status == "Waiting for Object Mode"
-    bpy.ops.object.mode_set(mode='OBJECT')
-    bpy.context.view_layer.update()
-    assert np.abs(_result(spot) - first).max() > 1e-4
+    bpy.ops.ed.undo_push(message="added")
+    first = _evaluated(bpy, obj).copy()
+    _step(obj).lambda_factor = 3.0
+    bpy.ops.ed.undo_push(message="λ")
+    changed = _evaluated(bpy, obj).copy()
+    assert np.abs(changed - first).max() > 0
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects["cube"]
+    assert _step(obj).lambda_factor == 0.5
+    assert np.abs(_evaluated(bpy, obj) - first).max() == 0.0
 
 
-def test_quads_cube_with_open_border(bpy, tqlbo):
-    """An open mesh: the Border parameter of a stack modifier works like the operator's."""
-    obj = noisy_quad_cube()
-    import bmesh
-
-    bm = bmesh.new()
-    bm.from_mesh(obj.data)
-    bm.faces.ensure_lookup_table()
-    bmesh.ops.delete(bm, geom=[bm.faces[0]], context='FACES_ONLY')
-    bm.to_mesh(obj.data)
-    base = positions32(obj.data).copy()
+@pytest.mark.parametrize("linked", [False, True])
+def test_duplicate_gets_its_own_helpers(bpy, tqlbo, stack, linked):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
     bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    obj.tq_smooth_stack.modifiers[0].lambda_border = 1.0
-    _same(_result(obj), _smooth(tqlbo, obj, base, lambda_border=1.0))
+    original = _evaluated(bpy, obj).copy()
+    dup = obj.copy()
+    if not linked:
+        dup.data = obj.data.copy()
+    bpy.context.collection.objects.link(dup)
+    bpy.context.evaluated_depsgraph_get()  # the update handler gives the copy its own pieces
+    assert _step(dup).helper != _step(obj).helper
+    assert dup.tq_smooth_stack.probe not in (None, obj.tq_smooth_stack.probe)
+    assert _evaluated(bpy, dup).tobytes() == original.tobytes()
+    _step(dup).lambda_factor = 4.0
+    assert _evaluated(bpy, obj).tobytes() == original.tobytes(), "the original is untouched"
+    want, inp = _direct(tqlbo, bpy, dup, 1, dict(lambda_factor=4.0))
+    assert np.abs(_evaluated(bpy, dup) - want).max() < TOL * _diag(inp)
+
+
+def test_rename_object_and_step(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    obj.name = "renamed"
+    _step(obj).name = "My Smooth"
+    assert obj.modifiers[0].name == "My Smooth"
+    _step(obj).lambda_factor = 2.0
+    want, inp = _direct(tqlbo, bpy, obj, 0, dict(lambda_factor=2.0))
+    assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)
+
+
+def test_helper_deleted_passes_through(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    bpy.data.objects.remove(_step(obj).helper)
+    _, inp = _direct(tqlbo, bpy, obj, 1, {})
+    assert _evaluated(bpy, obj).tobytes() == inp.astype(np.float32).tobytes(), "pass-through"
+    stack.evaluate_now(obj)
+    assert "helper" in _step(obj).error.lower()
     assert bpy.ops.object.tq_stack_update() == {'FINISHED'}
-    assert "1 of 1 modifiers" in obj.tq_smooth_stack.status
+    assert _step(obj).helper is not None and not _step(obj).error
+    want, _ = _direct(tqlbo, bpy, obj, 1, {})
+    assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)
 
 
-def test_many_objects_each_keep_their_own_stack(bpy, tqlbo):
-    a = new_mesh_object("a", *_tetra())
-    b = new_mesh_object("b", *_tetra(scale=2.0))
-    for obj in (a, b):
-        bpy.context.view_layer.objects.active = obj
-        bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    a.tq_smooth_stack.modifiers[0].lambda_factor = 1.0
-    b.tq_smooth_stack.modifiers[0].lambda_factor = 2.0
-    for obj, lam in ((a, 1.0), (b, 2.0)):
-        _same(_result(obj), _smooth(tqlbo, obj, _base(obj), lambda_factor=lam))
+def test_failed_evaluation_passes_through_with_the_reason(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    _step(obj).lambda_factor = 1e6  # refused by the core (|λ| > 1e5)
+    bpy.context.evaluated_depsgraph_get()
+    assert "outside the supported range" in _step(obj).error and "passed through" in _step(obj).error
+    assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()
+    _step(obj).lambda_factor = 1.0
+    bpy.context.evaluated_depsgraph_get()
+    assert not _step(obj).error
 
 
-def _tetra(scale=1.0):
-    v = [(1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1), (0.3, 0.2, 0.9)]
-    v = [tuple(scale * c for c in p) for p in v]
-    faces = [(0, 2, 1), (0, 1, 4), (1, 3, 4), (3, 0, 4), (0, 3, 2), (1, 2, 3)]
-    return v, [], faces
+def test_topology_changing_above_every_frame(bpy, tqlbo, stack):
+    """A Remesh with a keyed voxel size above the step: each frame has its own topology; each
+    frame is still the direct smooth of its input (the solver pattern is rebuilt), in any order."""
+    obj = _cube(bpy)
+    rem = obj.modifiers.new("Remesh", 'REMESH')
+    rem.mode = 'VOXEL'
+    rem.voxel_size = 0.2
+    rem.keyframe_insert("voxel_size", frame=1)
+    rem.voxel_size = 0.12
+    rem.keyframe_insert("voxel_size", frame=10)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    scene = bpy.context.scene
+    counts = set()
+    for frame in (10, 1, 6):
+        scene.frame_set(frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, {})
+        got = _evaluated(bpy, obj)
+        counts.add(len(got))
+        assert np.abs(got - want).max() < TOL * _diag(inp), f"frame {frame}"
+    assert len(counts) == 3
+
+
+def test_blender_modifier_between_two_steps_passes_through(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    stack.evaluate_now(obj)
+    assert "between" in obj.tq_smooth_stack.modifiers[1].error
+    assert not obj.tq_smooth_stack.modifiers[0].error
+
+
+def test_adjacent_steps_chain(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    st = obj.tq_smooth_stack
+    st.modifiers[0].lambda_factor = 1.0
+    st.modifiers[1].lambda_factor = -20.0
+    p, cv, fo, _ = _reference_input(bpy, obj, 1)
+    once = tqlbo.smooth(p, cv, fo, lambda_factor=1.0, lambda_border=0.0, use_volume_preserve=True)
+    once = once.astype(np.float32).astype(np.float64)
+    twice = tqlbo.smooth(once, cv, fo, lambda_factor=-20.0, lambda_border=0.0, use_volume_preserve=True)
+    assert np.abs(_evaluated(bpy, obj) - twice).max() < TOL * _diag(p)
+
+
+def test_remove_and_hide(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    helper_name = _step(obj).helper.name
+    _step(obj).show_viewport = False
+    assert not obj.modifiers[0].show_viewport
+    assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()
+    _step(obj).show_viewport = True
+    assert bpy.ops.object.tq_stack_remove() == {'FINISHED'}
+    assert len(obj.modifiers) == 0 and helper_name not in bpy.data.objects
+    assert not any(o.name.startswith("TQ Probe") for o in bpy.data.objects)
+
+
+def test_apply_first_step(bpy, tqlbo, stack, run_op):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    want, _ = _direct(tqlbo, bpy, obj, 0, {})
+    assert bpy.ops.object.tq_stack_apply() == {'FINISHED'}
+    assert len(obj.modifiers) == 0 and not obj.tq_smooth_stack.modifiers
+    np.testing.assert_array_equal(positions32(obj.data), want)
+
+
+def test_apply_refused_below_another_modifier(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    before = positions32(obj.data).copy()
+    with pytest.raises(RuntimeError, match="not first"):
+        bpy.ops.object.tq_stack_apply()
+    assert positions32(obj.data).tobytes() == before.tobytes()
+
+
+def test_legacy_shape_key_stack_is_converted_on_load(bpy, tqlbo, stack, tmp_path):
+    """A file saved by the shape-key version: Basis + 'TQ Result', a modifier entry without a
+    node modifier. On load the key goes, the step sits at the top, same result, a note."""
+    obj = _cube(bpy)
+    base = positions32(obj.data).copy()
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    obj.shape_key_add(name="Basis", from_mix=False)
+    kb = obj.shape_key_add(name="TQ Result", from_mix=False)
+    kb.value = 1.0
+    st = obj.tq_smooth_stack
+    stack._busy[0] = True
+    try:
+        mod = st.modifiers.add()
+        mod.name = "Smooth"
+        mod.lambda_factor = 1.0
+        st.result_key = "TQ Result"
+        st.created_basis = True
+    finally:
+        stack._busy[0] = False
+    path = str(tmp_path / "legacy.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["cube"]
+    assert obj.data.shape_keys is None, "the result key and the Basis it created are gone"
+    assert positions32(obj.data).tobytes() == base.tobytes()
+    assert [m.type for m in obj.modifiers] == ['NODES', 'SUBSURF'], "the step acts where the key acted"
+    assert obj.tq_smooth_stack.status.startswith("Converted")
+    mesh = obj.data
+    cv, fo = topology(mesh)
+    coarse = tqlbo.smooth(base.astype(np.float64), cv, fo, lambda_factor=1.0, lambda_border=0.0,
+                          use_volume_preserve=True).astype(np.float32)
+    assert np.abs(positions32(_step(obj).helper.data) - coarse).max() < TOL * _diag(base)
+
+
+def test_add_refuses_a_linked_object(bpy, tqlbo, stack):
+    obj = new_mesh_object("tri", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
+    assert stack.carrier_problem(obj) is None

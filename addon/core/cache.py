@@ -140,3 +140,13 @@ def unregister():
     while on_load_post in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(on_load_post)
     clear()
+
+
+def smoother_for(tqlbo, key, signature, positions, corner_verts, face_offsets, laplacian):
+    """The kept ``tqlbo.Smoother`` under ``key`` (any hashable; the TQ stack uses one per object
+    and step) while ``signature`` matches, built otherwise."""
+    kept = smoothers.get(key, signature)
+    if kept is not None:
+        return kept
+    built = tqlbo.Smoother(positions, corner_verts, face_offsets, laplacian=laplacian)
+    return smoothers.put(key, signature, built, len(positions))

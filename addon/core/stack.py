@@ -1,48 +1,48 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The TQ modifier stack: non-destructive Smooth / Enhance, carried by a shape key.
+"""The TQ modifier stack: Smooth / Enhance steps at any position of Blender's modifier stack.
 
-Python cannot add a modifier type, so the stack is built from what Blender already saves and
-evaluates:
+Python cannot register a modifier type, so a TQ step is made of what Blender already evaluates,
+saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user's view):
 
-* **Parameters** live on the object (``Object.tq_smooth_stack``, a PropertyGroup registered by
-  ``properties.py``): an ordered list of Smooth / Enhance modifiers, each with the parameters of
-  the operators, a viewport toggle and its last error.
-* **The base shape** is the mesh's reference shape key (the *Basis*; created from the mesh when
-  the first modifier is added). The stack never writes it: the original shape is never lost.
-* **The result** is a shape key ``TQ Result`` relative to the Basis holding the stack's
-  output, value 1. Its slider blends (0 … 1) and extrapolates (slider range −1 … 2 by default;
-  widen it in the shape key's Range Min/Max). Blender saves it, draws it in the viewport and
-  renders it like any shape key, and it survives the add-on being disabled (as a plain key).
-* **Evaluation** (:func:`evaluate`) reads the Basis, runs the enabled modifiers in order (each
-  takes the previous one's output; a modifier that fails passes its input through and shows
-  its error, like Blender's modifiers), writes ``TQ Result`` and records a *signature*: a hash
-  of the base coordinates, the topology (counts + a hash of the corner and face arrays) and
-  every modifier's parameters.
-* **Live updates**: parameter changes call :func:`request_update`, which debounces through
-  ``bpy.app.timers`` (:data:`DEBOUNCE`) so dragging a slider evaluates once the value rests.
-  Without a UI (``bpy.app.background``) there is no timer loop, so the evaluation is done at
-  once (:data:`SYNC_IN_BACKGROUND`).
-* **Re-evaluation**: a ``depsgraph_update_post`` handler compares, for every object with a
-  stack whose geometry was updated while in Object Mode, the current signature with the stored
-  one — after Edit Mode edits of the base (on leaving Edit Mode), after undo/redo, or after a
-  script changed the Basis — and requests an update when it differs. ``load_post`` does the
-  same for every object of a loaded file. All handlers are ``@persistent``.
-* **Topology changes** (Edit Mode: extrude, delete, dissolve…): Blender carries both keys over
-  to the new topology; the signature differs, the kept ``tqlbo.Smoother`` for the old topology
-  is dropped (``core/cache.py``), the stack is re-evaluated on the new mesh and the status line says so.
+* **The step** is a Geometry Nodes modifier (node group :data:`STEP_GROUP`, shared by every
+  step) at the step's position in ``Object.modifiers``. It reads the positions the add-on
+  computed from a hidden **helper** object (a vertex-only mesh, not linked to any scene;
+  *Object Info* in original space) and writes them with *Sample Index* (by vertex index) +
+  *Set Position* — so UVs, vertex groups and every other attribute of the incoming geometry
+  stay. When the helper's point count differs from the incoming geometry's (helper deleted,
+  never computed, topology changed), the selection is False: the step passes its input through.
+* **Its parameters** keep Blender's modifier names (``lambda_factor``, ``lambda_border``,
+  ``iterations``, ``use_volume_preserve``, ...) on ``Object.tq_smooth_stack.modifiers[i]``
+  (``properties.py``) and are animatable: keyframes and drivers are evaluated by the depsgraph
+  on the *evaluated* object, where :func:`evaluate` reads them (the render depsgraph never
+  writes animated values back to the original object).
+* **The input** of the steps is the mesh the modifiers above them produce. Re-evaluating the
+  depsgraph from a ``frame_change_post`` handler crashes Blender (measured: ``Depsgraph.update()``
+  there segfaults, bpy 5.0.1), and toggling modifiers would need that second evaluation, so the
+  input comes from a hidden **probe** object evaluated in the same pass: it shares the object's
+  mesh (shape keys, vertex groups) and carries copies of the modifiers above the first step,
+  kept in sync by :func:`sync_probe` outside frame changes and renders, sharing the object's
+  Action (keyframed modifier settings follow), plus one small node modifier per step
+  (:data:`PROBE_GROUP`) that stores the step's vertex group as a point attribute — so weights
+  painted on the coarse cage arrive interpolated by a Subdivision Surface above, read with one
+  ``foreach_get`` (no per-vertex Python loop). The step's node group reads the probe through a
+  second *Object Info*, which makes the depsgraph evaluate the probe before the object.
+* **When it runs**: as a client of ``core/frame_eval.py`` (the render-safe frame evaluation
+  shared with Laplacian Deform): ``frame`` (every frame change, each frame of a render) computes
+  from that frame's input only and writes the helpers; Blender then evaluates the object a
+  second time before drawing or rendering. ``update`` (``depsgraph_update_post``, outside
+  renders) syncs the probe and re-computes after edits, parameter changes included (Blender
+  re-evaluates the object once more when the handler wrote a helper).
+* **Cost**: a kept ``tqlbo.Smoother`` per step (``core/cache.py``: pattern and solver analysis,
+  valid while the topology signature matches) and a memo of the last result per step keyed by a
+  digest of its input, weights and parameters: a frame whose inputs did not change costs the
+  reads and the hash only, and the result is a pure function of the inputs (determinism).
 
-Limits (by design of a shape-key carrier):
-
-* The result is computed **before Blender's own modifiers** (shape keys are evaluated first):
-  a Subdivision Surface or Armature modifier works on the smoothed shape.
-* Only the Basis is smoothed. Other shape keys relative to the Basis add their offsets on top
-  of the smoothed shape, unsmoothed.
-* Vertex-group edits are picked up when leaving Weight Paint / Edit Mode (and by *Update*),
-  not while painting (reading every weight costs ~0.7 s per million vertices).
-* A mesh used by several objects cannot carry a stack (one result key per mesh): make it single
-  user. Absolute (non-relative) shape keys are refused.
-* Edit Mode shows the base shape (the stack is not evaluated while editing); turn on the shape
-  key's *Edit Mode* display to see the (last) result on the cage.
+Limits (documented in docs/smooth.md): several TQ steps must be adjacent (a Blender modifier
+*between* two TQ steps would need a second evaluation inside the frame: the lower steps pass
+through and say so); drivers on the modifiers above the first step are not copied to the probe
+(keyframes are, through the shared Action); a helper is per object (a duplicated object gets
+its own helpers and probe on the next update).
 """
 
 import hashlib
@@ -50,19 +50,134 @@ import time
 
 import bpy
 import numpy as np
-from bpy.app.handlers import persistent
 
-from . import cache, checks, mesh_io, native, smoothing
+from . import cache, checks, frame_eval, mesh_io, native, smoothing
 
-RESULT_KEY = "TQ Result"
-RESULT_SLIDER = (-1.0, 2.0)
-DEBOUNCE = 0.15  # seconds a parameter must rest before the stack is evaluated
-SYNC_IN_BACKGROUND = True  # evaluate at once when there is no UI (no timers run headless)
+CLIENT = "tq_stack"
+STEP_GROUP = "TQ Step"
+PROBE_GROUP = "TQ Probe"
+GROUP_VERSION = 1
+WEIGHT_ATTRIBUTE = "tq_weight_{}"
+LEGACY_NOTE = ("Converted from the shape-key TQ stack of an earlier version: the 'TQ Result' key was removed "
+               "and the steps now sit at the top of the modifier stack (same result)")
 
-_dirty = set()  # names of objects waiting for the timer
-_last_request = [0.0]
-_modes = {}  # session_uid -> mode seen at the last depsgraph update
-_busy = [False]  # inside evaluate(): handlers ignore the updates it causes
+_memo = {}  # (object session_uid, step position) -> (digest, result float32)
+_reasons = {}  # (object session_uid, step position) -> reason (kept also during renders)
+_busy = [False]  # inside our own writes: property callbacks do not re-enter
+_stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0}
+
+# Modifier properties never copied to the probe.
+_SKIP_PROPS = {"rna_type", "name", "type", "show_expanded", "is_active", "is_override_data_editable",
+               "persistent_uid", "use_pin_to_last", "show_on_cage", "show_in_editmode", "execution_time"}
+
+
+# --- node groups --------------------------------------------------------------------------------
+
+
+def _socket(group, name):
+    for item in group.interface.items_tree:
+        if getattr(item, "in_out", None) == 'INPUT' and item.name == name:
+            return item.identifier
+    raise KeyError(name)
+
+
+def _new_group(name, role):
+    group = bpy.data.node_groups.new(name, 'GeometryNodeTree')
+    group["tq_role"] = role
+    group["tq_version"] = GROUP_VERSION
+    return group
+
+
+def step_group():
+    """The node group of every TQ step (created once per file)."""
+    for g in bpy.data.node_groups:
+        if g.get("tq_role") == 'STEP' and g.get("tq_version") == GROUP_VERSION:
+            return g
+    g = _new_group(STEP_GROUP, 'STEP')
+    iface, nodes, links = g.interface, g.nodes, g.links
+    iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
+    iface.new_socket("Helper", in_out='INPUT', socket_type='NodeSocketObject')
+    iface.new_socket("Probe", in_out='INPUT', socket_type='NodeSocketObject')
+    iface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    gin, gout = nodes.new('NodeGroupInput'), nodes.new('NodeGroupOutput')
+    helper = nodes.new('GeometryNodeObjectInfo')
+    helper.transform_space = 'ORIGINAL'
+    links.new(gin.outputs["Helper"], helper.inputs["Object"])
+    probe = nodes.new('GeometryNodeObjectInfo')  # the dependency that evaluates the probe first
+    probe.transform_space = 'ORIGINAL'
+    links.new(gin.outputs["Probe"], probe.inputs["Object"])
+    n_in, n_helper = nodes.new('GeometryNodeAttributeDomainSize'), nodes.new('GeometryNodeAttributeDomainSize')
+    n_probe = nodes.new('GeometryNodeAttributeDomainSize')
+    links.new(gin.outputs[0], n_in.inputs[0])
+    links.new(helper.outputs["Geometry"], n_helper.inputs[0])
+    links.new(probe.outputs["Geometry"], n_probe.inputs[0])
+    same = nodes.new('FunctionNodeCompare')
+    same.data_type, same.operation = 'INT', 'EQUAL'
+    links.new(n_in.outputs["Point Count"], same.inputs[2])
+    links.new(n_helper.outputs["Point Count"], same.inputs[3])
+    probed = nodes.new('FunctionNodeCompare')
+    probed.data_type, probed.operation = 'INT', 'EQUAL'
+    links.new(n_in.outputs["Point Count"], probed.inputs[2])
+    links.new(n_probe.outputs["Point Count"], probed.inputs[3])
+    both = nodes.new('FunctionNodeBooleanMath')
+    both.operation = 'AND'
+    links.new(same.outputs[0], both.inputs[0])
+    links.new(probed.outputs[0], both.inputs[1])
+    sample = nodes.new('GeometryNodeSampleIndex')
+    sample.data_type, sample.domain = 'FLOAT_VECTOR', 'POINT'
+    links.new(helper.outputs["Geometry"], sample.inputs["Geometry"])
+    links.new(nodes.new('GeometryNodeInputPosition').outputs[0], sample.inputs["Value"])
+    links.new(nodes.new('GeometryNodeInputIndex').outputs[0], sample.inputs["Index"])
+    setpos = nodes.new('GeometryNodeSetPosition')
+    links.new(gin.outputs[0], setpos.inputs["Geometry"])
+    links.new(sample.outputs[0], setpos.inputs["Position"])
+    links.new(both.outputs[0], setpos.inputs["Selection"])
+    links.new(setpos.outputs[0], gout.inputs[0])
+    return g
+
+
+def probe_group():
+    """The node group storing a vertex group as a point attribute on the probe."""
+    for g in bpy.data.node_groups:
+        if g.get("tq_role") == 'PROBE' and g.get("tq_version") == GROUP_VERSION:
+            return g
+    g = _new_group(PROBE_GROUP, 'PROBE')
+    iface, nodes, links = g.interface, g.nodes, g.links
+    iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
+    iface.new_socket("Vertex Group", in_out='INPUT', socket_type='NodeSocketString')
+    iface.new_socket("Attribute", in_out='INPUT', socket_type='NodeSocketString')
+    iface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    gin, gout = nodes.new('NodeGroupInput'), nodes.new('NodeGroupOutput')
+    named = nodes.new('GeometryNodeInputNamedAttribute')
+    named.data_type = 'FLOAT'
+    links.new(gin.outputs["Vertex Group"], named.inputs["Name"])
+    store = nodes.new('GeometryNodeStoreNamedAttribute')
+    store.data_type, store.domain = 'FLOAT', 'POINT'
+    links.new(gin.outputs[0], store.inputs["Geometry"])
+    links.new(gin.outputs["Attribute"], store.inputs["Name"])
+    links.new(named.outputs["Attribute"], store.inputs["Value"])
+    links.new(store.outputs[0], gout.inputs[0])
+    return g
+
+
+def is_step_modifier(md):
+    return md.type == 'NODES' and md.node_group is not None and md.node_group.get("tq_role") == 'STEP'
+
+
+def _input(md, name):
+    try:
+        return md[_socket(md.node_group, name)]
+    except (KeyError, TypeError):
+        return None
+
+
+def _set_input(md, name, value):
+    ident = _socket(md.node_group, name)
+    if md.get(ident) != value:
+        md[ident] = value
+
+
+# --- the stack's pieces -----------------------------------------------------------------------
 
 
 def stack_of(obj):
@@ -73,156 +188,437 @@ def has_stack(obj):
     return obj is not None and obj.type == 'MESH' and len(obj.tq_smooth_stack.modifiers) > 0
 
 
+def is_legacy(obj):
+    """A stack saved by the shape-key version (its result key name is set)."""
+    return has_stack(obj) and bool(obj.tq_smooth_stack.result_key)
+
+
+def step_modifier(obj, mod):
+    """The Geometry Nodes modifier of TQ step ``mod`` (found by its helper; when the helper was
+    deleted, the step modifier of the same name without a helper), or None."""
+    for md in obj.modifiers:
+        if is_step_modifier(md) and _input(md, "Helper") == mod.helper and (mod.helper is not None
+                                                                             or md.name == mod.name):
+            return md
+    return None
+
+
+def repair(obj):
+    """Recreate deleted helpers (they are computed again on the next evaluation)."""
+    for mod in obj.tq_smooth_stack.modifiers:
+        if mod.helper is None:
+            md = step_modifier(obj, mod)
+            if md is not None:
+                mod.helper = new_helper(obj, mod.name)
+                _set_input(md, "Helper", mod.helper)
+
+
+def steps(obj):
+    """``[(modifier index in obj.modifiers, index in the TQ list, TQ modifier, GN modifier)]`` in
+    stack order; TQ modifiers without a node modifier are left out."""
+    out = []
+    for i, mod in enumerate(obj.tq_smooth_stack.modifiers):
+        md = step_modifier(obj, mod)
+        if md is not None:
+            out.append((obj.modifiers.find(md.name), i, mod, md))
+    out.sort(key=lambda row: row[0])
+    return out
+
+
 def carrier_problem(obj):
     """Why ``obj`` cannot carry a stack, or None."""
-    mesh = obj.data
-    if mesh.users > 1:
-        return (f"Mesh '{mesh.name}' is used by {mesh.users} objects; the TQ stack stores its result in the "
-                "mesh's shape keys, so make it single user first (Object > Relations > Make Single User)")
-    key = mesh.shape_keys
-    if key is not None and not key.use_relative:
-        return f"Mesh '{mesh.name}' has absolute shape keys; the TQ stack needs relative ones"
-    if mesh.library is not None or obj.library is not None:
+    if obj.library is not None or obj.data.library is not None:
         return f"'{obj.name}' is linked from a library and cannot be edited"
     return None
 
 
 def base_problem(obj):
-    """The base shape has a NaN, infinite or out-of-range coordinate (named), or None. Checked
-    before anything is created or written: such a base cannot be smoothed nor stored in a key."""
-    mesh = obj.data
-    key = mesh.shape_keys
-    base = smoothing.read_key_f32(key.reference_key) if key is not None else mesh_io.read_positions32(mesh)
-    return checks.coordinates_problem(mesh.name, base)
+    return checks.coordinates_problem(obj.data.name, mesh_io.read_positions32(obj.data))
 
 
-def result_key(obj):
-    key = obj.data.shape_keys
-    stack = obj.tq_smooth_stack
-    if key is None or not stack.result_key:
-        return None
-    return key.key_blocks.get(stack.result_key)
+def _hide(helper):
+    helper.hide_render = True
+    helper.hide_select = True
 
 
-def ensure_carrier(obj):
-    """The result key (created, with a Basis from the mesh if there were no keys)."""
-    stack = obj.tq_smooth_stack
-    if obj.data.shape_keys is None:
-        obj.shape_key_add(name="Basis", from_mix=False)
-        stack.created_basis = True
-    key = obj.data.shape_keys
-    kb = result_key(obj)
-    if kb is None:
-        kb = obj.shape_key_add(name=RESULT_KEY, from_mix=False)
-        kb.slider_min, kb.slider_max = RESULT_SLIDER
-        kb.value = 1.0
-        stack.result_key = kb.name
-    if kb.relative_key != key.reference_key:
-        kb.relative_key = key.reference_key
-    if hasattr(kb, "lock_shape"):  # Blender 4.1+: protects the key from being edited by hand
-        kb.lock_shape = True
-    return kb
+def new_helper(obj, name):
+    mesh = bpy.data.meshes.new(f"TQ Helper {obj.name} {name}")
+    helper = bpy.data.objects.new(mesh.name, mesh)
+    _hide(helper)
+    helper.tq_smooth_stack.owner = obj
+    return helper
 
 
-def remove_carrier(obj):
-    """Remove the result key, and the Basis too when the stack created it and it is alone."""
-    stack = obj.tq_smooth_stack
-    kb = result_key(obj)
-    if kb is not None:
-        obj.shape_key_remove(kb)
-    key = obj.data.shape_keys
-    if stack.created_basis and key is not None and len(key.key_blocks) == 1:
-        base = smoothing.read_key(key.reference_key)
-        obj.shape_key_remove(key.reference_key)
-        mesh_io.write_positions(obj.data, base)
-    stack.created_basis = False
-    stack.result_key = ""
-    stack.signature = ""
-    stack.topology = ""
-    stack.status = ""
-    cache.drop_mesh(obj.data)
+def ensure_probe(obj):
+    st = obj.tq_smooth_stack
+    probe = st.probe
+    if probe is None or probe.type != 'MESH':
+        probe = bpy.data.objects.new(f"TQ Probe {obj.name}", obj.data)
+        _hide(probe)
+        st.probe = probe
+    if probe.data != obj.data:
+        probe.data = obj.data
+    if probe.tq_smooth_stack.owner != obj:
+        probe.tq_smooth_stack.owner = obj
+    return probe
 
 
-# --- signature --------------------------------------------------------------------------------
+def add_step(obj, kind, name, defaults):
+    """Append a TQ step at the end of ``obj``'s modifier stack (as Blender's Add Modifier)."""
+    st = obj.tq_smooth_stack
+    _busy[0] = True
+    try:
+        mod = st.modifiers.add()
+        mod.name = name
+        mod.kind = kind
+        for key, value in defaults.items():
+            setattr(mod, key, value)
+        mod.helper = new_helper(obj, name)
+        md = obj.modifiers.new(name, 'NODES')
+        md.node_group = step_group()
+        _set_input(md, "Helper", mod.helper)
+        _set_input(md, "Probe", ensure_probe(obj))
+    finally:
+        _busy[0] = False
+    st.active_index = len(st.modifiers) - 1
+    return mod
 
 
-def _digest(*buffers):
-    h = hashlib.blake2b(digest_size=16)
-    for b in buffers:
-        h.update(b if isinstance(b, bytes) else memoryview(np.ascontiguousarray(b)))
-    return h.hexdigest()
+def _remove_object(ob):
+    if ob is None:
+        return
+    mesh = ob.data if ob.type == 'MESH' else None
+    bpy.data.objects.remove(ob)
+    if mesh is not None and mesh.users == 0:
+        bpy.data.meshes.remove(mesh)
 
 
-topology_signature = cache.topology_signature
+def remove_step(obj, index):
+    st = obj.tq_smooth_stack
+    mod = st.modifiers[index]
+    name = mod.name
+    md = step_modifier(obj, mod)
+    if md is not None:
+        obj.modifiers.remove(md)
+    helper = mod.helper
+    st.modifiers.remove(index)
+    if helper is not None and helper.tq_smooth_stack.owner == obj:
+        _remove_object(helper)
+    st.active_index = max(0, min(st.active_index, len(st.modifiers) - 1))
+    _memo.clear()
+    if not st.modifiers and st.probe is not None:
+        probe, st.probe = st.probe, None
+        bpy.data.objects.remove(probe)
+    return name
 
 
-def describe_topology(signature):
-    return signature.rsplit(" ", 1)[0] if signature else "?"
+def rename_step(mod):
+    """Keep the node modifier's name equal to the TQ step's (called on rename)."""
+    obj = mod.id_data
+    md = step_modifier(obj, mod)
+    if md is not None and md.name != mod.name:
+        md.name = mod.name
 
 
-def parameters_signature(stack):
-    rows = []
-    for mod in stack.modifiers:
-        rows.append(repr((mod.kind, mod.show_viewport, sorted(smoothing.params_of(mod).items()))))
-    return "\n".join(rows)
+def show_step(mod):
+    md = step_modifier(mod.id_data, mod)
+    if md is not None:
+        for flag in ("show_viewport", "show_render"):
+            if getattr(md, flag) != mod.show_viewport:
+                setattr(md, flag, mod.show_viewport)
 
 
-class Inputs:
-    """What an evaluation reads: the base shape and the topology, and their signature."""
-
-    def __init__(self, obj):
-        mesh = obj.data
-        key = mesh.shape_keys
-        if key is not None:
-            self.base32 = smoothing.read_key_f32(key.reference_key)
-        else:
-            self.base32 = mesh_io.read_positions32(mesh)
-        self.corner_verts = mesh_io.read_corner_verts(mesh)
-        self.face_offsets = mesh_io.read_face_offsets(mesh)
-        self.topology = topology_signature(mesh, self.corner_verts, self.face_offsets)
-        self.signature = _digest(self.base32, self.topology.encode(),
-                                 parameters_signature(obj.tq_smooth_stack).encode())
-
-
-def is_stale(obj):
-    """True when the stored result does not match the current base, topology or parameters."""
-    if not has_stack(obj) or obj.mode != 'OBJECT':
+def move_step(obj, index, direction):
+    """Move TQ step ``index`` one place up or down in Blender's modifier stack."""
+    st = obj.tq_smooth_stack
+    mod = st.modifiers[index]
+    md = step_modifier(obj, mod)
+    if md is None:
         return False
-    if result_key(obj) is None:
-        return True
-    return Inputs(obj).signature != obj.tq_smooth_stack.signature
+    i = obj.modifiers.find(md.name)
+    to = i - 1 if direction == 'UP' else i + 1
+    if not 0 <= to < len(obj.modifiers):
+        return False
+    obj.modifiers.move(i, to)
+    sort_steps(obj)
+    return True
 
 
-# --- evaluation -------------------------------------------------------------------------------
+def sort_steps(obj):
+    """Order the TQ list like the node modifiers in Blender's stack (the user may drag them)."""
+    st = obj.tq_smooth_stack
+    names = [st.modifiers[row[1]].name for row in steps(obj)]
+    active = st.modifiers[st.active_index].name if 0 <= st.active_index < len(st.modifiers) else None
+    moved = False
+    for target, name in enumerate(names):
+        current = [m.name for m in st.modifiers].index(name)
+        if current != target:
+            st.modifiers.move(current, target)
+            moved = True
+    if moved and active is not None:
+        st.active_index = [m.name for m in st.modifiers].index(active)
 
 
-def run_modifier(tqlbo, obj, mod, positions, inputs):
-    """One modifier on ``positions`` (float64); raises SmoothError / tqlbo's errors."""
-    params = smoothing.params_of(mod)
-    weights = None
-    if mod.vertex_group:
-        weights = smoothing.group_weights(obj, mod.vertex_group, mod.invert_vertex_group)
-    smoother = cache.smoother(tqlbo, obj.data, positions, inputs.corner_verts, inputs.face_offsets, mod.laplacian,
-                              signature=inputs.topology)
-    return smoother.smooth(positions, weights=weights, **smoothing.solver_kwargs(params))
+# --- the probe ------------------------------------------------------------------------------------
 
 
-def compute(obj, tqlbo, inputs, only=None):
-    """The stack's output for ``inputs`` (float64), and the errors by modifier index. ``only``:
-    run just that modifier index (enabled or not)."""
-    x = inputs.base32.astype(np.float64)
-    errors = {}
-    errs = (smoothing.SmoothError, *native.errors(tqlbo))
-    for i, mod in enumerate(obj.tq_smooth_stack.modifiers):
-        if only is not None and i != only:
-            continue
-        if only is None and not mod.show_viewport:
+def _copy_settings(src, dst):
+    changed = False
+    for prop in src.bl_rna.properties:
+        ident = prop.identifier
+        if ident in _SKIP_PROPS or prop.is_readonly or prop.type == 'COLLECTION':
             continue
         try:
-            x = run_modifier(tqlbo, obj, mod, x, inputs)
+            value = getattr(src, ident)
+            if prop.type in {'FLOAT', 'INT', 'BOOLEAN'} and getattr(prop, "array_length", 0):
+                value = tuple(value)
+                if tuple(getattr(dst, ident)) != value:
+                    setattr(dst, ident, value)
+                    changed = True
+            elif getattr(dst, ident) != value:
+                setattr(dst, ident, value)
+                changed = True
+        except (AttributeError, TypeError, ValueError, RuntimeError):
+            continue
+    if src.type == 'NODES':
+        for key in src.keys():
+            try:
+                if dst.get(key) != src[key]:
+                    dst[key] = src[key]
+                    changed = True
+            except (TypeError, ValueError):
+                continue
+    return changed
+
+
+def sync_probe(obj):
+    """Make the probe carry copies of the modifiers above the first step, then one weight
+    modifier per step. Never called during frame changes or renders. Returns True when the
+    probe changed (it is then evaluated again)."""
+    rows = steps(obj)
+    if not rows:
+        return False
+    probe = ensure_probe(obj)
+    changed = False
+    for _, _, _, md in rows:
+        if _input(md, "Probe") != probe:
+            _set_input(md, "Probe", probe)
+            changed = True
+    first = rows[0][0]
+    above = [md for md in list(obj.modifiers)[:first]]
+    wanted = [(md.name, md.type) for md in above]
+    wanted += [(f"TQ Weights {k}", 'NODES') for k in range(len(rows))]
+    if [(m.name, m.type) for m in probe.modifiers] != wanted:
+        probe.modifiers.clear()
+        for name, kind in wanted:
+            probe.modifiers.new(name, kind)
+        changed = True
+    for src, dst in zip(above, probe.modifiers):
+        changed |= _copy_settings(src, dst)
+    group = probe_group()
+    for k, (_, _, mod, _) in enumerate(rows):
+        dst = probe.modifiers[len(above) + k]
+        if dst.node_group != group:
+            dst.node_group = group
+            changed = True
+        name = mod.vertex_group if mod.vertex_group in obj.vertex_groups else ""
+        for socket, value in (("Vertex Group", name), ("Attribute", WEIGHT_ATTRIBUTE.format(k))):
+            if dst.get(_socket(group, socket)) != value:
+                dst[_socket(group, socket)] = value
+                changed = True
+    ad = obj.animation_data
+    action = ad.action if ad is not None else None
+    if action is not None or probe.animation_data is not None:
+        pad = probe.animation_data or probe.animation_data_create()
+        if pad.action != action:
+            pad.action = action
+            changed = True
+        slot = getattr(ad, "action_slot", None) if ad is not None else None
+        if hasattr(pad, "action_slot") and action is not None and pad.action_slot != slot:
+            try:
+                pad.action_slot = slot
+                changed = True
+            except (TypeError, ValueError, RuntimeError):
+                pass
+    if changed:
+        probe.update_tag()
+    return changed
+
+
+def own_pieces(obj):
+    """A duplicated object (Shift+D or Alt+D) still points at the original's helpers and probe:
+    give it its own copies (the copies keep the last result). Returns True when it changed."""
+    st = obj.tq_smooth_stack
+    changed = False
+    if st.probe is not None and st.probe.tq_smooth_stack.owner != obj:
+        st.probe = None
+        changed = True
+    for mod in st.modifiers:
+        helper = mod.helper
+        if helper is None or helper.tq_smooth_stack.owner == obj:
+            continue
+        md = step_modifier(obj, mod)
+        copy = helper.copy()
+        copy.data = helper.data.copy()
+        copy.name = copy.data.name = f"TQ Helper {obj.name} {mod.name}"
+        copy.tq_smooth_stack.owner = obj
+        mod.helper = copy
+        if md is not None:
+            _set_input(md, "Helper", copy)
+        changed = True
+    if changed:
+        _memo.clear()
+        sync_probe(obj)
+    return changed
+
+
+# --- evaluation -----------------------------------------------------------------------------------
+
+
+def _digest(*parts):
+    h = hashlib.blake2b(digest_size=16)
+    for p in parts:
+        h.update(p if isinstance(p, bytes) else memoryview(np.ascontiguousarray(p)))
+    return h.digest()
+
+
+def reason(obj, position):
+    """Why step ``position`` (in stack order) passed its input through, or ""."""
+    return _reasons.get((obj.session_uid, position), "")
+
+
+def _write_helper(helper, positions32):
+    mesh = helper.data
+    n = 0 if positions32 is None else len(positions32)
+    if len(mesh.vertices) != n:
+        mesh.clear_geometry()
+        if n:
+            mesh.vertices.add(n)
+    if n:
+        mesh.vertices.foreach_set("co", np.ascontiguousarray(positions32, dtype=np.float32).ravel())
+    mesh.update()
+
+
+def _weights(probe_mesh, k, mod, obj):
+    if not mod.vertex_group:
+        return None
+    if mod.vertex_group not in obj.vertex_groups:
+        raise smoothing.SmoothError(f"Vertex group '{mod.vertex_group}' not found on object '{obj.name}'")
+    attr = probe_mesh.attributes.get(WEIGHT_ATTRIBUTE.format(k))
+    if attr is None or attr.domain != 'POINT':
+        raise smoothing.SmoothError("the probe has no evaluated weights yet: press Update")
+    w = np.empty(len(probe_mesh.vertices), dtype=np.float32)
+    attr.data.foreach_get("value", w)
+    w = w.astype(np.float64)
+    return 1.0 - w if mod.invert_vertex_group else w
+
+
+def evaluate(obj, depsgraph, write_status=True):
+    """Compute every step of ``obj`` for the state of ``depsgraph`` (a frame of the viewport or
+    of a render) and write the helpers that changed. Reads only this evaluation's data."""
+    t0 = time.perf_counter()
+    _stats["evaluations"] += 1
+    st = obj.tq_smooth_stack
+    rows = steps(obj)
+    uid = obj.session_uid
+    reasons = {}
+    render = depsgraph.mode == 'RENDER'
+    notes = []
+    tqlbo = None
+    try:
+        tqlbo = native.load()
+    except native.NativeUnavailable as ex:
+        notes.append(str(ex))
+    probe = st.probe
+    mesh = None
+    if probe is None:
+        notes.append("The probe object is missing: press Update")
+    elif tqlbo is not None:
+        try:
+            mesh = probe.evaluated_get(depsgraph).data
+        except (ReferenceError, RuntimeError) as ex:
+            notes.append(f"The modifiers above could not be evaluated: {ex}")
+    ev = obj.evaluated_get(depsgraph).tq_smooth_stack
+    x32 = topo = cv = fo = None
+    if mesh is not None:
+        x32 = mesh_io.read_positions32(mesh)
+        problem = checks.coordinates_problem(obj.name, x32) or checks.mesh_problem(mesh)
+        if problem is not None:
+            notes.append(problem)
+            x32 = None
+        else:
+            cv, fo = mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh)
+            topo = f"{len(x32)}v {len(fo) - 1}f".encode() + _digest(cv, fo)
+    x = None if x32 is None else x32.astype(np.float64)
+    first = rows[0][0] if rows else 0
+    errs = (smoothing.SmoothError, *native.errors(tqlbo)) if tqlbo is not None else (smoothing.SmoothError,)
+    computed = 0
+    for k, (position, i, mod, md) in enumerate(rows):
+        key = (uid, k)
+        enabled = md.show_render if render else md.show_viewport
+        helper = mod.helper
+        if not enabled:
+            continue
+        if helper is None:
+            reasons[key] = "The helper mesh was deleted: press Update to recreate it (passed through)"
+        elif position != first + k:
+            reasons[key] = ("A Blender modifier sits between this step and the TQ step above: move the TQ steps "
+                            "next to each other (passed through)")
+        elif x is None:
+            reasons[key] = notes[0] if notes else "No input"
+        if key in reasons:
+            _memo.pop(key, None)
+            if helper is not None and len(helper.data.vertices):
+                _write_helper(helper, None)
+            continue
+        emod = ev.modifiers[i] if i < len(ev.modifiers) else mod
+        try:
+            weights = _weights(mesh, k, emod, obj)
+            params = smoothing.params_of(emod)
+            digest = _digest(topo, x32 if k == 0 else x, b"" if weights is None else weights,
+                             repr(sorted(params.items())).encode())
+            memo = _memo.get(key)
+            if memo is not None and memo[0] == digest and len(helper.data.vertices) == len(memo[1]):
+                out32 = memo[1]
+            else:
+                smoother = cache.smoother_for(tqlbo, ("stack", uid, k, params["laplacian"]), topo, x, cv, fo,
+                                              params["laplacian"])
+                out = smoother.smooth(x, weights=weights, **smoothing.solver_kwargs(params))
+                out32 = np.asarray(out, dtype=np.float32)
+                _memo[key] = (digest, out32)
+                _write_helper(helper, out32)
+                computed += 1
+            x = out32.astype(np.float64)
         except errs as ex:
-            errors[i] = str(ex)
-    return x, errors
+            reasons[key] = f"{ex} (passed through)"
+            _memo.pop(key, None)
+            if len(helper.data.vertices):
+                _write_helper(helper, None)
+    for k in range(len(rows)):
+        if (uid, k) in reasons:
+            _reasons[(uid, k)] = reasons[(uid, k)]
+        else:
+            _reasons.pop((uid, k), None)
+    _stats["computed"] += computed
+    _stats["last_seconds"] = time.perf_counter() - t0
+    if write_status and not frame_eval.rendering():
+        _busy[0] = True
+        try:
+            for k, (_, _i, mod, _) in enumerate(rows):
+                _set(mod, "error", reasons.get((uid, k), ""))
+            n = 0 if x32 is None else len(x32)
+            head = f"{len(rows)} step{'s' if len(rows) != 1 else ''} on {n} vertices"
+            if reasons:
+                head += f"; {len(reasons)} passed through"
+            if notes:
+                head += "; " + notes[0]
+            if st.status.startswith(LEGACY_NOTE):
+                head = LEGACY_NOTE + ". " + head
+            _set(st, "status", head)
+            _set(st, "status_level", 'WARNING' if reasons or notes else 'INFO')
+        finally:
+            _busy[0] = False
+    return computed
 
 
 def _set(owner, name, value):
@@ -231,231 +627,185 @@ def _set(owner, name, value):
         setattr(owner, name, value)
 
 
-def evaluate(obj):
-    """Recompute the result key of ``obj``'s stack now. Returns True when it was written."""
-    stack = obj.tq_smooth_stack
-    if not stack.modifiers:
-        return False
-    if obj.mode != 'OBJECT':
-        _set(stack, "status", "Waiting for Object Mode")
-        _set(stack, "status_level", 'INFO')
-        return False
-    problem = carrier_problem(obj)
-    if problem is None:
-        try:
-            tqlbo = native.load()
-        except native.NativeUnavailable as ex:
-            problem = str(ex)
-    if problem is not None:
-        _set(stack, "status", problem)
-        _set(stack, "status_level", 'ERROR')
-        return False
-    _busy[0] = True
-    try:
-        t0 = time.perf_counter()
-        inputs = Inputs(obj)
-        notes = []
-        if stack.topology and stack.topology != inputs.topology:
-            cache.drop_mesh(obj.data)
-            notes.append(f"topology changed ({describe_topology(stack.topology)} → "
-                         f"{describe_topology(inputs.topology)}): re-evaluated on the new mesh")
-        bad_base = checks.coordinates_problem(obj.data.name, inputs.base32)
-        if bad_base is not None:
-            # Nothing is written (no carrier is created, the old result stays): reported in the
-            # panel, not raised, so the depsgraph handler does not print a traceback per update.
-            _set(stack, "status", bad_base)
-            _set(stack, "status_level", 'ERROR')
-            return False
-        mesh_problem = checks.mesh_problem(obj.data)
-        if mesh_problem is not None:
-            x, errors = inputs.base32.astype(np.float64), {}
-            notes.append(mesh_problem)
-            level = 'ERROR'
-        else:
-            x, errors = compute(obj, tqlbo, inputs)
-            level = 'WARNING' if errors or notes else 'INFO'
-        kb = ensure_carrier(obj)
-        smoothing.write_key(kb, x)
-        obj.data.update()
-        for i, mod in enumerate(stack.modifiers):
-            _set(mod, "error", errors.get(i, ""))
-        enabled = sum(1 for m in stack.modifiers if m.show_viewport)
-        head = f"{enabled} of {len(stack.modifiers)} modifiers, {len(x)} vertices, {time.perf_counter() - t0:.2f} s"
-        if errors:
-            notes.insert(0, f"{len(errors)} modifier{'s' if len(errors) > 1 else ''} failed (passed through)")
-        _set(stack, "status", head + ("; " + "; ".join(notes) if notes else ""))
-        _set(stack, "status_level", level)
-        _set(stack, "topology", inputs.topology)
-        _set(stack, "signature", inputs.signature)
-        return True
-    finally:
-        _busy[0] = False
+def evaluate_now(obj):
+    """Sync the probe, evaluate the depsgraph and compute ``obj``'s steps (operators, Update,
+    headless parameter edits). Outside frame changes and renders only."""
+    if not has_stack(obj) or frame_eval.rendering():
+        return 0
+    own_pieces(obj)
+    sync_probe(obj)
+    sort_steps(obj)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    return evaluate(obj, depsgraph)
 
 
 def request_update(obj):
-    """Evaluate ``obj``'s stack soon (debounced), or now when running headless."""
-    if obj is None or obj.type != 'MESH' or _busy[0]:
-        return
-    if bpy.app.background and SYNC_IN_BACKGROUND:
-        evaluate(obj)
-        return
-    _dirty.add(obj.name)
-    _last_request[0] = time.monotonic()
-    if not bpy.app.timers.is_registered(flush):
-        bpy.app.timers.register(flush, first_interval=DEBOUNCE)
+    """A parameter changed: Blender tags the object after this callback and the depsgraph update
+    (``on_update``) evaluates the stack with the new value, read from the evaluated object — as
+    for Blender's own modifiers, headless scripts see it at the next ``evaluated_depsgraph_get()``
+    or ``frame_set``. (Evaluating inside the property callback would read the evaluated copy
+    before Blender has synced the new value to it.)"""
+    if obj is not None and obj.type == 'MESH' and not _busy[0]:
+        obj.update_tag()
 
 
-def flush():
-    """Timer callback: evaluate every object waiting, once the parameters have rested."""
-    wait = DEBOUNCE - (time.monotonic() - _last_request[0])
-    if wait > 1e-3:
-        return wait
-    names = sorted(_dirty)
-    _dirty.clear()
-    for name in names:
-        obj = bpy.data.objects.get(name)
-        if obj is not None and has_stack(obj):
-            try:
-                evaluate(obj)
-            except Exception as ex:  # a bug must not stop the other objects' updates
-                obj.tq_smooth_stack.status = f"Internal error while evaluating: {type(ex).__name__}: {ex}"
-                obj.tq_smooth_stack.status_level = 'ERROR'
-                import traceback
-
-                traceback.print_exc()
-    return None
-
-
-def pending():
-    """Names of the objects waiting for the timer (for tests and the panel)."""
-    return set(_dirty)
-
-
-# --- editing the stack ------------------------------------------------------------------------
+# --- apply ----------------------------------------------------------------------------------------
 
 
 def apply_modifier(obj, index):
-    """Bake modifier ``index`` into the base shape, remove it and re-evaluate the rest.
-    Returns ``(level, message)``; raises SmoothError / tqlbo's errors (nothing changed)."""
-    tqlbo = native.load()
-    stack = obj.tq_smooth_stack
-    mod = stack.modifiers[index]
-    if not mod.show_viewport:
-        raise smoothing.SmoothError(f"Modifier '{mod.name}' is disabled, skipping apply")
-    inputs = Inputs(obj)
-    x = run_modifier(tqlbo, obj, mod, inputs.base32.astype(np.float64), inputs)
-    before = any(m.show_viewport for m in list(stack.modifiers)[:index])
-    name = mod.name
-    result = stack.result_key
-    smoothing.write_base(obj, x, exclude=(result,) if result else ())
-    stack.modifiers.remove(index)
-    stack.active_index = min(stack.active_index, len(stack.modifiers) - 1)
-    if stack.modifiers:
-        evaluate(obj)
-    else:
-        remove_carrier(obj)
-    if before:
-        return {'WARNING'}, f"Applied modifier '{name}' was not first, result may not be as expected"
-    return {'INFO'}, f"Applied modifier '{name}' to the base shape of '{obj.name}'"
+    """Bake step ``index`` into the mesh when it is first in Blender's stack (its helper holds
+    the result of the plain mesh). Returns ``(level, message)``; raises SmoothError."""
+    st = obj.tq_smooth_stack
+    mod = st.modifiers[index]
+    md = step_modifier(obj, mod)
+    if md is None:
+        raise smoothing.SmoothError(f"TQ step '{mod.name}' has no Geometry Nodes modifier")
+    if obj.modifiers.find(md.name) != 0:
+        raise smoothing.SmoothError(f"TQ step '{mod.name}' is not first in the modifier stack: move it to the top "
+                                    "to apply it")
+    if obj.data.shape_keys is not None:
+        raise smoothing.SmoothError("Modifier cannot be applied to a mesh with shape keys")
+    evaluate_now(obj)
+    if reason(obj, 0):
+        raise smoothing.SmoothError(f"TQ step '{mod.name}' fails: {reason(obj, 0)}")
+    result = mesh_io.read_positions32(mod.helper.data)
+    if len(result) != len(obj.data.vertices):
+        raise smoothing.SmoothError(f"TQ step '{mod.name}' has no result for this mesh")
+    mesh_io.write_positions32(obj.data, result)
+    name = remove_step(obj, index)
+    evaluate_now(obj)
+    return {'INFO'}, f"Applied modifier '{name}' to the mesh of '{obj.name}'"
 
 
 def apply_all(obj):
-    """Bake the whole (enabled) stack into the base shape and remove it."""
-    tqlbo = native.load()
-    stack = obj.tq_smooth_stack
-    inputs = Inputs(obj)
-    x, errors = compute(obj, tqlbo, inputs)
-    if errors:
-        i, message = next(iter(errors.items()))
-        raise smoothing.SmoothError(f"Modifier '{stack.modifiers[i].name}' fails: {message}")
-    n = len(stack.modifiers)
-    result = stack.result_key
-    smoothing.write_base(obj, x, exclude=(result,) if result else ())
-    stack.modifiers.clear()
-    stack.active_index = 0
-    remove_carrier(obj)
-    return {'INFO'}, f"Applied {n} modifier{'s' if n != 1 else ''} to the base shape of '{obj.name}'"
+    """Apply the steps one by one, each first in the stack (refused when one is not)."""
+    st = obj.tq_smooth_stack
+    n = 0
+    while st.modifiers:
+        apply_modifier(obj, steps(obj)[0][1] if steps(obj) else 0)
+        n += 1
+    return {'INFO'}, f"Applied {n} modifier{'s' if n != 1 else ''} to the mesh of '{obj.name}'"
 
 
-def remove_modifier(obj, index):
-    stack = obj.tq_smooth_stack
-    name = stack.modifiers[index].name
-    stack.modifiers.remove(index)
-    stack.active_index = max(0, min(stack.active_index, len(stack.modifiers) - 1))
-    if stack.modifiers:
-        evaluate(obj)
-    else:
-        remove_carrier(obj)
-    return name
+# --- migration ------------------------------------------------------------------------------------
 
 
-# --- handlers ---------------------------------------------------------------------------------
+def convert_legacy(obj):
+    """A stack saved with the shape-key carrier: remove its result key (and the Basis it
+    created), put its steps at the top of the modifier stack (where the key acted), evaluate."""
+    st = obj.tq_smooth_stack
+    key = obj.data.shape_keys
+    if key is not None and st.result_key in key.key_blocks:
+        obj.shape_key_remove(key.key_blocks[st.result_key])
+    key = obj.data.shape_keys
+    if st.created_basis and key is not None and len(key.key_blocks) == 1:
+        base = smoothing.read_key(key.reference_key)
+        obj.shape_key_remove(key.reference_key)
+        mesh_io.write_positions(obj.data, base)
+    st.result_key = ""
+    st.created_basis = False
+    _busy[0] = True
+    try:
+        for i, mod in enumerate(st.modifiers):
+            if step_modifier(obj, mod) is not None:
+                continue
+            mod.helper = new_helper(obj, mod.name)
+            md = obj.modifiers.new(mod.name, 'NODES')
+            md.node_group = step_group()
+            _set_input(md, "Helper", mod.helper)
+            md.show_viewport = md.show_render = mod.show_viewport
+            obj.modifiers.move(len(obj.modifiers) - 1, i)
+        _set_input_all(obj)
+        st.status = LEGACY_NOTE
+    finally:
+        _busy[0] = False
+    evaluate_now(obj)
+
+
+def _set_input_all(obj):
+    probe = ensure_probe(obj)
+    for _, _, _, md in steps(obj):
+        _set_input(md, "Probe", probe)
+
+
+# --- frame_eval client ----------------------------------------------------------------------------
 
 
 def _stack_objects():
-    return [ob for ob in bpy.data.objects if ob.type == 'MESH' and len(ob.tq_smooth_stack.modifiers)]
+    objs = [ob for ob in bpy.data.objects if ob.type == 'MESH' and len(ob.tq_smooth_stack.modifiers)]
+    objs.sort(key=lambda ob: ob.name_full)
+    return objs
 
 
-@persistent
-def on_depsgraph_update(scene, depsgraph):
+def _safe(obj, fn, *args):
+    try:
+        return fn(*args)
+    except Exception as ex:  # a handler never raises: the panel shows it
+        _reasons[(obj.session_uid, 0)] = f"Internal error: {type(ex).__name__}: {ex}"
+        import traceback
+
+        traceback.print_exc()
+        return None
+
+
+def on_frame(scene, depsgraph, ctx):
+    for ob in _stack_objects():
+        if ob.mode != 'OBJECT' or is_legacy(ob):
+            continue
+        if not ctx.may_write:
+            for k in range(len(ob.tq_smooth_stack.modifiers)):
+                _reasons[(ob.session_uid, k)] = f"Not evaluated during the render: {ctx.reason}"
+            continue
+        _safe(ob, evaluate, ob, depsgraph, not ctx.rendering)
+
+
+def on_update(scene, depsgraph, ctx):
     if _busy[0]:
         return
-    seen = set()
+    touched = set()
     for update in depsgraph.updates:
         ob = update.id
-        if not isinstance(ob, bpy.types.Object) or ob.type != 'MESH':
-            continue
-        ob = ob.original
-        if ob.session_uid in seen or not len(ob.tq_smooth_stack.modifiers):
-            continue
-        seen.add(ob.session_uid)
-        previous = _modes.get(ob.session_uid)
-        _modes[ob.session_uid] = ob.mode
-        if ob.mode != 'OBJECT':
-            continue
-        back_from_paint = previous not in (None, 'OBJECT', 'EDIT') and any(
-            m.vertex_group for m in ob.tq_smooth_stack.modifiers)
-        if back_from_paint or (update.is_updated_geometry and is_stale(ob)):
-            request_update(ob)
-
-
-@persistent
-def on_load_post(*_args):
-    # The kept Smoothers are cleared by core/cache.py's own load_post handler, which runs first.
-    _modes.clear()
-    _dirty.clear()
+        if isinstance(ob, bpy.types.Object):
+            ob = ob.original
+            touched.add(ob.session_uid)
+            owner = ob.tq_smooth_stack.owner
+            if owner is not None:
+                touched.add(owner.session_uid)
+        elif isinstance(ob, (bpy.types.Mesh, bpy.types.Action, bpy.types.Key)):
+            touched.add(None)
     for ob in _stack_objects():
-        if is_stale(ob):
-            request_update(ob)
+        if ob.mode != 'OBJECT' or (ob.session_uid not in touched and None not in touched):
+            continue
+        if is_legacy(ob):
+            _safe(ob, convert_legacy, ob)
+            continue
+        changed = _safe(ob, own_pieces, ob)
+        changed = _safe(ob, sync_probe, ob) or changed
+        _safe(ob, sort_steps, ob)
+        if not changed:
+            _safe(ob, evaluate, ob, depsgraph)
 
 
-@persistent
-def on_undo_redo(*_args):
-    for ob in _stack_objects():
-        if is_stale(ob):
-            request_update(ob)
-
-
-_HANDLERS = (
-    ("depsgraph_update_post", on_depsgraph_update),
-    ("load_post", on_load_post),
-    ("undo_post", on_undo_redo),
-    ("redo_post", on_undo_redo),
-)
+def on_reset(kind):
+    _memo.clear()
+    if kind == 'LOAD':
+        _reasons.clear()
+        for ob in _stack_objects():
+            if is_legacy(ob):
+                _safe(ob, convert_legacy, ob)
+            else:
+                _safe(ob, evaluate_now, ob)
+    elif kind == 'UNDO':
+        for ob in _stack_objects():
+            if not is_legacy(ob):
+                _safe(ob, evaluate_now, ob)
 
 
 def register_handlers():
-    for name, fn in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        if fn not in handlers:
-            handlers.append(fn)
+    frame_eval.add_client(CLIENT, update=on_update, frame=on_frame, reset=on_reset)
 
 
 def unregister_handlers():
-    for name, fn in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        while fn in handlers:
-            handlers.remove(fn)
-    if bpy.app.timers.is_registered(flush):
-        bpy.app.timers.unregister(flush)
-    _dirty.clear()
+    frame_eval.remove_client(CLIENT)
+    _memo.clear()
+    _reasons.clear()

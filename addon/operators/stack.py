@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators editing an object's TQ modifier stack: add, remove, move, apply, apply all, update.
 
-The stack itself (shape-key carrier, evaluation, handlers) is ``core/stack.py``. Every operator
-here changes data, so all have ``{'REGISTER', 'UNDO'}``; each evaluates the stack at once (an
-explicit action should show its result immediately; parameter edits are debounced instead).
+The stack itself (a Geometry Nodes modifier per step, helpers, probe, evaluation) is
+``core/stack.py``. Every operator here changes data, so all have ``{'REGISTER', 'UNDO'}``; each
+evaluates the stack at once (an explicit action should show its result immediately; parameter
+edits are debounced instead).
 """
 
 import bpy
@@ -73,7 +74,7 @@ class _ModifierOperator(_StackOperator):
 
 
 class OBJECT_OT_tq_stack_add(_StackOperator, Operator):
-    """Add a Smooth or Enhance modifier to the active object's TQ stack"""
+    """Add a Smooth or Enhance step at the end of the active object's modifier stack"""
 
     bl_idname = "object.tq_stack_add"
     bl_label = "Add TQ Modifier"
@@ -94,28 +95,19 @@ class OBJECT_OT_tq_stack_add(_StackOperator, Operator):
             return {'CANCELLED'}
         st = obj.tq_smooth_stack
         label = dict((k, name) for k, name, *_ in KIND_ITEMS)[self.kind]
-        names = {m.name for m in st.modifiers}
+        names = {m.name for m in st.modifiers} | {m.name for m in obj.modifiers}
         name, i = label, 0
         while name in names:
             i += 1
             name = f"{label}.{i:03d}"
-        stack._busy[0] = True  # no evaluation per assignment below
-        try:
-            mod = st.modifiers.add()
-            mod.name = name
-            mod.kind = self.kind
-            for key, value in KIND_DEFAULTS[self.kind].items():
-                setattr(mod, key, value)
-        finally:
-            stack._busy[0] = False
-        st.active_index = len(st.modifiers) - 1
-        stack.evaluate(obj)
+        stack.add_step(obj, self.kind, name, KIND_DEFAULTS[self.kind])
+        stack.evaluate_now(obj)
         _report_stack(self, obj)
         return {'FINISHED'}
 
 
 class OBJECT_OT_tq_stack_remove(_ModifierOperator, Operator):
-    """Remove a TQ modifier (the base shape is kept; the result is recomputed without it)"""
+    """Remove a TQ step (its Geometry Nodes modifier and helper go with it)"""
 
     bl_idname = "object.tq_stack_remove"
     bl_label = "Remove TQ Modifier"
@@ -125,13 +117,14 @@ class OBJECT_OT_tq_stack_remove(_ModifierOperator, Operator):
     def run_on(self, obj, st, index):
         from ..core import stack
 
-        name = stack.remove_modifier(obj, index)
+        name = stack.remove_step(obj, index)
+        stack.evaluate_now(obj)
         self.report({'INFO'}, f"Removed TQ modifier '{name}'")
         return {'FINISHED'}
 
 
 class OBJECT_OT_tq_stack_move(_ModifierOperator, Operator):
-    """Move the active TQ modifier up or down the stack"""
+    """Move the active TQ step one place up or down Blender's modifier stack"""
 
     bl_idname = "object.tq_stack_move"
     bl_label = "Move TQ Modifier"
@@ -142,17 +135,14 @@ class OBJECT_OT_tq_stack_move(_ModifierOperator, Operator):
     def run_on(self, obj, st, index):
         from ..core import stack
 
-        to = index - 1 if self.direction == 'UP' else index + 1
-        if not 0 <= to < len(st.modifiers):
+        if not stack.move_step(obj, index, self.direction):
             return {'CANCELLED'}
-        st.modifiers.move(index, to)
-        st.active_index = to
-        stack.evaluate(obj)
+        stack.evaluate_now(obj)
         return {'FINISHED'}
 
 
 class OBJECT_OT_tq_stack_apply(_ModifierOperator, Operator):
-    """Apply a TQ modifier: bake it into the base shape and remove it from the stack"""
+    """Apply a TQ step that is first in the modifier stack: write its result into the mesh and remove it"""
 
     bl_idname = "object.tq_stack_apply"
     bl_label = "Apply TQ Modifier"
@@ -166,7 +156,7 @@ class OBJECT_OT_tq_stack_apply(_ModifierOperator, Operator):
 
 
 class OBJECT_OT_tq_stack_apply_all(_StackOperator, Operator):
-    """Apply the whole TQ stack: bake its result into the base shape and remove it"""
+    """Apply every TQ step (each must reach the top of the modifier stack in turn)"""
 
     bl_idname = "object.tq_stack_apply_all"
     bl_label = "Apply TQ Stack"
@@ -188,10 +178,12 @@ class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
         from ..core import cache, stack
 
         obj = context.active_object
-        cache.drop_mesh(obj.data)
-        if not stack.evaluate(obj):
-            self.report({'ERROR'}, obj.tq_smooth_stack.status or "The TQ stack could not be evaluated")
-            return {'CANCELLED'}
+        cache.smoothers.drop(lambda key: key[:2] == ("stack", obj.session_uid))
+        stack._memo.clear()
+        if stack.is_legacy(obj):
+            stack.convert_legacy(obj)
+        stack.repair(obj)
+        stack.evaluate_now(obj)
         st = obj.tq_smooth_stack
         self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}")
         return {'FINISHED'}

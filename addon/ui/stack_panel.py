@@ -1,13 +1,24 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The TQ modifier stack in the Properties editor's Modifiers tab: a list of the object's TQ
-modifiers (add Smooth / Enhance, remove, move, show/hide), the active one's parameters and
-Apply, and the result (blend slider, status, Update, Apply All). See ``core/stack.py``."""
+steps (add Smooth / Enhance at the end of the modifier stack, remove, move, show/hide), each row
+with its position in Blender's stack and the reason when it passes its input through; the active
+step's parameters (animatable: right-click > Insert Keyframe, drivers) and Apply; the status,
+Update and Apply All. See ``core/stack.py``."""
 
 import bpy
 from bpy.types import Panel, UIList
 
 from ..core.schema import KIND_ICONS
 from .layout import MeshPropertiesPanel, draw_parameters
+
+
+def _reason(obj, item):
+    from ..core import stack
+
+    for k, row in enumerate(stack.steps(obj)):
+        if row[2] == item:
+            return stack.reason(obj, k)
+    return "" if item.helper is not None else "The helper mesh is missing: press Update"
 
 
 class TQ_UL_smooth_stack(UIList):
@@ -19,7 +30,15 @@ class TQ_UL_smooth_stack(UIList):
         sub = row.row(align=True)
         sub.active = item.show_viewport
         sub.label(text=f"λ {item.lambda_factor:g}")
-        if item.error:
+        from ..core import stack
+
+        obj = data.id_data
+        md = stack.step_modifier(obj, item)
+        if md is None:
+            row.label(text="no modifier", icon='ERROR')
+        else:
+            sub.label(text=f"#{obj.modifiers.find(md.name) + 1}")
+        if item.error or _reason(obj, item):
             row.label(text="", icon='ERROR')
         row.prop(item, "show_viewport", text="", emboss=False,
                  icon='RESTRICT_VIEW_OFF' if item.show_viewport else 'RESTRICT_VIEW_ON')
@@ -47,7 +66,7 @@ class DATA_PT_tq_smooth_stack(MeshPropertiesPanel, Panel):
         col.operator("object.tq_stack_move", icon='TRIA_DOWN', text="").direction = 'DOWN'
 
         if not st.modifiers:
-            layout.label(text="Non-destructive Smooth / Enhance, stored as the shape key 'TQ Result'", icon='INFO')
+            layout.label(text="Non-destructive Smooth / Enhance steps in the modifier stack", icon='INFO')
             return
 
         if 0 <= st.active_index < len(st.modifiers):
@@ -56,28 +75,15 @@ class DATA_PT_tq_smooth_stack(MeshPropertiesPanel, Panel):
             head = box.row(align=True)
             head.prop(mod, "name", text="", icon=KIND_ICONS.get(mod.kind, 'MOD_SMOOTH'))
             head.operator("object.tq_stack_apply", text="Apply", icon='CHECKMARK').index = st.active_index
-            if mod.error:
-                box.label(text=mod.error, icon='ERROR')
+            why = mod.error or _reason(obj, mod)
+            if why:
+                box.label(text=why, icon='ERROR')
             draw_parameters(box, mod, obj)
 
-        from ..core import stack
-
         box = layout.box()
-        kb = stack.result_key(obj)
-        if kb is not None:
-            row = box.row(align=True)
-            row.prop(kb, "value", text="Result Blend")
-            row.prop(kb, "mute", text="", icon='HIDE_ON' if kb.mute else 'HIDE_OFF', emboss=False)
-            if obj.active_shape_key == kb:
-                box.label(text=f"The active shape key '{kb.name}' is recomputed: edit the Basis instead",
-                          icon='ERROR')
-        else:
-            box.label(text="The result key is missing: press Update to recreate it", icon='ERROR')
         if st.status:
             icon = {'ERROR': 'ERROR', 'WARNING': 'ERROR'}.get(st.status_level, 'INFO')
             box.label(text=st.status, icon=icon)
-        if obj.name in stack.pending():
-            box.label(text="Updating…", icon='TIME')
         row = box.row(align=True)
         row.operator("object.tq_stack_update", text="Update", icon='FILE_REFRESH')
         row.operator("object.tq_stack_apply_all", text="Apply All", icon='CHECKMARK')

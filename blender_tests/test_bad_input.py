@@ -321,17 +321,18 @@ def test_stack_add_on_a_non_finite_mesh_changes_nothing_and_reports_once(bpy, ca
 def test_a_stack_whose_base_becomes_non_finite_reports_instead_of_raising(bpy, capfd):
     obj = _grid()
     assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
-    kb = obj.data.shape_keys.key_blocks
-    result_before = _raw(kb["TQ Result"].data, "co", np.float32, 3)
-    base = np.frombuffer(_raw(kb[0].data, "co", np.float32, 3), dtype=np.float32).copy()
+    helper = obj.tq_smooth_stack.modifiers[0].helper
+    assert len(helper.data.vertices) == len(obj.data.vertices)
+    base = np.frombuffer(_raw(obj.data.vertices, "co", np.float32, 3), dtype=np.float32).copy()
     base[4] = np.nan
     capfd.readouterr()
-    kb[0].data.foreach_set("co", base)
+    obj.data.vertices.foreach_set("co", base)
     obj.data.update()
     bpy.context.view_layer.update()
     stack = obj.tq_smooth_stack
     assert stack.status_level == 'ERROR' and "vertex 1 has a non-finite coordinate" in stack.status, stack.status
-    assert _raw(kb["TQ Result"].data, "co", np.float32, 3) == result_before
+    assert "non-finite" in stack.modifiers[0].error
+    assert len(helper.data.vertices) == 0, "the step passes its input through"
     assert "Traceback" not in capfd.readouterr().err
 
 

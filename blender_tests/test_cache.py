@@ -27,11 +27,16 @@ def test_operator_family_and_stack_share_one_smoother(bpy, cache):
     (smoother,) = _kept_for(cache, obj.data).values()
     assert bpy.ops.object.tq_enhance(lambda_factor=-5.0) == {'FINISHED'}
     assert bpy.ops.object.tq_shape_family(lambda_end=-10.0, steps=2) == {'FINISHED'}
+    assert len(cache.smoothers) == 1
+    # The stack smooths the evaluated mesh of the modifiers above its step: its own entry per
+    # object and step (the same topology here, but in general not the mesh's).
     assert bpy.ops.object.tq_stack_add(kind='ENHANCE') == {'FINISHED'}
-    assert _kept_for(cache, obj.data) == {"tqlbo": smoother} and len(cache.smoothers) == 1
+    assert _kept_for(cache, obj.data) == {"tqlbo": smoother}
+    assert [k for k, _ in cache.smoothers.items() if k[0] == "stack"] == [("stack", obj.session_uid, 0, "tqlbo")]
     # Another kind is another entry.
     obj.tq_smooth_stack.modifiers[0].laplacian = 'cotan'
-    assert set(_kept_for(cache, obj.data)) == {"tqlbo", "cotan"} and len(cache.smoothers) == 2
+    bpy.context.evaluated_depsgraph_get()
+    assert ("stack", obj.session_uid, 0, "cotan") in dict(cache.smoothers.items()) and len(cache.smoothers) == 3
     # Linked duplicates share their mesh's entry.
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3)
     ico = bpy.context.active_object
@@ -41,7 +46,7 @@ def test_operator_family_and_stack_share_one_smoother(bpy, cache):
     twin = bpy.context.active_object
     assert twin != ico and twin.data == ico.data
     assert bpy.ops.object.tq_smooth(lambda_factor=0.5) == {'FINISHED'}
-    assert _kept_for(cache, ico.data) == {"tqlbo": ico_smoother} and len(cache.smoothers) == 3
+    assert _kept_for(cache, ico.data) == {"tqlbo": ico_smoother} and len(cache.smoothers) == 4
 
 
 def test_a_topology_change_invalidates_the_kept_smoother(bpy, tqlbo, cache):
@@ -63,15 +68,16 @@ def test_a_topology_change_invalidates_the_kept_smoother(bpy, tqlbo, cache):
     assert second is not first and len(cache.smoothers) == 1  # replaced, not added
     np.testing.assert_array_equal(positions32(obj.data), tqlbo.smooth(p, cv, fo, lambda_factor=0.5,
                                                                       lambda_border=0.0).astype(np.float32))
-    # The stack notices the next change too (its own stored signature) and keeps one entry.
+    # The stack's entry (per object and step) is replaced on the next topology change too.
     assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
-    assert _kept_for(cache, obj.data)["tqlbo"] is second
+    key = ("stack", obj.session_uid, 0, "tqlbo")
+    kept = dict(cache.smoothers.items())[key]
     with edited(obj) as bm:
         bmesh.ops.delete(bm, geom=[bm.faces[3]], context='FACES_ONLY')
     bpy.context.view_layer.update()
-    assert "topology changed" in obj.tq_smooth_stack.status, obj.tq_smooth_stack.status
-    third = _kept_for(cache, obj.data)["tqlbo"]
-    assert third is not second and third.n_vertices == len(obj.data.vertices) and len(cache.smoothers) == 1
+    third = dict(cache.smoothers.items())[key]
+    assert third is not kept and third.n_vertices == len(obj.data.vertices) and len(cache.smoothers) == 2
+    assert _kept_for(cache, obj.data)["tqlbo"] is second
 
 
 def test_the_cache_is_bounded(bpy, cache, monkeypatch):

@@ -92,24 +92,28 @@ def test_stack_panel_draws_every_state(bpy, addon_module):
     bpy.ops.object.tq_stack_add(kind='SMOOTH')
     bpy.ops.object.tq_stack_add(kind='ENHANCE')
     obj.tq_smooth_stack.modifiers[0].vertex_group = "missing"  # an error line
+    bpy.context.evaluated_depsgraph_get()
     full = Drawn()
     Panel.draw(full, ctx)
     drawn = {entry[1] for entry in full.log if entry[0] in ("prop", "prop_search")}
     assert {"lambda_factor", "lambda_border", "iterations", "use_x", "use_volume_preserve", "use_normalized",
-            "laplacian", "vertex_group", "invert_vertex_group", "value"} <= drawn
+            "laplacian", "vertex_group", "invert_vertex_group"} <= drawn
     assert ("operator", "object.tq_stack_apply") in full.log and ("operator", "object.tq_stack_apply_all") in full.log
-    assert any(e[0] == "label" and "1 modifier failed" in e[1] for e in full.log), full.log
+    assert any(e[0] == "label" and "1 passed through" in e[1] for e in full.log), full.log
     for mod in obj.tq_smooth_stack.modifiers:
         row = Drawn()
         UL.draw_item(row, ctx, row.layout, obj.tq_smooth_stack, mod, 0, obj.tq_smooth_stack, "active_index")
         assert ("prop", "show_viewport") in row.log
-    # The result key removed by hand: the panel says so.
-    obj.shape_key_remove(obj.data.shape_keys.key_blocks["TQ Result"])
+        assert any(e[0] == "label" and e[1].startswith("#") for e in row.log), "its position in the stack"
+    # The helper deleted by hand: the row and the panel say so; Update recreates it.
+    bpy.data.objects.remove(obj.tq_smooth_stack.modifiers[1].helper)
+    bpy.context.evaluated_depsgraph_get()
+    obj.tq_smooth_stack.active_index = 1
     lost = Drawn()
     Panel.draw(lost, ctx)
-    assert any(e[0] == "label" and "result key is missing" in e[1] for e in lost.log)
+    assert any(e[0] == "label" and "helper mesh was deleted" in e[1] for e in lost.log), lost.log
     assert bpy.ops.object.tq_stack_update() == {'FINISHED'}
-    assert "TQ Result" in obj.data.shape_keys.key_blocks
+    assert obj.tq_smooth_stack.modifiers[1].helper is not None
 
 
 @pytest.mark.parametrize("idname,cls_path", [

@@ -34,9 +34,10 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
   renders) syncs the probe and re-computes after edits, parameter changes included (Blender
   re-evaluates the object once more when the handler wrote a helper).
 * **Cost**: a kept ``tqlbo.Smoother`` per step (``core/cache.py``: pattern and solver analysis,
-  valid while the topology signature matches) and a memo of the last result per step keyed by a
-  digest of its input, weights and parameters: a frame whose inputs did not change costs the
-  reads and the hash only, and the result is a pure function of the inputs (determinism).
+  valid while the topology signature matches) and the results by a digest of the step's input,
+  weights and parameters (:data:`results`): a frame whose inputs were seen before costs the
+  reads, the hash and the helper write only, and the result stays a pure function of the
+  inputs (determinism).
 
 Limits (documented in docs/smooth.md): several TQ steps must be adjacent (a Blender modifier
 *between* two TQ steps would need a second evaluation inside the frame: the lower steps pass
@@ -61,7 +62,11 @@ WEIGHT_ATTRIBUTE = "tq_weight_{}"
 LEGACY_NOTE = ("Converted from the shape-key TQ stack of an earlier version: the 'TQ Result' key was removed "
                "and the steps now sit at the top of the modifier stack (same result)")
 
-_memo = {}  # (object session_uid, step position) -> (digest, result float32)
+_memo = {}  # (object session_uid, step position) -> (digest, result float32): what the helper holds
+#: Results by input digest, so scrubbing back over frames already computed costs the reads, the
+#: hash and the helper write (a result is a pure function of the digested inputs). Bounded:
+#: 256 results and 8M vertices in all (~100 MB of float32), least recently used dropped first.
+results = cache.register_cache(cache.Kept(max_entries=256, max_size=8_000_000))
 _reasons = {}  # (object session_uid, step position) -> reason (kept also during renders)
 _busy = [False]  # inside our own writes: property callbacks do not re-enter
 _stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0}
@@ -581,13 +586,15 @@ def evaluate(obj, depsgraph, write_status=True):
             if memo is not None and memo[0] == digest and len(helper.data.vertices) == len(memo[1]):
                 out32 = memo[1]
             else:
-                smoother = cache.smoother_for(tqlbo, ("stack", uid, k, params["laplacian"]), topo, x, cv, fo,
-                                              params["laplacian"])
-                out = smoother.smooth(x, weights=weights, **smoothing.solver_kwargs(params))
-                out32 = np.asarray(out, dtype=np.float32)
+                out32 = results.get((uid, k, digest), digest)
+                if out32 is None:
+                    smoother = cache.smoother_for(tqlbo, ("stack", uid, k, params["laplacian"]), topo, x, cv, fo,
+                                                  params["laplacian"])
+                    out = smoother.smooth(x, weights=weights, **smoothing.solver_kwargs(params))
+                    out32 = results.put((uid, k, digest), digest, np.asarray(out, dtype=np.float32), len(out))
+                    computed += 1
                 _memo[key] = (digest, out32)
                 _write_helper(helper, out32)
-                computed += 1
             x = out32.astype(np.float64)
         except errs as ex:
             reasons[key] = f"{ex} (passed through)"
@@ -615,7 +622,7 @@ def evaluate(obj, depsgraph, write_status=True):
             if st.status.startswith(LEGACY_NOTE):
                 head = LEGACY_NOTE + ". " + head
             _set(st, "status", head)
-            _set(st, "status_level", 'WARNING' if reasons or notes else 'INFO')
+            _set(st, "status_level", 'ERROR' if notes else ('WARNING' if reasons else 'INFO'))
         finally:
             _busy[0] = False
     return computed
@@ -788,6 +795,8 @@ def on_update(scene, depsgraph, ctx):
 
 def on_reset(kind):
     _memo.clear()
+    if kind != 'RENDER_END':
+        results.clear()
     if kind == 'LOAD':
         _reasons.clear()
         for ob in _stack_objects():

@@ -180,6 +180,7 @@ class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
         obj = context.active_object
         cache.smoothers.drop(lambda key: key[:2] == ("stack", obj.session_uid))
         stack._memo.clear()
+        stack.results.drop(lambda key: key[0] == obj.session_uid)
         if stack.is_legacy(obj):
             stack.convert_legacy(obj)
         stack.repair(obj)

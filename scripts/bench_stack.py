@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark: scrubbing an animated λ through a TQ Enhance step vs Blender's own Laplacian Smooth
+modifier animated the same way, in one process.
+
+    .venv/bin/python scripts/bench_stack.py [--zip dist/tq_laplacian-<v>.zip] [--frames 48]
+                                            [--blender-frames 3] [--out out]
+
+Mesh: ``sword_quad_dominant`` (22k vertices) with a Subdivision Surface modifier (level 1) above
+the smoothing step: ~90k evaluated vertices. λ is keyed from 0 (frame 1) to −240 (frame 48),
+thesis Fig. 3-1; Border 0, one iteration, volume preservation on. The mesh is scaled ×1000 so
+Blender's absolute 1e-5 locking threshold does not freeze it (ours is scale-invariant).
+
+Rows, each the mean per frame over frames visited in a shuffled order:
+
+* Subdivision only: ``scene.frame_set`` with just the SUBSURF modifier (the floor every row pays).
+* TQ step, first pass: every frame once (a new λ each frame: the kept Smoother saves the
+  pattern and the solver analysis, the solve is new). "TQ step alone" is the add-on's own time in
+  the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats.
+* TQ step, scrubbing again: the same frames in another order (results kept by input digest).
+* Blender LAPLACIANSMOOTH below the same SUBSURF, λ keyed the same way (``--blender-frames``
+  frames only: it takes seconds per frame at this size).
+
+Writes ``<out>/bench_stack.md``.
+"""
+
+import argparse
+import glob
+import importlib
+import os
+import random
+import shutil
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
+
+import blender_env  # noqa: E402
+
+MODEL = "sword_quad_dominant.obj"
+
+
+def _setup(bpy, models, scale=1000.0):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    obj = blender_env.import_obj(os.path.join(models, MODEL))
+    obj.data.transform(__import__("mathutils").Matrix.Scale(scale, 4))
+    obj.data.update()
+    sub = obj.modifiers.new("Sub", 'SUBSURF')
+    sub.levels = sub.render_levels = 1
+    return obj
+
+
+def _key(owner, path, frames):
+    setattr(owner, path, 0.0)
+    owner.keyframe_insert(path, frame=1)
+    setattr(owner, path, -240.0)
+    owner.keyframe_insert(path, frame=frames)
+
+
+def _scrub(bpy, order):
+    scene = bpy.context.scene
+    t0 = time.perf_counter()
+    for f in order:
+        scene.frame_set(f)
+    return (time.perf_counter() - t0) / len(order)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--zip", help="extension zip (default: the one in dist/)")
+    ap.add_argument("--frames", type=int, default=48)
+    ap.add_argument("--blender-frames", type=int, default=3)
+    ap.add_argument("--out", default=os.path.join(ROOT, "out"))
+    args = ap.parse_args(argv)
+    zip_path = args.zip or (sorted(glob.glob(os.path.join(ROOT, "dist", "tq_laplacian-*.zip"))) or [None])[-1]
+    if not zip_path:
+        raise SystemExit("no extension zip: run scripts/build or pass --zip")
+    os.makedirs(args.out, exist_ok=True)
+    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
+    try:
+        env = blender_env.start_blender(zip_path, user_dir)
+        bpy = env.bpy
+        stack = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.stack")
+        models = os.path.join(ROOT, "..", "shared", "models")
+        rng = random.Random(7)
+        frames = list(range(1, args.frames + 1))
+        first, again = frames[:], frames[:]
+        rng.shuffle(first)
+        rng.shuffle(again)
+        lines = [f"# TQ stack scrubbing: Blender {bpy.app.version_string}, {os.cpu_count()} cores, "
+                 "load average %.1f %.1f %.1f at the start" % os.getloadavg()]
+
+        obj = _setup(bpy, models)
+        dg = bpy.context.evaluated_depsgraph_get()
+        n = len(obj.evaluated_get(dg).data.vertices)
+        base = _scrub(bpy, first)
+        rows = [("Subdivision only", len(first), base, None)]
+
+        bpy.context.view_layer.objects.active = obj
+        bpy.ops.object.tq_stack_add(kind='ENHANCE')
+        mod = obj.tq_smooth_stack.modifiers[0]
+        mod.use_volume_preserve = True
+        _key(mod, "lambda_factor", args.frames)
+        bpy.context.scene.frame_set(0)
+        for label, order in (("TQ Enhance step, first pass", first), ("TQ Enhance step, scrubbing again", again)):
+            spent = []
+            scene = bpy.context.scene
+            t0 = time.perf_counter()
+            for f in order:
+                scene.frame_set(f)
+                spent.append(stack._stats["last_seconds"])
+            rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent)))
+
+        obj = _setup(bpy, models)
+        lap = obj.modifiers.new("Laplacian", 'LAPLACIANSMOOTH')
+        lap.lambda_border = 0.0
+        lap.iterations = 1
+        lap.use_volume_preserve = True
+        _key(lap, "lambda_factor", args.frames)
+        order = first[: args.blender_frames]
+        rows.append(("Blender LAPLACIANSMOOTH", len(order), _scrub(bpy, order), None))
+
+        lines.append(f"# {MODEL} ×1000 + SUBSURF level 1: {n:,} evaluated vertices; λ keyed 0 → −240 over "
+                     f"{args.frames} frames, frames in shuffled order")
+        lines.append("")
+        lines.append("| row | frames | per frame (ms) | above Subdivision only (ms) | TQ step alone (ms) |")
+        lines.append("|---|---:|---:|---:|---:|")
+        for label, count, per, alone in rows:
+            extra = "—" if label == "Subdivision only" else f"{1000 * (per - base):.1f}"
+            lines.append(f"| {label} | {count} | {1000 * per:.1f} | {extra} | "
+                         f"{'—' if alone is None else f'{1000 * alone:.1f}'} |")
+        text = "\n".join(lines)
+        print(text)
+        with open(os.path.join(args.out, "bench_stack.md"), "w") as fh:
+            fh.write(text + "\n")
+        blender_env.shutdown(bpy)
+    finally:
+        shutil.rmtree(user_dir, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -13,7 +13,8 @@ Blender's absolute 1e-5 locking threshold does not freeze it (ours is scale-inva
 
 Rows, each the mean per frame over frames visited in a shuffled order:
 
-* Subdivision only: ``scene.frame_set`` with just the SUBSURF modifier (the floor every row pays).
+* The floor: ``scene.frame_set`` with the SUBSURF modifier re-evaluated every frame (a Displace
+  below it keyed from strength 0 to 1e-9), what every row pays.
 * TQ step, first pass: every frame once (a new λ each frame: the kept Smoother saves the
   pattern and the solver analysis, the solve is new). "TQ step alone" is the add-on's own time in
   the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats.
@@ -40,6 +41,7 @@ sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 import blender_env  # noqa: E402
 
 MODEL = "sword_quad_dominant.obj"
+FLOOR = "Subdivision re-evaluated (keyed no-op Displace)"
 
 
 def _setup(bpy, models, scale=1000.0):
@@ -95,8 +97,15 @@ def main(argv=None):
         obj = _setup(bpy, models)
         dg = bpy.context.evaluated_depsgraph_get()
         n = len(obj.evaluated_get(dg).data.vertices)
+        # The floor: the same Subdivision re-evaluated every frame (a Displace keyed from
+        # strength 0 to 1e-9 below it, so each frame changes something cheap).
+        floor = obj.modifiers.new("Keyed no-op", 'DISPLACE')
+        floor.strength = 0.0
+        floor.keyframe_insert("strength", frame=1)
+        floor.strength = 1e-9
+        floor.keyframe_insert("strength", frame=args.frames)
         base = _scrub(bpy, first)
-        rows = [("Subdivision only", len(first), base, None)]
+        rows = [(FLOOR, len(first), base, None)]
 
         bpy.context.view_layer.objects.active = obj
         bpy.ops.object.tq_stack_add(kind='ENHANCE')
@@ -125,10 +134,10 @@ def main(argv=None):
         lines.append(f"# {MODEL} ×1000 + SUBSURF level 1: {n:,} evaluated vertices; λ keyed 0 → −240 over "
                      f"{args.frames} frames, frames in shuffled order")
         lines.append("")
-        lines.append("| row | frames | per frame (ms) | above Subdivision only (ms) | TQ step alone (ms) |")
+        lines.append("| row | frames | per frame (ms) | above the floor (ms) | TQ step alone (ms) |")
         lines.append("|---|---:|---:|---:|---:|")
         for label, count, per, alone in rows:
-            extra = "—" if label == "Subdivision only" else f"{1000 * (per - base):.1f}"
+            extra = "—" if label == FLOOR else f"{1000 * (per - base):.1f}"
             lines.append(f"| {label} | {count} | {1000 * per:.1f} | {extra} | "
                          f"{'—' if alone is None else f'{1000 * alone:.1f}'} |")
         text = "\n".join(lines)

@@ -25,7 +25,12 @@ from demo_job.brush import section_brush  # noqa: E402
 from demo_job.deform import section_deform  # noqa: E402
 from demo_job.operators import section_operators  # noqa: E402
 from demo_job.skeleton import section_skeleton  # noqa: E402
-from demo_job.smooth import section_enhance_family, section_smooth_mixed, section_smooth_scan  # noqa: E402
+from demo_job.smooth import (  # noqa: E402
+    section_enhance_family,
+    section_smooth_mixed,
+    section_smooth_scan,
+    section_stack,
+)
 
 
 @dataclass
@@ -65,6 +70,7 @@ SECTIONS = (
     section_smooth_scan,
     section_enhance_family,
     section_smooth_mixed,
+    section_stack,
     section_deform,
 )
 

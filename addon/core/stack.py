@@ -487,6 +487,20 @@ def _digest(*parts):
     return h.digest()
 
 
+_last_topology = {}  # object session_uid -> (corner_verts, face_offsets, signature)
+
+
+def _topology(uid, n, cv, fo):
+    """Signature of the input's topology: counts and a hash of the corner and face arrays. The
+    arrays of the last call are kept, so an unchanged topology costs a comparison, not a hash."""
+    last = _last_topology.get(uid)
+    if last is not None and np.array_equal(last[0], cv) and np.array_equal(last[1], fo) and last[3] == n:
+        return last[2]
+    signature = f"{n}v {len(fo) - 1}f".encode() + _digest(cv, fo)
+    _last_topology[uid] = (cv, fo, signature, n)
+    return signature
+
+
 def reason(obj, position):
     """Why step ``position`` (in stack order) passed its input through, or ""."""
     return _reasons.get((obj.session_uid, position), "")
@@ -500,8 +514,9 @@ def _write_helper(helper, positions32):
         if n:
             mesh.vertices.add(n)
     if n:
-        mesh.vertices.foreach_set("co", np.ascontiguousarray(positions32, dtype=np.float32).ravel())
-    mesh.update()
+        mesh_io.write_positions32(mesh, positions32)  # the attribute path: 4x faster than vertices "co"
+    else:
+        mesh.update()
 
 
 def _weights(probe_mesh, k, mod, obj):
@@ -553,7 +568,7 @@ def evaluate(obj, depsgraph, write_status=True):
             x32 = None
         else:
             cv, fo = mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh)
-            topo = f"{len(x32)}v {len(fo) - 1}f".encode() + _digest(cv, fo)
+            topo = _topology(uid, len(x32), cv, fo)
     x = None if x32 is None else x32.astype(np.float64)
     first = rows[0][0] if rows else 0
     errs = (smoothing.SmoothError, *native.errors(tqlbo)) if tqlbo is not None else (smoothing.SmoothError,)
@@ -795,6 +810,7 @@ def on_update(scene, depsgraph, ctx):
 
 def on_reset(kind):
     _memo.clear()
+    _last_topology.clear()
     if kind != 'RENDER_END':
         results.clear()
     if kind == 'LOAD':
@@ -816,5 +832,6 @@ def register_handlers():
 
 def unregister_handlers():
     frame_eval.remove_client(CLIENT)
+    _last_topology.clear()
     _memo.clear()
     _reasons.clear()

@@ -136,3 +136,92 @@ def section_smooth_mixed(job, model="mixed_faring_hybrid_open.obj", lambda_facto
                        elevation, doc_copy="smooth_mixed.png")
     job.manifest["smooth_mixed_ok"] = result == {'FINISHED'}
     return paths
+
+
+def _stack_object(job, base, name, color, levels, lambda_factor, group=None):
+    """A copy of ``base`` with Subdivision Surface (``levels``) then a TQ Enhance step."""
+    bpy = job.bpy
+    ob = bpy.data.objects.new(name, base.data.copy())
+    bpy.context.scene.collection.objects.link(ob)
+    ob.matrix_world = base.matrix_world.copy()  # the OBJ importer's axis conversion
+    ob.color = color
+    sub = ob.modifiers.new("Subdivision", 'SUBSURF')
+    sub.levels = sub.render_levels = levels
+    render.activate(bpy, ob)
+    if lambda_factor is not None:
+        bpy.ops.object.tq_stack_add(kind='ENHANCE')
+        mod = ob.tq_smooth_stack.modifiers[0]
+        mod.lambda_factor = lambda_factor
+        if group:
+            mod.vertex_group = group
+    return ob
+
+
+def section_stack(job, model="spot_control_mesh.obj", levels=3, lambda_factor=-100.0,
+                  family_model="camel.obj", family_levels=1, family=(1, 12, 24, 36, 48)):
+    """The thesis's modifier workflow (Fig. 3-5c, 3-1) as a live stack: the coarse cage, then
+    Catmull-Clark subdivision, then a TQ Enhance step — on the whole shape and weighted by a
+    vertex group painted on the cage (its front 40 %) that the subdivision interpolates; and the
+    camel's family (Fig. 3-8) as an animation, λ keyed from 0 to −240 over 48 frames, rendered
+    headless with ``render(animation=True)``."""
+    bpy = job.bpy
+    stack = job.addon("core.stack")
+    base = job.load_model(model)
+    p = np.array([v.co[:] for v in base.data.vertices])
+    axis = int(np.argmax(np.ptp(p, axis=0)))  # the body's long axis
+    head = [i for i in range(len(p)) if p[i, axis] > np.percentile(p[:, axis], 60)]
+    vg = base.vertex_groups.new(name="front")
+    vg.add(head, 1.0, 'REPLACE')
+    base.color = COLORS["before"]
+    cage = base
+    for md in list(cage.modifiers):
+        cage.modifiers.remove(md)
+    subdiv = _stack_object(job, base, "Subdivision", COLORS["before"], levels, None)
+    whole = _stack_object(job, base, "Subdivision → Enhance", COLORS["ours"], levels, lambda_factor)
+    weighted = _stack_object(job, base, "Subdivision → Enhance (head)", COLORS["ours"], levels, lambda_factor,
+                             group="front")
+    for ob in (whole, weighted):
+        stack.evaluate_now(ob)
+    row = [cage, subdiv, whole, weighted]
+    azimuth, elevation = -60.0, 12.0
+    labels = render.place_in_row(bpy, row, ["coarse cage", f"Subdivision ×{levels}",
+                                            f"→ TQ Enhance λ = {lambda_factor:g}", "→ weighted: cage's front 40 %"],
+                                 azimuth, elevation, gap=0.08)
+    paths = _render(job, row + labels, os.path.join(job.out_dir, "stack_subdivision_enhance.png"), azimuth,
+                    elevation, doc_copy="stack_subdivision_enhance.png")
+    job.manifest["stack_ok"] = all(not m.error for ob in (whole, weighted) for m in ob.tq_smooth_stack.modifiers)
+
+    # The family as an animation: λ keyed 0 → −240 over 48 frames, frames rendered headless.
+    base = job.load_model(family_model)
+    base.hide_render = True
+    anim = _stack_object(job, base, "family", COLORS["ours"], family_levels, 0.0)
+    mod = anim.tq_smooth_stack.modifiers[0]
+    mod.keyframe_insert("lambda_factor", frame=1)
+    mod.lambda_factor = -240.0
+    mod.keyframe_insert("lambda_factor", frame=48)
+    scene = bpy.context.scene
+    scene.frame_set(48)
+    render.workbench(scene, light='STUDIO', color_type='OBJECT', cavity=True, cavity_type='WORLD', transparent=True,
+                     color_mode='RGBA')
+    anim.data.shade_smooth()
+    render.frame_view(bpy, scene, [anim], -90.0, 6.0, 400)
+    frames = []
+    t0 = time.perf_counter()
+    for f in family:
+        scene.frame_start = scene.frame_end = f
+        scene.render.filepath = os.path.join(job.out_dir, "stack_family_")
+        bpy.ops.render.render(animation=True)
+        path = os.path.join(job.out_dir, f"stack_family_{f:04d}.png")
+        bpy.data.images.remove(render.flatten_on_white(bpy, path))
+        frames.append(path)
+    seconds = time.perf_counter() - t0
+    strip = render.side_by_side(bpy, frames, os.path.join(job.out_dir, "stack_family.png"))
+    docs = os.path.join(job.out_dir, "docs-images")
+    os.makedirs(docs, exist_ok=True)
+    img = bpy.data.images.load(strip)
+    paths.append(render.scaled_copy(bpy, img, DOC_WIDTH, os.path.join(docs, "stack_family.png")))
+    bpy.data.images.remove(img)
+    print("\n## The TQ stack: Subdivision → Enhance, and the family as an animation\n")
+    print(f"{family_model} + Subdivision ×{family_levels}: {len(frames)} frames (λ keyed 0 → −240 over 48) rendered with "
+          f"render(animation=True) in {seconds:.1f} s")
+    return paths + frames + [strip]

@@ -9,7 +9,15 @@ drivers: read from the evaluated object at every frame); changing one by hand re
 """
 
 import bpy
-from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 from bpy.types import PropertyGroup
 
 from .core.schema import KIND_ITEMS, parameter_properties
@@ -42,6 +50,10 @@ def _modifier_properties():
         kind=EnumProperty(name="Type", items=KIND_ITEMS, default='SMOOTH', options=set()),
         show_viewport=BoolProperty(name="Show in Viewport", description="Use this modifier in the stack's result",
                                    default=True, update=_shown, options=set()),
+        vertex_group_influence=FloatProperty(
+            name="Influence", description="How much the vertex group scales λ: 1 uses its weights, 0 ignores "
+            "them (weight 1 everywhere); in between, 1 − f + f·w. Animatable", default=1.0, min=0.0, max=1.0,
+            subtype='FACTOR', update=_changed),
         helper=PointerProperty(type=bpy.types.Object, name="Helper",
                                description="Hidden mesh holding this step's last result (read by its Geometry "
                                            "Nodes modifier)", options=set()),

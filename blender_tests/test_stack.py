@@ -468,3 +468,42 @@ def test_legacy_shape_key_stack_is_converted_on_load(bpy, tqlbo, stack, tmp_path
 def test_add_refuses_a_linked_object(bpy, tqlbo, stack):
     obj = new_mesh_object("tri", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
     assert stack.carrier_problem(obj) is None
+
+
+def test_driver_on_lambda(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    fcurve = _step(obj).driver_add("lambda_factor")
+    fcurve.driver.type = 'SCRIPTED'
+    fcurve.driver.expression = "-5 * frame"
+    scene = bpy.context.scene
+    for frame in (6, 2):
+        scene.frame_set(frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-5.0 * frame))
+        assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp), f"frame {frame}"
+
+
+def test_vertex_group_influence_is_animatable(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    p = positions32(obj.data)
+    vg = obj.vertex_groups.new(name="zone")
+    vg.add([i for i in range(len(p)) if p[i, 0] > 0.0], 1.0, 'REPLACE')
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    mod = _step(obj)
+    mod.lambda_factor = -30.0
+    mod.vertex_group = "zone"
+    mod.vertex_group_influence = 0.0
+    mod.keyframe_insert("vertex_group_influence", frame=1)
+    mod.vertex_group_influence = 1.0
+    mod.keyframe_insert("vertex_group_influence", frame=11)
+    scene = bpy.context.scene
+    pin, cv, fo, w = _reference_input(bpy, obj, 1, "zone")
+    for frame in (11, 1, 6):
+        scene.frame_set(frame)
+        f = float(mod.vertex_group_influence)
+        want = tqlbo.smooth(pin, cv, fo, lambda_factor=-30.0, lambda_border=0.0, use_volume_preserve=True,
+                            weights=(1.0 - f) + f * w).astype(np.float32)
+        assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(pin), f"frame {frame} (influence {f})"
+    assert 0.0 < f < 1.0

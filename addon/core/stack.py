@@ -333,6 +333,14 @@ def show_step(mod):
                 setattr(md, flag, mod.show_viewport)
 
 
+def _move_modifier(obj, i, to):
+    if "move" in obj.modifiers.bl_rna.functions:
+        obj.modifiers.move(i, to)
+        return
+    with bpy.context.temp_override(object=obj, active_object=obj):  # Blender < 4.1
+        bpy.ops.object.modifier_move_to_index(modifier=obj.modifiers[i].name, index=to)
+
+
 def move_step(obj, index, direction):
     """Move TQ step ``index`` one place up or down in Blender's modifier stack."""
     st = obj.tq_smooth_stack
@@ -344,7 +352,7 @@ def move_step(obj, index, direction):
     to = i - 1 if direction == 'UP' else i + 1
     if not 0 <= to < len(obj.modifiers):
         return False
-    obj.modifiers.move(i, to)
+    _move_modifier(obj, i, to)
     sort_steps(obj)
     return True
 
@@ -530,7 +538,10 @@ def _weights(probe_mesh, k, mod, obj):
     w = np.empty(len(probe_mesh.vertices), dtype=np.float32)
     attr.data.foreach_get("value", w)
     w = w.astype(np.float64)
-    return 1.0 - w if mod.invert_vertex_group else w
+    if mod.invert_vertex_group:
+        w = 1.0 - w
+    f = float(getattr(mod, "vertex_group_influence", 1.0))
+    return w if f == 1.0 else (1.0 - f) + f * w
 
 
 def evaluate(obj, depsgraph, write_status=True):
@@ -736,7 +747,7 @@ def convert_legacy(obj):
             md.node_group = step_group()
             _set_input(md, "Helper", mod.helper)
             md.show_viewport = md.show_render = mod.show_viewport
-            obj.modifiers.move(len(obj.modifiers) - 1, i)
+            _move_modifier(obj, len(obj.modifiers) - 1, i)
         _set_input_all(obj)
         st.status = LEGACY_NOTE
     finally:

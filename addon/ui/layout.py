@@ -3,11 +3,12 @@
 schema is ``core/schema.py``) and the mixin of the Properties-editor panels on mesh objects."""
 
 
-def draw_parameters(layout, owner, obj, show_lambda=True):
+def draw_parameters(layout, owner, obj, show_lambda=True, decorate=False):
     """The parameters as Blender's Laplacian Smooth modifier lays them out, plus ours.
-    ``owner`` is an operator or a stack modifier (both carry ``schema.parameter_properties``)."""
+    ``owner`` is an operator or a stack modifier (both carry ``schema.parameter_properties``);
+    ``decorate``: the keyframe decorators (the stack's animatable parameters)."""
     layout.use_property_split = True
-    layout.use_property_decorate = False
+    layout.use_property_decorate = decorate
     col = layout.column()
     if show_lambda:
         col.prop(owner, "lambda_factor", text="Lambda Factor")

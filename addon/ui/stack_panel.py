@@ -78,7 +78,10 @@ class DATA_PT_tq_smooth_stack(MeshPropertiesPanel, Panel):
             why = mod.error or _reason(obj, mod)
             if why:
                 box.label(text=why, icon='ERROR')
-            draw_parameters(box, mod, obj)
+            draw_parameters(box, mod, obj, decorate=True)
+            row = box.row()
+            row.active = bool(mod.vertex_group)
+            row.prop(mod, "vertex_group_influence", text="Influence")
 
         box = layout.box()
         if st.status:

@@ -507,3 +507,40 @@ def test_vertex_group_influence_is_animatable(bpy, tqlbo, stack):
                             weights=(1.0 - f) + f * w).astype(np.float32)
         assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(pin), f"frame {frame} (influence {f})"
     assert 0.0 < f < 1.0
+
+
+def test_edit_mode_hides_the_step_and_leaving_it_recomputes(bpy, tqlbo, stack):
+    from support import edited
+
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    _step(obj).lambda_factor = 1.0
+    assert not obj.modifiers[1].show_in_editmode
+    with edited(obj) as bm:
+        bm.verts[0].co.z += 0.5
+        bm.verts[7].co.x -= 0.3
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=1.0))
+    assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp), "recomputed on the edited mesh"
+
+
+def test_apply_all_applies_the_top_steps_in_order(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    obj.tq_smooth_stack.modifiers[1].lambda_factor = -10.0
+    want = _evaluated(bpy, obj).copy()
+    assert bpy.ops.object.tq_stack_apply_all() == {'FINISHED'}
+    assert len(obj.modifiers) == 0 and not obj.tq_smooth_stack.modifiers
+    assert np.abs(positions32(obj.data) - want).max() < TOL * _diag(want)
+
+
+def test_apply_all_refused_changes_nothing(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    before = positions32(obj.data).copy()
+    with pytest.raises(RuntimeError, match="not the first modifiers"):
+        bpy.ops.object.tq_stack_apply_all()
+    assert positions32(obj.data).tobytes() == before.tobytes() and len(obj.tq_smooth_stack.modifiers) == 2

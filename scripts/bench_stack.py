@@ -13,8 +13,9 @@ Blender's absolute 1e-5 locking threshold does not freeze it (ours is scale-inva
 
 Rows, each the mean per frame over frames visited in a shuffled order:
 
-* The floor: ``scene.frame_set`` with the SUBSURF modifier re-evaluated every frame (a Displace
-  below it keyed from strength 0 to 1e-9), what every row pays.
+* The floor: one evaluation of the object with its SUBSURF (the mesh tagged, the depsgraph
+  evaluated). A TQ frame pays about three (the probe, the object, the object again after the
+  helper write); Blender's modifier one.
 * TQ step, first pass: every frame once (a new λ each frame: the kept Smoother saves the
   pattern and the solver analysis, the solve is new). "TQ step alone" is the add-on's own time in
   the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats.
@@ -41,7 +42,7 @@ sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 import blender_env  # noqa: E402
 
 MODEL = "sword_quad_dominant.obj"
-FLOOR = "Subdivision re-evaluated (keyed no-op Displace)"
+FLOOR = "one evaluation of the Subdivision (the floor)"
 
 
 def _setup(bpy, models, scale=1000.0):
@@ -97,14 +98,14 @@ def main(argv=None):
         obj = _setup(bpy, models)
         dg = bpy.context.evaluated_depsgraph_get()
         n = len(obj.evaluated_get(dg).data.vertices)
-        # The floor: the same Subdivision re-evaluated every frame (a Displace keyed from
-        # strength 0 to 1e-9 below it, so each frame changes something cheap).
-        floor = obj.modifiers.new("Keyed no-op", 'DISPLACE')
-        floor.strength = 0.0
-        floor.keyframe_insert("strength", frame=1)
-        floor.strength = 1e-9
-        floor.keyframe_insert("strength", frame=args.frames)
-        base = _scrub(bpy, first)
+        # The floor: one evaluation of the Subdivision (mesh tagged, depsgraph evaluated). A
+        # frame of the TQ step pays about three: the probe, the object, the object again after
+        # the helper was written.
+        t0 = time.perf_counter()
+        for _ in first:
+            obj.data.update()
+            bpy.context.evaluated_depsgraph_get()
+        base = (time.perf_counter() - t0) / len(first)
         rows = [(FLOOR, len(first), base, None)]
 
         bpy.context.view_layer.objects.active = obj

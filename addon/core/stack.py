@@ -39,6 +39,11 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
   reads, the hash and the helper write only, and the result stays a pure function of the
   inputs (determinism).
 
+Edit Mode: the node modifiers are hidden there (``show_in_editmode`` off: the helper holds the
+last Object-Mode result, which would mask the edits) and nothing is computed until the object
+leaves Edit Mode. Other modes (Sculpt, Weight Paint) evaluate on every update, so painting the
+step's vertex group shows its effect live.
+
 Limits (documented in docs/smooth.md): several TQ steps must be adjacent (a Blender modifier
 *between* two TQ steps would need a second evaluation inside the frame: the lower steps pass
 through and say so); drivers on the modifiers above the first step are not copied to the probe
@@ -281,6 +286,7 @@ def add_step(obj, kind, name, defaults):
         mod.helper = new_helper(obj, name)
         md = obj.modifiers.new(name, 'NODES')
         md.node_group = step_group()
+        md.show_in_editmode = False  # the helper holds the last Object-Mode result, not the edits
         _set_input(md, "Helper", mod.helper)
         _set_input(md, "Probe", ensure_probe(obj))
     finally:
@@ -711,11 +717,22 @@ def apply_modifier(obj, index):
 
 
 def apply_all(obj):
-    """Apply the steps one by one, each first in the stack (refused when one is not)."""
+    """Apply every step, top first; refused (nothing changed) unless the steps are the first
+    modifiers of the stack and none passes its input through."""
     st = obj.tq_smooth_stack
+    rows = steps(obj)
+    if len(rows) != len(st.modifiers) or any(row[0] != k for k, row in enumerate(rows)):
+        raise smoothing.SmoothError("The TQ steps are not the first modifiers of the stack: move them to the top "
+                                    "to apply them")
+    if obj.data.shape_keys is not None:
+        raise smoothing.SmoothError("Modifier cannot be applied to a mesh with shape keys")
+    evaluate_now(obj)
+    for k, (_, _, mod, _) in enumerate(rows):
+        if reason(obj, k):
+            raise smoothing.SmoothError(f"TQ step '{mod.name}' fails: {reason(obj, k)}")
     n = 0
     while st.modifiers:
-        apply_modifier(obj, steps(obj)[0][1] if steps(obj) else 0)
+        apply_modifier(obj, steps(obj)[0][1])
         n += 1
     return {'INFO'}, f"Applied {n} modifier{'s' if n != 1 else ''} to the mesh of '{obj.name}'"
 
@@ -745,6 +762,7 @@ def convert_legacy(obj):
             mod.helper = new_helper(obj, mod.name)
             md = obj.modifiers.new(mod.name, 'NODES')
             md.node_group = step_group()
+            md.show_in_editmode = False
             _set_input(md, "Helper", mod.helper)
             md.show_viewport = md.show_render = mod.show_viewport
             _move_modifier(obj, len(obj.modifiers) - 1, i)
@@ -783,7 +801,7 @@ def _safe(obj, fn, *args):
 
 def on_frame(scene, depsgraph, ctx):
     for ob in _stack_objects():
-        if ob.mode != 'OBJECT' or is_legacy(ob):
+        if ob.mode == 'EDIT' or is_legacy(ob):
             continue
         if not ctx.may_write:
             for k in range(len(ob.tq_smooth_stack.modifiers)):
@@ -807,7 +825,7 @@ def on_update(scene, depsgraph, ctx):
         elif isinstance(ob, (bpy.types.Mesh, bpy.types.Action, bpy.types.Key)):
             touched.add(None)
     for ob in _stack_objects():
-        if ob.mode != 'OBJECT' or (ob.session_uid not in touched and None not in touched):
+        if ob.mode == 'EDIT' or (ob.session_uid not in touched and None not in touched):
             continue
         if is_legacy(ob):
             _safe(ob, convert_legacy, ob)

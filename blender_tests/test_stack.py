@@ -544,3 +544,11 @@ def test_apply_all_refused_changes_nothing(bpy, tqlbo, stack):
     with pytest.raises(RuntimeError, match="not the first modifiers"):
         bpy.ops.object.tq_stack_apply_all()
     assert positions32(obj.data).tobytes() == before.tobytes() and len(obj.tq_smooth_stack.modifiers) == 2
+
+
+def test_add_turns_on_the_render_lock(bpy, stack):
+    obj = _cube(bpy)
+    bpy.context.scene.render.use_lock_interface = False
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    assert bpy.context.scene.render.use_lock_interface
+    assert obj.tq_smooth_stack.modifiers

@@ -101,6 +101,10 @@ class OBJECT_OT_tq_stack_add(_StackOperator, Operator):
             i += 1
             name = f"{label}.{i:03d}"
         stack.add_step(obj, self.kind, name, KIND_DEFAULTS[self.kind])
+        from ..core import frame_eval
+
+        if frame_eval.ensure_render_lock(context.scene):  # renders compute each frame (as Deform's Bind)
+            self.report({'INFO'}, "Turned on Render > Lock Interface so that renders compute each frame's TQ steps")
         stack.evaluate_now(obj)
         _report_stack(self, obj)
         return {'FINISHED'}

@@ -101,10 +101,13 @@ def main(argv=None):
         # The floor: one evaluation of the Subdivision (mesh tagged, depsgraph evaluated). A
         # frame of the TQ step pays about three: the probe, the object, the object again after
         # the helper was written.
+        # (Reading the vertices forces the subdivision: as the last modifier Blender defers it
+        # to GPU subdivision and the evaluated mesh is computed on first access.)
         t0 = time.perf_counter()
         for _ in first:
             obj.data.update()
-            bpy.context.evaluated_depsgraph_get()
+            dg = bpy.context.evaluated_depsgraph_get()
+            assert len(obj.evaluated_get(dg).data.vertices) == n
         base = (time.perf_counter() - t0) / len(first)
         rows = [(FLOOR, len(first), base, None)]
 

@@ -552,3 +552,13 @@ def test_add_turns_on_the_render_lock(bpy, stack):
     bpy.ops.object.tq_stack_add(kind='SMOOTH')
     assert bpy.context.scene.render.use_lock_interface
     assert obj.tq_smooth_stack.modifiers
+
+
+def test_node_modifier_removed_by_hand_removes_the_step(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    helper_name = _step(obj).helper.name
+    obj.modifiers.remove(obj.modifiers[0])
+    bpy.context.evaluated_depsgraph_get()
+    assert not obj.tq_smooth_stack.modifiers and helper_name not in bpy.data.objects
+    assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()

@@ -319,8 +319,19 @@ def remove_step(obj, index):
     _memo.clear()
     if not st.modifiers and st.probe is not None:
         probe, st.probe = st.probe, None
-        bpy.data.objects.remove(probe)
+        if probe.tq_smooth_stack.owner == obj:  # not a duplicate's borrowed one
+            bpy.data.objects.remove(probe)
     return name
+
+
+def prune(obj):
+    """Forget the steps whose node modifier the user removed (or applied) in Blender's own
+    modifier panel: the entry, and its helper when this object owns it."""
+    st = obj.tq_smooth_stack
+    for i in reversed(range(len(st.modifiers))):
+        mod = st.modifiers[i]
+        if mod.helper is not None and step_modifier(obj, mod) is None:
+            remove_step(obj, i)
 
 
 def rename_step(mod):
@@ -827,8 +838,13 @@ def on_update(scene, depsgraph, ctx):
     for ob in _stack_objects():
         if ob.mode == 'EDIT' or (ob.session_uid not in touched and None not in touched):
             continue
+        if ob.library is not None:
+            continue
         if is_legacy(ob):
             _safe(ob, convert_legacy, ob)
+            continue
+        _safe(ob, prune, ob)
+        if not ob.tq_smooth_stack.modifiers:
             continue
         changed = _safe(ob, own_pieces, ob)
         changed = _safe(ob, sync_probe, ob) or changed

@@ -12,7 +12,7 @@
 use numpy::{PyArrayDescrMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::error::{MeshError, ParameterError};
+use crate::error::{to_py, MeshError, ParameterError};
 
 /// `numpy.asarray(obj)` (or `numpy.ascontiguousarray(obj, dtype)`), its errors named.
 fn convert<'py>(
@@ -55,7 +55,9 @@ impl<'py> Positions<'py> {
         if let Ok(a) = obj.extract::<PyReadonlyArray2<'py, f32>>() {
             check_rows(a.shape(), name)?;
             let a = a.as_array();
-            let v = a.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64, r[2] as f64]).collect();
+            let what = format!("{name} widened to float64");
+            let v =
+                tqlbo::util::try_collect(a.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64, r[2] as f64]), &what).map_err(to_py)?;
             return Ok(Positions::F32(v));
         }
         // Other dtypes, lists, non-contiguous float64: one conversion.
@@ -143,7 +145,7 @@ pub fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
     // Fast path (a dab per mouse event): a float64 array of shape (m, 3) or (3,).
     if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
         if a.shape()[1] == 3 {
-            return Ok(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
+            return tqlbo::util::try_collect(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]), "center").map_err(to_py);
         }
     } else if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
         if a.len() == 3 {

@@ -69,10 +69,10 @@ pub fn laplacian<'py>(
         let mass = tqlbo::MassKind::parse(&o.mass)?;
         let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
         let lap = tqlbo::laplacian(&mesh, p, kind, mass)?;
-        let rows = lap.coo_rows();
-        let values = if o.normalized { lap.normalized_values() } else { lap.values().to_vec() };
+        let rows = lap.coo_rows()?;
+        let values = if o.normalized { lap.normalized_values()? } else { tqlbo::util::try_to_vec(lap.values(), "the operator's values")? };
         let (pattern, _, m) = lap.into_parts();
-        let cols: Vec<i32> = bytemuck::cast_slice(pattern.col_idx()).to_vec();
+        let cols: Vec<i32> = tqlbo::util::try_to_vec(bytemuck::cast_slice(pattern.col_idx()), "the operator's column indices")?;
         Ok((rows, cols, values, m))
     })?;
     Ok((rows.into_pyarray(py), cols.into_pyarray(py), values.into_pyarray(py), m.into_pyarray(py)))

@@ -88,9 +88,12 @@ impl<'py> Weights<'py> {
         let w = weights.filter(|w| !w.is_none()).map(|w| scalars(w, "weights", n)).transpose()?;
         Ok(match (w, invert) {
             (None, false) => Weights::None,
-            (None, true) => Weights::Owned(vec![0.0; n]),
+            (None, true) => Weights::Owned(tqlbo::util::try_vec(n, 0.0, "the inverted weights").map_err(to_py)?),
             (Some(w), false) => Weights::Borrowed(w),
-            (Some(w), true) => Weights::Owned(w.as_slice().expect("checked contiguous").iter().map(|x| 1.0 - x).collect()),
+            (Some(w), true) => Weights::Owned(
+                tqlbo::util::try_collect(w.as_slice().expect("checked contiguous").iter().map(|x| 1.0 - x), "the inverted weights")
+                    .map_err(to_py)?,
+            ),
         })
     }
 
@@ -206,7 +209,7 @@ pub fn smooth<'py>(
     let kind = kind.kind()?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
     let (p, cv, fo) = args.views();
-    let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo).map(|m| m.into_owned()))?;
+    let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo)?.into_owned())?;
     let mut smoother = run(py, || CoreSmoother::new(mesh, kind))?;
     run_smooth(py, &mut smoother, p, weights, &o, progress)
 }

@@ -4,6 +4,7 @@ an abort (checked in a subprocess under a 3 GB address-space limit); deform scal
 range raise ValueError by name and no pose is ever NaN; coordinates out of the supported range
 raise MeshError, while ×1e±30 give the unscaled answer scaled. The numerics of the limits are in
 rust/tqlbo/tests/bad_input.rs; the add-on half of the suite is blender_tests/test_bad_input.py."""
+import re
 import subprocess
 import sys
 import textwrap
@@ -87,6 +88,61 @@ def test_a_12000_gon_under_a_3_gb_address_space_limit_raises_instead_of_aborting
     for name in ("laplacian", "smooth"):
         line = next(x for x in lines if x.startswith(name + " "))
         assert "MeshError face 0 has 12000 corners" in line, line
+
+
+OOM_SCRIPT = textwrap.dedent("""
+    import re, resource
+    import numpy as np
+    import tqlbo
+
+    n = 4_000_000  # loose vertices around one triangle: 96 MB of positions
+    V = np.zeros((n, 3))
+    V[:3] = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
+    V[3:, 0] = np.linspace(2.0, 3.0, n - 3)
+    V32 = V.astype(np.float32)
+    cv = np.array([0, 1, 2], dtype=np.int32)
+    fo = np.array([0, 3], dtype=np.int32)
+    w = np.zeros(n)
+    w[0] = 1.0
+    tqlbo.laplacian(V[:3].copy(), cv, fo)  # the thread pool and the imports, before the limit
+    tqlbo.smooth(V[:3].copy(), cv, fo)
+    # The address space now, plus 40 MB: the inputs fit, the buffers each call sizes by #V do not.
+    vm = int(re.search(r"VmSize:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
+    resource.setrlimit(resource.RLIMIT_AS, (vm + (40 << 20), resource.RLIM_INFINITY))
+    calls = [
+        ("laplacian", lambda: tqlbo.laplacian(V, cv, fo)),
+        ("laplacian_float32", lambda: tqlbo.laplacian(V32, cv, fo)),
+        ("smooth", lambda: tqlbo.smooth(V, cv, fo, lambda_factor=1.0)),
+        ("Smoother", lambda: tqlbo.Smoother(V, cv, fo)),
+        ("EnhanceBrush", lambda: tqlbo.EnhanceBrush(V, cv, fo)),
+        ("DeformBinding", lambda: tqlbo.DeformBinding(V, cv, fo, w)),
+        ("skeleton", lambda: tqlbo.skeleton(V, cv, fo)),
+    ]
+    for name, call in calls:
+        try:
+            call()
+            print(name, "accepted")
+        except tqlbo.MeshError as e:
+            print(name, "MeshError", e)
+        except MemoryError as e:
+            print(name, "MemoryError", e)
+    print("alive")
+""")
+
+
+def test_buffers_sized_by_the_input_fail_with_an_error_not_an_abort():
+    # Rust aborts the process when an allocation fails ("memory allocation of N bytes failed");
+    # every buffer sized by the input is reserved with try_reserve instead (tqlbo::util). Under
+    # an address-space limit just above the inputs, each call must raise, naming the buffer.
+    r = subprocess.run([sys.executable, "-c", OOM_SCRIPT], check=False, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"the interpreter died ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}"
+    lines = r.stdout.splitlines()
+    assert lines[-1] == "alive", lines
+    for name in ("laplacian", "laplacian_float32", "smooth", "Smoother", "EnhanceBrush", "DeformBinding", "skeleton"):
+        line = next(x for x in lines if x.startswith(name + " "))
+        assert re.fullmatch(rf"{name} MeshError not enough memory for .+ \(\d+\.\d MB\): the mesh is too large for this machine",
+                            line), line
+    assert "positions widened to float64" in next(x for x in lines if x.startswith("laplacian_float32 "))
 
 
 # -- deform scale factors (item 2) --------------------------------------------------------

@@ -12,7 +12,8 @@
 //! [`Error`].
 //!
 //! Modules, in the order data flows through them (each depends only on those above it):
-//! * `util` (crate-internal) — disjoint slice parts for parallel workers, the one SIMD dispatch;
+//! * [`util`] — fallible allocation of buffers sized by the input (public: the binding uses it);
+//!   crate-internal: disjoint slice parts for parallel workers, the one SIMD dispatch;
 //! * [`geometry`] — small fixed-size geometry (cotangents, masses, 3×3 eigen, 3×3 matrices, the
 //!   best-fit rotation and its batched SIMD polar decomposition);
 //! * [`mesh`] — validated connectivity and what follows from it alone (edge table, vertex →
@@ -33,7 +34,7 @@ pub mod mesh;
 pub mod operators;
 pub mod scratch;
 pub mod solve;
-mod util;
+pub mod util;
 
 pub use error::{Error, Result};
 pub use geometry::Vec3;

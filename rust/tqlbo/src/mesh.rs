@@ -24,6 +24,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, norm, scale, sub, Vec3};
+use crate::util::{try_collect, try_par_collect, try_vec, try_with_capacity};
 
 /// Validated face connectivity. Borrowed from the caller's arrays where their layout allows it.
 #[derive(Debug, Clone)]
@@ -82,12 +83,16 @@ impl<'a> Mesh<'a> {
     }
 
     /// A copy that owns its arrays, for objects that outlive the caller's buffers.
-    pub fn into_owned(self) -> Mesh<'static> {
-        Mesh {
+    pub fn into_owned(self) -> Result<Mesh<'static>> {
+        let own = |a: Cow<'a, [u32]>, what| match a {
+            Cow::Owned(v) => Ok(v),
+            Cow::Borrowed(s) => crate::util::try_to_vec(s, what),
+        };
+        Ok(Mesh {
             n_vertices: self.n_vertices,
-            corner_verts: Cow::Owned(self.corner_verts.into_owned()),
-            face_offsets: Cow::Owned(self.face_offsets.into_owned()),
-        }
+            corner_verts: Cow::Owned(own(self.corner_verts, "a copy of corner_verts")?),
+            face_offsets: Cow::Owned(own(self.face_offsets, "a copy of face_offsets")?),
+        })
     }
 
     /// `#V`.
@@ -189,23 +194,23 @@ pub struct EdgeTable {
 impl EdgeTable {
     /// Whether each vertex touches an edge that is not shared by exactly two faces
     /// (a boundary or a non-manifold edge).
-    pub fn boundary_vertices(&self, n_vertices: usize) -> Vec<bool> {
-        let mut b = vec![false; n_vertices];
+    pub fn boundary_vertices(&self, n_vertices: usize) -> Result<Vec<bool>> {
+        let mut b = try_vec(n_vertices, false, "the boundary flags")?;
         for (e, &c) in self.edges.iter().zip(&self.face_count) {
             if c != 2 {
                 b[e[0] as usize] = true;
                 b[e[1] as usize] = true;
             }
         }
-        b
+        Ok(b)
     }
 }
 
 impl<'a> Mesh<'a> {
     /// All face edges with their face counts (sorted; built by a parallel sort of the
     /// corner pairs, O(#C log #C)).
-    pub fn edge_table(&self) -> EdgeTable {
-        let mut keys: Vec<u64> = Vec::with_capacity(self.n_corners());
+    pub fn edge_table(&self) -> Result<EdgeTable> {
+        let mut keys: Vec<u64> = try_with_capacity(self.n_corners(), "the edge keys")?;
         for f in self.faces() {
             let n = f.len();
             for i in 0..n {
@@ -215,7 +220,11 @@ impl<'a> Mesh<'a> {
             }
         }
         keys.par_sort_unstable();
-        let mut t = EdgeTable::default();
+        // At most one edge per corner.
+        let mut t = EdgeTable {
+            edges: try_with_capacity(keys.len(), "the edge table")?,
+            face_count: try_with_capacity(keys.len(), "the edge table")?,
+        };
         for k in keys {
             let e = [(k >> 32) as u32, k as u32];
             if t.edges.last() == Some(&e) {
@@ -225,7 +234,7 @@ impl<'a> Mesh<'a> {
                 t.face_count.push(1);
             }
         }
-        t
+        Ok(t)
     }
 }
 
@@ -242,49 +251,49 @@ pub struct Reordering {
 
 impl Reordering {
     /// Per-vertex data in the new order.
-    pub fn to_new<T: Copy + Send + Sync>(&self, old: &[T]) -> Vec<T> {
-        self.vertex_old_of_new.par_iter().map(|&o| old[o as usize]).collect()
+    pub fn to_new<T: Copy + Send + Sync>(&self, old: &[T]) -> Result<Vec<T>> {
+        try_par_collect(self.vertex_old_of_new.par_iter().map(|&o| old[o as usize]), "the reordered vertex data")
     }
     /// Per-vertex data back in the original order.
-    pub fn to_old<T: Copy + Send + Sync>(&self, new: &[T]) -> Vec<T> {
-        self.vertex_new_of_old.par_iter().map(|&n| new[n as usize]).collect()
+    pub fn to_old<T: Copy + Send + Sync>(&self, new: &[T]) -> Result<Vec<T>> {
+        try_par_collect(self.vertex_new_of_old.par_iter().map(|&n| new[n as usize]), "the reordered vertex data")
     }
 }
 
 impl<'a> Mesh<'a> {
     /// Vertex → corner map: `(ptr, corners)` with the corners of vertex `v` at
     /// `corners[ptr[v]..ptr[v + 1]]`, in increasing order (a counting sort of `corner_verts`).
-    pub fn vertex_corners(&self) -> (Vec<u32>, Vec<u32>) {
+    pub fn vertex_corners(&self) -> Result<(Vec<u32>, Vec<u32>)> {
         let n = self.n_vertices;
         let cv = self.corner_verts();
-        let mut ptr = vec![0u32; n + 1];
+        let mut ptr = try_vec(n + 1, 0u32, "the vertex → corner map")?;
         for &v in cv {
             ptr[v as usize + 1] += 1;
         }
         for v in 0..n {
             ptr[v + 1] += ptr[v];
         }
-        let mut fill = ptr[..n].to_vec();
-        let mut out = vec![0u32; cv.len()];
+        let mut fill = crate::util::try_to_vec(&ptr[..n], "the vertex → corner map")?;
+        let mut out = try_vec(cv.len(), 0u32, "the vertex → corner map")?;
         for (c, &v) in cv.iter().enumerate() {
             out[fill[v as usize] as usize] = c as u32;
             fill[v as usize] += 1;
         }
-        (ptr, out)
+        Ok((ptr, out))
     }
 
     /// Vertex → face incidence: the faces around each vertex, ascending (the faces of
     /// [`Mesh::vertex_corners`]' corners).
-    pub fn vertex_faces(&self) -> VertexFaces {
-        let (ptr, corners) = self.vertex_corners();
-        let c2f = self.corner_faces();
-        VertexFaces { ptr, faces: corners.iter().map(|&c| c2f[c as usize]).collect() }
+    pub fn vertex_faces(&self) -> Result<VertexFaces> {
+        let (ptr, corners) = self.vertex_corners()?;
+        let c2f = self.corner_faces()?;
+        Ok(VertexFaces { ptr, faces: try_collect(corners.iter().map(|&c| c2f[c as usize]), "the vertex → face map")? })
     }
 
     /// Corner → face map (`#C`).
-    pub fn corner_faces(&self) -> Vec<u32> {
+    pub fn corner_faces(&self) -> Result<Vec<u32>> {
         let fo = self.face_offsets();
-        let mut c2f = vec![0u32; self.n_corners()];
+        let mut c2f = try_vec(self.n_corners(), 0u32, "the corner → face map")?;
         c2f.par_chunks_mut(VALIDATE_BLOCK).enumerate().for_each(|(b, part)| {
             let c0 = b * VALIDATE_BLOCK;
             let mut f = fo.partition_point(|&o| o as usize <= c0) - 1;
@@ -295,7 +304,7 @@ impl<'a> Mesh<'a> {
                 *out = f as u32;
             }
         });
-        c2f
+        Ok(c2f)
     }
 
     /// A vertex and face order with memory locality: breadth-first over the faces, component
@@ -304,14 +313,15 @@ impl<'a> Mesh<'a> {
     /// vertices), which makes every per-face and per-row pass wait on memory; in this order
     /// neighbours are close and assembly, pattern construction and mat-vecs run ~2× faster.
     /// Depends on connectivity only.
-    pub fn locality_order(&self) -> Reordering {
+    pub fn locality_order(&self) -> Result<Reordering> {
+        const WHAT: &str = "the vertex reordering";
         let n = self.n_vertices;
         let nf = self.n_faces();
-        let vf = self.vertex_faces();
-        let mut seen = vec![false; n];
-        let mut face_done = vec![false; nf];
-        let mut order: Vec<u32> = Vec::with_capacity(n);
-        let mut faces: Vec<u32> = Vec::with_capacity(nf);
+        let vf = self.vertex_faces()?;
+        let mut seen = try_vec(n, false, WHAT)?;
+        let mut face_done = try_vec(nf, false, WHAT)?;
+        let mut order: Vec<u32> = try_with_capacity(n, WHAT)?;
+        let mut faces: Vec<u32> = try_with_capacity(nf, WHAT)?;
         let mut head = 0usize;
         for seed in 0..n {
             if seen[seed] || vf.of(seed).is_empty() {
@@ -338,23 +348,23 @@ impl<'a> Mesh<'a> {
             }
         }
         order.extend((0..n as u32).filter(|&v| !seen[v as usize]));
-        let mut new_of_old = vec![0u32; n];
+        let mut new_of_old = try_vec(n, 0u32, WHAT)?;
         for (i, &o) in order.iter().enumerate() {
             new_of_old[o as usize] = i as u32;
         }
-        Reordering { vertex_old_of_new: order, vertex_new_of_old: new_of_old, face_old_of_new: faces }
+        Ok(Reordering { vertex_old_of_new: order, vertex_new_of_old: new_of_old, face_old_of_new: faces })
     }
 
     /// The same mesh renumbered by `r` (faces in the new order, each keeping its corner order).
-    pub fn reordered(&self, r: &Reordering) -> Mesh<'static> {
-        let mut cv = Vec::with_capacity(self.n_corners());
-        let mut fo = Vec::with_capacity(self.n_faces() + 1);
+    pub fn reordered(&self, r: &Reordering) -> Result<Mesh<'static>> {
+        let mut cv = try_with_capacity(self.n_corners(), "the reordered faces")?;
+        let mut fo = try_with_capacity(self.n_faces() + 1, "the reordered faces")?;
         fo.push(0u32);
         for &f in &r.face_old_of_new {
             cv.extend(self.face(f as usize).iter().map(|&v| r.vertex_new_of_old[v as usize]));
             fo.push(cv.len() as u32);
         }
-        Mesh { n_vertices: self.n_vertices, corner_verts: Cow::Owned(cv), face_offsets: Cow::Owned(fo) }
+        Ok(Mesh { n_vertices: self.n_vertices, corner_verts: Cow::Owned(cv), face_offsets: Cow::Owned(fo) })
     }
 }
 
@@ -381,37 +391,34 @@ impl VertexFaces {
 /// Area-weighted vertex normals (`#V`, not normalised): per vertex the sum of its faces'
 /// vector areas ([`crate::geometry::polygon_vector_area`], the fan from the first corner),
 /// summed in ascending face order. Faces in parallel blocks, then vertices.
-pub fn vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Vec<Vec3> {
+pub fn vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Result<Vec<Vec3>> {
     const PER_TASK: usize = 1024;
     let (cv, fo) = (mesh.corner_verts(), mesh.face_offsets());
-    let face_area: Vec<Vec3> = (0..mesh.n_faces())
+    let face_area = (0..mesh.n_faces()).into_par_iter().with_min_len(PER_TASK).map(|f| {
+        let face = &cv[fo[f] as usize..fo[f + 1] as usize];
+        let o = x[face[0] as usize];
+        let mut s = [0.0; 3];
+        for k in 1..face.len() - 1 {
+            s = add(s, cross(sub(x[face[k] as usize], o), sub(x[face[k + 1] as usize], o)));
+        }
+        scale(s, 0.5)
+    });
+    let face_area: Vec<Vec3> = try_par_collect(face_area, "the face normals")?;
+    let normals = (0..x.len())
         .into_par_iter()
         .with_min_len(PER_TASK)
-        .map(|f| {
-            let face = &cv[fo[f] as usize..fo[f + 1] as usize];
-            let o = x[face[0] as usize];
-            let mut s = [0.0; 3];
-            for k in 1..face.len() - 1 {
-                s = add(s, cross(sub(x[face[k] as usize], o), sub(x[face[k + 1] as usize], o)));
-            }
-            scale(s, 0.5)
-        })
-        .collect();
-    (0..x.len())
-        .into_par_iter()
-        .with_min_len(PER_TASK)
-        .map(|v| faces.of(v).iter().fold([0.0; 3], |s, &f| add(s, face_area[f as usize])))
-        .collect()
+        .map(|v| faces.of(v).iter().fold([0.0; 3], |s, &f| add(s, face_area[f as usize])));
+    try_par_collect(normals, "the vertex normals")
 }
 
 /// Unit vertex normals: [`vertex_normals`] normalised, zero where the sum vanishes.
-pub fn unit_vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Vec<Vec3> {
-    let mut n = vertex_normals(mesh, faces, x);
+pub fn unit_vertex_normals(mesh: &Mesh, faces: &VertexFaces, x: &[Vec3]) -> Result<Vec<Vec3>> {
+    let mut n = vertex_normals(mesh, faces, x)?;
     n.par_iter_mut().with_min_len(1024).for_each(|s| {
         let l = norm(*s);
         *s = if l > 0.0 { scale(*s, 1.0 / l) } else { [0.0; 3] };
     });
-    n
+    Ok(n)
 }
 
 /// Face-type census of a mesh.
@@ -526,6 +533,12 @@ pub fn check_geometry(mesh: &Mesh, positions: &[Vec3]) -> Result<()> {
         return Err(Error::mesh(format!("{} positions given for a mesh of {} vertices", positions.len(), mesh.n_vertices())));
     }
     check_positions(positions)?;
+    check_extent(positions)
+}
+
+/// Fails when the bounding box of `positions` is not a single point but its diagonal is below
+/// [`MIN_EXTENT`] (the second half of [`check_geometry`], for callers without a [`Mesh`]).
+pub fn check_extent(positions: &[Vec3]) -> Result<()> {
     let d = par_bbox_diagonal(positions);
     if d > 0.0 && d < MIN_EXTENT {
         return Err(Error::mesh(format!(
@@ -554,8 +567,8 @@ pub(crate) struct DisjointSets {
 }
 
 impl DisjointSets {
-    pub(crate) fn new(n: usize) -> DisjointSets {
-        DisjointSets { parent: (0..n as u32).collect() }
+    pub(crate) fn new(n: usize) -> Result<DisjointSets> {
+        Ok(DisjointSets { parent: try_collect(0..n as u32, "the connected components")? })
     }
 
     /// The root of `x`'s set.
@@ -596,7 +609,7 @@ mod tests {
         let x: Vec<Vec3> = (0..8).map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64]).collect();
         let quads = [[0u32, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
         let mesh = Mesh::from_polygons(8, &quads).unwrap();
-        let vf = mesh.vertex_faces();
+        let vf = mesh.vertex_faces().unwrap();
         assert_eq!(vf.n_vertices(), 8);
         for v in 0..8 {
             let f = vf.of(v);
@@ -604,8 +617,8 @@ mod tests {
             assert!(f.windows(2).all(|w| w[0] < w[1]));
             assert!(f.iter().all(|&f| quads[f as usize].contains(&(v as u32))));
         }
-        let n = vertex_normals(&mesh, &vf, &x);
-        let u = unit_vertex_normals(&mesh, &vf, &x);
+        let n = vertex_normals(&mesh, &vf, &x).unwrap();
+        let u = unit_vertex_normals(&mesh, &vf, &x).unwrap();
         for v in 0..8 {
             // Three unit faces: the sum of their vector areas is (±1, ±1, ±1), outward.
             let out: Vec3 = std::array::from_fn(|k| x[v][k] * 2.0 - 1.0);

@@ -1,6 +1,22 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-//! Small helpers every layer shares: disjoint mutable parts of a slice for parallel workers,
-//! and the one CPU-feature dispatch of the crate.
+//! Small helpers every layer shares: fallible allocation of buffers sized by the input,
+//! disjoint mutable parts of a slice for parallel workers, and the one CPU-feature dispatch of
+//! the crate.
+//!
+//! # Fallible allocation
+//!
+//! Rust's `Vec` aborts the process when an allocation fails ("memory allocation of N bytes
+//! failed", SIGABRT) — in Blender that is the whole session lost. Every buffer whose size comes
+//! from the input (per vertex, per corner, per face, per matrix entry) is therefore allocated
+//! through [`try_with_capacity`] / [`try_vec`] / [`try_collect`], which turn a failed
+//! `try_reserve_exact` into an [`Error::InvalidMesh`] naming the buffer and its size ("not
+//! enough memory for the vertex → corner map (240.0 MB): the mesh is too large for this
+//! machine"). Buffers of a fixed or tiny size (a face's corners, per-thread scratch of bounded
+//! size, error messages) keep plain `Vec`s. What stays infallible, because it is not ours to
+//! change: faer's own workspaces and symbolic structures (its `try_*` constructors are used
+//! where it has them; the numeric factor's values are reserved here, see
+//! `solve/cholesky.rs`), rayon's internal buffers in `collect`/`par_sort`, and numpy's arrays
+//! (allocated by numpy, which raises `MemoryError` itself).
 //!
 //! # SIMD dispatch
 //!
@@ -18,6 +34,50 @@
 //!
 //! The versions compute the same floating-point operations in the same order (Rust never
 //! contracts `a * b + c` into an FMA on its own), so results are bit-identical on every CPU.
+
+use crate::error::{Error, Result};
+
+/// The error of a failed allocation of `bytes` bytes for `what` (a phrase such as
+/// "the vertex → corner map").
+pub fn out_of_memory(bytes: usize, what: &str) -> Error {
+    Error::mesh(format!("not enough memory for {what} ({:.1} MB): the mesh is too large for this machine", bytes as f64 / 1e6))
+}
+
+/// An empty `Vec` with room for `len` items, or [`out_of_memory`] instead of an abort.
+pub fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| out_of_memory(len.saturating_mul(std::mem::size_of::<T>()), what))?;
+    Ok(v)
+}
+
+/// `vec![value; len]`, or [`out_of_memory`] instead of an abort.
+pub fn try_vec<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(len, what)?;
+    v.resize(len, value);
+    Ok(v)
+}
+
+/// `iter.collect::<Vec<_>>()` for an iterator of known length, or [`out_of_memory`].
+pub fn try_collect<T>(iter: impl ExactSizeIterator<Item = T>, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(iter.len(), what)?;
+    v.extend(iter);
+    Ok(v)
+}
+
+/// A parallel `collect` into a buffer reserved up front, or [`out_of_memory`] (rayon's own
+/// `collect` reserves infallibly; with the room already there it allocates nothing).
+pub fn try_par_collect<T: Send>(iter: impl rayon::iter::IndexedParallelIterator<Item = T>, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(iter.len(), what)?;
+    iter.collect_into_vec(&mut v);
+    Ok(v)
+}
+
+/// `slice.to_vec()`, or [`out_of_memory`].
+pub fn try_to_vec<T: Clone>(slice: &[T], what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(slice.len(), what)?;
+    v.extend_from_slice(slice);
+    Ok(v)
+}
 
 /// Splits `slice` into the consecutive parts `bounds[k]..bounds[k + 1]` (bounds start at 0 and
 /// end at `slice.len()`), so that parallel workers get disjoint mutable parts without unsafe code.
@@ -72,6 +132,18 @@ unsafe fn run_avx2<K: Kernel>(k: K) -> K::Output {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_impossible_allocation_is_an_error_naming_the_buffer() {
+        let e = try_vec(usize::MAX / 16, 0u64, "the test buffer").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("not enough memory for the test buffer ("), "{msg}");
+        assert!(matches!(e, Error::InvalidMesh(_)));
+        assert_eq!(try_vec(3, 7u8, "x").unwrap(), vec![7, 7, 7]);
+        assert_eq!(try_collect([1, 2].into_iter(), "x").unwrap(), vec![1, 2]);
+        use rayon::prelude::*;
+        assert_eq!(try_par_collect((0..5).into_par_iter().map(|i| i * 2), "x").unwrap(), vec![0, 2, 4, 6, 8]);
+    }
 
     #[test]
     fn parts_are_the_bounded_ranges() {

@@ -304,7 +304,7 @@ mod accepted_input_gives_finite_output {
             match laplacian(&mesh, &pos, kind, MassKind::Ring) {
                 Ok(l) => {
                     prop_assert!(l.values().iter().chain(l.mass()).all(|x| x.is_finite()), "{kind:?}: non-finite operator");
-                    prop_assert!(l.normalized_values().iter().all(|x| x.is_finite()));
+                    prop_assert!(l.normalized_values().unwrap().iter().all(|x| x.is_finite()));
                 }
                 Err(Error::InvalidMesh(m)) => prop_assert!(m.contains("range"), "unexpected refusal: {m}"),
                 Err(e) => prop_assert!(false, "laplacian: unexpected error {e:?}"),

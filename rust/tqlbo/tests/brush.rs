@@ -177,7 +177,7 @@ fn inflation_adds_volume_smoothing_removes_curvature() {
     let r = 0.6;
     let lap_norm = |x: &[Vec3]| -> f64 {
         let l = laplacian(&mesh, x, Kind::Tqlbo, MassKind::Ring).unwrap();
-        let nv = l.normalized_values();
+        let nv = l.normalized_values().unwrap();
         let p = l.pattern();
         let mut s = 0.0;
         for i in 0..x.len() {

@@ -297,7 +297,7 @@ fn degenerate_elements_give_finite_entries() {
             let (_, rows, finite) = invariants(&l);
             assert!(finite, "{kind:?} {mass:?}");
             assert!(rows <= 1e-12);
-            assert!(l.normalized_values().iter().all(|x| x.is_finite()));
+            assert!(l.normalized_values().unwrap().iter().all(|x| x.is_finite()));
             // The loose vertex has an empty row and no mass.
             assert_eq!(l.mass()[12], 0.0);
             assert_eq!(l.diagonal()[12], 0.0);
@@ -399,7 +399,7 @@ fn normalized_rows_sum_to_zero_with_unit_diagonal() {
     let (pos, mesh) = load_obj(&models_dir().join("mixed_faring_hybrid_open.obj"));
     for kind in Kind::ALL {
         let l = laplacian(&mesh, &pos, kind, MassKind::Ring).unwrap();
-        let nv = l.normalized_values();
+        let nv = l.normalized_values().unwrap();
         let p = l.pattern();
         for r in 0..l.n() {
             let range = p.row_ptr()[r] as usize..p.row_ptr()[r + 1] as usize;
@@ -447,7 +447,7 @@ mod soups {
                     let l = laplacian(&mesh, &pos, kind, mass).unwrap();
                     prop_assert!(l.values().iter().all(|x| x.is_finite()));
                     prop_assert!(l.mass().iter().all(|x| x.is_finite()));
-                    prop_assert!(l.normalized_values().iter().all(|x| x.is_finite()));
+                    prop_assert!(l.normalized_values().unwrap().iter().all(|x| x.is_finite()));
                 }
             }
         }
@@ -470,7 +470,7 @@ mod soups {
 fn the_pattern_knows_each_edges_face_count() {
     for path in model_paths() {
         let (pos, mesh) = load_obj(&path);
-        let table = mesh.edge_table();
+        let table = mesh.edge_table().unwrap();
         for kind in Kind::ALL {
             let l = laplacian(&mesh, &pos, kind, MassKind::Ring).unwrap();
             let p = l.pattern();

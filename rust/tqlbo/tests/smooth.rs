@@ -202,7 +202,7 @@ fn updating_the_operator_matters_only_after_the_first_iteration() {
 #[test]
 fn boundaries_move_as_curves_only_with_lambda_border() {
     let (pos, mesh) = load_obj(&models_dir().join("hand_lowres_open.obj"));
-    let boundary = mesh.edge_table().boundary_vertices(pos.len());
+    let boundary = mesh.edge_table().unwrap().boundary_vertices(pos.len()).unwrap();
     assert_eq!(boundary.iter().filter(|&&b| b).count(), 16);
     let fixed = SmoothParams { lambda_factor: 1.0, lambda_border: 0.0, use_volume_preserve: false, ..Default::default() };
     let (x, _) = smooth(&mesh, &pos, None, Kind::Tqlbo, &fixed, &mut no_progress()).unwrap();

@@ -125,9 +125,9 @@ impl Laplacian {
     /// Values of the normalized operator `D⁻¹ C` (thesis eq. 3-7; diagonal −1, rows sum to 0,
     /// not symmetric). Rows whose weight sum is not positive (isolated or fully degenerate
     /// vertices) stay zero.
-    pub fn normalized_values(&self) -> Vec<f64> {
+    pub fn normalized_values(&self) -> Result<Vec<f64>> {
         let p = &self.pattern;
-        let mut out = self.values.clone();
+        let mut out = crate::util::try_to_vec(&self.values, "the normalized operator")?;
         let rp = p.row_ptr();
         let bounds: Vec<usize> = (0..=p.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(p.n())] as usize).collect();
         split_mut_at(&mut out, &bounds).into_par_iter().enumerate().for_each(|(b, vals)| {
@@ -141,7 +141,7 @@ impl Laplacian {
                 }
             }
         });
-        out
+        Ok(out)
     }
     /// `y = C x` for one scalar field.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
@@ -154,9 +154,9 @@ impl Laplacian {
         csr_mul_points(p.row_ptr(), p.col_idx(), &self.values, x, y, BLOCK);
     }
     /// Row indices of every stored entry (COO), matching `pattern().col_idx()`.
-    pub fn coo_rows(&self) -> Vec<i32> {
+    pub fn coo_rows(&self) -> Result<Vec<i32>> {
         let rp = self.pattern.row_ptr();
-        let mut rows = vec![0i32; self.pattern.nnz()];
+        let mut rows = crate::util::try_vec(self.pattern.nnz(), 0i32, "the operator's row indices")?;
         let bounds: Vec<usize> = (0..=self.n().div_ceil(BLOCK)).map(|b| rp[(b * BLOCK).min(self.n())] as usize).collect();
         split_mut_at(&mut rows, &bounds).into_par_iter().enumerate().for_each(|(b, part)| {
             let e0 = bounds[b];
@@ -166,7 +166,7 @@ impl Laplacian {
                 }
             }
         });
-        rows
+        Ok(rows)
     }
     /// Consumes the operator into its values and mass.
     pub fn into_parts(self) -> (Arc<Pattern>, Vec<f64>, Vec<f64>) {
@@ -242,7 +242,7 @@ impl Assembler {
         let mut values = pattern::try_filled(self.pattern.nnz(), 0.0f64, "stiffness values")?;
         self.pattern.gather_values(&pair_w, kind == Kind::Uniform, &mut values);
         drop(pair_w);
-        let mut m = vec![0.0f64; mesh.n_vertices()];
+        let mut m = pattern::try_filled(mesh.n_vertices(), 0.0f64, "masses")?;
         self.pattern.gather_corners(&corner_m, &mut m);
         Ok(Laplacian { pattern: self.pattern.clone(), values, mass: m })
     }

@@ -37,26 +37,19 @@ use crate::util::split_mut_at;
 /// linear in the corner count for the `Edges` and `Fan` layouts could lift the limit for those.
 pub const MAX_COMPLETE_CORNERS: usize = 2048;
 
-/// `Vec::with_capacity` that reports an allocation failure as an error instead of aborting
-/// the process (the size of these buffers comes from the input mesh).
+/// The error of a failed allocation of one of the Laplacian's buffers (see [`crate::util`]).
+fn out_of_memory(bytes: usize, what: &str) -> Error {
+    crate::util::out_of_memory(bytes, &format!("the Laplacian's {what}"))
+}
+
+/// [`crate::util::try_with_capacity`] for one of the Laplacian's buffers.
 pub(crate) fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
-    let mut v = Vec::new();
-    v.try_reserve_exact(len).map_err(|_| out_of_memory(len.saturating_mul(std::mem::size_of::<T>()), what))?;
-    Ok(v)
+    crate::util::try_with_capacity(len, &format!("the Laplacian's {what}"))
 }
 
-/// `vec![value; len]` with allocation failure reported as an error (see [`try_with_capacity`]).
+/// [`crate::util::try_vec`] for one of the Laplacian's buffers.
 pub(crate) fn try_filled<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
-    let mut v = try_with_capacity(len, what)?;
-    v.resize(len, value);
-    Ok(v)
-}
-
-pub(crate) fn out_of_memory(bytes: usize, what: &str) -> Error {
-    Error::mesh(format!(
-        "not enough memory for the Laplacian's {what} ({:.1} MB): the mesh is too large for this machine",
-        bytes as f64 / 1e6
-    ))
+    crate::util::try_vec(len, value, &format!("the Laplacian's {what}"))
 }
 
 /// Which vertex pairs of one face can carry a weight.
@@ -217,8 +210,8 @@ impl Pattern {
             face_pairs.push(total as u32);
         }
 
-        let c2f = mesh.corner_faces();
-        let (v2c_ptr, v2c) = mesh.vertex_corners();
+        let c2f = mesh.corner_faces()?;
+        let (v2c_ptr, v2c) = mesh.vertex_corners()?;
 
         // The (column, pair) entries of row v, sorted by column.
         let row_entries = |v: usize, out: &mut Vec<(u32, u32)>| -> Result<()> {

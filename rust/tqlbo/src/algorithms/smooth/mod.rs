@@ -71,6 +71,7 @@ use crate::mesh::{check_geometry, Mesh, Reordering};
 use crate::operators::{Assembler, Kind, Laplacian, MassKind};
 use crate::scratch;
 use crate::solve::{pcg, spectrum, Cholesky, CholeskyOptions, PcgOptions, PcgStop, SymMatrix};
+use crate::util::{try_collect, try_to_vec, try_vec};
 use system::{build_interior_block, interior_system, row_scale, Block};
 pub use volume::signed_volume;
 use volume::{face_centroid, preserve_volume};
@@ -227,20 +228,20 @@ impl Smoother {
     /// memory for the operator's pattern runs out.
     pub fn new(mesh: Mesh<'_>, kind: Kind) -> Result<Smoother> {
         let (mesh, reorder) = if mesh.n_vertices() >= REORDER_MIN_VERTICES {
-            let r = mesh.locality_order();
-            (mesh.reordered(&r), Some(r))
+            let r = mesh.locality_order()?;
+            (mesh.reordered(&r)?, Some(r))
         } else {
-            (mesh.into_owned(), None)
+            (mesh.into_owned()?, None)
         };
         let assembler = Assembler::new(&mesh, kind)?;
         let n = mesh.n_vertices();
         let boundary_edges = assembler.pattern().open_edges();
-        let mut is_boundary = vec![false; n];
+        let mut is_boundary = try_vec(n, false, "the boundary flags")?;
         for e in &boundary_edges {
             is_boundary[e[0] as usize] = true;
             is_boundary[e[1] as usize] = true;
         }
-        let has_face: Vec<bool> = (0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0).collect();
+        let has_face = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
         Ok(Smoother { mesh, reorder, assembler, is_boundary, has_face, boundary_edges, interior_cache: None, scale: 1.0 })
     }
 
@@ -268,10 +269,13 @@ impl Smoother {
         match self.reorder.take() {
             None => self.smooth_in_order(positions, weights, params, progress),
             Some(r) => {
-                let p = r.to_new(positions);
-                let w = weights.map(|w| r.to_new(w));
-                let out = self.smooth_in_order(&p, w.as_deref(), params, progress);
-                let out = out.map(|(x, rep)| (r.to_old(&x), rep));
+                let mut run = || {
+                    let p = r.to_new(positions)?;
+                    let w = weights.map(|w| r.to_new(w)).transpose()?;
+                    let (x, rep) = self.smooth_in_order(&p, w.as_deref(), params, progress)?;
+                    Ok((r.to_old(&x)?, rep))
+                };
+                let out = run();
                 self.reorder = Some(r);
                 out
             }
@@ -294,7 +298,7 @@ impl Smoother {
         let lam = params.lambda_factor.abs();
         let lam_b = params.lambda_border.abs();
         let mut report = SmoothReport { solver: "none", ..Default::default() };
-        let mut x: Vec<Vec3> = positions.to_vec();
+        let mut x: Vec<Vec3> = try_to_vec(positions, "the smoothed positions")?;
         let (centroid, v0) = match params.volume_reference {
             Some((c, v)) => (c, v),
             None => {
@@ -311,8 +315,10 @@ impl Smoother {
 
         // Free sets. Interior vertices need a positive weight and λ ≠ 0; boundary vertices
         // a positive weight and λ_border ≠ 0. Degenerate ones are dropped per assembly.
-        let interior_free: Vec<bool> = (0..n).map(|i| self.has_face[i] && !self.is_boundary[i] && w[i] > 0.0 && lam > 0.0).collect();
-        let boundary_free: Vec<bool> = (0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0).collect();
+        let interior_free =
+            try_collect((0..n).map(|i| self.has_face[i] && !self.is_boundary[i] && w[i] > 0.0 && lam > 0.0), "the free-vertex flags")?;
+        let boundary_free =
+            try_collect((0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0), "the free-vertex flags")?;
 
         let mass_kind = params.mass;
         let mut op: Option<Laplacian> = None;
@@ -414,7 +420,7 @@ impl Smoother {
             // Apply the step (signed), only on enabled axes; fixed vertices untouched.
             let s_in = params.lambda_factor.signum();
             let s_bd = params.lambda_border.signum();
-            let mut moved = vec![false; n];
+            let mut moved = try_vec(n, false, "the moved-vertex flags")?;
             for &v in &block.vertices {
                 moved[v as usize] = true;
                 step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
@@ -470,7 +476,7 @@ pub fn smooth(
 
 fn clamp_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
     match weights {
-        None => Ok(vec![1.0; n]),
+        None => try_vec(n, 1.0, "the weights"),
         Some(w) => {
             if w.len() != n {
                 return Err(Error::param(format!("{} weights given for {n} vertices", w.len())));
@@ -478,7 +484,7 @@ fn clamp_weights(weights: Option<&[f64]>, n: usize) -> Result<Vec<f64>> {
             if let Some(i) = w.iter().position(|x| x.is_nan()) {
                 return Err(Error::param(format!("the weight of vertex {i} is NaN")));
             }
-            Ok(w.iter().map(|x| x.clamp(0.0, 1.0)).collect())
+            try_collect(w.iter().map(|x| x.clamp(0.0, 1.0)), "the weights")
         }
     }
 }

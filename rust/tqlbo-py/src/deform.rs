@@ -9,7 +9,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use tqlbo::algorithms::deform::{AnchorMode, Binding, Energy, Options, Rotation, RowWeighting, SolverChoice};
+use tqlbo::algorithms::deform::{AnchorMode, Binding, Energy, Options, Rotation, RowWeighting, SolverChoice, SCALE_FACTOR_RANGE};
 
 use crate::arrays::{indices, points, scalars, MeshArgs, Positions};
 use crate::error::{run, InternalError};
@@ -34,7 +34,18 @@ options! {
 impl DeformOptions {
     fn core(&self) -> tqlbo::Result<Options> {
         let anchors = match self.anchors.as_str() {
-            "hard" => AnchorMode::Hard,
+            "hard" => {
+                // Unused with hard anchors, but one rule for every parameter: a value that could
+                // never be used is refused by name, not ignored.
+                let (lo, hi) = SCALE_FACTOR_RANGE;
+                if !(self.strength.is_finite() && (lo..=hi).contains(&self.strength)) {
+                    return Err(tqlbo::Error::InvalidParameter(format!(
+                        "strength must be between {lo:e} and {hi:e}, got {} (checked for hard anchors too, where it is unused)",
+                        self.strength
+                    )));
+                }
+                AnchorMode::Hard
+            }
             "soft" => AnchorMode::Soft { strength: self.strength },
             other => return Err(tqlbo::Error::InvalidParameter(format!("unknown anchors {other:?}: expected \"hard\" or \"soft\""))),
         };
@@ -143,11 +154,13 @@ impl DeformBinding {
         let o: DeformOptions = parse("DeformBinding", options)?;
         let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
         let (p, cv, fo) = args.views();
+        // The mesh first: a wrong positions array is named as such, not as anchor_weights of
+        // the wrong length.
+        let mesh = run(py, || tqlbo::Mesh::new(p.len(), cv, fo))?;
         let w = scalars(anchor_weights, "anchor_weights", p.len())?;
         let w = w.as_slice().expect("checked contiguous");
         let inner = run(py, || {
             let opts = o.core()?;
-            let mesh = tqlbo::Mesh::new(p.len(), cv, fo)?;
             Binding::new(&mesh, p, w, opts)
         })?;
         Ok(DeformBinding { inner })
@@ -212,10 +225,12 @@ impl DeformBinding {
                 return Err(tqlbo::Error::InvalidMesh(format!("{} positions given for a mesh of {} vertices", rows.len(), b.n_vertices())));
             }
             tqlbo::mesh::check_positions(rows)?;
-            Ok(b.rotations(rows))
+            tqlbo::mesh::check_extent(rows)?;
+            b.rotations(rows)
         })?;
         let n = r.len();
-        let v: Vec<f64> = r.into_iter().flat_map(|m| m.into_iter().flatten()).collect();
+        let mut v: Vec<f64> = tqlbo::util::try_with_capacity(9 * n, "the rotations").map_err(crate::error::to_py)?;
+        v.extend(r.into_iter().flat_map(|m| m.into_iter().flatten()));
         let a = numpy::ndarray::Array3::from_shape_vec((n, 3, 3), v).map_err(|e| InternalError::new_err(e.to_string()))?;
         Ok(a.into_pyarray(py))
     }

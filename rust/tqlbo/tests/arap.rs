@@ -221,7 +221,7 @@ fn reference(pos: &[Vec3], mesh: &Mesh, anchors: &[u32], targets: &[Vec3], k: us
 
 /// The spokes-and-rims energy of `x` with the rotations of the local step at `x`.
 fn energy(pos: &[Vec3], mesh: &Mesh, b: &Binding, x: &[Vec3]) -> f64 {
-    let r = b.rotations(x);
+    let r = b.rotations(x).unwrap();
     let mut e = 0.0;
     for (t, w) in fans(mesh) {
         let c = TriangleCotan::new(pos[t[0]], pos[t[1]], pos[t[2]]);
@@ -471,7 +471,7 @@ fn zz_phase_timings() {
     let x = b.solve(&targets, 1).unwrap();
     let c = cpu();
     for _ in 0..20 {
-        let _ = b.rotations(&x);
+        let _ = b.rotations(&x).unwrap();
     }
     let local = (cpu() - c) / 20.0;
     let c = cpu();

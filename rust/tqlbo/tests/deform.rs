@@ -563,7 +563,7 @@ fn timing_on_the_sword() {
             let _ = b.solve(&tg, 1).unwrap();
             best[1] = best[1].min(t.elapsed().as_secs_f64());
             let t = Instant::now();
-            let _ = b.rotations(&x0);
+            let _ = b.rotations(&x0).unwrap();
             best[2] = best[2].min(t.elapsed().as_secs_f64());
         }
         println!(

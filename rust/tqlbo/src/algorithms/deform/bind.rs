@@ -15,6 +15,7 @@ use crate::geometry::{norm2, scale, sub, Vec3};
 use crate::mesh::{check_geometry, unit_vertex_normals, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
 use crate::solve::SymMatrix;
+use crate::util::{try_collect, try_to_vec, try_vec};
 
 impl Binding {
     /// Binds `mesh` at rest positions `positions` with one anchor weight per vertex
@@ -69,28 +70,27 @@ impl Binding {
         let (pattern, lap_values, mass) = lap.into_parts();
         let lap = SymMatrix { pattern: pattern.sym_pattern(), values: lap_values };
         drop((pattern, asm));
-        let mut delta = vec![[0.0; 3]; n];
+        let mut delta = try_vec(n, [0.0; 3], "the differential coordinates")?;
         lap.mul_points(positions, &mut delta);
 
         // Roles.
-        let mut has_face = vec![false; n];
+        let mut has_face = try_vec(n, false, "the vertex roles")?;
         for &v in mesh.corner_verts() {
             has_face[v as usize] = true;
         }
-        let row_scale: Vec<f64> = lap.diagonal().iter().map(|d| -d).collect();
-        let roles: Vec<Role> = (0..n)
-            .map(|v| {
-                if anchor_weights[v] > 0.0 {
-                    Role::Anchor
-                } else if !has_face[v] {
-                    Role::Loose
-                } else if row_scale[v] > 0.0 {
-                    Role::Free
-                } else {
-                    Role::Follower
-                }
-            })
-            .collect();
+        let row_scale = try_collect(lap.diagonal().iter().map(|d| -d), "the row scales")?;
+        let roles = (0..n).map(|v| {
+            if anchor_weights[v] > 0.0 {
+                Role::Anchor
+            } else if !has_face[v] {
+                Role::Loose
+            } else if row_scale[v] > 0.0 {
+                Role::Free
+            } else {
+                Role::Follower
+            }
+        });
+        let roles: Vec<Role> = try_collect(roles, "the vertex roles")?;
         let n_free = roles.iter().filter(|&&r| r == Role::Free).count();
         let n_follow = roles.iter().filter(|&&r| r == Role::Follower).count();
         if n_free + n_follow == 0 {
@@ -108,11 +108,11 @@ impl Binding {
         // Row weights.
         let wl2 = opts.laplacian_weight * opts.laplacian_weight;
         let row_w: Vec<f64> = match opts.weighting {
-            RowWeighting::Stiffness => vec![wl2; n],
+            RowWeighting::Stiffness => try_vec(n, wl2, "the row weights")?,
             RowWeighting::Area => {
                 let active: Vec<f64> = mass.iter().copied().filter(|&m| m > 0.0).collect();
                 let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
-                mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }).collect()
+                try_collect(mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }), "the row weights")?
             }
         };
 
@@ -121,7 +121,7 @@ impl Binding {
             AnchorMode::Hard => r == Role::Free,
             AnchorMode::Soft { .. } => r == Role::Free || r == Role::Anchor,
         };
-        let mut unknown_of = vec![NONE; n];
+        let mut unknown_of = try_vec(n, NONE, "the unknowns")?;
         let mut unknowns = Vec::new();
         for v in 0..n {
             if is_unknown(roles[v]) {
@@ -151,8 +151,8 @@ impl Binding {
                 })
             })
             .collect();
-        let vf = mesh.vertex_faces();
-        let rest_normals = unit_vertex_normals(mesh, &vf, positions);
+        let vf = mesh.vertex_faces()?;
+        let rest_normals = unit_vertex_normals(mesh, &vf, positions)?;
         let (tangent_nb, rest_frames) = if opts.rotation == Rotation::TangentEdge {
             tangent_frames(positions, &rest_normals, &nb_ptr, &nb_idx)
         } else {
@@ -165,8 +165,8 @@ impl Binding {
             n_faces,
             n_corners: mesh.n_corners(),
             hash: mesh.connectivity_hash(),
-            rest: positions.to_vec(),
-            mesh: mesh.clone().into_owned(),
+            rest: try_to_vec(positions, "the rest positions")?,
+            mesh: mesh.clone().into_owned()?,
             anchors,
             anchor_w,
             roles,

@@ -83,7 +83,7 @@ impl Binding {
             }
         } else if rotate {
             match guess {
-                Some(cur) => self.rotated_change(cur, &mut rho),
+                Some(cur) => self.rotated_change(cur, &mut rho)?,
                 None => {
                     if let Some(rot) = self.guided_rotations(targets) {
                         rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
@@ -106,7 +106,7 @@ impl Binding {
             let x = self.assemble(&u, tbar, targets);
             match &self.arap {
                 Some(a) => a.local_rho(&x, &mut rho),
-                None => self.rotated_change(&x, &mut rho),
+                None => self.rotated_change(&x, &mut rho)?,
             }
             let v = self.solve_displacement(&rho, &g, &rel);
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };

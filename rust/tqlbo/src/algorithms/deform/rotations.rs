@@ -21,16 +21,18 @@
 use rayon::prelude::*;
 
 use super::{Binding, Rotation, CHUNK, NONE, POLAR_CHUNK};
+use crate::error::Result;
 use crate::geometry::mat3::{add_outer, mat_mul_bt, mat_vec, outer};
 use crate::geometry::{best_rotation, best_rotations_in_place, cross, dot, norm, norm2, scale, sub, Mat3, Vec3, IDENTITY};
 use crate::mesh::unit_vertex_normals;
+use crate::util::{try_par_collect, try_vec};
 
 impl Binding {
     /// `ρᵢ = Rᵢ δᵢ − δᵢ` with rotations estimated from the current positions.
-    pub(super) fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) {
+    pub(super) fn rotated_change(&self, cur: &[Vec3], rho: &mut [Vec3]) -> Result<()> {
         if self.opts.rotation == Rotation::BestFit {
             // As `rotations`, but each chunk's rotations are used at once (no `#V` matrices).
-            let normals = unit_vertex_normals(&self.mesh, &self.vf, cur);
+            let normals = unit_vertex_normals(&self.mesh, &self.vf, cur)?;
             rho.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
                 let i0 = c * POLAR_CHUNK;
                 let mut rot = vec![IDENTITY; part.len()];
@@ -40,27 +42,28 @@ impl Binding {
                     *r = sub(mat_vec(m, d), d);
                 }
             });
-            return;
+            return Ok(());
         }
-        let rot = self.rotations(cur);
+        let rot = self.rotations(cur)?;
         rho.par_iter_mut().zip(rot.par_iter()).zip(self.delta.par_iter()).with_min_len(CHUNK).for_each(|((r, m), &d)| {
             *r = sub(mat_vec(m, d), d);
         });
+        Ok(())
     }
 
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
-    pub fn rotations(&self, cur: &[Vec3]) -> Vec<Mat3> {
+    pub fn rotations(&self, cur: &[Vec3]) -> Result<Vec<Mat3>> {
         if let Some(a) = &self.arap {
-            return a.rotations(cur);
+            return Ok(a.rotations(cur));
         }
-        let normals = unit_vertex_normals(&self.mesh, &self.vf, cur);
+        let normals = unit_vertex_normals(&self.mesh, &self.vf, cur)?;
         if self.opts.rotation == Rotation::BestFit {
             // Covariances first, then their polar factors four at a time (vectorised).
-            let mut out = vec![IDENTITY; self.n];
+            let mut out = try_vec(self.n, IDENTITY, "the rotations")?;
             out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| self.best_fit_rotations(c * POLAR_CHUNK, part, cur, &normals));
-            return out;
+            return Ok(out);
         }
-        (0..self.n).into_par_iter().with_min_len(CHUNK).map(|i| self.rotation_at(i, cur, &normals)).collect()
+        try_par_collect((0..self.n).into_par_iter().with_min_len(CHUNK).map(|i| self.rotation_at(i, cur, &normals)), "the rotations")
     }
 
     /// Best-fit rotations of the vertices `i0..i0 + out.len()`: their covariances, then the

@@ -187,7 +187,7 @@ impl EnhanceBrush {
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (p, dab) = self.plain_dab(py, "EnhanceBrush.apply", positions, center, radius, options)?;
-        let mut out = p.as_rows().to_vec();
+        let mut out = tqlbo::util::try_to_vec(p.as_rows(), "a copy of the positions").map_err(crate::error::to_py)?;
         for (&i, q) in dab.indices.iter().zip(&dab.positions) {
             out[i as usize] = *q;
         }

@@ -97,6 +97,7 @@ use crate::geometry::Vec3;
 use crate::mesh::{Mesh, VertexFaces};
 use crate::operators::{Kind, PairLayout, Pattern};
 use crate::solve::Symbolic;
+use crate::util::{try_to_vec, try_vec};
 use grid::{sphere_test, StrokeIndex};
 
 /// How the displacement fades from the centre (`t = 0`) to the rim (`t = 1`) of the sphere.
@@ -291,15 +292,15 @@ impl EnhanceBrush {
         if kind == Kind::Polygon {
             return Err(Error::param("the brush supports the \"tqlbo\", \"cotan\" and \"uniform\" operators, not \"polygon\""));
         }
-        let mesh = mesh.clone().into_owned();
+        let mesh = mesh.clone().into_owned()?;
         let n = mesh.n_vertices();
         let nf = mesh.n_faces();
-        let faces = mesh.vertex_faces();
+        let faces = mesh.vertex_faces()?;
         let layout = kind.layout();
         let pattern = Pattern::new(&mesh, layout)?;
-        let row_ptr = pattern.row_ptr().to_vec();
-        let col_idx = pattern.col_idx().to_vec();
-        let face_pairs = pattern.face_pairs().to_vec();
+        let row_ptr = try_to_vec(pattern.row_ptr(), "the brush's operator pattern")?;
+        let col_idx = try_to_vec(pattern.col_idx(), "the brush's operator pattern")?;
+        let face_pairs = try_to_vec(pattern.face_pairs(), "the brush's operator pattern")?;
         drop(pattern);
         let slot = |i: u32, j: u32| -> u16 {
             let (s, e) = (row_ptr[i as usize] as usize, row_ptr[i as usize + 1] as usize);
@@ -327,8 +328,8 @@ impl EnhanceBrush {
             col_idx,
             face_pairs,
             pair_slot,
-            local: vec![NOT_FREE; n],
-            face_stamp: vec![0; nf],
+            local: try_vec(n, NOT_FREE, "the brush's vertex map")?,
+            face_stamp: try_vec(nf, 0, "the brush's face marks")?,
             stamp: 0,
             last_symbolic: None,
             stroke: None,
@@ -442,7 +443,7 @@ fn check_params(centers: &[Vec3], p: &DabParams) -> Result<()> {
         return Err(Error::param(format!("the brush strength must be finite and within ±{MAX_STRENGTH:e}, got {}", p.strength)));
     }
     if let Some(c) = centers.iter().find(|c| !(c[0].is_finite() && c[1].is_finite() && c[2].is_finite())) {
-        return Err(Error::param(format!("the brush centre must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
+        return Err(Error::param(format!("center (the brush centre) must be finite, got ({}, {}, {})", c[0], c[1], c[2])));
     }
     Ok(())
 }

@@ -103,7 +103,7 @@ impl Contractor {
         let plan = SquarePlan::new(assembler.pattern().sym_pattern());
         let stop = if measure0 > 0.0 && opts.max_iterations > 0 { None } else { Some(Stop::MaxIterations) };
         Ok(Contractor {
-            faces: mesh.vertex_faces(),
+            faces: mesh.vertex_faces()?,
             mesh,
             assembler,
             pos,
@@ -158,7 +158,7 @@ impl Contractor {
         let wl2 = self.wl * self.wl;
         let new_pos = if o.wd > 0.0 {
             // Unit normals (None where the one-ring is degenerate: no plane constraint there).
-            let normals: Vec<Option<Vec3>> = vertex_normals(&self.mesh, &self.faces, &self.pos)
+            let normals: Vec<Option<Vec3>> = vertex_normals(&self.mesh, &self.faces, &self.pos)?
                 .iter()
                 .map(|nv| {
                     let l = norm(*nv);

@@ -146,7 +146,7 @@ impl Options {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::param(format!("{name} must be a positive finite number, got {v}")));
             }
-            Ok(())
+            at_most(name, v)
         };
         if let Some(w) = self.wl0 {
             pos("wl0", w)?;
@@ -162,6 +162,7 @@ impl Options {
         if !(self.wd.is_finite() && self.wd >= 0.0) {
             return Err(Error::param(format!("wd must be a finite number ≥ 0, got {}", self.wd)));
         }
+        at_most("wd", self.wd)?;
         if !(self.volume_ratio.is_finite() && self.volume_ratio >= 0.0 && self.volume_ratio < 1.0) {
             return Err(Error::param(format!("volume_ratio must be in [0, 1), got {}", self.volume_ratio)));
         }
@@ -172,12 +173,27 @@ impl Options {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::param(format!("{name} must be a finite number ≥ 0, got {v}")));
             }
+            at_most(name, v)?;
         }
         if self.shape_weight + self.sampling_weight <= 0.0 {
             return Err(Error::param("shape_weight and sampling_weight cannot both be 0"));
         }
         Ok(())
     }
+}
+
+/// The largest weight or factor accepted ([`Options::validate`]). The weights are squared in
+/// the normal equations of the contraction (and `sl` is raised to the iteration count, capped by
+/// `wl_max`): at 1e300 they overflowed to infinity and the solve failed with a NaN residual
+/// (issue 15). 1e12 is eight orders of magnitude above every default, and its square stays far
+/// inside `f64`.
+pub const MAX_WEIGHT: f64 = 1e12;
+
+fn at_most(name: &str, v: f64) -> Result<()> {
+    if v > MAX_WEIGHT {
+        return Err(Error::param(format!("{name} must be at most {MAX_WEIGHT:e}, got {v:e}")));
+    }
+    Ok(())
 }
 
 /// Which stage a [`Progress`] report comes from.
@@ -286,10 +302,11 @@ impl Contraction {
         // Before the split into components, so that the error names the face as the caller numbers it.
         crate::operators::pattern::check_face_sizes(mesh.face_offsets())?;
         let mut comps = Vec::new();
-        for (verts, faces) in split_components(mesh) {
+        for (verts, faces) in split_components(mesh)? {
             comps.push(Component::new(mesh, positions, verts, faces, options)?);
         }
-        Ok(Contraction { options: options.clone(), n_vertices: mesh.n_vertices(), original: positions.to_vec(), comps })
+        let original = crate::util::try_to_vec(positions, "a copy of the positions")?;
+        Ok(Contraction { options: options.clone(), n_vertices: mesh.n_vertices(), original, comps })
     }
 
     /// `true` when every component has stopped.
@@ -366,7 +383,7 @@ impl Contraction {
             let (nodes, edges, node_of, pruned) = refine::embed(&c.orig, &tris, g, opts.refine, opts.prune);
             let offset = sk.nodes.len() as u32;
             let (nv, ne) = (nodes.len(), edges.len());
-            let graph_components = refine::count_components(nv, &edges);
+            let graph_components = refine::count_components(nv, &edges)?;
             sk.nodes.extend(nodes.iter().map(|&p| c.to_world(p)));
             sk.edges.extend(edges.iter().map(|e| [e[0] + offset, e[1] + offset]));
             sk.node_component.extend(std::iter::repeat(ci as u32).take(nv));
@@ -431,17 +448,17 @@ impl Component {
 
 /// Connected components of the face graph: (vertices sorted, faces) per component, in order
 /// of their smallest vertex. Loose vertices belong to none.
-fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
+fn split_components(mesh: &Mesh) -> Result<Vec<(Vec<u32>, Vec<u32>)>> {
     let n = mesh.n_vertices();
-    let mut sets = crate::mesh::DisjointSets::new(n);
-    let mut used = vec![false; n];
+    let mut sets = crate::mesh::DisjointSets::new(n)?;
+    let mut used = crate::util::try_vec(n, false, "the connected components")?;
     for f in mesh.faces() {
         for &v in f {
             used[v as usize] = true;
             sets.union(f[0], v);
         }
     }
-    let mut comp_of = vec![u32::MAX; n];
+    let mut comp_of = crate::util::try_vec(n, u32::MAX, "the connected components")?;
     let mut out: Vec<(Vec<u32>, Vec<u32>)> = Vec::new();
     for v in 0..n as u32 {
         if !used[v as usize] {
@@ -458,7 +475,7 @@ fn split_components(mesh: &Mesh) -> Vec<(Vec<u32>, Vec<u32>)> {
         let r = sets.find(face[0]) as usize;
         out[comp_of[r] as usize].1.push(f as u32);
     }
-    out
+    Ok(out)
 }
 
 /// Boundary loops of a polygon soup (edges used by exactly one face), each as the vertex
@@ -547,11 +564,11 @@ mod tests {
         // Corners in decreasing order: the union–find this replaced linked 5 → 3, then 5 → 1
         // (5 no longer a root), and left vertex 3 a component of its own.
         let mesh = Mesh::from_polygons(6, &[[5u32, 3, 1]]).unwrap();
-        let parts = split_components(&mesh);
+        let parts = split_components(&mesh).unwrap();
         assert_eq!(parts.len(), 1);
         assert_eq!(parts[0].0, vec![1, 3, 5]);
         let two = Mesh::from_polygons(6, &[[5u32, 3, 1], [4, 2, 0]]).unwrap();
-        assert_eq!(split_components(&two).len(), 2);
-        assert_eq!(refine::count_components(6, &[[5, 3], [3, 1], [4, 0]]), 3);
+        assert_eq!(split_components(&two).unwrap().len(), 2);
+        assert_eq!(refine::count_components(6, &[[5, 3], [3, 1], [4, 0]]).unwrap(), 3);
     }
 }

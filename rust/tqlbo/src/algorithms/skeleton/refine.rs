@@ -369,7 +369,7 @@ fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> 
 }
 
 /// Connected components of a graph on `n` nodes.
-pub(crate) fn count_components(n: usize, edges: &[[u32; 2]]) -> usize {
-    let mut sets = crate::mesh::DisjointSets::new(n);
-    n - edges.iter().filter(|e| sets.union(e[0], e[1])).count()
+pub(crate) fn count_components(n: usize, edges: &[[u32; 2]]) -> crate::error::Result<usize> {
+    let mut sets = crate::mesh::DisjointSets::new(n)?;
+    Ok(n - edges.iter().filter(|e| sets.union(e[0], e[1])).count())
 }

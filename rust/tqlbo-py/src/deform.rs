@@ -211,7 +211,15 @@ impl DeformBinding {
             (t.len() == n && n != anchors.len()).then(|| anchors.iter().map(|&a| t[a as usize]).collect());
         let t = gathered.as_deref().unwrap_or(t);
         let g = guess.as_ref().map(|g| g.as_rows());
-        let x = run(py, || b.solve_from(t, o.iterations, g))?;
+        let x = run(py, || {
+            b.solve_from(t, o.iterations, g).map_err(|e| match e {
+                // The core calls the start pose `guess`: name it as the caller did.
+                tqlbo::Error::InvalidParameter(m) if name == "initial" && m.starts_with("guess") => {
+                    tqlbo::Error::InvalidParameter(format!("initial{}", &m["guess".len()..]))
+                }
+                e => e,
+            })
+        })?;
         points(py, &x)
     }
 

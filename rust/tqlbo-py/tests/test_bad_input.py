@@ -68,26 +68,39 @@ ABORT_SCRIPT = textwrap.dedent("""
     V = np.column_stack([np.cos(t), np.sin(t), np.zeros(n)])
     cv = np.arange(n, dtype=np.int32)
     fo = np.array([0, n], dtype=np.int32)
-    for name, call in [("laplacian", lambda: tqlbo.laplacian(V, cv, fo)),
-                       ("smooth", lambda: tqlbo.smooth(V, cv, fo, lambda_factor=1.0))]:
+    calls = [("laplacian", lambda: tqlbo.laplacian(V, cv, fo)),
+             ("smooth", lambda: tqlbo.smooth(V, cv, fo, lambda_factor=1.0))]
+""")
+
+# Appended to each script run under a memory limit: every call's outcome, one line each.
+REPORT = textwrap.dedent("""
+    for name, call in calls:
         try:
             call()
             print(name, "accepted")
         except tqlbo.MeshError as e:
             print(name, "MeshError", e)
+        except MemoryError as e:
+            print(name, "MemoryError", e)
     print("alive")
 """)
 
 
+def outcomes(script):
+    """Runs ``script + REPORT`` in a fresh interpreter; {call: outcome line}. The interpreter
+    must survive (Rust's allocation failure is an abort: SIGABRT, exit code -6)."""
+    r = subprocess.run([sys.executable, "-c", script + REPORT], check=False, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"the interpreter died ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}"
+    lines = r.stdout.splitlines()
+    assert lines[-1] == "alive", lines
+    return {line.split(" ", 1)[0]: line.split(" ", 1)[1] for line in lines[:-1]}
+
+
 def test_a_12000_gon_under_a_3_gb_address_space_limit_raises_instead_of_aborting():
     # Today's failure mode was "memory allocation of 575952000 bytes failed" and SIGABRT.
-    r = subprocess.run([sys.executable, "-c", ABORT_SCRIPT], check=False, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, f"the interpreter died ({r.returncode}): {r.stderr[-2000:]}"
-    lines = r.stdout.splitlines()
-    assert lines[-1] == "alive"
+    got = outcomes(ABORT_SCRIPT)
     for name in ("laplacian", "smooth"):
-        line = next(x for x in lines if x.startswith(name + " "))
-        assert "MeshError face 0 has 12000 corners" in line, line
+        assert got[name].startswith("MeshError face 0 has 12000 corners"), got[name]
 
 
 OOM_SCRIPT = textwrap.dedent("""
@@ -118,15 +131,6 @@ OOM_SCRIPT = textwrap.dedent("""
         ("DeformBinding", lambda: tqlbo.DeformBinding(V, cv, fo, w)),
         ("skeleton", lambda: tqlbo.skeleton(V, cv, fo)),
     ]
-    for name, call in calls:
-        try:
-            call()
-            print(name, "accepted")
-        except tqlbo.MeshError as e:
-            print(name, "MeshError", e)
-        except MemoryError as e:
-            print(name, "MemoryError", e)
-    print("alive")
 """)
 
 
@@ -134,15 +138,11 @@ def test_buffers_sized_by_the_input_fail_with_an_error_not_an_abort():
     # Rust aborts the process when an allocation fails ("memory allocation of N bytes failed");
     # every buffer sized by the input is reserved with try_reserve instead (tqlbo::util). Under
     # an address-space limit just above the inputs, each call must raise, naming the buffer.
-    r = subprocess.run([sys.executable, "-c", OOM_SCRIPT], check=False, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, f"the interpreter died ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}"
-    lines = r.stdout.splitlines()
-    assert lines[-1] == "alive", lines
+    got = outcomes(OOM_SCRIPT)
     for name in ("laplacian", "laplacian_float32", "smooth", "Smoother", "EnhanceBrush", "DeformBinding", "skeleton"):
-        line = next(x for x in lines if x.startswith(name + " "))
-        assert re.fullmatch(rf"{name} MeshError not enough memory for .+ \(\d+\.\d MB\): the mesh is too large for this machine",
-                            line), line
-    assert "positions widened to float64" in next(x for x in lines if x.startswith("laplacian_float32 "))
+        assert re.fullmatch(r"MeshError not enough memory for .+ \(\d+\.\d MB\): the mesh is too large for this machine",
+                            got[name]), f"{name}: {got[name]}"
+    assert "positions widened to float64" in got["laplacian_float32"]
 
 
 # -- deform scale factors (item 2) --------------------------------------------------------

@@ -457,6 +457,9 @@ def bake(obj, name="Pose"):
     mesh = obj.data
     if mesh.shape_keys is not None:
         raise DeformError(f"Mesh '{mesh.name}' already has shape keys")
+    # The topology first (an emptied mesh or one whose faces were deleted is named, not a traceback).
+    if (m := topology_message(st, len(mesh.vertices), len(mesh.polygons), len(mesh.loops))) is not None:
+        raise DeformError(m)
     positions = mesh_io.read_positions(mesh)
     rest = _read_attr(mesh, ATTR_REST, 'FLOAT_VECTOR')
     if len(rest) != len(positions):

@@ -125,6 +125,10 @@ class OBJECT_OT_tq_stack_remove(_ModifierOperator, Operator):
     def run_on(self, obj, st, index):
         from ..core import stack
 
+        if len(st.modifiers) == 1 and st.created_basis and (problem := stack.base_problem(obj)) is not None:
+            # Removing the last modifier writes the base shape back into the mesh: refused first.
+            self.report({'ERROR'}, f"{problem}: fix the base shape, then remove the modifier")
+            return {'CANCELLED'}
         name = stack.remove_modifier(obj, index)
         self.report({'INFO'}, f"Removed TQ modifier '{name}'")
         return {'FINISHED'}
@@ -193,7 +197,8 @@ class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
             self.report({'ERROR'}, obj.tq_smooth_stack.status or "The TQ stack could not be evaluated")
             return {'CANCELLED'}
         st = obj.tq_smooth_stack
-        self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}")
+        failed = "".join(f"; '{m.name}': {m.error}" for m in st.modifiers if m.error)  # each names its culprit
+        self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}{failed}")
         return {'FINISHED'}
 
 

@@ -1,11 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The add-on half of the bad-input suite (issue 15): every operator × a matrix of bad meshes and
-wild parameters. Each case either raises ``RuntimeError`` (an ERROR report) with a message that
-names the culprit and leaves the object bit-identical — positions, shape keys, attributes, vertex
-groups, custom properties — or, where the input is legitimately accepted, finishes with finite
-output. Plus the regressions of items 7 (``tq_stack_add`` on a NaN mesh) and 8 (Edit Mode
-smoothing of hidden-but-selected vertices). The core half is rust/tqlbo/tests/bad_input.rs and
-rust/tqlbo-py/tests/test_bad_input.py."""
+wild parameters. The operators are every one of the add-on (``rna_snapshot.json``; a test fails
+when one is added without a row), each prepared on a good mesh (a stack entry, a binding) that is
+then made bad: a NaN / inf / out-of-range coordinate, no geometry, loose edges only, a face above
+the corner limit, zero-area faces, duplicate vertices, a non-manifold fin. Each case either raises
+``RuntimeError`` (an ERROR report) with a message that names the culprit and leaves the object
+bit-identical — positions, shape keys, attributes, vertex groups, custom properties — or, where the
+input is legitimately accepted (degenerate but valid geometry; housekeeping such as removing a
+stack entry; the live stack's documented WARNING), finishes with finite output. Plus the
+regressions of items 7 (``tq_stack_add`` on a NaN mesh) and 8 (Edit Mode smoothing of
+hidden-but-selected vertices). The core half is rust/tqlbo/tests/bad_input.rs and
+rust/tqlbo-py/tests/{test_bad_input,test_bad_input_matrix}.py."""
 
 import math
 
@@ -87,12 +92,12 @@ def _set_positions(obj, p):
     obj.data.update()
 
 
-# --- bad meshes --------------------------------------------------------------------------------
+# --- the good mesh every case starts from -----------------------------------------------------
 
 
 def _grid(name="bad", n=6):
-    """A bumpy n×n quad grid closed into a box-like shell is overkill: an open grid of quads with
-    one vertex group covering one edge row (for bind) and a few custom properties."""
+    """A bumpy open n×n quad grid (``_decorate`` adds a vertex group, custom properties and an
+    attribute)."""
     verts = [(i / n, j / n, 0.05 * math.sin(3 * i + 2 * j)) for j in range(n + 1) for i in range(n + 1)]
     faces = [(j * (n + 1) + i, j * (n + 1) + i + 1, (j + 1) * (n + 1) + i + 1, (j + 1) * (n + 1) + i)
              for j in range(n) for i in range(n)]
@@ -114,63 +119,131 @@ def _decorate(obj):
     return obj
 
 
-def bad_nan():
-    obj = _decorate(_grid())
+# --- bad meshes: each a change of a good, decorated grid -----------------------------------------
+#
+# Every case starts from the same decorated grid; the operator's own preparation (a stack entry,
+# a binding) runs on it while it is good, then the case makes it bad (so operators that act on
+# earlier state meet the bad mesh too), and only then is the snapshot taken.
+
+
+def _set_coordinate(obj, v, k, value):
+    """Coordinate ``k`` of vertex ``v`` := ``value``, in the mesh and in its base shape key."""
+    me = obj.data
+    if me.shape_keys is not None:
+        kb = me.shape_keys.reference_key
+        co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32).copy()
+        co[3 * v + k] = value
+        kb.data.foreach_set("co", co)
     p = _positions(obj).copy()
-    p[3, 1] = np.nan
+    p[v, k] = value
     _set_positions(obj, p)
-    return obj
 
 
-def bad_inf():
-    obj = _decorate(_grid())
-    p = _positions(obj).copy()
-    p[3, 2] = np.inf
+def _set_all(obj, p):
+    """Every position := ``p``, in the mesh and its base shape key."""
+    me = obj.data
+    if me.shape_keys is not None:
+        me.shape_keys.reference_key.data.foreach_set("co", np.ascontiguousarray(p, dtype=np.float32).ravel())
     _set_positions(obj, p)
-    return obj
 
 
-def bad_huge_scale():
+def _rebuild(obj, edit):
+    """Applies ``edit(bm)`` to the mesh through bmesh (shape keys and attributes carried along)."""
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(obj.data)
+    edit(bm)
+    bm.to_mesh(obj.data)
+    bm.free()
+    obj.data.update()
+
+
+def _nan(obj):
+    _set_coordinate(obj, 2, 1, np.nan)  # vertex 2: an anchor of the deform rows
+
+
+def _inf(obj):
+    _set_coordinate(obj, 2, 2, np.inf)
+
+
+def _huge(obj):
     # ×1e80 does not fit Blender's float32 coordinates: it arrives as inf.
-    obj = _decorate(_grid())
     with np.errstate(over="ignore"):
-        _set_positions(obj, (_positions(obj).astype(np.float64) * 1e80).astype(np.float32))
-    return obj
+        _set_all(obj, (_positions(obj).astype(np.float64) * 1e80).astype(np.float32))
 
 
-def bad_empty():
-    return _decorate(new_mesh_object("bad"))
+def _empty(obj):
+    import bmesh
+
+    _rebuild(obj, lambda bm: bmesh.ops.delete(bm, geom=list(bm.verts), context='VERTS'))
 
 
-def bad_loose():
-    return _decorate(new_mesh_object("bad", [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 1)]))
+def _loose_edges(obj):
+    import bmesh
+
+    _rebuild(obj, lambda bm: bmesh.ops.delete(bm, geom=list(bm.faces), context='FACES_ONLY'))
 
 
-def bad_ngon():
+def _zero_area(obj):
+    # Every face collinear (all vertices on the x axis): accepted, nothing can move.
+    p = _positions(obj).copy()
+    p[:, 1:] = 0.0
+    _set_all(obj, p)
+
+
+def _duplicates(obj):
+    # The second row of vertices onto the first: coincident vertices, zero-length edges.
+    p = _positions(obj).copy()
+    p[N + 1:2 * (N + 1)] = p[:N + 1]
+    _set_all(obj, p)
+
+
+def _non_manifold(obj):
+    # A fin: one more face on an inner edge (three faces share it).
+    def fin(bm):
+        bm.verts.ensure_lookup_table()
+        a, b = bm.verts[N + 2], bm.verts[N + 3]
+        c = bm.verts.new((0.5, 0.5, 1.0))
+        bm.faces.new((a, b, c))
+
+    _rebuild(obj, fin)
+
+
+def _ngon(obj):
     n = 3000  # above tqlbo's 2048 corners per face
-    verts = [(math.cos(2 * math.pi * k / n), math.sin(2 * math.pi * k / n), 0.0) for k in range(n)]
-    return _decorate(new_mesh_object("bad", verts, (), [tuple(range(n))]))
+
+    def big(bm):
+        import bmesh
+
+        bmesh.ops.delete(bm, geom=list(bm.verts), context='VERTS')
+        vs = [bm.verts.new((math.cos(2 * math.pi * k / n), math.sin(2 * math.pi * k / n), 0.0)) for k in range(n)]
+        bm.faces.new(vs)
+
+    _rebuild(obj, big)
+    obj.vertex_groups["anchors"].add([0, 1, 2], 1.0, 'REPLACE')  # the group's members went with the old vertices
 
 
-def zero_area():
-    # Every face degenerate (collinear corners): accepted, nothing can move.
-    verts = [(float(i), 0.0, 0.0) for i in range(6)]
-    return _decorate(new_mesh_object("bad", verts, (), [(0, 1, 2), (2, 3, 4), (1, 2, 3, 4), (3, 4, 5)]))
+N = 6  # the grid's side, in faces
 
-
-# name -> (maker, regex the error must match, or None when the input is legitimately accepted)
+# name -> (change, regex every refusal must match, or None when the input is legitimately accepted:
+# then the operator may finish, and must write nothing non-finite). A refusal of a stateful
+# operator (a binding, a stack) may instead name the topology change that the case made.
+_TOPO = r"|topology|changed|bind again"
 MESHES = {
-    "nan": (bad_nan, r"vertex 3.*non-finite|non-finite.*vertex 3"),
-    "inf": (bad_inf, r"vertex 3.*non-finite|non-finite.*vertex 3"),
-    "x1e80": (bad_huge_scale, r"non-finite|range"),
-    "empty": (bad_empty, r"empty|no (vertices|faces)"),
-    "loose": (bad_loose, r"no faces|loose"),
-    "ngon": (bad_ngon, r"face 0 has 3000 corners"),
-    "zero_area": (zero_area, None),
+    "nan": (_nan, r"vertex 2.*non-finite|non-finite.*vertex 2"),
+    "inf": (_inf, r"vertex 2.*non-finite|non-finite.*vertex 2"),
+    "x1e80": (_huge, r"non-finite|range"),
+    "empty": (_empty, r"empty|no (vertices|faces)|nothing" + _TOPO),
+    "loose_edges": (_loose_edges, r"no faces|loose|nothing" + _TOPO),
+    "ngon": (_ngon, r"face 0 has 3000 corners" + _TOPO),
+    "zero_area": (_zero_area, None),
+    "duplicates": (_duplicates, None),
+    "non_manifold": (_non_manifold, None),
 }
 
 
-# --- the operators -----------------------------------------------------------------------------
+# --- the operators: every one of the add-on (rna_snapshot.json) -----------------------------------
 
 
 def _op(bpy, path):
@@ -178,28 +251,74 @@ def _op(bpy, path):
     return getattr(getattr(bpy.ops, mod), name)
 
 
-# name -> (operator, properties, mode, extra allowed outcome). Properties go past their soft
-# limits where the property allows ("wild" cases are separate rows).
+def _stacked(bpy, obj):
+    assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
+
+
+def _stacked_twice(bpy, obj):
+    _stacked(bpy, obj)
+    assert bpy.ops.object.tq_stack_add(kind='ENHANCE') == {'FINISHED'}
+
+
+def _bound(bpy, obj):
+    assert bpy.ops.object.tq_deform_bind(vertex_group="anchors", handles=False) == {'FINISHED'}
+
+
+# case -> (operator, properties, mode, preparation on the good mesh or None)
 OPERATORS = {
-    "smooth": ("object.tq_smooth", {}, 'OBJECT'),
-    "smooth_edit": ("object.tq_smooth", {}, 'EDIT'),
-    "enhance": ("object.tq_enhance", {}, 'OBJECT'),
-    "shape_family": ("object.tq_shape_family", {}, 'OBJECT'),
-    "stack_add": ("object.tq_stack_add", {}, 'OBJECT'),
-    "check_mesh": ("object.tq_check_mesh", {}, 'OBJECT'),
-    "deform_bind": ("object.tq_deform_bind", {"vertex_group": "anchors"}, 'OBJECT'),
-    "skeleton": ("object.tq_skeleton", {}, 'OBJECT'),
-    "skeleton_preview": ("object.tq_skeleton_preview", {}, 'OBJECT'),
-    "enhance_dab": ("sculpt.tq_enhance_dab", {"location": (0.5, 0.5, 0.0), "radius": 0.4, "strength": -5.0}, 'SCULPT'),
+    "smooth": ("object.tq_smooth", {}, 'OBJECT', None),
+    "smooth_edit": ("object.tq_smooth", {}, 'EDIT', None),
+    "enhance": ("object.tq_enhance", {}, 'OBJECT', None),
+    "shape_family": ("object.tq_shape_family", {}, 'OBJECT', None),
+    "check_mesh": ("object.tq_check_mesh", {}, 'OBJECT', None),
+    "skeleton": ("object.tq_skeleton", {}, 'OBJECT', None),
+    "skeleton_preview": ("object.tq_skeleton_preview", {}, 'OBJECT', None),
+    "enhance_dab": ("sculpt.tq_enhance_dab", {"location": (0.5, 0.5, 0.0), "radius": 0.4, "strength": -5.0}, 'SCULPT', None),
+    "stack_add": ("object.tq_stack_add", {}, 'OBJECT', None),
+    "stack_update": ("object.tq_stack_update", {}, 'OBJECT', _stacked),
+    "stack_apply": ("object.tq_stack_apply", {}, 'OBJECT', _stacked),
+    "stack_apply_all": ("object.tq_stack_apply_all", {}, 'OBJECT', _stacked),
+    "stack_move": ("object.tq_stack_move", {"direction": 'UP'}, 'OBJECT', _stacked_twice),
+    "stack_remove": ("object.tq_stack_remove", {}, 'OBJECT', _stacked),
+    "deform_bind": ("object.tq_deform_bind", {"vertex_group": "anchors", "handles": False}, 'OBJECT', None),
+    "deform_update": ("object.tq_deform_update", {}, 'OBJECT', _bound),
+    "deform_bake": ("object.tq_deform_bake", {}, 'OBJECT', _bound),
+    "deform_bake_range": ("object.tq_deform_bake_range", {"frame_start": 1, "frame_end": 2}, 'OBJECT', _bound),
+    "deform_unbind": ("object.tq_deform_unbind", {}, 'OBJECT', _bound),
+}
+# Not in the matrix, with the reason (test_every_operator_has_a_row checks the two lists cover all):
+NOT_IN_MATRIX = {
+    # Modal, needs a 3D Viewport and mouse events (poll is False headless); its commit is
+    # sculpt.tq_enhance_dab, which is in the matrix. Its refusals: test_brush_refusals.py.
+    "sculpt.tq_enhance_stroke": "modal: commits through sculpt.tq_enhance_dab",
+    "sculpt.tq_enhance_hover": "modal: draws the brush circle, changes no data",
 }
 
 # Operators that only inspect: they may finish on bad input (reporting it) but must not change it.
 INSPECTORS = {"check_mesh"}
+# Housekeeping that must work whatever the mesh holds (removing or reordering a stack entry,
+# unbinding): they finish, and whatever they write back (the base shape, the rest shape) adds no
+# non-finite coordinate the mesh did not have — or, when finishing would write a non-finite base
+# back (removing the last stack entry restores the base shape), refuse by name like any other.
+HOUSEKEEPING = {"stack_move", "stack_remove", "deform_unbind"}
 # The TQ stack is a live modifier: like Blender's own, it may be added to a mesh it cannot process
 # yet (the entry passes the shape through and shows the problem as a WARNING in its status), as long
 # as the report names the culprit and nothing non-finite is written. NaN / inf bases are refused
 # outright (issue 15 item 7): a shape key cannot hold them.
-LIVE = {"stack_add"}
+LIVE = {"stack_add", "stack_update"}
+
+
+def test_every_operator_has_a_row(bpy):
+    import json
+    import os
+
+    with open(os.path.join(os.path.dirname(__file__), "rna_snapshot.json"), encoding="utf-8") as fh:
+        snapshot_ops = {k for k in json.load(fh) if "." in k}
+    registered = {f"{mod}.{name}" for mod in ("object", "sculpt", "mesh", "wm", "view3d")
+                  for name in dir(getattr(bpy.ops, mod)) if name.startswith("tq_")}
+    rows = {path for path, *_ in OPERATORS.values()}
+    missing = (snapshot_ops | registered) - rows - set(NOT_IN_MATRIX)
+    assert not missing, f"operators without a row in the bad-input matrix: {sorted(missing)}"
 
 
 def _enter(bpy, obj, mode):
@@ -217,33 +336,49 @@ def _leave(bpy, obj):
         bpy.ops.object.mode_set(mode='OBJECT')
 
 
-def _finite_everywhere(obj):
-    assert np.isfinite(_positions(obj)).all(), "non-finite positions written"
+def _non_finite(obj):
+    """How many non-finite coordinates the mesh and its shape keys hold."""
+    count = int((~np.isfinite(_positions(obj))).sum())
     if obj.data.shape_keys is not None:
         for kb in obj.data.shape_keys.key_blocks:
             co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32)
-            assert np.isfinite(co).all(), f"non-finite coordinates in shape key '{kb.name}'"
+            count += int((~np.isfinite(co)).sum())
+    return count
+
+
+def _finite_everywhere(obj):
+    assert _non_finite(obj) == 0, "non-finite coordinates written"
 
 
 @pytest.mark.parametrize("mesh_case", list(MESHES))
 @pytest.mark.parametrize("op_case", list(OPERATORS))
-def test_bad_mesh_is_refused_by_name_and_left_bit_identical(bpy, capfd, mesh_case, op_case):
-    maker, culprit = MESHES[mesh_case]
-    path, props, mode = OPERATORS[op_case]
-    obj = maker()
-    if mode == 'EDIT' and mesh_case == "empty":
+def test_bad_mesh_is_refused_by_name_and_left_bit_identical(bpy, capfd, tmp_path, mesh_case, op_case):
+    import re
+
+    change, culprit = MESHES[mesh_case]
+    path, props, mode, prepare = OPERATORS[op_case]
+    if path == "object.tq_deform_bake_range":
+        props = dict(props, filepath=str(tmp_path / "cache.pc2"))
+    obj = _decorate(_grid())
+    if prepare is not None:
+        prepare(bpy, obj)
+    change(obj)
+    bpy.context.view_layer.update()
+    if mode == 'EDIT' and not len(obj.data.vertices):
         pytest.skip("nothing to select in an empty mesh")
+    non_finite_before = _non_finite(obj)
     _enter(bpy, obj, mode)
-    op = _op(bpy, path)
-    if not op.poll():
-        _leave(bpy, obj)
-        pytest.skip(f"{path} is not offered for this input (poll is False): nothing can change")
-    if mode == 'EDIT':
-        bpy.ops.object.mode_set(mode='OBJECT')  # snapshot the synced mesh
+    if mode == 'EDIT':  # entering Edit Mode adds the selection attributes: snapshot the synced mesh
+        bpy.ops.object.mode_set(mode='OBJECT')
         before = snapshot(obj)
         bpy.ops.object.mode_set(mode='EDIT')
     else:
         before = snapshot(obj)
+    op = _op(bpy, path)
+    if not op.poll():
+        _leave(bpy, obj)
+        assert_same(before, obj)
+        pytest.skip(f"{path} is not offered for this input (poll is False): nothing can change")
     error = None
     capfd.readouterr()
     try:
@@ -254,20 +389,23 @@ def test_bad_mesh_is_refused_by_name_and_left_bit_identical(bpy, capfd, mesh_cas
     reports = capfd.readouterr().out
     _leave(bpy, obj)
     obj = bpy.data.objects["bad"]
+    if op_case in HOUSEKEEPING and error is None:
+        assert result == {'FINISHED'}, f"{path} on {mesh_case}: {result}"
+        assert _non_finite(obj) <= non_finite_before, f"{path} on {mesh_case} wrote non-finite coordinates"
+        return
     if culprit is None:
         # Legitimately accepted input: finishes (or refuses by name) and writes nothing non-finite.
+        assert error is None or error.startswith("Error:"), error
         _finite_everywhere(obj)
         return
-    import re
-
     if error is None and op_case in LIVE and result == {'FINISHED'}:
         assert re.search(culprit, reports, re.IGNORECASE), f"{path} on {mesh_case}: no report names the culprit: {reports!r}"
-        _finite_everywhere(obj)
+        assert _non_finite(obj) <= non_finite_before, f"{path} on {mesh_case} wrote non-finite coordinates"
         return
     if error is None:
-        assert op_case in INSPECTORS or result == {'CANCELLED'}, (
-            f"{path} accepted the {mesh_case} mesh ({result})")
+        assert op_case in INSPECTORS or result == {'CANCELLED'}, f"{path} accepted the {mesh_case} mesh ({result})"
     else:
+        assert error.startswith("Error:"), f"{path} on {mesh_case}: not an ERROR report: {error!r}"
         assert re.search(culprit, error, re.IGNORECASE), f"{path} on {mesh_case}: {error!r} does not name the culprit"
     assert_same(before, obj)
 
@@ -300,9 +438,7 @@ def test_wild_parameters_are_clamped_or_refused_and_never_non_finite(bpy, path, 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_stack_add_on_a_non_finite_mesh_changes_nothing_and_reports_once(bpy, capfd, bad):
     obj = _decorate(_grid())
-    p = _positions(obj).copy()
-    p[5, 0] = bad
-    _set_positions(obj, p)
+    _set_coordinate(obj, 5, 0, bad)
     before = snapshot(obj)
     capfd.readouterr()
     with pytest.raises(RuntimeError, match="vertex 5 has a non-finite coordinate"):
@@ -379,66 +515,3 @@ def test_edit_mode_with_every_selected_vertex_hidden_is_refused(bpy):
         bpy.ops.object.tq_smooth()
     bpy.ops.object.mode_set(mode='OBJECT')
     assert _positions(obj).tobytes() == before
-
-
-# --- operators that act on earlier state: the input turns bad after a good start ---------------
-
-
-def _poison(obj, v=4):
-    """NaN into vertex ``v`` of the base shape (the reference key if any, else the mesh)."""
-    me = obj.data
-    if me.shape_keys is not None:
-        kb = me.shape_keys.reference_key
-        co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32).copy()
-        co[3 * v + 1] = np.nan
-        kb.data.foreach_set("co", co)
-    p = _positions(obj).copy()
-    p[v, 1] = np.nan
-    _set_positions(obj, p)
-
-
-@pytest.mark.parametrize("path", ["object.tq_stack_apply", "object.tq_stack_apply_all", "object.tq_stack_update"])
-def test_stack_operators_on_a_base_that_turned_non_finite(bpy, path):
-    obj = _decorate(_grid())
-    assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
-    _poison(obj)
-    bpy.context.view_layer.update()
-    before = snapshot(obj)
-    op = _op(bpy, path)
-    if not op.poll():
-        return
-    try:
-        op('EXEC_DEFAULT')
-    except RuntimeError as ex:
-        assert "vertex 4" in str(ex) and "non-finite" in str(ex), str(ex)
-        assert_same(before, obj)
-        return
-    # Accepted (e.g. apply of a stack whose result was kept): nothing non-finite beyond the base's own NaN.
-    if obj.data.shape_keys is not None:
-        for kb in obj.data.shape_keys.key_blocks:
-            if kb.name == "TQ Result":
-                co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32)
-                assert np.isfinite(co).all(), "non-finite result key"
-
-
-@pytest.mark.parametrize("path", ["object.tq_deform_update", "object.tq_deform_bake"])
-def test_deform_operators_on_a_mesh_that_turned_non_finite(bpy, path):
-    obj = _decorate(_grid())
-    assert bpy.ops.object.tq_deform_bind(vertex_group="anchors", handles=False) == {'FINISHED'}
-    _poison(obj, 20)
-    before = snapshot(obj)
-    op = _op(bpy, path)
-    if not op.poll():
-        return
-    try:
-        result = op('EXEC_DEFAULT')
-    except RuntimeError as ex:
-        assert "vertex 20" in str(ex) or "non-finite" in str(ex), str(ex)
-        assert_same(before, obj)
-        return
-    assert result == {'CANCELLED'} or np.isfinite(_positions(obj)[np.arange(len(obj.data.vertices)) != 20]).all()
-    if obj.data.shape_keys is not None:
-        for kb in obj.data.shape_keys.key_blocks:
-            if kb.name == "Pose":
-                co = np.frombuffer(_raw(kb.data, "co", np.float32, 3), dtype=np.float32)
-                assert np.isfinite(co).all(), "non-finite Pose key baked"

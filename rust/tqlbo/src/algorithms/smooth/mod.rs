@@ -341,7 +341,7 @@ impl Smoother {
 
             // Stage 1: the boundary curve.
             let mut b_free = boundary_free.clone();
-            let bsys = self.boundary_system(&b, &w, lam_b, &mut b_free);
+            let bsys = self.boundary_system(&b, &w, lam_b, &mut b_free)?;
             if let Some((bblock, a, rhs)) = bsys {
                 report.boundary_vertices = bblock.vertices.len();
                 let mut y = rhs.clone();
@@ -355,14 +355,14 @@ impl Smoother {
             }
 
             // Stage 2: the interior, with the solved boundary as data.
-            let (d, usable) = row_scale(l, params.use_normalized);
+            let (d, usable) = row_scale(l, params.use_normalized)?;
             let mut i_free = interior_free.clone();
             for i in 0..n {
                 if i_free[i] && !usable[i] {
                     i_free[i] = false;
                 }
             }
-            let block = self.interior_block(l, &i_free);
+            let block = self.interior_block(l, &i_free)?;
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
                 // CG's iteration estimate, computed only if it is needed (at most once).
@@ -437,7 +437,7 @@ impl Smoother {
             scratch::keep_vec3(b);
             scratch::keep_vec3(sol);
             if params.use_volume_preserve {
-                preserve_volume(&self.mesh, &mut x, &moved, &self.has_face, params.axes, centroid, v0);
+                preserve_volume(&self.mesh, &mut x, &moved, &self.has_face, params.axes, centroid, v0)?;
             }
             report.iterations = it + 1;
         }
@@ -447,16 +447,17 @@ impl Smoother {
 
     /// The interior block for a free mask (cached: families of shapes and repeated calls with
     /// the same selection re-use its symbolic factorisation).
-    fn interior_block(&mut self, l: &Laplacian, free: &[bool]) -> Arc<Block> {
-        let key: Vec<u32> = (0..free.len()).filter(|&i| free[i]).map(|i| i as u32).collect();
+    fn interior_block(&mut self, l: &Laplacian, free: &[bool]) -> Result<Arc<Block>> {
+        let mut key: Vec<u32> = crate::util::try_with_capacity(free.iter().filter(|&&f| f).count(), "the free vertices")?;
+        key.extend((0..free.len()).filter(|&i| free[i]).map(|i| i as u32));
         if let Some((k, b)) = &self.interior_cache {
             if *k == key {
-                return b.clone();
+                return Ok(b.clone());
             }
         }
-        let block = Arc::new(build_interior_block(l, &key));
+        let block = Arc::new(build_interior_block(l, &key)?);
         self.interior_cache = Some((key, block.clone()));
-        block
+        Ok(block)
     }
 }
 

@@ -9,10 +9,12 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use super::Smoother;
+use crate::error::Result;
 use crate::geometry::{norm, sub, Vec3};
 use crate::operators::Laplacian;
 use crate::scratch;
 use crate::solve::{Restriction, SymMatrix, SymPattern, Symbolic};
+use crate::util::{try_collect, try_to_vec, try_vec};
 
 /// The free-vertex block of a symmetric system restricted from a larger pattern.
 pub(super) struct Block {
@@ -31,9 +33,15 @@ pub(super) struct Block {
 impl Smoother {
     /// Symmetric form of the boundary-curve system, or `None` when nothing is free.
     /// Clears `free` for boundary vertices left without usable edges.
-    pub(super) fn boundary_system(&self, b: &[Vec3], w: &[f64], lam_b: f64, free: &mut [bool]) -> Option<(Block, SymMatrix, Vec<Vec3>)> {
+    pub(super) fn boundary_system(
+        &self,
+        b: &[Vec3],
+        w: &[f64],
+        lam_b: f64,
+        free: &mut [bool],
+    ) -> Result<Option<(Block, SymMatrix, Vec<Vec3>)>> {
         if lam_b == 0.0 {
-            return None;
+            return Ok(None);
         }
         let n = b.len();
         // Inverse edge lengths; zero-length edges carry no weight.
@@ -49,7 +57,7 @@ impl Smoother {
                 }
             })
             .collect();
-        let mut e_sum = vec![0.0; n];
+        let mut e_sum = try_vec(n, 0.0, "the boundary system")?;
         for (e, &c) in self.boundary_edges.iter().zip(&inv) {
             e_sum[e[0] as usize] += c;
             e_sum[e[1] as usize] += c;
@@ -61,9 +69,9 @@ impl Smoother {
         }
         let vertices: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
         if vertices.is_empty() {
-            return None;
+            return Ok(None);
         }
-        let mut local = vec![u32::MAX; n];
+        let mut local = try_vec(n, u32::MAX, "the boundary system")?;
         for (k, &v) in vertices.iter().enumerate() {
             local[v as usize] = k as u32;
         }
@@ -102,32 +110,34 @@ impl Smoother {
             }
         }
         let block = Block { vertices, pattern, src: Vec::new(), coupling: Vec::new(), symbolic: std::sync::OnceLock::new() };
-        Some((block, a, rhs))
+        Ok(Some((block, a, rhs)))
     }
 }
 
 /// Row scale of the operator (`D` for normalized, `M` for area-weighted) and whether each row
 /// can move (positive, finite scale).
-pub(super) fn row_scale(l: &Laplacian, normalized: bool) -> (Vec<f64>, Vec<bool>) {
-    let d = if normalized { l.weight_sums() } else { l.mass().to_vec() };
-    let usable = d.iter().zip(l.weight_sums()).map(|(&s, ws)| s > 0.0 && s.is_finite() && ws > 0.0).collect();
-    (d, usable)
+pub(super) fn row_scale(l: &Laplacian, normalized: bool) -> Result<(Vec<f64>, Vec<bool>)> {
+    let sums = try_collect(l.pattern().diag().iter().map(|&d| -l.values()[d as usize]), "the row scales")?;
+    let d = if normalized { try_to_vec(&sums, "the row scales")? } else { try_to_vec(l.mass(), "the row scales")? };
+    let usable = try_collect(d.iter().zip(&sums).map(|(&s, &ws)| s > 0.0 && s.is_finite() && ws > 0.0), "the row scales")?;
+    Ok((d, usable))
 }
 
-pub(super) fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Block {
+pub(super) fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Result<Block> {
     let p = l.pattern();
     if vertices.len() == p.n() {
         // Every vertex is free (the common whole-mesh case): the block is the Laplacian itself.
-        return Block {
-            vertices: vertices.to_vec(),
+        return Ok(Block {
+            vertices: try_to_vec(vertices, "the free vertices")?,
             pattern: p.sym_pattern(),
             src: Vec::new(),
             coupling: Vec::new(),
             symbolic: std::sync::OnceLock::new(),
-        };
+        });
     }
     let r = Restriction::new(p.row_ptr(), p.col_idx(), vertices);
-    Block { vertices: vertices.to_vec(), pattern: r.pattern, src: r.src, coupling: r.coupling, symbolic: std::sync::OnceLock::new() }
+    let vertices = try_to_vec(vertices, "the free vertices")?;
+    Ok(Block { vertices, pattern: r.pattern, src: r.src, coupling: r.coupling, symbolic: std::sync::OnceLock::new() })
 }
 
 /// `(S − C_ff) y = S b_f + C_fp x_p` with `S = D / (|λ| w)`.

@@ -49,27 +49,33 @@ pub fn signed_volume(mesh: &Mesh, x: &[Vec3], c: Vec3) -> f64 {
 /// Scales the `moved` vertices about `c` on the enabled axes so the signed volume returns to
 /// `v0`. The volume as a function of the scale factor β is a cubic; it is sampled at four
 /// points and solved by safeguarded Newton from the uniform-scale guess `(v0/v1)^⅓`.
-pub(super) fn preserve_volume(mesh: &Mesh, x: &mut [Vec3], moved: &[bool], has_face: &[bool], axes: [bool; 3], c: Vec3, v0: f64) {
-    let scaled = |beta: f64, x: &[Vec3]| -> Vec<Vec3> {
-        x.iter()
-            .zip(moved)
-            .map(|(p, &m)| {
-                if !m {
-                    return *p;
+pub(super) fn preserve_volume(
+    mesh: &Mesh,
+    x: &mut [Vec3],
+    moved: &[bool],
+    has_face: &[bool],
+    axes: [bool; 3],
+    c: Vec3,
+    v0: f64,
+) -> crate::error::Result<()> {
+    let scaled = |beta: f64, x: &[Vec3]| -> crate::error::Result<Vec<Vec3>> {
+        let it = x.iter().zip(moved).map(|(p, &m)| {
+            if !m {
+                return *p;
+            }
+            let mut q = *p;
+            for k in 0..3 {
+                if axes[k] {
+                    q[k] = c[k] + beta * (p[k] - c[k]);
                 }
-                let mut q = *p;
-                for k in 0..3 {
-                    if axes[k] {
-                        q[k] = c[k] + beta * (p[k] - c[k]);
-                    }
-                }
-                q
-            })
-            .collect()
+            }
+            q
+        });
+        crate::util::try_collect(it, "the volume-preserving scale")
     };
     let v1 = signed_volume(mesh, x, c);
     if !(v0.abs() > 0.0) || !(v1.abs() > 0.0) || v0.signum() != v1.signum() {
-        return;
+        return Ok(());
     }
     let all_free = moved.iter().zip(has_face).all(|(&m, &h)| m || !h) && axes == [true; 3];
     let guess = (v0 / v1).cbrt();
@@ -78,7 +84,10 @@ pub(super) fn preserve_volume(mesh: &Mesh, x: &mut [Vec3], moved: &[bool], has_f
     } else {
         // Cubic through four samples (Lagrange), then Newton.
         let nodes = [0.0, 1.0, 2.0, -1.0];
-        let vals: Vec<f64> = nodes.iter().map(|&t| signed_volume(mesh, &scaled(t, x), c)).collect();
+        let mut vals = [0.0; 4];
+        for (v, &t) in vals.iter_mut().zip(&nodes) {
+            *v = signed_volume(mesh, &scaled(t, x)?, c);
+        }
         let poly = |t: f64| -> (f64, f64) {
             let mut f = 0.0;
             let mut df = 0.0;
@@ -117,7 +126,8 @@ pub(super) fn preserve_volume(mesh: &Mesh, x: &mut [Vec3], moved: &[bool], has_f
         t
     };
     if beta.is_finite() && beta > 0.0 {
-        let y = scaled(beta, x);
+        let y = scaled(beta, x)?;
         x.copy_from_slice(&y);
     }
+    Ok(())
 }

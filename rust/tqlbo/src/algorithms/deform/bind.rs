@@ -208,7 +208,7 @@ impl Binding {
         }
         if (b.opts.rotation != Rotation::None || b.opts.energy == Energy::Arap) && b.opts.guidance {
             let clock = std::time::Instant::now();
-            b.build_guidance();
+            b.build_guidance()?;
             b.info.seconds[3] += clock.elapsed().as_secs_f64();
         }
         b.info.anchor_groups = b.guidance.as_ref().map_or(0, |g| g.n_groups);

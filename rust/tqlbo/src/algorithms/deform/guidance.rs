@@ -94,9 +94,10 @@ impl Binding {
     /// Anchor groups (connected sets of anchors) and their biharmonic weights: for each group
     /// the solution of the system with that group's anchors displaced by 1 and the others by 0
     /// (three groups per solve). The weights sum to 1 at every vertex.
-    pub(super) fn build_guidance(&mut self) {
+    pub(super) fn build_guidance(&mut self) -> crate::error::Result<()> {
+        use crate::util::try_vec;
         let na = self.anchors.len();
-        let mut anchor_index = vec![NONE; self.n];
+        let mut anchor_index = try_vec(self.n, NONE, "the anchor groups")?;
         for (a, &v) in self.anchors.iter().enumerate() {
             anchor_index[v as usize] = a as u32;
         }
@@ -121,7 +122,7 @@ impl Binding {
             }
             ng += 1;
             if ng > MAX_GUIDANCE_GROUPS {
-                return;
+                return Ok(());
             }
         }
         let mut member_ptr = vec![0u32; ng + 1];
@@ -137,11 +138,11 @@ impl Binding {
             members[fill[g as usize] as usize] = a as u32;
             fill[g as usize] += 1;
         }
-        let mut weights = vec![0.0; self.n * ng];
+        let mut weights = try_vec(self.n * ng, 0.0, "the guidance weights")?;
         for (a, &g) in group.iter().enumerate() {
             weights[self.anchors[a] as usize * ng + g as usize] = 1.0;
         }
-        let zero = vec![[0.0; 3]; self.n];
+        let zero = try_vec(self.n, [0.0; 3], "the guidance solve")?;
         for g0 in (0..ng).step_by(3) {
             let rel: Vec<Vec3> = group.iter().map(|&g| std::array::from_fn(|k| if g as usize == g0 + k { 1.0 } else { 0.0 })).collect();
             let rows = self.anchor_rows(&rel);
@@ -155,5 +156,6 @@ impl Binding {
             }
         }
         self.guidance = Some(Guidance { n_groups: ng, member_ptr, members, weights });
+        Ok(())
     }
 }

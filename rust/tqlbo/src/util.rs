@@ -12,11 +12,22 @@
 //! `try_reserve_exact` into an [`Error::InvalidMesh`] naming the buffer and its size ("not
 //! enough memory for the vertex → corner map (240.0 MB): the mesh is too large for this
 //! machine"). Buffers of a fixed or tiny size (a face's corners, per-thread scratch of bounded
-//! size, error messages) keep plain `Vec`s. What stays infallible, because it is not ours to
-//! change: faer's own workspaces and symbolic structures (its `try_*` constructors are used
-//! where it has them; the numeric factor's values are reserved here, see
-//! `solve/cholesky.rs`), rayon's internal buffers in `collect`/`par_sort`, and numpy's arrays
-//! (allocated by numpy, which raises `MemoryError` itself).
+//! size, error messages) keep plain `Vec`s.
+//!
+//! What is not made fallible here, and why:
+//! * faer's internals. `solve/cholesky.rs` reserves the numeric factor's values with
+//!   `try_reserve_exact` and its workspace with `MemBuffer::try_new`, and faer's symbolic
+//!   analysis returns its own out-of-memory error (mapped to `Error::Solver`); what faer
+//!   allocates inside those calls (elimination trees, supernode structure, its sort buffers)
+//!   goes through faer's own allocation, which we cannot change from outside;
+//! * rayon's temporary buffers (`par_sort`, unindexed `collect`), and numpy's output arrays
+//!   (numpy raises `MemoryError` itself);
+//! * not converted yet (issue 15, item 1; each as large as a buffer converted before it, so a
+//!   mesh that does not fit fails earlier, fallibly, in practice): the `solve/` layer's own
+//!   matrices and restrictions, `scratch::take_*` (the kept work buffers), the brush's dab system
+//!   and stroke grid (`brush/system.rs`, `brush/grid.rs`), the deform system's per-solve vectors
+//!   (`deform/system.rs`, `components.rs`), and the skeleton's contraction, surgery and
+//!   refinement buffers.
 //!
 //! # SIMD dispatch
 //!

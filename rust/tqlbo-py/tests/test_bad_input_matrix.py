@@ -145,8 +145,11 @@ def check(entry, arrays, keywords, exc, match):
 
 
 def test_every_entry_point_is_in_the_matrix():
-    public = {n for n in tqlbo.__all__ if callable(getattr(tqlbo, n)) and not isinstance(getattr(tqlbo, n), type(Exception))}
-    public -= {"Cancelled", "Error", "InternalError", "MeshError", "ParameterError", "SolverError"}
+    def is_exception(x):
+        return isinstance(x, type) and issubclass(x, BaseException)
+
+    public = {n for n in tqlbo.__all__ if callable(getattr(tqlbo, n)) and not is_exception(getattr(tqlbo, n))}
+    assert {"smooth", "Smoother", "DeformBinding"} <= public
     covered = {e.split(".")[0] for e in ENTRY} | {"Skeleton"}  # Skeleton: a result, made by skeleton()/finish()
     assert public <= covered, f"public callables without a row in the matrix: {sorted(public - covered)}"
     methods = {

@@ -12,7 +12,11 @@
 //! `try_reserve_exact` into an [`Error::InvalidMesh`] naming the buffer and its size ("not
 //! enough memory for the vertex → corner map (240.0 MB): the mesh is too large for this
 //! machine"). Buffers of a fixed or tiny size (a face's corners, per-thread scratch of bounded
-//! size, error messages) keep plain `Vec`s.
+//! size, error messages) keep plain `Vec`s. The cost is nil: `try_vec` writes its fill value
+//! where `vec![0; n]` could hand out zeroed pages, but those pages are written by the algorithm
+//! anyway — smoothing 3 iterations, a deform bind + solve and a Laplacian on a 9.6k-vertex mixed
+//! sphere, single-threaded under callgrind: 1 891 222 216 instructions before, 1 888 895 695
+//! after (2026-12-18), same results bit for bit.
 //!
 //! What is not made fallible here, and why:
 //! * faer's internals. `solve/cholesky.rs` reserves the numeric factor's values with

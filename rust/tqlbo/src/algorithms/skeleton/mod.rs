@@ -364,7 +364,7 @@ impl Contraction {
         let mut sk = Skeleton {
             nodes: Vec::new(),
             edges: Vec::new(),
-            vertex_node: vec![-1; self.n_vertices],
+            vertex_node: crate::util::try_vec(self.n_vertices, -1, "the vertex → node map")?,
             node_component: Vec::new(),
             contracted,
             components: Vec::new(),
@@ -413,12 +413,12 @@ impl Contraction {
 
 impl Component {
     fn new(mesh: &Mesh, positions: &[Vec3], verts: Vec<u32>, faces: Vec<u32>, options: &Options) -> Result<Component> {
-        let mut local = vec![u32::MAX; mesh.n_vertices()];
+        let mut local = crate::util::try_vec(mesh.n_vertices(), u32::MAX, "a component's vertex map")?;
         for (k, &g) in verts.iter().enumerate() {
             local[g as usize] = k as u32;
         }
         let mut polys: Vec<Vec<u32>> = faces.iter().map(|&f| mesh.face(f as usize).iter().map(|&v| local[v as usize]).collect()).collect();
-        let mut pos: Vec<Vec3> = verts.iter().map(|&g| positions[g as usize]).collect();
+        let mut pos: Vec<Vec3> = crate::util::try_collect(verts.iter().map(|&g| positions[g as usize]), "a component's positions")?;
         let n_faces = polys.len();
         // Close boundary loops with a fan around a virtual centroid vertex.
         let loops = boundary_loops(&polys);

@@ -190,7 +190,8 @@ class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
         stack.repair(obj)
         stack.evaluate_now(obj)
         st = obj.tq_smooth_stack
-        self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}")
+        failed = "".join(f"; '{m.name}': {m.error}" for m in st.modifiers if m.error)  # each names its culprit
+        self.report({'WARNING'} if st.status_level != 'INFO' else {'INFO'}, f"TQ stack of '{obj.name}': {st.status}{failed}")
         return {'FINISHED'}
 
 

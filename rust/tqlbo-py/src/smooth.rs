@@ -88,9 +88,12 @@ impl<'py> Weights<'py> {
         let w = weights.filter(|w| !w.is_none()).map(|w| scalars(w, "weights", n)).transpose()?;
         Ok(match (w, invert) {
             (None, false) => Weights::None,
-            (None, true) => Weights::Owned(vec![0.0; n]),
+            (None, true) => Weights::Owned(tqlbo::util::try_vec(n, 0.0, "the inverted weights").map_err(to_py)?),
             (Some(w), false) => Weights::Borrowed(w),
-            (Some(w), true) => Weights::Owned(w.as_slice().expect("checked contiguous").iter().map(|x| 1.0 - x).collect()),
+            (Some(w), true) => Weights::Owned(
+                tqlbo::util::try_collect(w.as_slice().expect("checked contiguous").iter().map(|x| 1.0 - x), "the inverted weights")
+                    .map_err(to_py)?,
+            ),
         })
     }
 
@@ -205,7 +208,7 @@ pub fn smooth<'py>(
     let (kind, o): (KindOption, SmoothOptions) = parse("smooth", options)?;
     let kind = kind.kind()?;
     let args = MeshArgs::extract(positions, corner_verts, face_offsets)?;
-    let mut smoother = args.with_mesh(py, false, |mesh, _| CoreSmoother::new(mesh.into_owned(), kind))?;
+    let mut smoother = args.with_mesh(py, false, |mesh, _| CoreSmoother::new(mesh.into_owned()?, kind))?;
     run_smooth(py, &mut smoother, args.positions.as_rows(), weights, &o, progress)
 }
 

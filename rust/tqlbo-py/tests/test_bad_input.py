@@ -117,8 +117,18 @@ OOM_SCRIPT = textwrap.dedent("""
     fo = np.array([0, 3], dtype=np.int32)
     w = np.zeros(n)
     w[0] = 1.0
-    tqlbo.laplacian(V[:3].copy(), cv, fo)  # the thread pool and the imports, before the limit
-    tqlbo.smooth(V[:3].copy(), cv, fo)
+    # The imports and the thread pool before the limit, on a grid big enough that every rayon
+    # worker allocates: a thread's first allocation reserves a glibc arena (64 MB of address
+    # space), which under the limit would fail a tiny allocation outside our control.
+    k = 400
+    gi = np.arange(k * k).reshape(k, k)
+    G = np.stack([*np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), np.zeros((k, k))], -1).reshape(-1, 3) * 1.0
+    gcv = np.stack([gi[:-1, :-1], gi[1:, :-1], gi[1:, 1:], gi[:-1, 1:]], -1).reshape(-1).astype(np.int32)
+    gfo = np.arange(0, gcv.size + 1, 4, dtype=np.int32)
+    for _ in range(3):
+        tqlbo.laplacian(G, gcv, gfo)
+        tqlbo.smooth(G, gcv, gfo, lambda_factor=1.0, iterations=2)
+    del G, gcv, gfo, gi
     # The address space now, plus 40 MB: the inputs fit, the buffers each call sizes by #V do not.
     vm = int(re.search(r"VmSize:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)) * 1024
     resource.setrlimit(resource.RLIMIT_AS, (vm + (40 << 20), resource.RLIM_INFINITY))

@@ -13,7 +13,7 @@ use tqlbo::algorithms::deform::{AnchorMode, Binding, Energy, Options, Rotation, 
 
 use crate::arrays::{indices, points, scalars, MeshArgs, Positions};
 use crate::error::{run, InternalError};
-use crate::params::{count, options, parse};
+use crate::params::{callback, count, options, parse, Reporter};
 
 options! {
     /// Keyword options of `DeformBinding()` (documented on the class).
@@ -68,7 +68,8 @@ options! {
 /// :meth:`solve` re-uses the factor: a pose costs triangular solves, never a factorisation.
 /// Between iterations every ``δᵢ`` is rotated by the rotation of its vertex's one-ring,
 /// estimated from the previous solution, so surface details turn with the surface. The
-/// binding never changes after construction: solves from several threads run concurrently.
+/// binding never changes after construction: solves from several threads run concurrently,
+/// and a cancelled or interrupted solve leaves it as it was.
 ///
 /// Parameters
 /// ----------
@@ -172,16 +173,27 @@ impl DeformBinding {
     ///     costs one more solve); 0 is exact for rigid motions of the anchor groups; 1–3 settle
     ///     bends. ARAP energy: local/global steps in all (libigl's ``max_iter``; 0 counts as 1).
     ///
+    /// progress : callable or None
+    ///     ``progress(info)`` before each linear solve (the contract in :mod:`tqlbo`); the
+    ///     tool-specific keys are ``"solve"`` and ``"solves"`` (= ``"done"`` and ``"total"``: one
+    ///     solve per ARAP iteration, ``1 + iterations`` for the Laplacian energy) and
+    ///     ``"energy"``. Returning ``False`` raises :class:`Cancelled`; an exception raised by
+    ///     the callback propagates. Ctrl-C (``KeyboardInterrupt``) also stops a solve between
+    ///     its solves in the main thread, without a callback. The binding is unchanged either way.
+    ///
     /// Hard anchors are exactly at their targets; loose vertices stay at rest.
-    #[pyo3(signature = (anchor_positions, *, initial=None, guess=None, **options))]
+    #[pyo3(signature = (anchor_positions, *, initial=None, guess=None, progress=None, **options))]
+    #[allow(clippy::too_many_arguments)]
     fn solve<'py>(
         &self,
         py: Python<'py>,
         anchor_positions: &Bound<'py, PyAny>,
         initial: Option<&Bound<'py, PyAny>>,
         guess: Option<&Bound<'py, PyAny>>,
+        progress: Option<&Bound<'py, PyAny>>,
         options: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let progress = callback(progress)?;
         let o: SolveOptions = parse("DeformBinding.solve", options)?;
         let targets = Positions::extract(anchor_positions, "anchor_positions")?;
         let (initial, guess) = (initial.filter(|g| !g.is_none()), guess.filter(|g| !g.is_none()));
@@ -198,7 +210,18 @@ impl DeformBinding {
             (t.len() == n && n != anchors.len()).then(|| anchors.iter().map(|&a| t[a as usize]).collect());
         let t = gathered.as_deref().unwrap_or(t);
         let g = guess.as_ref().map(|g| g.as_rows());
-        let x = run(py, || b.solve_from(t, o.iterations, g))?;
+        let energy = b.options().energy.name();
+        let mut reporter = Reporter::new(py, "deform", progress);
+        let result = run(py, || {
+            b.solve_with(t, o.iterations, g, &mut |p| {
+                reporter.report(p.solve, p.solves, p.solve as f64 / p.solves.max(1) as f64, |d| {
+                    d.set_item("solve", p.solve)?;
+                    d.set_item("solves", p.solves)?;
+                    d.set_item("energy", energy)
+                })
+            })
+        });
+        let x = reporter.finish(result)?;
         points(py, &x)
     }
 

@@ -3,7 +3,7 @@
 one dict argument with the common keys, ``False`` cancels and nothing else does, a raised
 exception propagates unchanged after the core stopped, a non-callable is refused before any
 work (issue 15 item 6) — and Ctrl-C interrupts a long call with or without a callback
-(issue 15 item 9)."""
+(issue 15 item 9); ``DeformBinding.solve`` too (issue 11)."""
 import signal
 import subprocess
 import sys
@@ -42,8 +42,26 @@ def run_skeleton(mesh, **kw):
     return tqlbo.skeleton(*mesh, max_iterations=kw.pop("iterations", 30), **kw)
 
 
+def caps(P):
+    """Deform anchors: both ends of the x axis (weights), and targets that bend the +x end."""
+    w = ((P[:, 0] > 0.7) | (P[:, 0] < -0.7)).astype(np.float64)
+    return w
+
+
+def bent_targets(b):
+    A = b.rest_positions[b.anchors]
+    c, s = np.cos(0.6), np.sin(0.6)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.where(A[:, :1] > 0, A @ R.T, A)
+
+
+def run_deform(mesh, **kw):
+    b = tqlbo.DeformBinding(*mesh, caps(mesh[0]), energy=kw.pop("energy", "arap"))
+    return b.solve(bent_targets(b), iterations=kw.pop("iterations", 4), **kw)
+
+
 TOOLS = {"smooth": (run_smooth, "sphere", "smooth"), "Smoother.smooth": (run_smoother, "sphere", "smooth"),
-         "skeleton": (run_skeleton, "ring", "skeleton")}
+         "skeleton": (run_skeleton, "ring", "skeleton"), "DeformBinding.solve": (run_deform, "sphere", "deform")}
 
 
 @pytest.fixture(params=sorted(TOOLS))
@@ -90,6 +108,37 @@ def test_skeleton_reports_its_stages_and_keeps_its_keys(ring):
     iterations = sk.components[0]["iterations"]
     assert [i["done"] for i in infos if i["stage"] == "contraction"] == list(range(1, iterations + 1))
     assert all(i["total"] == 30 == i["max_iterations"] and i["done"] == i["iteration"] for i in infos)
+
+
+@pytest.mark.parametrize("energy, iterations, solves", [("arap", 5, 5), ("arap", 0, 1), ("laplacian", 3, 4)])
+def test_deform_reports_before_each_solve(sphere, energy, iterations, solves):
+    infos = []
+    run_deform(sphere, energy=energy, iterations=iterations, progress=infos.append)
+    check_common(infos, "deform")
+    assert list(infos[0]) == ["tool", "done", "total", "fraction", "solve", "solves", "energy"]
+    assert [(i["done"], i["total"], i["solve"], i["solves"], i["energy"]) for i in infos] == \
+        [(k, solves, k, solves, energy) for k in range(solves)]
+
+
+def test_a_deform_binding_stopped_by_its_callback_is_intact(sphere):
+    """Cancelled (False), a raised exception and a KeyboardInterrupt from the callback all leave
+    the binding as it was: the next solve is bit-identical to one made before."""
+    b = tqlbo.DeformBinding(*sphere, caps(sphere[0]))
+    t = bent_targets(b)
+    before = b.solve(t, iterations=6)
+    with pytest.raises(tqlbo.Cancelled):
+        b.solve(t, iterations=6, progress=lambda info: info["done"] < 3)
+    with pytest.raises(ZeroDivisionError):
+        b.solve(t, iterations=6, progress=lambda info: 1 / (2 - info["done"]) and None)
+
+    def interrupt(info):
+        if info["done"] == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        b.solve(t, iterations=6, progress=interrupt)
+    np.testing.assert_array_equal(b.solve(t, iterations=6), before)
+    np.testing.assert_array_equal(b.solve(t, iterations=6, progress=lambda info: None), before)
 
 
 def test_skeleton_contraction_progress_has_the_callback_shape(ring):
@@ -167,6 +216,7 @@ def test_non_callable_progress_is_refused_before_any_work(sphere, ring, bad):
         lambda: tqlbo.smooth(*sphere, iterations=0, progress=bad),
         lambda: tqlbo.Smoother(*sphere).smooth(P, iterations=0, progress=bad),
         lambda: tqlbo.skeleton(*ring, max_iterations=0, progress=bad),
+        lambda: tqlbo.DeformBinding(*sphere, caps(P)).solve(P, iterations=0, progress=bad),
         # Checked before the mesh: a bad mesh still gets the progress error first.
         lambda: tqlbo.smooth(P[:3], sphere[1], sphere[2], progress=bad),
     ]
@@ -189,6 +239,10 @@ print("ready", flush=True)
 print("finished", flush=True)
 """
 
+DEFORM_SETUP = ("P, cv, fo = cube_sphere(64); w = ((P[:, 0] > 0.7) | (P[:, 0] < -0.7)).astype(float); "
+                "b = tqlbo.DeformBinding(P, cv, fo, w); A = P[b.anchors]; "
+                "T = np.where(A[:, :1] > 0, A @ np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1.0]]).T, A)")
+
 LONG_CALLS = {
     # Each runs for many minutes when not interrupted (10 000 iterations, 1000 contractions).
     "smooth": ("P, cv, fo = cube_sphere(24)", "tqlbo.smooth(P, cv, fo, lambda_factor=1.0, iterations=10000)"),
@@ -196,6 +250,8 @@ LONG_CALLS = {
                         "s.smooth(P, lambda_factor=1.0, iterations=10000, progress=None)"),
     "skeleton": ("P, cv, fo = torus(128, 48)",
                  "tqlbo.skeleton(P, cv, fo, sl=1.0, wl0=1e-3, volume_ratio=0.0, max_iterations=1000)"),
+    # 1000 local/global steps at 24k vertices (several seconds even on a quiet machine).
+    "DeformBinding.solve": (DEFORM_SETUP, "b.solve(T, iterations=1000)"),
 }
 
 
@@ -242,6 +298,23 @@ def test_an_interrupted_smoother_is_still_usable():
     """)
     try:
         _, out, err, rc = interrupt(setup, call)
+    except subprocess.TimeoutExpired:
+        pytest.fail("still running 30 s after SIGINT")
+    assert rc == 0 and out.split() == ["interrupted", "usable"], (out, err)
+
+
+def test_an_interrupted_deform_binding_is_still_usable():
+    call = textwrap.dedent("""
+        a = b.solve(T, iterations=3)
+        try:
+            b.solve(T, iterations=1000)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+        print("usable" if np.array_equal(b.solve(T, iterations=3), a) else "different", flush=True)
+        raise SystemExit(0)
+    """)
+    try:
+        _, out, err, rc = interrupt(DEFORM_SETUP, call)
     except subprocess.TimeoutExpired:
         pytest.fail("still running 30 s after SIGINT")
     assert rc == 0 and out.split() == ["interrupted", "usable"], (out, err)

@@ -535,6 +535,36 @@ fn binding_is_shared_across_threads() {
     }
 }
 
+/// The progress hook of `solve_with`: called before every solve with the right counts for both
+/// energies, `false` cancels with `Error::Cancelled`, and the binding is unchanged afterwards
+/// (the next solve is bit-identical to one made before the cancellation).
+#[test]
+fn solve_with_reports_every_solve_and_cancels() {
+    let (pos, mesh, w, moved, pivot, r) = cactus_bend();
+    for (energy, iterations, solves) in [(Energy::Laplacian, 3, 4), (Energy::Arap, 5, 5), (Energy::Arap, 0, 1)] {
+        let b = Binding::new(&mesh, &pos, &w, Options { energy, ..Options::default() }).unwrap();
+        let t = bend_targets(&b, &pos, &moved, pivot, &r);
+        let before = b.solve(&t, iterations).unwrap();
+        let mut seen = Vec::new();
+        let x = b.solve_with(&t, iterations, None, &mut |p| {
+            seen.push((p.solve, p.solves));
+            true
+        });
+        assert_eq!(x.unwrap(), before, "{energy:?}: the hook changes nothing");
+        assert_eq!(seen, (0..solves).map(|k| (k, solves)).collect::<Vec<_>>(), "{energy:?}");
+        for stop in 0..solves {
+            let mut calls = 0;
+            let out = b.solve_with(&t, iterations, None, &mut |p| {
+                calls += 1;
+                p.solve < stop
+            });
+            assert!(matches!(out, Err(Error::Cancelled)), "{energy:?}: cancelled before solve {stop}");
+            assert_eq!(calls, stop + 1, "{energy:?}: no report after the cancel");
+        }
+        assert_eq!(b.solve(&t, iterations).unwrap(), before, "{energy:?}: usable after a cancel");
+    }
+}
+
 /// Bind and pose timings on the subdivided sword exported by scripts/bench_deform.py
 /// (`out/sword_l1.obj`); `cargo test --release --test deform -- --ignored --nocapture`.
 #[test]

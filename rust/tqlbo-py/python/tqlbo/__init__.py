@@ -34,7 +34,8 @@ raises ``TypeError``; a number that cannot be used (negative or fractional count
 
 Progress callbacks
 ------------------
-``smooth``, ``Smoother.smooth`` and ``skeleton`` take ``progress=callable``. It is called
+``smooth``, ``Smoother.smooth``, ``skeleton`` and ``DeformBinding.solve`` take
+``progress=callable``. It is called
 between steps with ONE argument, a dict::
 
     {"tool": "smooth", "done": 3, "total": 10, "fraction": 0.3, ...tool-specific keys}
@@ -43,7 +44,8 @@ between steps with ONE argument, a dict::
 tool may stop early, as the skeleton does at its volume ratio), ``fraction`` in [0, 1] is the
 best estimate of the share of work done — what a progress bar shows. Smooth adds
 ``iteration``, ``iterations``; the skeleton ``stage``, ``iteration``, ``max_iterations``,
-``ratio`` (``SkeletonContraction.progress()`` returns the same dict).
+``ratio`` (``SkeletonContraction.progress()`` returns the same dict); a deform solve
+``solve``, ``solves`` (one linear solve per step) and ``energy``.
 
 * Returning exactly ``False`` cancels: the call raises :class:`Cancelled`.
 * Any other return value (``None``, ``True``, ``0``, ``""``) continues.
@@ -51,7 +53,7 @@ best estimate of the share of work done — what a progress bar shows. Smooth ad
 * A non-callable ``progress`` is a ``TypeError`` before any work starts.
 
 Between iterations the same hook checks for signals, so Ctrl-C interrupts a long
-``smooth``/``skeleton`` with ``KeyboardInterrupt`` in the main thread, callback or not.
+``smooth``/``skeleton``/``DeformBinding.solve`` with ``KeyboardInterrupt`` in the main thread, callback or not.
 
 Errors
 ------

@@ -255,6 +255,7 @@ class DeformBinding:
         *,
         initial: ArrayLike | None = None,
         guess: ArrayLike | None = None,
+        progress: _Progress = None,
         iterations: int = 2,
     ) -> _Points: ...
     def rotations(self, positions: ArrayLike) -> NDArray[np.float64]: ...

@@ -17,6 +17,17 @@ use crate::solve::Anderson;
 /// Number of previous iterates Anderson acceleration combines.
 const ANDERSON_MEMORY: usize = 5;
 
+/// Progress of a running pose solve, reported before each linear solve (the first one
+/// included); the hook returns `false` to cancel ([`Error::Cancelled`], nothing is returned).
+/// `solve` counts the solves done so far, `solves` their number: `max(iterations, 1)` for the
+/// ARAP energy (one per local/global step), `1 + iterations` for the Laplacian energy with
+/// rotations, 1 without.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    pub solve: usize,
+    pub solves: usize,
+}
+
 impl Binding {
     /// Positions of the whole mesh for new anchor positions (`#anchors`, in the order of
     /// [`Binding::anchors`]), with `iterations` rotation updates after the first solve.
@@ -28,6 +39,20 @@ impl Binding {
     /// given the first solve already uses rotations estimated from it: in an interactive
     /// session one solve per update then refines the pose continuously.
     pub fn solve_from(&self, targets: &[Vec3], iterations: usize, guess: Option<&[Vec3]>) -> Result<Vec<Vec3>> {
+        self.solve_with(targets, iterations, guess, &mut |_| true)
+    }
+
+    /// [`Binding::solve_from`] with a hook called before each linear solve (see [`Progress`]):
+    /// returning `false` stops the pose with [`Error::Cancelled`]. The hook runs on the calling
+    /// thread, between solves (never inside the parallel steps), so a binding can check for
+    /// interrupts there (`tqlbo-py` checks Python's signals and calls `progress=`).
+    pub fn solve_with(
+        &self,
+        targets: &[Vec3],
+        iterations: usize,
+        guess: Option<&[Vec3]>,
+        progress: &mut dyn FnMut(Progress) -> bool,
+    ) -> Result<Vec<Vec3>> {
         let na = self.anchors.len();
         if targets.len() != na {
             return Err(Error::param(format!("{} anchor positions given for {na} anchors", targets.len())));
@@ -58,6 +83,15 @@ impl Binding {
 
         let mut rho = vec![[0.0; 3]; self.n];
         let rotate = self.opts.rotation != Rotation::None || self.arap.is_some();
+        let steps = match (&self.arap, rotate) {
+            (Some(_), _) => iterations.saturating_sub(1),
+            (None, true) => iterations,
+            (None, false) => 0,
+        };
+        let solves = steps + 1;
+        if !progress(Progress { solve: 0, solves }) {
+            return Err(Error::Cancelled);
+        }
         // First solve: rotations from the guess, else blended from the anchor groups' rigid
         // fits, else none.
         if let Some(a) = &self.arap {
@@ -101,8 +135,10 @@ impl Binding {
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY);
         let mut last = u.clone();
-        let steps = if self.arap.is_some() { iterations - 1 } else { iterations };
-        for _ in 0..steps {
+        for k in 0..steps {
+            if !progress(Progress { solve: k + 1, solves }) {
+                return Err(Error::Cancelled);
+            }
             let x = self.assemble(&u, tbar, targets);
             match &self.arap {
                 Some(a) => a.local_rho(&x, &mut rho),

@@ -96,7 +96,7 @@
 //! | `system.rs` | the global step: the normal matrix and its factor (Cholesky, QR fallback), right-hand sides, one solve |
 //! | `rotations.rs` | the local step: per-vertex rotations from the current pose |
 //! | `guidance.rs` | anchor groups, their biharmonic weights and the rotations of the first solve |
-//! | `iterate.rs` | [`Binding::solve`]: the local/global iteration, accelerated; positions from displacements |
+//! | `iterate.rs` | [`Binding::solve`]: the local/global iteration, accelerated, with a cancel hook ([`Progress`]); positions from displacements |
 //!
 //! An as-rigid-as-possible energy (a local step fitting the spokes-and-rims rotations, and its
 //! right-hand side on the same kept factor) belongs in a file of its own beside `rotations.rs`
@@ -116,6 +116,7 @@ mod system;
 
 pub use crate::geometry::{best_rotation, Mat3};
 pub use guidance::MAX_GUIDANCE_GROUPS;
+pub use iterate::Progress;
 pub use options::{AnchorMode, BindInfo, Energy, Method, Options, Rotation, RowWeighting, SolverChoice, SCALE_FACTOR_RANGE};
 pub(crate) use system::check_solve;
 pub use system::ACCURACY_LIMIT;

@@ -637,3 +637,66 @@ def test_the_panel_draws_every_state(bpy, addon_module, grid, tmp_path):
     bpy.ops.object.tq_deform_unbind()
     log, _ = labels()
     assert ("operator", "object.tq_deform_bind") in log
+
+
+def _edge_strain_p99(obj, rest, x):
+    cv, fo = corner_arrays(obj.data)
+    nxt = np.arange(len(cv)) + 1
+    nxt[fo[1:] - 1] = fo[:-1]
+    l0 = np.linalg.norm(rest[cv] - rest[cv[nxt]], axis=1)
+    return float(np.percentile(np.abs(np.linalg.norm(x[cv] - x[cv[nxt]], axis=1) / l0 - 1.0), 99))
+
+
+def test_the_energy_reaches_the_binding_and_a_change_rebuilds_it(bpy, tqlbo, addon_module, grid, tmp_path):
+    """The Energy setting (ARAP default / Laplacian): Bind passes it to ``tqlbo.DeformBinding``,
+    changing it on a bound object rebuilds the binding and re-poses with it (no re-bind by hand),
+    it is saved with the file, and each pose equals a cold solve of a fresh binding of that
+    energy. The two energies give clearly different bends (ARAP keeps edge lengths better)."""
+    session = addon_module("deform.session")
+    obj = grid
+    st = obj.tq_deform
+    rest = positions(obj.data)
+    diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
+    assert st.energy == 'ARAP' and session.cached(obj).binding.info["energy"] == "arap"
+    h = right_handle(obj)
+    h.rotation_euler.y = math.radians(-60)
+    bpy.context.view_layer.update()
+    cv, fo = corner_arrays(obj.data)
+    w = np.zeros(len(rest))
+    w[anchor_indices(obj)] = 1
+    targets = handle_targets(obj, rest)
+    ref = {e: tqlbo.DeformBinding(rest, cv, fo, w, energy=e).solve(targets, iterations=ITERATIONS)
+           for e in ("arap", "laplacian")}
+    poses = {}
+    for energy in ('ARAP', 'LAPLACIAN', 'ARAP', 'LAPLACIAN'):
+        st.energy = energy  # a script's change: no operator, no explicit update call but the depsgraph's
+        bpy.context.view_layer.update()
+        b = session.cached(obj).binding
+        assert b.info["energy"] == energy.lower()
+        last, cold = session.last_solution(obj)
+        assert cold
+        err = np.abs(last - ref[energy.lower()]).max() / diag
+        assert err <= 1e-9, f"{energy}: {err:.3g} of the diagonal from the cold solve"
+        assert_float32_of(positions(obj.data), ref[energy.lower()])
+        assert st.status.startswith("Posed") and not st.status_is_error, st.status
+        poses.setdefault(energy, positions(obj.data))
+        np.testing.assert_array_equal(positions(obj.data), poses[energy])  # back and forth: the same pose
+    apart = np.abs(poses['ARAP'] - poses['LAPLACIAN']).max() / diag
+    assert apart > 0.01, f"the energies give the same pose ({apart:.3g} of the diagonal apart)"
+    s_arap, s_lap = _edge_strain_p99(obj, rest, poses['ARAP']), _edge_strain_p99(obj, rest, poses['LAPLACIAN'])
+    assert s_arap < 0.7 * s_lap, (s_arap, s_lap)
+
+    # Saved with the file; the rebuilt binding after loading has the saved energy.
+    path = str(tmp_path / "energy.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["Grid"]
+    assert obj.tq_deform.energy == 'LAPLACIAN'
+    assert bpy.ops.object.tq_deform_update() == {'FINISHED'}
+    assert session.cached(obj).binding.info["energy"] == "laplacian"
+    assert_float32_of(positions(obj.data), ref["laplacian"])
+
+    # Bind itself with the Laplacian energy.
+    assert bpy.ops.object.tq_deform_unbind() == {'FINISHED'}
+    assert bpy.ops.object.tq_deform_bind(vertex_group="A", energy='LAPLACIAN') == {'FINISHED'}
+    assert obj.tq_deform.energy == 'LAPLACIAN' and session.cached(obj).binding.info["energy"] == "laplacian"

@@ -37,6 +37,14 @@ ROTATION_ITEMS = (
     ('tangent_edge', "Tangent Edge", "Blender's Laplacian Deform: a frame from the normal and the most tangent edge"),
     ('none', "None", "Keep the differential coordinates fixed in world space (no rotation)"),
 )
+#: Laplacian Deform's energy (``tqlbo.DeformBinding(energy=...)``, lower-cased); docs/deform.md
+#: "Energies" says when to use which.
+ENERGY_ITEMS = (
+    ('ARAP', "As Rigid As Possible", "Keep edge lengths: the spokes-and-rims ARAP energy (libigl's, extended to quads and "
+     "n-gons). Best for bending limbs, thin and flat parts and large rotations"),
+    ('LAPLACIAN', "Laplacian", "Keep the rotated differential coordinates (thesis eq. 5-2, Blender's Laplacian Deform): "
+     "fine surface detail relative to the shape"),
+)
 ANCHOR_ITEMS = (
     ('hard', "Hard", "Anchors stay exactly where you put them"),
     ('soft', "Soft", "Anchors are least-squares constraints weighted by their vertex-group weight (like Blender's modifier)"),
@@ -158,13 +166,20 @@ def parameter_properties(lambda_factor=0.5, lambda_border=0.0, use_volume_preser
 # --- Laplacian Deform settings ---------------------------------------------------------------
 
 
-def deform_properties():
+def deform_properties(energy_update=None):
     """Annotations of the settings chosen at bind, shared by the Bind operator and the object's
-    stored settings (``deform/props.py``)."""
+    stored settings (``deform/props.py``, which passes ``energy_update``: changing the energy of
+    a bound object rebuilds its binding from the saved rest data)."""
+    energy_kw = {} if energy_update is None else {"update": energy_update}
     return {
+        "energy": EnumProperty(
+            name="Energy", items=ENERGY_ITEMS, default='ARAP',
+            description="What the pose keeps: edge lengths (ARAP, default) or the rotated differential coordinates "
+            "(Laplacian). Changing it on a bound object rebuilds the binding (one bind's time)", **energy_kw),
         "iterations": IntProperty(
             name="Iterations", default=2, min=0, max=50,
-            description="Rotation updates after the first solve of each pose (each costs one more solve)"),
+            description="ARAP: local/global steps per pose (0 counts as 1); Laplacian: rotation updates after the "
+            "first solve (each costs one more solve)"),
         "rotation": EnumProperty(name="Rotation", items=ROTATION_ITEMS, default='best_fit'),
         "anchors": EnumProperty(name="Anchor Mode", items=ANCHOR_ITEMS, default='hard'),
         "laplacian": laplacian_property(),

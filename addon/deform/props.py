@@ -23,11 +23,20 @@ class TQDeformHandle(PropertyGroup):
     rest_matrix: FloatVectorProperty(size=16, name="Rest Matrix", options={'HIDDEN'})
 
 
+def _energy_changed(settings, context):
+    """A bound object's energy changed: its live binding is rebuilt (from the saved rest data)
+    by the next update, which the change itself triggers (the key of a pose includes the energy).
+    Nothing to do here but make sure that update comes, also for a change made by a script."""
+    obj = settings.id_data
+    if isinstance(obj, bpy.types.Object) and settings.bound:
+        obj.update_tag()
+
+
 def _settings_properties():
     return dict(
         # Settings (used at bind; iterations also live), the Bind operator's (core/schema.py).
         vertex_group=StringProperty(name="Anchors", description="Vertex group of the anchor vertices (weight > 0)"),
-        **deform_properties(),
+        **deform_properties(energy_update=_energy_changed),
         live=BoolProperty(
             name="Live", default=True,
             description="Follow moved anchors and handles as they move (off: only with Update Pose)"),

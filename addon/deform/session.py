@@ -85,6 +85,7 @@ class Session:
     """The in-memory side of a bound object."""
 
     def __init__(self, binding, bind_id, weights, handle_of, base):
+        self.energy = binding.info["energy"].upper()  # the object's ``tq_deform.energy`` it was built for
         self.cold = True  # the last solution is the deterministic (cold, full-iteration) one
         self.note = ""  # in-memory message for the panel (e.g. a render skipped a write)
         self.binding = binding
@@ -226,7 +227,8 @@ def ownership_problem(obj):
 
 
 def _options(settings):
-    return dict(laplacian=settings.laplacian, anchors=settings.anchors, rotation=settings.rotation)
+    return dict(laplacian=settings.laplacian, anchors=settings.anchors, rotation=settings.rotation,
+                energy=settings.energy.lower())
 
 
 def _set_status(obj, text, error=False):
@@ -282,7 +284,7 @@ def bind_problem(obj):
 
 
 def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard', laplacian='tqlbo',
-         handles=False):
+         energy='ARAP', handles=False):
     """Bind ``obj`` with the anchors of ``vertex_group``; returns an info line. Raises
     :class:`DeformError` (with nothing changed) when that is not possible."""
     if (m := bind_problem(obj)) is not None:
@@ -303,7 +305,7 @@ def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard'
     t0 = time.perf_counter()
     try:
         binding = tqlbo.DeformBinding(positions, corner_verts, face_offsets, weights,
-                                      laplacian=laplacian, anchors=anchors, rotation=rotation)
+                                      laplacian=laplacian, anchors=anchors, rotation=rotation, energy=energy.lower())
     except native.errors(tqlbo) as ex:
         raise DeformError(f"Mesh '{mesh.name}': {ex}") from ex
     seconds = time.perf_counter() - t0
@@ -330,6 +332,7 @@ def bind(obj, vertex_group, *, iterations=2, rotation='best_fit', anchors='hard'
     st.rotation = rotation
     st.anchors = anchors
     st.laplacian = laplacian
+    st.energy = energy
     st.n_vertices = len(positions)
     st.n_faces = len(face_offsets) - 1
     st.n_corners = len(corner_verts)
@@ -486,7 +489,11 @@ def session(obj):
     s = _sessions.get(_key(obj))
     bid = bind_id(obj)
     if s is not None and s.bind_id == bid and s.binding.n_vertices == len(obj.data.vertices):
-        return s
+        if s.energy == st.energy:
+            return s
+        if obj.mode == 'EDIT':
+            raise DeformError(f"Object '{obj.name}': the energy changed to {st.energy.title()}; leave Edit Mode to "
+                              "rebuild the binding with it")
     if obj.mode == 'EDIT':
         raise DeformError("Leave Edit Mode once to rebuild the Laplacian Deform binding of this file")
     tqlbo = native.load()
@@ -618,7 +625,7 @@ def _extent(obj):
 
 
 def _pose_key(st, transforms):
-    return transforms.tobytes() + st.iterations.to_bytes(2, "little")
+    return transforms.tobytes() + st.iterations.to_bytes(2, "little") + st.energy.encode()
 
 
 def _handle_targets(s, transforms):

@@ -91,7 +91,7 @@ class OBJECT_OT_tq_deform_bind(Operator):
         layout = self.layout
         layout.use_property_split = True
         layout.prop_search(self, "vertex_group", context.active_object, "vertex_groups")
-        for name in ("iterations", "rotation", "anchors", "laplacian", "handles"):
+        for name in ("energy", "iterations", "rotation", "anchors", "laplacian", "handles"):
             layout.prop(self, name)
 
     def execute(self, context):
@@ -101,7 +101,7 @@ class OBJECT_OT_tq_deform_bind(Operator):
         group = self.vertex_group or (obj.vertex_groups.active.name if obj.vertex_groups.active else "")
         return _run_reporting(self, lambda: session.bind(
             obj, group, iterations=self.iterations, rotation=self.rotation, anchors=self.anchors,
-            laplacian=self.laplacian, handles=self.handles))
+            laplacian=self.laplacian, energy=self.energy, handles=self.handles))
 
 
 class OBJECT_OT_tq_deform_unbind(Operator):

@@ -25,7 +25,11 @@ class DATA_PT_tq_deform(MeshPropertiesPanel, Panel):
             return
         col = layout.column()
         col.label(text=f"Anchors: '{st.vertex_group}' ({st.n_anchors} vertices)", icon='GROUP_VERTEX')
-        col.label(text=f"{st.rotation.replace('_', ' ').title()} rotations, {st.anchors} anchors, {st.laplacian}")
+        col.prop(st, "energy")
+        if st.energy == 'ARAP':
+            col.label(text=f"{st.anchors.title()} anchors")
+        else:
+            col.label(text=f"{st.rotation.replace('_', ' ').title()} rotations, {st.anchors} anchors, {st.laplacian}")
         col.prop(st, "iterations")
         col.prop(st, "live")
         sub = col.column()

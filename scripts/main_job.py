@@ -22,7 +22,7 @@ sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
 import blender_env  # noqa: E402  (imports nothing of Blender)
 from demo_job.brush import section_brush  # noqa: E402
-from demo_job.deform import section_deform  # noqa: E402
+from demo_job.deform import section_deform, section_deform_energies  # noqa: E402
 from demo_job.operators import section_operators  # noqa: E402
 from demo_job.skeleton import section_skeleton  # noqa: E402
 from demo_job.smooth import section_enhance_family, section_smooth_mixed, section_smooth_scan  # noqa: E402
@@ -66,6 +66,7 @@ SECTIONS = (
     section_enhance_family,
     section_smooth_mixed,
     section_deform,
+    section_deform_energies,
 )
 
 
@@ -74,7 +75,13 @@ def main(argv=None):
     parser.add_argument("--zip", required=True, help="the extension zip to install")
     parser.add_argument("--out", default=os.path.join(ROOT, "out"), help="output folder (default: out/)")
     parser.add_argument("--models", default=os.path.join(ROOT, "..", "shared", "models"), help="folder of .obj models")
+    parser.add_argument("--sections", default="",
+                        help="comma-separated section names to run (e.g. section_deform_energies; default: all)")
     args = parser.parse_args(argv)
+    wanted = {n.strip() for n in args.sections.split(",") if n.strip()}
+    unknown = wanted - {s.__name__ for s in SECTIONS}
+    if unknown:
+        parser.error(f"unknown sections {sorted(unknown)}; known: {[s.__name__ for s in SECTIONS]}")
 
     out_dir = os.path.abspath(args.out)
     user_dir = os.path.join(out_dir, "blender-user")
@@ -93,7 +100,8 @@ def main(argv=None):
 
     written = []
     for section in SECTIONS:
-        written += section(job)
+        if not wanted or section.__name__ in wanted:
+            written += section(job)
 
     print(f"\nDone in {time.perf_counter() - t0:.1f} s. Outputs written:")
     for path in written:

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Laplacian Deform through the add-on (Bind, move a handle, Update Pose) on two real models,
 rendered before and after (``out/deform_*.png``, docs/deform.md's images), and how well the
-solved vertices keep their detail against a linear blend (``out/deform.md``)."""
+solved vertices keep their detail against a linear blend (``out/deform.md``); one bend of a thin
+plate with both energies side by side (``out/deform_energies.png``)."""
 
 import os
 import time
@@ -118,3 +119,99 @@ def _deform_delta_change(tqlbo, rest, x, cv, fo, free):
 
     a, b = mags(rest), mags(x)
     return float(np.abs(b - a)[free].sum() / a[free].sum())
+
+
+def _edge_strain(rest, x, cv, fo):
+    """Median and 99th percentile of |l/l₀ − 1| over the face edges."""
+    nxt = np.arange(len(cv)) + 1
+    nxt[fo[1:] - 1] = fo[:-1]
+    a, b = cv, cv[nxt]
+    l0 = np.linalg.norm(rest[a] - rest[b], axis=1)
+    strain = np.abs(np.linalg.norm(x[a] - x[b], axis=1) / l0 - 1.0)
+    return float(np.median(strain)), float(np.percentile(strain, 99))
+
+
+def _mid_line(rest, x):
+    """The posed vertices on the plate's middle row (y = 0), in order of x."""
+    row = np.flatnonzero(np.abs(rest[:, 1]) < 1e-6)
+    return x[row[np.argsort(rest[row, 0])]]
+
+
+def _sharpest_turn(rest, x):
+    """Largest angle (degrees) between successive segments of the middle row: a crease."""
+    d = np.diff(_mid_line(rest, x), axis=0)
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return float(np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", d[1:], d[:-1]), -1.0, 1.0))).max())
+
+
+def _mid_line_length(rest, x):
+    return float(np.linalg.norm(np.diff(_mid_line(rest, x), axis=0), axis=1).sum())
+
+
+def section_deform_energies(job, degrees=60.0, iterations=2):
+    """One bend, both energies: a thin plate (120 × 40 quads, 4 × 1.33 units), anchors the 8 %
+    of its vertices at either end, the right end's handle turned ``degrees`` out of the plane
+    about the inner edge of its anchors — bound with ``energy='ARAP'`` (the default) and
+    ``'LAPLACIAN'``, same anchors, same handle motion, the add-on's default ``iterations``, side
+    by side in one labelled image, with the edge strain, the sharpest turn along the middle row
+    and that row's length. ARAP keeps edge lengths (the plate keeps its length) but, a membrane
+    energy with no bending term, folds the plate where it meets the turned anchors; the Laplacian
+    energy keeps the rotated curvature, so the bend is spread smoothly — and the plate stretched."""
+    from mathutils import Matrix, Vector
+
+    from .smooth import COLORS, _render
+
+    bpy = job.bpy
+    mesh_io = job.addon("core.mesh_io")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=120, y_subdivisions=40, size=4.0)
+    plate = bpy.context.active_object
+    plate.scale = (1.0, 1.0 / 3.0, 1.0)
+    bpy.ops.object.transform_apply(scale=True)
+    rest, cv, fo = mesh_io.read_mesh(plate.data)
+    x0 = rest[:, 0]
+    cut = np.quantile(x0, [0.08, 0.92])
+    ends = np.flatnonzero((x0 <= cut[0]) | (x0 >= cut[1]))
+    plate.vertex_groups.new(name="anchors").add(ends.tolist(), 1.0, 'REPLACE')
+    objs, labels, rows = [], [], []
+    for energy, label, colour in (('ARAP', "ARAP (default)", COLORS["ours"]),
+                                  ('LAPLACIAN', "Laplacian", COLORS["blender"])):
+        ob = render.copy_object(bpy, plate, f"plate {energy}", colour)
+        render.activate(bpy, ob)
+        assert bpy.ops.object.tq_deform_bind(vertex_group="anchors", energy=energy, iterations=iterations,
+                                             handles=True) == {'FINISHED'}
+        assert ob.tq_deform.energy == energy
+        handle_of = np.empty(len(rest), dtype=np.int32)
+        ob.data.attributes[".tq_deform_handle"].data.foreach_get("value", handle_of)
+        k = int(handle_of[np.argmax(x0)])
+        handle = ob.tq_deform.handles[k].target
+        pivot = Vector((float(cut[1]), 0.0, 0.0))
+        turn = (Matrix.Translation(pivot) @ Matrix.Rotation(np.radians(-degrees), 4, 'Y')
+                @ Matrix.Translation(-pivot))
+        handle.matrix_basis = turn @ handle.matrix_basis
+        t0 = time.perf_counter()
+        assert bpy.ops.object.tq_deform_update() == {'FINISHED'}
+        seconds = time.perf_counter() - t0
+        x = mesh_io.read_positions(ob.data)
+        med, p99 = _edge_strain(rest, x, cv, fo)
+        crease = _sharpest_turn(rest, x)
+        length = _mid_line_length(rest, x)
+        rows.append([label, f"{med:.4f}", f"{p99:.4f}", f"{crease:.1f}°", f"{length:.3f}", f"{seconds:.3f}"])
+        objs.append(ob)
+        labels.append(f"{label}: p99 strain {p99:.3f}, sharpest turn {crease:.0f}°")
+    plate.hide_render = True
+    print(f"\n## Laplacian Deform: one bend, both energies (plate {len(rest)} vertices, right end turned "
+          f"{degrees:g}° out of plane, {iterations} iterations)\n")
+    print(markdown([["energy", "edge strain median", "edge strain p99", "sharpest turn between mid-line segments",
+                     "mid-line length (rest 4)", "Update Pose s"]] + rows))
+    azimuth, elevation = 0.0, 20.0
+    texts = render.place_in_row(bpy, objs, labels, azimuth, elevation, gap=0.08)
+    floor = min(float(render.world_points(bpy, ob)[:, 2].min()) for ob in objs)
+    for t in texts:  # the helper sizes labels by the content's height: a bent plate is flat
+        t.data.size = 0.16
+        t.location.z = floor - 0.35
+    paths = _render(job, objs + texts, os.path.join(job.out_dir, "deform_energies.png"), azimuth, elevation,
+                    doc_copy="deform_energies.png")
+    strain = {r[0]: float(r[2]) for r in rows}
+    job.manifest["deform_energies_ok"] = strain["ARAP (default)"] < 0.5 * strain["Laplacian"]
+    return paths

@@ -299,8 +299,13 @@ impl Arap {
     /// The local step: every vertex's best rotation (rest → `x`), in parallel chunks with the
     /// vectorised polar decomposition. A vertex without non-degenerate faces gets the identity.
     pub fn rotations(&self, x: &[Vec3]) -> Vec<Mat3> {
-        let n = self.lap.n;
-        let mut out = vec![[[0.0; 3]; 3]; n];
+        let mut out = vec![[[0.0; 3]; 3]; self.lap.n];
+        self.rotations_into(x, &mut out);
+        out
+    }
+
+    /// [`Arap::rotations`] into `out` (`#V`), a buffer kept across the steps of a solve.
+    pub fn rotations_into(&self, x: &[Vec3], out: &mut [Mat3]) {
         out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
             let i0 = c * POLAR_CHUNK;
             for (k, m) in part.iter_mut().enumerate() {
@@ -308,27 +313,46 @@ impl Arap {
             }
             best_rotations_in_place(part);
         });
-        out
     }
 
-    /// `ρ = b(R) − b(I)`, the change of the right-hand side for per-vertex rotations `rot`.
-    pub fn rho(&self, rot: &[Mat3], rho: &mut [Vec3]) {
+    /// `ρᵢ = b(R)ᵢ − b(I)ᵢ = Σ_j (R_j − I) hᵢⱼ`, the change of row `i` of the right-hand side for
+    /// per-vertex rotations `rot`.
+    #[inline]
+    fn rho_row(&self, i: usize, rot: &[Mat3]) -> Vec3 {
         let (rp, ci) = (&self.lap.col_ptr[..], &self.lap.row_idx[..]);
-        rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
-            let mut s = [0.0; 3];
-            for e in rp[i] as usize..rp[i + 1] as usize {
-                let m = &rot[ci[e] as usize];
-                let h = self.rhs_w[e];
-                s = add(s, sub([dot(m[0], h), dot(m[1], h), dot(m[2], h)], h));
-            }
-            *r = s;
-        });
+        let mut s = [0.0; 3];
+        for e in rp[i] as usize..rp[i + 1] as usize {
+            let m = &rot[ci[e] as usize];
+            let h = self.rhs_w[e];
+            s = add(s, sub([dot(m[0], h), dot(m[1], h), dot(m[2], h)], h));
+        }
+        s
     }
 
-    /// One local step at `x` followed by the right-hand side change: `ρ(R(x))`.
-    pub fn local_rho(&self, x: &[Vec3], rho: &mut [Vec3]) {
-        let rot = self.rotations(x);
-        self.rho(&rot, rho);
+    /// One global step for per-vertex rotations `rot` (`None`: identities, `ρ = 0`): the
+    /// right-hand side of [`Arap::solve`] summed for the unknowns' rows only (an anchor's `ρ`
+    /// is never used), straight into the solve's vector — the same arithmetic as
+    /// summing a `#V` array `ρ` first, without that array.
+    pub fn step(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Vec<Vec3> {
+        let wl2 = self.wl2;
+        let mut b: Vec<Vec3> = self
+            .unknowns
+            .par_iter()
+            .with_min_len(CHUNK)
+            .map(|&v| {
+                let v = v as usize;
+                let r = match rot {
+                    Some(rot) => self.rho_row(v, rot),
+                    None => [0.0; 3],
+                };
+                scale(sub(r, g[v]), wl2)
+            })
+            .collect();
+        for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
+            b[u as usize] = add(b[u as usize], scale(*r, w2));
+        }
+        self.factor.solve_points(&mut b);
+        b
     }
 
     /// The global step for the unknowns' displacement: `K u = w_l² (ρ − g)_U (+ soft anchors'

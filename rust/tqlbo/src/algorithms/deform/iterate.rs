@@ -7,7 +7,7 @@
 
 use rayon::prelude::*;
 
-use super::{AnchorMode, Binding, Role, Rotation, CHUNK, NONE};
+use super::{AnchorMode, Arap, Binding, Mat3, Role, Rotation, CHUNK, NONE};
 use crate::error::{Error, Result};
 use crate::geometry::mat3::mat_vec;
 use crate::geometry::{add, scale, sub, Vec3};
@@ -81,7 +81,6 @@ impl Binding {
         // g = −C_·A û_A (hard anchors' contribution to every row), computed once.
         let g = self.anchor_rows(&rel);
 
-        let mut rho = vec![[0.0; 3]; self.n];
         let rotate = self.opts.rotation != Rotation::None || self.arap.is_some();
         let steps = match (&self.arap, rotate) {
             (Some(_), _) => iterations.saturating_sub(1),
@@ -92,30 +91,13 @@ impl Binding {
         if !progress(Progress { solve: 0, solves }) {
             return Err(Error::Cancelled);
         }
+        if let Some(a) = &self.arap {
+            return self.solve_arap(a, targets, steps, guess, progress, (&g, &rel, tbar));
+        }
+        let mut rho = vec![[0.0; 3]; self.n];
         // First solve: rotations from the guess, else blended from the anchor groups' rigid
         // fits, else none.
-        if let Some(a) = &self.arap {
-            // ARAP: `iterations` local/global steps in all (libigl's `max_iter`; 0 counts as 1).
-            // The first local step: a warm start's rotations are the guess's own (as the
-            // Laplacian energy's: a translation from a pose stays exact); a cold start with
-            // guidance uses the anchor groups' blended fits; without guidance, libigl's start —
-            // the rest pose with the anchors moved to their targets.
-            match (guess, &self.guidance) {
-                (Some(cur), _) => a.local_rho(cur, &mut rho),
-                (None, Some(_)) => {
-                    if let Some(rot) = self.guided_rotations(targets) {
-                        a.rho(&rot, &mut rho);
-                    }
-                }
-                (None, None) => {
-                    let mut start = self.rest.clone();
-                    for (&v, t) in self.anchors.iter().zip(targets) {
-                        start[v as usize] = *t;
-                    }
-                    a.local_rho(&start, &mut rho);
-                }
-            }
-        } else if rotate {
+        if rotate {
             match guess {
                 Some(cur) => self.rotated_change(cur, &mut rho),
                 None => {
@@ -140,10 +122,7 @@ impl Binding {
                 return Err(Error::Cancelled);
             }
             let x = self.assemble(&u, tbar, targets);
-            match &self.arap {
-                Some(a) => a.local_rho(&x, &mut rho),
-                None => self.rotated_change(&x, &mut rho),
-            }
+            self.rotated_change(&x, &mut rho);
             let v = self.solve_displacement(&rho, &g, &rel);
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
             last = v;
@@ -155,9 +134,84 @@ impl Binding {
         finite_positions(self.assemble(&last, tbar, targets))
     }
 
+    /// [`Energy::Arap`](super::Energy::Arap): `steps + 1` local/global steps in all (libigl's
+    /// `max_iter`; `iterations = 0` counts as 1). The first local step: a warm start's rotations
+    /// are the guess's own (as the Laplacian energy's: a translation from a pose stays exact); a
+    /// cold start with guidance uses the anchor groups' blended fits; without guidance, libigl's
+    /// start — the rest pose with the anchors moved to their targets.
+    ///
+    /// Per step: positions, rotations (the local step) and the right-hand side of the unknowns
+    /// go to buffers made once per call (no `#V` allocation, page faults or zeroing per step),
+    /// and the right-hand side is summed for the unknowns' rows only, straight into the solve's
+    /// vector (`Arap::step`). The arithmetic is that of one `ρ` array per step, in the same order.
+    fn solve_arap(
+        &self,
+        a: &Arap,
+        targets: &[Vec3],
+        steps: usize,
+        guess: Option<&[Vec3]>,
+        progress: &mut dyn FnMut(Progress) -> bool,
+        (g, rel, tbar): (&[Vec3], &[Vec3], Vec3),
+    ) -> Result<Vec<Vec3>> {
+        let solves = steps + 1;
+        let mut rot: Vec<Mat3> = vec![[[0.0; 3]; 3]; self.n];
+        let mut u = match (guess, &self.guidance) {
+            (Some(cur), _) => {
+                a.rotations_into(cur, &mut rot);
+                a.step(Some(&rot), g, rel)
+            }
+            (None, Some(_)) => match self.guided_rotations(targets) {
+                Some(r) => a.step(Some(&r), g, rel),
+                None => a.step(None, g, rel),
+            },
+            (None, None) => {
+                let mut start = self.rest.clone();
+                for (&v, t) in self.anchors.iter().zip(targets) {
+                    start[v as usize] = *t;
+                }
+                a.rotations_into(&start, &mut rot);
+                a.step(Some(&rot), g, rel)
+            }
+        };
+        if steps == 0 {
+            return finite_positions(self.assemble(&u, tbar, targets));
+        }
+        let accelerate = self.opts.accelerate;
+        let mut aa = Anderson::new(ANDERSON_MEMORY);
+        // With acceleration the last plain step is returned, not the extrapolated iterate.
+        let mut last = if accelerate { u.clone() } else { Vec::new() };
+        let mut x = self.rest.clone();
+        for k in 0..steps {
+            if !progress(Progress { solve: k + 1, solves }) {
+                return Err(Error::Cancelled);
+            }
+            self.assemble_into(&u, tbar, targets, &mut x);
+            a.rotations_into(&x, &mut rot);
+            let v = a.step(Some(&rot), g, rel);
+            if accelerate {
+                let next = aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v));
+                last = v;
+                u = match next {
+                    Some(w) => bytemuck::cast_slice(&w).to_vec(),
+                    None => last.clone(),
+                };
+            } else {
+                u = v;
+            }
+        }
+        finite_positions(self.assemble(if accelerate { &last } else { &u }, tbar, targets))
+    }
+
     /// Full positions from the unknowns' displacement `u`.
     pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Vec<Vec3> {
         let mut x: Vec<Vec3> = self.rest.clone();
+        self.assemble_into(u, tbar, targets, &mut x);
+        x
+    }
+
+    /// [`Binding::assemble`] into `x` (`#V`; its contents are replaced).
+    fn assemble_into(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3], x: &mut [Vec3]) {
+        x.copy_from_slice(&self.rest);
         x.par_iter_mut().zip(self.unknown_of.par_iter()).zip(self.roles.par_iter()).for_each(|((xv, &uv), &role)| {
             if uv != NONE {
                 *xv = add(add(*xv, tbar), u[uv as usize]);
@@ -179,7 +233,6 @@ impl Binding {
             }
             x[v as usize] = add(self.rest[v as usize], scale(d, 1.0 / src.len() as f64));
         }
-        x
     }
 }
 

@@ -11,13 +11,16 @@
 //! right-hand sides.
 //!
 //! [`take_vec3`] / [`take_f64`] return a zeroed `Vec` of the asked length, re-using a kept one
-//! when there is one; [`keep_vec3`] / [`keep_f64`] hand a buffer back. Small buffers are not
+//! when there is one (a fresh one is reserved fallibly: [`crate::util::out_of_memory`] instead
+//! of an abort); [`keep_vec3`] / [`keep_f64`] hand a buffer back. Small buffers are not
 //! kept (malloc serves those from its heap), and each pool keeps at most [`KEEP_BYTES`], so a
 //! session that smoothed a huge mesh holds at most that much afterwards.
 
 use std::sync::Mutex;
 
+use crate::error::Result;
 use crate::geometry::Vec3;
+use crate::util::out_of_memory;
 
 /// Bytes kept per pool (one for `f64`, one for `Vec3`) between calls.
 pub const KEEP_BYTES: usize = 64 << 20;
@@ -35,7 +38,7 @@ impl<T: Copy + Default> Pool<T> {
         Pool { bufs: Mutex::new(Vec::new()) }
     }
 
-    fn take(&self, n: usize) -> Vec<T> {
+    fn take(&self, n: usize, what: &str) -> Result<Vec<T>> {
         let kept = {
             let mut bufs = self.bufs.lock().unwrap_or_else(|e| e.into_inner());
             // The smallest kept buffer that fits (growing a smaller one would copy it).
@@ -44,8 +47,11 @@ impl<T: Copy + Default> Pool<T> {
         };
         let mut v = kept.unwrap_or_default();
         v.clear();
+        if v.capacity() < n {
+            v.try_reserve_exact(n).map_err(|_| out_of_memory(n.saturating_mul(std::mem::size_of::<T>()), what))?;
+        }
         v.resize(n, T::default());
-        v
+        Ok(v)
     }
 
     fn keep(&self, v: Vec<T>) {
@@ -73,14 +79,15 @@ impl<T: Copy + Default> Pool<T> {
 static F64: Pool<f64> = Pool::new();
 static VEC3: Pool<Vec3> = Pool::new();
 
-/// `n` zeros, in a kept buffer when there is one.
-pub fn take_f64(n: usize) -> Vec<f64> {
-    F64.take(n)
+/// `n` zeros, in a kept buffer when there is one; `what` names the buffer in the
+/// [`out_of_memory`] error of a failed allocation.
+pub fn take_f64(n: usize, what: &str) -> Result<Vec<f64>> {
+    F64.take(n, what)
 }
 
-/// `n` zero points, in a kept buffer when there is one.
-pub fn take_vec3(n: usize) -> Vec<Vec3> {
-    VEC3.take(n)
+/// `n` zero points, in a kept buffer when there is one (see [`take_f64`]).
+pub fn take_vec3(n: usize, what: &str) -> Result<Vec<Vec3>> {
+    VEC3.take(n, what)
 }
 
 /// Keeps `v`'s memory for a later [`take_f64`].
@@ -100,12 +107,12 @@ mod tests {
     #[test]
     fn taken_buffers_are_zeroed_and_reused() {
         let pool: Pool<f64> = Pool::new();
-        let mut v = pool.take(100_000);
+        let mut v = pool.take(100_000, "a test buffer").unwrap();
         assert!(v.iter().all(|&x| x == 0.0));
         v.iter_mut().for_each(|x| *x = f64::NAN);
         let ptr = v.as_ptr();
         pool.keep(v);
-        let w = pool.take(50_000);
+        let w = pool.take(50_000, "a test buffer").unwrap();
         assert_eq!(w.as_ptr(), ptr, "the kept buffer is re-used");
         assert_eq!(w.len(), 50_000);
         assert!(w.iter().all(|&x| x == 0.0), "a re-used buffer comes back zeroed");

@@ -63,8 +63,12 @@ struct PcgWork {
 }
 
 impl PcgWork {
-    fn take(n: usize) -> PcgWork {
-        PcgWork { v: std::array::from_fn(|_| crate::scratch::take_vec3(n)) }
+    fn take(n: usize) -> Result<PcgWork> {
+        let mut work = PcgWork { v: Default::default() };
+        for v in &mut work.v {
+            *v = crate::scratch::take_vec3(n, "a conjugate-gradient work vector")?;
+        }
+        Ok(work)
     }
 }
 
@@ -131,7 +135,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         }
         acc.2 = acc.2.max(z[0].abs()).max(z[1].abs()).max(z[2].abs());
     };
-    let mut work = PcgWork::take(n);
+    let mut work = PcgWork::take(n)?;
     let [r, z, pd, q] = &mut work.v;
     // r = b − A x, z = D⁻¹ r (all row-local, so chunks write disjoint ranges).
     {

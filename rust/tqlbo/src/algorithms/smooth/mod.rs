@@ -334,9 +334,9 @@ impl Smoother {
             }
             let l = op.as_ref().unwrap();
             // Work buffers come from (and go back to) `scratch`: no page faults per call.
-            let mut b = scratch::take_vec3(n);
+            let mut b = scratch::take_vec3(n, "the smoothing right-hand side")?;
             b.copy_from_slice(&x);
-            let mut sol = scratch::take_vec3(n);
+            let mut sol = scratch::take_vec3(n, "the smoothed positions")?;
             sol.copy_from_slice(&x);
 
             // Stage 1: the boundary curve.
@@ -364,7 +364,7 @@ impl Smoother {
             }
             let block = self.interior_block(l, &i_free)?;
             if !block.vertices.is_empty() {
-                let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol);
+                let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol)?;
                 // CG's iteration estimate, computed only if it is needed (at most once).
                 let estimate = std::cell::OnceCell::new();
                 let cg_its = || *estimate.get_or_init(|| spectrum::cg_iterations(&a, CG_TOL));
@@ -373,7 +373,7 @@ impl Smoother {
                     Solver::Auto => choose_solver(&a, cg_its(), params),
                     s => s,
                 };
-                let mut y = scratch::take_vec3(block.vertices.len());
+                let mut y = scratch::take_vec3(block.vertices.len(), "the free vertices' solution")?;
                 y.iter_mut().zip(&block.vertices).for_each(|(yk, &v)| *yk = b[v as usize]);
                 let mut rhs = Some(rhs);
                 let mut solved = false;

@@ -149,15 +149,15 @@ pub(super) fn interior_system(
     lam: f64,
     b: &[Vec3],
     fixed: &[Vec3],
-) -> (SymMatrix, Vec<Vec3>) {
+) -> Result<(SymMatrix, Vec<Vec3>)> {
     let c = l.values();
-    let mut a = SymMatrix { pattern: block.pattern.clone(), values: scratch::take_f64(block.pattern.nnz()) };
+    let mut a = SymMatrix { pattern: block.pattern.clone(), values: scratch::take_f64(block.pattern.nnz(), "the smoothing system")? };
     if block.src.is_empty() {
         a.values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
     } else {
         a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
     }
-    let mut rhs = scratch::take_vec3(block.vertices.len());
+    let mut rhs = scratch::take_vec3(block.vertices.len(), "the smoothing system's right-hand side")?;
     for (k, &v) in block.vertices.iter().enumerate() {
         let v = v as usize;
         let s = d[v] / (lam * w[v]);
@@ -167,7 +167,7 @@ pub(super) fn interior_system(
     for &(k, j, e) in &block.coupling {
         add_rhs(&mut rhs[k as usize], c[e as usize], fixed[j as usize]);
     }
-    (a, rhs)
+    Ok((a, rhs))
 }
 
 #[inline]

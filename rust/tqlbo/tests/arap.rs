@@ -110,8 +110,8 @@ fn reference(pos: &[Vec3], mesh: &Mesh, anchors: &[u32], targets: &[Vec3], k: us
             }
         }
     }
-    let (pat, _) = SymPattern::from_pairs(free.len(), &pairs);
-    let mut l = SymMatrix::zeros(Arc::new(pat));
+    let (pat, _) = SymPattern::from_pairs(free.len(), &pairs).unwrap();
+    let mut l = SymMatrix::zeros(Arc::new(pat)).unwrap();
     let mut lfa: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     for ((t, _), c) in tris.iter().zip(&cots) {
         for kk in 0..3 {

@@ -47,6 +47,7 @@ use super::supernodal::Supernodal;
 use super::sym::{SymMatrix, SymPattern};
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
+use crate::util::{try_to_vec, try_vec};
 
 /// Which numeric layout the factor uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -208,15 +209,15 @@ impl Cholesky {
     /// was made of. Worth its mat-vec and second pair of sweeps where the matrix is badly
     /// conditioned (the skeleton's `W_L² LᵀL + W_H²` grows to condition numbers ~1e12 as the
     /// contraction proceeds): it recovers the digits the factorisation's rounding lost.
-    pub fn solve_points_refined(&self, a: &SymMatrix, b: &[Vec3]) -> Vec<Vec3> {
-        let mut x = b.to_vec();
+    pub fn solve_points_refined(&self, a: &SymMatrix, b: &[Vec3]) -> Result<Vec<Vec3>> {
+        let mut x = try_to_vec(b, "the refined solution")?;
         self.solve_points(&mut x);
-        let mut r = vec![[0.0; 3]; x.len()];
+        let mut r = try_vec(x.len(), [0.0; 3], "the refinement's residual")?;
         a.mul_points(&x, &mut r);
         r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = [bi[0] - ri[0], bi[1] - ri[1], bi[2] - ri[2]]);
         self.solve_points(&mut r);
         x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, ri)| *xi = [xi[0] + ri[0], xi[1] + ri[1], xi[2] + ri[2]]);
-        x
+        Ok(x)
     }
 
     /// Relative error (max norm over the points) of a solve with a known pseudo-random answer
@@ -304,9 +305,9 @@ pub(crate) mod tests {
             *dense.entry((r, r)).or_insert(0.0) += 1e-3;
         }
         let pairs: Vec<(u32, u32)> = dense.keys().filter(|(i, j)| i < j).map(|&(i, j)| (i as u32, j as u32)).collect();
-        let (pat, _) = SymPattern::from_pairs(n, &pairs);
+        let (pat, _) = SymPattern::from_pairs(n, &pairs).unwrap();
         let pat = Arc::new(pat);
-        let mut k = SymMatrix::zeros(pat.clone());
+        let mut k = SymMatrix::zeros(pat.clone()).unwrap();
         for (&(i, j), &v) in &dense {
             let e = pat.find(i, j).unwrap();
             k.values[e] = v;

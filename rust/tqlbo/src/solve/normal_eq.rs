@@ -17,7 +17,8 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use super::sym::{SymMatrix, SymPattern, ROWS_PER_TASK};
-use crate::util::split_mut_at;
+use crate::error::Result;
+use crate::util::{split_mut_at, try_par_collect, try_with_capacity};
 
 /// `Aᵀ diag(d) A` for matrices `A` on a fixed square pattern with symmetric structure (see the
 /// module documentation). The product's pattern (the 2-ring) and, for every entry `(i, k)` of
@@ -32,11 +33,10 @@ pub struct SquarePlan {
 
 impl SquarePlan {
     /// Plans `Aᵀ D A` for matrices on `a`.
-    pub fn new(a: Arc<SymPattern>) -> SquarePlan {
+    pub fn new(a: Arc<SymPattern>) -> Result<SquarePlan> {
         let n = a.n;
-        let rows: Vec<Vec<u32>> = (0..n)
-            .into_par_iter()
-            .map(|i| {
+        let rows: Vec<Vec<u32>> = try_par_collect(
+            (0..n).into_par_iter().map(|i| {
                 let mut cols = Vec::new();
                 for e in a.col_ptr[i] as usize..a.col_ptr[i + 1] as usize {
                     let k = a.row_idx[e] as usize;
@@ -46,33 +46,32 @@ impl SquarePlan {
                 cols.sort_unstable();
                 cols.dedup();
                 cols
-            })
-            .collect();
-        let mut col_ptr = Vec::with_capacity(n + 1);
+            }),
+            "the normal equations' 2-ring rows",
+        )?;
+        let mut col_ptr = try_with_capacity(n + 1, "the normal equations' column pointers")?;
         col_ptr.push(0u32);
         let mut total = 0usize;
         for r in &rows {
             total += r.len();
             col_ptr.push(total as u32);
         }
-        let mut row_idx = Vec::with_capacity(total);
-        let mut diag = Vec::with_capacity(n);
+        let mut row_idx = try_with_capacity(total, "the normal equations' row indices")?;
+        let mut diag = try_with_capacity(n, "the normal equations' diagonal")?;
         for (i, r) in rows.into_iter().enumerate() {
             diag.push((row_idx.len() + r.binary_search(&(i as u32)).unwrap()) as u32);
             row_idx.extend(r);
         }
         let (cp, ri) = (&a.col_ptr, &a.row_idx);
-        let tpos: Vec<u32> = (0..n)
-            .into_par_iter()
-            .flat_map_iter(|i| {
-                (cp[i] as usize..cp[i + 1] as usize).map(move |e| {
-                    let k = ri[e] as usize;
-                    let (s, t) = (cp[k] as usize, cp[k + 1] as usize);
-                    (s + ri[s..t].binary_search(&(i as u32)).expect("symmetric pattern")) as u32
-                })
+        let mut tpos: Vec<u32> = try_with_capacity(a.nnz(), "the normal equations' transposition map")?;
+        tpos.par_extend((0..n).into_par_iter().flat_map_iter(|i| {
+            (cp[i] as usize..cp[i + 1] as usize).map(move |e| {
+                let k = ri[e] as usize;
+                let (s, t) = (cp[k] as usize, cp[k + 1] as usize);
+                (s + ri[s..t].binary_search(&(i as u32)).expect("symmetric pattern")) as u32
             })
-            .collect();
-        SquarePlan { a, tpos, product: Arc::new(SymPattern { n, col_ptr, row_idx, diag }) }
+        }));
+        Ok(SquarePlan { a, tpos, product: Arc::new(SymPattern { n, col_ptr, row_idx, diag }) })
     }
 
     /// Writes `Aᵀ diag(d) A` (`d = None`: identity) into `out` (pattern `self.product`):
@@ -187,7 +186,7 @@ mod tests {
 
     /// A small matrix with symmetric structure and non-symmetric values, and a diagonal weight.
     fn example() -> (Arc<SymPattern>, Vec<f64>, Vec<f64>) {
-        let (pat, _) = SymPattern::from_pairs(5, &[(0, 1), (1, 2), (2, 3), (3, 4), (0, 4), (1, 3)]);
+        let (pat, _) = SymPattern::from_pairs(5, &[(0, 1), (1, 2), (2, 3), (3, 4), (0, 4), (1, 3)]).unwrap();
         let vals: Vec<f64> = (0..pat.nnz()).map(|e| ((e * 7 + 3) % 11) as f64 - 5.0).collect();
         let d = vec![1.0, 2.0, 0.5, 3.0, 1.5];
         (Arc::new(pat), vals, d)
@@ -207,7 +206,7 @@ mod tests {
     #[test]
     fn square_plan_is_at_d_a() {
         let (pat, vals, d) = example();
-        let plan = SquarePlan::new(pat.clone());
+        let plan = SquarePlan::new(pat.clone()).unwrap();
         let mut out = vec![0.0; plan.product.nnz()];
         plan.compute(&vals, Some(&d), &mut out);
         let a = dense(&pat, &vals);

@@ -15,7 +15,9 @@
 use rayon::prelude::*;
 
 use super::dot::det_dot_points;
+use crate::error::Result;
 use crate::geometry::{sub, Vec3};
+use crate::util::{try_to_vec, try_vec};
 
 /// Options of [`operator_cg`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,17 +62,17 @@ pub fn operator_cg(
     b: &[Vec3],
     x: &mut [Vec3],
     opts: OperatorCgOptions,
-) -> OperatorCgReport {
+) -> Result<OperatorCgReport> {
     let n = b.len();
-    let mut r = vec![[0.0; 3]; n];
+    let mut r = try_vec(n, [0.0; 3], "a conjugate-gradient residual")?;
     apply(x, &mut r);
     r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = sub(*bi, *ri));
     let bnorm = det_dot_points(b, b).sqrt().max(f64::MIN_POSITIVE);
-    let mut z = r.clone();
+    let mut z = try_to_vec(&r, "a conjugate-gradient preconditioned residual")?;
     precondition(&mut z);
-    let mut p = z.clone();
+    let mut p = try_to_vec(&z, "a conjugate-gradient search direction")?;
     let mut rz = det_dot_points(&r, &z);
-    let mut q = vec![[0.0; 3]; n];
+    let mut q = try_vec(n, [0.0; 3], "a conjugate-gradient operator product")?;
     let mut stop = CgStop::MaxIterations;
     let mut iterations = 0;
     for it in 0..opts.max_iter {
@@ -98,7 +100,7 @@ pub fn operator_cg(
         p.par_iter_mut().zip(z.par_iter()).for_each(|(pi, zi)| *pi = [zi[0] + beta * pi[0], zi[1] + beta * pi[1], zi[2] + beta * pi[2]]);
         iterations = it + 1;
     }
-    OperatorCgReport { stop, iterations, relative_residual: det_dot_points(&r, &r).sqrt() / bnorm }
+    Ok(OperatorCgReport { stop, iterations, relative_residual: det_dot_points(&r, &r).sqrt() / bnorm })
 }
 
 #[cfg(test)]
@@ -142,7 +144,7 @@ mod tests {
         let mut x = b.clone();
         chol.solve_points(&mut x);
         let rep =
-            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 });
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 }).unwrap();
         assert_eq!(rep.stop, CgStop::Converged, "{rep:?}");
         assert!(rep.iterations > 0 && rep.iterations < 40, "{rep:?}");
         let err = x.iter().zip(&truth).map(|(a, t)| (0..3).map(|k| (a[k] - t[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
@@ -150,7 +152,7 @@ mod tests {
         // A warm start at the answer returns at once.
         let mut y = x.clone();
         let again =
-            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut y, OperatorCgOptions { tolerance: 1e-6, max_iter: 200 });
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut y, OperatorCgOptions { tolerance: 1e-6, max_iter: 200 }).unwrap();
         assert_eq!((again.stop, again.iterations), (CgStop::Converged, 0));
         assert_eq!(x, y);
     }
@@ -166,7 +168,7 @@ mod tests {
         };
         let b = vec![[1.0, 2.0, 3.0]; n];
         let mut x = vec![[0.0; 3]; n];
-        let rep = operator_cg(apply, |_: &mut [Vec3]| {}, &b, &mut x, OperatorCgOptions { tolerance: 1e-12, max_iter: 50 });
+        let rep = operator_cg(apply, |_: &mut [Vec3]| {}, &b, &mut x, OperatorCgOptions { tolerance: 1e-12, max_iter: 50 }).unwrap();
         assert_eq!((rep.stop, rep.iterations), (CgStop::Breakdown, 0));
         assert!((rep.relative_residual - 1.0).abs() < 1e-15);
     }

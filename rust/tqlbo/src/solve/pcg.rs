@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use super::sym::{SymMatrix, ROWS_PER_TASK};
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
+use crate::util::try_collect;
 
 /// When [`pcg`] stops.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,7 +92,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     let n = x.len();
     let p = &*a.pattern;
     let v = &a.values;
-    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
+    let inv_d = try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
     let row = |r: usize, x: &[Vec3]| -> Vec3 {
         let mut s = [0.0; 3];
         for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {

@@ -11,8 +11,9 @@ use std::sync::Arc;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use rayon::prelude::*;
 
+use crate::error::Result;
 use crate::geometry::Vec3;
-use crate::util::split_mut_at;
+use crate::util::{split_mut_at, try_collect, try_par_collect, try_vec, try_with_capacity};
 
 /// Rows per parallel task in mat-vecs.
 pub(crate) const ROWS_PER_TASK: usize = 1024;
@@ -43,8 +44,8 @@ impl SymPattern {
 
     /// Builds a pattern from `(i, j)` pairs (both orders are added; diagonal always present)
     /// and returns, for each input pair, the positions of `(i, j)` and `(j, i)`.
-    pub fn from_pairs(n: usize, pairs: &[(u32, u32)]) -> (SymPattern, Vec<[u32; 2]>) {
-        let mut cols: Vec<Vec<u32>> = vec![Vec::new(); n];
+    pub fn from_pairs(n: usize, pairs: &[(u32, u32)]) -> Result<(SymPattern, Vec<[u32; 2]>)> {
+        let mut cols: Vec<Vec<u32>> = try_vec(n, Vec::new(), "a sparse pattern's columns")?;
         for (j, c) in cols.iter_mut().enumerate() {
             c.push(j as u32);
         }
@@ -52,24 +53,26 @@ impl SymPattern {
             cols[j as usize].push(i);
             cols[i as usize].push(j);
         }
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        col_ptr.push(0u32);
-        let mut row_idx = Vec::new();
-        let mut diag = Vec::with_capacity(n);
-        for (j, mut c) in cols.into_iter().enumerate() {
+        for c in &mut cols {
             c.sort_unstable();
             c.dedup();
+        }
+        let mut col_ptr = try_with_capacity(n + 1, "a sparse pattern's column pointers")?;
+        col_ptr.push(0u32);
+        let mut row_idx = try_with_capacity(cols.iter().map(Vec::len).sum(), "a sparse pattern's row indices")?;
+        let mut diag = try_with_capacity(n, "a sparse pattern's diagonal")?;
+        for (j, c) in cols.into_iter().enumerate() {
             let base = row_idx.len();
             diag.push((base + c.binary_search(&(j as u32)).unwrap()) as u32);
             row_idx.extend_from_slice(&c);
             col_ptr.push(row_idx.len() as u32);
         }
         let pat = SymPattern { n, col_ptr, row_idx, diag };
-        let pos = pairs
-            .iter()
-            .map(|&(i, j)| [pat.find(i as usize, j as usize).unwrap() as u32, pat.find(j as usize, i as usize).unwrap() as u32])
-            .collect();
-        (pat, pos)
+        let pos = try_collect(
+            pairs.iter().map(|&(i, j)| [pat.find(i as usize, j as usize).unwrap() as u32, pat.find(j as usize, i as usize).unwrap() as u32]),
+            "a sparse pattern's entry positions",
+        )?;
+        Ok((pat, pos))
     }
 }
 
@@ -82,9 +85,9 @@ pub struct SymMatrix {
 
 impl SymMatrix {
     /// Zero matrix on `pattern`.
-    pub fn zeros(pattern: Arc<SymPattern>) -> SymMatrix {
-        let nnz = pattern.nnz();
-        SymMatrix { pattern, values: vec![0.0; nnz] }
+    pub fn zeros(pattern: Arc<SymPattern>) -> Result<SymMatrix> {
+        let values = try_vec(pattern.nnz(), 0.0, "a sparse matrix's values")?;
+        Ok(SymMatrix { pattern, values })
     }
 
     /// `n`.
@@ -140,26 +143,25 @@ pub struct Restriction {
 impl Restriction {
     /// Restricts the pattern `(rp, ci)` (CSR of a symmetric pattern, sorted, diagonal present)
     /// to the rows `vertices` (ascending). Two row-parallel passes: count, then fill.
-    pub fn new(rp: &[u32], ci: &[u32], vertices: &[u32]) -> Restriction {
+    pub fn new(rp: &[u32], ci: &[u32], vertices: &[u32]) -> Result<Restriction> {
         const ROWS_PER_TASK: usize = 4096;
         let n = rp.len() - 1;
         let m = vertices.len();
-        let mut local = vec![u32::MAX; n];
+        let mut local = try_vec(n, u32::MAX, "the restriction's local indices")?;
         for (k, &v) in vertices.iter().enumerate() {
             local[v as usize] = k as u32;
         }
         // Pass 1: kept entries and couplings per block row.
-        let counts: Vec<(u32, u32)> = vertices
-            .par_iter()
-            .with_min_len(ROWS_PER_TASK)
-            .map(|&v| {
+        let counts: Vec<(u32, u32)> = try_par_collect(
+            vertices.par_iter().with_min_len(ROWS_PER_TASK).map(|&v| {
                 let (s, e) = (rp[v as usize] as usize, rp[v as usize + 1] as usize);
                 let kept = ci[s..e].iter().filter(|&&j| local[j as usize] != u32::MAX).count() as u32;
                 (kept, (e - s) as u32 - kept)
-            })
-            .collect();
-        let mut col_ptr = Vec::with_capacity(m + 1);
-        let mut coup_ptr = Vec::with_capacity(m + 1);
+            }),
+            "the restriction's row counts",
+        )?;
+        let mut col_ptr = try_with_capacity(m + 1, "the restriction's column pointers")?;
+        let mut coup_ptr = try_with_capacity(m + 1, "the restriction's coupling pointers")?;
         col_ptr.push(0u32);
         coup_ptr.push(0usize);
         for &(k, c) in &counts {
@@ -167,10 +169,10 @@ impl Restriction {
             coup_ptr.push(coup_ptr.last().unwrap() + c as usize);
         }
         let nnz = *col_ptr.last().unwrap() as usize;
-        let mut row_idx = vec![0u32; nnz];
-        let mut src = vec![0u32; nnz];
-        let mut diag = vec![0u32; m];
-        let mut coupling = vec![(0u32, 0u32, 0u32); *coup_ptr.last().unwrap()];
+        let mut row_idx = try_vec(nnz, 0u32, "the restriction's row indices")?;
+        let mut src = try_vec(nnz, 0u32, "the restriction's source positions")?;
+        let mut diag = try_vec(m, 0u32, "the restriction's diagonal")?;
+        let mut coupling = try_vec(*coup_ptr.last().unwrap(), (0u32, 0u32, 0u32), "the restriction's couplings")?;
         // Pass 2: fill, in parallel blocks of rows (local ids follow global order, so rows stay sorted).
         let rows: Vec<usize> = (0..=m.div_ceil(ROWS_PER_TASK)).map(|b| (b * ROWS_PER_TASK).min(m)).collect();
         let eb: Vec<usize> = rows.iter().map(|&r| col_ptr[r] as usize).collect();
@@ -202,7 +204,7 @@ impl Restriction {
                 }
             }
         });
-        Restriction { pattern: Arc::new(SymPattern { n: m, col_ptr, row_idx, diag }), src, coupling }
+        Ok(Restriction { pattern: Arc::new(SymPattern { n: m, col_ptr, row_idx, diag }), src, coupling })
     }
 }
 

@@ -101,7 +101,7 @@ impl Contractor {
         let use_volume = vol.abs() > 1e-6 * area.powf(1.5);
         let measure0 = if use_volume { vol.abs() } else { area };
         let wl0 = opts.wl0.unwrap_or_else(|| default_wl0(n_faces));
-        let plan = SquarePlan::new(assembler.pattern().sym_pattern());
+        let plan = SquarePlan::new(assembler.pattern().sym_pattern())?;
         let stop = if measure0 > 0.0 && opts.max_iterations > 0 { None } else { Some(Stop::MaxIterations) };
         Ok(Contractor {
             faces: mesh.vertex_faces()?,
@@ -236,7 +236,7 @@ impl Contractor {
     /// ([`Cholesky::solve_points_refined`]).
     fn solve_points(&mut self, a: &SymMatrix, b: &[Vec3]) -> Result<Vec<Vec3>> {
         self.factor(a)?;
-        Ok(self.chol.as_ref().unwrap().solve_points_refined(a, b))
+        self.chol.as_ref().unwrap().solve_points_refined(a, b)
     }
 
     /// The coupled system of the plane constraint, `A X = b` with
@@ -264,7 +264,7 @@ impl Contractor {
         let mut x = b.to_vec();
         chol.solve_points(&mut x);
         let rep =
-            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 });
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 })?;
         if rep.stop == CgStop::Converged || rep.relative_residual <= 1e-6 {
             return Ok(x);
         }

@@ -82,9 +82,9 @@ impl Smoother {
             .filter(|(e, &c)| c > 0.0 && local[e[0] as usize] != u32::MAX && local[e[1] as usize] != u32::MAX)
             .map(|(e, _)| (local[e[0] as usize], local[e[1] as usize]))
             .collect();
-        let (pattern, _) = SymPattern::from_pairs(vertices.len(), &pairs);
+        let (pattern, _) = SymPattern::from_pairs(vertices.len(), &pairs)?;
         let pattern = Arc::new(pattern);
-        let mut a = SymMatrix::zeros(pattern.clone());
+        let mut a = SymMatrix::zeros(pattern.clone())?;
         let mut rhs: Vec<Vec3> = vec![[0.0; 3]; vertices.len()];
         for (k, &v) in vertices.iter().enumerate() {
             let v = v as usize;
@@ -135,7 +135,7 @@ pub(super) fn build_interior_block(l: &Laplacian, vertices: &[u32]) -> Result<Bl
             symbolic: std::sync::OnceLock::new(),
         });
     }
-    let r = Restriction::new(p.row_ptr(), p.col_idx(), vertices);
+    let r = Restriction::new(p.row_ptr(), p.col_idx(), vertices)?;
     let vertices = try_to_vec(vertices, "the free vertices")?;
     Ok(Block { vertices, pattern: r.pattern, src: r.src, coupling: r.coupling, symbolic: std::sync::OnceLock::new() })
 }

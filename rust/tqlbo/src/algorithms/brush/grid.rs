@@ -4,7 +4,9 @@
 //! sphere query in time proportional to the sphere.
 
 use super::Falloff;
+use crate::error::Result;
 use crate::geometry::{dot, sub, Vec3};
+use crate::util::{out_of_memory, try_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// The free-vertex test shared by the scan and the stroke grid (so both give identical sets):
 /// `Some((i, W_i))` when vertex `i` is strictly inside a sphere and its weight is positive.
@@ -47,7 +49,7 @@ const PER_COLUMN: f64 = 16.0;
 const MAX_COLUMNS: usize = 4096;
 
 impl StrokeIndex {
-    pub(super) fn new(positions: &[Vec3]) -> StrokeIndex {
+    pub(super) fn new(positions: &[Vec3]) -> Result<StrokeIndex> {
         let n = positions.len();
         let (lo, hi) = crate::geometry::bbox(positions);
         let ext: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).collect();
@@ -69,15 +71,15 @@ impl StrokeIndex {
             let b = (((p[axes[1]] - origin[1]) * inv_cell) as usize).min(dims[1] - 1);
             a * dims[1] + b
         };
-        let mut col_start = vec![0u32; dims[0] * dims[1] + 1];
+        let mut col_start = try_vec(dims[0] * dims[1] + 1, 0u32, "the stroke grid's columns")?;
         for p in positions {
             col_start[column(p) + 1] += 1;
         }
         for c in 0..dims[0] * dims[1] {
             col_start[c + 1] += col_start[c];
         }
-        let mut fill = col_start.clone();
-        let mut ids = vec![0u32; n];
+        let mut fill = try_to_vec(&col_start, "the stroke grid's fill pointers")?;
+        let mut ids = try_vec(n, 0u32, "the stroke grid's vertex ids")?;
         for (i, p) in positions.iter().enumerate() {
             let c = column(p);
             ids[fill[c] as usize] = i as u32;
@@ -88,12 +90,12 @@ impl StrokeIndex {
             let col = &mut ids[col_start[c] as usize..col_start[c + 1] as usize];
             col.sort_unstable_by(|&x, &y| positions[x as usize][h].total_cmp(&positions[y as usize][h]));
         }
-        let height = ids.iter().map(|&i| positions[i as usize][h]).collect();
-        StrokeIndex { axes, origin, inv_cell, dims, col_start, ids, height }
+        let height = try_collect(ids.iter().map(|&i| positions[i as usize][h]), "the stroke grid's heights")?;
+        Ok(StrokeIndex { axes, origin, inv_cell, dims, col_start, ids, height })
     }
 
     /// The same set (and weights) as [`EnhanceBrush::free_vertices`] on the indexed positions.
-    pub(super) fn free_vertices(&self, positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Vec<(u32, f64)> {
+    pub(super) fn free_vertices(&self, positions: &[Vec3], centers: &[Vec3], radius: f64, falloff: Falloff) -> Result<Vec<(u32, f64)>> {
         let test = sphere_test(centers, radius, falloff);
         let [a, b, h] = self.axes;
         let cell_of = |x: f64, k: usize| -> usize {
@@ -116,7 +118,9 @@ impl StrokeIndex {
                     let hs = &self.height[s..e];
                     let first = hs.partition_point(|&z| z < z0);
                     let last = hs.partition_point(|&z| z <= z1);
-                    cand.extend_from_slice(&self.ids[s + first..s + last]);
+                    let ids = &self.ids[s + first..s + last];
+                    cand.try_reserve(ids.len()).map_err(|_| out_of_memory((cand.len() + ids.len()) * 4, "the dab's candidate vertices"))?;
+                    cand.extend_from_slice(ids);
                 }
             }
         }
@@ -126,6 +130,8 @@ impl StrokeIndex {
         } else {
             cand.sort_unstable();
         }
-        cand.into_iter().filter_map(|i| test(i as usize, &positions[i as usize])).collect()
+        let mut free = try_with_capacity(cand.len(), "the dab's free vertices")?;
+        free.extend(cand.into_iter().filter_map(|i| test(i as usize, &positions[i as usize])));
+        Ok(free)
     }
 }

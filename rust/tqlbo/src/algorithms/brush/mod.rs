@@ -404,8 +404,8 @@ impl EnhanceBrush {
     /// proportional to the sphere rather than to the mesh.
     pub fn begin_stroke(&mut self, positions: &[Vec3]) -> Result<()> {
         crate::mesh::check_geometry(&self.mesh, positions)?;
-        let index = StrokeIndex::new(positions);
-        self.stroke = Some((positions.to_vec(), index));
+        let index = StrokeIndex::new(positions)?;
+        self.stroke = Some((try_to_vec(positions, "the stroke's positions")?, index));
         Ok(())
     }
 
@@ -437,9 +437,10 @@ impl EnhanceBrush {
         let result = if params.strength == 0.0 || centers.is_empty() {
             Ok(Dab::default())
         } else {
-            let mut free = index.free_vertices(&positions, centers, params.radius, params.falloff);
-            drop_fixed(&mut free, fixed);
-            self.dab_free(&positions, free, params, t0.elapsed().as_secs_f64())
+            index.free_vertices(&positions, centers, params.radius, params.falloff).and_then(|mut free| {
+                drop_fixed(&mut free, fixed);
+                self.dab_free(&positions, free, params, t0.elapsed().as_secs_f64())
+            })
         };
         self.stroke = Some((positions, index));
         result

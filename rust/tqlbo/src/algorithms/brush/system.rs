@@ -17,6 +17,7 @@ use crate::geometry::{norm, sub, Vec3};
 use crate::mesh::{MAX_COORDINATE, MIN_EXTENT};
 use crate::operators::{FaceWeights, Kind};
 use crate::solve::{pcg, Cholesky, CholeskyOptions, Layout, Par, PcgOptions, PcgStop, SymMatrix, SymPattern};
+use crate::util::{out_of_memory, try_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// Cholesky uses the supernodal factorisation from this many free vertices on (simplicial
 /// below: measured faster on small dabs).
@@ -43,7 +44,9 @@ impl EnhanceBrush {
         }
         let mut faces: Vec<u32> = Vec::new();
         for &(v, _) in free {
-            for &f in self.faces.of(v as usize) {
+            let of = self.faces.of(v as usize);
+            faces.try_reserve(of.len()).map_err(|_| out_of_memory((faces.len() + of.len()) * 4, "the dab's faces"))?;
+            for &f in of {
                 if self.face_stamp[f as usize] != self.stamp {
                     self.face_stamp[f as usize] = self.stamp;
                     faces.push(f);
@@ -86,13 +89,13 @@ impl EnhanceBrush {
         let layout = self.layout;
         let kind = self.kind;
         let mesh = &self.mesh;
-        let mut offsets = Vec::with_capacity(faces.len() + 1);
+        let mut offsets = try_with_capacity(faces.len() + 1, "the dab's face offsets")?;
         offsets.push(0usize);
         for &f in &faces {
             let c = layout.count(mesh.face(f as usize).len());
             offsets.push(offsets.last().unwrap() + c);
         }
-        let mut pair_w = vec![0.0f64; *offsets.last().unwrap()];
+        let mut pair_w = try_vec(*offsets.last().unwrap(), 0.0f64, "the dab's pair weights")?;
         {
             let eval = |f: u32, out: &mut [f64], scratch: &mut FaceWeights| scratch.eval(kind, mesh.face(f as usize), positions, out);
             if faces.len() < PAR_FACES {
@@ -119,13 +122,13 @@ impl EnhanceBrush {
         // Local rows: each free vertex's cached pattern row; weights scattered by binary search.
         let rp = &self.row_ptr;
         let ci = &self.col_idx;
-        let mut lrow = Vec::with_capacity(k + 1);
+        let mut lrow = try_with_capacity(k + 1, "the dab's row pointers")?;
         lrow.push(0usize);
         for &(v, _) in free {
             let v = v as usize;
             lrow.push(lrow.last().unwrap() + (rp[v + 1] - rp[v]) as usize);
         }
-        let mut w_row = vec![0.0f64; *lrow.last().unwrap()];
+        let mut w_row = try_vec(*lrow.last().unwrap(), 0.0f64, "the dab's row weights")?;
         let local = &self.local;
         let add = |i: u32, j: u32, slot: u16, w: f64, w_row: &mut [f64]| {
             let li = local[i as usize];
@@ -163,22 +166,22 @@ impl EnhanceBrush {
         }
 
         // Weight sums and the fixed-free split.
-        let mut dsum = vec![0.0f64; k];
+        let mut dsum = try_vec(k, 0.0f64, "the dab's weight sums")?;
         for li in 0..k {
             let v = free[li].0 as usize;
             let s: f64 = (lrow[li]..lrow[li + 1]).filter(|&e| ci[rp[v] as usize + e - lrow[li]] as usize != v).map(|e| w_row[e]).sum();
             dsum[li] = s;
         }
-        let movable: Vec<bool> = dsum.iter().map(|&d| d > 0.0 && d.is_finite()).collect();
+        let movable = try_collect(dsum.iter().map(|&d| d > 0.0 && d.is_finite()), "the dab's movable flags")?;
 
         // The SPD system (diag(D/W) − |λ| C_II) X = diag(D/W) V_I + |λ| C_IB V_B.
         let lam = params.strength.abs();
-        let mut col_ptr = Vec::with_capacity(k + 1);
+        let mut col_ptr = try_with_capacity(k + 1, "the dab system's column pointers")?;
         col_ptr.push(0u32);
-        let mut row_idx: Vec<u32> = Vec::with_capacity(w_row.len());
-        let mut diag = Vec::with_capacity(k);
-        let mut values: Vec<f64> = Vec::with_capacity(w_row.len());
-        let mut rhs = vec![[0.0f64; 3]; k];
+        let mut row_idx: Vec<u32> = try_with_capacity(w_row.len(), "the dab system's row indices")?;
+        let mut diag = try_with_capacity(k, "the dab system's diagonal")?;
+        let mut values: Vec<f64> = try_with_capacity(w_row.len(), "the dab system's values")?;
+        let mut rhs = try_vec(k, [0.0f64; 3], "the dab system's right-hand side")?;
         for li in 0..k {
             let (v, wv) = free[li];
             let v = v as usize;
@@ -226,9 +229,9 @@ impl EnhanceBrush {
             BrushSolver::Cholesky => false,
             BrushSolver::Auto => params.strength.abs() <= AUTO_PCG_UP_TO,
         };
-        let mut x: Vec<Vec3> = free.iter().map(|&(v, _)| positions[v as usize]).collect();
+        let mut x: Vec<Vec3> = try_collect(free.iter().map(|&(v, _)| positions[v as usize]), "the dab's solution")?;
         let mut stats = DabStats { free: k, faces: faces.len(), nnz, used_pcg: use_pcg, ..Default::default() };
-        let free_ids: Vec<u32> = free.iter().map(|&(v, _)| v).collect();
+        let free_ids: Vec<u32> = try_collect(free.iter().map(|&(v, _)| v), "the dab's vertex ids")?;
         if use_pcg {
             // Position corrections below PCG_TOLERANCE · r / (1 + |λ|) per row bound the
             // error by about PCG_TOLERANCE · r (the Jacobi-scaled system's smallest
@@ -242,7 +245,7 @@ impl EnhanceBrush {
                 let layout = if k >= SUPERNODAL_FROM { Layout::Supernodal } else { Layout::Simplicial };
                 let par = if k > PAR_ROWS { Par::rayon(0) } else { Par::Seq };
                 let sym = Cholesky::analyse(&a, CholeskyOptions { layout, par })?;
-                self.last_symbolic = Some((free_ids.clone(), sym));
+                self.last_symbolic = Some((try_to_vec(&free_ids, "the dab's kept vertex ids")?, sym));
             }
             stats.reused_symbolic = reuse;
             let sym = self.last_symbolic.as_ref().unwrap().1.clone();
@@ -251,7 +254,7 @@ impl EnhanceBrush {
         }
         // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
         let sign = params.strength.signum();
-        let mut out = Vec::with_capacity(k);
+        let mut out = try_with_capacity(k, "the dab's new positions")?;
         for li in 0..k {
             let pv = positions[free[li].0 as usize];
             if !movable[li] {

@@ -144,7 +144,8 @@ mod tests {
         let mut x = b.clone();
         chol.solve_points(&mut x);
         let rep =
-            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 }).unwrap();
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 })
+                .unwrap();
         assert_eq!(rep.stop, CgStop::Converged, "{rep:?}");
         assert!(rep.iterations > 0 && rep.iterations < 40, "{rep:?}");
         let err = x.iter().zip(&truth).map(|(a, t)| (0..3).map(|k| (a[k] - t[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
@@ -152,7 +153,8 @@ mod tests {
         // A warm start at the answer returns at once.
         let mut y = x.clone();
         let again =
-            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut y, OperatorCgOptions { tolerance: 1e-6, max_iter: 200 }).unwrap();
+            operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut y, OperatorCgOptions { tolerance: 1e-6, max_iter: 200 })
+                .unwrap();
         assert_eq!((again.stop, again.iterations), (CgStop::Converged, 0));
         assert_eq!(x, y);
     }

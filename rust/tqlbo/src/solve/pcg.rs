@@ -92,7 +92,8 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     let n = x.len();
     let p = &*a.pattern;
     let v = &a.values;
-    let inv_d = try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
+    let inv_d =
+        try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
     let row = |r: usize, x: &[Vec3]| -> Vec3 {
         let mut s = [0.0; 3];
         for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {

@@ -69,7 +69,9 @@ impl SymPattern {
         }
         let pat = SymPattern { n, col_ptr, row_idx, diag };
         let pos = try_collect(
-            pairs.iter().map(|&(i, j)| [pat.find(i as usize, j as usize).unwrap() as u32, pat.find(j as usize, i as usize).unwrap() as u32]),
+            pairs
+                .iter()
+                .map(|&(i, j)| [pat.find(i as usize, j as usize).unwrap() as u32, pat.find(j as usize, i as usize).unwrap() as u32]),
             "a sparse pattern's entry positions",
         )?;
         Ok((pat, pos))

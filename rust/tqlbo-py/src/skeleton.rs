@@ -333,7 +333,7 @@ impl Contraction {
 
     /// (N, 3) current contracted positions.
     fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let p = self.with(py, |c| run(py, || Ok(c.positions())))?;
+        let p = self.with(py, |c| run(py, || c.positions()))?;
         points(py, &p)
     }
 

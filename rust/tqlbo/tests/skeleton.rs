@@ -708,10 +708,10 @@ fn stepping_gives_the_same_result_and_previews_contraction() {
     let o = Options::default();
     let whole = run(&pos, &mesh, &o);
     let mut c = skeleton::Contraction::new(&mesh, &pos, &o).unwrap();
-    let mut vols = vec![skeleton::volume_and_area(&mesh, &c.positions()).0];
+    let mut vols = vec![skeleton::volume_and_area(&mesh, &c.positions().unwrap()).0];
     while !c.is_done() {
         c.step().unwrap();
-        vols.push(skeleton::volume_and_area(&mesh, &c.positions()).0);
+        vols.push(skeleton::volume_and_area(&mesh, &c.positions().unwrap()).0);
     }
     assert!(vols.windows(2).all(|w| w[1] <= w[0] + 1e-12), "volume decreases: {vols:?}");
     let s = c.finish(&mut |_| true).unwrap();

@@ -35,7 +35,7 @@ use crate::geometry::{cross, dot, norm, scale, sub, Vec3};
 use crate::mesh::{vertex_normals, Mesh, VertexFaces};
 use crate::operators::{Assembler, MassKind, Pattern};
 use crate::solve::{operator_cg, CgStop, Cholesky, CholeskyOptions, OperatorCgOptions, SquarePlan, SymMatrix};
-use crate::util::split_mut_at;
+use crate::util::{split_mut_at, try_collect, try_to_vec, try_vec, try_with_capacity};
 
 const ROWS: usize = 1024;
 
@@ -81,9 +81,10 @@ impl Contractor {
     pub fn new(mesh: Mesh<'static>, pos: Vec<Vec3>, n_faces: usize, opts: &Options) -> Result<Contractor> {
         let assembler = Assembler::new(&mesh, opts.kind)?;
         let lap = assembler.assemble(&mesh, &pos, MassKind::Ring)?;
-        let area0: Vec<f64> = lap.mass().iter().map(|m| 3.0 * m).collect();
+        let area0: Vec<f64> = try_collect(lap.mass().iter().map(|m| 3.0 * m), "the contraction's rest areas")?;
         let mut ref_sum = lap.weight_sums();
-        let mut valid: Vec<f64> = ref_sum.iter().copied().filter(|s| s.is_finite() && *s > 0.0).collect();
+        let mut valid: Vec<f64> = try_with_capacity(ref_sum.len(), "the contraction's valid weight sums")?;
+        valid.extend(ref_sum.iter().copied().filter(|s| s.is_finite() && *s > 0.0));
         let median = if valid.is_empty() {
             1.0
         } else {
@@ -131,11 +132,8 @@ impl Contractor {
         let o = self.opts.clone();
         let n = self.pos.len();
         let lap = self.assembler.assemble(&self.mesh, &self.pos, MassKind::Ring)?;
-        let wh: Vec<f64> = lap
-            .mass()
-            .iter()
-            .zip(&self.area0)
-            .map(|(&m, &a0)| {
+        let wh: Vec<f64> = try_collect(
+            lap.mass().iter().zip(&self.area0).map(|(&m, &a0)| {
                 let a = 3.0 * m;
                 let w = if a > 0.0 && a0 > 0.0 {
                     o.wh0 * (a0 / a).sqrt()
@@ -149,24 +147,28 @@ impl Contractor {
                 } else {
                     o.wh_max
                 }
-            })
-            .collect();
+            }),
+            "the contraction's attraction weights",
+        )?;
         let (_, mut lv, _) = lap.into_parts();
         condition_rows(self.assembler.pattern(), &mut lv, &self.ref_sum, o.row_cap);
-        let mut ltl = vec![0.0; self.plan.product.nnz()];
+        let mut ltl = try_vec(self.plan.product.nnz(), 0.0, "the contraction's LᵀL")?;
         self.plan.compute(&lv, None, &mut ltl);
         drop(lv);
         let wl2 = self.wl * self.wl;
         let new_pos = if o.wd > 0.0 {
             // Unit normals (None where the one-ring is degenerate: no plane constraint there).
-            let normals: Vec<Option<Vec3>> = vertex_normals(&self.mesh, &self.faces, &self.pos)?
-                .iter()
-                .map(|nv| {
+            let normals: Vec<Option<Vec3>> = try_collect(
+                vertex_normals(&self.mesh, &self.faces, &self.pos)?.iter().map(|nv| {
                     let l = norm(*nv);
                     (l > 0.0 && l.is_finite()).then(|| [nv[0] / l, nv[1] / l, nv[2] / l])
-                })
-                .collect();
-            let wd2: Vec<f64> = wh.iter().zip(&normals).map(|(w, nv)| if nv.is_some() { (o.wd * w).powi(2) } else { 0.0 }).collect();
+                }),
+                "the contraction's unit normals",
+            )?;
+            let wd2: Vec<f64> = try_collect(
+                wh.iter().zip(&normals).map(|(w, nv)| if nv.is_some() { (o.wd * w).powi(2) } else { 0.0 }),
+                "the plane weights",
+            )?;
             let mut values = ltl;
             values.par_iter_mut().for_each(|v| *v *= wl2);
             let mut bm = SymMatrix { pattern: self.plan.product.clone(), values };
@@ -174,16 +176,17 @@ impl Contractor {
                 bm.add_diag(i, wh[i] * wh[i] + wd2[i]);
             }
             // b_i = W_H² x_i + W_D² (I − n nᵀ) x_i
-            let b: Vec<Vec3> = (0..n)
-                .map(|i| {
+            let b: Vec<Vec3> = try_collect(
+                (0..n).map(|i| {
                     let x = self.pos[i];
                     let t = match normals[i] {
                         Some(u) => sub(x, scale(u, dot(u, x))),
                         None => [0.0; 3],
                     };
                     std::array::from_fn(|k| wh[i] * wh[i] * x[k] + wd2[i] * t[k])
-                })
-                .collect();
+                }),
+                "the contraction's right-hand side",
+            )?;
             self.solve_planes(&bm, &wd2, &normals, &b)?
         } else {
             let mut values = ltl;
@@ -192,7 +195,10 @@ impl Contractor {
             for (i, w) in wh.iter().enumerate() {
                 a.add_diag(i, w * w);
             }
-            let b: Vec<Vec3> = self.pos.iter().zip(&wh).map(|(x, w)| [w * w * x[0], w * w * x[1], w * w * x[2]]).collect();
+            let b: Vec<Vec3> = try_collect(
+                self.pos.iter().zip(&wh).map(|(x, w)| [w * w * x[0], w * w * x[1], w * w * x[2]]),
+                "the contraction's right-hand side",
+            )?;
             self.solve_points(&a, &b)?
         };
         if let Some(v) = new_pos.iter().position(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
@@ -261,7 +267,7 @@ impl Contractor {
                 }
             });
         };
-        let mut x = b.to_vec();
+        let mut x = try_to_vec(b, "the plane-constrained solution")?;
         chol.solve_points(&mut x);
         let rep =
             operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 })?;

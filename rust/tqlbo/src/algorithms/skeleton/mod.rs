@@ -58,6 +58,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{add, norm, scale, sub, Vec3};
 use crate::mesh::{check_geometry, Mesh};
 use crate::operators::Kind;
+use crate::util::{out_of_memory, try_collect, try_to_vec, try_with_capacity};
 
 pub use contract::volume_and_area;
 
@@ -346,19 +347,19 @@ impl Contraction {
     }
 
     /// Current contracted positions of every mesh vertex (loose vertices unchanged).
-    pub fn positions(&self) -> Vec<Vec3> {
-        let mut out = self.original.clone();
+    pub fn positions(&self) -> Result<Vec<Vec3>> {
+        let mut out = try_to_vec(&self.original, "the contracted positions")?;
         for c in &self.comps {
             for (k, &g) in c.verts.iter().enumerate() {
                 out[g as usize] = c.to_world(c.con.pos[k]);
             }
         }
-        out
+        Ok(out)
     }
 
     /// Surgery and refinement on the current contraction.
     pub fn finish(self, progress: &mut dyn FnMut(Progress) -> bool) -> Result<Skeleton> {
-        let contracted = self.positions();
+        let contracted = self.positions()?;
         let base = self.progress();
         let opts = &self.options;
         let mut sk = Skeleton {
@@ -375,15 +376,20 @@ impl Contraction {
             if !progress(report(Stage::Surgery, 0.0)) {
                 return Err(Error::Cancelled);
             }
-            let tris = triangulate(&c.mesh, &c.orig);
-            let g = surgery::collapse(c.orig.len(), &tris, &c.con.pos, opts.shape_weight, opts.sampling_weight);
+            let tris = triangulate(&c.mesh, &c.orig)?;
+            let g = surgery::collapse(c.orig.len(), &tris, &c.con.pos, opts.shape_weight, opts.sampling_weight)?;
             if !progress(report(Stage::Refinement, 0.5)) {
                 return Err(Error::Cancelled);
             }
-            let (nodes, edges, node_of, pruned) = refine::embed(&c.orig, &tris, g, opts.refine, opts.prune);
+            let (nodes, edges, node_of, pruned) = refine::embed(&c.orig, &tris, g, opts.refine, opts.prune)?;
             let offset = sk.nodes.len() as u32;
             let (nv, ne) = (nodes.len(), edges.len());
             let graph_components = refine::count_components(nv, &edges)?;
+            sk.nodes.try_reserve(nv).map_err(|_| out_of_memory((sk.nodes.len() + nv) * 24, "the skeleton's nodes"))?;
+            sk.edges.try_reserve(ne).map_err(|_| out_of_memory((sk.edges.len() + ne) * 8, "the skeleton's edges"))?;
+            sk.node_component
+                .try_reserve(nv)
+                .map_err(|_| out_of_memory((sk.node_component.len() + nv) * 4, "the skeleton's node components"))?;
             sk.nodes.extend(nodes.iter().map(|&p| c.to_world(p)));
             sk.edges.extend(edges.iter().map(|e| [e[0] + offset, e[1] + offset]));
             sk.node_component.extend(std::iter::repeat(ci as u32).take(nv));
@@ -417,12 +423,16 @@ impl Component {
         for (k, &g) in verts.iter().enumerate() {
             local[g as usize] = k as u32;
         }
-        let mut polys: Vec<Vec<u32>> = faces.iter().map(|&f| mesh.face(f as usize).iter().map(|&v| local[v as usize]).collect()).collect();
+        let mut polys: Vec<Vec<u32>> =
+            try_collect(faces.iter().map(|&f| mesh.face(f as usize).iter().map(|&v| local[v as usize]).collect()), "a component's faces")?;
         let mut pos: Vec<Vec3> = crate::util::try_collect(verts.iter().map(|&g| positions[g as usize]), "a component's positions")?;
         let n_faces = polys.len();
         // Close boundary loops with a fan around a virtual centroid vertex.
         let loops = boundary_loops(&polys);
         let holes = loops.len();
+        pos.try_reserve(holes).map_err(|_| out_of_memory((pos.len() + holes) * 24, "a component's positions"))?;
+        let fill: usize = loops.iter().map(Vec::len).sum();
+        polys.try_reserve(fill).map_err(|_| out_of_memory((polys.len() + fill) * 24, "a component's faces"))?;
         for lp in loops {
             let c = scale(lp.iter().fold([0.0; 3], |s, &v| add(s, pos[v as usize])), 1.0 / lp.len() as f64);
             pos.push(c);
@@ -436,8 +446,8 @@ impl Component {
         let center = scale(pos.iter().fold([0.0; 3], |s, &p| add(s, p)), 1.0 / pos.len() as f64);
         let (_, area) = volume_and_area(&m, &pos);
         let s = if area > 0.0 && area.is_finite() { area.sqrt() } else { 1.0 };
-        let orig: Vec<Vec3> = pos.iter().map(|&p| scale(sub(p, center), 1.0 / s)).collect();
-        let con = contract::Contractor::new(m.clone(), orig.clone(), n_faces, options)?;
+        let orig: Vec<Vec3> = try_collect(pos.iter().map(|&p| scale(sub(p, center), 1.0 / s)), "a component's normalised positions")?;
+        let con = contract::Contractor::new(m.clone(), try_to_vec(&orig, "the contraction's positions")?, n_faces, options)?;
         Ok(Component { verts, n_faces, holes, mesh: m, center, scale: s, orig, con })
     }
 
@@ -533,8 +543,8 @@ fn boundary_loops(polys: &[Vec<u32>]) -> Vec<Vec<u32>> {
 
 /// Fan triangulation of every polygon from the corner that gives the shortest diagonals
 /// (quads: the shorter diagonal), at the original positions.
-fn triangulate(mesh: &Mesh, pos: &[Vec3]) -> Vec<[u32; 3]> {
-    let mut tris = Vec::with_capacity(mesh.n_corners());
+fn triangulate(mesh: &Mesh, pos: &[Vec3]) -> Result<Vec<[u32; 3]>> {
+    let mut tris = try_with_capacity(mesh.n_corners(), "the surgery's triangles")?;
     for f in mesh.faces() {
         let n = f.len();
         let mut best = 0usize;
@@ -552,7 +562,7 @@ fn triangulate(mesh: &Mesh, pos: &[Vec3]) -> Vec<[u32; 3]> {
             tris.push([f[best], f[(best + k) % n], f[(best + k + 1) % n]]);
         }
     }
-    tris
+    Ok(tris)
 }
 
 #[cfg(test)]

@@ -22,21 +22,29 @@
 use std::collections::HashMap;
 
 use super::surgery::Graph;
+use crate::error::Result;
 use crate::geometry::{add, norm, scale, sub, Vec3};
+use crate::util::{try_collect, try_vec, try_with_capacity};
 
 /// Refines and prunes the surgery graph; returns (nodes, edges, node of each vertex, twigs pruned).
-pub(crate) fn embed(orig: &[Vec3], tris: &[[u32; 3]], g: Graph, refine: bool, prune: bool) -> (Vec<Vec3>, Vec<[u32; 2]>, Vec<u32>, usize) {
+pub(crate) fn embed(
+    orig: &[Vec3],
+    tris: &[[u32; 3]],
+    g: Graph,
+    refine: bool,
+    prune: bool,
+) -> Result<(Vec<Vec3>, Vec<[u32; 2]>, Vec<u32>, usize)> {
     let Graph { mut node_of, mut nodes, mut edges } = g;
     if refine {
-        nodes = centres(orig, tris, &node_of, &edges, &nodes);
+        nodes = centres(orig, tris, &node_of, &edges, &nodes)?;
     }
     let mut pruned = 0;
     for _pass in 0..16 {
         let mut changed = false;
         for step in 0..2 {
             let (map, survivor, count) = match step {
-                0 if refine => absorb_caps(orig, &node_of, &nodes, &edges),
-                1 if prune => twigs(orig, &node_of, &nodes, &edges),
+                0 if refine => absorb_caps(orig, &node_of, &nodes, &edges)?,
+                1 if prune => twigs(orig, &node_of, &nodes, &edges)?,
                 _ => continue,
             };
             if count == 0 {
@@ -46,22 +54,22 @@ pub(crate) fn embed(orig: &[Vec3], tris: &[[u32; 3]], g: Graph, refine: bool, pr
             if step == 1 {
                 pruned += count;
             }
-            merge(&map, &survivor, &mut node_of, &mut nodes, &mut edges);
+            merge(&map, &survivor, &mut node_of, &mut nodes, &mut edges)?;
             if refine {
-                nodes = centres(orig, tris, &node_of, &edges, &nodes);
+                nodes = centres(orig, tris, &node_of, &edges, &nodes)?;
             }
         }
         if !changed {
             break;
         }
     }
-    (nodes, edges, node_of, pruned)
+    Ok((nodes, edges, node_of, pruned))
 }
 
 /// Applies a merge map (old node → new node; `survivor[old]` keeps its position).
-fn merge(map: &[u32], survivor: &[bool], node_of: &mut [u32], nodes: &mut Vec<Vec3>, edges: &mut Vec<[u32; 2]>) {
+fn merge(map: &[u32], survivor: &[bool], node_of: &mut [u32], nodes: &mut Vec<Vec3>, edges: &mut Vec<[u32; 2]>) -> Result<()> {
     let k = survivor.iter().filter(|&&s| s).count();
-    let mut kept = vec![[0.0; 3]; k];
+    let mut kept = try_vec(k, [0.0; 3], "the merged nodes")?;
     for (old, &m) in map.iter().enumerate() {
         if survivor[old] {
             kept[m as usize] = nodes[old];
@@ -70,24 +78,23 @@ fn merge(map: &[u32], survivor: &[bool], node_of: &mut [u32], nodes: &mut Vec<Ve
     for v in node_of.iter_mut() {
         *v = map[*v as usize];
     }
-    let mut ne: Vec<[u32; 2]> = edges
-        .iter()
-        .filter_map(|e| {
-            let (a, b) = (map[e[0] as usize], map[e[1] as usize]);
-            (a != b).then_some([a.min(b), a.max(b)])
-        })
-        .collect();
+    let mut ne: Vec<[u32; 2]> = try_with_capacity(edges.len(), "the merged edges")?;
+    ne.extend(edges.iter().filter_map(|e| {
+        let (a, b) = (map[e[0] as usize], map[e[1] as usize]);
+        (a != b).then_some([a.min(b), a.max(b)])
+    }));
     ne.sort_unstable();
     ne.dedup();
     *edges = ne;
     *nodes = kept;
+    Ok(())
 }
 
 /// Compacts a merge target map (`target[r]` = the node `r` merges into, itself if it stays).
-fn compact(target: &[u32]) -> (Vec<u32>, Vec<bool>) {
+fn compact(target: &[u32]) -> Result<(Vec<u32>, Vec<bool>)> {
     let k = target.len();
-    let survivor: Vec<bool> = (0..k).map(|r| target[r] as usize == r).collect();
-    let mut new_id = vec![u32::MAX; k];
+    let survivor: Vec<bool> = try_collect((0..k).map(|r| target[r] as usize == r), "the surviving nodes")?;
+    let mut new_id = try_vec(k, u32::MAX, "the merged node ids")?;
     let mut next = 0u32;
     for r in 0..k {
         if survivor[r] {
@@ -95,37 +102,38 @@ fn compact(target: &[u32]) -> (Vec<u32>, Vec<bool>) {
             next += 1;
         }
     }
-    ((0..k).map(|r| new_id[target[r] as usize]).collect(), survivor)
+    Ok((try_collect((0..k).map(|r| new_id[target[r] as usize]), "the node merge map")?, survivor))
 }
 
 /// Leaf caps: a round end contracts to a small blob that surgery cuts into a curled chain of
 /// patch-like regions. Walking in from each leaf, the chain's nodes are merged into the deepest
 /// node `m` (of degree 2) whose ball of radius 1.1·ρ_m (its region's mean distance) still
 /// holds every vertex of the nodes beyond it.
-fn absorb_caps(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> (Vec<u32>, Vec<bool>, usize) {
+fn absorb_caps(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> Result<(Vec<u32>, Vec<bool>, usize)> {
     let k = nodes.len();
-    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); k];
+    let mut adj: Vec<Vec<u32>> = try_vec(k, Vec::new(), "the node neighbours")?;
     for e in edges {
         adj[e[0] as usize].push(e[1]);
         adj[e[1] as usize].push(e[0]);
     }
-    let mut members: Vec<Vec<u32>> = vec![Vec::new(); k];
+    let mut members: Vec<Vec<u32>> = try_vec(k, Vec::new(), "the node members")?;
     for (v, &r) in node_of.iter().enumerate() {
         members[r as usize].push(v as u32);
     }
-    let rho: Vec<f64> = (0..k)
-        .map(|r| {
+    let rho: Vec<f64> = try_collect(
+        (0..k).map(|r| {
             let m = &members[r];
             if m.is_empty() {
                 0.0
             } else {
                 m.iter().map(|&v| norm(sub(orig[v as usize], nodes[r]))).sum::<f64>() / m.len() as f64
             }
-        })
-        .collect();
-    let mut target: Vec<u32> = (0..k as u32).collect();
+        }),
+        "the node radii",
+    )?;
+    let mut target: Vec<u32> = try_collect(0..k as u32, "the node merge targets")?;
     let mut count = 0;
-    let mut taken = vec![false; k];
+    let mut taken = try_vec(k, false, "the merged nodes")?;
     for leaf in 0..k {
         if adj[leaf].len() != 1 || taken[leaf] {
             continue;
@@ -161,16 +169,16 @@ fn absorb_caps(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]
         }
     }
     if count == 0 {
-        return ((0..k as u32).collect(), vec![true; k], 0);
+        return Ok((target, try_vec(k, true, "the surviving nodes")?, 0));
     }
-    let (map, survivor) = compact(&target);
-    (map, survivor, count)
+    let (map, survivor) = compact(&target)?;
+    Ok((map, survivor, count))
 }
 
 /// Node positions at the centres of their regions (see the module docs).
-fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]], fallback: &[Vec3]) -> Vec<Vec3> {
+fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]], fallback: &[Vec3]) -> Result<Vec<Vec3>> {
     let k = fallback.len();
-    let mut va = vec![0.0; orig.len()];
+    let mut va = try_vec(orig.len(), 0.0, "the vertex areas")?;
     for t in tris {
         let a = 0.5
             * norm(crate::geometry::cross(sub(orig[t[1] as usize], orig[t[0] as usize]), sub(orig[t[2] as usize], orig[t[0] as usize])));
@@ -178,10 +186,10 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
             va[v as usize] += a / 3.0;
         }
     }
-    let mut rsum = vec![[0.0; 3]; k];
-    let mut rw = vec![0.0; k];
-    let mut rcount = vec![0usize; k];
-    let mut rmean = vec![[0.0; 3]; k];
+    let mut rsum = try_vec(k, [0.0; 3], "the region sums")?;
+    let mut rw = try_vec(k, 0.0, "the region weights")?;
+    let mut rcount = try_vec(k, 0usize, "the region counts")?;
+    let mut rmean = try_vec(k, [0.0; 3], "the region means")?;
     for (v, &r) in node_of.iter().enumerate() {
         let r = r as usize;
         rsum[r] = add(rsum[r], scale(orig[v], va[v]));
@@ -189,8 +197,8 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
         rcount[r] += 1;
         rmean[r] = add(rmean[r], orig[v]);
     }
-    let region: Vec<Vec3> = (0..k)
-        .map(|r| {
+    let region: Vec<Vec3> = try_collect(
+        (0..k).map(|r| {
             if rw[r] > 0.0 {
                 scale(rsum[r], 1.0 / rw[r])
             } else if rcount[r] > 0 {
@@ -198,11 +206,16 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
             } else {
                 fallback[r]
             }
-        })
-        .collect();
+        }),
+        "the region centroids",
+    )?;
     let key = |a: u32, b: u32| -> u64 { ((a.min(b) as u64) << 32) | a.max(b) as u64 };
     // Cut segments: (cut key, midpoint, length).
-    let mut segs: Vec<(u64, Vec3, f64)> = Vec::new();
+    let cut_tris = tris
+        .iter()
+        .filter(|t| !(node_of[t[0] as usize] == node_of[t[1] as usize] && node_of[t[1] as usize] == node_of[t[2] as usize]))
+        .count();
+    let mut segs: Vec<(u64, Vec3, f64)> = try_with_capacity(3 * cut_tris, "the cut segments")?;
     let mut add_seg = |a: u32, b: u32, p: Vec3, q: Vec3| {
         segs.push((key(a, b), scale(add(p, q), 0.5), norm(sub(p, q))));
     };
@@ -247,8 +260,8 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
         let e = cuts.get_mut(&kk).unwrap();
         e.2 += l * norm(sub(m, e.0));
     }
-    let mut acc = vec![([0.0; 3], 0usize); k];
-    let mut leaf_cut: Vec<Option<(Vec3, f64)>> = vec![None; k];
+    let mut acc = try_vec(k, ([0.0; 3], 0usize), "the cut sums")?;
+    let mut leaf_cut: Vec<Option<(Vec3, f64)>> = try_vec(k, None, "the leaf cuts")?;
     for e in edges {
         if let Some(&(c, w, rs)) = cuts.get(&key(e[0], e[1])) {
             if w > 0.0 {
@@ -263,8 +276,8 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
     }
     // Leaves: the centre of the sphere that fits the cap — from the cut centroid c towards
     // the region, the cap's height minus the cut's radius (never short of the region centroid).
-    let mut cap_height = vec![f64::NEG_INFINITY; k];
-    let mut dirs = vec![[0.0; 3]; k];
+    let mut cap_height = try_vec(k, f64::NEG_INFINITY, "the cap heights")?;
+    let mut dirs = try_vec(k, [0.0; 3], "the cap directions")?;
     for r in 0..k {
         if acc[r].1 == 1 {
             if let Some((c, _)) = leaf_cut[r] {
@@ -284,8 +297,8 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
             }
         }
     }
-    (0..k)
-        .map(|r| match acc[r].1 {
+    try_collect(
+        (0..k).map(|r| match acc[r].1 {
             0 => region[r],
             1 => match leaf_cut[r] {
                 Some((c, rho)) if dirs[r] != [0.0; 3] => {
@@ -295,21 +308,22 @@ fn centres(orig: &[Vec3], tris: &[[u32; 3]], node_of: &[u32], edges: &[[u32; 2]]
                 _ => region[r],
             },
             n => scale(acc[r].0, 1.0 / n as f64),
-        })
-        .collect()
+        }),
+        "the node centres",
+    )
 }
 
 /// Finds twigs; returns the merge map (old node → new node), which old nodes survive, and how
 /// many twigs were merged.
-fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> (Vec<u32>, Vec<bool>, usize) {
+fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> Result<(Vec<u32>, Vec<bool>, usize)> {
     let k = nodes.len();
-    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); k];
+    let mut adj: Vec<Vec<u32>> = try_vec(k, Vec::new(), "the node neighbours")?;
     for e in edges {
         adj[e[0] as usize].push(e[1]);
         adj[e[1] as usize].push(e[0]);
     }
-    let mut rad = vec![0.0; k];
-    let mut cnt = vec![0usize; k];
+    let mut rad = try_vec(k, 0.0, "the node radii")?;
+    let mut cnt = try_vec(k, 0usize, "the node member counts")?;
     for (v, &r) in node_of.iter().enumerate() {
         rad[r as usize] += norm(sub(orig[v], nodes[r as usize]));
         cnt[r as usize] += 1;
@@ -343,8 +357,8 @@ fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> 
             per_junction.entry(cur).or_default().push((len, path));
         }
     }
-    let mut map: Vec<u32> = (0..k as u32).collect();
-    let mut merged = vec![false; k];
+    let mut map: Vec<u32> = try_collect(0..k as u32, "the node merge map")?;
+    let mut merged = try_vec(k, false, "the merged nodes")?;
     let mut count = 0;
     let mut junctions: Vec<u32> = per_junction.keys().copied().collect();
     junctions.sort_unstable();
@@ -361,11 +375,11 @@ fn twigs(orig: &[Vec3], node_of: &[u32], nodes: &[Vec3], edges: &[[u32; 2]]) -> 
         }
     }
     if count == 0 {
-        return (map, vec![true; k], 0);
+        return Ok((map, try_vec(k, true, "the surviving nodes")?, 0));
     }
-    let target: Vec<u32> = (0..k).map(|r| if merged[r] { map[r] } else { r as u32 }).collect();
-    let (out, survivor) = compact(&target);
-    (out, survivor, count)
+    let target: Vec<u32> = try_collect((0..k).map(|r| if merged[r] { map[r] } else { r as u32 }), "the node merge targets")?;
+    let (out, survivor) = compact(&target)?;
+    Ok((out, survivor, count))
 }
 
 /// Connected components of a graph on `n` nodes.

@@ -22,7 +22,9 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::error::Result;
 use crate::geometry::{norm, sub, Vec3};
+use crate::util::{out_of_memory, try_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// The graph left by the collapses.
 pub(crate) struct Graph {
@@ -85,11 +87,11 @@ fn eval(q: &Quadric, p: Vec3) -> f64 {
 
 /// Collapses edges of the triangle complex `tris` over `n` vertices at positions `pos` until
 /// no triangle is left.
-pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f64) -> Graph {
-    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
-    let mut vf: Vec<Vec<u32>> = vec![Vec::new(); n];
-    let mut tri: Vec<[u32; 3]> = tris.to_vec();
-    let mut alive = vec![true; tris.len()];
+pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f64) -> Result<Graph> {
+    let mut adj: Vec<Vec<u32>> = try_vec(n, Vec::new(), "the surgery's vertex neighbours")?;
+    let mut vf: Vec<Vec<u32>> = try_vec(n, Vec::new(), "the surgery's vertex → triangle map")?;
+    let mut tri: Vec<[u32; 3]> = try_to_vec(tris, "the surgery's triangles")?;
+    let mut alive = try_vec(tris.len(), true, "the surgery's live triangles")?;
     for (t, f) in tris.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (f[k], f[(k + 1) % 3]);
@@ -102,8 +104,8 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
         a.sort_unstable();
         a.dedup();
     }
-    let mut q: Vec<Quadric> = (0..n)
-        .map(|i| {
+    let mut q: Vec<Quadric> = try_collect(
+        (0..n).map(|i| {
             let mut s = [0.0; 10];
             for &j in &adj[i] {
                 let e = edge_quadric(pos[i], pos[j as usize]);
@@ -112,12 +114,13 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
                 }
             }
             s
-        })
-        .collect();
+        }),
+        "the surgery's quadrics",
+    )?;
     let len_sum = |adj: &[Vec<u32>], i: usize| -> f64 { adj[i].iter().map(|&k| norm(sub(pos[i], pos[k as usize]))).sum() };
-    let mut lsum: Vec<f64> = (0..n).map(|i| len_sum(&adj, i)).collect();
-    let mut ver = vec![0u32; n];
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut lsum: Vec<f64> = try_collect((0..n).map(|i| len_sum(&adj, i)), "the surgery's edge-length sums")?;
+    let mut ver = try_vec(n, 0u32, "the surgery's vertex versions")?;
+    let mut parent: Vec<u32> = try_collect(0..n as u32, "the surgery's collapse forest")?;
 
     let cost = |q: &[Quadric], lsum: &[f64], i: usize, j: usize| -> f64 {
         let pj = pos[j];
@@ -128,7 +131,8 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
         let (from, to, c) = if cu <= cw { (u, w, cu) } else { (w, u, cw) };
         Entry { cost: c, from: from as u32, to: to as u32, ver_from: ver[from], ver_to: ver[to] }
     };
-    let mut heap = BinaryHeap::with_capacity(3 * n);
+    let mut heap = BinaryHeap::new();
+    heap.try_reserve_exact(3 * n).map_err(|_| out_of_memory(3 * n * std::mem::size_of::<Entry>(), "the surgery's edge queue"))?;
     for u in 0..n {
         for &w in &adj[u] {
             if (w as usize) > u {
@@ -226,15 +230,16 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
     }
 
     // Roots are the nodes.
-    let mut id = vec![u32::MAX; n];
-    let mut nodes = Vec::new();
+    let mut id = try_vec(n, u32::MAX, "the surgery's node ids")?;
+    let roots = (0..n).filter(|&v| parent[v] == v as u32).count();
+    let mut nodes = try_with_capacity(roots, "the skeleton's nodes")?;
     for v in 0..n {
         if parent[v] == v as u32 {
             id[v] = nodes.len() as u32;
             nodes.push(pos[v]);
         }
     }
-    let mut node_of = vec![0u32; n];
+    let mut node_of = try_vec(n, 0u32, "the vertex → node map")?;
     for v in 0..n {
         let mut r = v;
         while parent[r] != r as u32 {
@@ -249,9 +254,10 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
         }
         node_of[v] = id[r];
     }
-    let mut edges = Vec::new();
+    let mut edges: Vec<[u32; 2]> = Vec::new();
     for v in 0..n {
         if parent[v] == v as u32 {
+            edges.try_reserve(adj[v].len()).map_err(|_| out_of_memory((edges.len() + adj[v].len()) * 8, "the skeleton's edges"))?;
             for &w in &adj[v] {
                 if (w as usize) > v {
                     edges.push([id[v], id[w as usize]]);
@@ -266,5 +272,5 @@ pub(crate) fn collapse(n: usize, tris: &[[u32; 3]], pos: &[Vec3], wa: f64, wb: f
     }
     edges.sort_unstable();
     edges.dedup();
-    Graph { node_of, nodes, edges }
+    Ok(Graph { node_of, nodes, edges })
 }

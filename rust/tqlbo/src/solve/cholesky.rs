@@ -132,7 +132,7 @@ impl Cholesky {
         let params = CholeskySymbolicParams { supernodal_flop_ratio_threshold: threshold, ..Default::default() };
         let faer = factorize_symbolic_cholesky(a.as_faer().symbolic(), Side::Lower, SymmetricOrdering::Amd, params)
             .map_err(|e| Error::solver(format!("sparse Cholesky analysis failed: {e:?}")))?;
-        let sweeps = Supernodal::new(&faer, opts.par);
+        let sweeps = Supernodal::new(&faer, opts.par)?;
         Ok(Arc::new(Symbolic { faer, pattern: a.pattern.clone(), opts, sweeps }))
     }
 

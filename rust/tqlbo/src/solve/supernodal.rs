@@ -22,7 +22,9 @@ use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
 use faer::Par;
 use rayon::prelude::*;
 
+use crate::error::Result;
 use crate::geometry::{add, Vec3};
+use crate::util::{try_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// Factors with fewer entries are solved serially (the parallel sweep does not pay).
 pub(crate) const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
@@ -105,21 +107,22 @@ struct Sweep<'a> {
 impl Supernodal {
     /// The layout of `symbolic`, `None` when it is simplicial. `par` decides the plan: serial
     /// for [`Par::Seq`], otherwise one bin per thread (when the factor is big enough).
-    pub(crate) fn new(symbolic: &SymbolicCholesky<u32>, par: Par) -> Option<Supernodal> {
+    pub(crate) fn new(symbolic: &SymbolicCholesky<u32>, par: Par) -> Result<Option<Supernodal>> {
         let SymbolicCholeskyRaw::Supernodal(sym) = symbolic.raw() else {
-            return None;
+            return Ok(None);
         };
         let n = symbolic.nrows();
         let (fwd, inv) = match symbolic.perm() {
             Some(p) => {
                 let (f, i) = p.arrays();
-                (f.to_vec(), i.to_vec())
+                (try_to_vec(f, "the factor's permutation")?, try_to_vec(i, "the factor's inverse permutation")?)
             }
-            None => ((0..n as u32).collect(), (0..n as u32).collect()),
+            None => (try_collect(0..n as u32, "the factor's permutation")?, try_collect(0..n as u32, "the factor's inverse permutation")?),
         };
         let ns = sym.n_supernodes();
-        let mut sn = Vec::with_capacity(ns);
-        let mut rows = Vec::new();
+        let mut sn = try_with_capacity(ns, "the factor's supernodes")?;
+        let n_rows = (0..ns).map(|s| sym.supernode(s).pattern().len()).sum();
+        let mut rows = try_with_capacity(n_rows, "the factor's supernode rows")?;
         let mut max_rows = 0;
         let mut max_cols = 0;
         for s in 0..ns {
@@ -135,8 +138,8 @@ impl Supernodal {
             Par::Seq => 1,
             Par::Rayon(t) => t.get(),
         };
-        let plan = TreePlan::new(&sn, &rows, n, threads, PARALLEL_MIN_ENTRIES);
-        Some(Supernodal { fwd, inv, sn, rows, max_rows, max_cols, plan, parallel: par != Par::Seq })
+        let plan = TreePlan::new(&sn, &rows, n, threads, PARALLEL_MIN_ENTRIES)?;
+        Ok(Some(Supernodal { fwd, inv, sn, rows, max_rows, max_cols, plan, parallel: par != Par::Seq }))
     }
 
     /// Solves `L Lᵀ X = B` (with the fill-reducing permutation) for a point field, in place;
@@ -199,7 +202,7 @@ impl Supernodal {
     /// `min_entries` (tests force parallel plans on small factors).
     #[cfg(test)]
     pub(crate) fn with_plan(mut self, threads: usize, min_entries: u64) -> Supernodal {
-        self.plan = TreePlan::new(&self.sn, &self.rows, self.fwd.len(), threads, min_entries);
+        self.plan = TreePlan::new(&self.sn, &self.rows, self.fwd.len(), threads, min_entries).unwrap();
         self.parallel = threads > 1;
         self
     }
@@ -529,20 +532,24 @@ fn gemv3x4(l: [&[f64]; 4], y: [[f64; 4]; 3], t0: &mut [f64], t1: &mut [f64], t2:
 impl TreePlan {
     /// Cuts the supernodal tree into subtrees for `threads` workers (serial plan when that does
     /// not pay: one thread, a small factor, or a numbering that is not a postorder).
-    fn new(sn: &[Supernode], rows: &[u32], n: usize, threads: usize, min_entries: u64) -> TreePlan {
+    fn new(sn: &[Supernode], rows: &[u32], n: usize, threads: usize, min_entries: u64) -> Result<TreePlan> {
         let ns = sn.len();
-        let work: Vec<u64> = sn.iter().map(|s| s.nc as u64 * (s.nc as u64 + (s.r1 - s.r0) as u64)).collect();
+        let work: Vec<u64> = try_collect(sn.iter().map(|s| s.nc as u64 * (s.nc as u64 + (s.r1 - s.r0) as u64)), "the supernodes' work")?;
         let total: u64 = work.iter().sum();
-        let serial = TreePlan { top_of: vec![NONE; n], top: (0..ns as u32).collect(), ..Default::default() };
+        let serial = TreePlan {
+            top_of: try_vec(n, NONE, "the sweep plan's column map")?,
+            top: try_collect(0..ns as u32, "the sweep plan's top supernodes")?,
+            ..Default::default()
+        };
         if threads < 2 || total < min_entries {
-            return serial;
+            return Ok(serial);
         }
-        let mut sn_of_col = vec![0u32; n];
+        let mut sn_of_col = try_vec(n, 0u32, "the column → supernode map")?;
         for (s, x) in sn.iter().enumerate() {
             sn_of_col[x.col as usize..(x.col + x.nc) as usize].iter_mut().for_each(|c| *c = s as u32);
         }
-        let mut parent = vec![NONE; ns];
-        let mut children: Vec<Vec<u32>> = vec![Vec::new(); ns];
+        let mut parent = try_vec(ns, NONE, "the supernodal tree")?;
+        let mut children: Vec<Vec<u32>> = try_vec(ns, Vec::new(), "the supernodal tree's children")?;
         for (s, x) in sn.iter().enumerate() {
             if x.r1 > x.r0 {
                 let p = sn_of_col[rows[x.r0 as usize] as usize];
@@ -551,14 +558,14 @@ impl TreePlan {
             }
         }
         // Subtree work and first descendant; a postorder has contiguous subtrees.
-        let mut sub = work.clone();
-        let mut first: Vec<u32> = (0..ns as u32).collect();
-        let mut count = vec![1u32; ns];
+        let mut sub = try_to_vec(&work, "the subtree work")?;
+        let mut first: Vec<u32> = try_collect(0..ns as u32, "the subtrees' first supernodes")?;
+        let mut count = try_vec(ns, 1u32, "the subtree sizes")?;
         for s in 0..ns {
             let p = parent[s];
             if p != NONE {
                 if (p as usize) <= s {
-                    return serial;
+                    return Ok(serial);
                 }
                 let p = p as usize;
                 sub[p] += sub[s];
@@ -567,7 +574,7 @@ impl TreePlan {
             }
         }
         if (0..ns).any(|s| s as u32 - first[s] + 1 != count[s]) {
-            return serial;
+            return Ok(serial);
         }
         // Greedy cut: split the heaviest subtree until all are small or the top gets heavy.
         let mut roots: Vec<u32> = (0..ns as u32).filter(|&s| parent[s as usize] == NONE).collect();
@@ -584,7 +591,7 @@ impl TreePlan {
             roots.extend_from_slice(&children[r as usize]);
         }
         if top.is_empty() && roots.len() < 2 {
-            return serial;
+            return Ok(serial);
         }
         // Longest-processing-time assignment of subtrees to bins.
         roots.sort_by_key(|&r| std::cmp::Reverse(sub[r as usize]));
@@ -606,10 +613,10 @@ impl TreePlan {
             top_cols.extend(x.col..x.col + x.nc);
         }
         top_cols.sort_unstable();
-        let mut top_of = vec![NONE; n];
+        let mut top_of = try_vec(n, NONE, "the sweep plan's column map")?;
         for (t, &c) in top_cols.iter().enumerate() {
             top_of[c as usize] = t as u32;
         }
-        TreePlan { bins, order: (0..ns as u32).collect(), top, top_cols, top_of }
+        Ok(TreePlan { bins, order: try_collect(0..ns as u32, "the sweep plan's order")?, top, top_cols, top_of })
     }
 }

@@ -27,11 +27,22 @@
 //! * rayon's temporary buffers (`par_sort`, unindexed `collect`), and numpy's output arrays
 //!   (numpy raises `MemoryError` itself);
 //! * not converted yet (issue 15, item 1; each as large as a buffer converted before it, so a
-//!   mesh that does not fit fails earlier, fallibly, in practice): the `solve/` layer's own
-//!   matrices and restrictions, `scratch::take_*` (the kept work buffers), the brush's dab system
-//!   and stroke grid (`brush/system.rs`, `brush/grid.rs`), the deform system's per-solve vectors
-//!   (`deform/system.rs`, `components.rs`), and the skeleton's contraction, surgery and
-//!   refinement buffers.
+//!   mesh that does not fit fails earlier, fallibly, in practice):
+//!   - the deform system's per-solve vectors (`deform/system.rs`, `components.rs`), and the
+//!     `solve/` functions whose signatures deform calls, left infallible so that deform/ could
+//!     be edited in parallel: `normal_eq::restricted_product`, `Cholesky::solve_points` /
+//!     `solve` / `check_error` (with the supernodal sweeps' per-solve permuted copy and task
+//!     buffers), `LeastSquares::solve_points`, `Anderson::step`, `SymMatrix::diagonal`;
+//!   - `spectrum::cg_iterations` / `jacobi_condition` (four vectors of the block's size, only
+//!     where `Solver::Auto` asks; the caller caches it in a `OnceLock`, which has no fallible
+//!     initialiser on stable);
+//!   - growth beyond the reserved size: the surgery's edge queue (reserved for `3n`, grows on
+//!     bumps), the skeleton's boundary loops and the refinement's cut map (`HashMap`s), the
+//!     brush's `EnhanceBrush::free_vertices` outside a stroke, and the per-column vectors of
+//!     `SymPattern::from_pairs` and `SquarePlan::new` (each a vertex's neighbourhood; their
+//!     outer arrays are fallible);
+//!   - buffers a fraction of the input's size: the fixed-order dot products' chunk sums
+//!     (1 per 8192 entries) and the parallel blocks' bounds (1 per 1024–4096 rows).
 //!
 //! # SIMD dispatch
 //!

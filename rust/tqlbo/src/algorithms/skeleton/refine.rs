@@ -26,14 +26,11 @@ use crate::error::Result;
 use crate::geometry::{add, norm, scale, sub, Vec3};
 use crate::util::{try_collect, try_vec, try_with_capacity};
 
+/// What [`embed`] returns: (nodes, edges, node of each vertex, twigs pruned).
+pub(crate) type Embedded = (Vec<Vec3>, Vec<[u32; 2]>, Vec<u32>, usize);
+
 /// Refines and prunes the surgery graph; returns (nodes, edges, node of each vertex, twigs pruned).
-pub(crate) fn embed(
-    orig: &[Vec3],
-    tris: &[[u32; 3]],
-    g: Graph,
-    refine: bool,
-    prune: bool,
-) -> Result<(Vec<Vec3>, Vec<[u32; 2]>, Vec<u32>, usize)> {
+pub(crate) fn embed(orig: &[Vec3], tris: &[[u32; 3]], g: Graph, refine: bool, prune: bool) -> Result<Embedded> {
     let Graph { mut node_of, mut nodes, mut edges } = g;
     if refine {
         nodes = centres(orig, tris, &node_of, &edges, &nodes)?;

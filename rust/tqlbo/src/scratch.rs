@@ -119,6 +119,17 @@ mod tests {
     }
 
     #[test]
+    fn an_impossible_buffer_is_an_error_naming_it_not_an_abort() {
+        // More than the address space: `Vec::resize` would abort ("capacity overflow").
+        match take_vec3(usize::MAX / 8, "the test's work vector") {
+            Err(crate::error::Error::InvalidMesh(msg)) => assert!(msg.contains("the test's work vector"), "{msg}"),
+            other => panic!("expected an out-of-memory error, got {:?}", other.map(|v| v.len())),
+        }
+        // The pool still hands out buffers afterwards.
+        assert_eq!(take_f64(10, "a small buffer").unwrap(), vec![0.0; 10]);
+    }
+
+    #[test]
     fn keeps_at_most_the_budget() {
         let pool: Pool<f64> = Pool::new();
         let big = KEEP_BYTES / 8 / 3 + 1; // three of these exceed the budget

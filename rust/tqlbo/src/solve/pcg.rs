@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use super::sym::{SymMatrix, ROWS_PER_TASK};
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
+use crate::util::try_collect;
 
 /// When [`pcg`] stops.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,8 +64,12 @@ struct PcgWork {
 }
 
 impl PcgWork {
-    fn take(n: usize) -> PcgWork {
-        PcgWork { v: std::array::from_fn(|_| crate::scratch::take_vec3(n)) }
+    fn take(n: usize) -> Result<PcgWork> {
+        let mut work = PcgWork { v: Default::default() };
+        for v in &mut work.v {
+            *v = crate::scratch::take_vec3(n, "a conjugate-gradient work vector")?;
+        }
+        Ok(work)
     }
 }
 
@@ -87,7 +92,8 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     let n = x.len();
     let p = &*a.pattern;
     let v = &a.values;
-    let inv_d: Vec<f64> = p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }).collect();
+    let inv_d =
+        try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
     let row = |r: usize, x: &[Vec3]| -> Vec3 {
         let mut s = [0.0; 3];
         for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
@@ -131,7 +137,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         }
         acc.2 = acc.2.max(z[0].abs()).max(z[1].abs()).max(z[2].abs());
     };
-    let mut work = PcgWork::take(n);
+    let mut work = PcgWork::take(n)?;
     let [r, z, pd, q] = &mut work.v;
     // r = b − A x, z = D⁻¹ r (all row-local, so chunks write disjoint ranges).
     {

@@ -76,7 +76,9 @@ def run_local(jobs, workers, fn=run_job):
                                   initializer=_ignore_sigint)
     lost = []
     try:
-        futures = {pool.submit(fn, {**j, "threads": threads}): j for j in jobs}
+        # Largest inputs first (longest-processing-time order): a big mesh started last would
+        # leave the other workers idle while it finishes. Records still come as jobs complete.
+        futures = {pool.submit(fn, {**j, "threads": threads}): j for j in sorted(jobs, key=_input_size, reverse=True)}
         for fut in cf.as_completed(futures):
             try:
                 yield fut.result()
@@ -95,6 +97,13 @@ def run_local(jobs, workers, fn=run_job):
             os.environ.pop("RAYON_NUM_THREADS", None)
         else:
             os.environ["RAYON_NUM_THREADS"] = saved
+
+
+def _input_size(job):
+    try:
+        return os.path.getsize(job["input"])
+    except OSError:
+        return 0  # unreadable: its error row comes when it runs
 
 
 def _run_isolated(job, threads, fn):

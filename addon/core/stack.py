@@ -91,24 +91,29 @@ def _socket(group, name):
     raise KeyError(name)
 
 
-def _new_group(name, role):
+def _group(name, role, sockets):
+    """The file's node group of ``role`` at this version, or a new one with the interface
+    ``sockets`` ((name, 'INPUT'/'OUTPUT', socket type), in order); (group, is_new)."""
+    for g in bpy.data.node_groups:
+        if g.get("tq_role") == role and g.get("tq_version") == GROUP_VERSION:
+            return g, False
     group = bpy.data.node_groups.new(name, 'GeometryNodeTree')
     group["tq_role"] = role
     group["tq_version"] = GROUP_VERSION
-    return group
+    for socket, in_out, kind in sockets:
+        group.interface.new_socket(socket, in_out=in_out, socket_type=kind)
+    return group, True
 
 
 def step_group():
     """The node group of every TQ step (created once per file)."""
-    for g in bpy.data.node_groups:
-        if g.get("tq_role") == 'STEP' and g.get("tq_version") == GROUP_VERSION:
-            return g
-    g = _new_group(STEP_GROUP, 'STEP')
-    iface, nodes, links = g.interface, g.nodes, g.links
-    iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
-    iface.new_socket("Helper", in_out='INPUT', socket_type='NodeSocketObject')
-    iface.new_socket("Probe", in_out='INPUT', socket_type='NodeSocketObject')
-    iface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    g, new = _group(STEP_GROUP, 'STEP', [("Geometry", 'INPUT', 'NodeSocketGeometry'),
+                                         ("Helper", 'INPUT', 'NodeSocketObject'),
+                                         ("Probe", 'INPUT', 'NodeSocketObject'),
+                                         ("Geometry", 'OUTPUT', 'NodeSocketGeometry')])
+    if not new:
+        return g
+    nodes, links = g.nodes, g.links
     gin, gout = nodes.new('NodeGroupInput'), nodes.new('NodeGroupOutput')
     helper = nodes.new('GeometryNodeObjectInfo')
     helper.transform_space = 'ORIGINAL'
@@ -148,15 +153,13 @@ def step_group():
 
 def probe_group():
     """The node group storing a vertex group as a point attribute on the probe."""
-    for g in bpy.data.node_groups:
-        if g.get("tq_role") == 'PROBE' and g.get("tq_version") == GROUP_VERSION:
-            return g
-    g = _new_group(PROBE_GROUP, 'PROBE')
-    iface, nodes, links = g.interface, g.nodes, g.links
-    iface.new_socket("Geometry", in_out='INPUT', socket_type='NodeSocketGeometry')
-    iface.new_socket("Vertex Group", in_out='INPUT', socket_type='NodeSocketString')
-    iface.new_socket("Attribute", in_out='INPUT', socket_type='NodeSocketString')
-    iface.new_socket("Geometry", in_out='OUTPUT', socket_type='NodeSocketGeometry')
+    g, new = _group(PROBE_GROUP, 'PROBE', [("Geometry", 'INPUT', 'NodeSocketGeometry'),
+                                           ("Vertex Group", 'INPUT', 'NodeSocketString'),
+                                           ("Attribute", 'INPUT', 'NodeSocketString'),
+                                           ("Geometry", 'OUTPUT', 'NodeSocketGeometry')])
+    if not new:
+        return g
+    nodes, links = g.nodes, g.links
     gin, gout = nodes.new('NodeGroupInput'), nodes.new('NodeGroupOutput')
     named = nodes.new('GeometryNodeInputNamedAttribute')
     named.data_type = 'FLOAT'

@@ -67,6 +67,7 @@ use crate::geometry::best_rotations_in_place;
 use crate::geometry::{add, dot, scale, sub, TriangleCotan, Vec3};
 use crate::mesh::Mesh;
 use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
+use crate::util::{try_collect, try_par_collect, try_to_vec, try_vec, try_with_capacity};
 
 const NONE: u32 = u32::MAX;
 
@@ -169,8 +170,8 @@ impl Arap {
                 .map_err(|_| Error::solver(format!("internal: vertices {i} and {j} share a face but not a Laplacian entry")))
         };
         let nnz = ci.len();
-        let mut cov_w = vec![[0.0; 3]; nnz];
-        let mut rhs_w = vec![[0.0; 3]; nnz];
+        let mut cov_w = try_vec(nnz, [0.0; 3], "the ARAP covariance weights")?;
+        let mut rhs_w = try_vec(nnz, [0.0; 3], "the ARAP right-hand side weights")?;
         for face in mesh.faces() {
             let mut err = Ok(());
             fan_triangles(face.len(), |a, b, c, wt| {
@@ -223,11 +224,11 @@ impl Arap {
         // in vertex order).
         let wl2 = laplacian_weight * laplacian_weight;
         let nu = unknowns.len();
-        let mut col_ptr = Vec::with_capacity(nu + 1);
+        let mut col_ptr = try_with_capacity(nu + 1, "the ARAP matrix columns")?;
         col_ptr.push(0u32);
         let mut row_idx = Vec::new();
         let mut values = Vec::new();
-        let mut diag = Vec::with_capacity(nu);
+        let mut diag = try_with_capacity(nu, "the ARAP matrix diagonal")?;
         for (u, &v) in unknowns.iter().enumerate() {
             let v = v as usize;
             let mut has_diag = false;
@@ -249,7 +250,7 @@ impl Arap {
             col_ptr.push(row_idx.len() as u32);
         }
         let mut k = SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values };
-        let soft: Vec<(u32, f64)> = soft.iter().map(|&(v, w2)| (unknown_of[v as usize], w2)).collect();
+        let soft: Vec<(u32, f64)> = try_collect(soft.iter().map(|&(v, w2)| (unknown_of[v as usize], w2)), "the soft anchors")?;
         for &(u, w2) in &soft {
             k.add_diag(u as usize, w2);
         }
@@ -264,7 +265,7 @@ impl Arap {
             lap: lap.pattern.clone(),
             cov_w,
             rhs_w,
-            unknowns: unknowns.to_vec(),
+            unknowns: try_to_vec(unknowns, "the ARAP unknowns")?,
             soft,
             wl2,
             matrix_nnz: k.values.len(),
@@ -298,10 +299,10 @@ impl Arap {
 
     /// The local step: every vertex's best rotation (rest → `x`), in parallel chunks with the
     /// vectorised polar decomposition. A vertex without non-degenerate faces gets the identity.
-    pub fn rotations(&self, x: &[Vec3]) -> Vec<Mat3> {
-        let mut out = vec![[[0.0; 3]; 3]; self.lap.n];
+    pub fn rotations(&self, x: &[Vec3]) -> Result<Vec<Mat3>> {
+        let mut out = try_vec(self.lap.n, [[0.0; 3]; 3], "the rotations")?;
         self.rotations_into(x, &mut out);
-        out
+        Ok(out)
     }
 
     /// [`Arap::rotations`] into `out` (`#V`), a buffer kept across the steps of a solve.
@@ -333,38 +334,37 @@ impl Arap {
     /// right-hand side of [`Arap::solve`] summed for the unknowns' rows only (an anchor's `ρ`
     /// is never used), straight into the solve's vector — the same arithmetic as
     /// summing a `#V` array `ρ` first, without that array.
-    pub fn step(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Vec<Vec3> {
+    pub fn step(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let wl2 = self.wl2;
-        let mut b: Vec<Vec3> = self
-            .unknowns
-            .par_iter()
-            .with_min_len(CHUNK)
-            .map(|&v| {
+        let mut b: Vec<Vec3> = try_par_collect(
+            self.unknowns.par_iter().with_min_len(CHUNK).map(|&v| {
                 let v = v as usize;
                 let r = match rot {
                     Some(rot) => self.rho_row(v, rot),
                     None => [0.0; 3],
                 };
                 scale(sub(r, g[v]), wl2)
-            })
-            .collect();
+            }),
+            "the right-hand side",
+        )?;
         for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
             b[u as usize] = add(b[u as usize], scale(*r, w2));
         }
         self.factor.solve_points(&mut b);
-        b
+        Ok(b)
     }
 
     /// The global step for the unknowns' displacement: `K u = w_l² (ρ − g)_U (+ soft anchors'
     /// `w² û_A`)`, `g = −C_·A û_A` the hard anchors' columns (see `Binding::anchor_rows`),
     /// `rel` the anchors' displacements (relative to the mean one), in anchor order.
-    pub fn solve(&self, rho: &[Vec3], g: &[Vec3], rel_of_soft: &[Vec3]) -> Vec<Vec3> {
+    pub fn solve(&self, rho: &[Vec3], g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let wl2 = self.wl2;
-        let mut b: Vec<Vec3> = self.unknowns.par_iter().map(|&v| scale(sub(rho[v as usize], g[v as usize]), wl2)).collect();
+        let mut b: Vec<Vec3> =
+            try_par_collect(self.unknowns.par_iter().map(|&v| scale(sub(rho[v as usize], g[v as usize]), wl2)), "the right-hand side")?;
         for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
             b[u as usize] = add(b[u as usize], scale(*r, w2));
         }
         self.factor.solve_points(&mut b);
-        b
+        Ok(b)
     }
 }

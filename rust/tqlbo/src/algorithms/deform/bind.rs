@@ -15,7 +15,7 @@ use crate::geometry::{norm2, scale, sub, Vec3};
 use crate::mesh::{check_geometry, unit_vertex_normals, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
 use crate::solve::SymMatrix;
-use crate::util::{try_collect, try_to_vec, try_vec};
+use crate::util::{try_collect, try_to_vec, try_vec, try_with_capacity};
 
 impl Binding {
     /// Binds `mesh` at rest positions `positions` with one anchor weight per vertex
@@ -102,7 +102,7 @@ impl Binding {
         }
         check_components(&lap, &roles, &row_scale)?;
         // Edge neighbours: the followers' sources, the best-fit covariances, the anchor groups.
-        let (nb_ptr, nb_idx) = neighbours(&Pattern::new(mesh, PairLayout::Edges)?);
+        let (nb_ptr, nb_idx) = neighbours(&Pattern::new(mesh, PairLayout::Edges)?)?;
         let (follow_order, follow_ptr, follow_src) = follower_order(&roles, &nb_ptr, &nb_idx)?;
 
         // Row weights.
@@ -129,10 +129,10 @@ impl Binding {
                 unknowns.push(v as u32);
             }
         }
-        let anchor_w: Vec<f64> = anchors.iter().map(|&a| anchor_weights[a as usize]).collect();
+        let anchor_w: Vec<f64> = try_collect(anchors.iter().map(|&a| anchor_weights[a as usize]), "the anchor weights")?;
         let soft_w2: Vec<f64> = match opts.anchors {
             AnchorMode::Hard => Vec::new(),
-            AnchorMode::Soft { strength } => anchor_w.iter().map(|w| (strength * w).powi(2)).collect(),
+            AnchorMode::Soft { strength } => try_collect(anchor_w.iter().map(|w| (strength * w).powi(2)), "the anchor weights")?,
         };
 
         // Rest data of the local step.
@@ -218,7 +218,7 @@ impl Binding {
     /// [`Energy::Arap`]: the energy's rest data and the factor of its global step.
     fn bind_arap(&mut self, mesh: &Mesh) -> Result<()> {
         let clock = std::time::Instant::now();
-        let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
+        let soft: Vec<(u32, f64)> = try_collect(self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)), "the soft anchors")?;
         let a = Arap::new(mesh, &self.rest, &self.lap, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
         self.info.method = Method::Cholesky;
         self.info.matrix_nnz = a.matrix_nnz;
@@ -231,11 +231,11 @@ impl Binding {
 }
 
 /// Off-diagonal neighbours per row of a pattern (CSR).
-fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
+fn neighbours(p: &Pattern) -> Result<(Vec<u32>, Vec<u32>)> {
     let (rp, ci, d) = (p.row_ptr(), p.col_idx(), p.diag());
-    let mut ptr = Vec::with_capacity(p.n() + 1);
+    let mut ptr = try_with_capacity(p.n() + 1, "the vertex neighbours")?;
     ptr.push(0u32);
-    let mut idx = Vec::with_capacity(p.nnz() - p.n());
+    let mut idx = try_with_capacity(p.nnz() - p.n(), "the vertex neighbours")?;
     for v in 0..p.n() {
         for e in rp[v] as usize..rp[v + 1] as usize {
             if e != d[v] as usize {
@@ -244,5 +244,5 @@ fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
         }
         ptr.push(idx.len() as u32);
     }
-    (ptr, idx)
+    Ok((ptr, idx))
 }

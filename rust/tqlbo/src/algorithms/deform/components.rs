@@ -13,12 +13,13 @@ use std::collections::VecDeque;
 use super::{Role, NONE};
 use crate::error::{Error, Result};
 use crate::solve::SymMatrix;
+use crate::util::{try_collect, try_vec};
 
 /// Every part of the operator's graph that contains a free vertex must contain an anchor.
 pub(super) fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64]) -> Result<()> {
     let n = c.n();
     let (rp, ci, values) = (&c.pattern.col_ptr, &c.pattern.row_idx, &c.values);
-    let mut comp = vec![NONE; n];
+    let mut comp = try_vec(n, NONE, "the connected parts")?;
     let mut queue = VecDeque::new();
     let mut bad_parts = 0usize;
     let mut bad_vertices = 0usize;
@@ -75,11 +76,11 @@ pub(super) fn follower_order(roles: &[Role], ptr: &[u32], idx: &[u32]) -> Result
     if pending.is_empty() {
         return Ok((Vec::new(), vec![0], Vec::new()));
     }
-    let mut placed: Vec<bool> = roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)).collect();
+    let mut placed: Vec<bool> = try_collect(roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)), "the placed vertices")?;
     let mut order = Vec::new();
     let mut fptr = vec![0u32];
     let mut src = Vec::new();
-    let mut frontier: Vec<usize> = pending.clone();
+    let mut frontier: Vec<usize> = pending;
     loop {
         let mut next = Vec::new();
         let mut layer = Vec::new();

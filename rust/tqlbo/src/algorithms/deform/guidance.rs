@@ -31,8 +31,10 @@ impl Binding {
     /// Initial per-vertex rotations: each anchor group's best rigid fit (Kabsch) blended with
     /// the groups' biharmonic weights (rotation guidance in the spirit of Zayer et al. 2005).
     /// `None` when there is no guidance or every group fit is the identity.
-    pub(super) fn guided_rotations(&self, targets: &[Vec3]) -> Option<Vec<Mat3>> {
-        let gd = self.guidance.as_ref()?;
+    pub(super) fn guided_rotations(&self, targets: &[Vec3]) -> crate::error::Result<Option<Vec<Mat3>>> {
+        let Some(gd) = self.guidance.as_ref() else {
+            return Ok(None);
+        };
         let ng = gd.n_groups;
         // Kabsch fit of a set of anchors (weighted, about their centroids); None when the set
         // does not determine a rotation (fewer than three non-collinear anchors).
@@ -70,9 +72,9 @@ impl Binding {
             .collect();
         let moved = fits.iter().any(|r| (0..3).any(|i| (0..3).any(|j| (r[i][j] - IDENTITY[i][j]).abs() > 1e-12)));
         if !moved {
-            return None;
+            return Ok(None);
         }
-        let mut rot = vec![IDENTITY; self.n];
+        let mut rot = crate::util::try_vec(self.n, IDENTITY, "the guided rotations")?;
         rot.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
             for (k, m) in part.iter_mut().enumerate() {
                 let v = c * POLAR_CHUNK + k;
@@ -88,20 +90,20 @@ impl Binding {
             }
             best_rotations_in_place(part);
         });
-        Some(rot)
+        Ok(Some(rot))
     }
 
     /// Anchor groups (connected sets of anchors) and their biharmonic weights: for each group
     /// the solution of the system with that group's anchors displaced by 1 and the others by 0
     /// (three groups per solve). The weights sum to 1 at every vertex.
     pub(super) fn build_guidance(&mut self) -> crate::error::Result<()> {
-        use crate::util::try_vec;
+        use crate::util::{try_collect, try_vec};
         let na = self.anchors.len();
         let mut anchor_index = try_vec(self.n, NONE, "the anchor groups")?;
         for (a, &v) in self.anchors.iter().enumerate() {
             anchor_index[v as usize] = a as u32;
         }
-        let mut group = vec![NONE; na];
+        let mut group = try_vec(na, NONE, "the anchor groups")?;
         let mut ng = 0usize;
         let mut stack = Vec::new();
         for a0 in 0..na {
@@ -133,7 +135,7 @@ impl Binding {
             member_ptr[g + 1] += member_ptr[g];
         }
         let mut fill = member_ptr[..ng].to_vec();
-        let mut members = vec![0u32; na];
+        let mut members = try_vec(na, 0u32, "the anchor groups' members")?;
         for (a, &g) in group.iter().enumerate() {
             members[fill[g as usize] as usize] = a as u32;
             fill[g as usize] += 1;
@@ -144,9 +146,12 @@ impl Binding {
         }
         let zero = try_vec(self.n, [0.0; 3], "the guidance solve")?;
         for g0 in (0..ng).step_by(3) {
-            let rel: Vec<Vec3> = group.iter().map(|&g| std::array::from_fn(|k| if g as usize == g0 + k { 1.0 } else { 0.0 })).collect();
-            let rows = self.anchor_rows(&rel);
-            let u = self.solve_displacement(&zero, &rows, &rel);
+            let rel: Vec<Vec3> = try_collect(
+                group.iter().map(|&g| std::array::from_fn(|k| if g as usize == g0 + k { 1.0 } else { 0.0 })),
+                "the guidance targets",
+            )?;
+            let rows = self.anchor_rows(&rel)?;
+            let u = self.solve_displacement(&zero, &rows, &rel)?;
             for (k, &v) in self.unknowns.iter().enumerate() {
                 for c in 0..3 {
                     if g0 + c < ng {

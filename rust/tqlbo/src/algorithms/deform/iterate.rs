@@ -13,6 +13,7 @@ use crate::geometry::mat3::mat_vec;
 use crate::geometry::{add, scale, sub, Vec3};
 use crate::mesh::check_positions;
 use crate::solve::Anderson;
+use crate::util::{try_collect, try_to_vec, try_vec};
 
 /// Number of previous iterates Anderson acceleration combines.
 const ANDERSON_MEMORY: usize = 5;
@@ -69,17 +70,18 @@ impl Binding {
         }
 
         // Anchor displacements and their weighted mean.
-        let disp: Vec<Vec3> = self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])).collect();
+        let disp: Vec<Vec3> =
+            try_collect(self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])), "the anchor displacements")?;
         let wsum: f64 = self.anchor_w.iter().sum();
         let mut tbar = [0.0; 3];
         for (d, w) in disp.iter().zip(&self.anchor_w) {
             tbar = add(tbar, scale(*d, *w));
         }
         tbar = scale(tbar, 1.0 / wsum);
-        let rel: Vec<Vec3> = disp.iter().map(|d| sub(*d, tbar)).collect();
+        let rel: Vec<Vec3> = try_collect(disp.iter().map(|d| sub(*d, tbar)), "the anchor displacements")?;
 
         // g = −C_·A û_A (hard anchors' contribution to every row), computed once.
-        let g = self.anchor_rows(&rel);
+        let g = self.anchor_rows(&rel)?;
 
         let rotate = self.opts.rotation != Rotation::None || self.arap.is_some();
         let steps = match (&self.arap, rotate) {
@@ -94,14 +96,14 @@ impl Binding {
         if let Some(a) = &self.arap {
             return self.solve_arap(a, targets, steps, guess, progress, (&g, &rel, tbar));
         }
-        let mut rho = vec![[0.0; 3]; self.n];
+        let mut rho = try_vec(self.n, [0.0; 3], "the rotated differential coordinates")?;
         // First solve: rotations from the guess, else blended from the anchor groups' rigid
         // fits, else none.
         if rotate {
             match guess {
                 Some(cur) => self.rotated_change(cur, &mut rho)?,
                 None => {
-                    if let Some(rot) = self.guided_rotations(targets) {
+                    if let Some(rot) = self.guided_rotations(targets)? {
                         rho.par_iter_mut().enumerate().with_min_len(CHUNK).for_each(|(i, r)| {
                             let d = self.delta[i];
                             *r = sub(mat_vec(&rot[i], d), d);
@@ -110,28 +112,28 @@ impl Binding {
                 }
             }
         }
-        let mut u = self.solve_displacement(&rho, &g, &rel);
+        let mut u = self.solve_displacement(&rho, &g, &rel)?;
         if !rotate || iterations == 0 {
-            return finite_positions(self.assemble(&u, tbar, targets));
+            return finite_positions(self.assemble(&u, tbar, targets)?);
         }
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY);
-        let mut last = u.clone();
+        let mut last = try_to_vec(&u, "the displacements")?;
         for k in 0..steps {
             if !progress(Progress { solve: k + 1, solves }) {
                 return Err(Error::Cancelled);
             }
-            let x = self.assemble(&u, tbar, targets);
+            let x = self.assemble(&u, tbar, targets)?;
             self.rotated_change(&x, &mut rho)?;
-            let v = self.solve_displacement(&rho, &g, &rel);
+            let v = self.solve_displacement(&rho, &g, &rel)?;
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
             last = v;
             u = match next {
-                Some(w) => bytemuck::cast_slice(&w).to_vec(),
-                None => last.clone(),
+                Some(w) => try_to_vec(bytemuck::cast_slice(&w), "the displacements")?,
+                None => try_to_vec(&last, "the displacements")?,
             };
         }
-        finite_positions(self.assemble(&last, tbar, targets))
+        finite_positions(self.assemble(&last, tbar, targets)?)
     }
 
     /// [`Energy::Arap`](super::Energy::Arap): `steps + 1` local/global steps in all (libigl's
@@ -154,59 +156,59 @@ impl Binding {
         (g, rel, tbar): (&[Vec3], &[Vec3], Vec3),
     ) -> Result<Vec<Vec3>> {
         let solves = steps + 1;
-        let mut rot: Vec<Mat3> = vec![[[0.0; 3]; 3]; self.n];
+        let mut rot: Vec<Mat3> = try_vec(self.n, [[0.0; 3]; 3], "the rotations")?;
         let mut u = match (guess, &self.guidance) {
             (Some(cur), _) => {
                 a.rotations_into(cur, &mut rot);
-                a.step(Some(&rot), g, rel)
+                a.step(Some(&rot), g, rel)?
             }
-            (None, Some(_)) => match self.guided_rotations(targets) {
-                Some(r) => a.step(Some(&r), g, rel),
-                None => a.step(None, g, rel),
+            (None, Some(_)) => match self.guided_rotations(targets)? {
+                Some(r) => a.step(Some(&r), g, rel)?,
+                None => a.step(None, g, rel)?,
             },
             (None, None) => {
-                let mut start = self.rest.clone();
+                let mut start = try_to_vec(&self.rest, "the start positions")?;
                 for (&v, t) in self.anchors.iter().zip(targets) {
                     start[v as usize] = *t;
                 }
                 a.rotations_into(&start, &mut rot);
-                a.step(Some(&rot), g, rel)
+                a.step(Some(&rot), g, rel)?
             }
         };
         if steps == 0 {
-            return finite_positions(self.assemble(&u, tbar, targets));
+            return finite_positions(self.assemble(&u, tbar, targets)?);
         }
         let accelerate = self.opts.accelerate;
         let mut aa = Anderson::new(ANDERSON_MEMORY);
         // With acceleration the last plain step is returned, not the extrapolated iterate.
-        let mut last = if accelerate { u.clone() } else { Vec::new() };
-        let mut x = self.rest.clone();
+        let mut last = if accelerate { try_to_vec(&u, "the displacements")? } else { Vec::new() };
+        let mut x = try_to_vec(&self.rest, "the positions")?;
         for k in 0..steps {
             if !progress(Progress { solve: k + 1, solves }) {
                 return Err(Error::Cancelled);
             }
             self.assemble_into(&u, tbar, targets, &mut x);
             a.rotations_into(&x, &mut rot);
-            let v = a.step(Some(&rot), g, rel);
+            let v = a.step(Some(&rot), g, rel)?;
             if accelerate {
                 let next = aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v));
                 last = v;
                 u = match next {
-                    Some(w) => bytemuck::cast_slice(&w).to_vec(),
-                    None => last.clone(),
+                    Some(w) => try_to_vec(bytemuck::cast_slice(&w), "the displacements")?,
+                    None => try_to_vec(&last, "the displacements")?,
                 };
             } else {
                 u = v;
             }
         }
-        finite_positions(self.assemble(if accelerate { &last } else { &u }, tbar, targets))
+        finite_positions(self.assemble(if accelerate { &last } else { &u }, tbar, targets)?)
     }
 
     /// Full positions from the unknowns' displacement `u`.
-    pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Vec<Vec3> {
-        let mut x: Vec<Vec3> = self.rest.clone();
+    pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Result<Vec<Vec3>> {
+        let mut x: Vec<Vec3> = try_to_vec(&self.rest, "the positions")?;
         self.assemble_into(u, tbar, targets, &mut x);
-        x
+        Ok(x)
     }
 
     /// [`Binding::assemble`] into `x` (`#V`; its contents are replaced).

@@ -54,7 +54,7 @@ impl Binding {
     /// Per-vertex rotations (rest → `cur`) with the binding's estimator.
     pub fn rotations(&self, cur: &[Vec3]) -> Result<Vec<Mat3>> {
         if let Some(a) = &self.arap {
-            return Ok(a.rotations(cur));
+            return a.rotations(cur);
         }
         let normals = unit_vertex_normals(&self.mesh, &self.vf, cur)?;
         if self.opts.rotation == Rotation::BestFit {

@@ -16,6 +16,7 @@ use super::{AnchorMode, Binding, Method, SolverChoice, NONE};
 use crate::error::{Error, Result};
 use crate::geometry::{add, scale, Vec3};
 use crate::solve::{normal_eq, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
+use crate::util::{try_collect, try_par_collect, try_vec};
 
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
 pub const ACCURACY_LIMIT: f64 = 1e-6;
@@ -94,7 +95,7 @@ impl Binding {
     fn lstsq_factor(&self) -> Result<LeastSquares> {
         let p = &*self.lap.pattern;
         let (rp, ci) = (&p.col_ptr, &p.row_idx);
-        let sq: Vec<f64> = self.row_w.iter().map(|w| w.sqrt()).collect();
+        let sq: Vec<f64> = try_collect(self.row_w.iter().map(|w| w.sqrt()), "the row weights")?;
         let mut trip = Vec::new();
         for (u, &v) in self.unknowns.iter().enumerate() {
             let v = v as usize;
@@ -123,8 +124,8 @@ impl Binding {
     ///
     /// Scattered from the anchors' own rows (`C` is symmetric, so column `a` is row `a`): the
     /// work is the anchors' entries only, not a product with the whole matrix.
-    pub(super) fn anchor_rows(&self, rel: &[Vec3]) -> Vec<Vec3> {
-        let mut g = vec![[0.0; 3]; self.n];
+    pub(super) fn anchor_rows(&self, rel: &[Vec3]) -> Result<Vec<Vec3>> {
+        let mut g = try_vec(self.n, [0.0; 3], "the anchors' right-hand side")?;
         if self.opts.anchors == AnchorMode::Hard {
             let (rp, ci) = (&self.lap.pattern.col_ptr, &self.lap.pattern.row_idx);
             for (&a, r) in self.anchors.iter().zip(rel) {
@@ -138,23 +139,26 @@ impl Binding {
                 }
             }
         }
-        g
+        Ok(g)
     }
 
     /// One linear solve for the displacement of the unknowns given `ρ = Rδ − δ`.
-    pub(super) fn solve_displacement(&self, rho: &[Vec3], g: &[Vec3], rel: &[Vec3]) -> Vec<Vec3> {
+    pub(super) fn solve_displacement(&self, rho: &[Vec3], g: &[Vec3], rel: &[Vec3]) -> Result<Vec<Vec3>> {
         if let Some(a) = &self.arap {
             return a.solve(rho, g, rel);
         }
         // r = D (ρ + g) per row.
-        let r: Vec<Vec3> = rho.par_iter().zip(g.par_iter()).zip(self.row_w.par_iter()).map(|((a, b), w)| scale(add(*a, *b), *w)).collect();
+        let r: Vec<Vec3> = try_par_collect(
+            rho.par_iter().zip(g.par_iter()).zip(self.row_w.par_iter()).map(|((a, b), w)| scale(add(*a, *b), *w)),
+            "the weighted right-hand side",
+        )?;
         match &self.factor {
             Factor::Pending => unreachable!("a Binding is only handed out once factorised"),
             Factor::Cholesky(ch) => {
                 // b = (C r)_U (+ soft anchors).
-                let mut cr = vec![[0.0; 3]; self.n];
+                let mut cr = try_vec(self.n, [0.0; 3], "the right-hand side")?;
                 self.lap.mul_points(&r, &mut cr);
-                let mut b: Vec<Vec3> = self.unknowns.par_iter().map(|&v| cr[v as usize]).collect();
+                let mut b: Vec<Vec3> = try_par_collect(self.unknowns.par_iter().map(|&v| cr[v as usize]), "the unknowns' right-hand side")?;
                 if let AnchorMode::Soft { .. } = self.opts.anchors {
                     for (a, &v) in self.anchors.iter().enumerate() {
                         let u = self.unknown_of[v as usize] as usize;
@@ -162,17 +166,17 @@ impl Binding {
                     }
                 }
                 ch.solve_points(&mut b);
-                b
+                Ok(b)
             }
             Factor::Qr(qr) => {
                 // Right-hand side rows: √w (ρ + g) / and √(soft) û_A.
-                qr.solve_points(|i| {
+                Ok(qr.solve_points(|i| {
                     if i < self.n {
                         scale(add(rho[i], g[i]), self.row_w[i].sqrt())
                     } else {
                         scale(rel[i - self.n], self.soft_w2[i - self.n].sqrt())
                     }
-                })
+                }))
             }
         }
     }

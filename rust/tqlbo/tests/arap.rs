@@ -178,7 +178,7 @@ fn reference(pos: &[Vec3], mesh: &Mesh, anchors: &[u32], targets: &[Vec3], k: us
                 rhs[i] = sub(rhs[i], scale(x[q], w));
             }
         }
-        ch.solve_points(&mut rhs);
+        ch.solve_points(&mut rhs).unwrap();
         for (i, &v) in free.iter().enumerate() {
             x[v] = rhs[i];
         }

@@ -255,7 +255,7 @@ impl Arap {
             k.add_diag(u as usize, w2);
         }
         let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
-        let check_error = factor.check_error(&k);
+        let check_error = factor.check_error(&k)?;
         if !(check_error <= super::deform::ACCURACY_LIMIT) {
             return Err(Error::solver(format!(
                 "the ARAP system is too ill-conditioned for its Cholesky factor (check solve relative error {check_error:.1e})"
@@ -350,7 +350,7 @@ impl Arap {
         for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
             b[u as usize] = add(b[u as usize], scale(*r, w2));
         }
-        self.factor.solve_points(&mut b);
+        self.factor.solve_points(&mut b)?;
         Ok(b)
     }
 
@@ -364,7 +364,7 @@ impl Arap {
         for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
             b[u as usize] = add(b[u as usize], scale(*r, w2));
         }
-        self.factor.solve_points(&mut b);
+        self.factor.solve_points(&mut b)?;
         Ok(b)
     }
 }

@@ -13,6 +13,8 @@ use rayon::prelude::*;
 
 use super::dense::spd_solve;
 use super::dot::det_dot;
+use crate::error::Result;
+use crate::util::{try_par_collect, try_to_vec};
 
 /// Anderson acceleration (type II, Walker & Ni 2011) of a fixed-point iteration `u ← Φ(u)`:
 /// the next iterate combines the last `m` values of `Φ` so that the combined residual
@@ -34,8 +36,8 @@ impl Anderson {
     }
 
     /// Given the current iterate `u` and `g = Φ(u)`, the next iterate (`None`: take `g`).
-    pub fn step(&mut self, u: &[f64], g: &[f64]) -> Option<Vec<f64>> {
-        let f: Vec<f64> = g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b).collect();
+    pub fn step(&mut self, u: &[f64], g: &[f64]) -> Result<Option<Vec<f64>>> {
+        let f: Vec<f64> = try_par_collect(g.par_iter().zip(u.par_iter()).map(|(a, b)| a - b), "the Anderson residual")?;
         let fnorm = det_dot(&f, &f).sqrt();
         if let Some((pf, pg)) = self.prev.take() {
             if fnorm > 2.0 * self.best {
@@ -43,8 +45,8 @@ impl Anderson {
                 self.df.clear();
                 self.dg.clear();
             } else {
-                self.df.push_back(f.par_iter().zip(pf.par_iter()).map(|(a, b)| a - b).collect());
-                self.dg.push_back(g.par_iter().zip(pg.par_iter()).map(|(a, b)| a - b).collect());
+                self.df.push_back(try_par_collect(f.par_iter().zip(pf.par_iter()).map(|(a, b)| a - b), "the Anderson history")?);
+                self.dg.push_back(try_par_collect(g.par_iter().zip(pg.par_iter()).map(|(a, b)| a - b), "the Anderson history")?);
                 if self.df.len() > self.m {
                     self.df.pop_front();
                     self.dg.pop_front();
@@ -52,10 +54,10 @@ impl Anderson {
             }
         }
         self.best = self.best.min(fnorm);
-        self.prev = Some((f.clone(), g.to_vec()));
+        self.prev = Some((try_to_vec(&f, "the Anderson history")?, try_to_vec(g, "the Anderson history")?));
         let k = self.df.len();
         if k == 0 {
-            return None;
+            return Ok(None);
         }
         // Normal equations of min ‖f − ΔF γ‖ (k ≤ m, tiny), Tikhonov-regularised.
         let mut a = vec![vec![0.0; k]; k];
@@ -72,18 +74,20 @@ impl Anderson {
         for (i, row) in a.iter_mut().enumerate() {
             row[i] += 1e-10 * tr + f64::MIN_POSITIVE;
         }
-        let gamma = spd_solve(a, rhs)?;
-        let mut out = g.to_vec();
+        let Some(gamma) = spd_solve(a, rhs) else {
+            return Ok(None);
+        };
+        let mut out = try_to_vec(g, "the Anderson iterate")?;
         for (i, gi) in gamma.iter().enumerate() {
             let dg = &self.dg[i];
             out.par_iter_mut().zip(dg.par_iter()).for_each(|(o, d)| *o -= gi * d);
         }
         if out.iter().all(|x| x.is_finite()) {
-            Some(out)
+            Ok(Some(out))
         } else {
             self.df.clear();
             self.dg.clear();
-            None
+            Ok(None)
         }
     }
 }

@@ -47,7 +47,7 @@ use super::supernodal::Supernodal;
 use super::sym::{SymMatrix, SymPattern};
 use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
-use crate::util::{try_to_vec, try_vec};
+use crate::util::{try_collect, try_to_vec, try_vec};
 
 /// Which numeric layout the factor uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -191,17 +191,18 @@ impl Cholesky {
     }
 
     /// Solves `A X = B` for a point field, in place.
-    pub fn solve_points(&self, b: &mut [Vec3]) {
+    pub fn solve_points(&self, b: &mut [Vec3]) -> Result<()> {
         match &self.symbolic.sweeps {
-            Some(sw) => sw.solve_points(&self.values, b),
+            Some(sw) => sw.solve_points(&self.values, b)?,
             None => {
                 let mut m = Mat::<f64>::from_fn(b.len(), 3, |i, k| b[i][k]);
-                self.faer_solve(m.as_mut());
+                self.faer_solve(m.as_mut())?;
                 for (i, bi) in b.iter_mut().enumerate() {
                     *bi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
                 }
             }
         }
+        Ok(())
     }
 
     /// Solves `A X = B` for a point field with one step of iterative refinement: `X = L⁻ᵀL⁻¹B`,
@@ -211,11 +212,11 @@ impl Cholesky {
     /// contraction proceeds): it recovers the digits the factorisation's rounding lost.
     pub fn solve_points_refined(&self, a: &SymMatrix, b: &[Vec3]) -> Result<Vec<Vec3>> {
         let mut x = try_to_vec(b, "the refined solution")?;
-        self.solve_points(&mut x);
+        self.solve_points(&mut x)?;
         let mut r = try_vec(x.len(), [0.0; 3], "the refinement's residual")?;
         a.mul_points(&x, &mut r);
         r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = [bi[0] - ri[0], bi[1] - ri[1], bi[2] - ri[2]]);
-        self.solve_points(&mut r);
+        self.solve_points(&mut r)?;
         x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, ri)| *xi = [xi[0] + ri[0], xi[1] + ri[1], xi[2] + ri[2]]);
         Ok(x)
     }
@@ -225,7 +226,7 @@ impl Cholesky {
     /// infinity when the solve is not finite. The bind-time accuracy check of a factor that
     /// will be solved many times (Deform, its ARAP energy): a factor this inaccurate is
     /// replaced (QR) or refused. The answer is the same on every call (a fixed xorshift seed).
-    pub fn check_error(&self, a: &SymMatrix) -> f64 {
+    pub fn check_error(&self, a: &SymMatrix) -> Result<f64> {
         let n = a.n();
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
         let mut next = || {
@@ -234,34 +235,32 @@ impl Cholesky {
             state ^= state >> 27;
             (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
-        let z: Vec<Vec3> = (0..n).map(|_| [next(), next(), next()]).collect();
-        let mut b = vec![[0.0; 3]; n];
+        let z: Vec<Vec3> = try_collect((0..n).map(|_| [next(), next(), next()]), "the check solve's answer")?;
+        let mut b = try_vec(n, [0.0; 3], "the check solve")?;
         a.mul_points(&z, &mut b);
-        self.solve_points(&mut b);
+        self.solve_points(&mut b)?;
         let err = b.iter().zip(&z).fold(0.0f64, |m, (x, y)| m.max(norm(sub(*x, *y))));
         let top = z.iter().fold(0.0f64, |m, y| m.max(norm(*y)));
-        if err.is_finite() {
-            err / top
-        } else {
-            f64::INFINITY
-        }
+        Ok(if err.is_finite() { err / top } else { f64::INFINITY })
     }
 
     /// Solves `A x = b` in place (faer's solve).
-    pub fn solve(&self, b: &mut [f64]) {
+    pub fn solve(&self, b: &mut [f64]) -> Result<()> {
         let mut m = Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
-        self.faer_solve(m.as_mut());
+        self.faer_solve(m.as_mut())?;
         for (i, bi) in b.iter_mut().enumerate() {
             *bi = m[(i, 0)];
         }
+        Ok(())
     }
 
-    fn faer_solve(&self, rhs: faer::MatMut<'_, f64>) {
+    fn faer_solve(&self, rhs: faer::MatMut<'_, f64>) -> Result<()> {
         let s = &*self.symbolic;
         let par = s.opts.par;
         let req: StackReq = s.faer.solve_in_place_scratch::<f64>(rhs.ncols(), par);
-        let mut mem = MemBuffer::new(req);
+        let mut mem = MemBuffer::try_new(req).map_err(|_| Error::solver("out of memory for the Cholesky solve's workspace"))?;
         LltRef::<'_, u32, f64>::new(&s.faer, &self.values).solve_in_place_with_conj(Conj::No, rhs, par, MemStack::new(&mut mem));
+        Ok(())
     }
 }
 
@@ -351,12 +350,12 @@ pub(crate) mod tests {
                     Layout::Auto => {}
                 }
                 let mut x = b.clone();
-                ch.solve_points(&mut x);
+                ch.solve_points(&mut x).unwrap();
                 let (err, top) = max_error(&x, &want);
                 assert!(err <= 1e-10 * top, "{layout:?} {par:?}: error {err:e} (top {top:e})");
                 // One column at a time agrees too.
                 let mut x0: Vec<f64> = b.iter().map(|p| p[0]).collect();
-                ch.solve(&mut x0);
+                ch.solve(&mut x0).unwrap();
                 assert!(x0.iter().enumerate().all(|(i, v)| (v - want[(i, 0)]).abs() <= 1e-10 * top));
             }
         }
@@ -376,7 +375,7 @@ pub(crate) mod tests {
                 assert!(sweeps.is_parallel(), "no parallel plan for {threads} threads");
             }
             let mut x = b.clone();
-            sweeps.solve_points(&ch.values, &mut x);
+            sweeps.solve_points(&ch.values, &mut x).unwrap();
             let (err, top) = max_error(&x, &want);
             assert!(err <= 1e-10 * top, "{threads} threads: error {err:e} (top {top:e})");
         }
@@ -393,7 +392,7 @@ pub(crate) mod tests {
         // both route through faer.
         let b: Vec<f64> = (0..k.n()).map(|i| (i % 5) as f64 - 2.0).collect();
         let mut x = b.clone();
-        ours.solve(&mut x);
+        ours.solve(&mut x).unwrap();
         let mut m = Mat::<f64>::from_fn(k.n(), 1, |i, _| b[i]);
         faer::linalg::solvers::Solve::solve_in_place(&theirs, m.as_mut());
         assert!(x.iter().enumerate().all(|(i, v)| v.to_bits() == m[(i, 0)].to_bits()), "bit-identical");
@@ -408,7 +407,7 @@ pub(crate) mod tests {
         ch.refactor(&k2).unwrap();
         let b = rhs(k.n());
         let mut x = b.clone();
-        ch.solve_points(&mut x);
+        ch.solve_points(&mut x).unwrap();
         let want = reference(&k2, &b);
         let (err, top) = max_error(&x, &want);
         assert!(err <= 1e-10 * top);

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use super::sym::{SymMatrix, SymPattern, ROWS_PER_TASK};
 use crate::error::Result;
-use crate::util::{split_mut_at, try_par_collect, try_with_capacity};
+use crate::util::{split_mut_at, try_par_collect, try_vec, try_with_capacity};
 
 /// `Aᵀ diag(d) A` for matrices `A` on a fixed square pattern with symmetric structure (see the
 /// module documentation). The product's pattern (the 2-ring) and, for every entry `(i, k)` of
@@ -116,7 +116,7 @@ impl SquarePlan {
 /// accumulator per parallel block of 4096 columns): column `j` (vertex `v`) is
 /// `Σ_k C_kv d_k C_k·` over the rows `k` of `C` that touch `v`; zero coefficients `C_kv d_k`
 /// are skipped. The pattern of `K` depends on `U`, so there is nothing to plan ahead.
-pub fn restricted_product(c: &SymMatrix, d: &[f64], unknowns: &[u32], unknown_of: &[u32]) -> SymMatrix {
+pub fn restricted_product(c: &SymMatrix, d: &[f64], unknowns: &[u32], unknown_of: &[u32]) -> Result<SymMatrix> {
     const NONE: u32 = u32::MAX;
     const BLOCK: usize = 4096;
     let p = &*c.pattern;
@@ -125,11 +125,12 @@ pub fn restricted_product(c: &SymMatrix, d: &[f64], unknowns: &[u32], unknown_of
     let blocks: Vec<Vec<(Vec<u32>, Vec<f64>)>> = unknowns
         .par_chunks(BLOCK)
         .enumerate()
-        .map(|(b, vs)| {
-            let mut acc = vec![0.0f64; nu];
-            let mut mark = vec![u32::MAX; nu];
+        .map(|(b, vs)| -> Result<Vec<(Vec<u32>, Vec<f64>)>> {
+            let mut acc = try_vec(nu, 0.0f64, "the normal matrix's accumulator")?;
+            let mut mark = try_vec(nu, u32::MAX, "the normal matrix's accumulator")?;
             let mut list: Vec<u32> = Vec::new();
-            vs.iter()
+            Ok(vs
+                .iter()
                 .enumerate()
                 .map(|(q, &v)| {
                     let j = (b * BLOCK + q) as u32;
@@ -161,15 +162,15 @@ pub fn restricted_product(c: &SymMatrix, d: &[f64], unknowns: &[u32], unknown_of
                     let values = list.iter().map(|&u| acc[u as usize]).collect();
                     (list.clone(), values)
                 })
-                .collect()
+                .collect())
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let total: usize = blocks.iter().flatten().map(|c| c.0.len()).sum();
-    let mut col_ptr = Vec::with_capacity(nu + 1);
+    let mut col_ptr = try_with_capacity(nu + 1, "the normal matrix's columns")?;
     col_ptr.push(0u32);
-    let mut row_idx = Vec::with_capacity(total);
-    let mut values = Vec::with_capacity(total);
-    let mut diag = Vec::with_capacity(nu);
+    let mut row_idx = try_with_capacity(total, "the normal matrix's rows")?;
+    let mut values = try_with_capacity(total, "the normal matrix's values")?;
+    let mut diag = try_with_capacity(nu, "the normal matrix's diagonal")?;
     for (j, (idx, val)) in blocks.into_iter().flatten().enumerate() {
         let d = idx.binary_search(&(j as u32)).expect("diagonal present");
         diag.push((row_idx.len() + d) as u32);
@@ -177,7 +178,7 @@ pub fn restricted_product(c: &SymMatrix, d: &[f64], unknowns: &[u32], unknown_of
         values.extend(val);
         col_ptr.push(row_idx.len() as u32);
     }
-    SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values }
+    Ok(SymMatrix { pattern: Arc::new(SymPattern { n: nu, col_ptr, row_idx, diag }), values })
 }
 
 #[cfg(test)]
@@ -238,7 +239,7 @@ mod tests {
         for (u, &v) in unknowns.iter().enumerate() {
             unknown_of[v as usize] = u as u32;
         }
-        let k = restricted_product(&c, &d, &unknowns, &unknown_of);
+        let k = restricted_product(&c, &d, &unknowns, &unknown_of).unwrap();
         let got = dense(&k.pattern, &k.values);
         for (p, &i) in unknowns.iter().enumerate() {
             for (q, &j) in unknowns.iter().enumerate() {

@@ -58,7 +58,7 @@ pub struct OperatorCgReport {
 /// returns after zero iterations.
 pub fn operator_cg(
     apply: impl Fn(&[Vec3], &mut [Vec3]),
-    precondition: impl Fn(&mut [Vec3]),
+    precondition: impl Fn(&mut [Vec3]) -> Result<()>,
     b: &[Vec3],
     x: &mut [Vec3],
     opts: OperatorCgOptions,
@@ -69,7 +69,7 @@ pub fn operator_cg(
     r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = sub(*bi, *ri));
     let bnorm = det_dot_points(b, b).sqrt().max(f64::MIN_POSITIVE);
     let mut z = try_to_vec(&r, "a conjugate-gradient preconditioned residual")?;
-    precondition(&mut z);
+    precondition(&mut z)?;
     let mut p = try_to_vec(&z, "a conjugate-gradient search direction")?;
     let mut rz = det_dot_points(&r, &z);
     let mut q = try_vec(n, [0.0; 3], "a conjugate-gradient operator product")?;
@@ -93,7 +93,7 @@ pub fn operator_cg(
         x.par_iter_mut().zip(p.par_iter()).for_each(|(xi, pi)| *xi = [xi[0] + alpha * pi[0], xi[1] + alpha * pi[1], xi[2] + alpha * pi[2]]);
         r.par_iter_mut().zip(q.par_iter()).for_each(|(ri, qi)| *ri = [ri[0] - alpha * qi[0], ri[1] - alpha * qi[1], ri[2] - alpha * qi[2]]);
         z.copy_from_slice(&r);
-        precondition(&mut z);
+        precondition(&mut z)?;
         let rz_new = det_dot_points(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
@@ -142,7 +142,7 @@ mod tests {
         apply(&truth, &mut b);
         let chol = Cholesky::new(&bm, CholeskyOptions::default()).unwrap();
         let mut x = b.clone();
-        chol.solve_points(&mut x);
+        chol.solve_points(&mut x).unwrap();
         let rep =
             operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), &b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 })
                 .unwrap();
@@ -170,7 +170,7 @@ mod tests {
         };
         let b = vec![[1.0, 2.0, 3.0]; n];
         let mut x = vec![[0.0; 3]; n];
-        let rep = operator_cg(apply, |_: &mut [Vec3]| {}, &b, &mut x, OperatorCgOptions { tolerance: 1e-12, max_iter: 50 }).unwrap();
+        let rep = operator_cg(apply, |_: &mut [Vec3]| Ok(()), &b, &mut x, OperatorCgOptions { tolerance: 1e-12, max_iter: 50 }).unwrap();
         assert_eq!((rep.stop, rep.iterations), (CgStop::Breakdown, 0));
         assert!((rep.relative_residual - 1.0).abs() < 1e-15);
     }

@@ -14,6 +14,7 @@ use faer::Mat;
 
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
+use crate::util::try_collect;
 
 /// A QR factorisation of a sparse least-squares matrix, kept for many right-hand sides.
 #[derive(Debug)]
@@ -35,7 +36,7 @@ impl LeastSquares {
 
     /// The least-squares solution (`cols` points) for the right-hand side `b` (`rows` points,
     /// given row by row through `b(i)`).
-    pub fn solve_points(&self, b: impl Fn(usize) -> Vec3) -> Vec<Vec3> {
+    pub fn solve_points(&self, b: impl Fn(usize) -> Vec3) -> Result<Vec<Vec3>> {
         let mut m = Mat::<f64>::zeros(self.rows, 3);
         for i in 0..self.rows {
             let v = b(i);
@@ -44,6 +45,6 @@ impl LeastSquares {
             }
         }
         self.qr.solve_lstsq_in_place(m.as_mut());
-        (0..self.cols).map(|u| [m[(u, 0)], m[(u, 1)], m[(u, 2)]]).collect()
+        try_collect((0..self.cols).map(|u| [m[(u, 0)], m[(u, 1)], m[(u, 2)]]), "the least-squares solution")
     }
 }

@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::geometry::{add, Vec3};
-use crate::util::{try_collect, try_to_vec, try_vec, try_with_capacity};
+use crate::util::{try_collect, try_par_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// Factors with fewer entries are solved serially (the parallel sweep does not pay).
 pub(crate) const PARALLEL_MIN_ENTRIES: u64 = 1_000_000;
@@ -144,13 +144,13 @@ impl Supernodal {
 
     /// Solves `L Lᵀ X = B` (with the fill-reducing permutation) for a point field, in place;
     /// `values` are the numeric factor of the symbolic analysis this layout was made from.
-    pub(crate) fn solve_points(&self, values: &[f64], b: &mut [Vec3]) {
+    pub(crate) fn solve_points(&self, values: &[f64], b: &mut [Vec3]) -> Result<()> {
         let sw = Sweep { s: self, values };
         let n = b.len();
         let mut x: Vec<Vec3> = if self.parallel {
-            self.fwd.par_iter().with_min_len(PERMUTE_PER_TASK).map(|&i| b[i as usize]).collect()
+            try_par_collect(self.fwd.par_iter().with_min_len(PERMUTE_PER_TASK).map(|&i| b[i as usize]), "the permuted right-hand side")?
         } else {
-            self.fwd.iter().map(|&i| b[i as usize]).collect()
+            try_collect(self.fwd.iter().map(|&i| b[i as usize]), "the permuted right-hand side")?
         };
         let plan = &self.plan;
         let scratch = || Scratch::new(self.max_rows, self.max_cols);
@@ -164,15 +164,15 @@ impl Supernodal {
             let bufs: Vec<Vec<Vec3>> = self
                 .split(&mut x)
                 .into_par_iter()
-                .map(|parts| {
-                    let mut buf = vec![[0.0; 3]; nt];
+                .map(|parts| -> Result<Vec<Vec3>> {
+                    let mut buf = try_vec(nt, [0.0; 3], "the sweep's top rows")?;
                     let mut sc = scratch();
                     for (st, xs) in parts {
                         sw.forward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &mut buf, &plan.top_of, &mut sc);
                     }
-                    buf
+                    Ok(buf)
                 })
-                .collect();
+                .collect::<Result<_>>()?;
             for buf in &bufs {
                 for (t, &c) in plan.top_cols.iter().enumerate() {
                     x[c as usize] = add(x[c as usize], buf[t]);
@@ -183,7 +183,7 @@ impl Supernodal {
             sw.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
             sw.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
             // Backward: subtrees in parallel, reading the finished top rows.
-            let top_x: Vec<Vec3> = plan.top_cols.iter().map(|&c| x[c as usize]).collect();
+            let top_x: Vec<Vec3> = try_collect(plan.top_cols.iter().map(|&c| x[c as usize]), "the sweep's top rows")?;
             self.split(&mut x).into_par_iter().for_each(|parts| {
                 let mut sc = scratch();
                 for (st, xs) in parts {
@@ -196,6 +196,7 @@ impl Supernodal {
         } else {
             b.iter_mut().zip(&self.inv).for_each(|(bj, &i)| *bj = x[i as usize]);
         }
+        Ok(())
     }
 
     /// The same layout with a plan for `threads` workers and a parallel threshold of

@@ -107,8 +107,8 @@ impl SymMatrix {
     }
 
     /// Diagonal entries.
-    pub fn diagonal(&self) -> Vec<f64> {
-        self.pattern.diag.iter().map(|&d| self.values[d as usize]).collect()
+    pub fn diagonal(&self) -> Result<Vec<f64>> {
+        crate::util::try_collect(self.pattern.diag.iter().map(|&d| self.values[d as usize]), "the diagonal")
     }
 
     /// Adds `v` to the diagonal entry of row `i`.

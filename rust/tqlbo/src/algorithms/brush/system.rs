@@ -250,7 +250,7 @@ impl EnhanceBrush {
             stats.reused_symbolic = reuse;
             let sym = self.last_symbolic.as_ref().unwrap().1.clone();
             x.copy_from_slice(&rhs);
-            Cholesky::with_symbolic(sym, &a)?.solve_points(&mut x);
+            Cholesky::with_symbolic(sym, &a)?.solve_points(&mut x)?;
         }
         // V_new = V + sign(λ)(V' − V); fixed vertices keep their coordinates exactly.
         let sign = params.strength.signum();

@@ -78,7 +78,7 @@ impl Binding {
         for &v in mesh.corner_verts() {
             has_face[v as usize] = true;
         }
-        let row_scale = try_collect(lap.diagonal().iter().map(|d| -d), "the row scales")?;
+        let row_scale = try_collect(lap.diagonal()?.iter().map(|d| -d), "the row scales")?;
         let roles = (0..n).map(|v| {
             if anchor_weights[v] > 0.0 {
                 Role::Anchor

@@ -126,7 +126,7 @@ impl Binding {
             let x = self.assemble(&u, tbar, targets)?;
             self.rotated_change(&x, &mut rho)?;
             let v = self.solve_displacement(&rho, &g, &rel)?;
-            let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v)) } else { None };
+            let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v))? } else { None };
             last = v;
             u = match next {
                 Some(w) => try_to_vec(bytemuck::cast_slice(&w), "the displacements")?,
@@ -191,7 +191,7 @@ impl Binding {
             a.rotations_into(&x, &mut rot);
             let v = a.step(Some(&rot), g, rel)?;
             if accelerate {
-                let next = aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v));
+                let next = aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v))?;
                 last = v;
                 u = match next {
                     Some(w) => try_to_vec(bytemuck::cast_slice(&w), "the displacements")?,

@@ -36,7 +36,7 @@ impl Binding {
         let choice = self.opts.solver;
         if choice != SolverChoice::Qr {
             let clock = std::time::Instant::now();
-            let k = self.normal_matrix();
+            let k = self.normal_matrix()?;
             self.info.matrix_nnz = k.values.len();
             self.info.seconds[1] = clock.elapsed().as_secs_f64();
             let clock = std::time::Instant::now();
@@ -46,7 +46,7 @@ impl Binding {
                 Ok(ch) => {
                     self.info.factor_nnz = ch.factor_nnz();
                     let clock = std::time::Instant::now();
-                    let err = ch.check_error(&k);
+                    let err = ch.check_error(&k)?;
                     if !err.is_finite() {
                         // Overflow or NaN in the factor: QR on the same numbers would not fare better.
                         return Err(Error::solver(
@@ -78,8 +78,8 @@ impl Binding {
 
     /// `K = (Cᵀ D C)_UU (+ soft anchor weights on the diagonal)` on the unknowns `U`
     /// ([`normal_eq::restricted_product`]).
-    fn normal_matrix(&self) -> SymMatrix {
-        let mut k = normal_eq::restricted_product(&self.lap, &self.row_w, &self.unknowns, &self.unknown_of);
+    fn normal_matrix(&self) -> Result<SymMatrix> {
+        let mut k = normal_eq::restricted_product(&self.lap, &self.row_w, &self.unknowns, &self.unknown_of)?;
         if let AnchorMode::Soft { .. } = self.opts.anchors {
             for (a, &v) in self.anchors.iter().enumerate() {
                 let u = self.unknown_of[v as usize];
@@ -88,7 +88,7 @@ impl Binding {
                 }
             }
         }
-        k
+        Ok(k)
     }
 
     /// The QR of `A = [√(w_l² D) C_·U ; √W² on the soft anchors]`, `(#V + #soft rows) × #U`.
@@ -165,18 +165,18 @@ impl Binding {
                         b[u] = add(b[u], scale(rel[a], self.soft_w2[a]));
                     }
                 }
-                ch.solve_points(&mut b);
+                ch.solve_points(&mut b)?;
                 Ok(b)
             }
             Factor::Qr(qr) => {
                 // Right-hand side rows: √w (ρ + g) / and √(soft) û_A.
-                Ok(qr.solve_points(|i| {
+                qr.solve_points(|i| {
                     if i < self.n {
                         scale(add(rho[i], g[i]), self.row_w[i].sqrt())
                     } else {
                         scale(rel[i - self.n], self.soft_w2[i - self.n].sqrt())
                     }
-                }))
+                })
             }
         }
     }

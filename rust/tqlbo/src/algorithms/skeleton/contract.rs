@@ -268,7 +268,7 @@ impl Contractor {
             });
         };
         let mut x = try_to_vec(b, "the plane-constrained solution")?;
-        chol.solve_points(&mut x);
+        chol.solve_points(&mut x)?;
         let rep =
             operator_cg(apply, |z: &mut [Vec3]| chol.solve_points(z), b, &mut x, OperatorCgOptions { tolerance: 1e-11, max_iter: 200 })?;
         if rep.stop == CgStop::Converged || rep.relative_residual <= 1e-6 {

@@ -348,7 +348,7 @@ impl Smoother {
                 if rebuild || boundary_chol.is_none() {
                     boundary_chol = Some(Cholesky::new(&a, CholeskyOptions::default())?);
                 }
-                boundary_chol.as_ref().unwrap().solve_points(&mut y);
+                boundary_chol.as_ref().unwrap().solve_points(&mut y)?;
                 for (k, &v) in bblock.vertices.iter().enumerate() {
                     sol[v as usize] = y[k];
                 }
@@ -403,7 +403,7 @@ impl Smoother {
                         chol = Some(Cholesky::with_symbolic(sym, &a)?);
                     }
                     scratch::keep_vec3(std::mem::replace(&mut y, rhs.take().unwrap()));
-                    chol.as_ref().unwrap().solve_points(&mut y);
+                    chol.as_ref().unwrap().solve_points(&mut y)?;
                     report.solver = "cholesky";
                 }
                 for (k, &v) in block.vertices.iter().enumerate() {

@@ -23,21 +23,28 @@
 //!   `try_reserve_exact` and its workspace with `MemBuffer::try_new`, and faer's symbolic
 //!   analysis returns its own out-of-memory error (mapped to `Error::Solver`); what faer
 //!   allocates inside those calls (elimination trees, supernode structure, its sort buffers)
-//!   goes through faer's own allocation, which we cannot change from outside;
+//!   goes through faer's own allocation, which we cannot change from outside. The dense
+//!   right-hand sides of faer's solves (`Cholesky::solve_points` without the supernodal
+//!   sweeps, `Cholesky::solve`, `LeastSquares::solve_points`) are made by `solve::try_mat`
+//!   (`Mat::try_reserve`), their workspaces by `MemBuffer::try_new`;
 //! * rayon's temporary buffers (`par_sort`, unindexed `collect`), and numpy's output arrays
 //!   (numpy raises `MemoryError` itself);
+//! * rayon's unindexed collects in deform's bind (the local step's rest edge weights `nb_w`,
+//!   a `flat_map_iter`, and `tangent_frames`' `unzip`), like the rayon buffers above;
 //! * not converted yet (issue 15, item 1; each as large as a buffer converted before it, so a
 //!   mesh that does not fit fails earlier, fallibly, in practice):
-//!   - the deform system's per-solve vectors (`deform/system.rs`, `components.rs`), and the
-//!     `solve/` functions whose signatures deform calls, left infallible so that deform/ could
-//!     be edited in parallel: `normal_eq::restricted_product`, `Cholesky::solve_points` /
-//!     `solve` / `check_error` (with the supernodal sweeps' per-solve permuted copy and task
-//!     buffers), `LeastSquares::solve_points`, `Anderson::step`, `SymMatrix::diagonal`;
+//!   - the supernodal sweeps' per-task `Scratch` (the largest supernode's rows and columns,
+//!     three points each; one per worker and solve);
+//!   - a few lists of at most `#anchors` or a neighbourhood's size: the Kabsch fit's members in
+//!     `deform/guidance.rs`, the followers' layers and neighbour lists in
+//!     `deform/components.rs`, the per-column lists of `normal_eq::restricted_product`;
 //!   - `spectrum::cg_iterations` / `jacobi_condition` (four vectors of the block's size, only
 //!     where `Solver::Auto` asks; the caller caches it in a `OnceLock`, which has no fallible
 //!     initialiser on stable);
-//!   - growth beyond the reserved size: the surgery's edge queue (reserved for `3n`, grows on
-//!     bumps), the skeleton's boundary loops and the refinement's cut map (`HashMap`s), the
+//!   - growth beyond the reserved size: deform's unknowns list and follower order, the ARAP
+//!     matrix's rows and values (`Arap::new`) and the QR fallback's triplets
+//!     (`lstsq_factor`), each at most `#V` or `#nnz` but pushed without a reservation; the
+//!     surgery's edge queue (reserved for `3n`, grows on bumps), the skeleton's boundary loops and the refinement's cut map (`HashMap`s), the
 //!     brush's `EnhanceBrush::free_vertices` outside a stroke, and the per-column vectors of
 //!     `SymPattern::from_pairs` and `SquarePlan::new` (each a vertex's neighbourhood; their
 //!     outer arrays are fallible);

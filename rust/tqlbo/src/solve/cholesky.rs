@@ -40,7 +40,7 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering};
 use faer::sparse::linalg::SupernodalThreshold;
-use faer::{Conj, Mat, Par, Side};
+use faer::{Conj, Par, Side};
 use rayon::prelude::*;
 
 use super::supernodal::Supernodal;
@@ -195,7 +195,7 @@ impl Cholesky {
         match &self.symbolic.sweeps {
             Some(sw) => sw.solve_points(&self.values, b)?,
             None => {
-                let mut m = Mat::<f64>::from_fn(b.len(), 3, |i, k| b[i][k]);
+                let mut m = super::try_mat(b.len(), 3, "the right-hand side", |i, k| b[i][k])?;
                 self.faer_solve(m.as_mut())?;
                 for (i, bi) in b.iter_mut().enumerate() {
                     *bi = [m[(i, 0)], m[(i, 1)], m[(i, 2)]];
@@ -246,7 +246,7 @@ impl Cholesky {
 
     /// Solves `A x = b` in place (faer's solve).
     pub fn solve(&self, b: &mut [f64]) -> Result<()> {
-        let mut m = Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
+        let mut m = super::try_mat(b.len(), 1, "the right-hand side", |i, _| b[i])?;
         self.faer_solve(m.as_mut())?;
         for (i, bi) in b.iter_mut().enumerate() {
             *bi = m[(i, 0)];
@@ -267,6 +267,7 @@ impl Cholesky {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use faer::Mat;
 
     /// `(L² + εI)` of an `m × m` grid graph Laplacian: SPD, 2-ring pattern like the real system.
     pub(crate) fn grid_bilaplacian(m: usize) -> SymMatrix {

@@ -53,3 +53,13 @@ pub use operator_cg::{operator_cg, CgStop, OperatorCgOptions, OperatorCgReport};
 pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
 pub use qr::LeastSquares;
 pub use sym::{Restriction, SymMatrix, SymPattern};
+
+/// `Mat::from_fn(nrows, ncols, f)` for a dense right-hand side, or
+/// [`crate::util::out_of_memory`] instead of an abort: faer's `from_fn` unwraps its
+/// allocation, `try_reserve` reports it (same capacity, so the same layout and results).
+pub(crate) fn try_mat(nrows: usize, ncols: usize, what: &str, f: impl FnMut(usize, usize) -> f64) -> crate::error::Result<faer::Mat<f64>> {
+    let mut m = faer::Mat::<f64>::new();
+    m.try_reserve(nrows, ncols).map_err(|_| crate::util::out_of_memory(nrows.saturating_mul(ncols).saturating_mul(8), what))?;
+    m.resize_with(nrows, ncols, f);
+    Ok(m)
+}

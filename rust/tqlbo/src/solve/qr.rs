@@ -10,7 +10,6 @@
 use faer::linalg::solvers::SolveLstsq;
 use faer::sparse::linalg::solvers::{Qr, SymbolicQr};
 use faer::sparse::{SparseColMat, Triplet};
-use faer::Mat;
 
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
@@ -37,7 +36,7 @@ impl LeastSquares {
     /// The least-squares solution (`cols` points) for the right-hand side `b` (`rows` points,
     /// given row by row through `b(i)`).
     pub fn solve_points(&self, b: impl Fn(usize) -> Vec3) -> Result<Vec<Vec3>> {
-        let mut m = Mat::<f64>::zeros(self.rows, 3);
+        let mut m = super::try_mat(self.rows, 3, "the least-squares right-hand side", |_, _| 0.0)?;
         for i in 0..self.rows {
             let v = b(i);
             for k in 0..3 {

@@ -46,7 +46,8 @@ impl Binding {
             }
             check_scale_factor("soft anchor strength", strength)?;
         }
-        let anchors: Vec<u32> = (0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0).collect();
+        let mut anchors: Vec<u32> = try_with_capacity(anchor_weights.iter().filter(|&&w| w > 0.0).count(), "the anchors")?;
+        anchors.extend((0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0));
         if anchors.is_empty() {
             return Err(Error::param(
                 "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
@@ -110,8 +111,8 @@ impl Binding {
         let row_w: Vec<f64> = match opts.weighting {
             RowWeighting::Stiffness => try_vec(n, wl2, "the row weights")?,
             RowWeighting::Area => {
-                let active: Vec<f64> = mass.iter().copied().filter(|&m| m > 0.0).collect();
-                let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
+                let active = || mass.iter().copied().filter(|&m| m > 0.0);
+                let mean = active().sum::<f64>() / active().count().max(1) as f64;
                 try_collect(mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }), "the row weights")?
             }
         };

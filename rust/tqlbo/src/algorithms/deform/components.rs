@@ -13,7 +13,7 @@ use std::collections::VecDeque;
 use super::{Role, NONE};
 use crate::error::{Error, Result};
 use crate::solve::SymMatrix;
-use crate::util::{try_collect, try_vec};
+use crate::util::{try_collect, try_vec, try_with_capacity};
 
 /// Every part of the operator's graph that contains a free vertex must contain an anchor.
 pub(super) fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64]) -> Result<()> {
@@ -72,7 +72,8 @@ pub(super) fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64])
 /// the displacement of its already placed edge neighbours.
 pub(super) fn follower_order(roles: &[Role], ptr: &[u32], idx: &[u32]) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
     let n = roles.len();
-    let pending: Vec<usize> = (0..n).filter(|&v| roles[v] == Role::Follower).collect();
+    let mut pending: Vec<usize> = try_with_capacity(roles.iter().filter(|&&r| r == Role::Follower).count(), "the followers")?;
+    pending.extend((0..n).filter(|&v| roles[v] == Role::Follower));
     if pending.is_empty() {
         return Ok((Vec::new(), vec![0], Vec::new()));
     }

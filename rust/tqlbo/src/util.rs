@@ -41,10 +41,9 @@
 //!   - `spectrum::cg_iterations` / `jacobi_condition` (four vectors of the block's size, only
 //!     where `Solver::Auto` asks; the caller caches it in a `OnceLock`, which has no fallible
 //!     initialiser on stable);
-//!   - growth beyond the reserved size: deform's unknowns list and follower order, the ARAP
-//!     matrix's rows and values (`Arap::new`) and the QR fallback's triplets
-//!     (`lstsq_factor`), each at most `#V` or `#nnz` but pushed without a reservation; the
-//!     surgery's edge queue (reserved for `3n`, grows on bumps), the skeleton's boundary loops and the refinement's cut map (`HashMap`s), the
+//!   - growth beyond the reserved size: deform's followers' source list (their placed
+//!     neighbours, pushed layer by layer), the surgery's edge queue (reserved for `3n`, grows
+//!     on bumps), the skeleton's boundary loops and the refinement's cut map (`HashMap`s), the
 //!     brush's `EnhanceBrush::free_vertices` outside a stroke, and the per-column vectors of
 //!     `SymPattern::from_pairs` and `SquarePlan::new` (each a vertex's neighbourhood; their
 //!     outer arrays are fallible);

@@ -226,8 +226,12 @@ impl Arap {
         let nu = unknowns.len();
         let mut col_ptr = try_with_capacity(nu + 1, "the ARAP matrix columns")?;
         col_ptr.push(0u32);
-        let mut row_idx = Vec::new();
-        let mut values = Vec::new();
+        let kept: usize = unknowns
+            .iter()
+            .map(|&v| (rp[v as usize]..rp[v as usize + 1]).filter(|&e| unknown_of[ci[e as usize] as usize] != NONE).count())
+            .sum();
+        let mut row_idx = try_with_capacity(kept, "the ARAP matrix rows")?;
+        let mut values = try_with_capacity(kept, "the ARAP matrix values")?;
         let mut diag = try_with_capacity(nu, "the ARAP matrix diagonal")?;
         for (u, &v) in unknowns.iter().enumerate() {
             let v = v as usize;

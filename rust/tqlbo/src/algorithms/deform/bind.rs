@@ -123,7 +123,7 @@ impl Binding {
             AnchorMode::Soft { .. } => r == Role::Free || r == Role::Anchor,
         };
         let mut unknown_of = try_vec(n, NONE, "the unknowns")?;
-        let mut unknowns = Vec::new();
+        let mut unknowns = try_with_capacity(roles.iter().filter(|&&r| is_unknown(r)).count(), "the unknowns")?;
         for v in 0..n {
             if is_unknown(roles[v]) {
                 unknown_of[v] = unknowns.len() as u32;

@@ -78,8 +78,9 @@ pub(super) fn follower_order(roles: &[Role], ptr: &[u32], idx: &[u32]) -> Result
         return Ok((Vec::new(), vec![0], Vec::new()));
     }
     let mut placed: Vec<bool> = try_collect(roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)), "the placed vertices")?;
-    let mut order = Vec::new();
-    let mut fptr = vec![0u32];
+    let mut order = try_with_capacity(pending.len(), "the follower order")?;
+    let mut fptr = try_with_capacity(pending.len() + 1, "the follower order")?;
+    fptr.push(0u32);
     let mut src = Vec::new();
     let mut frontier: Vec<usize> = pending;
     loop {

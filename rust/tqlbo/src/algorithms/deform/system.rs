@@ -16,7 +16,7 @@ use super::{AnchorMode, Binding, Method, SolverChoice, NONE};
 use crate::error::{Error, Result};
 use crate::geometry::{add, scale, Vec3};
 use crate::solve::{normal_eq, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
-use crate::util::{try_collect, try_par_collect, try_vec};
+use crate::util::{try_collect, try_par_collect, try_vec, try_with_capacity};
 
 /// Largest relative error of the bind-time check solve before the QR fallback is used.
 pub const ACCURACY_LIMIT: f64 = 1e-6;
@@ -96,7 +96,15 @@ impl Binding {
         let p = &*self.lap.pattern;
         let (rp, ci) = (&p.col_ptr, &p.row_idx);
         let sq: Vec<f64> = try_collect(self.row_w.iter().map(|w| w.sqrt()), "the row weights")?;
-        let mut trip = Vec::new();
+        let soft_rows = if let AnchorMode::Soft { .. } = self.opts.anchors { self.anchors.len() } else { 0 };
+        let entries: usize = self
+            .unknowns
+            .iter()
+            .map(|&v| {
+                (rp[v as usize]..rp[v as usize + 1]).filter(|&e| self.lap.values[e as usize] * sq[ci[e as usize] as usize] != 0.0).count()
+            })
+            .sum();
+        let mut trip = try_with_capacity(entries + soft_rows, "the least-squares matrix")?;
         for (u, &v) in self.unknowns.iter().enumerate() {
             let v = v as usize;
             // Column v of C = row v (symmetric).

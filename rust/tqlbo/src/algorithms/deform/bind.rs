@@ -15,7 +15,7 @@ use crate::geometry::{norm2, scale, sub, Vec3};
 use crate::mesh::{check_geometry, unit_vertex_normals, Mesh};
 use crate::operators::{Assembler, Kind, MassKind, PairLayout, Pattern};
 use crate::solve::SymMatrix;
-use crate::util::{try_collect, try_to_vec, try_vec};
+use crate::util::{try_collect, try_to_vec, try_vec, try_with_capacity};
 
 impl Binding {
     /// Binds `mesh` at rest positions `positions` with one anchor weight per vertex
@@ -46,7 +46,8 @@ impl Binding {
             }
             check_scale_factor("soft anchor strength", strength)?;
         }
-        let anchors: Vec<u32> = (0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0).collect();
+        let mut anchors: Vec<u32> = try_with_capacity(anchor_weights.iter().filter(|&&w| w > 0.0).count(), "the anchors")?;
+        anchors.extend((0..n as u32).filter(|&v| anchor_weights[v as usize] > 0.0));
         if anchors.is_empty() {
             return Err(Error::param(
                 "no anchors: give at least one vertex an anchor weight above 0 (assign vertices to the anchor vertex group)",
@@ -78,7 +79,7 @@ impl Binding {
         for &v in mesh.corner_verts() {
             has_face[v as usize] = true;
         }
-        let row_scale = try_collect(lap.diagonal().iter().map(|d| -d), "the row scales")?;
+        let row_scale = try_collect(lap.diagonal()?.iter().map(|d| -d), "the row scales")?;
         let roles = (0..n).map(|v| {
             if anchor_weights[v] > 0.0 {
                 Role::Anchor
@@ -102,7 +103,7 @@ impl Binding {
         }
         check_components(&lap, &roles, &row_scale)?;
         // Edge neighbours: the followers' sources, the best-fit covariances, the anchor groups.
-        let (nb_ptr, nb_idx) = neighbours(&Pattern::new(mesh, PairLayout::Edges)?);
+        let (nb_ptr, nb_idx) = neighbours(&Pattern::new(mesh, PairLayout::Edges)?)?;
         let (follow_order, follow_ptr, follow_src) = follower_order(&roles, &nb_ptr, &nb_idx)?;
 
         // Row weights.
@@ -110,8 +111,8 @@ impl Binding {
         let row_w: Vec<f64> = match opts.weighting {
             RowWeighting::Stiffness => try_vec(n, wl2, "the row weights")?,
             RowWeighting::Area => {
-                let active: Vec<f64> = mass.iter().copied().filter(|&m| m > 0.0).collect();
-                let mean = active.iter().sum::<f64>() / active.len().max(1) as f64;
+                let active = || mass.iter().copied().filter(|&m| m > 0.0);
+                let mean = active().sum::<f64>() / active().count().max(1) as f64;
                 try_collect(mass.iter().map(|&m| if m > 0.0 { wl2 * mean / m } else { 0.0 }), "the row weights")?
             }
         };
@@ -122,17 +123,17 @@ impl Binding {
             AnchorMode::Soft { .. } => r == Role::Free || r == Role::Anchor,
         };
         let mut unknown_of = try_vec(n, NONE, "the unknowns")?;
-        let mut unknowns = Vec::new();
+        let mut unknowns = try_with_capacity(roles.iter().filter(|&&r| is_unknown(r)).count(), "the unknowns")?;
         for v in 0..n {
             if is_unknown(roles[v]) {
                 unknown_of[v] = unknowns.len() as u32;
                 unknowns.push(v as u32);
             }
         }
-        let anchor_w: Vec<f64> = anchors.iter().map(|&a| anchor_weights[a as usize]).collect();
+        let anchor_w: Vec<f64> = try_collect(anchors.iter().map(|&a| anchor_weights[a as usize]), "the anchor weights")?;
         let soft_w2: Vec<f64> = match opts.anchors {
             AnchorMode::Hard => Vec::new(),
-            AnchorMode::Soft { strength } => anchor_w.iter().map(|w| (strength * w).powi(2)).collect(),
+            AnchorMode::Soft { strength } => try_collect(anchor_w.iter().map(|w| (strength * w).powi(2)), "the anchor weights")?,
         };
 
         // Rest data of the local step.
@@ -218,7 +219,7 @@ impl Binding {
     /// [`Energy::Arap`]: the energy's rest data and the factor of its global step.
     fn bind_arap(&mut self, mesh: &Mesh) -> Result<()> {
         let clock = std::time::Instant::now();
-        let soft: Vec<(u32, f64)> = self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)).collect();
+        let soft: Vec<(u32, f64)> = try_collect(self.soft_w2.iter().zip(&self.anchors).map(|(&w2, &v)| (v, w2)), "the soft anchors")?;
         let a = Arap::new(mesh, &self.rest, &self.lap, &self.unknown_of, &self.unknowns, &soft, self.opts.laplacian_weight)?;
         self.info.method = Method::Cholesky;
         self.info.matrix_nnz = a.matrix_nnz;
@@ -231,11 +232,11 @@ impl Binding {
 }
 
 /// Off-diagonal neighbours per row of a pattern (CSR).
-fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
+fn neighbours(p: &Pattern) -> Result<(Vec<u32>, Vec<u32>)> {
     let (rp, ci, d) = (p.row_ptr(), p.col_idx(), p.diag());
-    let mut ptr = Vec::with_capacity(p.n() + 1);
+    let mut ptr = try_with_capacity(p.n() + 1, "the vertex neighbours")?;
     ptr.push(0u32);
-    let mut idx = Vec::with_capacity(p.nnz() - p.n());
+    let mut idx = try_with_capacity(p.nnz() - p.n(), "the vertex neighbours")?;
     for v in 0..p.n() {
         for e in rp[v] as usize..rp[v + 1] as usize {
             if e != d[v] as usize {
@@ -244,5 +245,5 @@ fn neighbours(p: &Pattern) -> (Vec<u32>, Vec<u32>) {
         }
         ptr.push(idx.len() as u32);
     }
-    (ptr, idx)
+    Ok((ptr, idx))
 }

@@ -13,12 +13,13 @@ use std::collections::VecDeque;
 use super::{Role, NONE};
 use crate::error::{Error, Result};
 use crate::solve::SymMatrix;
+use crate::util::{try_collect, try_vec, try_with_capacity};
 
 /// Every part of the operator's graph that contains a free vertex must contain an anchor.
 pub(super) fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64]) -> Result<()> {
     let n = c.n();
     let (rp, ci, values) = (&c.pattern.col_ptr, &c.pattern.row_idx, &c.values);
-    let mut comp = vec![NONE; n];
+    let mut comp = try_vec(n, NONE, "the connected parts")?;
     let mut queue = VecDeque::new();
     let mut bad_parts = 0usize;
     let mut bad_vertices = 0usize;
@@ -71,15 +72,17 @@ pub(super) fn check_components(c: &SymMatrix, roles: &[Role], row_scale: &[f64])
 /// the displacement of its already placed edge neighbours.
 pub(super) fn follower_order(roles: &[Role], ptr: &[u32], idx: &[u32]) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>)> {
     let n = roles.len();
-    let pending: Vec<usize> = (0..n).filter(|&v| roles[v] == Role::Follower).collect();
+    let mut pending: Vec<usize> = try_with_capacity(roles.iter().filter(|&&r| r == Role::Follower).count(), "the followers")?;
+    pending.extend((0..n).filter(|&v| roles[v] == Role::Follower));
     if pending.is_empty() {
         return Ok((Vec::new(), vec![0], Vec::new()));
     }
-    let mut placed: Vec<bool> = roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)).collect();
-    let mut order = Vec::new();
-    let mut fptr = vec![0u32];
+    let mut placed: Vec<bool> = try_collect(roles.iter().map(|&r| matches!(r, Role::Anchor | Role::Free)), "the placed vertices")?;
+    let mut order = try_with_capacity(pending.len(), "the follower order")?;
+    let mut fptr = try_with_capacity(pending.len() + 1, "the follower order")?;
+    fptr.push(0u32);
     let mut src = Vec::new();
-    let mut frontier: Vec<usize> = pending.clone();
+    let mut frontier: Vec<usize> = pending;
     loop {
         let mut next = Vec::new();
         let mut layer = Vec::new();

@@ -24,6 +24,7 @@ Dask file output).
 
 from __future__ import annotations
 
+import glob
 import os
 import signal
 import sys
@@ -85,7 +86,13 @@ def run_local(jobs, workers, fn=run_job):
             except BrokenProcessPool:
                 lost.append(futures[fut])
         # A dead worker breaks the whole pool: every unfinished job fails the same way. Run
-        # each alone to tell the input that kills its worker from those that were waiting.
+        # each alone to tell the input that kills its worker from those that were waiting —
+        # after the broken pool's workers are gone and the temporary files of the outputs they
+        # were writing are removed (a worker killed mid-write leaves one).
+        if lost:
+            _terminate(pool)
+            for job in lost:
+                _remove_temporaries(job["output"])
         for job in lost:
             yield _run_isolated(job, threads, fn)
     except BaseException:
@@ -97,6 +104,15 @@ def run_local(jobs, workers, fn=run_job):
             os.environ.pop("RAYON_NUM_THREADS", None)
         else:
             os.environ["RAYON_NUM_THREADS"] = saved
+
+
+def _remove_temporaries(output):
+    """The temporary files of ``output`` and of its sidecar (``.<stem>…<TMP_MARK>…``)."""
+    from .io import TMP_MARK, _remove
+
+    out = Path(output)
+    for p in out.parent.glob(f".{glob.escape(out.stem)}*{TMP_MARK}*"):
+        _remove(p)
 
 
 def _input_size(job):

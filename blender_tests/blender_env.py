@@ -196,6 +196,41 @@ def start_blender(zip_path, user_dir=None):
     return BlenderEnv(user_dir, os.path.abspath(zip_path), site_packages, bpy, addon, tqlbo)
 
 
+def extension_zip(root, explicit=None):
+    """``explicit``, or the newest ``dist/tq_laplacian-*.zip`` under ``root``; SystemExit
+    naming what to do when there is none (for the benchmark scripts)."""
+    import glob
+
+    if explicit:
+        return explicit
+    zips = glob.glob(os.path.join(root, "dist", "tq_laplacian-*.zip"))
+    if not zips:
+        raise SystemExit("no extension zip: run scripts/build or pass --zip")
+    return max(zips, key=os.path.getmtime)
+
+
+def init_gpu(bpy, folder):
+    """Headless Blender refuses the GPU module until a render has made a GPU context: render a
+    tiny Workbench frame (into ``folder``) first. Returns the ``gpu`` module, or None when there
+    is none even then."""
+    scene = bpy.context.scene
+    if scene.camera is None:
+        cam = bpy.data.objects.new("GPU init camera", bpy.data.cameras.new("GPU init camera"))
+        scene.collection.objects.link(cam)
+        scene.camera = cam
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x = scene.render.resolution_y = 8
+    scene.render.filepath = os.path.join(str(folder), "gpu_init.png")
+    bpy.ops.render.render(write_still=True)
+    try:
+        import gpu
+
+        gpu.shader.from_builtin('UNIFORM_COLOR')
+        return gpu
+    except SystemError:
+        return None
+
+
 def shutdown(bpy):
     """Disable the extension (unregistering all it registered). Returns True when the interpreter
     may then exit normally, False when this ``bpy`` module crashes or hangs in its own exit (see

@@ -10,7 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from blender_env import read_topology
+from blender_env import init_gpu, read_topology
 from support import import_obj
 from test_brush import _mirror_grid, dab, diag, positions, sculpt, world
 from test_brush_masks import set_attribute
@@ -93,22 +93,8 @@ def test_overlay_with_masks_hidden_symmetry_and_face_sets(bpy, tqlbo, brush, ove
 
 
 def _init_gpu(bpy, tmp_path):
-    """Headless Blender refuses the GPU module until a render has created a GPU context."""
-    scene = bpy.context.scene
-    if scene.camera is None:
-        cam = bpy.data.objects.new("GPU init camera", bpy.data.cameras.new("GPU init camera"))
-        scene.collection.objects.link(cam)
-        scene.camera = cam
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x = scene.render.resolution_y = 8
-    scene.render.filepath = str(tmp_path / "init.png")
-    bpy.ops.render.render(write_still=True)
-    try:
-        import gpu
-
-        gpu.shader.from_builtin('UNIFORM_COLOR')
-    except SystemError as ex:
-        pytest.skip(f"no GPU module here: {ex}")
+    if init_gpu(bpy, tmp_path) is None:
+        pytest.skip("no GPU module here, even after a Workbench render")
 
 
 def test_overlay_shader_compiles_and_draws_the_region(bpy, tqlbo, brush, overlay_mod, tmp_path):

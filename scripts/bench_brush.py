@@ -39,7 +39,6 @@ software OpenGL. ``--picture`` renders ``docs/images/brush_masked.png`` (Workben
 """
 
 import argparse
-import glob
 import json
 import os
 import shutil
@@ -87,7 +86,7 @@ def main(argv=None):
                     help="only the drag-frame tables (preview options; symmetry x mask x mesh write / overlay)")
     ap.add_argument("--picture", action="store_true", help="only the masked / unmasked dab picture (docs/images)")
     args = ap.parse_args(argv)
-    zip_path = args.zip or max(glob.glob(os.path.join(ROOT, "dist", "tq_laplacian-*.zip")), key=os.path.getmtime)
+    zip_path = blender_env.extension_zip(ROOT, args.zip)
     os.makedirs(args.out, exist_ok=True)
     user_dir = os.path.join(args.out, "blender-user-bench")
     shutil.rmtree(user_dir, ignore_errors=True)  # a fresh user folder: the zip's own wheel, not an older one
@@ -248,25 +247,14 @@ def main(argv=None):
 FRAME_K = 5000  # vertices in the dab (the thesis's parts average 1,800; 5k is a large dab)
 
 
-def init_gpu(bpy, out):
-    """Headless Blender refuses the GPU module until a render has made a GPU context: render a
-    tiny Workbench frame first. Returns the ``gpu`` module, or None."""
-    scene = bpy.context.scene
-    if scene.camera is None:
-        cam = bpy.data.objects.new("bench camera", bpy.data.cameras.new("bench camera"))
-        scene.collection.objects.link(cam)
-        scene.camera = cam
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x = scene.render.resolution_y = 8
-    scene.render.filepath = os.path.join(out, "gpu_init.png")
-    bpy.ops.render.render(write_still=True)
-    try:
-        import gpu
-
-        gpu.shader.from_builtin('UNIFORM_COLOR')
-        return gpu
-    except SystemError:
-        return None
+def set_mask(mesh, mask):
+    """The sculpt mask ``mask`` (per vertex), or none when ``mask`` is None."""
+    attr = mesh.attributes.get(".sculpt_mask")
+    if mask is not None:
+        attr = attr or mesh.attributes.new(".sculpt_mask", 'FLOAT', 'POINT')
+        attr.data.foreach_set("value", mask)
+    elif attr is not None:
+        mesh.attributes.remove(attr)
 
 
 def mirror_axis(base, centre, r):
@@ -308,7 +296,7 @@ def frame_tables(bpy, tqlbo, brush_mod, mesh_io, models, repeats, lam, out):
     option_rows, frame_rows = [], []
     for name, levels in models:
         obj = make_model(bpy, name, levels)
-        gpu = init_gpu(bpy, out)
+        gpu = blender_env.init_gpu(bpy, out)
         label = f"{name.split('_')[0].split('.')[0]} CC{levels}"
         mesh = obj.data
         n = len(mesh.vertices)
@@ -418,12 +406,7 @@ def frame_tables(bpy, tqlbo, brush_mod, mesh_io, models, repeats, lam, out):
                 mesh = obj.data
                 for ax, a in enumerate("xyz"):
                     setattr(mesh, f"use_mirror_{a}", sym and ax == axis)
-                m_attr = mesh.attributes.get(".sculpt_mask")
-                if masked:
-                    m_attr = m_attr or mesh.attributes.new(".sculpt_mask", 'FLOAT', 'POINT')
-                    m_attr.data.foreach_set("value", mask)
-                elif m_attr is not None:
-                    mesh.attributes.remove(m_attr)
+                set_mask(mesh, mask if masked else None)
                 for preview in ("mesh", "overlay"):
                     session = brush_mod.DabSession(obj, tqlbo, interactive=True, overlay=preview == "overlay")
                     parts = []
@@ -529,12 +512,7 @@ def masked_picture(bpy, brush_mod, mesh_io, out):
     bpy.ops.object.mode_set(mode='SCULPT')
     results = {}
     for label, use_mask in (("unmasked", False), ("masked", True)):
-        attr = mesh.attributes.get(".sculpt_mask")
-        if use_mask:
-            attr = attr or mesh.attributes.new(".sculpt_mask", 'FLOAT', 'POINT')
-            attr.data.foreach_set("value", mask)
-        elif attr is not None:
-            mesh.attributes.remove(attr)
+        set_mask(mesh, mask if use_mask else None)
         status = bpy.ops.sculpt.tq_enhance_dab(location=centre, radius=radius, strength=strength)
         assert status == {'FINISHED'}, status
         results[label] = mesh_io.read_positions32(mesh)

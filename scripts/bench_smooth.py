@@ -36,7 +36,6 @@ Writes ``<out>/bench_smooth.md`` and ``<out>/bench_smooth.json``.
 """
 
 import argparse
-import glob
 import json
 import os
 import shutil
@@ -226,9 +225,7 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     args = ap.parse_args(argv)
 
-    zip_path = args.zip or (sorted(glob.glob(os.path.join(ROOT, "dist", "tq_laplacian-*.zip"))) or [None])[-1]
-    if not zip_path:
-        raise SystemExit("no extension zip: run scripts/build or pass --zip")
+    zip_path = blender_env.extension_zip(ROOT, args.zip)
     os.makedirs(args.out, exist_ok=True)
     user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
     try:

@@ -27,7 +27,6 @@ Writes ``<out>/bench_stack.md``.
 """
 
 import argparse
-import glob
 import importlib
 import os
 import random
@@ -77,9 +76,7 @@ def main(argv=None):
     ap.add_argument("--blender-frames", type=int, default=3)
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     args = ap.parse_args(argv)
-    zip_path = args.zip or (sorted(glob.glob(os.path.join(ROOT, "dist", "tq_laplacian-*.zip"))) or [None])[-1]
-    if not zip_path:
-        raise SystemExit("no extension zip: run scripts/build or pass --zip")
+    zip_path = blender_env.extension_zip(ROOT, args.zip)
     os.makedirs(args.out, exist_ok=True)
     user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
     try:

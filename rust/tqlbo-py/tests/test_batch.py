@@ -310,14 +310,13 @@ def test_a_dying_worker_costs_only_its_own_input(models_dir, tmp_path):
 def test_a_pool_break_removes_the_temporaries_of_the_outputs_its_killed_workers_were_writing(tmp_path):
     # The other worker is killed mid-write when the pool breaks; before its job is redone alone,
     # the temporary files of that job's output and sidecar go, and nothing else does.
-    from tqlbo.batch.io import TMP_MARK
-    from tqlbo.batch.runner import _remove_temporaries
+    from tqlbo.batch.io import TMP_MARK, sweep_temporaries
 
     names = [f".b.smooth{TMP_MARK}0123abcd.obj", f".b.smooth.obj.tqlbo{TMP_MARK}4567.json",
              f".a.smooth{TMP_MARK}89ab.obj", "a.smooth.obj", "b.smooth.obj"]
     for n in names:
         (tmp_path / n).write_text("x")
-    _remove_temporaries(tmp_path / "b.smooth.obj")
+    sweep_temporaries([tmp_path], stem="b.smooth")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names[2:])
 
 

@@ -432,12 +432,16 @@ def write_skeleton_polyline(path, sk):
     write_mesh(path, empty, lines=np.asarray(sk.edges))
 
 
-def sweep_temporaries(folders):
-    """Remove the temporary files a killed or interrupted run left in ``folders``."""
+def sweep_temporaries(folders, stem=None):
+    """Remove the temporary files a killed or interrupted run left in ``folders`` (only those of
+    the outputs named ``stem``…, output and sidecar, when ``stem`` is given)."""
+    import glob
+
+    pattern = f".{glob.escape(stem) if stem else ''}*{TMP_MARK}*"
     removed = 0
     for d in {Path(x) for x in folders}:
         if d.is_dir():
-            for p in d.glob(f".*{TMP_MARK}*"):
+            for p in d.glob(pattern):
                 _remove(p)
                 removed += 1
     return removed

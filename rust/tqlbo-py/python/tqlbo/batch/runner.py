@@ -24,7 +24,6 @@ Dask file output).
 
 from __future__ import annotations
 
-import glob
 import os
 import signal
 import sys
@@ -91,8 +90,10 @@ def run_local(jobs, workers, fn=run_job):
         # were writing are removed (a worker killed mid-write leaves one).
         if lost:
             _terminate(pool)
+            from .io import sweep_temporaries
+
             for job in lost:
-                _remove_temporaries(job["output"])
+                sweep_temporaries([Path(job["output"]).parent], stem=Path(job["output"]).stem)
         for job in lost:
             yield _run_isolated(job, threads, fn)
     except BaseException:
@@ -104,15 +105,6 @@ def run_local(jobs, workers, fn=run_job):
             os.environ.pop("RAYON_NUM_THREADS", None)
         else:
             os.environ["RAYON_NUM_THREADS"] = saved
-
-
-def _remove_temporaries(output):
-    """The temporary files of ``output`` and of its sidecar (``.<stem>…<TMP_MARK>…``)."""
-    from .io import TMP_MARK, _remove
-
-    out = Path(output)
-    for p in out.parent.glob(f".{glob.escape(out.stem)}*{TMP_MARK}*"):
-        _remove(p)
 
 
 def _input_size(job):

@@ -60,6 +60,7 @@
 //! and interior systems in SPD form), `volume.rs` (signed volume and its preservation); the
 //! solvers and the CG-or-Cholesky estimates are [`crate::solve`].
 
+pub mod family;
 mod system;
 mod volume;
 
@@ -135,6 +136,11 @@ pub struct SmoothParams {
     /// caller run iterations one call at a time (a cancellable modal operator) and still
     /// preserve the volume of the original shape about its original centroid.
     pub volume_reference: Option<(Vec3, f64)>,
+    /// Solve through the Smoother's kept λ-family (see [`family`]): for many calls that differ
+    /// only in `lambda_factor` (an animated λ). Used when `iterations == 1` and λ ≠ 0; the
+    /// ordinary path otherwise. Results are within ~1e-7 of the bounding-box diagonal of the
+    /// ordinary solve and depend only on this call's inputs.
+    pub family: bool,
 }
 
 impl Default for SmoothParams {
@@ -150,6 +156,7 @@ impl Default for SmoothParams {
             solver: Solver::Auto,
             mass: MassKind::Voronoi,
             volume_reference: None,
+            family: false,
         }
     }
 }
@@ -191,7 +198,8 @@ pub struct Progress {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SmoothReport {
     pub iterations: usize,
-    /// `"cholesky"`, `"cg"`, or `"none"` (nothing to solve).
+    /// `"cholesky"`, `"cg"`, `"family"` (the λ-family's reduced solve, [`SmoothParams::family`])
+    /// or `"none"` (nothing to solve).
     pub solver: &'static str,
     /// CG iterations summed over all solves.
     pub cg_iterations: usize,
@@ -220,6 +228,9 @@ pub struct Smoother {
     interior_cache: Option<(Vec<u32>, Arc<Block>)>,
     /// Bounding-box diagonal of the positions being smoothed (CG's stopping scale).
     scale: f64,
+    /// The kept λ-family ([`SmoothParams::family`]) and its check's tolerance.
+    family: Option<Box<family::Family>>,
+    family_tol: f64,
 }
 
 impl Smoother {
@@ -242,12 +253,40 @@ impl Smoother {
             is_boundary[e[1] as usize] = true;
         }
         let has_face = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
-        Ok(Smoother { mesh, reorder, assembler, is_boundary, has_face, boundary_edges, interior_cache: None, scale: 1.0 })
+        Ok(Smoother {
+            mesh,
+            reorder,
+            assembler,
+            is_boundary,
+            has_face,
+            boundary_edges,
+            interior_cache: None,
+            scale: 1.0,
+            family: None,
+            family_tol: family::FAMILY_TOL,
+        })
     }
 
     /// Number of vertices.
     pub fn n_vertices(&self) -> usize {
         self.mesh.n_vertices()
+    }
+
+    /// Drops the kept λ-family (its snapshots and Gram matrices; see [`family`]).
+    pub fn clear_family(&mut self) {
+        self.family = None;
+    }
+
+    /// Number of snapshots the kept λ-family holds (0 without one).
+    pub fn family_snapshots(&self) -> usize {
+        self.family.as_ref().map_or(0, |f| f.snapshots())
+    }
+
+    /// Sets the λ-family's accepted error estimate (a fraction of the bounding-box diagonal;
+    /// default [`family::FAMILY_TOL`]). For tests: 0 forces the exact fallback.
+    #[doc(hidden)]
+    pub fn set_family_tolerance(&mut self, tol: f64) {
+        self.family_tol = tol;
     }
 
     /// Smooths (or inflates) `positions`. `weights` (`#V`, clamped to [0, 1]; `None` = all 1)
@@ -320,6 +359,37 @@ impl Smoother {
         let boundary_free =
             try_collect((0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0), "the free-vertex flags")?;
 
+        if params.family && params.iterations == 1 && lam > 0.0 {
+            if !progress(Progress { iteration: 0, iterations: 1 }) {
+                return Err(Error::Cancelled);
+            }
+            let mut fam = self.family_for(&x, &w, params, &interior_free, &boundary_free)?;
+            let solved = fam.solve(lam, self.family_tol * self.scale);
+            let out = solved.and_then(|solved| {
+                let (y, solver) = match solved {
+                    family::Solved::Reduced(y) => (y, "family"),
+                    family::Solved::Exact(y) => (y, "cholesky"),
+                    family::Solved::Nothing => (Vec::new(), "none"),
+                };
+                let mut sol = try_to_vec(&fam.base, "the smoothed positions")?;
+                for (k, &v) in fam.block.vertices.iter().enumerate() {
+                    sol[v as usize] = y[k];
+                }
+                self.apply_step(&mut x, &sol, &fam.block.vertices, &fam.b_free, params, (centroid, v0))?;
+                if let Some(nb) = fam.boundary_vertices {
+                    report.boundary_vertices = nb;
+                }
+                report.free_vertices = fam.block.vertices.len() + report.boundary_vertices;
+                report.solver = solver;
+                report.iterations = 1;
+                Ok(())
+            });
+            self.family = Some(fam);
+            out?;
+            report.volume_after = signed_volume(&self.mesh, &x, centroid);
+            return Ok((x, report));
+        }
+
         let mass_kind = params.mass;
         let mut op: Option<Laplacian> = None;
         let mut chol: Option<Cholesky> = None;
@@ -341,28 +411,12 @@ impl Smoother {
 
             // Stage 1: the boundary curve.
             let mut b_free = boundary_free.clone();
-            let bsys = self.boundary_system(&b, &w, lam_b, &mut b_free)?;
-            if let Some((bblock, a, rhs)) = bsys {
-                report.boundary_vertices = bblock.vertices.len();
-                let mut y = rhs.clone();
-                if rebuild || boundary_chol.is_none() {
-                    boundary_chol = Some(Cholesky::new(&a, CholeskyOptions::default())?);
-                }
-                boundary_chol.as_ref().unwrap().solve_points(&mut y)?;
-                for (k, &v) in bblock.vertices.iter().enumerate() {
-                    sol[v as usize] = y[k];
-                }
+            if let Some(nb) = self.boundary_stage(&b, &w, lam_b, &mut b_free, &mut sol, rebuild, &mut boundary_chol)? {
+                report.boundary_vertices = nb;
             }
 
             // Stage 2: the interior, with the solved boundary as data.
-            let (d, usable) = row_scale(l, params.use_normalized)?;
-            let mut i_free = interior_free.clone();
-            for i in 0..n {
-                if i_free[i] && !usable[i] {
-                    i_free[i] = false;
-                }
-            }
-            let block = self.interior_block(l, &i_free)?;
+            let (d, block) = self.interior_setup(l, &interior_free, params.use_normalized)?;
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol)?;
                 // CG's iteration estimate, computed only if it is needed (at most once).
@@ -392,15 +446,7 @@ impl Smoother {
                 }
                 if !solved {
                     if rebuild || chol.is_none() {
-                        let sym = match block.symbolic.get() {
-                            Some(s) => s.clone(),
-                            None => {
-                                let s = Cholesky::analyse(&a, CholeskyOptions::default())?;
-                                let _ = block.symbolic.set(s.clone());
-                                s
-                            }
-                        };
-                        chol = Some(Cholesky::with_symbolic(sym, &a)?);
+                        chol = Some(block.cholesky(&a)?);
                     }
                     scratch::keep_vec3(std::mem::replace(&mut y, rhs.take().unwrap()));
                     chol.as_ref().unwrap().solve_points(&mut y)?;
@@ -417,32 +463,85 @@ impl Smoother {
             }
             report.free_vertices = block.vertices.len() + report.boundary_vertices;
 
-            // Apply the step (signed), only on enabled axes; fixed vertices untouched.
-            let s_in = params.lambda_factor.signum();
-            let s_bd = params.lambda_border.signum();
-            let mut moved = try_vec(n, false, "the moved-vertex flags")?;
-            for &v in &block.vertices {
-                moved[v as usize] = true;
-                step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
-            }
-            for i in 0..n {
-                if b_free[i] {
-                    moved[i] = true;
-                    step(&mut x[i], sol[i], s_bd, params.axes);
-                }
-            }
-            if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
-                return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
-            }
+            self.apply_step(&mut x, &sol, &block.vertices, &b_free, params, (centroid, v0))?;
             scratch::keep_vec3(b);
             scratch::keep_vec3(sol);
-            if params.use_volume_preserve {
-                preserve_volume(&self.mesh, &mut x, &moved, &self.has_face, params.axes, centroid, v0)?;
-            }
             report.iterations = it + 1;
         }
         report.volume_after = signed_volume(&self.mesh, &x, centroid);
         Ok((x, report))
+    }
+
+    /// Stage 1 of a step: solves the boundary curve of `b` (the positions the step starts from)
+    /// into `sol` (its free boundary vertices); `b_free` enters as the boundary vertices that
+    /// may move and leaves as those that did. Returns their number, or `None` when none moved.
+    /// The factor is kept in `chol` and re-made when `refactor` (a new operator) or absent.
+    #[allow(clippy::too_many_arguments)]
+    fn boundary_stage(
+        &self,
+        b: &[Vec3],
+        w: &[f64],
+        lam_b: f64,
+        b_free: &mut [bool],
+        sol: &mut [Vec3],
+        refactor: bool,
+        chol: &mut Option<Cholesky>,
+    ) -> Result<Option<usize>> {
+        let Some((bblock, a, mut y)) = self.boundary_system(b, w, lam_b, b_free)? else {
+            return Ok(None);
+        };
+        if refactor || chol.is_none() {
+            *chol = Some(Cholesky::new(&a, CholeskyOptions::default())?);
+        }
+        chol.as_ref().unwrap().solve_points(&mut y)?;
+        for (k, &v) in bblock.vertices.iter().enumerate() {
+            sol[v as usize] = y[k];
+        }
+        Ok(Some(bblock.vertices.len()))
+    }
+
+    /// Set-up of stage 2: the row scale of `l` (`D` or `M`) and the interior block of the
+    /// vertices of `interior_free` whose rows can move.
+    fn interior_setup(&mut self, l: &Laplacian, interior_free: &[bool], normalized: bool) -> Result<(Vec<f64>, Arc<Block>)> {
+        let (d, usable) = row_scale(l, normalized)?;
+        let i_free = try_collect(interior_free.iter().zip(&usable).map(|(&f, &u)| f && u), "the free-vertex flags")?;
+        let block = self.interior_block(l, &i_free)?;
+        Ok((d, block))
+    }
+
+    /// Applies a solved step to `x`: the interior vertices move by `sign(λ) (sol − x)`, the
+    /// free boundary vertices by `sign(λ_border) (sol − x)`, only on the enabled axes; then the
+    /// volume is restored about `reference` (centroid, volume) when asked.
+    fn apply_step(
+        &self,
+        x: &mut [Vec3],
+        sol: &[Vec3],
+        interior: &[u32],
+        b_free: &[bool],
+        params: &SmoothParams,
+        reference: (Vec3, f64),
+    ) -> Result<()> {
+        let n = x.len();
+        let s_in = params.lambda_factor.signum();
+        let s_bd = params.lambda_border.signum();
+        let mut moved = try_vec(n, false, "the moved-vertex flags")?;
+        for &v in interior {
+            moved[v as usize] = true;
+            step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
+        }
+        for i in 0..n {
+            if b_free[i] {
+                moved[i] = true;
+                step(&mut x[i], sol[i], s_bd, params.axes);
+            }
+        }
+        if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+            return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
+        }
+        if params.use_volume_preserve {
+            preserve_volume(&self.mesh, x, &moved, &self.has_face, params.axes, reference.0, reference.1)?;
+        }
+        Ok(())
     }
 
     /// The interior block for a free mask (cached: families of shapes and repeated calls with

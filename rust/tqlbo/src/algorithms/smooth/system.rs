@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::geometry::{norm, sub, Vec3};
 use crate::operators::Laplacian;
 use crate::scratch;
-use crate::solve::{Restriction, SymMatrix, SymPattern, Symbolic};
+use crate::solve::{Cholesky, CholeskyOptions, Restriction, SymMatrix, SymPattern, Symbolic};
 use crate::util::{try_collect, try_to_vec, try_vec};
 
 /// The free-vertex block of a symmetric system restricted from a larger pattern.
@@ -28,6 +28,22 @@ pub(super) struct Block {
     /// Couplings to fixed vertices: (block row, global vertex, source).
     pub(super) coupling: Vec<(u32, u32, u32)>,
     pub(super) symbolic: std::sync::OnceLock<Arc<Symbolic>>,
+}
+
+impl Block {
+    /// Factors `a` (a matrix on this block's pattern) re-using, or making and keeping, the
+    /// block's symbolic analysis.
+    pub(super) fn cholesky(&self, a: &SymMatrix) -> Result<Cholesky> {
+        let sym = match self.symbolic.get() {
+            Some(s) => s.clone(),
+            None => {
+                let s = Cholesky::analyse(a, CholeskyOptions::default())?;
+                let _ = self.symbolic.set(s.clone());
+                s
+            }
+        };
+        Cholesky::with_symbolic(sym, a)
+    }
 }
 
 impl Smoother {
@@ -151,12 +167,7 @@ pub(super) fn interior_system(
     fixed: &[Vec3],
 ) -> Result<(SymMatrix, Vec<Vec3>)> {
     let c = l.values();
-    let mut a = SymMatrix { pattern: block.pattern.clone(), values: scratch::take_f64(block.pattern.nnz(), "the smoothing system")? };
-    if block.src.is_empty() {
-        a.values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
-    } else {
-        a.values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
-    }
+    let mut a = negated_block(block, l, scratch::take_f64(block.pattern.nnz(), "the smoothing system")?);
     let mut rhs = scratch::take_vec3(block.vertices.len(), "the smoothing system's right-hand side")?;
     for (k, &v) in block.vertices.iter().enumerate() {
         let v = v as usize;
@@ -168,6 +179,28 @@ pub(super) fn interior_system(
         add_rhs(&mut rhs[k as usize], c[e as usize], fixed[j as usize]);
     }
     Ok((a, rhs))
+}
+
+/// `−C_ff` on the block's pattern, written into `values` (of the pattern's length).
+pub(super) fn negated_block(block: &Block, l: &Laplacian, mut values: Vec<f64>) -> SymMatrix {
+    let c = l.values();
+    if block.src.is_empty() {
+        values.par_iter_mut().zip(c.par_iter()).for_each(|(v, &ce)| *v = -ce);
+    } else {
+        values.par_iter_mut().zip(block.src.par_iter()).for_each(|(v, &e)| *v = -c[e as usize]);
+    }
+    SymMatrix { pattern: block.pattern.clone(), values }
+}
+
+/// The coupling of the block's rows to the fixed vertices, `C_fp x_p` (what
+/// [`interior_system`] adds to its right-hand side, in the same order).
+pub(super) fn coupling(block: &Block, l: &Laplacian, fixed: &[Vec3]) -> Result<Vec<Vec3>> {
+    let c = l.values();
+    let mut r = try_vec(block.vertices.len(), [0.0; 3], "the boundary coupling")?;
+    for &(k, j, e) in &block.coupling {
+        add_rhs(&mut r[k as usize], c[e as usize], fixed[j as usize]);
+    }
+    Ok(r)
 }
 
 #[inline]

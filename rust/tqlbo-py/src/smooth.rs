@@ -42,6 +42,7 @@ options! {
         solver: String = "auto".into(),
         mass: String = "voronoi".into(),
         volume_reference: Option<([f64; 3], f64)> = None,
+        family: bool = false,
         return_report: bool = false,
     }
 }
@@ -59,6 +60,7 @@ impl SmoothOptions {
             solver: Solver::parse(&self.solver).map_err(to_py)?,
             mass: tqlbo::MassKind::parse(&self.mass).map_err(to_py)?,
             volume_reference: self.volume_reference,
+            family: self.family,
         })
     }
 }
@@ -185,6 +187,17 @@ fn run_smooth<'py>(
 ///     Preserve this signed cone volume about this centroid instead of the input's (pass
 ///     ``report["centroid"], report["volume_before"]`` of the first call when running
 ///     iterations one call at a time).
+/// family : bool
+///     Many calls differing only in ``lambda_factor`` (an animated λ): solve through the
+///     :class:`Smoother`'s kept λ-family — exact solves at a fixed ladder of λ (2^(k/2)) and,
+///     for the requested λ, the Galerkin solve in the span of the nearby ones, checked a
+///     posteriori (error within ~1e-7 of the bounding-box diagonal of the ordinary solve,
+///     else the exact solve). A never-seen λ then costs a few milliseconds instead of a
+///     sparse solve; the result depends only on this call's inputs (not on earlier calls).
+///     Used with ``iterations=1`` and λ ≠ 0 (the ordinary path otherwise); any other change of
+///     positions, weights, ``lambda_border``, ``use_normalized`` or ``mass`` starts a new family.
+///     The report's ``solver`` is ``"family"`` (or ``"cholesky"`` when the check fell back).
+///     Default False. With :func:`smooth` the family lives for one call only.
 /// return_report : bool
 ///     Also return a dict: iterations, solver, cg_iterations, free_vertices,
 ///     boundary_vertices, centroid, volume_before, volume_after.
@@ -269,6 +282,20 @@ impl Smoother {
         let pos = Positions::extract(positions, "positions")?;
         let p = pos.as_rows();
         self.inner.with(py, |s| run_smooth(py, s, p, weights, &o, progress))
+    }
+
+    /// Drop the kept λ-family (see ``family=True``): its snapshots and small matrices.
+    fn clear_family(&self, py: Python<'_>) -> PyResult<()> {
+        self.inner.with(py, |s| {
+            s.clear_family();
+            Ok(())
+        })
+    }
+
+    /// Number of exact solutions ("snapshots") the kept λ-family holds.
+    #[getter]
+    fn family_snapshots(&self, py: Python<'_>) -> PyResult<usize> {
+        self.inner.with(py, |s| Ok(s.family_snapshots()))
     }
 
     fn __repr__(&self) -> String {

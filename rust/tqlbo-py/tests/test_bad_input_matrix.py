@@ -153,7 +153,7 @@ def test_every_entry_point_is_in_the_matrix():
     covered = {e.split(".")[0] for e in ENTRY} | {"Skeleton"}  # Skeleton: a result, made by skeleton()/finish()
     assert public <= covered, f"public callables without a row in the matrix: {sorted(public - covered)}"
     methods = {
-        "Smoother": {"smooth"},
+        "Smoother": {"smooth", "clear_family"},  # clear_family takes no input
         "DeformBinding": {"solve", "rotations", "check_topology"},
         "EnhanceBrush": {"dab", "apply", "begin_stroke", "stroke_dab", "end_stroke"},
         "SkeletonContraction": {"step", "progress", "positions", "finish"},

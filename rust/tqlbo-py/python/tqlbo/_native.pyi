@@ -79,6 +79,7 @@ def smooth(
     solver: Literal["auto", "cholesky", "cg"] = "auto",
     mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
     volume_reference: tuple[tuple[float, float, float], float] | None = None,
+    family: bool = False,
     return_report: Literal[False] = False,
 ) -> _Points: ...
 @overload
@@ -103,6 +104,7 @@ def smooth(
     solver: Literal["auto", "cholesky", "cg"] = "auto",
     mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
     volume_reference: tuple[tuple[float, float, float], float] | None = None,
+    family: bool = False,
     return_report: Literal[True],
 ) -> tuple[_Points, dict[str, Any]]: ...
 @final
@@ -112,6 +114,9 @@ class Smoother:
     def n_vertices(self) -> int: ...
     @property
     def laplacian(self) -> str: ...
+    @property
+    def family_snapshots(self) -> int: ...
+    def clear_family(self) -> None: ...
     @overload
     def smooth(
         self,
@@ -132,6 +137,7 @@ class Smoother:
         solver: Literal["auto", "cholesky", "cg"] = "auto",
         mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
         volume_reference: tuple[tuple[float, float, float], float] | None = None,
+        family: bool = False,
         return_report: Literal[False] = False,
     ) -> _Points: ...
     @overload
@@ -154,6 +160,7 @@ class Smoother:
         solver: Literal["auto", "cholesky", "cg"] = "auto",
         mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
         volume_reference: tuple[tuple[float, float, float], float] | None = None,
+        family: bool = False,
         return_report: Literal[True],
     ) -> tuple[_Points, dict[str, Any]]: ...
 

@@ -38,13 +38,19 @@
 //!
 //! Every reduced solution is checked a posteriori: with the residual
 //! `ρ = G (y − b) + λ (K y − r)`, the estimate `max_i ‖ρ_i‖ / G_i` must be at most
-//! `FAMILY_TOL` (1e-7) of the bounding-box diagonal. When the off-diagonal weights of `C` are
-//! non-negative (uniform, TQLBO and cotan weights on non-obtuse meshes) `G + λK` is an
-//! M-matrix with row margin `G_i`, and the estimate bounds the max-norm error of `y` — the
-//! discrete maximum principle; otherwise it is an estimate, and the tests measure the error
-//! against the exact solve on the real models (sword 22k and 90k, camel, spot, the open mixed
-//! hybrid with weights and a border λ). A failed check (or an indefinite small system)
-//! falls back to the exact solve at λ, the same computation as the ordinary Cholesky path.
+//! [`FAMILY_TOL`] (1e-6) of the bounding-box diagonal. When the off-diagonal weights of `C` are
+//! non-negative (uniform weights, cotan weights without obtuse angles) `G + λK` is an M-matrix
+//! with row margin `G_i`, and the estimate bounds the max-norm error of `y` — the discrete
+//! maximum principle; otherwise it is an estimate. It is pessimistic: the Galerkin residual
+//! oscillates, and the bound assumes the worst (a residual of one sign everywhere). Measured on
+//! the real models (`tests/family.rs`; λ from 0.37 to 1200 and −240): the bound is 20–500× the
+//! true error, which is ≤ 4e-9 of the diagonal on the sword (22k and subdivided to 90k), the
+//! camel and spot, and ≤ 1.6e-8 on the open mixed hybrid with weights and a border λ — inside
+//! the ~1e-7 target (float32 positions resolve ~3e-8) with the bound at 1e-6; a bound of 1e-7
+//! would send half the camel's frames to the fallback for errors of 2e-9. A failed check (or a
+//! non-finite small system) falls back to the exact solve at λ, the same computation as the
+//! ordinary Cholesky path (bit for bit). Windows wider than two octaves do not help: the
+//! small Gram system's rounding then dominates (measured: the bound grows at large λ).
 //!
 //! # Why it is deterministic
 //!

@@ -90,7 +90,7 @@ def main(argv=None):
         return (f"| {name} | {len(t)} | {np.mean(t):.1f} | {np.median(t):.1f} | {np.max(t):.1f} | "
                 f"{np.sum(t) / 1e3:.2f} | {kinds} |")
 
-    load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    load = subprocess.run(["uptime"], check=False, capture_output=True, text=True).stdout.strip()
     lines = [
         f"λ-family vs ordinary solve: sword, {args.levels} Catmull-Clark level(s), {len(V)} vertices; "
         f"λ = −5 … −240 over {args.frames} frames, one iteration, Border 0, volume preservation on",

@@ -196,8 +196,10 @@ fn run_smooth<'py>(
 ///     sparse solve; the result depends only on this call's inputs (not on earlier calls).
 ///     Used with ``iterations=1`` and λ ≠ 0 (the ordinary path otherwise); any other change of
 ///     positions, weights, ``lambda_border``, ``use_normalized`` or ``mass`` starts a new family.
-///     The report's ``solver`` is ``"family"`` (or ``"cholesky"`` when the check fell back).
-///     Default False. With :func:`smooth` the family lives for one call only.
+///     The report's ``solver`` is ``"family"`` (or ``"cholesky"`` when the check fell back);
+///     ``solver`` is not used (the family's exact solves are Cholesky). Memory: up to 24
+///     snapshots (~52 MB at 90k vertices) plus the operator; :meth:`Smoother.clear_family`
+///     frees them. Default False. With :func:`smooth` the family lives for one call only.
 /// return_report : bool
 ///     Also return a dict: iterations, solver, cg_iterations, free_vertices,
 ///     boundary_vertices, centroid, volume_before, volume_after.

@@ -139,7 +139,8 @@ pub struct SmoothParams {
     /// Solve through the Smoother's kept λ-family (see [`family`]): for many calls that differ
     /// only in `lambda_factor` (an animated λ). Used when `iterations == 1` and λ ≠ 0; the
     /// ordinary path otherwise. Results are within ~1e-7 of the bounding-box diagonal of the
-    /// ordinary solve and depend only on this call's inputs.
+    /// ordinary solve and depend only on this call's inputs. `solver` is then not used (the
+    /// family's exact solves are Cholesky).
     pub family: bool,
 }
 

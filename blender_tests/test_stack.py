@@ -180,6 +180,41 @@ def test_keyed_lambda_frames_in_any_order(bpy, tqlbo, stack):
     assert np.abs(seen[1] - seen[48]).max() > 5e-3 * _diag(seen[1]), "λ = −240 inflates"
 
 
+def test_keyed_lambda_precomputed_in_the_background_is_each_frames_own_result(bpy, tqlbo, stack):
+    """A keyed λ: the frames of the scene's range are computed in the background after the first
+    evaluation, each bit-identical to what that frame computes alone, so a scrub then computes
+    nothing."""
+    obj = _cube(bpy)
+    _keyed(bpy, obj, stack)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 48
+    order = [30, 2, 48, 1, 17, 9, 40, 23]
+    stack.prefetch_enabled = False
+    try:
+        alone = {}
+        for frame in order:
+            scene.frame_set(frame)
+            alone[frame] = _evaluated(bpy, obj)
+        assert not stack.wait_prefetch(0.0) or stack._prefetch["thread"] is None
+    finally:
+        stack.prefetch_enabled = True
+    stack.results.clear()
+    stack._memo.clear()
+    stack.cache.smoothers.clear()  # the family's snapshots too: nothing is shared with the first pass
+    scene.frame_set(5)
+    assert stack.wait_prefetch(), "the precompute finished"
+    assert len(stack.results) >= 48, "every frame of the range is kept"
+    before = stack._stats["computed"]
+    for frame in order:
+        scene.frame_set(frame)
+        got = _evaluated(bpy, obj)
+        assert got.tobytes() == alone[frame].tobytes(), f"frame {frame}: the precomputed result is the frame's own"
+    assert stack._stats["computed"] == before, "no frame of the scrub had to compute"
+    lam = _lambda_at(obj, order[-1])  # the frame the scene is at
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam, use_volume_preserve=True))
+    assert np.abs(alone[order[-1]] - want).max() < TOL * _diag(inp)
+
+
 def test_render_animation_renders_each_frames_result(bpy, tqlbo, stack, tmp_path):
     """``render(animation=True)`` headless (Workbench): each frame's helper — what the render's
     node modifier reads — equals a direct tqlbo.smooth of that frame's input at *render*

@@ -508,6 +508,137 @@ def own_pieces(obj):
 # --- evaluation -----------------------------------------------------------------------------------
 
 
+def _curves(ad):
+    """The F-curves of ``ad``'s action: Blender 4.2's ``Action.fcurves``, or the channelbag of the
+    assigned slot of 4.4+ (``Action.fcurves`` is gone in 5.0)."""
+    action = ad.action
+    if action is None:
+        return ()
+    curves = getattr(action, "fcurves", None)
+    if curves is None:
+        try:
+            from bpy_extras import anim_utils
+
+            bag = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
+            curves = () if bag is None else bag.fcurves
+        except (ImportError, AttributeError, TypeError):
+            curves = ()
+    return curves
+
+
+def animated_paths(id_data):
+    """The RNA paths of ``id_data`` with an F-curve in its action or a driver."""
+    ad = id_data.animation_data
+    if ad is None:
+        return set()
+    paths = {d.data_path for d in ad.drivers}
+    paths.update(fc.data_path for fc in _curves(ad))
+    return paths
+
+
+def _keyed_values(obj, path, frames):
+    """``path``'s value at each of ``frames`` from its F-curve, rounded as the float property
+    stores it, or None when something else may set it there (a driver, NLA, a muted curve)."""
+    ad = obj.animation_data
+    if ad is None or ad.action is None or len(ad.nla_tracks) or any(d.data_path == path for d in ad.drivers):
+        return None
+    for fc in _curves(ad):
+        if fc.data_path == path and fc.array_index == 0 and not fc.mute:
+            return [float(np.float32(fc.evaluate(f))) for f in frames]
+    return None
+
+
+# --- background precompute of an animated λ -------------------------------------------------------
+#
+# When the first step's λ is keyed and everything else about its input is unchanged from frame to
+# frame, the frames a scrub or a playback will visit are known: λ at each frame of the scene's
+# range, from the F-curve. A background thread computes them through the same kept Smoother with
+# the same arguments a frame uses (``family=True``), so each result is exactly what that frame
+# would compute (the determinism rule holds: a precomputed result is found only by the digest of
+# the frame's own inputs, and a frame whose inputs differ — a modifier above is animated too,
+# the F-curve is edited — simply misses and computes). The thread releases the GIL inside the
+# core; the main thread moves its results into :data:`results` (``_drain``) at the start of the
+# next evaluation. Never started during renders; stopped when the inputs change, on file load,
+# undo and unregister.
+
+prefetch_enabled = True
+_prefetch = {"thread": None, "stop": None, "base": None}
+_prefetched = []  # (results key, digest, float32 result) made by the thread, for the main thread
+
+
+def _drain():
+    while _prefetched:
+        key, digest, out32 = _prefetched.pop(0)
+        if results.get(key, digest) is None:
+            results.put(key, digest, out32, len(out32))
+
+
+def stop_prefetch(wait=False):
+    """Ask the running precompute to stop (after its current solve); ``wait`` joins it."""
+    thread, stop = _prefetch["thread"], _prefetch["stop"]
+    if stop is not None:
+        stop.set()
+    if wait and thread is not None:
+        thread.join(timeout=30.0)
+    _prefetch.update(thread=None, stop=None, base=None)
+
+
+def wait_prefetch(timeout=600.0):
+    """Wait for the running precompute (benchmarks, tests) and keep its results. True when done."""
+    thread = _prefetch["thread"]
+    if thread is not None:
+        thread.join(timeout=timeout)
+    _drain()
+    return thread is None or not thread.is_alive()
+
+
+def _prefetch_job(job, stop):
+    kw = smoothing.solver_kwargs(job["params"])
+    for lam, digest in job["todo"]:
+        if stop.is_set():
+            return
+        kw["lambda_factor"] = lam
+        try:
+            out = job["smoother"].smooth(job["x"], weights=job["weights"], family=True, **kw)
+        except Exception:  # the frame computes it again and reports the error itself
+            return
+        _prefetched.append(((job["uid"], 0, digest), digest, np.asarray(out, dtype=np.float32)))
+
+
+def _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x, weights, params):
+    """Precompute the first step's keyed λ over the scene's frame range, nearest frames first."""
+    import threading
+
+    scene = depsgraph.scene
+    current = scene.frame_current
+    frames = sorted(range(scene.frame_start, scene.frame_end + 1), key=lambda f: (abs(f - current), f))
+    values = _keyed_values(obj, f"tq_smooth_stack.modifiers[{i}].lambda_factor", frames)
+    if values is None:
+        return
+    wbytes = b"" if weights is None else weights
+    base = _digest(topo, x32, wbytes, repr(sorted((k, v) for k, v in params.items() if k != "lambda_factor")).encode())
+    if base == _prefetch["base"] and _prefetch["thread"] is not None and _prefetch["thread"].is_alive():
+        return
+    stop_prefetch()
+    todo, seen = [], set()
+    for lam in values:
+        if lam in seen:
+            continue
+        seen.add(lam)
+        digest = _digest(topo, x32, wbytes, repr(sorted(dict(params, lambda_factor=lam).items())).encode(), b"family")
+        if results.get((obj.session_uid, 0, digest), digest) is None:
+            todo.append((lam, digest))
+    if not todo:
+        _prefetch["base"] = base
+        return
+    job = dict(uid=obj.session_uid, smoother=smoother, x=x.copy(), weights=None if weights is None else weights.copy(),
+               params=dict(params), todo=todo)
+    stop = threading.Event()
+    thread = threading.Thread(target=_prefetch_job, args=(job, stop), name="TQ stack precompute", daemon=True)
+    _prefetch.update(thread=thread, stop=stop, base=base)
+    thread.start()
+
+
 def _digest(*parts):
     h = hashlib.blake2b(digest_size=16)
     for p in parts:
@@ -603,6 +734,9 @@ def evaluate(obj, depsgraph, write_status=True):
     x = None if x32 is None else x32.astype(np.float64)
     first = rows[0][0] if rows else 0
     errs = (smoothing.SmoothError, *native.errors(tqlbo)) if tqlbo is not None else (smoothing.SmoothError,)
+    animated = animated_paths(obj)
+    _drain()
+    prefetch = None
     computed = 0
     for k, (position, i, mod, md) in enumerate(rows):
         key = (uid, k)
@@ -626,8 +760,9 @@ def evaluate(obj, depsgraph, write_status=True):
         try:
             weights = _weights(mesh, k, emod, obj)
             params = smoothing.params_of(emod)
+            family = params["iterations"] == 1 and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in animated
             digest = _digest(topo, x32 if k == 0 else x, b"" if weights is None else weights,
-                             repr(sorted(params.items())).encode())
+                             repr(sorted(params.items())).encode(), b"family" if family else b"")
             memo = _memo.get(key)
             if memo is not None and memo[0] == digest and len(helper.data.vertices) == len(memo[1]):
                 out32 = memo[1]
@@ -636,9 +771,11 @@ def evaluate(obj, depsgraph, write_status=True):
                 if out32 is None:
                     smoother = cache.smoother_for(tqlbo, ("stack", uid, k, params["laplacian"]), topo, x, cv, fo,
                                                   params["laplacian"])
-                    out = smoother.smooth(x, weights=weights, **smoothing.solver_kwargs(params))
+                    out = smoother.smooth(x, weights=weights, family=family, **smoothing.solver_kwargs(params))
                     out32 = results.put((uid, k, digest), digest, np.asarray(out, dtype=np.float32), len(out))
                     computed += 1
+                    if family and k == 0:
+                        prefetch = (i, smoother, weights, params)
                 _memo[key] = (digest, out32)
                 _write_helper(helper, out32)
             x = out32.astype(np.float64)
@@ -654,6 +791,9 @@ def evaluate(obj, depsgraph, write_status=True):
             _reasons.pop((uid, k), None)
     _stats["computed"] += computed
     _stats["last_seconds"] = time.perf_counter() - t0
+    if prefetch is not None and prefetch_enabled and not render and not frame_eval.rendering():
+        i, smoother, weights, params = prefetch
+        _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x32.astype(np.float64), weights, params)
     if write_status and not frame_eval.rendering():
         _busy[0] = True
         try:
@@ -857,6 +997,9 @@ def on_update(scene, depsgraph, ctx):
 
 
 def on_reset(kind):
+    if kind != 'RENDER_END':
+        stop_prefetch()
+        _prefetched.clear()
     _memo.clear()
     _last_topology.clear()
     if kind != 'RENDER_END':
@@ -880,6 +1023,8 @@ def register_handlers():
 
 def unregister_handlers():
     frame_eval.remove_client(CLIENT)
+    stop_prefetch(wait=True)
+    _prefetched.clear()
     _last_topology.clear()
     _memo.clear()
     _reasons.clear()

@@ -6,9 +6,10 @@ of the modifiers above.
 Every result is compared with a direct ``tqlbo.smooth`` of the step's input, that input computed
 independently: a reference object with the same mesh and only the modifiers above the step,
 evaluated by Blender. Position in the stack (Subdivision above, Mirror below), keyed λ evaluated
-out of order and in a headless render, weights interpolated by a Subdivision Surface, save and
-reload, the extension disabled, undo, duplicates, renames, bad input (pass-through + reason),
-and the conversion of stacks saved by the shape-key version."""
+out of order and in a headless render, drivers on the modifiers above (mirrored to the probe),
+weights interpolated by a Subdivision Surface, save and reload, the extension disabled, undo,
+duplicates, renames, bad input (pass-through + reason), and the conversion of stacks saved by
+the shape-key version."""
 
 import os
 
@@ -562,3 +563,155 @@ def test_node_modifier_removed_by_hand_removes_the_step(bpy, tqlbo, stack):
     bpy.context.evaluated_depsgraph_get()
     assert not obj.tq_smooth_stack.modifiers and helper_name not in bpy.data.objects
     assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()
+
+
+# --- drivers on the modifiers above the first step (mirrored to the probe) ------------------------
+
+
+def _drive(owner, path, expression, variables=()):
+    """A scripted driver on ``owner.path``; ``variables``: (name, type, id, data_path or
+    transform_type)."""
+    fcurve = owner.driver_add(path)
+    driver = fcurve.driver
+    driver.type = 'SCRIPTED'
+    for name, kind, ident, what in variables:
+        var = driver.variables.new()
+        var.name, var.type = name, kind
+        var.targets[0].id = ident
+        if kind == 'TRANSFORMS':
+            var.targets[0].transform_type = what
+        else:
+            var.targets[0].data_path = what
+    driver.expression = expression
+    return fcurve
+
+
+def _displaced(bpy, obj):
+    """Displace (no texture: along the normals, by its strength) → Subdivision → Enhance."""
+    obj.modifiers.new("Displace", 'DISPLACE').mid_level = 0.0
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    _step(obj).lambda_factor = -30.0
+    return obj.modifiers["Displace"]
+
+
+def _matches_direct(bpy, tqlbo, obj, what):
+    """The evaluated object equals a direct tqlbo.smooth of its input (the reference object gets
+    the modifiers' current values: the driven ones, written back by the viewport's depsgraph)."""
+    got = _evaluated(bpy, obj)
+    want, inp = _direct(tqlbo, bpy, obj, 2, dict(lambda_factor=-30.0))
+    assert np.abs(got - want).max() < TOL * _diag(inp), what
+    return got
+
+
+def test_driver_above_follows_the_frame_in_any_order(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
+    probe = obj.tq_smooth_stack.probe
+    assert [fc.data_path for fc in probe.animation_data.drivers] == ['modifiers["Displace"].strength']
+    assert len(obj.animation_data.drivers) == 1, "the object's own driver stays alone"
+    scene = bpy.context.scene
+    seen = {}
+    for frame in (9, 2, 13, 2, 5, 9):
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.02 * frame) < 1e-6
+        got = _matches_direct(bpy, tqlbo, obj, f"frame {frame}")
+        if frame in seen:
+            assert got.tobytes() == seen[frame].tobytes(), f"frame {frame} again: bit-identical"
+        seen[frame] = got
+    assert np.abs(seen[13] - seen[2]).max() > 0.01 * _diag(seen[2]), "the driver moves the input"
+    assert not stack.sync_probe(obj), "in sync: a second sync changes nothing"
+
+
+def test_driver_variables_on_the_object_keep_reading_the_object(bpy, tqlbo, stack):
+    """A custom property of the object drives the Subdivision's level (the step's input changes
+    size) and the object's X location the Displace strength: the probe's copies read the object,
+    not the probe (whose own property does not exist and whose location stays 0)."""
+    obj = _cube(bpy)
+    obj["detail"] = 1
+    disp = _displaced(bpy, obj)
+    _drive(obj.modifiers["Sub"], "levels", "detail", [("detail", 'SINGLE_PROP', obj, '["detail"]')])
+    _drive(disp, "strength", "0.5 * x", [("x", 'TRANSFORMS', obj, 'LOC_X')])
+    obj.location.x = 0.3
+    bpy.context.evaluated_depsgraph_get()
+    copies = obj.tq_smooth_stack.probe.animation_data.drivers
+    assert len(copies) == 2 and len(obj.animation_data.drivers) == 2
+    assert all(fc.driver.variables[0].targets[0].id == obj for fc in copies)
+    bpy.context.scene.frame_set(1)  # the probe changed in that update: its result shows in the next one
+    one = _matches_direct(bpy, tqlbo, obj, "level 1, strength 0.15")
+    assert abs(disp.strength - 0.15) < 1e-6
+    obj["detail"] = 2
+    obj.update_tag()
+    two = _matches_direct(bpy, tqlbo, obj, "level 2")
+    assert obj.modifiers["Sub"].levels == 2 and len(two) > 3 * len(one), "the property drives the level"
+    obj.location.x = -0.2
+    _matches_direct(bpy, tqlbo, obj, "strength -0.1")
+    assert abs(disp.strength + 0.1) < 1e-6
+    assert len(obj.animation_data.drivers) == 2
+
+
+def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
+    scene = bpy.context.scene
+    scene.frame_set(4)
+    before = _matches_direct(bpy, tqlbo, obj, "frame 4").copy()
+    path = str(tmp_path / "driven.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["cube"]
+    disp = obj.modifiers["Displace"]
+    assert _evaluated(bpy, obj).tobytes() == before.tobytes()
+    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1, "reloaded, not duplicated"
+    for frame in (7, 3):
+        scene = bpy.context.scene
+        scene.frame_set(frame)
+        _matches_direct(bpy, tqlbo, obj, f"reloaded, frame {frame}")
+    # The expression changed: the probe's copy follows.
+    fcurve = obj.animation_data.drivers[0]
+    fcurve.driver.expression = "0.05 - 0.01 * frame"
+    bpy.context.evaluated_depsgraph_get()
+    for frame in (6, 2):
+        scene.frame_set(frame)
+        assert abs(disp.strength - (0.05 - 0.01 * frame)) < 1e-6
+        _matches_direct(bpy, tqlbo, obj, f"new expression, frame {frame}")
+    # A variable added.
+    obj["amp"] = 3.0
+    var = fcurve.driver.variables.new()
+    var.name, var.type = "amp", 'SINGLE_PROP'
+    var.targets[0].id, var.targets[0].data_path = obj, '["amp"]'
+    fcurve.driver.expression = "0.01 * amp"
+    bpy.context.evaluated_depsgraph_get()
+    scene.frame_set(5)
+    assert abs(disp.strength - 0.03) < 1e-6
+    _matches_direct(bpy, tqlbo, obj, "variable added")
+    # The driver removed: the probe's copy goes, the static value counts.
+    obj.driver_remove('modifiers["Displace"].strength')
+    disp.strength = 0.12
+    bpy.context.evaluated_depsgraph_get()
+    assert not obj.tq_smooth_stack.probe.animation_data.drivers
+    for frame in (8, 1):
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.12) < 1e-6
+        _matches_direct(bpy, tqlbo, obj, f"driver removed, frame {frame}")
+
+
+def test_use_self_driver_above_is_reported_not_mirrored(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    fcurve = _drive(disp, "strength", "0.1 * self.location.x")
+    fcurve.driver.use_self = True
+    obj.location.x = 1.0
+    stack.evaluate_now(obj)
+    pad = obj.tq_smooth_stack.probe.animation_data
+    assert pad is None or not pad.drivers, "self would be the probe"
+    assert "Use Self" in obj.tq_smooth_stack.status and obj.tq_smooth_stack.status_level == 'WARNING'
+    fcurve.driver.use_self = False
+    fcurve.driver.expression = "0.1"
+    stack.evaluate_now(obj)
+    assert "Use Self" not in obj.tq_smooth_stack.status
+    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1

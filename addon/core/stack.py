@@ -22,7 +22,12 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
   input comes from a hidden **probe** object evaluated in the same pass: it shares the object's
   mesh (shape keys, vertex groups) and carries copies of the modifiers above the first step,
   kept in sync by :func:`sync_probe` outside frame changes and renders, sharing the object's
-  Action (keyframed modifier settings follow), plus one small node modifier per step
+  Action (keyframed modifier settings follow) and carrying copies of the object's drivers on
+  those modifiers (``AnimDataDrivers.from_existing``; the copies keep their variables' targets,
+  so a variable reading the object's own property or transform still reads the object; a copy
+  is replaced when its source's expression, variables, keyframes or F-Modifiers change, removed
+  with it; drivers with *Use Self* are not copied — ``self`` would be the probe — and the status
+  says so), plus one small node modifier per step
   (:data:`PROBE_GROUP`) that stores the step's vertex group as a point attribute — so weights
   painted on the coarse cage arrive interpolated by a Subdivision Surface above, read with one
   ``foreach_get`` (no per-vertex Python loop). The step's node group reads the probe through a
@@ -46,8 +51,9 @@ step's vertex group shows its effect live.
 
 Limits (documented in docs/smooth.md): several TQ steps must be adjacent (a Blender modifier
 *between* two TQ steps would need a second evaluation inside the frame: the lower steps pass
-through and say so); drivers on the modifiers above the first step are not copied to the probe
-(keyframes are, through the shared Action); a helper is per object (a duplicated object gets
+through and say so); drivers with *Use Self* on the modifiers above the first step are not
+followed (the others are, as copies on the probe), and a driver added or edited is picked up by
+the next depsgraph update, as any edit of the modifiers above; a helper is per object (a duplicated object gets
 its own helpers and probe on the next update).
 """
 
@@ -73,6 +79,7 @@ _memo = {}  # (object session_uid, step position) -> (digest, result float32): w
 #: 256 results and 8M vertices in all (~100 MB of float32), least recently used dropped first.
 results = cache.register_cache(cache.Kept(max_entries=256, max_size=8_000_000))
 _reasons = {}  # (object session_uid, step position) -> reason (kept also during renders)
+_probe_notes = {}  # object session_uid -> what the probe cannot follow (sync_probe; shown in the status)
 _busy = [False]  # inside our own writes: property callbacks do not re-enter
 _stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0}
 
@@ -395,11 +402,14 @@ def sort_steps(obj):
 # --- the probe ------------------------------------------------------------------------------------
 
 
-def _copy_settings(src, dst):
+def _copy_settings(src, dst, driven=frozenset()):
+    """Copy the settings of modifier ``src`` to ``dst`` but those in ``driven`` (property
+    identifiers or node-input keys that a mirrored driver sets: copying the value the driver
+    wrote back would only mark the probe changed). True when something changed."""
     changed = False
     for prop in src.bl_rna.properties:
         ident = prop.identifier
-        if ident in _SKIP_PROPS or prop.is_readonly or prop.type == 'COLLECTION':
+        if ident in _SKIP_PROPS or ident in driven or prop.is_readonly or prop.type == 'COLLECTION':
             continue
         try:
             value = getattr(src, ident)
@@ -415,6 +425,8 @@ def _copy_settings(src, dst):
             continue
     if src.type == 'NODES':
         for key in src.keys():
+            if key in driven:
+                continue
             try:
                 if dst.get(key) != src[key]:
                     dst[key] = src[key]
@@ -446,8 +458,15 @@ def sync_probe(obj):
         for name, kind in wanted:
             probe.modifiers.new(name, kind)
         changed = True
+    drivers = _drivers_above(obj, above)
+    note = _self_note(drivers)
+    if note:
+        _probe_notes[obj.session_uid] = note
+    else:
+        _probe_notes.pop(obj.session_uid, None)
+    drivers = [fc for fc in drivers if not fc.driver.use_self]  # self would be the probe, not the object
     for src, dst in zip(above, probe.modifiers):
-        changed |= _copy_settings(src, dst)
+        changed |= _copy_settings(src, dst, _driven(src, drivers))
     group = probe_group()
     for k, (_, _, mod, _) in enumerate(rows):
         dst = probe.modifiers[len(above) + k]
@@ -461,7 +480,7 @@ def sync_probe(obj):
                 changed = True
     ad = obj.animation_data
     action = ad.action if ad is not None else None
-    if action is not None or probe.animation_data is not None:
+    if action is not None or drivers or probe.animation_data is not None:
         pad = probe.animation_data or probe.animation_data_create()
         if pad.action != action:
             pad.action = action
@@ -473,8 +492,100 @@ def sync_probe(obj):
                 changed = True
             except (TypeError, ValueError, RuntimeError):
                 pass
+        changed |= _sync_drivers(pad, drivers)
     if changed:
         probe.update_tag()
+    return changed
+
+
+# Driver F-Curve properties that do not change what the driver evaluates to (selection, display).
+_DRIVER_SKIP = {"rna_type", "select", "select_control_point", "select_left_handle", "select_right_handle", "hide",
+                "lock", "color", "color_mode", "group", "is_valid", "is_empty", "is_fallback_used",
+                "is_simple_expression", "is_name_valid", "active", "show_expanded"}
+
+
+def _rna_state(struct):
+    """The writable, non-collection properties of ``struct`` as a tuple (ID pointers compare by
+    identity): what a copy must reproduce."""
+    out = []
+    for prop in struct.bl_rna.properties:
+        ident = prop.identifier
+        if (ident in _DRIVER_SKIP or prop.type == 'COLLECTION'
+                or (prop.is_readonly and prop.type != 'POINTER' and ident != "type")):
+            continue
+        value = getattr(struct, ident, None)
+        if prop.type == 'POINTER':
+            if value is not None and not isinstance(value, bpy.types.ID):
+                continue  # a nested struct (the driver): compared by the caller
+        elif not isinstance(value, (str, int, float, bool)):
+            # arrays, also dynamic ones (a Generator's coefficients); enum flags as sorted tuples
+            value = tuple(sorted(value)) if isinstance(value, set) else tuple(value)
+        out.append((ident, value))
+    return tuple(out)
+
+
+def _driver_state(fc):
+    """Everything that decides a driver F-Curve's value: its path, the driver (type, expression,
+    Use Self, each variable and target), its keyframes and its F-Modifiers."""
+    d = fc.driver
+    variables = tuple((_rna_state(v), tuple(_rna_state(t) for t in v.targets)) for v in d.variables)
+    keys = tuple(_rna_state(k) for k in fc.keyframe_points)
+    modifiers = tuple(_rna_state(m) for m in fc.modifiers)
+    return _rna_state(fc), _rna_state(d), variables, keys, modifiers
+
+
+def _drivers_above(obj, above):
+    """The object's drivers on the settings of the modifiers ``above`` (copied to the probe under
+    the same names, so the same data paths), without those using *Use Self*: ``self`` would be the
+    probe there, not the object."""
+    ad = obj.animation_data
+    if ad is None or not above:
+        return []
+    prefixes = tuple(md.path_from_id() + tail for md in above for tail in (".", "["))
+    return [fc for fc in ad.drivers if fc.data_path.startswith(prefixes) and fc.driver is not None]
+
+
+def _driven(md, drivers):
+    """The settings of modifier ``md`` that ``drivers`` set: property identifiers
+    (``modifiers["Sub"].levels``) and node-input keys (``modifiers["GN"]["Socket_2"]``)."""
+    prefix = md.path_from_id()
+    out = set()
+    for fc in drivers:
+        tail = fc.data_path[len(prefix):] if fc.data_path.startswith(prefix) else ""
+        if tail.startswith("."):
+            out.add(tail[1:].split(".", 1)[0].split("[", 1)[0])
+        elif tail.startswith('["'):
+            out.add(tail[2:].split('"]', 1)[0])
+    return out
+
+
+def _self_note(drivers):
+    """The status note for drivers above the steps that use *Use Self* (not mirrored), or ""."""
+    paths = [fc.data_path for fc in drivers if fc.driver.use_self]
+    if not paths:
+        return ""
+    return (f"{len(paths)} driver{'s' if len(paths) != 1 else ''} with 'Use Self' above the TQ steps "
+            f"({paths[0]}{', ...' if len(paths) > 1 else ''}) not followed: the steps' input keeps "
+            "the undriven value")
+
+
+def _sync_drivers(pad, drivers):
+    """Make the probe's drivers copies of ``drivers`` (``AnimDataDrivers.from_existing``: the
+    variables keep their targets, so one reading the object itself still reads the object, not the
+    probe). A copy whose source changed is replaced; copies without a source are removed. The
+    object's own drivers are only read. Returns True when the probe's drivers changed."""
+    want = {(fc.data_path, fc.array_index): fc for fc in drivers}
+    changed = False
+    for fc in list(pad.drivers):
+        src = want.get((fc.data_path, fc.array_index))
+        if src is not None and _driver_state(fc) == _driver_state(src):
+            del want[(fc.data_path, fc.array_index)]
+            continue
+        pad.drivers.remove(fc)
+        changed = True
+    for src in want.values():
+        pad.drivers.from_existing(src_driver=src)
+        changed = True
     return changed
 
 
@@ -665,10 +776,13 @@ def evaluate(obj, depsgraph, write_status=True):
                 head += f"; {len(reasons)} passed through"
             if notes:
                 head += "; " + notes[0]
+            probe_note = _probe_notes.get(uid, "")
+            if probe_note:
+                head += "; " + probe_note
             if st.status.startswith(LEGACY_NOTE):
                 head = LEGACY_NOTE + ". " + head
             _set(st, "status", head)
-            _set(st, "status_level", 'ERROR' if notes else ('WARNING' if reasons else 'INFO'))
+            _set(st, "status_level", 'ERROR' if notes else ('WARNING' if reasons or probe_note else 'INFO'))
         finally:
             _busy[0] = False
     return computed
@@ -883,3 +997,4 @@ def unregister_handlers():
     _last_topology.clear()
     _memo.clear()
     _reasons.clear()
+    _probe_notes.clear()

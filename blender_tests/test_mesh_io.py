@@ -110,3 +110,23 @@ def test_selected_vertices(bpy, mesh_io):
 def test_empty_mesh_reads_as_empty_arrays(bpy, mesh_io):
     positions, corner_verts, face_offsets = mesh_io.read_mesh(new_mesh_object("empty").data)
     assert positions.shape == (0, 3) and corner_verts.shape == (0,) and face_offsets.tolist() == [0]
+
+
+def test_face_offsets_are_copied_from_blenders_array(bpy, mesh_io):
+    """The direct copy of the face-offsets array (not ``foreach_get``, item by item) is taken on
+    this Blender, for an original and an evaluated (subdivided) mesh alike, and equals
+    ``loop_start``/``loop_total`` face by face; one face takes ``foreach_get``."""
+    obj = new_mesh_object("strip", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0), (2, 1, 0), (3, 0.5, 0)],
+                          [], [(0, 1, 2, 3), (1, 4, 5, 2), (4, 6, 5)])
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 2
+    dg = bpy.context.evaluated_depsgraph_get()
+    for mesh in (obj.data, obj.evaluated_get(dg).data):
+        faces = len(mesh.polygons)
+        out = np.empty(faces, dtype=np.int32)
+        assert mesh_io._face_offsets_direct(mesh, faces, out), "the direct copy is taken"
+        fo = mesh_io.read_face_offsets(mesh)
+        assert fo.tolist() == [p.loop_start for p in mesh.polygons] + [len(mesh.loops)]
+        assert np.diff(fo).tolist() == [p.loop_total for p in mesh.polygons]
+    one = new_mesh_object("one", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)]).data
+    assert not mesh_io._face_offsets_direct(one, 1, np.empty(1, dtype=np.int32))
+    assert mesh_io.read_face_offsets(one).tolist() == [0, 3]

@@ -715,3 +715,69 @@ def test_use_self_driver_above_is_reported_not_mirrored(bpy, tqlbo, stack):
     stack.evaluate_now(obj)
     assert "Use Self" not in obj.tq_smooth_stack.status
     assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1
+
+
+# --- the kept topology: a change that keeps every count -----------------------------------------
+
+
+def test_topology_change_with_the_same_counts(bpy, tqlbo, stack):
+    """The corner list stays the same, two faces in the middle of the face list split it
+    differently: [a b c d][e f g] becomes [a b c][d e f g] (same vertex, face and corner counts,
+    same ``corner_verts``, other face offsets, the first and last faces untouched). The step
+    follows the new topology — a signature of counts and a sample of the arrays would not."""
+    from smooth_support import grid_cube
+
+    co, quads = grid_cube(4)
+    co = co + np.random.default_rng(3).normal(0.0, 0.02, co.shape)
+    m = len(co)
+    strip = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0.2), (2, 0, 0), (3, 0.1, 0), (2.5, 1, 0.1)]
+    strip = np.add(strip, [3.0, 0.0, 0.0]) + np.random.default_rng(4).normal(0.0, 0.02, (7, 3))
+    verts = np.concatenate([co, strip]).tolist()
+    half = len(quads) // 2
+    splits = ([(0, 1, 2, 3), (4, 5, 6)], [(0, 1, 2), (3, 4, 5, 6)])
+    meshes = [quads[:half] + [tuple(m + i for i in f) for f in split] + quads[half:] for split in splits]
+    obj = new_mesh_object("split", verts, [], meshes[0])
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    params = dict(lambda_factor=0.5, lambda_border=0.5)
+    _step(obj).lambda_border = 0.5  # the strip's vertices are all on its border
+    got, arrays = [], []
+    for faces in (meshes[0], meshes[1], meshes[0]):
+        mesh = obj.data
+        mesh.clear_geometry()
+        mesh.from_pydata(verts, [], faces)
+        mesh.update()
+        stack.evaluate_now(obj)
+        want, inp = _direct(tqlbo, bpy, obj, 0, params)
+        result = _evaluated(bpy, obj)
+        assert np.abs(result - want).max() < TOL * _diag(inp), "the step follows the topology"
+        got.append(result)
+        arrays.append(topology(mesh))
+    (cv0, fo0), (cv1, fo1) = arrays[:2]
+    assert np.array_equal(cv0, cv1) and len(fo0) == len(fo1) and not np.array_equal(fo0, fo1)
+    assert np.array_equal(fo0[:half], fo1[:half]) and np.array_equal(fo0[half + 2:], fo1[half + 2:])
+    assert np.abs(got[0] - got[1]).max() > 1e-3 * _diag(got[0]), "the two topologies smooth differently"
+    assert got[2].tobytes() == got[0].tobytes(), "and back"
+
+
+def test_triangulation_keyed_per_frame_same_counts(bpy, tqlbo, stack):
+    """A Triangulate above the step whose quad method is keyed (FIXED at frame 1, FIXED_ALTERNATE
+    from frame 5): every frame has the same counts, the corners differ; frames in any order equal
+    a direct smooth of their own input."""
+    obj = _cube(bpy)
+    tri = obj.modifiers.new("Tri", 'TRIANGULATE')
+    tri.quad_method = 'FIXED'
+    tri.keyframe_insert("quad_method", frame=1)
+    tri.quad_method = 'FIXED_ALTERNATE'
+    tri.keyframe_insert("quad_method", frame=5)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    _step(obj).lambda_factor = 1.0
+    scene = bpy.context.scene
+    corners = {}
+    for frame in (6, 1, 5, 2, 6):
+        scene.frame_set(frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=1.0))
+        _, cv, fo, _ = _reference_input(bpy, obj, 1)
+        corners[tri.quad_method] = (cv.tobytes(), len(fo))
+        assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp), f"frame {frame} ({tri.quad_method})"
+    (a, fa), (b, fb) = corners.values()
+    assert fa == fb and len(a) == len(b) and a != b, "same counts, other corners"

@@ -18,7 +18,9 @@ Rows, each the mean per frame over frames visited in a shuffled order:
   helper write); Blender's modifier one.
 * TQ step, first pass: every frame once (a new λ each frame: the kept Smoother saves the
   pattern and the solver analysis, the solve is new). "TQ step alone" is the add-on's own time in
-  the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats.
+  the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats;
+  "its CPU" the same calls' CPU time on Blender's main thread (``time.thread_time``: what other
+  processes on a loaded machine barely change; the solver's worker threads are not in it).
 * TQ step, scrubbing again: the same frames in another order (results kept by input digest).
 * Blender LAPLACIANSMOOTH below the same SUBSURF, λ keyed the same way (``--blender-frames``
   frames only: it takes seconds per frame at this size).
@@ -106,7 +108,7 @@ def main(argv=None):
             dg = bpy.context.evaluated_depsgraph_get()
             assert len(obj.evaluated_get(dg).data.vertices) == n
         base = (time.perf_counter() - t0) / len(first)
-        rows = [(FLOOR, len(first), base, None)]
+        rows = [(FLOOR, len(first), base, None, None)]
 
         bpy.context.view_layer.objects.active = obj
         bpy.ops.object.tq_stack_add(kind='ENHANCE')
@@ -114,14 +116,29 @@ def main(argv=None):
         mod.use_volume_preserve = True
         _key(mod, "lambda_factor", args.frames)
         bpy.context.scene.frame_set(0)
-        for label, order in (("TQ Enhance step, first pass", first), ("TQ Enhance step, scrubbing again", again)):
-            spent = []
-            scene = bpy.context.scene
-            t0 = time.perf_counter()
-            for f in order:
-                scene.frame_set(f)
-                spent.append(stack._stats["last_seconds"])
-            rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent)))
+        evaluate, cpu = stack.evaluate, [0.0]
+
+        def timed(*args, **kwargs):
+            c0 = time.thread_time()
+            try:
+                return evaluate(*args, **kwargs)
+            finally:
+                cpu[0] += time.thread_time() - c0
+
+        stack.evaluate = timed  # on_frame calls it through the module
+        try:
+            for label, order in (("TQ Enhance step, first pass", first), ("TQ Enhance step, scrubbing again", again)):
+                spent = []
+                scene = bpy.context.scene
+                cpu[0] = 0.0
+                t0 = time.perf_counter()
+                for f in order:
+                    scene.frame_set(f)
+                    spent.append(stack._stats["last_seconds"])
+                rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent),
+                             cpu[0] / len(order)))
+        finally:
+            stack.evaluate = evaluate
 
         obj = _setup(bpy, models)
         lap = obj.modifiers.new("Laplacian", 'LAPLACIANSMOOTH')
@@ -130,17 +147,18 @@ def main(argv=None):
         lap.use_volume_preserve = True
         _key(lap, "lambda_factor", args.frames)
         order = first[: args.blender_frames]
-        rows.append(("Blender LAPLACIANSMOOTH", len(order), _scrub(bpy, order), None))
+        rows.append(("Blender LAPLACIANSMOOTH", len(order), _scrub(bpy, order), None, None))
 
         lines.append(f"# {MODEL} ×1000 + SUBSURF level 1: {n:,} evaluated vertices; λ keyed 0 → −240 over "
                      f"{args.frames} frames, frames in shuffled order")
         lines.append("")
-        lines.append("| row | frames | per frame (ms) | above the floor (ms) | TQ step alone (ms) |")
-        lines.append("|---|---:|---:|---:|---:|")
-        for label, count, per, alone in rows:
+        lines.append("| row | frames | per frame (ms) | above the floor (ms) | TQ step alone (ms) | its CPU (ms) |")
+        lines.append("|---|---:|---:|---:|---:|---:|")
+        for label, count, per, alone, alone_cpu in rows:
             extra = "—" if label == FLOOR else f"{1000 * (per - base):.1f}"
             lines.append(f"| {label} | {count} | {1000 * per:.1f} | {extra} | "
-                         f"{'—' if alone is None else f'{1000 * alone:.1f}'} |")
+                         f"{'—' if alone is None else f'{1000 * alone:.1f}'} | "
+                         f"{'—' if alone_cpu is None else f'{1000 * alone_cpu:.1f}'} |")
         text = "\n".join(lines)
         print(text)
         with open(os.path.join(args.out, "bench_stack.md"), "w") as fh:

@@ -20,12 +20,18 @@ best of 5 on this 2-core machine:
   ``astype(float64)``: 3.6 ms. Into a float64 buffer directly: 70 ms (Blender converts value by
   value). ``vertices.foreach_get("co")``: 26 ms into float32, 92 ms into float64.
 * corner vertices: ``attributes[".corner_vert"]`` "value": 1.6 ms; ``loops`` "vertex_index":
-  197 ms. Face starts: ``polygons`` "loop_start": 28 ms (no attribute holds them).
+  197 ms. Face starts: ``polygons`` "loop_start": 28 ms (no attribute holds them, and RNA has no
+  raw path for them: item by item), so :func:`read_face_offsets` copies Blender's offsets array
+  itself, found through the items' addresses and checked first (:func:`_face_offsets_direct`):
+  0.05 ms for the 89k faces of the TQ stack benchmark's input, against 3.4 ms (best of 30;
+  7.4 ms median, load average ~7) for ``foreach_get``.
 * selection: ``attributes[".select_vert"]`` "value": < 0.1 ms; ``vertices`` "select": 104 ms.
 
 The fast attribute paths need a buffer of exactly the attribute's own type (float32 vectors,
 int32, bool); the slow paths are kept as fall-backs for meshes lacking the attribute.
 """
+
+import ctypes
 
 import numpy as np
 
@@ -70,9 +76,33 @@ def read_face_offsets(mesh):
     """(F+1,) int32: where each face starts in ``corner_verts``, then the corner count."""
     faces = len(mesh.polygons)
     buf = np.empty(faces + 1, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_start", buf[:faces])
+    if not _face_offsets_direct(mesh, faces, buf[:faces]):
+        mesh.polygons.foreach_get("loop_start", buf[:faces])
     buf[faces] = len(mesh.loops)
     return buf
+
+
+def _face_offsets_direct(mesh, faces, out):
+    """Copy the ``faces`` face starts into ``out`` straight from the mesh's offsets array; False
+    (``out`` then undefined) when the layout is not the one expected.
+
+    A ``MeshPolygon`` is a pointer into the mesh's ``int`` face-offsets array (Blender >= 3.6,
+    ``rna_mesh.cc``: ``polygons[i].as_pointer()`` is ``&face_offsets[i]``, and its ``loop_start``
+    reads that ``int``). Checked on every call before the copy is used: items exactly 4 bytes
+    apart from the first to the last (so the ``faces`` ints copied are the ones RNA itself reads:
+    the copy stays inside the array), and the copy agrees with ``loop_start`` of the first,
+    middle and last faces and increases strictly up to below the corner count. Any other layout
+    (an older Blender's ``MPoly`` structs) takes ``foreach_get``."""
+    if faces < 2:
+        return False
+    polys = mesh.polygons
+    first, middle, last = polys[0], polys[faces // 2], polys[faces - 1]
+    base = first.as_pointer()
+    if not base or last.as_pointer() - base != 4 * (faces - 1):
+        return False
+    out[:] = np.frombuffer((ctypes.c_int32 * faces).from_address(base), dtype=np.int32)
+    return bool(out[0] == first.loop_start == 0 and out[faces // 2] == middle.loop_start
+                and out[-1] == last.loop_start and out[-1] < len(mesh.loops) and (np.diff(out) > 0).all())
 
 
 def read_mesh(mesh):

@@ -41,8 +41,9 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
 * **Cost**: a kept ``tqlbo.Smoother`` per step (``core/cache.py``: pattern and solver analysis,
   valid while the topology signature matches) and the results by a digest of the step's input,
   weights and parameters (:data:`results`): a frame whose inputs were seen before costs the
-  reads, the hash and the helper write only, and the result stays a pure function of the
-  inputs (determinism).
+  reads, the full topology comparison, the hash and the helper write only (~4 ms of CPU at 89k
+  vertices; docs/smooth.md *Cost*), and the result stays a pure function of the inputs
+  (determinism).
 
 Edit Mode: the node modifiers are hidden there (``show_in_editmode`` off: the helper holds the
 last Object-Mode result, which would mask the edits) and nothing is computed until the object
@@ -52,9 +53,9 @@ step's vertex group shows its effect live.
 Limits (documented in docs/smooth.md): several TQ steps must be adjacent (a Blender modifier
 *between* two TQ steps would need a second evaluation inside the frame: the lower steps pass
 through and say so); drivers with *Use Self* on the modifiers above the first step are not
-followed (the others are, as copies on the probe), and a driver added or edited is picked up by
-the next depsgraph update, as any edit of the modifiers above; a helper is per object (a duplicated object gets
-its own helpers and probe on the next update).
+followed (the others are, as copies on the probe), and a driver added or edited there is picked
+up by the next depsgraph update, as any edit of the modifiers above; a helper is per object (a
+duplicated object gets its own helpers and probe on the next update).
 """
 
 import hashlib
@@ -536,8 +537,8 @@ def _driver_state(fc):
 
 def _drivers_above(obj, above):
     """The object's drivers on the settings of the modifiers ``above`` (copied to the probe under
-    the same names, so the same data paths), without those using *Use Self*: ``self`` would be the
-    probe there, not the object."""
+    the same names, so the same data paths), those with *Use Self* included (the caller leaves
+    them out: ``self`` would be the probe there, not the object)."""
     ad = obj.animation_data
     if ad is None or not above:
         return []

@@ -700,11 +700,71 @@ def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
         _matches_direct(bpy, tqlbo, obj, f"driver removed, frame {frame}")
 
 
+def test_render_follows_a_driver_above(bpy, tqlbo, stack, tmp_path):
+    """``render(animation=True)`` headless, frames out of order: the render depsgraph evaluates
+    the probe's copy of the driver, so each rendered frame's helper is the direct smooth of that
+    frame's driven input."""
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    obj.modifiers["Sub"].render_levels = 1  # the reference input at viewport levels
+    _drive(disp, "strength", "0.02 * frame")
+    stack.evaluate_now(obj)
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    scene.render.filepath = str(tmp_path / "d_")
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5708, 0.0, 0.0)
+    rendered = {}
+
+    def record(scene_, *_args):
+        rendered[scene_.frame_current] = positions32(_step(obj).helper.data)
+
+    bpy.app.handlers.render_post.append(record)
+    try:
+        scene.frame_set(3)
+        for start, end in ((12, 13), (2, 2)):
+            scene.frame_start, scene.frame_end = start, end
+            bpy.ops.render.render(animation=True)
+    finally:
+        bpy.app.handlers.render_post.remove(record)
+    assert sorted(rendered) == [2, 12, 13]
+    for frame, helper in rendered.items():
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.02 * frame) < 1e-6
+        want, inp = _direct(tqlbo, bpy, obj, 2, dict(lambda_factor=-30.0))
+        assert np.abs(helper - want).max() < TOL * _diag(inp), f"rendered frame {frame}"
+    assert np.abs(rendered[13] - rendered[2]).max() > 0.01 * _diag(rendered[2])
+
+
+def test_duplicate_of_a_driven_stack_mirrors_its_own_drivers(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()
+    dup = obj.copy()
+    bpy.context.collection.objects.link(dup)
+    bpy.context.evaluated_depsgraph_get()  # the copy gets its own probe, with its own driver copies
+    probes = [o.tq_smooth_stack.probe for o in (obj, dup)]
+    assert probes[0] != probes[1] and all(len(p.animation_data.drivers) == 1 for p in probes)
+    dup.animation_data.drivers[0].driver.expression = "0.01 * frame"
+    bpy.context.evaluated_depsgraph_get()
+    scene = bpy.context.scene
+    for frame in (8, 3):
+        scene.frame_set(frame)
+        _matches_direct(bpy, tqlbo, obj, f"original, frame {frame}")
+        _matches_direct(bpy, tqlbo, dup, f"duplicate, frame {frame}")
+        assert abs(dup.modifiers["Displace"].strength - 0.01 * frame) < 1e-6
+
+
 def test_use_self_driver_above_is_reported_not_mirrored(bpy, tqlbo, stack):
     obj = _cube(bpy)
     disp = _displaced(bpy, obj)
-    fcurve = _drive(disp, "strength", "0.1 * self.location.x")
+    fcurve = _drive(disp, "strength", "0.1")
     fcurve.driver.use_self = True
+    fcurve.driver.expression = "0.1 * self.id_data.location.x"  # self: the Displace it drives
     obj.location.x = 1.0
     stack.evaluate_now(obj)
     pad = obj.tq_smooth_stack.probe.animation_data

@@ -26,8 +26,8 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
   those modifiers (``AnimDataDrivers.from_existing``; the copies keep their variables' targets,
   so a variable reading the object's own property or transform still reads the object; a copy
   is replaced when its source's expression, variables, keyframes or F-Modifiers change, removed
-  with it; drivers with *Use Self* are not copied — ``self`` would be the probe — and the status
-  says so), plus one small node modifier per step
+  with it; drivers with *Use Self* are not copied — ``self`` would be the probe's copy of the
+  modifier, its ``id_data`` the probe — and the status says so), plus one small node modifier per step
   (:data:`PROBE_GROUP`) that stores the step's vertex group as a point attribute — so weights
   painted on the coarse cage arrive interpolated by a Subdivision Surface above, read with one
   ``foreach_get`` (no per-vertex Python loop). The step's node group reads the probe through a
@@ -465,7 +465,7 @@ def sync_probe(obj):
         _probe_notes[obj.session_uid] = note
     else:
         _probe_notes.pop(obj.session_uid, None)
-    drivers = [fc for fc in drivers if not fc.driver.use_self]  # self would be the probe, not the object
+    drivers = [fc for fc in drivers if not fc.driver.use_self]  # self.id_data would be the probe
     for src, dst in zip(above, probe.modifiers):
         changed |= _copy_settings(src, dst, _driven(src, drivers))
     group = probe_group()
@@ -538,7 +538,7 @@ def _driver_state(fc):
 def _drivers_above(obj, above):
     """The object's drivers on the settings of the modifiers ``above`` (copied to the probe under
     the same names, so the same data paths), those with *Use Self* included (the caller leaves
-    them out: ``self`` would be the probe there, not the object)."""
+    them out: ``self`` would be the probe's modifier there, ``self.id_data`` the probe)."""
     ad = obj.animation_data
     if ad is None or not above:
         return []

@@ -6,9 +6,10 @@ of the modifiers above.
 Every result is compared with a direct ``tqlbo.smooth`` of the step's input, that input computed
 independently: a reference object with the same mesh and only the modifiers above the step,
 evaluated by Blender. Position in the stack (Subdivision above, Mirror below), keyed λ evaluated
-out of order and in a headless render, weights interpolated by a Subdivision Surface, save and
-reload, the extension disabled, undo, duplicates, renames, bad input (pass-through + reason),
-and the conversion of stacks saved by the shape-key version."""
+out of order and in a headless render, drivers on the modifiers above (mirrored to the probe),
+weights interpolated by a Subdivision Surface, save and reload, the extension disabled, undo,
+duplicates, renames, bad input (pass-through + reason), and the conversion of stacks saved by
+the shape-key version."""
 
 import os
 
@@ -597,3 +598,281 @@ def test_node_modifier_removed_by_hand_removes_the_step(bpy, tqlbo, stack):
     bpy.context.evaluated_depsgraph_get()
     assert not obj.tq_smooth_stack.modifiers and helper_name not in bpy.data.objects
     assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()
+
+
+# --- drivers on the modifiers above the first step (mirrored to the probe) ------------------------
+
+
+def _drive(owner, path, expression, variables=()):
+    """A scripted driver on ``owner.path``; ``variables``: (name, type, id, data_path or
+    transform_type)."""
+    fcurve = owner.driver_add(path)
+    driver = fcurve.driver
+    driver.type = 'SCRIPTED'
+    for name, kind, ident, what in variables:
+        var = driver.variables.new()
+        var.name, var.type = name, kind
+        var.targets[0].id = ident
+        if kind == 'TRANSFORMS':
+            var.targets[0].transform_type = what
+        else:
+            var.targets[0].data_path = what
+    driver.expression = expression
+    return fcurve
+
+
+def _displaced(bpy, obj):
+    """Displace (no texture: along the normals, by its strength) → Subdivision → Enhance."""
+    obj.modifiers.new("Displace", 'DISPLACE').mid_level = 0.0
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    _step(obj).lambda_factor = -30.0
+    return obj.modifiers["Displace"]
+
+
+def _matches_direct(bpy, tqlbo, obj, what):
+    """The evaluated object equals a direct tqlbo.smooth of its input (the reference object gets
+    the modifiers' current values: the driven ones, written back by the viewport's depsgraph)."""
+    got = _evaluated(bpy, obj)
+    want, inp = _direct(tqlbo, bpy, obj, 2, dict(lambda_factor=-30.0))
+    assert np.abs(got - want).max() < TOL * _diag(inp), what
+    return got
+
+
+def test_driver_above_follows_the_frame_in_any_order(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
+    probe = obj.tq_smooth_stack.probe
+    assert [fc.data_path for fc in probe.animation_data.drivers] == ['modifiers["Displace"].strength']
+    assert len(obj.animation_data.drivers) == 1, "the object's own driver stays alone"
+    scene = bpy.context.scene
+    seen = {}
+    for frame in (9, 2, 13, 2, 5, 9):
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.02 * frame) < 1e-6
+        got = _matches_direct(bpy, tqlbo, obj, f"frame {frame}")
+        if frame in seen:
+            assert got.tobytes() == seen[frame].tobytes(), f"frame {frame} again: bit-identical"
+        seen[frame] = got
+    assert np.abs(seen[13] - seen[2]).max() > 0.01 * _diag(seen[2]), "the driver moves the input"
+    assert not stack.sync_probe(obj), "in sync: a second sync changes nothing"
+
+
+def test_driver_variables_on_the_object_keep_reading_the_object(bpy, tqlbo, stack):
+    """A custom property of the object drives the Subdivision's level (the step's input changes
+    size) and the object's X location the Displace strength: the probe's copies read the object,
+    not the probe (whose own property does not exist and whose location stays 0)."""
+    obj = _cube(bpy)
+    obj["detail"] = 1
+    disp = _displaced(bpy, obj)
+    _drive(obj.modifiers["Sub"], "levels", "detail", [("detail", 'SINGLE_PROP', obj, '["detail"]')])
+    _drive(disp, "strength", "0.5 * x", [("x", 'TRANSFORMS', obj, 'LOC_X')])
+    obj.location.x = 0.3
+    bpy.context.evaluated_depsgraph_get()
+    copies = obj.tq_smooth_stack.probe.animation_data.drivers
+    assert len(copies) == 2 and len(obj.animation_data.drivers) == 2
+    assert all(fc.driver.variables[0].targets[0].id == obj for fc in copies)
+    bpy.context.scene.frame_set(1)  # the probe changed in that update: its result shows in the next one
+    one = _matches_direct(bpy, tqlbo, obj, "level 1, strength 0.15")
+    assert abs(disp.strength - 0.15) < 1e-6
+    obj["detail"] = 2
+    obj.update_tag()
+    two = _matches_direct(bpy, tqlbo, obj, "level 2")
+    assert obj.modifiers["Sub"].levels == 2 and len(two) > 3 * len(one), "the property drives the level"
+    obj.location.x = -0.2
+    _matches_direct(bpy, tqlbo, obj, "strength -0.1")
+    assert abs(disp.strength + 0.1) < 1e-6
+    assert len(obj.animation_data.drivers) == 2
+
+
+def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
+    scene = bpy.context.scene
+    scene.frame_set(4)
+    before = _matches_direct(bpy, tqlbo, obj, "frame 4").copy()
+    path = str(tmp_path / "driven.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["cube"]
+    disp = obj.modifiers["Displace"]
+    assert _evaluated(bpy, obj).tobytes() == before.tobytes()
+    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1, "reloaded, not duplicated"
+    for frame in (7, 3):
+        scene = bpy.context.scene
+        scene.frame_set(frame)
+        _matches_direct(bpy, tqlbo, obj, f"reloaded, frame {frame}")
+    # The expression changed: the probe's copy follows.
+    fcurve = obj.animation_data.drivers[0]
+    fcurve.driver.expression = "0.05 - 0.01 * frame"
+    bpy.context.evaluated_depsgraph_get()
+    for frame in (6, 2):
+        scene.frame_set(frame)
+        assert abs(disp.strength - (0.05 - 0.01 * frame)) < 1e-6
+        _matches_direct(bpy, tqlbo, obj, f"new expression, frame {frame}")
+    # A variable added.
+    obj["amp"] = 3.0
+    var = fcurve.driver.variables.new()
+    var.name, var.type = "amp", 'SINGLE_PROP'
+    var.targets[0].id, var.targets[0].data_path = obj, '["amp"]'
+    fcurve.driver.expression = "0.01 * amp"
+    bpy.context.evaluated_depsgraph_get()
+    scene.frame_set(5)
+    assert abs(disp.strength - 0.03) < 1e-6
+    _matches_direct(bpy, tqlbo, obj, "variable added")
+    # The driver removed: the probe's copy goes, the static value counts.
+    obj.driver_remove('modifiers["Displace"].strength')
+    disp.strength = 0.12
+    bpy.context.evaluated_depsgraph_get()
+    assert not obj.tq_smooth_stack.probe.animation_data.drivers
+    for frame in (8, 1):
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.12) < 1e-6
+        _matches_direct(bpy, tqlbo, obj, f"driver removed, frame {frame}")
+
+
+def test_render_follows_a_driver_above(bpy, tqlbo, stack, tmp_path):
+    """``render(animation=True)`` headless, frames out of order: the render depsgraph evaluates
+    the probe's copy of the driver, so each rendered frame's helper is the direct smooth of that
+    frame's driven input."""
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    obj.modifiers["Sub"].render_levels = 1  # the reference input at viewport levels
+    _drive(disp, "strength", "0.02 * frame")
+    stack.evaluate_now(obj)
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    scene.render.filepath = str(tmp_path / "d_")
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5708, 0.0, 0.0)
+    rendered = {}
+
+    def record(scene_, *_args):
+        rendered[scene_.frame_current] = positions32(_step(obj).helper.data)
+
+    bpy.app.handlers.render_post.append(record)
+    try:
+        scene.frame_set(3)
+        for start, end in ((12, 13), (2, 2)):
+            scene.frame_start, scene.frame_end = start, end
+            bpy.ops.render.render(animation=True)
+    finally:
+        bpy.app.handlers.render_post.remove(record)
+    assert sorted(rendered) == [2, 12, 13]
+    for frame, helper in rendered.items():
+        scene.frame_set(frame)
+        assert abs(disp.strength - 0.02 * frame) < 1e-6
+        want, inp = _direct(tqlbo, bpy, obj, 2, dict(lambda_factor=-30.0))
+        assert np.abs(helper - want).max() < TOL * _diag(inp), f"rendered frame {frame}"
+    assert np.abs(rendered[13] - rendered[2]).max() > 0.01 * _diag(rendered[2])
+
+
+def test_duplicate_of_a_driven_stack_mirrors_its_own_drivers(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    _drive(disp, "strength", "0.02 * frame")
+    bpy.context.evaluated_depsgraph_get()
+    dup = obj.copy()
+    bpy.context.collection.objects.link(dup)
+    bpy.context.evaluated_depsgraph_get()  # the copy gets its own probe, with its own driver copies
+    probes = [o.tq_smooth_stack.probe for o in (obj, dup)]
+    assert probes[0] != probes[1] and all(len(p.animation_data.drivers) == 1 for p in probes)
+    dup.animation_data.drivers[0].driver.expression = "0.01 * frame"
+    bpy.context.evaluated_depsgraph_get()
+    scene = bpy.context.scene
+    for frame in (8, 3):
+        scene.frame_set(frame)
+        _matches_direct(bpy, tqlbo, obj, f"original, frame {frame}")
+        _matches_direct(bpy, tqlbo, dup, f"duplicate, frame {frame}")
+        assert abs(dup.modifiers["Displace"].strength - 0.01 * frame) < 1e-6
+
+
+def test_use_self_driver_above_is_reported_not_mirrored(bpy, tqlbo, stack):
+    obj = _cube(bpy)
+    disp = _displaced(bpy, obj)
+    fcurve = _drive(disp, "strength", "0.1")
+    fcurve.driver.use_self = True
+    fcurve.driver.expression = "0.1 * self.id_data.location.x"  # self: the Displace it drives
+    obj.location.x = 1.0
+    stack.evaluate_now(obj)
+    pad = obj.tq_smooth_stack.probe.animation_data
+    assert pad is None or not pad.drivers, "self would be the probe"
+    assert "Use Self" in obj.tq_smooth_stack.status and obj.tq_smooth_stack.status_level == 'WARNING'
+    fcurve.driver.use_self = False
+    fcurve.driver.expression = "0.1"
+    stack.evaluate_now(obj)
+    assert "Use Self" not in obj.tq_smooth_stack.status
+    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1
+
+
+# --- the kept topology: a change that keeps every count -----------------------------------------
+
+
+def test_topology_change_with_the_same_counts(bpy, tqlbo, stack):
+    """The corner list stays the same, two faces in the middle of the face list split it
+    differently: [a b c d][e f g] becomes [a b c][d e f g] (same vertex, face and corner counts,
+    same ``corner_verts``, other face offsets, the first and last faces untouched). The step
+    follows the new topology — a signature of counts and a sample of the arrays would not."""
+    from smooth_support import grid_cube
+
+    co, quads = grid_cube(4)
+    co = co + np.random.default_rng(3).normal(0.0, 0.02, co.shape)
+    m = len(co)
+    strip = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0.2), (2, 0, 0), (3, 0.1, 0), (2.5, 1, 0.1)]
+    strip = np.add(strip, [3.0, 0.0, 0.0]) + np.random.default_rng(4).normal(0.0, 0.02, (7, 3))
+    verts = np.concatenate([co, strip]).tolist()
+    half = len(quads) // 2
+    splits = ([(0, 1, 2, 3), (4, 5, 6)], [(0, 1, 2), (3, 4, 5, 6)])
+    meshes = [quads[:half] + [tuple(m + i for i in f) for f in split] + quads[half:] for split in splits]
+    obj = new_mesh_object("split", verts, [], meshes[0])
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    params = dict(lambda_factor=0.5, lambda_border=0.5)
+    _step(obj).lambda_border = 0.5  # the strip's vertices are all on its border
+    got, arrays = [], []
+    for faces in (meshes[0], meshes[1], meshes[0]):
+        mesh = obj.data
+        mesh.clear_geometry()
+        mesh.from_pydata(verts, [], faces)
+        mesh.update()
+        stack.evaluate_now(obj)
+        want, inp = _direct(tqlbo, bpy, obj, 0, params)
+        result = _evaluated(bpy, obj)
+        assert np.abs(result - want).max() < TOL * _diag(inp), "the step follows the topology"
+        got.append(result)
+        arrays.append(topology(mesh))
+    (cv0, fo0), (cv1, fo1) = arrays[:2]
+    assert np.array_equal(cv0, cv1) and len(fo0) == len(fo1) and not np.array_equal(fo0, fo1)
+    assert np.array_equal(fo0[:half], fo1[:half]) and np.array_equal(fo0[half + 2:], fo1[half + 2:])
+    assert np.abs(got[0] - got[1]).max() > 1e-3 * _diag(got[0]), "the two topologies smooth differently"
+    assert got[2].tobytes() == got[0].tobytes(), "and back"
+
+
+def test_triangulation_keyed_per_frame_same_counts(bpy, tqlbo, stack):
+    """A Triangulate above the step whose quad method is keyed (FIXED at frame 1, FIXED_ALTERNATE
+    from frame 5): every frame has the same counts, the corners differ; frames in any order equal
+    a direct smooth of their own input."""
+    obj = _cube(bpy)
+    tri = obj.modifiers.new("Tri", 'TRIANGULATE')
+    tri.quad_method = 'FIXED'
+    tri.keyframe_insert("quad_method", frame=1)
+    tri.quad_method = 'FIXED_ALTERNATE'
+    tri.keyframe_insert("quad_method", frame=5)
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    _step(obj).lambda_factor = 1.0
+    scene = bpy.context.scene
+    corners = {}
+    for frame in (6, 1, 5, 2, 6):
+        scene.frame_set(frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=1.0))
+        _, cv, fo, _ = _reference_input(bpy, obj, 1)
+        corners[tri.quad_method] = (cv.tobytes(), len(fo))
+        assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp), f"frame {frame} ({tri.quad_method})"
+    (a, fa), (b, fb) = corners.values()
+    assert fa == fb and len(a) == len(b) and a != b, "same counts, other corners"

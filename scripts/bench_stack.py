@@ -16,11 +16,15 @@ Rows, each the mean per frame over frames visited in a shuffled order:
 * The floor: one evaluation of the object with its SUBSURF (the mesh tagged, the depsgraph
   evaluated). A TQ frame pays about three (the probe, the object, the object again after the
   helper write); Blender's modifier one.
-* TQ step, first pass: every frame once (a new λ each frame: the kept Smoother saves the
-  pattern and the solver analysis, the solve is new). "TQ step alone" is the add-on's own time in
-  the frame handler (probe read, topology hash, smoothing, helper write), from the stack's stats;
-  "its CPU" the same calls' CPU time on Blender's main thread (``time.thread_time``: what other
-  processes on a loaded machine barely change; the solver's worker threads are not in it).
+* TQ step, first pass: every frame once, each a never-seen λ, three ways — a full solve per
+  frame (the λ-family switched off: the kept Smoother saves the pattern and the solver analysis,
+  the solve is new); the λ-family on demand (``family=True``: exact snapshots on a fixed λ ladder
+  made as the frames need them, then a reduced-basis solve); and after the background precompute
+  of the keyed frames (its duration is printed under the table). "TQ step alone" is the add-on's
+  own time in the frame handler (probe read, topology hash, smoothing, helper write), from the
+  stack's stats; "its CPU" the same calls' CPU time on Blender's main thread
+  (``time.thread_time``: what other processes on a loaded machine barely change; the solver's
+  worker threads are not in it).
 * TQ step, scrubbing again: the same frames in another order (results kept by input digest).
 * Blender LAPLACIANSMOOTH below the same SUBSURF, λ keyed the same way (``--blender-frames``
   frames only: it takes seconds per frame at this size).
@@ -111,11 +115,12 @@ def main(argv=None):
         rows = [(FLOOR, len(first), base, None, None)]
 
         bpy.context.view_layer.objects.active = obj
+        scene = bpy.context.scene
+        scene.frame_start, scene.frame_end = 1, args.frames
         bpy.ops.object.tq_stack_add(kind='ENHANCE')
         mod = obj.tq_smooth_stack.modifiers[0]
         mod.use_volume_preserve = True
         _key(mod, "lambda_factor", args.frames)
-        bpy.context.scene.frame_set(0)
         evaluate, cpu = stack.evaluate, [0.0]
 
         def timed(*args, **kwargs):
@@ -125,20 +130,48 @@ def main(argv=None):
             finally:
                 cpu[0] += time.thread_time() - c0
 
+        def fresh():
+            """Forget every result and Smoother (its λ-family too): the next frames are never-seen."""
+            stack.stop_prefetch(wait=True)
+            stack._prefetched.clear()
+            stack.results.clear()
+            stack._memo.clear()
+            stack.cache.smoothers.clear()
+
+        def scrub(label, order):
+            spent = []
+            cpu[0] = 0.0
+            t0 = time.perf_counter()
+            for f in order:
+                scene.frame_set(f)
+                spent.append(stack._stats["last_seconds"])
+            rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent),
+                         cpu[0] / len(order)))
+
         stack.evaluate = timed  # on_frame calls it through the module
         try:
-            for label, order in (("TQ Enhance step, first pass", first), ("TQ Enhance step, scrubbing again", again)):
-                spent = []
-                scene = bpy.context.scene
-                cpu[0] = 0.0
-                t0 = time.perf_counter()
-                for f in order:
-                    scene.frame_set(f)
-                    spent.append(stack._stats["last_seconds"])
-                rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent),
-                             cpu[0] / len(order)))
+            # 1. Every frame a full solve (the kept Smoother: pattern and solver analysis only).
+            stack.use_family, stack.prefetch_enabled = False, False
+            fresh()
+            scene.frame_set(0)
+            scrub("TQ step, first pass, a full solve per frame", first)
+            # 2. The λ-family computed on demand (snapshots as the frames need them).
+            stack.use_family = True
+            fresh()
+            scene.frame_set(0)
+            scrub("TQ step, first pass, λ-family on demand", first)
+            # 3. The λ-family with the background precompute, started by the first evaluation.
+            stack.prefetch_enabled = True
+            fresh()
+            t0 = time.perf_counter()
+            scene.frame_set(0)
+            stack.wait_prefetch()
+            precompute = time.perf_counter() - t0
+            scrub("TQ step, first pass, after the background precompute", first)
+            scrub("TQ step, scrubbing again", again)
         finally:
             stack.evaluate = evaluate
+            stack.use_family, stack.prefetch_enabled = True, True
 
         obj = _setup(bpy, models)
         lap = obj.modifiers.new("Laplacian", 'LAPLACIANSMOOTH')
@@ -159,6 +192,9 @@ def main(argv=None):
             lines.append(f"| {label} | {count} | {1000 * per:.1f} | {extra} | "
                          f"{'—' if alone is None else f'{1000 * alone:.1f}'} | "
                          f"{'—' if alone_cpu is None else f'{1000 * alone_cpu:.1f}'} |")
+        lines.append("")
+        lines.append(f"The background precompute of the {args.frames} keyed frames took {precompute:.2f} s "
+                     "(started by the first evaluation; the viewport stays usable meanwhile).")
         text = "\n".join(lines)
         print(text)
         with open(os.path.join(args.out, "bench_stack.md"), "w") as fh:

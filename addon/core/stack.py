@@ -673,6 +673,8 @@ def _keyed_values(obj, path, frames):
 # next evaluation. Never started during renders; stopped when the inputs change, on file load,
 # undo and unregister.
 
+#: Switches for benchmarks and diagnosis: the λ-family for a keyed λ, and its background precompute.
+use_family = True
 prefetch_enabled = True
 _prefetch = {"thread": None, "stop": None, "base": None}
 _prefetched = []  # (results key, digest, float32 result) made by the thread, for the main thread
@@ -872,7 +874,8 @@ def evaluate(obj, depsgraph, write_status=True):
         try:
             weights = _weights(mesh, k, emod, obj)
             params = smoothing.params_of(emod)
-            family = params["iterations"] == 1 and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in animated
+            family = (use_family and params["iterations"] == 1
+                      and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in animated)
             digest = _digest(topo, x32 if k == 0 else x, b"" if weights is None else weights,
                              repr(sorted(params.items())).encode(), b"family" if family else b"")
             memo = _memo.get(key)

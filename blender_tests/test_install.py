@@ -118,6 +118,26 @@ def test_wheel_is_manylinux_2_28(blender):
     assert wheel.endswith("-cp311-abi3-manylinux_2_28_x86_64.whl"), wheel
 
 
+def test_wheel_asks_for_no_glibc_newer_than_2_28(blender):
+    """The tag is not just a name: the module's symbol versions (the ``GLIBC_2.X`` strings the
+    dynamic loader checks, in ``.dynstr``) go no higher than 2.28 — what ``auditwheel show`` in
+    scripts/build reads too. A plain ``maturin build`` on this machine asks for GLIBC_2.34."""
+    import re
+
+    with zipfile.ZipFile(blender.zip_path) as zf:
+        (wheel,) = [n for n in zf.namelist() if n.endswith(".whl")]
+        with zf.open(wheel) as wf, zipfile.ZipFile(wf) as whl:
+            names = whl.namelist()
+            (so,) = [n for n in names if n.startswith("tqlbo/_native") and n.endswith(".so")]
+            binary = whl.read(so)
+    assert binary[:4] == b"\x7fELF"
+    versions = {tuple(int(x) for x in m.split(b".")) for m in re.findall(rb"GLIBC_(2\.\d+(?:\.\d+)?)\x00", binary)}
+    assert (2, 2, 5) in versions, sorted(versions)  # found at all: x86-64's base version
+    assert max(versions) <= (2, 28), sorted(versions)
+    # PEP 561: the stubs and the marker that makes type checkers read them.
+    assert {"tqlbo/py.typed", "tqlbo/_native.pyi"} <= set(names)
+
+
 def _blender_tags(bpy):
     """Blender's list of add-on tags (the ones extensions.blender.org accepts)."""
     import pytest
@@ -155,3 +175,33 @@ def glob_cli(bpy):
     cli = os.path.join(bpy.utils.system_resource('SCRIPTS'), "addons_core", "bl_pkg", "cli", "blender_ext.py")
     assert os.path.isfile(cli), cli
     return cli
+
+
+def test_blender_ext_validate_passes(bpy, blender, tmp_path):
+    """``blender_ext.py validate`` of the bpy running the tests (5.0, and 4.2 / 4.5 under
+    ``scripts/test --all-bpy``) accepts the shipped zip; the same zip with a tagline that breaks
+    Blender's rules is refused, so the verdict is really read."""
+    import subprocess
+    import sys
+
+    def validate(path):
+        r = subprocess.run([sys.executable, glob_cli(bpy), "validate", str(path)], capture_output=True, text=True,
+                           timeout=300, check=False)
+        return r.returncode, r.stdout + r.stderr
+
+    rc, out = validate(blender.zip_path)
+    assert rc == 0 and "Success parsing TOML" in out and "ERROR" not in out, out
+
+    broken = tmp_path / "broken.zip"
+    with zipfile.ZipFile(blender.zip_path) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "blender_manifest.toml":
+                text = data.decode("utf-8")
+                tagline = _zip_manifest(blender.zip_path)["tagline"]
+                data = text.replace(f'tagline = "{tagline}"', 'tagline = "Ends with a full stop."').encode("utf-8")
+                assert data != text.encode("utf-8")
+            dst.writestr(item, data)
+    rc, out = validate(broken)
+    assert rc != 0 and "ERROR" in out, out
+    assert "tagline" in out, out

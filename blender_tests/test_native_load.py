@@ -7,6 +7,7 @@ and every operator's ``poll`` and the preferences panel must then give the diagn
 """
 
 import os
+import re
 import shutil
 import sys
 import tomllib
@@ -166,30 +167,70 @@ def broken(native, monkeypatch):
     native.reset()  # the next load() imports the real tqlbo again (cached in sys.modules)
 
 
-OPERATORS = [
-    "object.tq_check_mesh", "object.tq_smooth", "object.tq_enhance", "object.tq_shape_family",
-    "object.tq_stack_add", "object.tq_deform_bind", "object.tq_skeleton", "object.tq_skeleton_preview",
-]
+def _snapshot_operators():
+    import json
+
+    with open(os.path.join(os.path.dirname(__file__), "rna_snapshot.json"), encoding="utf-8") as fh:
+        return sorted(k for k in json.load(fh) if "." in k)
 
 
-@pytest.mark.parametrize("idname", OPERATORS)
+# Operators whose poll does not ask for the native library, with the reason.
+NATIVE_FREE = {
+    # 'INTERNAL': records the cursor for the brush circle and passes the event on; no mesh, no tqlbo.
+    "sculpt.tq_enhance_hover",
+}
+# Operators whose poll needs a 3D Viewport (none exists headless): their poll is called on the
+# class with the context's area stood in for, after every other condition is met.
+NEEDS_VIEWPORT = {"sculpt.tq_enhance_stroke"}
+
+
+def test_the_poll_list_is_every_operator(bpy):
+    """The poll test below takes its operators from rna_snapshot.json (which test_addon_layout keeps
+    equal to what is registered): a new operator is in it unless listed as not needing tqlbo."""
+    ops = set(_snapshot_operators())
+    registered = {f"{mod}.{name}" for mod in ("object", "sculpt", "mesh", "wm", "view3d")
+                  for name in dir(getattr(bpy.ops, mod)) if name.startswith("tq_")}
+    assert registered == ops, registered ^ ops
+    assert NATIVE_FREE | NEEDS_VIEWPORT <= ops
+
+
+@pytest.mark.parametrize("idname", [op for op in _snapshot_operators() if op not in NATIVE_FREE])
 def test_every_operator_poll_says_what_is_wrong(bpy, broken, idname):
+    """With a mesh active in the operator's mode (what poll checks before the library), poll
+    fails and its message is the diagnosis: the greyed-out button's tooltip says why."""
     new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    op = getattr(getattr(bpy.ops, idname.split(".")[0]), idname.split(".")[1])
-    assert not op.poll()
-    with pytest.raises(RuntimeError, match=r"this system's glibc 2\.17 is too old.*glibc 2\.28 or newer"):
-        op()
-
-
-def test_sculpt_dab_poll_says_what_is_wrong(bpy, broken):
-    new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    bpy.ops.object.mode_set(mode='SCULPT')
+    sculpt = idname.startswith("sculpt.")
+    if sculpt:
+        bpy.ops.object.mode_set(mode='SCULPT')
+    expected = r"this system's glibc 2\.17 is too old.*glibc 2\.28 or newer"
+    module, name = idname.split(".")
     try:
-        assert not bpy.ops.sculpt.tq_enhance_dab.poll()
-        with pytest.raises(RuntimeError, match=r"glibc 2\.17 is too old"):
-            bpy.ops.sculpt.tq_enhance_dab()
+        if idname in NEEDS_VIEWPORT:
+            cls = getattr(bpy.types, f"{module.upper()}_OT_{name}")
+            messages = []
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(cls, "poll_message_set", classmethod(lambda c, text: messages.append(text)), raising=False)
+                assert not cls.poll(_ViewportContext(bpy.context))
+            assert len(messages) == 1 and re.search(expected, messages[0]), messages
+        else:
+            op = getattr(getattr(bpy.ops, module), name)
+            assert not op.poll()
+            with pytest.raises(RuntimeError, match=expected):
+                op()
     finally:
-        bpy.ops.object.mode_set(mode='OBJECT')
+        if sculpt:
+            bpy.ops.object.mode_set(mode='OBJECT')
+
+
+class _ViewportContext:
+    """``bpy.context`` as a 3D Viewport's operator sees it (only ``area`` differs)."""
+
+    def __init__(self, context):
+        self._context = context
+        self.area = type("Area", (), {"type": 'VIEW_3D'})()
+
+    def __getattr__(self, name):
+        return getattr(self._context, name)
 
 
 def test_load_is_tried_once_and_reports(broken):

@@ -6,6 +6,7 @@
 * the package metadata is the PEP 621 / PEP 639 set pyproject.toml declares (SPDX licence
   expression, licence files, readme, classifiers, no URLs: the project has none that are real);
 * the licence files (the GPL and the third-party notice) are in the installed ``.dist-info``;
+* ``py.typed`` and the ``_native.pyi`` stubs are installed (PEP 561);
 * the README's Python example runs as it is, against the installed package.
 """
 
@@ -39,6 +40,10 @@ def main(readme_path):
     for name in ("LICENSE", "THIRD_PARTY_LICENSES.md"):
         hits = [f for f in files if f.endswith(f".dist-info/licenses/{name}")]
         assert hits, f"{name} is not in the installed .dist-info/licenses/"
+    # PEP 561: the stubs of the compiled module and the marker that tells type checkers to read them.
+    for name in ("tqlbo/py.typed", "tqlbo/_native.pyi"):
+        assert name in files, f"{name} is not installed"
+        assert os.path.isfile(os.path.join(os.path.dirname(tqlbo.__file__), os.path.basename(name))), name
     notice = dist.read_text("licenses/THIRD_PARTY_LICENSES.md") or ""
     assert "faer" in notice and "pyo3" in notice, "the notice in the wheel is not the third-party notice"
 

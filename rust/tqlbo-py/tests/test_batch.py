@@ -449,7 +449,11 @@ def test_ctrl_c_keeps_completed_outputs_and_leaves_no_partial_files(models_dir, 
     for i in range(12):
         shutil.copy(models_dir / "camel.obj", d / f"m{i:02d}.obj")
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(d), "--out", str(out),
+    # `python -m tqlbo.cli` with SIGINT's Python handler restored first (a test run started in the
+    # background by a non-interactive shell inherits SIGINT ignored; see test_progress.CHILD).
+    start = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+             "runpy.run_module('tqlbo.cli', run_name='__main__', alter_sys=True)")
+    p = subprocess.Popen([sys.executable, "-c", start, "batch", "smooth", str(d), "--out", str(out),
                           "--workers", "2", "--iterations", "2"], stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     deadline = time.time() + 120

@@ -227,8 +227,12 @@ def test_non_callable_progress_is_refused_before_any_work(sphere, ring, bad):
 
 # --- Ctrl-C (issue 15 item 9) -----------------------------------------------------------------
 
+# The child first gives SIGINT Python's own handler back: a test run started in the background by a
+# non-interactive shell (`scripts/test ... &`, nohup) inherits SIGINT *ignored*, Python then installs
+# no handler, and Ctrl-C could not be simulated at all (the call would run to its end).
 CHILD = """
-import sys
+import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
 sys.path.insert(0, {tests!r})
 import numpy as np, tqlbo
 from shapes import cube_sphere

@@ -36,8 +36,15 @@ _ATTR_VALUE = {  # data_type -> (foreach property, dtype, components)
 
 
 def _idprops(owner):
+    """The user's custom properties, not the add-on's registered ones (``tq_deform``,
+    ``tq_smooth_stack``: the add-on's own state, where e.g. ``tq_deform.status`` reports a refusal;
+    the stack's length is the snapshot's ``stack``). Blender 5.0 keeps registered properties out
+    of ``keys()``; 4.2 and 4.5 list them, created (empty) on their first access."""
     out = {}
+    rna = owner.bl_rna.properties
     for k in owner.keys():
+        if k in rna:
+            continue
         v = owner[k]
         out[k] = repr(v.to_dict() if hasattr(v, "to_dict") else v.to_list() if hasattr(v, "to_list") else v)
     return out

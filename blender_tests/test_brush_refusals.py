@@ -26,20 +26,33 @@ def test_non_mesh_object_is_refused_by_poll(bpy):
         bpy.ops.sculpt.tq_enhance_dab(location=(0, 0, 0), radius=1.0)
 
 
+def _shape(mesh):
+    """The mesh independent of its vertex order: every vertex's position (bit-exact) and every
+    face as the cycle of its corners' positions, sorted. Dyntopo's round trip keeps the geometry
+    but not always the order (Blender 4.2 alternates between two vertex orders)."""
+    co = np.frombuffer(snapshot(mesh)["positions"], dtype=np.float32).reshape(-1, 3)
+    keys = [row.tobytes() for row in co]
+    faces = []
+    for poly in mesh.polygons:
+        cycle = [keys[v] for v in poly.vertices]
+        start = min(range(len(cycle)), key=cycle.__getitem__)
+        faces.append(tuple(cycle[start:] + cycle[:start]))
+    return sorted(keys), sorted(faces)
+
+
 def test_dynamic_topology_is_refused(bpy):
     obj = sculpt(bpy, import_obj("spot_control_mesh.obj"))
     # Dyntopo triangulates the mesh when it is turned on: compare against a round trip.
     bpy.ops.sculpt.dynamic_topology_toggle()
     bpy.ops.sculpt.dynamic_topology_toggle()
-    before = snapshot(obj.data)
+    before = _shape(obj.data)
     bpy.ops.sculpt.dynamic_topology_toggle()
     assert obj.use_dynamic_topology_sculpting
     with pytest.raises(RuntimeError, match="Dynamic Topology"):
         bpy.ops.sculpt.tq_enhance_dab(location=(0, 0, 0), radius=1.0, strength=-10.0)
     bpy.ops.sculpt.dynamic_topology_toggle()
     assert not obj.use_dynamic_topology_sculpting
-    after = snapshot(obj.data)
-    assert before["positions"] == after["positions"] and before["corner_verts"] == after["corner_verts"]
+    assert _shape(obj.data) == before
 
 
 def test_multires_above_level_zero_is_refused(bpy):

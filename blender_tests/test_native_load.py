@@ -284,6 +284,57 @@ def test_preferences_show_the_version_when_all_is_well(bpy, tqlbo):
     assert _draw_preferences(bpy) == [(f"Native library tqlbo {tqlbo.__version__}", 'INFO')]
 
 
+def _wheel_missing(native, monkeypatch, tmp_path):
+    """The extension folder has its manifest but not the wheel it lists (a partial copy)."""
+    import functools
+
+    shutil.copy(os.path.join(native.ADDON_DIR, "blender_manifest.toml"), tmp_path)
+    monkeypatch.setattr(native, "diagnose", functools.partial(native.diagnose, addon_dir=str(tmp_path)))
+    wheel = os.path.basename(_shipped_wheel())
+    return ImportError("No module named 'tqlbo'"), f"the extension is incomplete: {wheel} is missing from {tmp_path}"
+
+
+def _wrong_python(native, monkeypatch, tmp_path):
+    """A Blender whose Python is older than the wheel's abi3 floor."""
+    monkeypatch.setattr(native, "host", lambda: _host(native, python=(3, 10)))
+    return (ImportError("_native.abi3.so: undefined symbol: PyType_GetModuleByDef"),
+            "TQ Laplacian's native library needs Python 3.11 or newer; this Blender runs Python 3.10")
+
+
+def _not_unpacked(native, monkeypatch, tmp_path):
+    """The wheel is there but Blender did not unpack it into its extensions' site-packages."""
+    import functools
+
+    monkeypatch.setattr(native, "diagnose", functools.partial(native.diagnose, find_spec=lambda name: None))
+    return ImportError("No module named 'tqlbo'"), "the native library 'tqlbo' is not installed in Blender's extension"
+
+
+@pytest.mark.parametrize("make", [_wheel_missing, _wrong_python, _not_unpacked], ids=lambda f: f.__name__[1:])
+def test_a_partial_install_is_named_in_the_panel_the_polls_and_the_reports(bpy, native, monkeypatch, tmp_path, make):
+    """Each kind of damaged install, as Blender meets it: the preferences panel, a tool's poll
+    (the greyed-out button's tooltip) and the report of an operator run anyway name the cause."""
+    error, cause = make(native, monkeypatch, tmp_path)
+
+    def fail():
+        raise error
+
+    for name in ("_module", "_error", "_diagnosis"):
+        monkeypatch.setattr(native, name, None)
+    monkeypatch.setattr(native, "_import_tqlbo", fail)
+    try:
+        labels = " ".join(t for t, _ in _draw_preferences(bpy))
+        assert labels.startswith("The native library could not be loaded")
+        assert f"Cause: {cause}"[:80] in labels, labels
+        assert str(error) in labels
+        new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+        for op in (bpy.ops.object.tq_smooth, bpy.ops.object.tq_check_mesh, bpy.ops.object.tq_deform_bind):
+            assert not op.poll()
+            with pytest.raises(RuntimeError, match=re.escape(cause)):
+                op()
+    finally:
+        native.reset()
+
+
 def test_registration_never_imports_tqlbo(bpy, native, monkeypatch):
     """With ``import tqlbo`` failing, disabling and enabling the extension raises nothing."""
     import addon_utils

@@ -7,6 +7,7 @@ and every operator's ``poll`` and the preferences panel must then give the diagn
 """
 
 import os
+import re
 import shutil
 import sys
 import tomllib
@@ -166,30 +167,70 @@ def broken(native, monkeypatch):
     native.reset()  # the next load() imports the real tqlbo again (cached in sys.modules)
 
 
-OPERATORS = [
-    "object.tq_check_mesh", "object.tq_smooth", "object.tq_enhance", "object.tq_shape_family",
-    "object.tq_stack_add", "object.tq_deform_bind", "object.tq_skeleton", "object.tq_skeleton_preview",
-]
+def _snapshot_operators():
+    import json
+
+    with open(os.path.join(os.path.dirname(__file__), "rna_snapshot.json"), encoding="utf-8") as fh:
+        return sorted(k for k in json.load(fh) if "." in k)
 
 
-@pytest.mark.parametrize("idname", OPERATORS)
+# Operators whose poll does not ask for the native library, with the reason.
+NATIVE_FREE = {
+    # 'INTERNAL': records the cursor for the brush circle and passes the event on; no mesh, no tqlbo.
+    "sculpt.tq_enhance_hover",
+}
+# Operators whose poll needs a 3D Viewport (none exists headless): their poll is called on the
+# class with the context's area stood in for, after every other condition is met.
+NEEDS_VIEWPORT = {"sculpt.tq_enhance_stroke"}
+
+
+def test_the_poll_list_is_every_operator(bpy):
+    """The poll test below takes its operators from rna_snapshot.json (which test_addon_layout keeps
+    equal to what is registered): a new operator is in it unless listed as not needing tqlbo."""
+    ops = set(_snapshot_operators())
+    registered = {f"{mod}.{name}" for mod in ("object", "sculpt", "mesh", "wm", "view3d")
+                  for name in dir(getattr(bpy.ops, mod)) if name.startswith("tq_")}
+    assert registered == ops, registered ^ ops
+    assert NATIVE_FREE | NEEDS_VIEWPORT <= ops
+
+
+@pytest.mark.parametrize("idname", [op for op in _snapshot_operators() if op not in NATIVE_FREE])
 def test_every_operator_poll_says_what_is_wrong(bpy, broken, idname):
+    """With a mesh active in the operator's mode (what poll checks before the library), poll
+    fails and its message is the diagnosis: the greyed-out button's tooltip says why."""
     new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    op = getattr(getattr(bpy.ops, idname.split(".")[0]), idname.split(".")[1])
-    assert not op.poll()
-    with pytest.raises(RuntimeError, match=r"this system's glibc 2\.17 is too old.*glibc 2\.28 or newer"):
-        op()
-
-
-def test_sculpt_dab_poll_says_what_is_wrong(bpy, broken):
-    new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
-    bpy.ops.object.mode_set(mode='SCULPT')
+    sculpt = idname.startswith("sculpt.")
+    if sculpt:
+        bpy.ops.object.mode_set(mode='SCULPT')
+    expected = r"this system's glibc 2\.17 is too old.*glibc 2\.28 or newer"
+    module, name = idname.split(".")
     try:
-        assert not bpy.ops.sculpt.tq_enhance_dab.poll()
-        with pytest.raises(RuntimeError, match=r"glibc 2\.17 is too old"):
-            bpy.ops.sculpt.tq_enhance_dab()
+        if idname in NEEDS_VIEWPORT:
+            cls = getattr(bpy.types, f"{module.upper()}_OT_{name}")
+            messages = []
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(cls, "poll_message_set", classmethod(lambda c, text: messages.append(text)), raising=False)
+                assert not cls.poll(_ViewportContext(bpy.context))
+            assert len(messages) == 1 and re.search(expected, messages[0]), messages
+        else:
+            op = getattr(getattr(bpy.ops, module), name)
+            assert not op.poll()
+            with pytest.raises(RuntimeError, match=expected):
+                op()
     finally:
-        bpy.ops.object.mode_set(mode='OBJECT')
+        if sculpt:
+            bpy.ops.object.mode_set(mode='OBJECT')
+
+
+class _ViewportContext:
+    """``bpy.context`` as a 3D Viewport's operator sees it (only ``area`` differs)."""
+
+    def __init__(self, context):
+        self._context = context
+        self.area = type("Area", (), {"type": 'VIEW_3D'})()
+
+    def __getattr__(self, name):
+        return getattr(self._context, name)
 
 
 def test_load_is_tried_once_and_reports(broken):
@@ -241,6 +282,57 @@ def test_preferences_show_the_problem(bpy, broken):
 
 def test_preferences_show_the_version_when_all_is_well(bpy, tqlbo):
     assert _draw_preferences(bpy) == [(f"Native library tqlbo {tqlbo.__version__}", 'INFO')]
+
+
+def _wheel_missing(native, monkeypatch, tmp_path):
+    """The extension folder has its manifest but not the wheel it lists (a partial copy)."""
+    import functools
+
+    shutil.copy(os.path.join(native.ADDON_DIR, "blender_manifest.toml"), tmp_path)
+    monkeypatch.setattr(native, "diagnose", functools.partial(native.diagnose, addon_dir=str(tmp_path)))
+    wheel = os.path.basename(_shipped_wheel())
+    return ImportError("No module named 'tqlbo'"), f"the extension is incomplete: {wheel} is missing from {tmp_path}"
+
+
+def _wrong_python(native, monkeypatch, tmp_path):
+    """A Blender whose Python is older than the wheel's abi3 floor."""
+    monkeypatch.setattr(native, "host", lambda: _host(native, python=(3, 10)))
+    return (ImportError("_native.abi3.so: undefined symbol: PyType_GetModuleByDef"),
+            "TQ Laplacian's native library needs Python 3.11 or newer; this Blender runs Python 3.10")
+
+
+def _not_unpacked(native, monkeypatch, tmp_path):
+    """The wheel is there but Blender did not unpack it into its extensions' site-packages."""
+    import functools
+
+    monkeypatch.setattr(native, "diagnose", functools.partial(native.diagnose, find_spec=lambda name: None))
+    return ImportError("No module named 'tqlbo'"), "the native library 'tqlbo' is not installed in Blender's extension"
+
+
+@pytest.mark.parametrize("make", [_wheel_missing, _wrong_python, _not_unpacked], ids=lambda f: f.__name__[1:])
+def test_a_partial_install_is_named_in_the_panel_the_polls_and_the_reports(bpy, native, monkeypatch, tmp_path, make):
+    """Each kind of damaged install, as Blender meets it: the preferences panel, a tool's poll
+    (the greyed-out button's tooltip) and the report of an operator run anyway name the cause."""
+    error, cause = make(native, monkeypatch, tmp_path)
+
+    def fail():
+        raise error
+
+    for name in ("_module", "_error", "_diagnosis"):
+        monkeypatch.setattr(native, name, None)
+    monkeypatch.setattr(native, "_import_tqlbo", fail)
+    try:
+        labels = " ".join(t for t, _ in _draw_preferences(bpy))
+        assert labels.startswith("The native library could not be loaded")
+        assert f"Cause: {cause}"[:80] in labels, labels
+        assert str(error) in labels
+        new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+        for op in (bpy.ops.object.tq_smooth, bpy.ops.object.tq_check_mesh, bpy.ops.object.tq_deform_bind):
+            assert not op.poll()
+            with pytest.raises(RuntimeError, match=re.escape(cause)):
+                op()
+    finally:
+        native.reset()
 
 
 def test_registration_never_imports_tqlbo(bpy, native, monkeypatch):

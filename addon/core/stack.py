@@ -43,7 +43,11 @@ saves and renders (issue 16; docs/smooth.md "The TQ modifier stack" has the user
   weights and parameters (:data:`results`): a frame whose inputs were seen before costs the
   reads, the full topology comparison, the hash and the helper write only (~4 ms of CPU at 89k
   vertices; docs/smooth.md *Cost*), and the result stays a pure function of the inputs
-  (determinism).
+  (determinism). A one-iteration step whose λ is animated is solved through the Smoother's
+  **λ-family** (``family=True``: a reduced basis of exact solves on a fixed λ ladder, so a new λ
+  costs milliseconds once its window is known), and the frames of a keyed λ are **precomputed
+  in a background thread** after the first evaluation (see the section below: same arguments,
+  found only by each frame's own digest, so a result is the same whether precomputed or not).
 
 Edit Mode: the node modifiers are hidden there (``show_in_editmode`` off: the helper holds the
 last Object-Mode result, which would mask the edits) and nothing is computed until the object

@@ -159,6 +159,19 @@ def _keyed(bpy, obj, stack):
     return mod
 
 
+def _render_scene(bpy, filepath, size):
+    """The scene set up for a small headless Workbench render, seen by a camera on −Y."""
+    scene = bpy.context.scene
+    scene.render.engine = 'BLENDER_WORKBENCH'
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.render.filepath = str(filepath)
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5708, 0.0, 0.0)
+    return scene
+
+
 def _lambda_at(obj, frame):
     """λ at ``frame`` as the animation system evaluates it (read after frame_set)."""
     return float(obj.tq_smooth_stack.modifiers[0].lambda_factor)
@@ -224,15 +237,7 @@ def test_render_animation_renders_each_frames_result(bpy, tqlbo, stack, tmp_path
     _keyed(bpy, obj, stack)
     obj.modifiers["Sub"].render_levels = 2  # the render's input differs from the viewport's
     stack.evaluate_now(obj)
-    scene = bpy.context.scene
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x = scene.render.resolution_y = 24
-    scene.render.filepath = str(tmp_path / "f_")
-    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-    cam.location = (0.0, -6.0, 0.0)
-    cam.rotation_euler = (1.5708, 0.0, 0.0)
+    scene = _render_scene(bpy, tmp_path / "f_", 24)
     rendered = {}
 
     def record(scene_, *_args):
@@ -744,14 +749,7 @@ def test_render_follows_a_driver_above(bpy, tqlbo, stack, tmp_path):
     obj.modifiers["Sub"].render_levels = 1  # the reference input at viewport levels
     _drive(disp, "strength", "0.02 * frame")
     stack.evaluate_now(obj)
-    scene = bpy.context.scene
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x = scene.render.resolution_y = 16
-    scene.render.filepath = str(tmp_path / "d_")
-    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-    cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5708, 0.0, 0.0)
+    scene = _render_scene(bpy, tmp_path / "d_", 16)
     rendered = {}
 
     def record(scene_, *_args):

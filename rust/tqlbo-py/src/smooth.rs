@@ -286,6 +286,44 @@ impl Smoother {
         self.inner.with(py, |s| run_smooth(py, s, p, weights, &o, progress))
     }
 
+    /// Make the λ-family's snapshots for ``lambdas`` ahead of the ``family=True`` calls that
+    /// will ask for them (e.g. an animation's keyed λs, from a background thread: the GIL is
+    /// released while it works, but other calls on this Smoother wait for it). Takes the
+    /// options of :meth:`smooth` (``lambda_factor`` and ``iterations`` are ignored; λ = 0 is
+    /// skipped); ``progress(info)`` before each λ (``iteration`` = its index). Results of later
+    /// calls are the same with or without it. Returns the number of snapshots kept.
+    #[pyo3(signature = (positions, lambdas, *, weights=None, progress=None, **options))]
+    fn prepare_family<'py>(
+        &self,
+        py: Python<'py>,
+        positions: &Bound<'py, PyAny>,
+        lambdas: Vec<f64>,
+        weights: Option<&Bound<'py, PyAny>>,
+        progress: Option<&Bound<'py, PyAny>>,
+        options: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<usize> {
+        let progress = callback(progress)?;
+        let o: SmoothOptions = parse("Smoother.smooth", options)?;
+        let pos = Positions::extract(positions, "positions")?;
+        let p = pos.as_rows();
+        self.inner.with(py, |s| {
+            let prm = o.params()?;
+            let w = Weights::new(weights, p.len(), o.invert_weights)?;
+            let w = w.as_slice();
+            let mut reporter = Reporter::new(py, "smooth", progress);
+            let result = run(py, || {
+                s.prepare_family(p, w, &prm, &lambdas, &mut |pr| {
+                    let fraction = pr.iteration as f64 / pr.iterations.max(1) as f64;
+                    reporter.report(pr.iteration, pr.iterations, fraction, |d| {
+                        d.set_item("iteration", pr.iteration)?;
+                        d.set_item("iterations", pr.iterations)
+                    })
+                })
+            });
+            reporter.finish(result)
+        })
+    }
+
     /// Drop the kept λ-family (see ``family=True``): its snapshots and small matrices.
     fn clear_family(&self, py: Python<'_>) -> PyResult<()> {
         self.inner.with(py, |s| {

@@ -103,6 +103,8 @@ ENTRY = {
     "Smoother": (MESH, lambda a, **kw: tqlbo.Smoother(a["positions"], a["corner_verts"], a["face_offsets"], **kw), "Smoother"),
     "Smoother.smooth": (("positions",), lambda a, **kw: tqlbo.Smoother(V0, CV0, FO0).smooth(a["positions"], **kw),
                         "Smoother.smooth"),
+    "Smoother.prepare_family": (("positions",), lambda a, **kw: tqlbo.Smoother(V0, CV0, FO0).prepare_family(
+        a["positions"], [-5.0, -40.0], **kw), "Smoother.smooth"),
     "skeleton": (MESH, lambda a, **kw: tqlbo.skeleton(a["positions"], a["corner_verts"], a["face_offsets"], **kw), "skeleton"),
     "SkeletonContraction": (MESH, _contraction_step, "SkeletonContraction"),
     "DeformBinding": (MESH, lambda a, **kw: tqlbo.DeformBinding(a["positions"], a["corner_verts"], a["face_offsets"],
@@ -153,7 +155,7 @@ def test_every_entry_point_is_in_the_matrix():
     covered = {e.split(".")[0] for e in ENTRY} | {"Skeleton"}  # Skeleton: a result, made by skeleton()/finish()
     assert public <= covered, f"public callables without a row in the matrix: {sorted(public - covered)}"
     methods = {
-        "Smoother": {"smooth", "clear_family"},  # clear_family takes no input
+        "Smoother": {"smooth", "prepare_family", "clear_family"},  # clear_family takes no input
         "DeformBinding": {"solve", "rotations", "check_topology"},
         "EnhanceBrush": {"dab", "apply", "begin_stroke", "stroke_dab", "end_stroke"},
         "SkeletonContraction": {"step", "progress", "positions", "finish"},

@@ -79,3 +79,21 @@ def test_the_keyword_is_a_flag(camel):
     assert tqlbo._native._OPTIONS["Smoother.smooth"]["family"] is False
     with pytest.raises(TypeError, match="family"):
         tqlbo.Smoother(V, cv, fo).smooth(V, family="yes")
+
+
+def test_prepared_snapshots_give_the_same_results(camel):
+    V, cv, fo = camel
+    kw = dict(lambda_border=0.0)
+    plain = tqlbo.Smoother(V, cv, fo)
+    want = [plain.smooth(V, lambda_factor=lam, family=True, **kw) for lam in (-5.5, -150.0)]
+    s = tqlbo.Smoother(V, cv, fo)
+    seen = []
+    kept = s.prepare_family(V, [-5.0, 0.0, -160.0], progress=lambda info: seen.append(info["iteration"]), **kw)
+    assert kept == s.family_snapshots and kept >= 9 and seen == [0, 1, 2]
+    for lam, w in zip((-5.5, -150.0), want):
+        np.testing.assert_array_equal(s.smooth(V, lambda_factor=lam, family=True, **kw), w)
+    assert s.family_snapshots == kept  # the windows were already there
+    with pytest.raises(tqlbo.Cancelled):
+        s.prepare_family(V, [-1.0, -2.0], progress=lambda info: False, **kw)
+    with pytest.raises(tqlbo.ParameterError, match=r"lambdas\[1\]"):
+        s.prepare_family(V, [-1.0, float("nan")])

@@ -190,3 +190,18 @@ fn a_ladder_snapshot_is_the_ordinary_cholesky_solve() {
     let err = max_dist(&x, &y) / bbox_diagonal(&pos);
     assert!(err < 1e-10, "{err:e}");
 }
+
+#[test]
+fn prepared_snapshots_change_nothing_but_the_cost() {
+    let (pos, mesh) = load_obj(&models_dir().join("spot_quadrangulated.obj"));
+    let p = |lam: f64| SmoothParams { lambda_factor: lam, family: true, lambda_border: 0.0, ..Default::default() };
+    let mut a = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+    let want = bits(&run(&mut a, &pos, None, &p(-70.0)).0);
+    let mut b = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+    let kept = b.prepare_family(&pos, None, &p(0.0), &[-60.0, 0.0, -80.0], &mut no_progress()).unwrap();
+    assert!(kept >= 9 && kept == b.family_snapshots());
+    assert_eq!(bits(&run(&mut b, &pos, None, &p(-70.0)).0), want);
+    assert_eq!(b.family_snapshots(), kept, "λ = −70 lies in the prepared windows");
+    let e = b.prepare_family(&pos, None, &p(0.0), &[-1.0, f64::NAN], &mut no_progress()).unwrap_err();
+    assert!(e.to_string().contains("lambdas[1]"), "{e}");
+}

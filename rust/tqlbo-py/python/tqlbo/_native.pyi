@@ -5,7 +5,7 @@
 # them out. tests/test_api.py checks it against the module: mypy's stubtest (names, kinds,
 # positional parameters) and _native._OPTIONS (every keyword and its default).
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Literal, final, overload
 
 import numpy as np
@@ -117,6 +117,29 @@ class Smoother:
     @property
     def family_snapshots(self) -> int: ...
     def clear_family(self) -> None: ...
+    def prepare_family(
+        self,
+        positions: ArrayLike,
+        lambdas: Sequence[float],
+        *,
+        weights: ArrayLike | None = None,
+        progress: _Progress = None,
+        lambda_factor: float = 0.01,
+        lambda_border: float = 0.01,
+        iterations: int = 1,
+        use_volume_preserve: bool = True,
+        use_normalized: bool = True,
+        use_x: bool = True,
+        use_y: bool = True,
+        use_z: bool = True,
+        invert_weights: bool = False,
+        update_curvature: bool = True,
+        solver: Literal["auto", "cholesky", "cg"] = "auto",
+        mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
+        volume_reference: tuple[tuple[float, float, float], float] | None = None,
+        family: bool = False,
+        return_report: bool = False,
+    ) -> int: ...
     @overload
     def smooth(
         self,

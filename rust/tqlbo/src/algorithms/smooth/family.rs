@@ -73,7 +73,8 @@
 //! window a few ms. At most [`MAX_SNAPSHOTS`] snapshots are kept (`24 · 24 n` bytes: 52 MB at
 //! 90k vertices); the one farthest from the requested window is dropped first. Besides them
 //! the family keeps the operator, `−C_ff` and a few `n`-vectors (~35 MB at 90k).
-//! `Smoother::clear_family` frees it all.
+//! `Smoother::clear_family` frees it all; `Smoother::prepare_family` makes the snapshots of a
+//! list of λs ahead of the calls (the results are the same without it).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;

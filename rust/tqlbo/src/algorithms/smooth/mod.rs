@@ -283,6 +283,36 @@ impl Smoother {
         self.family.as_ref().map_or(0, |f| f.snapshots())
     }
 
+    /// Makes the λ-family's snapshots and small matrices for `lambdas` ahead of the calls that
+    /// will ask for them (e.g. the keyed λs of an animation, in a background thread): one
+    /// `family` smooth per λ with these inputs, its result discarded. `lambda_factor` and
+    /// `iterations` of `params` are ignored (the family is for one iteration); λ = 0 is skipped.
+    /// More λs than [`family::MAX_SNAPSHOTS`] snapshots cover evict the earliest ones' (results
+    /// never depend on it). The options are validated as [`Smoother::smooth`] does, and every λ
+    /// must be finite and within ±[`MAX_LAMBDA`]. `progress` is called before each λ (`iteration` = its index).
+    /// Returns the number of snapshots kept.
+    pub fn prepare_family(
+        &mut self,
+        positions: &[Vec3],
+        weights: Option<&[f64]>,
+        params: &SmoothParams,
+        lambdas: &[f64],
+        progress: &mut dyn FnMut(Progress) -> bool,
+    ) -> Result<usize> {
+        params.validate()?;
+        if let Some((i, lam)) = lambdas.iter().enumerate().find(|(_, l)| !(l.is_finite() && l.abs() <= MAX_LAMBDA)) {
+            return Err(Error::param(format!("lambdas[{i}] = {lam} is not a finite number within ±{MAX_LAMBDA:e}")));
+        }
+        for (i, &lam) in lambdas.iter().enumerate() {
+            if !progress(Progress { iteration: i, iterations: lambdas.len() }) {
+                return Err(Error::Cancelled);
+            }
+            let p = SmoothParams { lambda_factor: lam, iterations: 1, family: true, ..params.clone() };
+            self.smooth(positions, weights, &p, &mut |_| true)?;
+        }
+        Ok(self.family_snapshots())
+    }
+
     /// Sets the λ-family's accepted error estimate (a fraction of the bounding-box diagonal;
     /// default [`family::FAMILY_TOL`]). For tests: 0 forces the exact fallback.
     #[doc(hidden)]

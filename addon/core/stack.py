@@ -712,9 +712,17 @@ def wait_prefetch(timeout=600.0):
 
 def _prefetch_job(job, stop):
     kw = smoothing.solver_kwargs(job["params"])
-    for lam, digest in job["todo"]:
+    seen = set(job["known"])
+    for lam in job["lambdas"]:
         if stop.is_set():
             return
+        params = dict(job["params"], lambda_factor=lam)
+        # The digest a frame at this λ computes (``evaluate``): hashlib releases the GIL on the
+        # large buffers, so the main thread does not pay for the frames' digests either.
+        digest = _digest(job["topo"], job["x32"], job["wbytes"], repr(sorted(params.items())).encode(), b"family")
+        if digest in seen:
+            continue
+        seen.add(digest)
         kw["lambda_factor"] = lam
         try:
             out = job["smoother"].smooth(job["x"], weights=job["weights"], family=True, **kw)
@@ -738,19 +746,11 @@ def _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x, weights, params):
     if base == _prefetch["base"] and _prefetch["thread"] is not None and _prefetch["thread"].is_alive():
         return
     stop_prefetch()
-    todo, seen = [], set()
-    for lam in values:
-        if lam in seen:
-            continue
-        seen.add(lam)
-        digest = _digest(topo, x32, wbytes, repr(sorted(dict(params, lambda_factor=lam).items())).encode(), b"family")
-        if results.get((obj.session_uid, 0, digest), digest) is None:
-            todo.append((lam, digest))
-    if not todo:
-        _prefetch["base"] = base
-        return
-    job = dict(uid=obj.session_uid, smoother=smoother, x=x.copy(), weights=None if weights is None else weights.copy(),
-               params=dict(params), todo=todo)
+    uid = obj.session_uid
+    lambdas = list(dict.fromkeys(values))  # unique, nearest frames first
+    known = [key[2] for key, _ in results.items() if key[0] == uid and key[1] == 0]
+    job = dict(uid=uid, smoother=smoother, x=x.copy(), weights=None if weights is None else weights.copy(),
+               x32=x32.copy(), topo=topo, wbytes=bytes(wbytes), params=dict(params), lambdas=lambdas, known=known)
     stop = threading.Event()
     thread = threading.Thread(target=_prefetch_job, args=(job, stop), name="TQ stack precompute", daemon=True)
     _prefetch.update(thread=thread, stop=stop, base=base)

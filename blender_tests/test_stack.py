@@ -172,6 +172,25 @@ def _render_scene(bpy, filepath, size):
     return scene
 
 
+def _render_frames(bpy, scene, obj, current, ranges):
+    """``render(animation=True)`` over each (start, end) of ``ranges``, from frame ``current``:
+    {frame: the first step's helper positions as the render left them}."""
+    rendered = {}
+
+    def record(scene_, *_args):
+        rendered[scene_.frame_current] = positions32(_step(obj).helper.data)
+
+    bpy.app.handlers.render_post.append(record)
+    try:
+        scene.frame_set(current)
+        for start, end in ranges:
+            scene.frame_start, scene.frame_end = start, end
+            bpy.ops.render.render(animation=True)
+    finally:
+        bpy.app.handlers.render_post.remove(record)
+    return rendered
+
+
 def _lambda_at(obj, frame):
     """λ at ``frame`` as the animation system evaluates it (read after frame_set)."""
     return float(obj.tq_smooth_stack.modifiers[0].lambda_factor)
@@ -238,26 +257,13 @@ def test_render_animation_renders_each_frames_result(bpy, tqlbo, stack, tmp_path
     obj.modifiers["Sub"].render_levels = 2  # the render's input differs from the viewport's
     stack.evaluate_now(obj)
     scene = _render_scene(bpy, tmp_path / "f_", 24)
-    rendered = {}
-
-    def record(scene_, *_args):
-        rendered[scene_.frame_current] = (float(_step(obj).helper.data.vertices[0].co.length),
-                                          positions32(_step(obj).helper.data))
-
-    bpy.app.handlers.render_post.append(record)
-    try:
-        scene.frame_set(10)
-        for start, end in ((40, 41), (5, 6)):
-            scene.frame_start, scene.frame_end = start, end
-            bpy.ops.render.render(animation=True)
-    finally:
-        bpy.app.handlers.render_post.remove(record)
+    rendered = _render_frames(bpy, scene, obj, 10, ((40, 41), (5, 6)))
     assert sorted(rendered) == [5, 6, 40, 41]
     assert scene.frame_current == 10
     # After the render the viewport shows its own frame again (viewport levels).
     assert len(positions32(_step(obj).helper.data)) == len(_evaluated(bpy, obj))
     obj.modifiers["Sub"].levels = 2  # the reference input at render levels
-    for frame, (_, helper) in rendered.items():
+    for frame, helper in rendered.items():
         scene.frame_set(frame)
         lam = _lambda_at(obj, frame)
         want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam))
@@ -750,19 +756,7 @@ def test_render_follows_a_driver_above(bpy, tqlbo, stack, tmp_path):
     _drive(disp, "strength", "0.02 * frame")
     stack.evaluate_now(obj)
     scene = _render_scene(bpy, tmp_path / "d_", 16)
-    rendered = {}
-
-    def record(scene_, *_args):
-        rendered[scene_.frame_current] = positions32(_step(obj).helper.data)
-
-    bpy.app.handlers.render_post.append(record)
-    try:
-        scene.frame_set(3)
-        for start, end in ((12, 13), (2, 2)):
-            scene.frame_start, scene.frame_end = start, end
-            bpy.ops.render.render(animation=True)
-    finally:
-        bpy.app.handlers.render_post.remove(record)
+    rendered = _render_frames(bpy, scene, obj, 3, ((12, 13), (2, 2)))
     assert sorted(rendered) == [2, 12, 13]
     for frame, helper in rendered.items():
         scene.frame_set(frame)

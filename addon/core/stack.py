@@ -716,10 +716,9 @@ def _prefetch_job(job, stop):
     for lam in job["lambdas"]:
         if stop.is_set():
             return
-        params = dict(job["params"], lambda_factor=lam)
-        # The digest a frame at this λ computes (``evaluate``): hashlib releases the GIL on the
+        # The digest a frame at this λ computes in ``evaluate``; hashlib releases the GIL on the
         # large buffers, so the main thread does not pay for the frames' digests either.
-        digest = _digest(job["topo"], job["x32"], job["wbytes"], repr(sorted(params.items())).encode(), b"family")
+        digest = _step_digest(job["topo"], job["x32"], job["weights"], dict(job["params"], lambda_factor=lam), True)
         if digest in seen:
             continue
         seen.add(digest)
@@ -731,7 +730,7 @@ def _prefetch_job(job, stop):
         _prefetched.append(((job["uid"], 0, digest), digest, np.asarray(out, dtype=np.float32)))
 
 
-def _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x, weights, params):
+def _start_prefetch(obj, i, depsgraph, smoother, topo, x32, weights, params):
     """Precompute the first step's keyed λ over the scene's frame range, nearest frames first."""
     import threading
 
@@ -741,20 +740,26 @@ def _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x, weights, params):
     values = _keyed_values(obj, f"tq_smooth_stack.modifiers[{i}].lambda_factor", frames)
     if values is None:
         return
-    wbytes = b"" if weights is None else weights
-    base = _digest(topo, x32, wbytes, repr(sorted((k, v) for k, v in params.items() if k != "lambda_factor")).encode())
+    base = _step_digest(topo, x32, weights, dict(params, lambda_factor=None), True)  # all but λ
     if base == _prefetch["base"] and _prefetch["thread"] is not None and _prefetch["thread"].is_alive():
         return
     stop_prefetch()
     uid = obj.session_uid
     lambdas = list(dict.fromkeys(values))  # unique, nearest frames first
     known = [key[2] for key, _ in results.items() if key[0] == uid and key[1] == 0]
-    job = dict(uid=uid, smoother=smoother, x=x.copy(), weights=None if weights is None else weights.copy(),
-               x32=x32.copy(), topo=topo, wbytes=bytes(wbytes), params=dict(params), lambdas=lambdas, known=known)
+    job = dict(uid=uid, smoother=smoother, x=x32.astype(np.float64), weights=None if weights is None else weights.copy(),
+               x32=x32.copy(), topo=topo, params=dict(params), lambdas=lambdas, known=known)
     stop = threading.Event()
     thread = threading.Thread(target=_prefetch_job, args=(job, stop), name="TQ stack precompute", daemon=True)
     _prefetch.update(thread=thread, stop=stop, base=base)
     thread.start()
+
+
+def _step_digest(topo, x, weights, params, family):
+    """What a step's result is kept under: its input's topology and positions, the weights, the
+    parameters and whether the λ-family solved it (``evaluate`` and the precompute alike)."""
+    return _digest(topo, x, b"" if weights is None else weights, repr(sorted(params.items())).encode(),
+                   b"family" if family else b"")
 
 
 def _digest(*parts):
@@ -880,8 +885,7 @@ def evaluate(obj, depsgraph, write_status=True):
             params = smoothing.params_of(emod)
             family = (use_family and params["iterations"] == 1
                       and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in animated)
-            digest = _digest(topo, x32 if k == 0 else x, b"" if weights is None else weights,
-                             repr(sorted(params.items())).encode(), b"family" if family else b"")
+            digest = _step_digest(topo, x32 if k == 0 else x, weights, params, family)
             memo = _memo.get(key)
             if memo is not None and memo[0] == digest and len(helper.data.vertices) == len(memo[1]):
                 out32 = memo[1]
@@ -912,7 +916,7 @@ def evaluate(obj, depsgraph, write_status=True):
     _stats["last_seconds"] = time.perf_counter() - t0
     if prefetch is not None and prefetch_enabled and not render and not frame_eval.rendering():
         i, smoother, weights, params = prefetch
-        _start_prefetch(obj, i, depsgraph, smoother, topo, x32, x32.astype(np.float64), weights, params)
+        _start_prefetch(obj, i, depsgraph, smoother, topo, x32, weights, params)
     if write_status and not frame_eval.rendering():
         _busy[0] = True
         try:

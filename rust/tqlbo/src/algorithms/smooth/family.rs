@@ -215,17 +215,23 @@ impl Family {
         f
     }
 
+    /// Basis field `f` at vertex `i` from the raw fields: `b`, then the differences
+    /// `y_lo − b`, `y_k − y_k−1`.
+    #[inline]
+    fn basis_value(raw: &[&[Vec3]], f: usize, i: usize) -> Vec3 {
+        if f == 0 {
+            raw[0][i]
+        } else {
+            let (a, b) = (raw[f][i], raw[f - 1][i]);
+            [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+        }
+    }
+
     /// Row `i` of the basis (`p = 3 · fields` values) from the raw fields.
     #[inline]
     fn basis_row(raw: &[&[Vec3]], i: usize, out: &mut [f64]) {
-        for c in 0..3 {
-            out[c] = raw[0][i][c];
-            out[3 + c] = raw[1][i][c] - raw[0][i][c];
-        }
-        for f in 2..raw.len() {
-            for c in 0..3 {
-                out[3 * f + c] = raw[f][i][c] - raw[f - 1][i][c];
-            }
+        for f in 0..raw.len() {
+            out[3 * f..3 * f + 3].copy_from_slice(&Self::basis_value(raw, f, i));
         }
     }
 
@@ -239,14 +245,7 @@ impl Family {
         let mut kf: Vec<Vec<Vec3>> = Vec::with_capacity(nf);
         let mut field = try_vec(n, [0.0; 3], "the family's basis field")?;
         for f in 0..nf {
-            field.par_iter_mut().enumerate().for_each(|(i, v)| {
-                *v = if f == 0 {
-                    raw[0][i]
-                } else {
-                    let (a, b) = (raw[f][i], raw[f - 1][i]);
-                    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-                }
-            });
+            field.par_iter_mut().enumerate().for_each(|(i, v)| *v = Self::basis_value(&raw, f, i));
             let mut out = try_vec(n, [0.0; 3], "the family's basis field")?;
             self.k.mul_points(&field, &mut out);
             kf.push(out);

@@ -259,8 +259,9 @@ LONG_CALLS = {
 }
 
 
-def interrupt(setup, call, after=0.5, limit=30.0):
-    """Run `call` in a child Python, send SIGINT `after` seconds into it; (seconds to exit, stdout, stderr, rc)."""
+def interrupt(setup, call, after=0.5, limit=30.0, what="the call"):
+    """Run `call` in a child Python, send SIGINT `after` seconds into it; (seconds to exit, stdout, stderr, rc).
+    Fails the test when the child still runs `limit` seconds after the signal."""
     code = CHILD.format(tests=str(Path(__file__).parent), setup=setup, call=call)
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -268,7 +269,10 @@ def interrupt(setup, call, after=0.5, limit=30.0):
         time.sleep(after)
         child.send_signal(signal.SIGINT)
         t0 = time.monotonic()
-        out, err = child.communicate(timeout=limit)
+        try:
+            out, err = child.communicate(timeout=limit)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{what}: still running {limit:.0f} s after SIGINT")
         return time.monotonic() - t0, out, err, child.returncode
     finally:
         if child.poll() is None:
@@ -278,10 +282,7 @@ def interrupt(setup, call, after=0.5, limit=30.0):
 
 @pytest.mark.parametrize("name", sorted(LONG_CALLS))
 def test_ctrl_c_interrupts_a_long_call_without_a_callback(name):
-    try:
-        seconds, out, err, rc = interrupt(*LONG_CALLS[name])
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"{name}: still running 30 s after SIGINT")
+    seconds, out, err, rc = interrupt(*LONG_CALLS[name], what=name)
     assert "finished" not in out
     assert rc != 0 and "KeyboardInterrupt" in err, err
     # Generous for a loaded machine: one iteration is well under a second.
@@ -300,10 +301,7 @@ def test_an_interrupted_smoother_is_still_usable():
         print("usable" if np.array_equal(a, b) else "different", flush=True)
         raise SystemExit(0)
     """)
-    try:
-        _, out, err, rc = interrupt(setup, call)
-    except subprocess.TimeoutExpired:
-        pytest.fail("still running 30 s after SIGINT")
+    _, out, err, rc = interrupt(setup, call, what="Smoother.smooth")
     assert rc == 0 and out.split() == ["interrupted", "usable"], (out, err)
 
 
@@ -317,8 +315,5 @@ def test_an_interrupted_deform_binding_is_still_usable():
         print("usable" if np.array_equal(b.solve(T, iterations=3), a) else "different", flush=True)
         raise SystemExit(0)
     """)
-    try:
-        _, out, err, rc = interrupt(DEFORM_SETUP, call)
-    except subprocess.TimeoutExpired:
-        pytest.fail("still running 30 s after SIGINT")
+    _, out, err, rc = interrupt(DEFORM_SETUP, call, what="DeformBinding.solve")
     assert rc == 0 and out.split() == ["interrupted", "usable"], (out, err)

@@ -149,6 +149,22 @@ pub(crate) fn dispatch<K: Kernel>(k: K) -> K::Output {
     k.run()
 }
 
+/// The instruction set [`dispatch`] runs the kernels with on this CPU: `"avx512"`, `"avx2+fma"`
+/// or `"baseline"` (any CPU that is not x86-64, or an x86-64 without AVX2). For reports and for
+/// the platform check (`examples/platform_check.rs`); the choice itself is made in [`dispatch`].
+pub fn simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return "avx2+fma";
+        }
+    }
+    "baseline"
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn run_avx512<K: Kernel>(k: K) -> K::Output {
@@ -185,6 +201,14 @@ mod tests {
         assert_eq!(&*parts[0], &[0, 1, 2]);
         assert!(parts[1].is_empty());
         assert_eq!(parts[2].len(), 7);
+    }
+
+    #[test]
+    fn simd_level_names_what_the_cpu_has() {
+        let level = simd_level();
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(level == "avx512", std::arch::is_x86_feature_detected!("avx512f"));
+        assert!(["avx512", "avx2+fma", "baseline"].contains(&level), "{level}");
     }
 
     #[test]

@@ -23,8 +23,9 @@ def native(addon_module):
 
 
 def _shipped_wheel():
+    """The manifest's wheel for this machine (Linux x86-64; the zip may list other platforms' too)."""
     with open(os.path.join(ROOT, "addon", "blender_manifest.toml"), "rb") as fh:
-        (wheel,) = tomllib.load(fh)["wheels"]
+        (wheel,) = [w for w in tomllib.load(fh)["wheels"] if w.endswith("_x86_64.whl") and "linux" in w]
     return wheel
 
 
@@ -32,10 +33,10 @@ def _host(native, system="linux", machine="x86_64", libc="glibc 2.36", python=(3
     return native.Host(system, machine, libc, python)
 
 
-def _diagnose(native, error=None, addon_dir=None, find_spec=lambda name: object(), **host):
+def _diagnose(native, error=None, addon_dir=None, find_spec=lambda name: object(), wheels=None, **host):
     error = error or ImportError("simulated")
     return native.diagnose(error, _host(native, **host), addon_dir=addon_dir or native.ADDON_DIR,
-                           find_spec=find_spec)
+                           find_spec=find_spec, wheels=wheels)
 
 
 # --- the wheel's tag ------------------------------------------------------------------------------
@@ -76,13 +77,100 @@ def test_this_host_satisfies_the_wheel(native):
 
 
 @pytest.mark.parametrize(
-    "system, machine, here",
-    [("win32", "AMD64", "Windows x86-64"), ("darwin", "arm64", "macOS ARM64"), ("linux", "aarch64", "Linux ARM64")],
+    "system, machine, here, zip_name",
+    [("win32", "AMD64", "Windows x86-64", "windows-x64 (tq_laplacian-<version>-windows_x64.zip)"),
+     ("darwin", "arm64", "macOS ARM64", "macos-arm64 (tq_laplacian-<version>-macos_arm64.zip)"),
+     ("linux", "aarch64", "Linux ARM64", None)],
 )
-def test_unsupported_platform(native, system, machine, here):
-    d = _diagnose(native, system=system, machine=machine, libc="")
+def test_unsupported_platform(native, system, machine, here, zip_name):
+    """A zip for Linux only (the default build, or the linux_x64 one of the per-platform zips) on
+    another machine: the remedy names the zip for that machine where the project builds one."""
+    linux_only = ["./wheels/tqlbo-0.1.0-cp311-abi3-manylinux_2_28_x86_64.whl"]
+    d = _diagnose(native, system=system, machine=machine, libc="", wheels=linux_only)
     assert d.cause == f"TQ Laplacian's native library is built for Linux x86-64 only; this Blender runs on {here}"
-    assert "supported platform" in d.remedy
+    if zip_name:
+        assert d.remedy == (f"install the extension zip for {zip_name} or the one for all platforms "
+                            "(tq_laplacian-<version>.zip)")
+    else:
+        assert "supported platform" in d.remedy
+
+
+ALL_WHEELS = [f"./wheels/tqlbo-0.1.0-cp311-abi3-{tag}.whl"
+              for tag in ("manylinux_2_28_x86_64", "win_amd64", "macosx_11_0_arm64", "macosx_11_0_x86_64")]
+
+
+def test_apple_silicon_zip_on_an_intel_mac(native):
+    """The macos_arm64 zip on an Intel Mac (or an Intel Blender under Rosetta): Blender skips the
+    wheel ("Skipping wheel for other system") and the import fails; the cause is the CPU."""
+    d = _diagnose(native, system="darwin", machine="x86_64", libc="",
+                  wheels=["./wheels/tqlbo-0.1.0-cp311-abi3-macosx_11_0_arm64.whl"])
+    assert d.cause == "TQ Laplacian's native library is built for macOS ARM64 only; this Blender runs on macOS x86-64"
+    assert d.remedy.startswith("install the extension zip for macos-x64 (tq_laplacian-<version>-macos_x64.zip)")
+    assert "Rosetta" in d.remedy
+
+
+def test_apple_silicon_binary_refused_by_an_intel_mac(native):
+    """The same, when the arm64 library was copied in by hand: dyld's own words give it away."""
+    error = ImportError("dlopen(/Users/a/Library/Application Support/Blender/4.2/extensions/.local/lib/python3.11/"
+                        "site-packages/tqlbo/_native.abi3.so, 0x0002): tried: '...' (mach-o file, but is an "
+                        "incompatible architecture (have 'arm64', need 'x86_64'))")
+    d = _diagnose(native, error, system="darwin", machine="x86_64", libc="", wheels=ALL_WHEELS)
+    assert d.cause == "macOS refused TQ Laplacian's native library: it is built for arm64, this Blender runs on x86_64"
+    assert "macos-x64" in d.remedy and "Rosetta" in d.remedy
+    assert "incompatible architecture" in d.detail
+
+
+def test_windows_binary_for_another_cpu(native):
+    error = ImportError("DLL load failed while importing _native: %1 is not a valid Win32 application.")
+    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
+    assert d.cause == ("Windows refused TQ Laplacian's native library as built for another CPU than this "
+                       'Windows x86-64 ("not a valid Win32 application")')
+    assert d.remedy.startswith("install the extension zip for windows-x64")
+
+
+def test_windows_dll_load_failed(native):
+    """python3.dll missing next to Blender, or a system DLL: Windows says only "DLL load failed"."""
+    error = ImportError("DLL load failed while importing _native: The specified module could not be found.")
+    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
+    assert d.cause.startswith("Windows could not load TQ Laplacian's native library (\"DLL load failed\")")
+    assert "python3.dll" in d.cause and "python3.dll" in d.remedy
+    assert "DLL load failed" in d.detail
+
+
+def test_windows_blocked_by_an_antivirus(native):
+    error = ImportError("DLL load failed while importing _native: An Application Control policy has blocked this file.")
+    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
+    assert d.cause.startswith("Windows blocked TQ Laplacian's native library (_native.pyd)")
+    assert "antivirus" in d.remedy
+
+
+def test_macos_quarantine(native):
+    """A zip unpacked by Archive Utility from a download keeps Gatekeeper's quarantine attribute."""
+    error = ImportError("dlopen(.../tqlbo/_native.abi3.so, 0x0002): tried: '.../_native.abi3.so' (code signature in "
+                        "<1F2E> '.../_native.abi3.so' not valid for use in process: library load disallowed by "
+                        "system policy)")
+    d = _diagnose(native, error, system="darwin", machine="arm64", libc="", wheels=ALL_WHEELS)
+    assert d.cause == ("macOS (Gatekeeper) refused TQ Laplacian's native library: the downloaded zip left the "
+                       "quarantine attribute on it")
+    assert "xattr -dr com.apple.quarantine" in d.remedy
+
+
+def test_loader_words_of_one_system_are_not_read_on_another(native):
+    """A Linux error that happens to say "policy" is not a Windows or macOS diagnosis."""
+    d = _diagnose(native, ImportError("DLL load failed: blocked by policy"), wheels=ALL_WHEELS)
+    assert d.cause == "the native library 'tqlbo' could not be loaded (ImportError: DLL load failed: blocked by policy)"
+
+
+def test_split_platform_manifest_names_its_own_wheel(native, tmp_path):
+    """A per-platform zip's manifest keeps every wheel at the top and its own in [build.generated]."""
+    listed = ", ".join(f'"{w}"' for w in ALL_WHEELS)
+    (tmp_path / "blender_manifest.toml").write_text(
+        f'schema_version = "1.0.0"\nwheels = [{listed}]\n\n[build.generated]\nplatforms = ["windows-x64"]\n'
+        f'wheels = ["{ALL_WHEELS[1]}"]\n', encoding="utf-8")
+    assert native.manifest_wheels(str(tmp_path)) == [ALL_WHEELS[1]]
+    d = _diagnose(native, addon_dir=str(tmp_path), wheels=None, system="win32", machine="AMD64", libc="")
+    assert d.cause == ("the extension is incomplete: tqlbo-0.1.0-cp311-abi3-win_amd64.whl is missing from "
+                       f"{tmp_path}")
 
 
 def test_python_too_old(native):
@@ -145,8 +233,10 @@ def test_other_import_errors_are_quoted(native):
 
 def test_installed_extension_is_complete(native):
     """The real install: the shipped wheel is where the manifest says (diagnose() relies on it)."""
-    (wheel,) = native.manifest_wheels()
-    assert os.path.isfile(os.path.join(native.ADDON_DIR, wheel))
+    wheels = native.manifest_wheels()
+    assert _shipped_wheel() in wheels
+    for wheel in wheels:
+        assert os.path.isfile(os.path.join(native.ADDON_DIR, wheel)), wheel
 
 
 # --- inside Blender: operators and preferences ------------------------------------------------------
@@ -357,3 +447,85 @@ def test_registration_never_imports_tqlbo(bpy, native, monkeypatch):
     finally:
         monkeypatch.undo()
         sys.modules[f"{blender_env.ADDON_MODULE}.core.native"].reset()
+
+
+# --- a zip that brings no wheel for this machine (issue 20) --------------------------------------
+
+
+def _repack(blender, tmp_path, name, platforms, wheels):
+    """The shipped zip with another manifest ``platforms`` and with ``wheels``: {file name in the
+    zip: bytes} in place of its own wheels."""
+    import zipfile
+
+    src = blender.zip_path
+    out = tmp_path / name
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+        text = zin.read("blender_manifest.toml").decode("utf-8")
+        text = re.sub(r"(?m)^platforms = .*$", "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]", text)
+        text = re.sub(r"(?m)^wheels = .*$", "wheels = [" + ", ".join(f'"./wheels/{w}"' for w in wheels) + "]", text)
+        for item in zin.infolist():
+            if item.filename == "blender_manifest.toml":
+                zout.writestr(item, text)
+            elif not item.filename.endswith(".whl"):
+                zout.writestr(item, zin.read(item))
+        for wheel, data in wheels.items():
+            if data is not None:
+                zout.writestr(f"wheels/{wheel}", data)
+    return str(out)
+
+
+def _probe(zip_path, tmp_path):
+    import json
+    import subprocess
+
+    r = subprocess.run([sys.executable, os.path.join(os.path.dirname(__file__), "zip_probe.py"), zip_path,
+                        str(tmp_path / "user")], capture_output=True, text=True, timeout=300, check=False)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Traceback" not in r.stdout + r.stderr, r.stdout + r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1]), r.stdout + r.stderr
+
+
+def _linux_wheel_bytes(blender):
+    import zipfile
+
+    with zipfile.ZipFile(blender.zip_path) as zf:
+        (name,) = [n for n in zf.namelist() if n.endswith(".whl") and "manylinux" in n]
+        return zf.read(name)
+
+
+def test_a_zip_with_another_platforms_wheel(blender, tmp_path):
+    """A zip whose only wheel is for Windows, installed on Linux: Blender's own handling skips the
+    wheel, the add-on still registers and names the cause; its tools are greyed out."""
+    windows = "tqlbo-0.1.0-cp311-abi3-win_amd64.whl"
+    zip_path = _repack(blender, tmp_path, "windows_only.zip", ["linux-x64", "windows-x64"],
+                       {windows: _linux_wheel_bytes(blender)})
+    report, output = _probe(zip_path, tmp_path)
+    assert report["installed"] and report["enabled"], report
+    assert "Skipping wheel for other system" in output and windows in output, output
+    assert report["cause"] == ("TQ Laplacian's native library is built for Windows x86-64 only; this Blender "
+                               "runs on Linux x86-64")
+    assert "tq_laplacian-<version>-linux_x64.zip" in report["problem"]
+    assert report["poll"] is False
+
+
+def test_a_zip_for_another_platform_only(blender, tmp_path):
+    """The per-platform zip of Windows on Linux: Blender refuses it by its manifest's platforms
+    (its own message), without a traceback; nothing is installed or registered."""
+    windows = "tqlbo-0.1.0-cp311-abi3-win_amd64.whl"
+    zip_path = _repack(blender, tmp_path, "windows.zip", ["windows-x64"], {windows: _linux_wheel_bytes(blender)})
+    report, output = _probe(zip_path, tmp_path)
+    assert "This platform (linux-x64) isn't one of (windows-x64)" in output, output
+    assert not report["enabled"], report
+    assert not os.path.exists(tmp_path / "user" / "extensions" / blender_env.REPO / blender_env.ADDON_ID)
+
+
+def test_a_zip_missing_its_wheel(blender, tmp_path):
+    """The manifest lists this machine's wheel but the zip lacks the file: Blender installs and
+    enables it without the library (measured on bpy 5.0.1); the add-on names the missing file."""
+    wheel = os.path.basename(_shipped_wheel())
+    zip_path = _repack(blender, tmp_path, "no_wheel.zip", ["linux-x64"], {wheel: None})
+    report, _ = _probe(zip_path, tmp_path)
+    assert report["installed"] and report["enabled"], report
+    folder = tmp_path / "user" / "extensions" / blender_env.REPO / blender_env.ADDON_ID
+    assert report["cause"] == f"the extension is incomplete: {wheel} is missing from {folder}"
+    assert report["poll"] is False

@@ -11,12 +11,17 @@ Blender's installer ignores the glibc part of a wheel's tag and an extension zip
 by hand, so an install can "succeed" on a system the wheel cannot run on. When the import fails,
 :func:`diagnose` names the actual cause, checked in this order (the first that applies wins):
 
-1. another operating system or CPU than the wheel's (``platform``, ``sys.platform``);
+1. another operating system or CPU than the wheels' (``platform``, ``sys.platform``), or the
+   loader's own word for it: Windows' "not a valid Win32 application", macOS' "incompatible
+   architecture" (an Apple Silicon wheel on an Intel Mac, or under Rosetta);
 2. a Python older than the wheel's abi3 floor (``sys.version_info``);
-3. a C library that is not glibc, or a glibc older than the wheel's ``manylinux_2_X`` tag
+3. Windows and macOS refusing the file: Windows' "DLL load failed" (a DLL it needs is missing, or
+   an antivirus / Smart App Control blocked it); macOS' Gatekeeper, which refuses a library that
+   a downloaded zip brought while it carries the quarantine attribute;
+4. a C library that is not glibc, or a glibc older than the wheel's ``manylinux_2_X`` tag
    (``os.confstr('CS_GNU_LIBC_VERSION')``), or a ``GLIBC_2.X not found`` in the import error;
-4. the wheel missing from the extension folder, or ``tqlbo`` missing from site-packages;
-5. otherwise the import error's own text.
+5. the wheel missing from the extension folder, or ``tqlbo`` missing from site-packages;
+6. otherwise the import error's own text.
 
 Each cause comes with what to do. :func:`problem` gives the one-line reason for ``poll``
 messages (``checks.poll_active_mesh`` uses it, so every operator on a mesh says it), and the
@@ -97,7 +102,12 @@ def manifest_wheels(addon_dir=ADDON_DIR):
         import tomllib
 
         with open(os.path.join(addon_dir, "blender_manifest.toml"), "rb") as fh:
-            return [w for w in tomllib.load(fh).get("wheels", []) if isinstance(w, str)]
+            manifest = tomllib.load(fh)
+        # A per-platform zip (`blender_ext.py build --split-platforms`) keeps the whole list at the
+        # top and names the wheels it really holds in [build.generated].
+        generated = manifest.get("build", {}).get("generated", {})
+        wheels = generated.get("wheels", manifest.get("wheels", []))
+        return [w for w in wheels if isinstance(w, str)]
     except (OSError, ValueError):
         return []
 
@@ -130,6 +140,75 @@ def _platform_name(system, machine):
     return f"{_OS_NAMES.get(system, system)} {arch}"
 
 
+#: Blender's platform names of the platforms the project builds (``scripts/build --platforms all``;
+#: the names of the per-platform zips), by (``sys.platform``, CPU).
+BUILT_PLATFORMS = {
+    ("linux", "x86_64"): "linux-x64",
+    ("win32", "x86_64"): "windows-x64",
+    ("darwin", "aarch64"): "macos-arm64",
+    ("darwin", "x86_64"): "macos-x64",
+}
+
+
+def _other_zip(facts, arch):
+    """What to install instead on this machine: the zip of its platform, if the project builds one."""
+    blender_platform = BUILT_PLATFORMS.get((facts.system, arch))
+    if blender_platform is None:
+        return "use Blender on a supported platform (docs/platforms.md lists what is built)"
+    suffix = blender_platform.replace("-", "_")
+    return (f"install the extension zip for {blender_platform} (tq_laplacian-<version>-{suffix}.zip) "
+            "or the one for all platforms (tq_laplacian-<version>.zip)")
+
+
+def _wrong_cpu(facts, arch, detail):
+    """The Windows and macOS loaders' words for a binary of another CPU (cause 1), or None."""
+    lowered = detail.lower()
+    if facts.system == "win32" and "not a valid win32 application" in lowered:
+        return Diagnosis(
+            f"Windows refused TQ Laplacian's native library as built for another CPU than this "
+            f"{_platform_name(facts.system, facts.machine)} (\"not a valid Win32 application\")",
+            _other_zip(facts, arch), detail)
+    if facts.system == "darwin" and "incompatible architecture" in lowered:
+        have = re.search(r"have '(\w+)', need '(\w+)'", detail)
+        built, need = (have[1], have[2]) if have else ("another CPU", facts.machine)
+        remedy = _other_zip(facts, arch)
+        if arch == "x86_64":
+            remedy += ("; on an Apple Silicon Mac, run the Apple Silicon build of Blender rather than "
+                       "the Intel one under Rosetta")
+        return Diagnosis(
+            f"macOS refused TQ Laplacian's native library: it is built for {built}, this Blender "
+            f"runs on {need}", remedy, detail)
+    return None
+
+
+def _refused_file(facts, detail):
+    """The Windows and macOS loaders' words for a file they will not load (cause 3), or None."""
+    lowered = detail.lower()
+    if facts.system == "win32" and "dll load failed" in lowered:
+        if any(word in lowered for word in ("access is denied", "blocked", "policy", "virus")):
+            return Diagnosis(
+                "Windows blocked TQ Laplacian's native library (_native.pyd): an antivirus or Smart "
+                "App Control refused the unsigned DLL",
+                "allow _native.pyd in the antivirus (or Windows Security > App & browser control), "
+                "then restart Blender", detail)
+        return Diagnosis(
+            "Windows could not load TQ Laplacian's native library (\"DLL load failed\"): a DLL it "
+            "needs is missing (python3.dll from Blender's folder, or a Windows system DLL), or an "
+            "antivirus removed _native.pyd",
+            "reinstall Blender 4.2 or newer (its folder has python3.dll), check the antivirus' "
+            "quarantine, then " + REINSTALL, detail)
+    if facts.system == "darwin" and any(
+            phrase in lowered for phrase in ("not valid for use in process", "disallowed by system policy",
+                                             "quarantine", "code signature")):
+        return Diagnosis(
+            "macOS (Gatekeeper) refused TQ Laplacian's native library: the downloaded zip left the "
+            "quarantine attribute on it",
+            "in Terminal run: xattr -dr com.apple.quarantine "
+            "\"$HOME/Library/Application Support/Blender\" (or the folder named in the error), "
+            "then restart Blender; or unpack the zip with a tool that does not set quarantine", detail)
+    return None
+
+
 def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec=None):
     """Why ``import tqlbo`` failed with ``error`` (an exception), as a :class:`Diagnosis`.
 
@@ -151,12 +230,16 @@ def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec
     fits = [n for n in needs if n.system in (None, facts.system) and n.arch in (None, arch)]
     if needs and not fits:
         built = ", ".join(sorted({_platform_name(n.system, n.arch) for n in needs}))
+        remedy = _other_zip(facts, arch)
+        if facts.system == "darwin" and arch == "x86_64" and any(n.arch == "aarch64" for n in needs):
+            remedy += ("; on an Apple Silicon Mac, run the Apple Silicon build of Blender rather than "
+                       "the Intel one under Rosetta")
         return Diagnosis(
             f"TQ Laplacian's native library is built for {built} only; this Blender runs on {here}",
-            "use Blender on a supported platform (docs/platforms.md lists what building for others takes)",
-            detail,
-        )
+            remedy, detail)
     candidates = fits or needs
+    if (wrong := _wrong_cpu(facts, arch, detail)) is not None:
+        return wrong
 
     # 2. Python older than the abi3 floor.
     floors = [n.python for n in candidates if n.python]
@@ -168,7 +251,11 @@ def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec
             detail,
         )
 
-    # 3. The C library: glibc, at least the manylinux tag's version.
+    # 3. Windows or macOS refused the file (a missing DLL, an antivirus, Gatekeeper's quarantine).
+    if (refused := _refused_file(facts, detail)) is not None:
+        return refused
+
+    # 4. The C library: glibc, at least the manylinux tag's version.
     glibcs = [n.glibc for n in candidates if n.glibc]
     if facts.system == "linux" and glibcs:
         need = min(glibcs)
@@ -189,9 +276,11 @@ def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec
                 f"this system's glibc is too old: TQ Laplacian's native library needs the "
                 f"GLIBC_{missing[1]} symbols", remedy, detail)
 
-    # 4. The wheel (or what Blender unpacked from it) is missing.
-    absent = [w for w in wheels if not os.path.isfile(os.path.join(addon_dir, w))]
-    if wheels and len(absent) == len(wheels):
+    # 5. The wheel (or what Blender unpacked from it) is missing.
+    # (This machine's wheel: a zip for every platform holds the others' too.)
+    mine = [w for w, n in zip(wheels, needs) if n in fits] or wheels
+    absent = [w for w in mine if not os.path.isfile(os.path.join(addon_dir, w))]
+    if mine and len(absent) == len(mine):
         return Diagnosis(
             f"the extension is incomplete: {', '.join(os.path.basename(w) for w in absent)} "
             f"is missing from {addon_dir}", REINSTALL, detail)
@@ -208,7 +297,7 @@ def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec
             "(Blender unpacks it from the extension's wheel when the extension is installed or enabled)",
             "disable and re-enable the extension, or " + REINSTALL, detail)
 
-    # 5. Anything else: the import error's own words.
+    # 6. Anything else: the import error's own words.
     return Diagnosis(f"the native library 'tqlbo' could not be loaded ({detail})", REINSTALL, detail)
 
 

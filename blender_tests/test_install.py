@@ -6,12 +6,33 @@ import tomllib
 import zipfile
 
 import blender_env
+import pytest
 from support import ROOT
 
 
 def _zip_manifest(zip_path):
     with zipfile.ZipFile(zip_path) as zf:
         return tomllib.loads(zf.read("blender_manifest.toml").decode("utf-8"))
+
+
+#: Blender's platform name of each wheel tag the project builds (scripts/_cross.sh).
+PLATFORM_OF_TAG = {
+    "manylinux_2_28_x86_64": "linux-x64",
+    "win_amd64": "windows-x64",
+    "macosx_11_0_arm64": "macos-arm64",
+    "macosx_11_0_x86_64": "macos-x64",
+}
+
+
+def _tag(wheel):
+    return os.path.basename(wheel)[: -len(".whl")].split("-")[-1]
+
+
+def _linux_wheel(zip_path):
+    """The zip's wheel for this machine (Linux x86-64): the one these tests load. The zip of
+    ``scripts/build`` has only it; that of ``scripts/build --platforms all`` has every platform's."""
+    (wheel,) = [w for w in _zip_manifest(zip_path)["wheels"] if _tag(w) == "manylinux_2_28_x86_64"]
+    return wheel.removeprefix("./")
 
 
 def test_installed_in_isolated_user_folder(blender, bpy):
@@ -42,11 +63,13 @@ def test_versions_match_manifest(blender, tqlbo):
     shipped = _zip_manifest(blender.zip_path)
     assert installed["version"] == shipped["version"] == tqlbo.__version__
     assert installed["id"] == blender_env.ADDON_ID
-    # The manifest lists exactly the wheel that is in the zip, and that wheel is tqlbo's version.
-    (wheel,) = installed["wheels"]
-    assert os.path.basename(wheel).startswith(f"tqlbo-{tqlbo.__version__}-")
+    # The manifest lists exactly the wheels that are in the zip, one per platform it names, each of
+    # tqlbo's version.
+    wheels = installed["wheels"]
+    assert all(os.path.basename(w).startswith(f"tqlbo-{tqlbo.__version__}-cp311-abi3-") for w in wheels), wheels
+    assert [PLATFORM_OF_TAG[_tag(w)] for w in wheels] == installed["platforms"]
     with zipfile.ZipFile(blender.zip_path) as zf:
-        assert [n for n in zf.namelist() if n.endswith(".whl")] == [wheel.removeprefix("./")]
+        assert sorted(n for n in zf.namelist() if n.endswith(".whl")) == sorted(w.removeprefix("./") for w in wheels)
 
 
 def test_source_manifest_matches_the_zip(blender):
@@ -101,12 +124,12 @@ def test_zip_carries_the_licences(blender):
     with zipfile.ZipFile(blender.zip_path) as zf:
         assert zf.read(NOTICE).decode("utf-8") == notice
         assert zf.read("LICENSE").decode("utf-8") == gpl
-        (wheel,) = [n for n in zf.namelist() if n.endswith(".whl")]
-        with zf.open(wheel) as wf, zipfile.ZipFile(wf) as whl:
-            names = whl.namelist()
-            (licensed,) = [n for n in names if n.endswith(f".dist-info/licenses/{NOTICE}")]
-            assert whl.read(licensed).decode("utf-8") == notice
-            assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
+        for wheel in [n for n in zf.namelist() if n.endswith(".whl")]:  # every platform's
+            with zf.open(wheel) as wf, zipfile.ZipFile(wf) as whl:
+                names = whl.namelist()
+                (licensed,) = [n for n in names if n.endswith(f".dist-info/licenses/{NOTICE}")]
+                assert whl.read(licensed).decode("utf-8") == notice, wheel
+                assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names), wheel
     installed = os.path.dirname(blender.addon.__file__)
     assert os.path.isfile(os.path.join(installed, NOTICE))
     for crate in ("faer", "rayon", "pyo3", "numpy"):
@@ -114,8 +137,7 @@ def test_zip_carries_the_licences(blender):
 
 
 def test_wheel_is_manylinux_2_28(blender):
-    (wheel,) = _zip_manifest(blender.zip_path)["wheels"]
-    assert wheel.endswith("-cp311-abi3-manylinux_2_28_x86_64.whl"), wheel
+    assert _linux_wheel(blender.zip_path).endswith("-cp311-abi3-manylinux_2_28_x86_64.whl")
 
 
 def test_wheel_asks_for_no_glibc_newer_than_2_28(blender):
@@ -125,8 +147,7 @@ def test_wheel_asks_for_no_glibc_newer_than_2_28(blender):
     import re
 
     with zipfile.ZipFile(blender.zip_path) as zf:
-        (wheel,) = [n for n in zf.namelist() if n.endswith(".whl")]
-        with zf.open(wheel) as wf, zipfile.ZipFile(wf) as whl:
+        with zf.open(_linux_wheel(blender.zip_path)) as wf, zipfile.ZipFile(wf) as whl:
             names = whl.namelist()
             (so,) = [n for n in names if n.startswith("tqlbo/_native") and n.endswith(".so")]
             binary = whl.read(so)
@@ -165,7 +186,9 @@ def test_manifest_fits_the_platform(bpy, blender):
     assert ext.pkg_manifest_validate_field_copyright(manifest["copyright"], True) is None
     assert "website" not in manifest and "permissions" not in manifest
     assert "<" not in manifest["maintainer"] and "@" not in manifest["maintainer"]
-    assert manifest["platforms"] == ["linux-x64"]
+    # The platforms are those of the wheels (scripts/sync_manifest.py), Linux x86-64 always.
+    assert manifest["platforms"] == [PLATFORM_OF_TAG[_tag(w)] for w in manifest["wheels"]]
+    assert manifest["platforms"][0] == "linux-x64"
     assert manifest["copyright"][0].endswith(" TQ Laplacian developers")
     assert any("faer" in c for c in manifest["copyright"]) and any("pyo3" in c for c in manifest["copyright"])
 
@@ -205,3 +228,33 @@ def test_blender_ext_validate_passes(bpy, blender, tmp_path):
     rc, out = validate(broken)
     assert rc != 0 and "ERROR" in out, out
     assert "tagline" in out, out
+
+
+# --- every platform's wheel, as Blender picks it (issue 20) -----------------------------------------
+
+#: ``sysconfig.get_platform()`` on each platform Blender ships on (what Blender's installer compares
+#: the wheel tags with), for the platforms the project builds.
+SYSCONFIG_PLATFORM = {
+    "linux-x64": "linux-x86_64",
+    "windows-x64": "win-amd64",
+    "macos-arm64": "macosx-11.0-arm64",
+    "macos-x64": "macosx-10.13-x86_64",
+}
+
+
+@pytest.mark.parametrize("platform", sorted(SYSCONFIG_PLATFORM))
+def test_blender_installs_one_wheel_per_platform(blender, monkeypatch, platform):
+    """Blender's own wheel filter (bl_pkg's ``_extensions_wheel_filter_for_this_system``, which the
+    installer runs with ``sysconfig.get_platform()``) picks exactly the wheel of each platform the
+    zip names, and none for the others — so one zip with every wheel installs everywhere."""
+    import sysconfig
+
+    from bl_pkg import bl_extension_ops
+
+    manifest = _zip_manifest(blender.zip_path)
+    monkeypatch.setattr(sysconfig, "get_platform", lambda: SYSCONFIG_PLATFORM[platform])
+    picked = bl_extension_ops._extensions_wheel_filter_for_this_system(manifest["wheels"])
+    if platform in manifest["platforms"]:
+        assert [PLATFORM_OF_TAG[_tag(w)] for w in picked] == [platform], picked
+    else:
+        assert picked == [], picked

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Data saved in .blend files: the TQ modifier stack of an object (``Object.tq_smooth_stack``).
 
-The design (a Geometry Nodes modifier per step reading a helper mesh, a probe object for the
-input, the frame_eval client) is documented in ``core/stack.py``; this module only declares the
+The design (a Geometry Nodes modifier per step reading a helper mesh, the input read from the
+object itself, the frame_eval client) is documented in ``core/stack/``; this module only declares the
 PropertyGroups and registers the handlers. The numeric parameters are animatable (keyframes,
 drivers: read from the evaluated object at every frame); changing one by hand requests a
 (debounced) re-evaluation of its object.
@@ -86,7 +86,8 @@ class TQ_SmoothStack(PropertyGroup):
                              options=set())
     status: StringProperty(name="Status", default="", options=set())
     probe: PointerProperty(type=bpy.types.Object, name="Probe",
-                           description="Hidden object evaluating the modifiers above the TQ steps", options=set())
+                           description="Earlier versions only: the hidden object that evaluated the modifiers above "
+                                       "the TQ steps (removed when the file is loaded)", options=set())
     owner: PointerProperty(type=bpy.types.Object, name="Owner",
                            description="On a helper or probe object: the object whose TQ stack it serves",
                            options=set())

@@ -1,12 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The TQ modifier stack (core/stack.py): Smooth / Enhance steps as Geometry Nodes modifiers at
-their position in Blender's modifier stack, reading positions the add-on computes from a probe
-of the modifiers above.
+"""The TQ modifier stack (core/stack/): Smooth / Enhance steps as Geometry Nodes modifiers at
+their position in Blender's modifier stack, reading positions the add-on computes from the
+step's input, read from the object itself (the modifiers below switched off for the moment).
 
 Every result is compared with a direct ``tqlbo.smooth`` of the step's input, that input computed
 independently: a reference object with the same mesh and only the modifiers above the step,
 evaluated by Blender. Position in the stack (Subdivision above, Mirror below), keyed λ evaluated
-out of order and in a headless render, drivers on the modifiers above (mirrored to the probe),
+out of order and in a headless render, drivers on the modifiers above (the object's own),
 weights interpolated by a Subdivision Surface, save and reload, the extension disabled, undo,
 duplicates, renames, bad input (pass-through + reason), and the conversion of stacks saved by
 the shape-key version."""
@@ -16,6 +16,8 @@ import os
 import numpy as np
 import pytest
 from smooth_support import noisy_quad_cube, positions32, topology
+from stack_support import build_chain as _build_chain
+from stack_support import hand_chain as _hand_chain
 from support import new_mesh_object
 
 TOL = 2e-6  # of the bounding-box diagonal: both sides are float32 positions of one float64 solve
@@ -222,27 +224,27 @@ def test_keyed_lambda_precomputed_in_the_background_is_each_frames_own_result(bp
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, 48
     order = [30, 2, 48, 1, 17, 9, 40, 23]
-    stack.prefetch_enabled = False
+    stack.state.switches["prefetch"] = False
     try:
         alone = {}
         for frame in order:
             scene.frame_set(frame)
             alone[frame] = _evaluated(bpy, obj)
-        assert not stack.wait_prefetch(0.0) or stack._prefetch["thread"] is None
+        assert not stack.wait_prefetch(0.0) or stack.prefetch._prefetch["thread"] is None
     finally:
-        stack.prefetch_enabled = True
+        stack.state.switches["prefetch"] = True
     stack.results.clear()
-    stack._memo.clear()
+    stack.state.memo.clear()
     stack.cache.smoothers.clear()  # the family's snapshots too: nothing is shared with the first pass
     scene.frame_set(5)
     assert stack.wait_prefetch(), "the precompute finished"
     assert len(stack.results) >= 48, "every frame of the range is kept"
-    before = stack._stats["computed"]
+    before = stack.state.stats["computed"]
     for frame in order:
         scene.frame_set(frame)
         got = _evaluated(bpy, obj)
         assert got.tobytes() == alone[frame].tobytes(), f"frame {frame}: the precomputed result is the frame's own"
-    assert stack._stats["computed"] == before, "no frame of the scrub had to compute"
+    assert stack.state.stats["computed"] == before, "no frame of the scrub had to compute"
     lam = _lambda_at(obj, order[-1])  # the frame the scene is at
     want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam, use_volume_preserve=True))
     assert np.abs(alone[order[-1]] - want).max() < TOL * _diag(inp)
@@ -353,7 +355,7 @@ def test_duplicate_gets_its_own_helpers(bpy, tqlbo, stack, linked):
     bpy.context.collection.objects.link(dup)
     bpy.context.evaluated_depsgraph_get()  # the update handler gives the copy its own pieces
     assert _step(dup).helper != _step(obj).helper
-    assert dup.tq_smooth_stack.probe not in (None, obj.tq_smooth_stack.probe)
+    assert obj.data.users == (2 if linked else 1), "no hidden object shares the mesh"
     assert _evaluated(bpy, dup).tobytes() == original.tobytes()
     _step(dup).lambda_factor = 4.0
     assert _evaluated(bpy, obj).tobytes() == original.tobytes(), "the original is untouched"
@@ -421,14 +423,51 @@ def test_topology_changing_above_every_frame(bpy, tqlbo, stack):
     assert len(counts) == 3
 
 
-def test_blender_modifier_between_two_steps_passes_through(bpy, tqlbo, stack):
+@pytest.mark.parametrize("chain", [
+    [('SUBSURF', 1), ('TQ', -20.0), ('SUBSURF', 1), ('TQ', 1.0)],  # issue 21: a natural stack
+    [('TQ', 1.0), ('SUBSURF', 1), ('TQ', -20.0), ('MIRROR', None)],  # above, between and below
+    [('TQ', 0.5), ('SUBSURF', 1), ('TQ', 1.0), ('SUBSURF', 1), ('TQ', -10.0)],  # three, two gaps
+], ids=["sub-enhance-sub-smooth", "smooth-sub-enhance-mirror", "three-steps-two-gaps"])
+def test_blender_modifiers_between_steps_equal_the_chain_by_hand(bpy, tqlbo, stack, chain):
     obj = _cube(bpy)
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    want = _hand_chain(bpy, tqlbo, obj.data, chain)
+    _build_chain(bpy, obj, chain)
     stack.evaluate_now(obj)
-    assert "between" in obj.tq_smooth_stack.modifiers[1].error
-    assert not obj.tq_smooth_stack.modifiers[0].error
+    st = obj.tq_smooth_stack
+    assert not any(m.error for m in st.modifiers), [m.error for m in st.modifiers]
+    assert st.status_level == 'INFO', st.status
+    got = _evaluated(bpy, obj)
+    assert got.shape == want.shape
+    d = _diag(want)
+    assert np.abs(got - want).max() < 1e-5 * d
+    # Each step moves its input: the comparison can fail (without the last step it is far off).
+    last = [i for i, (what, _) in enumerate(chain) if what == 'TQ'][-1]
+    without = _hand_chain(bpy, tqlbo, obj.data, chain[:last] + chain[last + 1:])
+    assert np.abs(without - want).max() > 1e-3 * d
+
+
+def test_steps_between_blender_modifiers_follow_a_keyed_lambda_in_any_order(bpy, tqlbo, stack):
+    """Sub → Enhance (λ keyed) → Sub → Smooth: each frame, in a shuffled order, is its own chain."""
+    obj = _cube(bpy)
+    chain = [('SUBSURF', 1), ('TQ', -20.0), ('SUBSURF', 1), ('TQ', 1.0)]
+    _build_chain(bpy, obj, chain)
+    mod = obj.tq_smooth_stack.modifiers[0]
+    mod.lambda_factor = 0.0
+    mod.keyframe_insert("lambda_factor", frame=1)
+    mod.lambda_factor = -40.0
+    mod.keyframe_insert("lambda_factor", frame=9)
+    scene = bpy.context.scene
+    seen = {}
+    for frame in (9, 3, 6, 3, 9):
+        scene.frame_set(frame)
+        lam = _lambda_at(obj, frame)
+        want = _hand_chain(bpy, tqlbo, obj.data, [('SUBSURF', 1), ('TQ', lam), ('SUBSURF', 1), ('TQ', 1.0)])
+        got = _evaluated(bpy, obj)
+        assert np.abs(got - want).max() < 1e-5 * _diag(want), f"frame {frame}"
+        if frame in seen:
+            assert got.tobytes() == seen[frame].tobytes(), f"frame {frame} again: bit-identical"
+        seen[frame] = got.copy()
+    assert np.abs(seen[9] - seen[3]).max() > 1e-3 * _diag(seen[3])
 
 
 def test_adjacent_steps_chain(bpy, tqlbo, stack):
@@ -488,7 +527,7 @@ def test_legacy_shape_key_stack_is_converted_on_load(bpy, tqlbo, stack, tmp_path
     kb = obj.shape_key_add(name="TQ Result", from_mix=False)
     kb.value = 1.0
     st = obj.tq_smooth_stack
-    stack._busy[0] = True
+    stack.state.busy[0] = True
     try:
         mod = st.modifiers.add()
         mod.name = "Smooth"
@@ -496,7 +535,7 @@ def test_legacy_shape_key_stack_is_converted_on_load(bpy, tqlbo, stack, tmp_path
         st.result_key = "TQ Result"
         st.created_basis = True
     finally:
-        stack._busy[0] = False
+        stack.state.busy[0] = False
     path = str(tmp_path / "legacy.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.open_mainfile(filepath=path)
@@ -611,7 +650,7 @@ def test_node_modifier_removed_by_hand_removes_the_step(bpy, tqlbo, stack):
     assert _evaluated(bpy, obj).tobytes() == positions32(obj.data).tobytes()
 
 
-# --- drivers on the modifiers above the first step (mirrored to the probe) ------------------------
+# --- drivers on the modifiers above a step (the object's own) -------------------------------------
 
 
 def _drive(owner, path, expression, variables=()):
@@ -654,9 +693,7 @@ def test_driver_above_follows_the_frame_in_any_order(bpy, tqlbo, stack):
     obj = _cube(bpy)
     disp = _displaced(bpy, obj)
     _drive(disp, "strength", "0.02 * frame")
-    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
-    probe = obj.tq_smooth_stack.probe
-    assert [fc.data_path for fc in probe.animation_data.drivers] == ['modifiers["Displace"].strength']
+    bpy.context.evaluated_depsgraph_get()
     assert len(obj.animation_data.drivers) == 1, "the object's own driver stays alone"
     scene = bpy.context.scene
     seen = {}
@@ -668,13 +705,11 @@ def test_driver_above_follows_the_frame_in_any_order(bpy, tqlbo, stack):
             assert got.tobytes() == seen[frame].tobytes(), f"frame {frame} again: bit-identical"
         seen[frame] = got
     assert np.abs(seen[13] - seen[2]).max() > 0.01 * _diag(seen[2]), "the driver moves the input"
-    assert not stack.sync_probe(obj), "in sync: a second sync changes nothing"
 
 
 def test_driver_variables_on_the_object_keep_reading_the_object(bpy, tqlbo, stack):
     """A custom property of the object drives the Subdivision's level (the step's input changes
-    size) and the object's X location the Displace strength: the probe's copies read the object,
-    not the probe (whose own property does not exist and whose location stays 0)."""
+    size) and the object's X location the Displace strength."""
     obj = _cube(bpy)
     obj["detail"] = 1
     disp = _displaced(bpy, obj)
@@ -682,10 +717,8 @@ def test_driver_variables_on_the_object_keep_reading_the_object(bpy, tqlbo, stac
     _drive(disp, "strength", "0.5 * x", [("x", 'TRANSFORMS', obj, 'LOC_X')])
     obj.location.x = 0.3
     bpy.context.evaluated_depsgraph_get()
-    copies = obj.tq_smooth_stack.probe.animation_data.drivers
-    assert len(copies) == 2 and len(obj.animation_data.drivers) == 2
-    assert all(fc.driver.variables[0].targets[0].id == obj for fc in copies)
-    bpy.context.scene.frame_set(1)  # the probe changed in that update: its result shows in the next one
+    assert len(obj.animation_data.drivers) == 2
+    bpy.context.scene.frame_set(1)
     one = _matches_direct(bpy, tqlbo, obj, "level 1, strength 0.15")
     assert abs(disp.strength - 0.15) < 1e-6
     obj["detail"] = 2
@@ -702,7 +735,7 @@ def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
     obj = _cube(bpy)
     disp = _displaced(bpy, obj)
     _drive(disp, "strength", "0.02 * frame")
-    bpy.context.evaluated_depsgraph_get()  # the update handler mirrors the driver to the probe
+    bpy.context.evaluated_depsgraph_get()
     scene = bpy.context.scene
     scene.frame_set(4)
     before = _matches_direct(bpy, tqlbo, obj, "frame 4").copy()
@@ -712,12 +745,12 @@ def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
     obj = bpy.data.objects["cube"]
     disp = obj.modifiers["Displace"]
     assert _evaluated(bpy, obj).tobytes() == before.tobytes()
-    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1, "reloaded, not duplicated"
+    assert len(obj.animation_data.drivers) == 1, "reloaded, not duplicated"
     for frame in (7, 3):
         scene = bpy.context.scene
         scene.frame_set(frame)
         _matches_direct(bpy, tqlbo, obj, f"reloaded, frame {frame}")
-    # The expression changed: the probe's copy follows.
+    # The expression changed: the step's input follows.
     fcurve = obj.animation_data.drivers[0]
     fcurve.driver.expression = "0.05 - 0.01 * frame"
     bpy.context.evaluated_depsgraph_get()
@@ -735,11 +768,10 @@ def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
     scene.frame_set(5)
     assert abs(disp.strength - 0.03) < 1e-6
     _matches_direct(bpy, tqlbo, obj, "variable added")
-    # The driver removed: the probe's copy goes, the static value counts.
+    # The driver removed: the static value counts.
     obj.driver_remove('modifiers["Displace"].strength')
     disp.strength = 0.12
     bpy.context.evaluated_depsgraph_get()
-    assert not obj.tq_smooth_stack.probe.animation_data.drivers
     for frame in (8, 1):
         scene.frame_set(frame)
         assert abs(disp.strength - 0.12) < 1e-6
@@ -748,7 +780,7 @@ def test_driver_above_changed_removed_and_reloaded(bpy, tqlbo, stack, tmp_path):
 
 def test_render_follows_a_driver_above(bpy, tqlbo, stack, tmp_path):
     """``render(animation=True)`` headless, frames out of order: the render depsgraph evaluates
-    the probe's copy of the driver, so each rendered frame's helper is the direct smooth of that
+    the driver, so each rendered frame's helper is the direct smooth of that
     frame's driven input."""
     obj = _cube(bpy)
     disp = _displaced(bpy, obj)
@@ -773,9 +805,8 @@ def test_duplicate_of_a_driven_stack_mirrors_its_own_drivers(bpy, tqlbo, stack):
     bpy.context.evaluated_depsgraph_get()
     dup = obj.copy()
     bpy.context.collection.objects.link(dup)
-    bpy.context.evaluated_depsgraph_get()  # the copy gets its own probe, with its own driver copies
-    probes = [o.tq_smooth_stack.probe for o in (obj, dup)]
-    assert probes[0] != probes[1] and all(len(p.animation_data.drivers) == 1 for p in probes)
+    bpy.context.evaluated_depsgraph_get()  # the copy gets its own helpers; its drivers are its own
+    assert _step(dup).helper != _step(obj).helper and len(dup.animation_data.drivers) == 1
     dup.animation_data.drivers[0].driver.expression = "0.01 * frame"
     bpy.context.evaluated_depsgraph_get()
     scene = bpy.context.scene
@@ -786,22 +817,32 @@ def test_duplicate_of_a_driven_stack_mirrors_its_own_drivers(bpy, tqlbo, stack):
         assert abs(dup.modifiers["Displace"].strength - 0.01 * frame) < 1e-6
 
 
-def test_use_self_driver_above_is_reported_not_mirrored(bpy, tqlbo, stack):
+def test_use_self_driver_above_is_followed(bpy, tqlbo, stack):
+    """A driver with *Use Self* on a modifier above (``self``: the Displace it drives) is the
+    object's own: the step's input follows it like any other (the probe of issue 16 could not)."""
+    prefs = bpy.context.preferences.filepaths
+    auto, prefs.use_scripts_auto_execute = prefs.use_scripts_auto_execute, True  # 'self' needs full Python
+    try:
+        _use_self(bpy, tqlbo, stack)
+    finally:
+        prefs.use_scripts_auto_execute = auto
+
+
+def _use_self(bpy, tqlbo, stack):
     obj = _cube(bpy)
     disp = _displaced(bpy, obj)
     fcurve = _drive(disp, "strength", "0.1")
     fcurve.driver.use_self = True
-    fcurve.driver.expression = "0.1 * self.id_data.location.x"  # self: the Displace it drives
-    obj.location.x = 1.0
+    fcurve.driver.expression = "0.05 + self.mid_level"
     stack.evaluate_now(obj)
-    pad = obj.tq_smooth_stack.probe.animation_data
-    assert pad is None or not pad.drivers, "self would be the probe"
-    assert "Use Self" in obj.tq_smooth_stack.status and obj.tq_smooth_stack.status_level == 'WARNING'
-    fcurve.driver.use_self = False
-    fcurve.driver.expression = "0.1"
-    stack.evaluate_now(obj)
-    assert "Use Self" not in obj.tq_smooth_stack.status
-    assert len(obj.tq_smooth_stack.probe.animation_data.drivers) == 1
+    assert abs(disp.strength - 0.05) < 1e-6
+    one = _matches_direct(bpy, tqlbo, obj, "mid level 0")
+    disp.mid_level = 0.1  # the Displace itself changes, and so does the driven strength
+    bpy.context.evaluated_depsgraph_get()
+    assert abs(disp.strength - 0.15) < 1e-6
+    two = _matches_direct(bpy, tqlbo, obj, "mid level 0.1")
+    assert np.abs(two - one).max() > 1e-3 * _diag(one)
+    assert obj.tq_smooth_stack.status_level == 'INFO', obj.tq_smooth_stack.status
 
 
 # --- the kept topology: a change that keeps every count -----------------------------------------
@@ -868,3 +909,40 @@ def test_triangulation_keyed_per_frame_same_counts(bpy, tqlbo, stack):
         assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp), f"frame {frame} ({tri.quad_method})"
     (a, fa), (b, fb) = corners.values()
     assert fa == fb and len(a) == len(b) and a != b, "same counts, other corners"
+
+
+def test_a_stack_saved_with_the_probe_is_converted(bpy, tqlbo, stack):
+    """A file of the probe design (issue 16): step modifiers on node group version 1 (a *Probe*
+    input) and a hidden probe object sharing the mesh. The next update moves the modifiers to the
+    current group (helper kept), removes the probe — the mesh has one user again — and the old
+    group; the result is the direct smooth."""
+    obj = _cube(bpy)
+    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    md = obj.modifiers[1]
+    helper = _step(obj).helper
+    old = bpy.data.node_groups.new("TQ Step", 'GeometryNodeTree')
+    old["tq_role"], old["tq_version"] = 'STEP', 1
+    for name, in_out, kind in (("Geometry", 'INPUT', 'NodeSocketGeometry'), ("Helper", 'INPUT', 'NodeSocketObject'),
+                               ("Probe", 'INPUT', 'NodeSocketObject'), ("Geometry", 'OUTPUT', 'NodeSocketGeometry')):
+        old.interface.new_socket(name, in_out=in_out, socket_type=kind)
+    probe = bpy.data.objects.new("TQ Probe cube", obj.data)
+    probe.tq_smooth_stack.owner = obj
+    stack.state.busy[0] = True  # set up by hand, as the file would hold it
+    try:
+        md.node_group = old
+        md[next(i.identifier for i in old.interface.items_tree if i.name == "Helper")] = helper
+        md[next(i.identifier for i in old.interface.items_tree if i.name == "Probe")] = probe
+        obj.tq_smooth_stack.probe = probe
+    finally:
+        stack.state.busy[0] = False
+    assert obj.data.users == 2
+    obj.update_tag()
+    bpy.context.evaluated_depsgraph_get()
+    assert obj.data.users == 1 and "TQ Probe cube" not in bpy.data.objects
+    assert obj.tq_smooth_stack.probe is None
+    assert md.node_group.get("tq_version") == 2 and "TQ Step" in md.node_group.name
+    assert not [g for g in bpy.data.node_groups if g.get("tq_version") == 1], "the old group is removed"
+    assert _step(obj).helper == helper and stack.step_modifier(obj, _step(obj)) == md
+    want, inp = _direct(tqlbo, bpy, obj, 1, {})
+    assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)

@@ -121,7 +121,8 @@ def main(argv=None):
         mod = obj.tq_smooth_stack.modifiers[0]
         mod.use_volume_preserve = True
         _key(mod, "lambda_factor", args.frames)
-        evaluate, cpu = stack.evaluate, [0.0]
+        compute, switches = importlib.import_module(f"{stack.__name__}.compute"), stack.state.switches
+        evaluate, cpu = compute.evaluate, [0.0]
 
         def timed(*args, **kwargs):
             c0 = time.thread_time()
@@ -133,9 +134,9 @@ def main(argv=None):
         def fresh():
             """Forget every result and Smoother (its λ-family too): the next frames are never-seen."""
             stack.stop_prefetch(wait=True)
-            stack._prefetched.clear()
+            stack.prefetch._prefetched.clear()
             stack.results.clear()
-            stack._memo.clear()
+            stack.state.memo.clear()
             stack.cache.smoothers.clear()
 
         def scrub(label, order):
@@ -144,24 +145,24 @@ def main(argv=None):
             t0 = time.perf_counter()
             for f in order:
                 scene.frame_set(f)
-                spent.append(stack._stats["last_seconds"])
+                spent.append(stack.state.stats["last_seconds"])
             rows.append((label, len(order), (time.perf_counter() - t0) / len(order), sum(spent) / len(spent),
                          cpu[0] / len(order)))
 
-        stack.evaluate = timed  # on_frame calls it through the module
+        compute.evaluate = timed  # on_frame calls it through the module
         try:
             # 1. Every frame a full solve (the kept Smoother: pattern and solver analysis only).
-            stack.use_family, stack.prefetch_enabled = False, False
+            switches.update(family=False, prefetch=False)
             fresh()
             scene.frame_set(0)
             scrub("TQ step, first pass, a full solve per frame", first)
             # 2. The λ-family computed on demand (snapshots as the frames need them).
-            stack.use_family = True
+            switches["family"] = True
             fresh()
             scene.frame_set(0)
             scrub("TQ step, first pass, λ-family on demand", first)
             # 3. The λ-family with the background precompute, started by the first evaluation.
-            stack.prefetch_enabled = True
+            switches["prefetch"] = True
             fresh()
             t0 = time.perf_counter()
             scene.frame_set(0)
@@ -170,8 +171,8 @@ def main(argv=None):
             scrub("TQ step, first pass, after the background precompute", first)
             scrub("TQ step, scrubbing again", again)
         finally:
-            stack.evaluate = evaluate
-            stack.use_family, stack.prefetch_enabled = True, True
+            compute.evaluate = evaluate
+            switches.update(family=True, prefetch=True)
 
         obj = _setup(bpy, models)
         lap = obj.modifiers.new("Laplacian", 'LAPLACIANSMOOTH')

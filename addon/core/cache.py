@@ -19,7 +19,7 @@ every member of a family and every evaluation of a TQ modifier stack skip it. Th
   is kept for data that is gone.
 
 :data:`smoothers` is the Smoother cache of the operators (``core/smoothing.py``), the family
-and the stack (``core/stack.py``). :class:`Kept` is the policy itself; the Enhance brush keeps
+and the stack (``core/stack/``). :class:`Kept` is the policy itself; the Enhance brush keeps
 its ``tqlbo.EnhanceBrush`` in one too (``tools/brush.py``, one entry: it checks a cheaper CRC
 fingerprint before every stroke).
 """

@@ -2,7 +2,7 @@
 """Laplacian Smooth / Enhance on Blender objects: gather the inputs, run ``tqlbo``, write back.
 
 No UI and no registration: the operators (``operators/smooth.py``, ``operators/family.py``)
-and the modifier stack (``core/stack.py``) call this module.
+and the modifier stack (``core/stack/``) call this module.
 
 Where the coordinates come from and go to (:class:`Target`)
     * Object Mode, no shape keys: the mesh's positions.

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators editing an object's TQ modifier stack: add, remove, move, apply, apply all, update.
 
-The stack itself (a Geometry Nodes modifier per step, helpers, probe, evaluation) is
-``core/stack.py``. Every operator here changes data, so all have ``{'REGISTER', 'UNDO'}``; each
+The stack itself (a Geometry Nodes modifier per step, helpers, evaluation) is the package
+``core/stack/``. Every operator here changes data, so all have ``{'REGISTER', 'UNDO'}``; each
 evaluates the stack at once (an explicit action should show its result immediately; parameter
 edits are debounced instead).
 """
@@ -183,7 +183,7 @@ class OBJECT_OT_tq_stack_update(_StackOperator, Operator):
 
         obj = context.active_object
         cache.smoothers.drop(lambda key: key[:2] == ("stack", obj.session_uid))
-        stack._memo.clear()
+        stack.state.forget(obj.session_uid)
         stack.results.drop(lambda key: key[0] == obj.session_uid)
         if stack.is_legacy(obj):
             stack.convert_legacy(obj)

@@ -3,7 +3,7 @@
 steps (add Smooth / Enhance at the end of the modifier stack, remove, move, show/hide), each row
 with its position in Blender's stack and the reason when it passes its input through; the active
 step's parameters (animatable: right-click > Insert Keyframe, drivers) and Apply; the status,
-Update and Apply All. See ``core/stack.py``."""
+Update and Apply All. See ``core/stack/``."""
 
 import bpy
 from bpy.types import Panel, UIList

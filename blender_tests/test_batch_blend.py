@@ -174,3 +174,136 @@ def test_blend_vertex_group_weights(bpy, tqlbo, tmp_path):
     with pytest.raises(SystemExit) as ex:
         raise SystemExit(main(["batch", "smooth", str(path), "--out", str(tmp_path / "x"), "--vertex_group", "Soft"]))
     assert ex.value.code == 2
+
+
+# --- .blend files with TQ stacks (issue 21) -------------------------------------------------------
+
+
+@pytest.fixture
+def stacked_file(bpy, tqlbo, tmp_path):
+    """A saved scene: 'Stacked' = a noisy cube with Subdivision → TQ Enhance (λ −20), and 'Plain'.
+    Yields (path, the stacked object's evaluated positions, its base arrays)."""
+    from smooth_support import noisy_quad_cube
+    from stack_support import build_chain, evaluated
+
+    obj = noisy_quad_cube(4, noise=0.02, name="Stacked")
+    build_chain(bpy, obj, [('SUBSURF', 1), ('TQ', -20.0)])
+    plain = noisy_quad_cube(3, noise=0.01, name="Plain")
+    plain.location.x = 3.0
+    shown = evaluated(bpy, obj)
+    base = _arrays(obj.data)
+    path = tmp_path / "stacked.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    yield path, shown, base
+
+
+def _open(bpy, path):
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    return bpy.data.objects
+
+
+def test_blend_smooths_each_object_as_evaluated_and_never_the_helpers(bpy, tqlbo, stacked_file, tmp_path):
+    """The default: the stacked object's evaluated mesh (the add-on's own evaluation, in the
+    batch's worker) is smoothed and written with the modifiers removed, so the output shows the
+    batch's result; no helper is an input under any filter."""
+    from stack_support import tq_data_counts
+
+    path, shown, _base = stacked_file
+    from tqlbo.batch import run_batch
+
+    for pattern in ("*", "TQ*", "*Stacked*"):
+        out = tmp_path / f"out{len(pattern)}"
+        res = run_batch("smooth", [path], out, {"lambda_factor": 0.5}, blend=True, objects=pattern, workers=1)
+        rec = res.records[0]
+        if pattern == "TQ*":
+            assert rec["status"] == "error" and "no mesh object matches 'TQ*'" in rec["message"], rec
+            continue
+        assert res.exit_code == 0, rec["message"]
+        assert "evaluated meshes" in rec["message"] and "Helper" not in rec["message"], rec["message"]
+        objs = _open(bpy, out / "stacked.smooth.blend")
+        obj = objs["Stacked"]
+        assert len(obj.modifiers) == 0 and not obj.tq_smooth_stack.modifiers
+        assert tq_data_counts(bpy) == (0, 0, [])
+        got, cv, fo = _arrays(obj.data)
+        assert got.shape == shown.shape, "the subdivided, enhanced mesh is what was smoothed"
+        want = tqlbo.smooth(shown.astype(np.float64), cv, fo, lambda_factor=0.5)
+        assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max()
+        assert np.abs(want - shown).max() > 1e-3 * np.abs(shown).max(), "the batch's smoothing is visible"
+
+
+def test_blend_base_mesh_keeps_the_stack_on_the_new_base(bpy, tqlbo, stacked_file, tmp_path):
+    from stack_support import assert_shows_its_chain
+    from tqlbo.batch import run_batch
+
+    path, _shown, (p, cv, fo) = stacked_file
+    out = tmp_path / "base"
+    res = run_batch("smooth", [path], out, {"lambda_factor": 0.5}, blend=True, objects="Stacked", base_mesh=True,
+                    workers=1)
+    assert res.exit_code == 0, res.records[0]["message"]
+    assert "base meshes" in res.records[0]["message"]
+    objs = _open(bpy, out / "stacked.smooth.blend")
+    obj = objs["Stacked"]
+    got = _arrays(obj.data)[0]
+    want = tqlbo.smooth(p, cv, fo, lambda_factor=0.5)
+    assert np.abs(got - want).max() <= 1e-6 * np.abs(want).max()
+    assert [m.type for m in obj.modifiers] == ['SUBSURF', 'NODES'] and len(obj.tq_smooth_stack.modifiers) == 1
+    assert_shows_its_chain(bpy, tqlbo, obj, "the stack on the batch's new base mesh")
+
+
+def test_blend_missing_and_unreadable_inputs_are_error_rows(bpy, tqlbo, stacked_file, tmp_path):
+    """A missing input and a file Blender cannot open: each its own error row, exit status 1, no
+    traceback, and --out is created with the report in it (the CLI, in a fresh process)."""
+    import subprocess
+    import sys
+
+    path, _shown, _base = stacked_file
+    bad = tmp_path / "broken.blend"
+    bad.write_bytes(b"not a blend file" * 64)
+    missing = tmp_path / "missing.blend"
+    out = tmp_path / "never_made"
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(tqlbo.__file__)))
+    run = subprocess.run([sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(missing), str(bad), str(path),
+                          "--blend", "--out", str(out), "--workers", "1"], capture_output=True, text=True, env=env,
+                         timeout=600, check=False)
+    assert run.returncode == 1, run.stderr
+    assert "Traceback" not in run.stderr, run.stderr
+    rows = {os.path.basename(r["input"]): r for r in json.loads((out / "tqlbo-report.json").read_text())["rows"]}
+    assert rows["missing.blend"]["status"] == "error" and "missing.blend" in rows["missing.blend"]["message"]
+    assert rows["broken.blend"]["status"] == "error" and "broken.blend" in rows["broken.blend"]["message"]
+    assert rows["stacked.blend"]["status"] == "ok", rows["stacked.blend"]["message"]
+    # Only missing inputs: still a report in the created --out.
+    alone = tmp_path / "alone"
+    run = subprocess.run([sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(missing), "--blend", "--out",
+                          str(alone)], capture_output=True, text=True, env=env, timeout=600, check=False)
+    assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr
+    assert (alone / "tqlbo-report.csv").is_file()
+
+
+def test_blend_stacks_are_evaluated_by_the_add_on_in_the_worker(bpy, tqlbo, addon_module, tmp_path):
+    """A file whose saved helper is stale (λ changed after the last evaluation, as a script
+    might leave it): the batch's result follows λ as it is now — the add-on evaluated the stack
+    in the worker — not the saved result."""
+    from smooth_support import noisy_quad_cube
+    from stack_support import build_chain, hand_chain
+    from tqlbo.batch import run_batch
+
+    state = addon_module("core.stack").state
+    obj = noisy_quad_cube(4, noise=0.02, name="Stacked")
+    build_chain(bpy, obj, [('SUBSURF', 1), ('TQ', -20.0)])
+    bpy.context.evaluated_depsgraph_get()
+    state.busy[0] = True  # λ changes without the stack evaluating: the saved helper is stale
+    try:
+        obj.tq_smooth_stack.modifiers[0].lambda_factor = -40.0
+        path = tmp_path / "stale.blend"
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    finally:
+        state.busy[0] = False
+    now = hand_chain(bpy, tqlbo, obj.data, [('SUBSURF', 1), ('TQ', -40.0)])
+    saved = hand_chain(bpy, tqlbo, obj.data, [('SUBSURF', 1), ('TQ', -20.0)])
+    res = run_batch("smooth", [path], tmp_path / "o", {"lambda_factor": 0.5}, blend=True, workers=1)
+    assert res.exit_code == 0, res.records[0]["message"]
+    got, cv, fo = _arrays(_open(bpy, tmp_path / "o" / "stale.smooth.blend")["Stacked"].data)
+    want = tqlbo.smooth(now.astype(np.float64), cv, fo, lambda_factor=0.5)
+    stale = tqlbo.smooth(saved.astype(np.float64), cv, fo, lambda_factor=0.5)
+    assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max()
+    assert np.abs(stale - want).max() > 1e-3 * np.abs(want).max(), "the two cases can be told apart"

@@ -98,6 +98,9 @@ def build_parser():
         g.add_argument("--blend", action="store_true", help="inputs are .blend files (needs the bpy module)")
         g.add_argument("--objects", metavar="PATTERN", default="*",
                        help="with --blend: mesh objects whose names match this fnmatch pattern (default *)")
+        g.add_argument("--base-mesh", dest="base_mesh", action="store_true",
+                       help="with --blend: process each mesh's own data and keep the modifiers (TQ stacks included) "
+                       "instead of the objects as Blender evaluates and renders them (the default)")
         if name in ("smooth", "enhance", "family"):
             g.add_argument("--vertex_group", metavar="NAME", default=None,
                            help="with --blend: per-vertex weights from this vertex group of each object, 0 outside "
@@ -148,6 +151,8 @@ def _batch(args):
         return usage(f"--blend supports smooth, enhance, family and check, not {args.tool} (use the add-on)")
     if getattr(args, "vertex_group", None) and not args.blend:
         return usage("--vertex_group needs --blend (mesh files have no vertex groups)")
+    if args.base_mesh and not args.blend:
+        return usage("--base-mesh needs --blend")
     if args.blend and args.format:
         return usage("--format is for mesh files; .blend files are saved as .blend")
     params = {k: getattr(args, k) for k in TOOLS[args.tool] if getattr(args, k) is not None}
@@ -158,7 +163,7 @@ def _batch(args):
     try:
         result = run_batch(args.tool, args.inputs, args.out, params, workers=args.workers, scheduler=args.scheduler,
                            fmt=args.format, force=args.force, blend=args.blend, objects=args.objects,
-                           vertex_group=getattr(args, "vertex_group", None),
+                           base_mesh=args.base_mesh, vertex_group=getattr(args, "vertex_group", None),
                            report=args.report, threads=args.threads, progress=progress,
                            connect_timeout=args.connect_timeout)
     except SchedulerError as ex:

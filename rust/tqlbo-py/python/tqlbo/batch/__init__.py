@@ -39,12 +39,14 @@ class BatchResult:
 
 
 def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, client=None, fmt=None, force=False,
-              blend=False, objects=None, vertex_group=None, report=None, threads=None, progress=None,
-              connect_timeout=10.0):
+              blend=False, objects=None, vertex_group=None, base_mesh=False, report=None, threads=None,
+              progress=None, connect_timeout=10.0):
     """Run ``tool`` on every input; returns a :class:`BatchResult` (records in input order).
 
     ``vertex_group`` (with ``blend``): per-vertex weights from this vertex group of each object
-    (``!NAME`` inverts them, Blender's *invert vertex group*).
+    (``!NAME`` inverts them, Blender's *invert vertex group*). ``base_mesh`` (with ``blend``):
+    process each mesh's own data and keep the modifiers, instead of each object as Blender
+    evaluates it (TQ stacks included; see :mod:`.blend`).
     ``params`` are the tool's keyword arguments (see :data:`TOOLS`), missing ones defaulted.
     ``workers``: local processes (default: the cores); ``scheduler``: a Dask address (or pass a
     connected ``client``). ``report``: the report's path stem (default ``OUT/tqlbo-report``).
@@ -64,11 +66,14 @@ def run_batch(tool, inputs, out, params=None, *, workers=None, scheduler=None, c
     full.update(params or {})
     out = Path(out)
     plan = plan_jobs(inputs, out, tool, full, fmt=fmt, force=force, threads=threads, blend=blend, objects=objects,
-                     vertex_group=vertex_group)
+                     vertex_group=vertex_group, base_mesh=base_mesh)
     records = {j["input"]: None for j in plan.jobs}
     errors = [_record({"input": i, "output": "", "tool": tool, "params": full}, message=m) for i, m in plan.errors]
     # The output folders, created up front: an unwritable one fails every job with its name.
-    folders = {str(Path(j["output"]).parent) for j in plan.jobs}
+    # ``out`` and the report's folder too, so a run whose every input is missing still reports.
+    folders = {str(Path(j["output"]).parent) for j in plan.jobs} | {str(out)}
+    if report:
+        folders.add(str(Path(report).parent))
     for d in sorted(folders):
         try:
             Path(d).mkdir(parents=True, exist_ok=True)

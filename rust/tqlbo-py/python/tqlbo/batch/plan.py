@@ -98,7 +98,7 @@ def output_path(out, rel, src, tool, fmt=None, blend=False):
 
 
 def plan_jobs(inputs, out, tool, params, *, fmt=None, force=False, threads=None, blend=False, objects=None,
-              vertex_group=None):
+              vertex_group=None, base_mesh=False):
     found, errors = expand_inputs(inputs, blend=blend)
     plan = Plan(errors=list(errors))
     inputs_resolved = {p.resolve() for p, _ in found}
@@ -124,5 +124,6 @@ def plan_jobs(inputs, out, tool, params, *, fmt=None, force=False, threads=None,
             job["blend"] = True
             job["objects"] = objects or "*"
             job["vertex_group"] = vertex_group or None
+            job["base_mesh"] = bool(base_mesh)
         plan.jobs.append(job)
     return plan

@@ -367,3 +367,19 @@ def test_removing_the_last_step_leaves_no_tq_data(bpy, tqlbo):
         assert bpy.ops.object.tq_stack_remove(index=0) == {'FINISHED'}
     assert tq_data_counts(bpy) == (0, 0, [])
     assert [m.type for m in obj.modifiers] == ['SUBSURF', 'SUBSURF', 'MIRROR']
+
+
+def test_inf_in_a_shape_key_under_a_new_step_is_an_error(bpy, tqlbo):
+    """The base mesh is finite (so Add accepts it) but a shape key in use puts vertex 7 at
+    infinity: the step's status is an ERROR naming it, not "1 step on N vertices" (issue 21)."""
+    obj = _grid(bpy)
+    obj.shape_key_add(name="Basis")
+    key = obj.shape_key_add(name="Far")
+    co = positions32(obj.data).copy()
+    co[7] = (0.0, 0.0, float("inf"))
+    key.data.foreach_set("co", co.ravel())
+    key.value = 1.0
+    assert bpy.ops.object.tq_stack_add(kind='SMOOTH') == {'FINISHED'}
+    st = obj.tq_smooth_stack
+    assert st.status_level == 'ERROR', st.status
+    assert "vertex 7 has a non-finite coordinate" in st.status and "(1 of 16 vertices are bad)" in st.status, st.status

@@ -946,3 +946,67 @@ def test_a_stack_saved_with_the_probe_is_converted(bpy, tqlbo, stack):
     assert _step(obj).helper == helper and stack.step_modifier(obj, _step(obj)) == md
     want, inp = _direct(tqlbo, bpy, obj, 1, {})
     assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)
+
+
+# --- steps between Blender's modifiers: renders and save / reload ---------------------------------
+
+
+def _between_keyed(bpy, obj):
+    """Sub → Enhance (λ keyed −5 … −40 over frames 1 … 9) → Sub → Smooth (λ 1)."""
+    _build_chain(bpy, obj, [('SUBSURF', 1), ('TQ', -20.0), ('SUBSURF', 1), ('TQ', 1.0)])
+    mod = obj.tq_smooth_stack.modifiers[0]
+    mod.lambda_factor = -5.0
+    mod.keyframe_insert("lambda_factor", frame=1)
+    mod.lambda_factor = -40.0
+    mod.keyframe_insert("lambda_factor", frame=9)
+
+
+def test_render_of_steps_between_blender_modifiers(bpy, tqlbo, stack, tmp_path):
+    """``render(animation=True)`` headless, frames out of order: the lower step's helper — what
+    the render reads — is the chain done by hand at that frame's λ, at *render* levels."""
+    obj = _cube(bpy)
+    _between_keyed(bpy, obj)
+    for md in obj.modifiers:
+        if md.type == 'SUBSURF':
+            md.render_levels = 1
+    obj.modifiers[0].render_levels = 2  # the render's chain differs from the viewport's
+    stack.evaluate_now(obj)
+    scene = _render_scene(bpy, tmp_path / "b_", 16)
+    lower = {}
+
+    def record(scene_, *_args):
+        lower[scene_.frame_current] = positions32(obj.tq_smooth_stack.modifiers[1].helper.data)
+
+    bpy.app.handlers.render_post.append(record)
+    try:
+        scene.frame_set(4)
+        for start, end in ((8, 8), (2, 3)):
+            scene.frame_start, scene.frame_end = start, end
+            bpy.ops.render.render(animation=True)
+    finally:
+        bpy.app.handlers.render_post.remove(record)
+    assert sorted(lower) == [2, 3, 8]
+    for frame, helper in lower.items():
+        scene.frame_set(frame)
+        lam = _lambda_at(obj, frame)
+        want = _hand_chain(bpy, tqlbo, obj.data, [('SUBSURF', 2), ('TQ', lam), ('SUBSURF', 1), ('TQ', 1.0)])
+        assert helper.shape == want.shape, "rendered at render levels"
+        assert np.abs(helper - want).max() < 1e-5 * _diag(want), f"rendered frame {frame}"
+    assert np.abs(lower[8] - lower[2]).max() > 1e-3 * _diag(lower[2])
+
+
+def test_steps_between_blender_modifiers_save_reload_bit_identical(bpy, tqlbo, stack, tmp_path):
+    obj = _cube(bpy)
+    _between_keyed(bpy, obj)
+    scene = bpy.context.scene
+    scene.frame_set(6)
+    before = _evaluated(bpy, obj).copy()
+    path = str(tmp_path / "between.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["cube"]
+    assert obj.data.users == 1
+    assert _evaluated(bpy, obj).tobytes() == before.tobytes()
+    bpy.context.scene.frame_set(2)
+    bpy.context.scene.frame_set(6)
+    assert _evaluated(bpy, obj).tobytes() == before.tobytes(), "frame 6 again after another frame"

@@ -1010,3 +1010,36 @@ def test_steps_between_blender_modifiers_save_reload_bit_identical(bpy, tqlbo, s
     bpy.context.scene.frame_set(2)
     bpy.context.scene.frame_set(6)
     assert _evaluated(bpy, obj).tobytes() == before.tobytes(), "frame 6 again after another frame"
+
+
+def test_an_edit_elsewhere_does_not_evaluate_the_stack_but_a_dependency_does(bpy, tqlbo, stack):
+    """Editing another object's mesh (a sculpt stroke elsewhere) costs the stack nothing; editing
+    the mesh a Shrinkwrap above the step reads re-evaluates it (Blender reports the dependent
+    object as updated), and the result is the direct smooth of the new input."""
+    from smooth_support import noisy_icosphere
+
+    target = noisy_icosphere(bpy, subdivisions=3, noise=0.0, name="target")
+    target.scale = (0.8, 0.8, 0.8)
+    other = noisy_icosphere(bpy, subdivisions=2, noise=0.0, name="other")
+    other.location.x = 5.0
+    obj = _cube(bpy)
+    wrap = obj.modifiers.new("Wrap", 'SHRINKWRAP')
+    wrap.target = target
+    bpy.ops.object.tq_stack_add(kind='SMOOTH')
+    _step(obj).lambda_factor = 1.0
+    stack.evaluate_now(obj)
+    first = _evaluated(bpy, obj).copy()
+    stages = stack.state.stats["stages"]
+    co = positions32(other.data) * 1.1
+    other.data.attributes["position"].data.foreach_set("vector", co.ravel())
+    other.data.update()
+    bpy.context.evaluated_depsgraph_get()
+    assert stack.state.stats["stages"] == stages, "another object's edit did not evaluate the stack"
+    co = positions32(target.data) * 1.2
+    target.data.attributes["position"].data.foreach_set("vector", co.ravel())
+    target.data.update()
+    got = _evaluated(bpy, obj)
+    assert stack.state.stats["stages"] > stages
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=1.0))
+    assert np.abs(got - want).max() < TOL * _diag(inp)
+    assert np.abs(got - first).max() > 1e-2 * _diag(inp), "the shrinkwrap target moved the input"

@@ -55,10 +55,22 @@ def on_frame(scene, depsgraph, ctx):
         _safe(ob, compute.evaluate, ob, depsgraph, not ctx.rendering)
 
 
+def _users(objs, data):
+    """The objects of ``objs`` that use ``data`` (a mesh, its shape keys or an Action)."""
+    out = set()
+    for ob in objs:
+        ad = ob.animation_data
+        mesh = ob.data
+        if data in (mesh, mesh.shape_keys) or (ad is not None and ad.action == data):
+            out.add(ob.session_uid)
+    return out
+
+
 def on_update(scene, depsgraph, ctx):
     if state.busy[0]:
         return
-    touched = set()
+    objs = stack_objects()
+    touched, data_changed = set(), False
     for update in depsgraph.updates:
         ob = update.id
         if isinstance(ob, bpy.types.Object):
@@ -68,20 +80,22 @@ def on_update(scene, depsgraph, ctx):
             if owner is not None:
                 touched.add(owner.session_uid)
         elif isinstance(ob, (bpy.types.Mesh, bpy.types.Action, bpy.types.Key)):
-            touched.add(None)
-    objs = stack_objects()
+            # Only the objects that use it: an edit of another mesh (a sculpt stroke elsewhere)
+            # does not re-evaluate every stack of the scene.
+            touched |= _users(objs, ob.original)
+            data_changed = True
     for ob in objs:
-        if ob.library is None and (ob.session_uid in touched or None in touched):
+        if ob.library is None and ob.session_uid in touched:
             _safe(ob, _tidy, ob)
-    if None in touched:
+    if data_changed or touched:
         try:
             pieces.remove_orphans()
         except (ReferenceError, RuntimeError):  # never raise from a handler
             import traceback
 
             traceback.print_exc()
-    for ob in objs:
-        if ob.mode == 'EDIT' or (ob.session_uid not in touched and None not in touched) or ob.library is not None:
+    for ob in stack_objects():
+        if ob.mode == 'EDIT' or ob.session_uid not in touched or ob.library is not None:
             continue
         if not ob.tq_smooth_stack.modifiers or pieces.is_legacy(ob):
             continue

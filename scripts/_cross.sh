@@ -84,8 +84,13 @@ build_wheel() {
                 --target "$target" -Zbuild-std=std,panic_unwind -m "$manifest" -o "$out" >&2 ;;
         macos-*)
             # zig links (and ad-hoc signs arm64 output, which Apple Silicon requires). Strip is off:
-            # it needs `rust-objcopy`, which Debian's Rust does not ship.
+            # it needs `rust-objcopy`, which Debian's Rust does not ship. zig's Mach-O linker
+            # ignores the `-exported_symbols_list` by which rustc limits a cdylib's exports (4131
+            # global symbols were exported), so every symbol is compiled hidden instead
+            # (`-Zdefault-visibility=hidden`, like clang's -fvisibility=hidden; items of the C
+            # export level — `PyInit__native` — keep default visibility).
             cross_env PYO3_CROSS_PYTHON_VERSION=3.11 CARGO_PROFILE_RELEASE_STRIP=false \
+                RUSTFLAGS="-Zdefault-visibility=hidden" \
                 "$VENV/bin/maturin" build --release --quiet --zig --target "$target" \
                 -Zbuild-std=std,panic_unwind -m "$manifest" -o "$out" >&2 ;;
         *) die "unknown platform $platform (known: ${TQ_ALL_PLATFORMS[*]})" ;;

@@ -88,6 +88,17 @@ def binaries(wheels, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _quiet_lief():
+    """lief logs what it skips while parsing (on the Mach-O files, a harmless "Can't read value
+    at offset"); the checks below say what matters."""
+    import lief
+
+    lief.logging.disable()
+    yield
+    lief.logging.enable()
+
+
 def _pe(path):
     import lief
 
@@ -96,12 +107,19 @@ def _pe(path):
     return binary
 
 
+_PARSED = {}
+
+
 def _macho(path):
+    """The one architecture of a thin Mach-O file. The FatBinary lief returns owns it: it is kept
+    (a Binary whose FatBinary was collected crashes the interpreter)."""
     import lief
 
-    fat = lief.MachO.parse(path)
-    assert fat is not None and fat.size == 1, f"{path}: not a thin Mach-O file"
-    return fat.at(0)
+    if path not in _PARSED:
+        fat = lief.MachO.parse(path)
+        assert fat is not None and fat.size == 1, f"{path}: not a thin Mach-O file"
+        _PARSED[path] = fat
+    return _PARSED[path].at(0)
 
 
 # --- the binaries --------------------------------------------------------------------------------
@@ -147,16 +165,35 @@ def test_macos_binary_format_and_cpu(binaries, platform):
     assert macho.header.file_type in (lief.MachO.Header.FILE_TYPE.DYLIB, lief.MachO.Header.FILE_TYPE.BUNDLE)
 
 
+#: What else a Mach-O file made here exports, none of it Rust code (the Rust code's symbols are
+#: compiled hidden: scripts/_cross.sh), because zig's Mach-O linker ignores rustc's
+#: `-exported_symbols_list` (ld64, on a Mac, would hide them all): zig's runtime (compiler-rt's OS
+#: version checks, libc++abi's operator new / delete), the two symbols the linker defines in every
+#: dylib, and on x86-64 the assembly kernels of faer's `private-gemm-x86` (`.globl gemm_v0_*` in
+#: its global_asm, which no compiler flag hides). Under two-level namespaces they cannot clash
+#: with another image's symbols.
+OTHER_MACHO_EXPORTS = re.compile(r"___isOSVersionAtLeast|___isPlatformVersionAtLeast|__mh_dylib_header|___dso_handle"
+                                 r"|__Z(nw|na|dl|da)[A-Za-z0-9_]*|gemm_v0_[A-Za-z0-9_]+")
+
+
 @pytest.mark.parametrize("platform", ["macos-arm64", "macos-x64"])
 def test_macos_exports_only_the_module_entry_point(binaries, platform):
-    macho = _macho(binaries[platform])
-    assert sorted(s.name for s in macho.exported_symbols) == ["_PyInit__native"]
+    """``_PyInit__native`` is the one entry point; no Rust symbol is exported (before
+    ``-Zdefault-visibility=hidden`` there were 4131 exports), only the toolchain's (above)."""
+    exported = sorted(s.name for s in _macho(binaries[platform]).exported_symbols)
+    assert [n for n in exported if "PyInit" in n] == ["_PyInit__native"]
+    others = [n for n in exported if n != "_PyInit__native" and not OTHER_MACHO_EXPORTS.fullmatch(n)]
+    assert not others, f"{len(others)} more exports, first {others[:5]}"
+    assert not [n for n in exported if n.startswith(("__R", "__ZN"))], "Rust symbols are exported"
 
 
 @pytest.mark.parametrize("platform", ["macos-arm64", "macos-x64"])
 def test_macos_links_system_libraries_only_and_no_libpython(binaries, platform):
+    import lief
+
     macho = _macho(binaries[platform])
-    libraries = [lib.name for lib in macho.libraries]
+    # The libraries it loads (not its own install name, LC_ID_DYLIB, which lief lists with them).
+    libraries = [lib.name for lib in macho.libraries if lib.command != lief.MachO.LoadCommand.TYPE.ID_DYLIB]
     assert "/usr/lib/libSystem.B.dylib" in libraries, libraries
     assert all(name.startswith("/usr/lib/") for name in libraries), libraries
     assert not [n for n in libraries if "python" in n.lower()], libraries
@@ -220,10 +257,11 @@ def test_wheel_file_says_its_tag(wheels, platform):
 
 @pytest.mark.parametrize("platform", FOREIGN)
 def test_wheel_holds_the_linux_wheels_package_and_notices(wheels, platform):
-    """Every file but the native module and the per-wheel metadata (WHEEL, RECORD) is the same,
-    byte for byte, as in the Linux wheel: the Python package, the stubs, the licences."""
+    """Every file but the native module and the per-wheel metadata (WHEEL, RECORD, and the SBOM of
+    the crates compiled for that target) is the same, byte for byte, as in the Linux wheel: the
+    Python package, the stubs, the licences."""
     linux, other = wheels["linux-x64"], wheels[platform]
-    skip = re.compile(r"(tqlbo/_native\.(abi3\.so|pyd)|.*\.dist-info/(WHEEL|RECORD))$")
+    skip = re.compile(r"(tqlbo/_native\.(abi3\.so|pyd)|.*\.dist-info/(WHEEL|RECORD|sboms/.*))$")
     with zipfile.ZipFile(linux) as a, zipfile.ZipFile(other) as b:
         names_a = sorted(n for n in a.namelist() if not skip.fullmatch(n))
         names_b = sorted(n for n in b.namelist() if not skip.fullmatch(n))
@@ -267,10 +305,11 @@ def test_per_platform_zip_has_its_wheel_alone(wheels, platform):
 
 
 def _blender_ext():
-    import bpy  # noqa: F401  (only to find its folder; nothing is started)
+    """Blender's extension tool, as the bpy wheel in this venv ships it (bpy is not imported)."""
+    import sysconfig
 
-    hits = glob.glob(os.path.join(os.path.dirname(sys.modules["bpy"].__file__), "*", "scripts", "addons_core",
-                                  "bl_pkg", "cli", "blender_ext.py"))
+    hits = sorted(glob.glob(os.path.join(sysconfig.get_paths()["platlib"], "bpy", "*", "scripts", "addons_core",
+                                         "bl_pkg", "cli", "blender_ext.py")))
     assert hits, "no blender_ext.py in the bpy wheel"
     return hits[-1]
 

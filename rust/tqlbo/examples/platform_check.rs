@@ -72,11 +72,9 @@ fn run(model: &str) -> Result<String, String> {
     std::panic::set_hook(hook);
     let message = match caught {
         Ok(_) => return Err("the deliberate panic was not raised".into()),
-        Err(payload) => payload
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_default(),
+        Err(payload) => {
+            payload.downcast_ref::<String>().cloned().or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default()
+        }
     };
     if message != format!("deliberate panic at {n} vertices") {
         return Err(format!("the caught panic carries {message:?}"));

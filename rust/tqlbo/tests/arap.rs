@@ -464,3 +464,25 @@ fn warm_starts_keep_translations_exact() {
     println!("warm-started translation: {err:.1e} of the diagonal");
     assert!(err <= 1e-9, "{err:e}");
 }
+
+/// The dependency between the Deform binding and its ARAP energy runs one way, `deform → arap`
+/// (issue 23: `arap.rs` used to import `Mat3`, `POLAR_CHUNK` and `ACCURACY_LIMIT` from `deform`,
+/// which imported `Arap` and `Energy` from `arap`). Checked on the source: no code line of
+/// `arap.rs` may name the `deform` module (doc comments may, to point the reader there).
+#[test]
+fn arap_does_not_import_the_deform_module() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/src/algorithms/arap.rs");
+    let src = std::fs::read_to_string(path).unwrap();
+    let offending: Vec<(usize, &str)> = src
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim_start().starts_with("//"))
+        .filter(|(_, l)| l.contains("deform"))
+        .map(|(i, l)| (i + 1, l))
+        .collect();
+    assert!(src.contains("pub(crate) struct Arap"), "{path} is not the ARAP module any more");
+    assert!(offending.is_empty(), "arap.rs names the deform module: {offending:?}");
+    // The other direction is the intended one: the binding holds an `Arap`.
+    let deform = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/algorithms/deform/mod.rs")).unwrap();
+    assert!(deform.contains("use super::arap::Arap;"));
+}

@@ -53,6 +53,17 @@
 //! translation from a pose stays exact), and an "iteration" is one local plus one global step. libigl's rotation fit is a single-precision
 //! SVD (McAdams et al.'s Jacobi kernel, `polar_svd3x3`), ours double precision: the two agree
 //! to the accuracy of that SVD (see `tests/test_arap.py`).
+//!
+//! # Where it sits
+//!
+//! The dependency runs one way, `deform → arap`: this module knows nothing of the binding. It
+//! takes the bound data it needs (mesh, rest positions, the Laplacian's pattern and values, the
+//! unknowns, the soft anchors) as arguments and builds on the shared layers only —
+//! [`crate::geometry`] (`Mat3`, the batch polar decomposition and its task size
+//! `POLAR_CHUNK`), [`crate::solve`] (the factor and its accuracy limit
+//! [`crate::solve::ACCURACY_LIMIT`]), [`crate::mesh`]. The choice of energy
+//! ([`Energy`](super::deform::Energy)) is an option of the binding and lives with its other
+//! options in `deform/options.rs`.
 
 // Index loops mirror the formulas (3×3 blocks, CSR rows).
 #![allow(clippy::needless_range_loop)]
@@ -61,45 +72,16 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::deform::{Mat3, POLAR_CHUNK};
 use crate::error::{Error, Result};
-use crate::geometry::best_rotations_in_place;
-use crate::geometry::{add, dot, scale, sub, TriangleCotan, Vec3};
+use crate::geometry::{add, best_rotations_in_place, dot, scale, sub, Mat3, TriangleCotan, Vec3, POLAR_CHUNK};
 use crate::mesh::Mesh;
-use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern};
+use crate::solve::{Cholesky, CholeskyOptions, SymMatrix, SymPattern, ACCURACY_LIMIT};
 use crate::util::{try_collect, try_par_collect, try_to_vec, try_vec, try_with_capacity};
 
 const NONE: u32 = u32::MAX;
 
 /// Rows per parallel task of the per-vertex gathers.
 const CHUNK: usize = 1024;
-
-/// Which energy a [`Binding`](super::deform::Binding) minimises.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Energy {
-    /// Rotated differential coordinates (thesis eq. 5-2, Sorkine et al. 2004).
-    Laplacian,
-    /// As-rigid-as-possible, spokes and rims (Chao et al. 2010), TQLBO-extended to polygons.
-    Arap,
-}
-
-impl Energy {
-    /// Parses `"laplacian"` or `"arap"`.
-    pub fn parse(s: &str) -> Result<Energy> {
-        match s {
-            "laplacian" => Ok(Energy::Laplacian),
-            "arap" => Ok(Energy::Arap),
-            _ => Err(Error::param(format!("unknown energy {s:?}: expected \"arap\" or \"laplacian\""))),
-        }
-    }
-    /// The name `parse` accepts.
-    pub fn name(self) -> &'static str {
-        match self {
-            Energy::Laplacian => "laplacian",
-            Energy::Arap => "arap",
-        }
-    }
-}
 
 /// The weighted triangles of a face: `(corner, corner, corner, weight)` in local corner
 /// indices — the face itself for a triangle, both triangulations (weight ½) for a quad, the
@@ -260,7 +242,7 @@ impl Arap {
         }
         let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
         let check_error = factor.check_error(&k)?;
-        if !(check_error <= super::deform::ACCURACY_LIMIT) {
+        if !(check_error <= ACCURACY_LIMIT) {
             return Err(Error::solver(format!(
                 "the ARAP system is too ill-conditioned for its Cholesky factor (check solve relative error {check_error:.1e})"
             )));

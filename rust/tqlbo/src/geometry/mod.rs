@@ -10,6 +10,7 @@ pub mod mat3;
 pub mod polar;
 
 pub use mat3::{Mat3, IDENTITY};
+pub(crate) use polar::POLAR_CHUNK;
 pub use polar::{best_rotation, best_rotations_in_place};
 
 /// A point or vector in R³.

@@ -66,6 +66,11 @@ fn polar_newton(s: &Mat3) -> Option<Mat3> {
     None
 }
 
+/// Matrices per parallel task when a caller splits a field of matrices over rayon for
+/// [`best_rotations_in_place`]: the local steps of Laplacian Deform and of its ARAP energy, and
+/// the anchor-group guidance, all use this one size.
+pub(crate) const POLAR_CHUNK: usize = 512;
+
 /// Replaces every matrix of `part` by its best rotation ([`best_rotation`]; all-zero → identity),
 /// eight at a time in SIMD lanes (see the module documentation).
 pub fn best_rotations_in_place(part: &mut [Mat3]) {

@@ -49,6 +49,12 @@ use crate::error::{Error, Result};
 use crate::geometry::{norm, sub, Vec3};
 use crate::util::{try_collect, try_to_vec, try_vec};
 
+/// Largest relative error of a kept factor's bind-time check solve ([`Cholesky::check_error`])
+/// that a tool accepts: above it Laplacian Deform falls back to the QR of its least-squares
+/// matrix and its ARAP energy refuses to bind (`algorithms::deform::ACCURACY_LIMIT` is this
+/// value).
+pub const ACCURACY_LIMIT: f64 = 1e-6;
+
 /// Which numeric layout the factor uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Layout {

@@ -46,7 +46,7 @@ mod supernodal;
 pub mod sym;
 
 pub use anderson::Anderson;
-pub use cholesky::{Cholesky, CholeskyOptions, Layout, Symbolic};
+pub use cholesky::{Cholesky, CholeskyOptions, Layout, Symbolic, ACCURACY_LIMIT};
 pub use faer::Par;
 pub use normal_eq::SquarePlan;
 pub use operator_cg::{operator_cg, CgStop, OperatorCgOptions, OperatorCgReport};

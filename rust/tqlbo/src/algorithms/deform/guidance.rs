@@ -10,9 +10,9 @@
 
 use rayon::prelude::*;
 
-use super::{Binding, NONE, POLAR_CHUNK};
+use super::{Binding, NONE};
 use crate::geometry::mat3::add_outer;
-use crate::geometry::{add, best_rotation, best_rotations_in_place, scale, sub, sym3_eigen, Mat3, Vec3, IDENTITY};
+use crate::geometry::{add, best_rotation, best_rotations_in_place, scale, sub, sym3_eigen, Mat3, Vec3, IDENTITY, POLAR_CHUNK};
 
 /// Rotation guidance is skipped when the anchors form more connected groups than this.
 pub const MAX_GUIDANCE_GROUPS: usize = 12;

@@ -90,7 +90,7 @@
 //! | file | what |
 //! |---|---|
 //! | `mod.rs` | this overview, [`Binding`]'s data and accessors |
-//! | `options.rs` | [`Options`] and its enums, [`BindInfo`] |
+//! | `options.rs` | [`Options`] and its enums (also [`Energy`]), [`BindInfo`] |
 //! | `bind.rs` | [`Binding::new`]: checks, operator, roles, unknowns, row weights, rest data of the local step |
 //! | `components.rs` | the connected-part check and the followers of degenerate vertices |
 //! | `system.rs` | the global step: the normal matrix and its factor (Cholesky, QR fallback), right-hand sides, one solve |
@@ -98,9 +98,12 @@
 //! | `guidance.rs` | anchor groups, their biharmonic weights and the rotations of the first solve |
 //! | `iterate.rs` | [`Binding::solve`]: the local/global iteration, accelerated, with a cancel hook ([`Progress`]); positions from displacements |
 //!
-//! An as-rigid-as-possible energy (a local step fitting the spokes-and-rims rotations, and its
-//! right-hand side on the same kept factor) belongs in a file of its own beside `rotations.rs`
-//! and `system.rs`, driven by `iterate.rs`.
+//! The as-rigid-as-possible energy (its weights, local step, right-hand side and factor) is
+//! [`super::arap`], a sibling module driven from `bind.rs`, `system.rs`, `iterate.rs` and
+//! `rotations.rs`. The dependency runs one way, `deform → arap`: `arap` takes what it needs as
+//! arguments and imports only the shared layers ([`crate::geometry`], [`crate::solve`],
+//! [`crate::mesh`]); what both use — `Mat3`, the polar decompositions' task size, the factor's
+//! [`ACCURACY_LIMIT`] — lives there.
 
 // Index loops mirror the formulas (3×3 blocks, CSR rows, SIMD lanes), and `!(x > y)` is how
 // NaN is treated as a failure throughout.
@@ -115,10 +118,12 @@ mod rotations;
 mod system;
 
 pub use crate::geometry::{best_rotation, Mat3};
+/// Largest relative error of the bind-time check solve before the QR fallback is used (the
+/// Laplacian energy) or the binding is refused (the ARAP energy); defined in [`crate::solve`].
+pub use crate::solve::ACCURACY_LIMIT;
 pub use guidance::MAX_GUIDANCE_GROUPS;
 pub use iterate::Progress;
 pub use options::{AnchorMode, BindInfo, Energy, Method, Options, Rotation, RowWeighting, SolverChoice, SCALE_FACTOR_RANGE};
-pub use system::ACCURACY_LIMIT;
 
 use super::arap::Arap;
 use crate::error::{Error, Result};
@@ -130,9 +135,6 @@ use system::Factor;
 
 /// Rows per parallel task.
 const CHUNK: usize = 1024;
-
-/// Vertices per parallel task of the vectorised polar decompositions.
-pub(crate) const POLAR_CHUNK: usize = 512;
 
 const NONE: u32 = u32::MAX;
 

@@ -5,8 +5,6 @@
 use crate::error::{Error, Result};
 use crate::operators::Kind;
 
-pub use super::super::arap::Energy;
-
 /// The accepted range of the deform scale factors: `laplacian_weight`, the soft anchors'
 /// `strength` and every anchor weight (at most; weights ≤ 0 mark non-anchors).
 ///
@@ -25,6 +23,33 @@ pub(super) fn check_scale_factor(name: &str, v: f64) -> Result<()> {
         Ok(())
     } else {
         Err(Error::param(format!("{name} must be between {lo:e} and {hi:e}, got {v}")))
+    }
+}
+
+/// Which energy a [`Binding`](super::Binding) minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Energy {
+    /// Rotated differential coordinates (thesis eq. 5-2, Sorkine et al. 2004).
+    Laplacian,
+    /// As-rigid-as-possible, spokes and rims (Chao et al. 2010), TQLBO-extended to polygons.
+    Arap,
+}
+
+impl Energy {
+    /// Parses `"laplacian"` or `"arap"`.
+    pub fn parse(s: &str) -> Result<Energy> {
+        match s {
+            "laplacian" => Ok(Energy::Laplacian),
+            "arap" => Ok(Energy::Arap),
+            _ => Err(Error::param(format!("unknown energy {s:?}: expected \"arap\" or \"laplacian\""))),
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Energy::Laplacian => "laplacian",
+            Energy::Arap => "arap",
+        }
     }
 }
 

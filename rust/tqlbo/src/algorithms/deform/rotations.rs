@@ -20,10 +20,10 @@
 
 use rayon::prelude::*;
 
-use super::{Binding, Rotation, CHUNK, NONE, POLAR_CHUNK};
+use super::{Binding, Rotation, CHUNK, NONE};
 use crate::error::Result;
 use crate::geometry::mat3::{add_outer, mat_mul_bt, mat_vec, outer};
-use crate::geometry::{best_rotation, best_rotations_in_place, cross, dot, norm, norm2, scale, sub, Mat3, Vec3, IDENTITY};
+use crate::geometry::{best_rotation, best_rotations_in_place, cross, dot, norm, norm2, scale, sub, Mat3, Vec3, IDENTITY, POLAR_CHUNK};
 use crate::mesh::unit_vertex_normals;
 use crate::util::{try_par_collect, try_vec};
 

@@ -15,11 +15,8 @@ use rayon::prelude::*;
 use super::{AnchorMode, Binding, Method, SolverChoice, NONE};
 use crate::error::{Error, Result};
 use crate::geometry::{add, scale, Vec3};
-use crate::solve::{normal_eq, Cholesky, CholeskyOptions, LeastSquares, SymMatrix};
+use crate::solve::{normal_eq, Cholesky, CholeskyOptions, LeastSquares, SymMatrix, ACCURACY_LIMIT};
 use crate::util::{try_collect, try_par_collect, try_vec, try_with_capacity};
-
-/// Largest relative error of the bind-time check solve before the QR fallback is used.
-pub const ACCURACY_LIMIT: f64 = 1e-6;
 
 /// The kept factorisation.
 pub(super) enum Factor {

@@ -38,6 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import benchrecord
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,6 +159,7 @@ def main():
     ap.add_argument("--generated", type=int, default=35)
     ap.add_argument("--iterations", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=1, help="runs per configuration (the best is kept)")
+    benchrecord.add_argument(ap)
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -225,6 +227,10 @@ def main():
         (out / "bench_batch.md").write_text(md)
         (out / "bench_batch.json").write_text(json.dumps({"rows": rows, "loop_phases_s": PHASES,
                                                           "load_average": load0}, indent=1) + "\n")
+        benchrecord.write(args.record, "batch", [
+            benchrecord.table("throughput", rows, key=["config"]),
+            benchrecord.table("loop phases", [{"phase": k, "seconds": v} for k, v in PHASES.items()], key=["phase"]),
+        ], meshes=len(files), vertices=total_v, iterations=args.iterations)
         print(md)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)

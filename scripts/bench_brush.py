@@ -49,6 +49,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 MODELS_DIR = os.path.normpath(os.path.join(ROOT, "..", "shared", "models"))
@@ -85,6 +86,7 @@ def main(argv=None):
     ap.add_argument("--frames", action="store_true",
                     help="only the drag-frame tables (preview options; symmetry x mask x mesh write / overlay)")
     ap.add_argument("--picture", action="store_true", help="only the masked / unmasked dab picture (docs/images)")
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
     zip_path = blender_env.extension_zip(ROOT, args.zip)
     os.makedirs(args.out, exist_ok=True)
@@ -239,7 +241,11 @@ def main(argv=None):
         fh.write(text + "\n")
     with open(os.path.join(args.out, "bench_brush.json"), "w") as fh:
         json.dump({"rows": rows, "solvers": solver_rows, "load": load, "strength": lam}, fh, indent=1)
-    plot(rows, os.path.join(ROOT, "docs", "images", "brush_latency.png"))
+    benchrecord.write(args.record, "brush", [benchrecord.table("dab", rows, key=["model", "k"]),
+                                             benchrecord.table("solvers", solver_rows, key=["k", "solver", "strength"])],
+                      strength=lam, quick=args.quick)
+    if not args.quick:  # the docs' plot shows the full set of models, never a quick run's two
+        plot(rows, os.path.join(ROOT, "docs", "images", "brush_latency.png"))
 
 
 # --- drag frames: what a frame costs with each way of showing the preview (issue 12, item 4) ----

@@ -55,6 +55,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 SIZES = {
@@ -416,6 +417,7 @@ def run_arap(tqlbo, args):
         fh.write(f"tqlbo {tqlbo.__version__}, {os.cpu_count()} cores\n\n{md}\n\n{qmd}\n")
     with open(os.path.join(args.out, "bench_deform_arap.json"), "w", encoding="utf-8") as fh:
         json.dump({"timing": rows, "quality": qrows}, fh, indent=1)
+    return [benchrecord.table("arap", rows, key=["mesh"]), benchrecord.table("arap quality", qrows, key=["case", "method"])]
 
 
 def fmt(pair):
@@ -434,12 +436,13 @@ def main(argv=None):
     ap.add_argument("--sizes", default=",".join(SIZES))
     ap.add_argument("--arap-only", action="store_true", help="only the ARAP section (no Blender)")
     ap.add_argument("--no-arap", action="store_true", help="skip the ARAP section")
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     if args.arap_only:
         import tqlbo
 
-        run_arap(tqlbo, args)
+        benchrecord.write(args.record, "deform", run_arap(tqlbo, args), repeats=args.repeats)
         return 0
     env = blender_env.start_blender(args.zip, os.path.join(args.out, "bench-deform-user"))
     bpy, tqlbo = env.bpy, env.tqlbo
@@ -490,8 +493,10 @@ def main(argv=None):
         fh.write(md + "\n")
     with open(os.path.join(args.out, "bench_deform.json"), "w", encoding="utf-8") as fh:
         json.dump(rows, fh, indent=1)
+    tables = [benchrecord.table("deform", rows, key=["mesh"])]
     if not args.no_arap:
-        run_arap(tqlbo, args)
+        tables += run_arap(tqlbo, args)
+    benchrecord.write(args.record, "deform", tables, repeats=args.repeats, sizes=args.sizes)
     return 0
 
 

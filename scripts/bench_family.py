@@ -31,6 +31,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 PARAMS = dict(iterations=1, lambda_border=0.0, use_normalized=True, use_volume_preserve=True)
@@ -68,6 +69,7 @@ def main(argv=None):
     ap.add_argument("--levels", type=int, default=1)
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--out", default=None)
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
 
     import tqlbo
@@ -107,6 +109,18 @@ def main(argv=None):
     ]
     text = "\n".join(lines)
     print(text)
+
+    def record_row(name, t, solvers):
+        return {"run": name, "frames": len(t), "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)),
+                "max_ms": float(np.max(t)), "total_s": float(np.sum(t) / 1e3)}
+
+    benchrecord.write(args.record, "family", [
+        benchrecord.table("frames", [record_row("family=False", t_ord, solv_ord),
+                                     record_row("family=True first pass", t_first, solv_fam),
+                                     record_row("family=True never-seen", t_new, solv_new)], key=["run"]),
+        benchrecord.table("accuracy", [{"vertices": len(V), "snapshots": snapshots, "largest_difference": err}],
+                          key=["vertices"]),
+    ], vertices=len(V), levels=args.levels, frames=args.frames)
     if args.out:
         os.makedirs(args.out, exist_ok=True)
         with open(os.path.join(args.out, "bench_family.md"), "w") as fh:

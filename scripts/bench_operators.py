@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import benchrecord
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,6 +57,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[1])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--max-faces", type=int, default=2_000_000)
+    benchrecord.add_argument(ap)
     args = ap.parse_args()
 
     import igl
@@ -75,6 +77,7 @@ def main():
     header = "| mesh | faces | vertices | libigl | tqlbo | ratio | cotan | ratio | polygon | ratio |"
     print(header)
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    tri_rows, quad_rows = [], []
     for name, Vm, Fm in meshes:
         cv = Fm.astype(np.int32).ravel()
         fo = (np.arange(len(Fm) + 1) * 3).astype(np.int32)
@@ -85,10 +88,13 @@ def main():
 
         t_igl = best(igl_run, args.repeat)
         row = [name, f"{len(Fm):,}", f"{len(Vm):,}", f"{t_igl:.3f}"]
+        rec = {"mesh": name, "faces": len(Fm), "vertices": len(Vm), "libigl_s": t_igl}
         for kind in ("tqlbo", "cotan", "polygon"):
             t = best(lambda: tqlbo.laplacian(Vm, cv, fo, kind=kind, mass="voronoi"), args.repeat)
             row += [f"{t:.3f}", f"{t / t_igl:.2f}"]
+            rec.update({f"{kind}_s": t, f"{kind}_ratio": t / t_igl})
         print("| " + " | ".join(row) + " |")
+        tri_rows.append(rec)
 
     print()
     print("# Quad meshes (no libigl equivalent except the polygon Laplacian, shown for reference)")
@@ -106,6 +112,11 @@ def main():
         t_tq = best(lambda: tqlbo.laplacian(Vq, cv, fo, kind="tqlbo", mass="voronoi"), args.repeat)
         t_po = best(lambda: tqlbo.laplacian(Vq, cv, fo, kind="polygon", mass="voronoi"), args.repeat)
         print(f"| quad torus | {len(Fq):,} | {len(Vq):,} | {t_igl:.3f} | {t_tq:.3f} | {t_po:.3f} |")
+        quad_rows.append({"mesh": "quad torus", "faces": len(Fq), "vertices": len(Vq), "libigl_polygon_s": t_igl,
+                          "tqlbo_s": t_tq, "polygon_s": t_po})
+    benchrecord.write(args.record, "operators", [benchrecord.table("triangles", tri_rows, key=["mesh"]),
+                                                 benchrecord.table("quads", quad_rows, key=["faces"])],
+                      repeat=args.repeat, threads=threads)
     return 0
 
 

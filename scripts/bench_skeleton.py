@@ -26,6 +26,7 @@ import os
 import sys
 import time
 
+import benchrecord
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -397,6 +398,7 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     ap.add_argument("--no-quality", action="store_true")
     ap.add_argument("--study", action="store_true", help="only the W_D and cost-weight studies (ours)")
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     import tqlbo
@@ -420,6 +422,9 @@ def main(argv=None):
             result["quality"] = {f"{k[0]} / {k[1]}": v for k, v in q.items()}
         with open(os.path.join(args.out, "bench_skeleton.json"), "w") as fh:
             json.dump(result, fh, indent=1, default=str)
+        benchrecord.write(args.record, "skeleton", [benchrecord.table(
+            "speed", [{"size": size, "tool": tool, **v} for (size, tool), v in speed_data.items()], key=["size", "tool"])],
+            sizes=sizes, quality=not args.no_quality)
         path = os.path.join(args.out, "bench_skeleton.md")
     text += f"\nLoad average at the end: {os.getloadavg()[0]:.1f}\n"
     with open(path, "w") as fh:

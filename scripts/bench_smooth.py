@@ -48,6 +48,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 MODEL = "sword_quad_dominant.obj"
@@ -223,6 +224,7 @@ def main(argv=None):
                     help="run Blender's modifier only up to this many vertices (default 500000)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of ours per mesh, best taken (default 3)")
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
 
     zip_path = blender_env.extension_zip(ROOT, args.zip)
@@ -297,6 +299,11 @@ def main(argv=None):
                      f"{args.repeat}, Blender one run\n\n{table}\n")
         with open(os.path.join(args.out, "bench_smooth.json"), "w", encoding="utf-8") as fh:
             json.dump(rows, fh, indent=1)
+        for row in rows:
+            if "blender_s" in row:
+                row["speedup"] = row["blender_s"] / row["ours_s"]
+        benchrecord.write(args.record, "smooth", [benchrecord.table("smooth", rows, key=["mesh"])],
+                          params=PARAMS, repeat=args.repeat)
     finally:
         shutil.rmtree(user_dir, ignore_errors=True)
     return 0

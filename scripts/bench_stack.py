@@ -44,6 +44,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 MODEL = "sword_quad_dominant.obj"
@@ -81,6 +82,7 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--blender-frames", type=int, default=3)
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
     zip_path = blender_env.extension_zip(ROOT, args.zip)
     os.makedirs(args.out, exist_ok=True)
@@ -200,6 +202,15 @@ def main(argv=None):
         print(text)
         with open(os.path.join(args.out, "bench_stack.md"), "w") as fh:
             fh.write(text + "\n")
+        table = [{"row": label, "frames": count, "per_frame_ms": 1000 * per,
+                  "above_floor_ms": None if label == FLOOR else 1000 * (per - base),
+                  "step_alone_ms": None if alone is None else 1000 * alone,
+                  "step_cpu_ms": None if alone_cpu is None else 1000 * alone_cpu}
+                 for label, count, per, alone, alone_cpu in rows]
+        benchrecord.write(args.record, "stack", [
+            benchrecord.table("frames", table, key=["row"]),
+            benchrecord.table("precompute", [{"vertices": n, "precompute_s": precompute}], key=["vertices"]),
+        ], vertices=n, frames=args.frames)
         blender_env.shutdown(bpy)
     finally:
         shutil.rmtree(user_dir, ignore_errors=True)

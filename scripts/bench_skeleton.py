@@ -423,7 +423,9 @@ def main(argv=None):
         with open(os.path.join(args.out, "bench_skeleton.json"), "w") as fh:
             json.dump(result, fh, indent=1, default=str)
         benchrecord.write(args.record, "skeleton", [benchrecord.table(
-            "speed", [{"size": size, "tool": tool, **v} for (size, tool), v in speed_data.items()], key=["size", "tool"])],
+            # A peer that failed (not installed, timed out) has a status, not a time to compare.
+            "speed", [{"size": size, "tool": tool, **v, "seconds": v["seconds"] if v["status"] == "ok" else None}
+                      for (size, tool), v in speed_data.items()], key=["size", "tool"])],
             sizes=sizes, quality=not args.no_quality)
         path = os.path.join(args.out, "bench_skeleton.md")
     text += f"\nLoad average at the end: {os.getloadavg()[0]:.1f}\n"

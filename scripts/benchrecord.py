@@ -36,6 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_DIR = ROOT / "bench"
 THRESHOLD = 0.20
+MAX_COLUMNS = 14  # wider tables are shown transposed by markdown()
 FORMAT = 1
 
 # Each benchmark: its script, and the arguments of `--quick` (small sizes, few repeats; the whole
@@ -225,12 +226,18 @@ def markdown(rec):
                 for k in flatten(row):
                     if k not in cols:
                         cols.append(k)
-            out += ["", f"**{bench} / {tab['name']}** (load average {doc['load'][0]:.1f} at its end,"
-                        f" {doc.get('seconds', 0):.0f} s)", "",
-                    "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-            for row in tab["rows"]:
-                cell = {**flatten(row), **{k: v for k, v in row.items() if not isinstance(v, (dict, list))}}
-                out.append("| " + " | ".join(_fmt(cell.get(c)) for c in cols) + " |")
+            out += ["", f"**{bench} / {tab['name']}** (load average {doc['load'][0]:.1f} when it finished;"
+                        f" the benchmark took {doc.get('seconds', 0):.0f} s)", ""]
+            cells = [{**flatten(row), **{k: v for k, v in row.items() if not isinstance(v, (dict, list))}} for row in tab["rows"]]
+            if not cells:
+                out.append("(no rows)")
+            elif len(cols) <= MAX_COLUMNS:
+                out += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+                out += ["| " + " | ".join(_fmt(c.get(col)) for col in cols) + " |" for c in cells]
+            else:  # too wide to read: one line per column, one column per row
+                out += ["| " + " | ".join(["column"] + [" ".join(_fmt(c[k]) for k in tab["key"]) for c in cells]) + " |",
+                        "|" + "---|" * (len(cells) + 1)]
+                out += ["| " + " | ".join([col] + [_fmt(c.get(col)) for c in cells]) + " |" for col in cols if col not in tab["key"]]
     return "\n".join(out)
 
 

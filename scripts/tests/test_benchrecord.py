@@ -172,3 +172,14 @@ def test_a_record_shows_as_markdown_tables():
     assert "load average 3.5 at the start, 4.2 at the end" in text
     assert "| mesh | vertices | ours_s | speedup | solver | ok | phases.solve |" in text
     assert "| sword | 22293 | 0.25 | 50 | cholesky | True | 0.125 |" in text
+
+
+def test_wide_tables_show_transposed_and_empty_ones_say_so():
+    wide = {f"f{i}": float(i) for i in range(20)}
+    rec = record(extra=wide)
+    rec.update(commit="c", load_start=[1, 1, 1], load_end=[1, 1, 1])
+    rec["benchmarks"]["smooth"].update(load=[1, 1, 1], seconds=1)
+    rec["benchmarks"]["smooth"]["tables"].append(br.table("empty", [], key=["k"]))
+    text = br.markdown(rec)
+    assert "| column | sword |" in text and "| f19 | 19 |" in text and "| ours_s | 1 |" in text
+    assert "**smooth / empty**" in text and "(no rows)" in text

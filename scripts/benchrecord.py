@@ -40,7 +40,7 @@ MAX_COLUMNS = 14  # wider tables are shown transposed by markdown()
 FORMAT = 1
 
 # Each benchmark: its script, and the arguments of `--quick` (small sizes, few repeats; the whole
-# set in a few minutes on two cores). The full run passes no arguments (each script's defaults).
+# set in 1–1.5 min on two shared cores). The full run passes no arguments (each script's defaults).
 BENCHMARKS = {
     "operators": ("bench_operators.py", ["--repeat", "1", "--max-faces", "110000"]),
     "smooth": ("bench_smooth.py", ["--levels", "0", "1", "--repeat", "1", "--skip-blender-above", "30000"]),
@@ -282,7 +282,7 @@ def run_benchmarks(names, quick, python, work):
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Run the benchmarks, keep a record, compare with this machine's previous one.")
     ap.add_argument("names", nargs="*", help=f"benchmarks to run (default: all of {', '.join(BENCHMARKS)})")
-    ap.add_argument("--quick", action="store_true", help="small sizes and few repeats (a few minutes on 2 cores)")
+    ap.add_argument("--quick", action="store_true", help="small sizes and one repeat (1–1.5 min on 2 shared cores)")
     ap.add_argument("--list", action="store_true", help="list the benchmarks and their --quick arguments")
     ap.add_argument("--bench-dir", default=str(BENCH_DIR), help="where records are kept (default bench/)")
     ap.add_argument("--threshold", type=float, default=THRESHOLD, help="relative change reported (default 0.2)")

@@ -73,6 +73,13 @@ fn faces_above_the_corner_limit_are_refused_by_every_entry_point_and_the_limit_i
         );
         let o = tqlbo::algorithms::skeleton::Options::default();
         expect_mesh_error(tqlbo::algorithms::skeleton::skeleton(&mesh, &pos, &o, &mut |_| true), &[&face], "skeleton");
+        let o = tqlbo::algorithms::weights::Options::default();
+        let bone = ([[0.0; 3]], [[0.0, 0.0, 1.0]]);
+        expect_mesh_error(
+            tqlbo::algorithms::weights::skin_weights(&mesh, &pos, &bone.0, &bone.1, &o, &mut |_| true).map(|_| ()),
+            &[&face],
+            "skin_weights",
+        );
     }
 }
 
@@ -202,6 +209,11 @@ mod coordinate_range {
             v
         });
         out.push(("skeleton", sk));
+        // Weights are scale-free: compare them as points of size s.
+        let (heads, tails) = ([[-2.0 * s, 0.0, 0.0], [0.5 * s, 0.0, 0.0]], [[0.5 * s, 0.0, 0.0], [3.0 * s, 0.0, 0.0]]);
+        let wt = tqlbo::algorithms::weights::skin_weights(mesh, &p, &heads, &tails, &Default::default(), &mut |_| true)
+            .map(|w| w.values.iter().map(|&v| [v as f64 * s, 0.0, 0.0]).collect());
+        out.push(("skin_weights", wt));
         out
     }
 
@@ -314,6 +326,20 @@ mod accepted_input_gives_finite_output {
                 Err(Error::InvalidMesh(m)) => prop_assert!(m.contains("range") || m.contains("no faces"), "unexpected refusal: {m}"),
                 Err(Error::InvalidParameter(_)) | Err(Error::Solver(_)) => {}
                 Err(e) => prop_assert!(false, "smooth: unexpected error {e:?}"),
+            }
+            // Skinning weights: every vertex weighted (rows ≥ 0 summing to 1), or a range refusal.
+            let (lo, hi) = tqlbo::geometry::bbox(&pos);
+            let o = tqlbo::algorithms::weights::Options { kind, ..Default::default() };
+            match tqlbo::algorithms::weights::skin_weights(&mesh, &pos, &[lo, hi], &[hi, lo], &o, &mut |_| true) {
+                Ok(w) => {
+                    for row in w.values.chunks(2) {
+                        let s = row[0] as f64 + row[1] as f64;
+                        prop_assert!(row.iter().all(|&v| v >= 0.0) && (s - 1.0).abs() <= 1e-6, "{kind:?}: weights {row:?}");
+                    }
+                }
+                Err(Error::InvalidMesh(m)) => prop_assert!(m.contains("range") || m.contains("no vertices"), "unexpected refusal: {m}"),
+                Err(Error::InvalidParameter(m)) => prop_assert!(m.contains("bone"), "unexpected refusal: {m}"),
+                Err(e) => prop_assert!(false, "skin_weights: unexpected error {e:?}"),
             }
         }
     }

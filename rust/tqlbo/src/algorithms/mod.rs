@@ -6,10 +6,12 @@
 //! * [`deform`] — Laplacian deformation with a kept factorisation (thesis ch. 5), and its
 //!   as-rigid-as-possible energy in [`arap`];
 //! * [`skeleton`] — skeleton extraction by Laplacian contraction (thesis ch. 6, Au et al. 2008);
-//! * [`brush`] — the Enhance sculpt brush: the Laplacian of the brush sphere (thesis §3.5).
+//! * [`brush`] — the Enhance sculpt brush: the Laplacian of the brush sphere (thesis §3.5);
+//! * [`weights`] — automatic skinning weights for an armature (heat diffusion on the operator).
 
 pub mod arap;
 pub mod brush;
 pub mod deform;
 pub mod skeleton;
 pub mod smooth;
+pub mod weights;

@@ -1,0 +1,462 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+//! Automatic skinning weights on the TQ operator: one weight per vertex and bone, for linear
+//! blend skinning by an armature (Blender's Armature modifier).
+//!
+//! # Method (docs/skeleton.md, *Weights*, has the measurements)
+//!
+//! Heat diffusion (Baran & Popović, "Automatic rigging and animation of 3D characters",
+//! SIGGRAPH 2007 — what Blender's *Automatic Weights* does), but on the chosen operator of the
+//! polygons as they are (TQLBO: no triangulation of quads and n-gons) and with one
+//! factorisation for all bones. For every bone `b` the weights `w_b` solve
+//!
+//! ```text
+//! (−C + M H) w_b = M H p_b
+//! ```
+//!
+//! `C` the stiffness (NSD), `M` the lumped mass, `H = diag(h_i)` with `h_i = heat / d_i²`,
+//! `d_i` the distance from vertex `i` to the nearest bone that *sees* it, and `p_b,i = 1` when
+//! that bone is `b` (shared equally among bones within 10⁻⁶ of the nearest distance). The matrix
+//! does not depend on the bone, so it is factored once ([`crate::solve::Cholesky`], supernodal,
+//! three bones per pair of triangular sweeps). Because `C·1 = 0` and `Σ_b p_b = 1`, the raw
+//! weights of a vertex sum to 1 (a partition of unity) before any post-processing.
+//!
+//! Then per vertex: negative values (from obtuse cotangents) are clamped to 0, the
+//! `max_influences` largest kept, those below `prune` (relative to the largest) dropped, and
+//! the row renormalised to 1 (in `f64`, then rounded to `f32` and corrected on the largest
+//! entry so the `f32` row sums to 1 within one rounding).
+//!
+//! # Robust by construction
+//!
+//! * **Visibility** is the cheap half of Blender's ray test: a bone sees a vertex when the
+//!   closest point of the bone lies behind every face around the vertex (face normals
+//!   oriented outward per connected component by its signed volume). It rejects the classic
+//!   mistakes (the inner thigh picking the other leg, the torso picking the arm) without a ray
+//!   cast that can miss. When no bone passes, the test falls back to the vertex normal alone
+//!   (saddle vertices), and a vertex no bone sees at all (a prop in front of the body, a bone
+//!   entirely outside, a flat sheet) takes the nearest bone: there is no "failed to find a
+//!   solution".
+//! * **Every row of the system has a positive diagonal**: `h_i > 0` for every vertex, and the
+//!   mass is floored at 10⁻⁶ of the mean mass, so loose vertices, vertices of zero-area faces
+//!   only and islands no bone is near all get a well-posed row (`−C` is positive semi-definite:
+//!   the matrix is SPD). A loose vertex gets exactly its nearest bone.
+//! * **Scale.** `−C` is dimensionless and `m_i h_i` is too, so the weights do not depend on the
+//!   model's units; every floor is relative (distances to 10⁻² of the vertex's own size
+//!   `√m_i`, masses to 10⁻⁶ of the mean, a component's heat to 10⁻⁸ of the operator's scale:
+//!   see `factor`).
+//! * **Rounding.** Should the factorisation still fail (needle triangles give cotangents of
+//!   ~10¹⁶), the uniform Laplacian takes the operator's place: `−C + M H` is then diagonally
+//!   dominant. Found by the random polygon soups of `tests/bad_input.rs`.
+//! * **Deterministic**: the distances are computed per vertex, the solves by the one Cholesky.
+//!
+//! The only errors: no vertices, no bones, non-finite bones or parameters, and those of the
+//! mesh validation.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::{add, bbox_diagonal, cross, dot, norm2, polygon_vector_area, scale, sub, Vec3};
+use crate::mesh::{check_geometry, unit_vertex_normals, DisjointSets, Mesh};
+use crate::operators::{laplacian, Kind, MassKind};
+use crate::solve::{Cholesky, CholeskyOptions, SymMatrix};
+use crate::util::{try_collect, try_par_collect, try_vec};
+
+/// Options of [`skin_weights`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    /// The operator (TQLBO by default; stiffness and ring mass).
+    pub kind: Kind,
+    /// Bones per vertex at most (≥ 1; default 4, what game engines take).
+    pub max_influences: usize,
+    /// The heat constant `c` of `h_i = c / d_i²` (> 0; Baran & Popović and Blender: 1). Larger:
+    /// weights follow the nearest bone more closely (sharper joints).
+    pub heat: f64,
+    /// Weights below `prune` × the vertex's largest are dropped before renormalising (0 … 0.5).
+    pub prune: f64,
+    /// Use the visibility test (a bone must lie behind the surface to see a vertex).
+    pub visibility: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { kind: Kind::Tqlbo, max_influences: 4, heat: 1.0, prune: 1e-3, visibility: true }
+    }
+}
+
+impl Options {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
+        if self.max_influences == 0 || self.max_influences > 64 {
+            return Err(Error::param(format!("max_influences must be 1 … 64, got {}", self.max_influences)));
+        }
+        if !(self.heat > 0.0 && self.heat <= 1e6) {
+            return Err(Error::param(format!("heat must be in (0, 1e6], got {}", self.heat)));
+        }
+        if !(0.0..=0.5).contains(&self.prune) {
+            return Err(Error::param(format!("prune must be in [0, 0.5], got {}", self.prune)));
+        }
+        Ok(())
+    }
+}
+
+/// Which stage a [`Progress`] report comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Distances to the bones and the factorisation.
+    Factor,
+    /// The per-bone solves (`done` of `total` bones).
+    Solve,
+    /// Clamping, top-k and renormalisation.
+    Normalise,
+}
+
+impl Stage {
+    /// `"factor"`, `"solve"` or `"normalise"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Factor => "factor",
+            Stage::Solve => "solve",
+            Stage::Normalise => "normalise",
+        }
+    }
+}
+
+/// A progress report: bones solved of the total.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub stage: Stage,
+    pub done: usize,
+    pub total: usize,
+    pub fraction: f64,
+}
+
+/// The weights: `values[i * bones + b]` is the weight of bone `b` at vertex `i`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    pub n: usize,
+    pub bones: usize,
+    /// `n × bones`, row-major, ≥ 0, each row summing to 1, at most `max_influences` non-zeros.
+    pub values: Vec<f32>,
+    /// The bone nearest to each vertex among those that see it (its heat source).
+    pub nearest: Vec<u32>,
+    /// Vertices that no bone sees (they took the nearest bone regardless).
+    pub unseen: usize,
+}
+
+/// Closest point of segment `a–b` to `x` (a point for a zero-length bone).
+fn closest_on_segment(x: Vec3, a: Vec3, b: Vec3) -> Vec3 {
+    let ab = sub(b, a);
+    let l2 = norm2(ab);
+    if l2 <= 0.0 {
+        return a;
+    }
+    let t = (dot(sub(x, a), ab) / l2).clamp(0.0, 1.0);
+    add(a, scale(ab, t))
+}
+
+/// The connected components (vertices joined by faces): a root vertex per vertex.
+fn component_roots(mesh: &Mesh) -> Result<Vec<u32>> {
+    let n = mesh.n_vertices();
+    let mut sets = DisjointSets::new(n)?;
+    for f in mesh.faces() {
+        for w in 1..f.len() {
+            sets.union(f[0], f[w]);
+        }
+    }
+    try_collect((0..n as u32).map(|v| sets.find(v)), "the components")
+}
+
+/// Per vertex, `+1` or `−1`: the sign of its component's enclosed signed volume (measured
+/// from the component's root vertex), so that its normals can be turned outward.
+fn component_orientation(mesh: &Mesh, x: &[Vec3], root: &[u32]) -> Result<Vec<f64>> {
+    let mut vol = try_vec(x.len(), 0.0f64, "the components' volumes")?;
+    for f in mesh.faces() {
+        let r = root[f[0] as usize] as usize;
+        let o = sub(x[f[0] as usize], x[r]);
+        let mut v = 0.0;
+        for w in 1..f.len() - 1 {
+            v += dot(o, cross(sub(x[f[w] as usize], x[r]), sub(x[f[w + 1] as usize], x[r])));
+        }
+        vol[r] += v;
+    }
+    try_collect(root.iter().map(|&r| if vol[r as usize] < 0.0 { -1.0 } else { 1.0 }), "the components' orientation")
+}
+
+/// The visibility test: which side of the surface near vertex `i` a point lies on.
+struct Sight {
+    /// Unit face normals, turned outward per connected component.
+    face_normals: Vec<Vec3>,
+    /// Unit vertex normals (area-weighted), turned outward.
+    vertex_normals: Vec<Vec3>,
+    faces: crate::mesh::VertexFaces,
+}
+
+impl Sight {
+    fn new(mesh: &Mesh, x: &[Vec3], root: &[u32]) -> Result<Sight> {
+        let faces = mesh.vertex_faces()?;
+        let sign = component_orientation(mesh, x, root)?;
+        let mut vertex_normals = unit_vertex_normals(mesh, &faces, x)?;
+        vertex_normals.iter_mut().zip(&sign).for_each(|(v, &s)| *v = scale(*v, s));
+        let face_normals = try_collect(
+            (0..mesh.n_faces()).map(|f| {
+                let f = mesh.face(f);
+                let corners: Vec<Vec3> = f.iter().map(|&v| x[v as usize]).collect();
+                let a = polygon_vector_area(&corners);
+                let l = norm2(a).sqrt();
+                if l > 0.0 {
+                    scale(a, sign[f[0] as usize] / l)
+                } else {
+                    [0.0; 3]
+                }
+            }),
+            "the face normals",
+        )?;
+        Ok(Sight { face_normals, vertex_normals, faces })
+    }
+
+    /// 0: the point at offset `d` from vertex `i` lies behind every face around `i` (a bone
+    /// there sees the vertex); 1: behind the vertex normal only; 2: in front.
+    fn level(&self, i: usize, d: Vec3) -> usize {
+        let tol = 1e-9 * norm2(d).sqrt();
+        if self.faces.of(i).iter().all(|&f| dot(self.face_normals[f as usize], d) <= tol) {
+            0
+        } else if dot(self.vertex_normals[i], d) <= tol {
+            1
+        } else {
+            2
+        }
+    }
+}
+
+/// Skinning weights of `mesh` at `positions` for the bones `heads[b]–tails[b]` (same space).
+///
+/// `progress` is called after the factorisation and after every three bones; returning
+/// `false` cancels with [`Error::Cancelled`].
+pub fn skin_weights(
+    mesh: &Mesh,
+    positions: &[Vec3],
+    heads: &[Vec3],
+    tails: &[Vec3],
+    options: &Options,
+    progress: &mut dyn FnMut(Progress) -> bool,
+) -> Result<Weights> {
+    options.validate()?;
+    check_geometry(mesh, positions)?;
+    let n = positions.len();
+    let nb = heads.len();
+    if n == 0 {
+        return Err(Error::mesh("the mesh has no vertices to weight"));
+    }
+    if nb == 0 {
+        return Err(Error::param("no bones to weight the mesh to (the armature has no deform bones)"));
+    }
+    if tails.len() != nb {
+        return Err(Error::param(format!("{} bone heads but {} bone tails", nb, tails.len())));
+    }
+    for (b, (h, t)) in heads.iter().zip(tails).enumerate() {
+        if !h.iter().chain(t).all(|c| c.is_finite() && c.abs() <= crate::mesh::MAX_COORDINATE) {
+            return Err(Error::param(format!("bone {b} has a non-finite or out-of-range head or tail ({h:?}, {t:?})")));
+        }
+    }
+    let k = options.max_influences.min(nb);
+
+    // Distances and heat sources.
+    let all: Vec<Vec3> = positions.iter().chain(heads).chain(tails).copied().collect();
+    let diag = bbox_diagonal(&all);
+    // The model's length (1 for a single point): the floors below are relative to it.
+    let length = if diag > 0.0 { diag } else { 1.0 };
+    let root = component_roots(mesh)?;
+    let sight = if options.visibility && mesh.n_faces() > 0 { Some(Sight::new(mesh, positions, &root)?) } else { None };
+    // Per vertex: (squared distance to the nearest seeing bone, its index, whether none sees it).
+    let seeds: Vec<(f64, u32, bool)> = try_par_collect(
+        (0..n).into_par_iter().map(|i| {
+            let x = positions[i];
+            let mut best = [(f64::INFINITY, u32::MAX); 3];
+            for b in 0..nb {
+                let q = closest_on_segment(x, heads[b], tails[b]);
+                let d2 = norm2(sub(q, x));
+                let level = sight.as_ref().map_or(0, |s| s.level(i, sub(q, x)));
+                for l in level..3 {
+                    if d2 < best[l].0 {
+                        best[l] = (d2, b as u32);
+                    }
+                }
+            }
+            let pick = best.iter().position(|b| b.1 != u32::MAX).unwrap_or(2);
+            (best[pick].0, best[pick].1, pick == 2 && sight.is_some())
+        }),
+        "the nearest bones",
+    )?;
+
+    // The system (−C + M H), factored once.
+    let (chol, diag_h) = factor(mesh, positions, options, &seeds, &root, length)?;
+    if !progress(Progress { stage: Stage::Factor, done: 0, total: nb, fraction: 0.3 }) {
+        return Err(Error::Cancelled);
+    }
+
+    // The sources' right-hand sides: p_b,i shared among the bones as near as the chosen one
+    // that see the vertex as well.
+    let sources: Vec<Vec<(u32, f64)>> = try_par_collect(
+        (0..n).into_par_iter().map(|i| {
+            let (d2, b0, _) = seeds[i];
+            let x = positions[i];
+            let level0 = sight.as_ref().map_or(0, |s| s.level(i, sub(closest_on_segment(x, heads[b0 as usize], tails[b0 as usize]), x)));
+            let ties: Vec<u32> = (0..nb)
+                .filter(|&b| {
+                    let q = closest_on_segment(x, heads[b], tails[b]);
+                    b == b0 as usize
+                        || (norm2(sub(q, x)) <= d2 * (1.0 + 2e-6) && sight.as_ref().map_or(0, |s| s.level(i, sub(q, x))) <= level0)
+                })
+                .map(|b| b as u32)
+                .collect();
+            let share = 1.0 / ties.len() as f64;
+            ties.into_iter().map(|b| (b, share)).collect()
+        }),
+        "the heat sources",
+    )?;
+
+    let mut raw = try_vec(n * nb, 0.0f64, "the raw weights")?;
+    let mut rhs = try_vec(n, [0.0f64; 3], "the weights' right-hand side")?;
+    for b0 in (0..nb).step_by(3) {
+        rhs.iter_mut().for_each(|r| *r = [0.0; 3]);
+        for (i, src) in sources.iter().enumerate() {
+            for &(b, s) in src {
+                let b = b as usize;
+                if b >= b0 && b < b0 + 3 {
+                    rhs[i][b - b0] = diag_h[i] * s;
+                }
+            }
+        }
+        chol.solve_points(&mut rhs)?;
+        for (i, r) in rhs.iter().enumerate() {
+            for c in 0..3.min(nb - b0) {
+                raw[i * nb + b0 + c] = r[c];
+            }
+        }
+        let done = (b0 + 3).min(nb);
+        if !progress(Progress { stage: Stage::Solve, done, total: nb, fraction: 0.3 + 0.65 * done as f64 / nb as f64 }) {
+            return Err(Error::Cancelled);
+        }
+    }
+
+    // Clamp, keep the k largest, prune, renormalise.
+    let mut values = try_vec(n * nb, 0.0f32, "the weights")?;
+    values.par_chunks_mut(nb).zip(raw.par_chunks(nb)).zip(sources.par_iter()).for_each(|((out, row), src)| {
+        normalise_row(row, src, k, options.prune, out);
+    });
+    let nearest = try_collect(seeds.iter().map(|s| s.1), "the nearest bones")?;
+    let unseen = seeds.iter().filter(|s| s.2).count();
+    if !progress(Progress { stage: Stage::Normalise, done: nb, total: nb, fraction: 1.0 }) {
+        return Err(Error::Cancelled);
+    }
+    Ok(Weights { n, bones: nb, values, nearest, unseen })
+}
+
+/// Factors `−C + M H` (`seeds`: squared distance to each vertex's heat source), returning the
+/// factor and the diagonal `M H`. Masses are floored at 10⁻⁶ of the mean (or of `length²` when
+/// every face is degenerate), distances at 10⁻² of the vertex's own size `√m_i` (so
+/// `h_i m_i ≤ 10⁴`: a vertex on a bone is nearly fixed, and the row stays well scaled next to
+/// the dimensionless `C`). A component whose largest `m_i h_i` is below 10⁻⁸ (far from every
+/// bone compared to its size) has its heat raised to that: with less, rounding in `C`
+/// (~10⁻¹⁶) would swamp it; its vertices keep their sources. Should rounding make the matrix
+/// indefinite (cotangents of needle triangles can be ~10¹⁶), the uniform Laplacian — a graph
+/// Laplacian, so `−C + M H` is diagonally dominant — takes the operator's place.
+fn factor(
+    mesh: &Mesh,
+    positions: &[Vec3],
+    options: &Options,
+    seeds: &[(f64, u32, bool)],
+    root: &[u32],
+    length: f64,
+) -> Result<(Cholesky, Vec<f64>)> {
+    let n = positions.len();
+    let mut last = None;
+    for kind in [options.kind, Kind::Uniform] {
+        let lap = laplacian(mesh, positions, kind, MassKind::Ring)?;
+        let mass = lap.mass();
+        let mean_mass = mass.iter().sum::<f64>() / n as f64;
+        let m_floor = 1e-6 * if mean_mass > 0.0 { mean_mass } else { length * length };
+        let mut diag_h: Vec<f64> = try_collect(
+            (0..n).map(|i| {
+                let m = mass[i].max(m_floor);
+                let d2 = seeds[i].0.max(1e-4 * m);
+                m * options.heat / d2
+            }),
+            "the heat",
+        )?;
+        let mut top = try_vec(n, 0.0f64, "the components' heat")?;
+        for (i, &h) in diag_h.iter().enumerate() {
+            let r = root[i] as usize;
+            top[r] = top[r].max(h);
+        }
+        for (i, h) in diag_h.iter_mut().enumerate() {
+            let t = top[root[i] as usize];
+            if t < 1e-8 {
+                *h = if t > 0.0 { *h * (1e-8 / t) } else { 1e-8 };
+            }
+        }
+        let (pattern, values, _) = lap.into_parts();
+        let mut a = SymMatrix { pattern: pattern.sym_pattern(), values };
+        a.values.par_iter_mut().for_each(|v| *v = -*v);
+        for (i, &h) in diag_h.iter().enumerate() {
+            a.add_diag(i, h);
+        }
+        match Cholesky::new(&a, CholeskyOptions::solve_many()) {
+            Ok(c) => return Ok((c, diag_h)),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| Error::solver("the weights' system could not be factored")))
+}
+
+/// One vertex's row: clamp at 0, the `k` largest, drop those below `prune` × the largest,
+/// renormalise; the `f32` row sums to 1 (the rounding put on the largest entry). A row with
+/// nothing positive (a solve that lost every digit) takes its heat sources.
+fn normalise_row(row: &[f64], sources: &[(u32, f64)], k: usize, prune: f64, out: &mut [f32]) {
+    let mut idx: Vec<(f64, usize)> = row.iter().enumerate().filter(|(_, &w)| w > 0.0 && w.is_finite()).map(|(b, &w)| (w, b)).collect();
+    if idx.is_empty() {
+        idx = sources.iter().map(|&(b, s)| (s, b as usize)).collect();
+    }
+    // Largest first; ties by bone index (deterministic).
+    idx.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    idx.truncate(k);
+    let top = idx[0].0;
+    idx.retain(|&(w, _)| w >= prune * top);
+    let sum: f64 = idx.iter().map(|p| p.0).sum();
+    let mut s32 = 0.0f32;
+    for &(w, b) in &idx {
+        out[b] = (w / sum) as f32;
+    }
+    for &(_, b) in idx.iter().rev() {
+        s32 += out[b];
+    }
+    let b0 = idx[0].1;
+    out[b0] += 1.0 - s32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_is_clamped_truncated_and_sums_to_one() {
+        let row = [0.5, -0.01, 0.3, 0.1, 0.05, 0.06];
+        let mut out = [0.0f32; 6];
+        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, &mut out);
+        assert_eq!(out[1], 0.0);
+        assert_eq!(out[4], 0.0, "the fifth largest is dropped");
+        assert_eq!(out.iter().filter(|&&w| w > 0.0).count(), 4);
+        assert!((out.iter().map(|&w| w as f64).sum::<f64>() - 1.0).abs() < 1e-7);
+        assert!((out[0] as f64 - 0.5 / 0.96).abs() < 1e-6);
+        // Nothing positive: the heat sources.
+        let mut out = [0.0f32; 3];
+        normalise_row(&[-1.0, f64::NAN, 0.0], &[(2, 1.0)], 4, 1e-3, &mut out);
+        assert_eq!(out, [0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn closest_point_on_a_segment() {
+        assert_eq!(closest_on_segment([0.5, 1.0, 0.0], [0.0; 3], [1.0, 0.0, 0.0]), [0.5, 0.0, 0.0]);
+        assert_eq!(closest_on_segment([-2.0, 1.0, 0.0], [0.0; 3], [1.0, 0.0, 0.0]), [0.0; 3]);
+        assert_eq!(closest_on_segment([3.0, 1.0, 0.0], [1.0; 3], [1.0; 3]), [1.0; 3]);
+    }
+}

@@ -163,24 +163,32 @@ pub fn flags<'py>(obj: &Bound<'py, PyAny>, name: &str, n: usize) -> PyResult<PyR
     Ok(a)
 }
 
-/// Brush centres: `(3,)` or `(m, 3)` numbers.
+/// The brush centre(s): shape `(3,)` or `(m, 3)`, see [`param_points`].
 pub fn centers(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 3]>> {
+    param_points(obj, "center", true)
+}
+
+/// A small array of points given as a parameter (brush centres, bone heads and tails):
+/// shape `(m, 3)` (or `(3,)` for one point when `single`), float64 used in place, anything
+/// else converted once; `tqlbo.ParameterError` naming `name` otherwise.
+pub fn param_points(obj: &Bound<'_, PyAny>, name: &str, single: bool) -> PyResult<Vec<[f64; 3]>> {
     // Fast path (a dab per mouse event): a float64 array of shape (m, 3) or (3,).
     if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
         if a.shape()[1] == 3 {
-            return tqlbo::util::try_collect(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]), "center").map_err(to_py);
+            return tqlbo::util::try_collect(a.as_array().rows().into_iter().map(|r| [r[0], r[1], r[2]]), name).map_err(to_py);
         }
     } else if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
-        if a.len() == 3 {
+        if single && a.len() == 3 {
             let a = a.as_array();
             return Ok(vec![[a[0], a[1], a[2]]]);
         }
     }
-    let a = convert(obj, Some("float64"), "center", param_err)?;
+    let a = convert(obj, Some("float64"), name, param_err)?;
     let shape = a.shape().to_vec();
-    let ok = matches!(shape.as_slice(), [3] | [_, 3]);
+    let ok = matches!(shape.as_slice(), [_, 3]) || (single && matches!(shape.as_slice(), [3]));
     if !ok {
-        return Err(ParameterError::new_err(format!("center must have shape (3,) or (m, 3), got {}", shape_str(&shape))));
+        let want = if single { "(3,) or (m, 3)" } else { "(m, 3)" };
+        return Err(ParameterError::new_err(format!("{name} must have shape {want}, got {}", shape_str(&shape))));
     }
     let flat: Vec<f64> = a.call_method0("ravel")?.extract()?;
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())

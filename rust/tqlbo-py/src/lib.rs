@@ -3,7 +3,7 @@
 //! API: `python/tqlbo/__init__.py` only re-exports it and adds the name tuples.
 //!
 //! One file per core module (`operators.rs`, `smooth.rs`, `deform.rs`, `skeleton.rs`,
-//! `brush.rs`), array handling in `arrays.rs`, every error mapping in `error.rs`, keyword
+//! `brush.rs`, `weights.rs`), array handling in `arrays.rs`, every error mapping in `error.rs`, keyword
 //! options, the parameter rules and the progress contract in `params.rs`, thread-safe state in
 //! `shared.rs`. No algorithm lives here: each function extracts arrays (borrowed, no copy,
 //! for Blender's buffers), reads its options, releases the GIL, calls the core, and wraps the
@@ -22,6 +22,7 @@ mod params;
 mod shared;
 mod skeleton;
 mod smooth;
+mod weights;
 
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -52,6 +53,7 @@ fn option_table(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     add::<skeleton::SkeletonOptions>(&t, &["skeleton", "SkeletonContraction"])?;
     add::<deform::DeformOptions>(&t, &["DeformBinding"])?;
     add::<deform::SolveOptions>(&t, &["DeformBinding.solve"])?;
+    add::<weights::WeightsOptions>(&t, &["skin_weights"])?;
     add::<brush::DabOptions>(&t, &["EnhanceBrush.dab", "EnhanceBrush.apply", "EnhanceBrush.stroke_dab"])?;
     Ok(t)
 }
@@ -66,6 +68,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     deform::register(m)?;
     skeleton::register(m)?;
     brush::register(m)?;
+    weights::register(m)?;
     m.add("_OPTIONS", option_table(m.py())?)?;
     // pyo3 lists every added name in `__all__`; the test hook and the option table are private.
     let public: Vec<String> = m.index()?.iter().map(|n| n.to_string()).filter(|n| !n.starts_with('_') || n == "__version__").collect();

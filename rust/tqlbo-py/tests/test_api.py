@@ -39,6 +39,8 @@ def _entry_points():
     def binding(P, cv, fo, w):
         return tqlbo.DeformBinding(P, cv, fo, w)
 
+    bones = (np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5]]))
+
     return {
         "laplacian": lambda P, cv, fo, w, *a, **k: tqlbo.laplacian(P, cv, fo, *a, **k),
         "smooth": lambda P, cv, fo, w, *a, **k: tqlbo.smooth(P, cv, fo, *a, **k),
@@ -52,6 +54,7 @@ def _entry_points():
         "EnhanceBrush.dab": lambda P, cv, fo, w, *a, **k: brush(P, cv, fo).dab(P, P[0], 0.5, *a, **k),
         "EnhanceBrush.apply": lambda P, cv, fo, w, *a, **k: brush(P, cv, fo).apply(P, P[0], 0.5, *a, **k),
         "EnhanceBrush.stroke_dab": lambda P, cv, fo, w, *a, **k: _stroke(brush(P, cv, fo), P).stroke_dab(P[0], 0.5, *a, **k),
+        "skin_weights": lambda P, cv, fo, w, *a, **k: tqlbo.skin_weights(P, cv, fo, *bones, *a, **k),
     }
 
 
@@ -95,6 +98,10 @@ PARAMETERS = [
     ("skeleton", "max_iterations", "count"),
     ("SkeletonContraction", "max_iterations", "count"),
     ("DeformBinding.solve", "iterations", "count"),
+    ("skin_weights", "max_influences", "count"),
+    ("skin_weights", "heat", "number"),
+    ("skin_weights", "visibility", "flag"),
+    ("skin_weights", "laplacian", "choice"),
     ("smooth", "lambda_factor", "number"),
     ("Smoother.smooth", "lambda_border", "number"),
     ("skeleton", "sl", "number"),

@@ -9,7 +9,7 @@ is copied before the call and compared bit for bit after, NaNs included).
 Entry points (``tqlbo.__all__`` and ``_native.pyi``): ``laplacian``, ``smooth``, ``Smoother``
 and ``Smoother.smooth``, ``skeleton``, ``SkeletonContraction`` (+ ``step``), ``DeformBinding``
 (+ ``solve``, ``rotations``, ``check_topology``), ``EnhanceBrush`` (+ ``dab``, ``apply``,
-``begin_stroke`` / ``stroke_dab``), and the batch entry point ``tqlbo.batch.run_batch``.
+``begin_stroke`` / ``stroke_dab``), ``skin_weights``, and the batch entry point ``tqlbo.batch.run_batch``.
 ``test_every_entry_point_is_in_the_matrix`` fails when a public callable is added without a row
 here.
 
@@ -43,6 +43,8 @@ from shapes import cube_sphere, flat
 V0, CV0, FO0 = cube_sphere(3, "mixed", seed=5)
 N0 = len(V0)
 W0 = (V0[:, 2] > 0.6).astype(float)  # deform anchors: the top cap
+BH0 = np.array([[0.0, 0.0, -0.6], [0.0, 0.0, 0.0]])  # two bones along z (skin_weights)
+BT0 = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.6]])
 LIMIT = 2048  # tqlbo::operators::pattern::MAX_COMPLETE_CORNERS
 
 # Per entry point: which of the mesh arrays it takes (others are built from the good mesh).
@@ -118,6 +120,8 @@ ENTRY = {
     "EnhanceBrush.dab": (("positions",), _dab("dab"), "EnhanceBrush.dab"),
     "EnhanceBrush.apply": (("positions",), _dab("apply"), "EnhanceBrush.dab"),
     "EnhanceBrush.stroke_dab": (("positions",), _stroke, "EnhanceBrush.dab"),
+    "skin_weights": (MESH, lambda a, **kw: tqlbo.skin_weights(a["positions"], a["corner_verts"], a["face_offsets"], BH0, BT0, **kw),
+                     "skin_weights"),
 }
 
 # The options tables' keys as the module names them, for the entry points above.
@@ -321,7 +325,7 @@ def test_unknown_keyword_is_a_type_error_naming_it(entry):
 # -- per-tool inputs that are not options ---------------------------------------------------
 
 # The module's arrays the calls below pass in (compared bit for bit after each call).
-GLOBALS = [V0, CV0, FO0, W0]
+GLOBALS = [V0, CV0, FO0, W0, BH0, BT0]
 
 def _brush(method, positions=None, center=None, radius=0.8):
     br = tqlbo.EnhanceBrush(V0, CV0, FO0)
@@ -383,6 +387,16 @@ TOOL_INPUT_CASES = [
     ("stroke_dab outside a stroke", lambda: tqlbo.EnhanceBrush(V0, CV0, FO0).stroke_dab(V0[0], 0.8), _P,
      r"stroke_dab needs a stroke: call begin_stroke"),
     ("begin_stroke NaN", lambda: tqlbo.EnhanceBrush(V0, CV0, FO0).begin_stroke(_nan), tqlbo.MeshError, r"vertex 7 has a non-finite"),
+    ("skin_weights no bones", lambda: tqlbo.skin_weights(V0, CV0, FO0, np.zeros((0, 3)), np.zeros((0, 3))), _P,
+     r"no bones to weight"),
+    ("skin_weights tails short", lambda: tqlbo.skin_weights(V0, CV0, FO0, BH0, BT0[:1]), _P, r"2 bone heads but 1 bone tails"),
+    ("skin_weights heads shape", lambda: tqlbo.skin_weights(V0, CV0, FO0, BH0[:, :2], BT0), _P,
+     r"bone_heads must have shape \(m, 3\), got \(2, 2\)"),
+    ("skin_weights tails 1-D", lambda: tqlbo.skin_weights(V0, CV0, FO0, BH0, BT0[0]), _P, r"bone_tails must have shape \(m, 3\)"),
+    ("skin_weights heads str", lambda: tqlbo.skin_weights(V0, CV0, FO0, "abc", BT0), _P, r"bone_heads must be a numeric array"),
+    ("skin_weights heads NaN", lambda: tqlbo.skin_weights(V0, CV0, FO0, np.where(BH0 == 0, np.nan, BH0), BT0), _P,
+     r"bone 0 has a non-finite"),
+    ("skin_weights tails inf", lambda: tqlbo.skin_weights(V0, CV0, FO0, BH0, BT0 + [0, np.inf, 0]), _P, r"bone 0 has a non-finite"),
     ("brush polygon operator", lambda: tqlbo.EnhanceBrush(V0, CV0, FO0, laplacian="polygon"), _P, r"not \"polygon\""),
 ]
 
@@ -402,6 +416,7 @@ PROGRESS = {
     "smooth": lambda p: tqlbo.smooth(V0, CV0, FO0, lambda_factor=0.5, iterations=3, progress=p),
     "Smoother.smooth": lambda p: tqlbo.Smoother(V0, CV0, FO0).smooth(V0, lambda_factor=0.5, iterations=3, progress=p),
     "skeleton": lambda p: tqlbo.skeleton(V0, CV0, FO0, max_iterations=3, progress=p),
+    "skin_weights": lambda p: tqlbo.skin_weights(V0, CV0, FO0, BH0, BT0, progress=p),
 }
 
 

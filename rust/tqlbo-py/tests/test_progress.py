@@ -60,8 +60,14 @@ def run_deform(mesh, **kw):
     return b.solve(bent_targets(b), iterations=kw.pop("iterations", 4), **kw)
 
 
+def run_weights(mesh, **kw):
+    heads = np.array([[-0.9 + 0.2 * b, 0.0, 0.0] for b in range(9)])  # nine bones: three solves
+    return tqlbo.skin_weights(*mesh, heads, heads + [0.2, 0.0, 0.0], **kw)
+
+
 TOOLS = {"smooth": (run_smooth, "sphere", "smooth"), "Smoother.smooth": (run_smoother, "sphere", "smooth"),
-         "skeleton": (run_skeleton, "ring", "skeleton"), "DeformBinding.solve": (run_deform, "sphere", "deform")}
+         "skeleton": (run_skeleton, "ring", "skeleton"), "DeformBinding.solve": (run_deform, "sphere", "deform"),
+         "skin_weights": (run_weights, "sphere", "skin_weights")}
 
 
 @pytest.fixture(params=sorted(TOOLS))

@@ -243,8 +243,8 @@ fn progress_counts_the_bones_and_cancel_stops() {
         true
     })
     .unwrap();
-    let solves: Vec<usize> = seen.iter().filter(|p| p.stage == Stage::Solve).map(|p| p.done).collect();
-    assert_eq!(solves, vec![3, 6, 7]);
+    let solves: Vec<(usize, usize, usize)> = seen.iter().filter(|p| p.stage == Stage::Solve).map(|p| (p.done, p.total, p.bones)).collect();
+    assert_eq!(solves, vec![(1, 3, 3), (2, 3, 6), (3, 3, 7)], "three bones per solve");
     assert!(seen.windows(2).all(|p| p[1].fraction >= p[0].fraction));
     assert_eq!(seen.last().unwrap().fraction, 1.0);
     let mut calls = 0;

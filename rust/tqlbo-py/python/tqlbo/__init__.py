@@ -22,6 +22,7 @@ parameter is keyword-only::
     tqlbo.smooth(P, cv, fo, lambda_factor=-20.0, iterations=2)
     tqlbo.Smoother(P, cv, fo).smooth(P, lambda_factor=1.0)
     tqlbo.skeleton(P, cv, fo, max_iterations=20, progress=report)
+    tqlbo.skin_weights(P, cv, fo, bone_heads, bone_tails, max_influences=4)
     tqlbo.DeformBinding(P, cv, fo, weights, anchors="soft").solve(targets, iterations=3)
     tqlbo.EnhanceBrush(P, cv, fo).dab(P, center, radius, strength=-10.0)
     tqlbo.laplacian(P, cv, fo, kind="cotan", mass="voronoi")
@@ -34,7 +35,7 @@ raises ``TypeError``; a number that cannot be used (negative or fractional count
 
 Progress callbacks
 ------------------
-``smooth``, ``Smoother.smooth``, ``skeleton`` and ``DeformBinding.solve`` take
+``smooth``, ``Smoother.smooth``, ``skeleton``, ``skin_weights`` and ``DeformBinding.solve`` take
 ``progress=callable``. It is called
 between steps with ONE argument, a dict::
 
@@ -44,7 +45,8 @@ between steps with ONE argument, a dict::
 tool may stop early, as the skeleton does at its volume ratio), ``fraction`` in [0, 1] is the
 best estimate of the share of work done — what a progress bar shows. Smooth adds
 ``iteration``, ``iterations``; the skeleton ``stage``, ``iteration``, ``max_iterations``,
-``ratio`` (``SkeletonContraction.progress()`` returns the same dict); a deform solve
+``ratio`` (``SkeletonContraction.progress()`` returns the same dict); ``skin_weights``
+``stage`` and ``bones`` (``done``/``total`` count solves of three bones each); a deform solve
 ``solve``, ``solves`` (one linear solve per step) and ``energy``.
 
 * Returning exactly ``False`` cancels: the call raises :class:`Cancelled`.
@@ -97,6 +99,7 @@ from ._native import (
     SolverError,
     laplacian,
     skeleton,
+    skin_weights,
     smooth,
 )
 
@@ -130,5 +133,6 @@ __all__ = [
     "__version__",
     "laplacian",
     "skeleton",
+    "skin_weights",
     "smooth",
 ]

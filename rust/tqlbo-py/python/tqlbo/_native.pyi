@@ -26,6 +26,7 @@ __all__ = [
     "__version__",
     "laplacian",
     "skeleton",
+    "skin_weights",
     "smooth",
 ]
 
@@ -227,6 +228,20 @@ def skeleton(
     refine: bool = True,
     prune: bool = True,
 ) -> Skeleton: ...
+def skin_weights(
+    positions: ArrayLike,
+    corner_verts: ArrayLike,
+    face_offsets: ArrayLike,
+    bone_heads: ArrayLike,
+    bone_tails: ArrayLike,
+    *,
+    progress: _Progress = None,
+    max_influences: int = 4,
+    laplacian: _Kind = "tqlbo",
+    heat: float = 1.0,
+    prune: float = 0.001,
+    visibility: bool = True,
+) -> NDArray[np.float32]: ...
 @final
 class SkeletonContraction:
     def __new__(

@@ -120,12 +120,14 @@ impl Stage {
     }
 }
 
-/// A progress report: bones solved of the total.
+/// A progress report: `done` of `total` solves (three bones each: one pair of triangular
+/// sweeps), `bones` of the bones solved.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
     pub stage: Stage,
     pub done: usize,
     pub total: usize,
+    pub bones: usize,
     pub fraction: f64,
 }
 
@@ -289,7 +291,8 @@ pub fn skin_weights(
 
     // The system (−C + M H), factored once.
     let (chol, diag_h) = factor(mesh, positions, options, &seeds, &root, length)?;
-    if !progress(Progress { stage: Stage::Factor, done: 0, total: nb, fraction: 0.3 }) {
+    let solves = nb.div_ceil(3);
+    if !progress(Progress { stage: Stage::Factor, done: 0, total: solves, bones: 0, fraction: 0.3 }) {
         return Err(Error::Cancelled);
     }
 
@@ -332,8 +335,9 @@ pub fn skin_weights(
                 raw[i * nb + b0 + c] = r[c];
             }
         }
-        let done = (b0 + 3).min(nb);
-        if !progress(Progress { stage: Stage::Solve, done, total: nb, fraction: 0.3 + 0.65 * done as f64 / nb as f64 }) {
+        let bones = (b0 + 3).min(nb);
+        let done = b0 / 3 + 1;
+        if !progress(Progress { stage: Stage::Solve, done, total: solves, bones, fraction: 0.3 + 0.65 * bones as f64 / nb as f64 }) {
             return Err(Error::Cancelled);
         }
     }
@@ -345,7 +349,7 @@ pub fn skin_weights(
     });
     let nearest = try_collect(seeds.iter().map(|s| s.1), "the nearest bones")?;
     let unseen = seeds.iter().filter(|s| s.2).count();
-    if !progress(Progress { stage: Stage::Normalise, done: nb, total: nb, fraction: 1.0 }) {
+    if !progress(Progress { stage: Stage::Normalise, done: solves, total: solves, bones: nb, fraction: 1.0 }) {
         return Err(Error::Cancelled);
     }
     Ok(Weights { n, bones: nb, values, nearest, unseen })

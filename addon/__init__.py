@@ -8,7 +8,7 @@ The add-on is split by role:
                    every part shares (``schema``), pre-flight checks (``checks``), operator
                    diagnostics (``diagnose``), the stepwise-task contract (``task``), the one
                    cache of native objects (``cache``), the tools' workers (``smoothing``,
-                   ``stack``, ``skeleton``).
+                   ``stack``, ``skeleton``, ``weights``).
 * ``operators/`` — one module per tool, each with its ``Operator`` classes; ``modal`` runs any
                    task modally (Smooth, Enhance, Family, Skeleton).
 * ``deform/``    — Laplacian Deform's live session: the bind's stored data (``props``) and the
@@ -28,7 +28,7 @@ from . import preferences, properties
 from .core import cache
 from .deform import handlers as deform_handlers
 from .deform import props as deform_props
-from .operators import check, deform, family, skeleton, smooth
+from .operators import check, deform, family, skeleton, smooth, weights
 from .operators import stack as stack_operators
 from .tools import brush_ops, brush_tool
 from .ui import deform as deform_ui
@@ -40,6 +40,7 @@ _parts = (
     preferences,
     check,
     skeleton,
+    weights,
     brush_ops,
     brush_tool,
     smooth,

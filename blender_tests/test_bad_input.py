@@ -271,7 +271,22 @@ def _bound(bpy, obj):
     assert bpy.ops.object.tq_deform_bind(vertex_group="anchors", handles=False) == {'FINISHED'}
 
 
-# case -> (operator, properties, mode, preparation on the good mesh or None)
+def _rigged(bpy, obj):
+    """An armature of two deform bones across the grid, for Parent with TQ Weights."""
+    arm = bpy.data.armatures.new("bad.rig")
+    rig = bpy.data.objects.new("bad.rig", arm)
+    bpy.context.collection.objects.link(rig)
+    bpy.context.view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode='EDIT')
+    for k, (head, tail) in enumerate((((0.1, 0.5, 0.0), (0.5, 0.5, 0.0)), ((0.5, 0.5, 0.0), (0.9, 0.5, 0.0)))):
+        eb = arm.edit_bones.new(f"b{k}")
+        eb.head, eb.tail = head, tail
+    bpy.ops.object.mode_set(mode='OBJECT')
+    bpy.context.view_layer.objects.active = obj
+
+
+# case -> (operator, properties, mode, preparation on the good mesh or None); mode 'PARENT':
+# the mesh and its armature selected, the armature active (Ctrl+P's context).
 OPERATORS = {
     "smooth": ("object.tq_smooth", {}, 'OBJECT', None),
     "smooth_edit": ("object.tq_smooth", {}, 'EDIT', None),
@@ -292,6 +307,7 @@ OPERATORS = {
     "deform_bake": ("object.tq_deform_bake", {}, 'OBJECT', _bound),
     "deform_bake_range": ("object.tq_deform_bake_range", {"frame_start": 1, "frame_end": 2}, 'OBJECT', _bound),
     "deform_unbind": ("object.tq_deform_unbind", {}, 'OBJECT', _bound),
+    "parent_weights": ("object.tq_parent_weights", {}, 'PARENT', _rigged),
 }
 # Not in the matrix, with the reason (test_every_operator_has_a_row checks the two lists cover all):
 NOT_IN_MATRIX = {
@@ -313,6 +329,9 @@ HOUSEKEEPING = {"stack_move", "stack_remove", "deform_unbind"}
 # as the report names the culprit and nothing non-finite is written. NaN / inf bases are refused
 # outright (issue 15 item 7): a shape key cannot hold them.
 LIVE = {"stack_add", "stack_update"}
+# Skinning weights have an answer without faces (every loose vertex takes its nearest bone), so a
+# mesh of loose edges is legitimately accepted there.
+ACCEPTS_LOOSE = {"parent_weights"}
 
 
 def test_every_operator_has_a_row(bpy):
@@ -336,6 +355,10 @@ def _enter(bpy, obj, mode):
         bpy.ops.mesh.select_all(action='SELECT')
     elif mode == 'SCULPT':
         bpy.ops.object.mode_set(mode='SCULPT')
+    elif mode == 'PARENT':
+        rig = bpy.data.objects[f"{obj.name}.rig"]
+        rig.select_set(True)
+        bpy.context.view_layer.objects.active = rig
 
 
 def _leave(bpy, obj):
@@ -400,7 +423,7 @@ def test_bad_mesh_is_refused_by_name_and_left_bit_identical(bpy, capfd, tmp_path
         assert result == {'FINISHED'}, f"{path} on {mesh_case}: {result}"
         assert _non_finite(obj) <= non_finite_before, f"{path} on {mesh_case} wrote non-finite coordinates"
         return
-    if culprit is None:
+    if culprit is None or (op_case in ACCEPTS_LOOSE and mesh_case == "loose_edges"):
         # Legitimately accepted input: finishes (or refuses by name) and writes nothing non-finite.
         assert error is None or error.startswith("Error:"), error
         _finite_everywhere(obj)

@@ -8,8 +8,8 @@ No UI and no registration: ``operators/skeleton.py`` calls this module.
   is cut at one edge), :func:`bone_chains` (bones along the branches, a hierarchy grown from the
   most central end node), :func:`node_bone_weights` — pure functions, tested without Blender.
 * Blender objects: :func:`build_skeleton_mesh` (an edge mesh of the graph),
-  :func:`build_armature` (bone chains), parenting with the skeleton's vertex → node map or
-  Blender's automatic weights.
+  :func:`build_armature` (bone chains), parenting with TQ weights (``core/weights.py``), the
+  skeleton's vertex → node map or Blender's automatic weights.
 * :class:`SkeletonTask` (the contract of ``core/task.py``): one contraction iteration per step
   (``tqlbo.SkeletonContraction``), then one step for surgery and refinement; ``finish`` creates
   the objects. Stepping to the end gives what one ``tqlbo.skeleton`` call gives (the core runs
@@ -25,6 +25,7 @@ import numpy as np
 
 from . import checks, mesh_io, native
 from .task import InputError, Task
+from .weights import parent_with_tq_weights
 
 # --- the rig, without bpy ----------------------------------------------------------------------
 
@@ -334,22 +335,23 @@ class SkeletonTask(Task):
     """The skeleton of ``obj`` in steps: ``options`` go to ``tqlbo.SkeletonContraction``
     (``laplacian``, ``max_iterations``, ``volume_ratio``, ``sl``, ``wd``, ``shape_weight``,
     ``sampling_weight``, ``prune``); ``create_mesh``, ``create_armature``, ``bone_length`` (a
-    fraction of the bounding-box diagonal) and ``parenting`` ('NONE', 'SKELETON', 'AUTO') say
+    fraction of the bounding-box diagonal) and ``parenting`` ('NONE', 'TQ', 'SKELETON', 'AUTO') say
     what ``finish`` builds. Raises :class:`InputError` for unusable input (nothing created)."""
 
     def __init__(self, tqlbo, obj, options, create_mesh=True, create_armature=True, bone_length=0.08,
-                 parenting='NONE'):
+                 parenting='TQ'):
         self.obj = obj
         self.name = obj.name  # for the status line
         mesh = mesh_io.mesh_for_reading(obj)
         self.mesh_name = mesh.name
         if (message := checks.mesh_problem(mesh)) is not None:
             raise InputError(message)
-        if parenting != 'NONE' and not create_armature:
-            raise InputError("Parent Mesh needs Armature to be enabled")
+        if parenting not in ('NONE', 'TQ') and not create_armature:
+            raise InputError("Parent Mesh needs Armature to be enabled")  # TQ, the default, just has nothing to do
         self.output = dict(create_mesh=create_mesh, create_armature=create_armature, bone_length=bone_length,
                            parenting=parenting)
         self.errors = native.errors(tqlbo)
+        self.tqlbo = tqlbo
         self.positions, corner_verts, face_offsets = mesh_io.read_mesh(mesh)
         self.total = int(options["max_iterations"]) + 1  # the contraction's iterations, then surgery
         self.info = None
@@ -413,6 +415,11 @@ class SkeletonTask(Task):
                 parent_with_skeleton_weights(obj, arm_obj, sk, bones)
             elif self.output["parenting"] == 'AUTO':
                 parent_with_automatic_weights(context, obj, arm_obj)
+            elif self.output["parenting"] == 'TQ':
+                try:
+                    parent_with_tq_weights(context, self.tqlbo, [obj], arm_obj)
+                except ValueError as ex:  # the objects made so far stay: the report says why the parenting failed
+                    return {'WARNING'}, summary(obj, sk, made, n_bones, cuts) + f" | not parented: {ex}"
             context.view_layer.objects.active = obj
         return {'INFO'}, summary(obj, sk, made, n_bones, cuts)
 

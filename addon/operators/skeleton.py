@@ -6,7 +6,8 @@ Operators
 * ``object.tq_skeleton`` — skeleton of the active mesh: (a) an edge-mesh object of the
   skeleton graph, (b) an Armature whose bone chains follow the skeleton's branches (a cycle is
   cut at one edge, and the report says so), optionally (c) the mesh parented to it with
-  weights from the skeleton's vertex → node map or Blender's automatic weights. It runs on the
+  TQ weights (``core/weights.py``, the default), weights from the skeleton's vertex → node map
+  or Blender's automatic weights. It runs on the
   common modal task (``operators/modal.py``): invoked from the UI on a big enough mesh, one
   contraction iteration per timer tick with a progress bar and status text, other input
   blocked, Esc or right-click cancels and leaves the scene untouched; ``execute()`` (headless,
@@ -27,6 +28,8 @@ from .modal import TaskOperator
 
 PARENTING = (
     ('NONE', "None", "Do not parent the mesh"),
+    ('TQ', "TQ Weights",
+     "Parent with automatic weights computed on the TQ operator (heat diffusion, one vertex group per bone)"),
     ('SKELETON', "Skeleton Regions",
      "Parent with weights from the skeleton's vertex → node map (each vertex follows the bones of its node)"),
     ('AUTO', "Automatic Weights", "Parent with Blender's automatic (bone heat) weights"),
@@ -69,8 +72,8 @@ def _skeleton_properties():
         bone_length=FloatProperty(name="Bone Length", default=0.08, min=0.0, max=1.0, subtype='FACTOR',
                                   description="Target bone length as a fraction of the object's size (0: one bone "
                                               "per skeleton edge)"),
-        parenting=EnumProperty(name="Parent Mesh", items=PARENTING, default='NONE',
-                               description="Parent the mesh to the new armature"),
+        parenting=EnumProperty(name="Parent Mesh", items=PARENTING, default='TQ',
+                               description="Parent the mesh to the new armature (when one is made)"),
     )
 
 

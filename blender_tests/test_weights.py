@@ -93,6 +93,7 @@ def test_parent_with_tq_weights_like_automatic_weights(bpy, run_op):
     assert low[x < 0.3].max() < 0.02, "the old 0.9 weights of 'lower' are gone"
     mods = [m for m in mesh.modifiers if m.type == 'ARMATURE']
     assert len(mods) == 1 and mods[0].object == arm and mods[0].use_vertex_groups
+    assert mods[0].use_deform_preserve_volume, "dual quaternions (docs/skeleton.md)"
     assert mesh.parent == arm
     # Posed: the lower half follows 'lower' turned by 90° about z at the joint; the upper stays.
     pb = arm.pose.bones["lower"]

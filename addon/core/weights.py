@@ -13,8 +13,9 @@ What it does, as Ctrl+P → With Automatic Weights does:
 * the parenting itself is Blender's own ``parent_set(type='ARMATURE')``: the Armature modifier
   where Ctrl+P puts it (at the end of the stack; one already on this armature is reused), the
   parent and its inverse exactly as Ctrl+P sets them;
-* the Armature modifier keeps Blender's defaults (linear blend skinning, *Preserve Volume*
-  off): see docs/skeleton.md, *Weights*, for the measurement.
+* the Armature modifier gets *Preserve Volume* (Blender's dual-quaternion skinning): with our
+  weights it kept the volume of a 75° bend better than linear blend skinning on 4 of the 5
+  models of scripts/bench_weights.py and lowered the stretch on 3 (docs/skeleton.md, *Weights*).
 
 Every weight is computed (for every mesh) before anything changes, so a failure leaves the
 scene as it was. The mesh's own coordinates (object space, the armature's rest bones mapped
@@ -80,12 +81,17 @@ def write_groups(mesh_obj, names, weights):
     return replaced
 
 
-def parent(context, meshes, arm_obj):
-    """Blender's ``parent_set(type='ARMATURE')`` of ``meshes`` to ``arm_obj`` (no new groups)."""
+def parent(context, meshes, arm_obj, preserve_volume=True):
+    """Blender's ``parent_set(type='ARMATURE')`` of ``meshes`` to ``arm_obj`` (no new groups),
+    then *Preserve Volume* on their Armature modifiers of ``arm_obj``."""
     objs = list(meshes) + [arm_obj]
     with context.temp_override(active_object=arm_obj, object=arm_obj, selected_objects=objs,
                                selected_editable_objects=objs):
         bpy.ops.object.parent_set(type='ARMATURE', keep_transform=False)
+    for obj in meshes:
+        for mod in obj.modifiers:
+            if mod.type == 'ARMATURE' and mod.object == arm_obj:
+                mod.use_deform_preserve_volume = preserve_volume
 
 
 def parent_with_tq_weights(context, tqlbo, meshes, arm_obj, max_influences=4):

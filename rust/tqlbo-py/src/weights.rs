@@ -16,9 +16,10 @@ options! {
     pub struct WeightsOptions {
         max_influences: usize = 4,
         laplacian: String = "tqlbo".into(),
-        heat: f64 = 1.0,
+        heat: f64 = 4.0,
         prune: f64 = 1e-3,
         visibility: bool = true,
+        smooth_cut: bool = true,
     }
 }
 
@@ -30,6 +31,7 @@ impl WeightsOptions {
             heat: self.heat,
             prune: self.prune,
             visibility: self.visibility,
+            smooth_cut: self.smooth_cut,
         };
         o.validate().map_err(to_py)?;
         Ok(o)
@@ -43,7 +45,7 @@ impl WeightsOptions {
 /// *Weights*): ``(−C + M H) w_b = M H p_b`` with ``h_i = heat / d_i²``, ``d_i`` the distance
 /// from vertex ``i`` to the nearest bone that sees it (whose closest point lies behind the
 /// surface; the nearest bone when none does), then per vertex: clamped at 0, the
-/// ``max_influences`` largest kept, those below ``prune`` × the largest dropped, renormalised.
+/// ``max_influences`` largest kept (less the first one left out: ``smooth_cut``), renormalised.
 ///
 /// Every vertex gets weights — islands no bone sees, loose vertices, zero-area faces,
 /// non-manifold edges, bones outside the mesh — and the weights do not depend on the model's
@@ -60,12 +62,15 @@ impl WeightsOptions {
 /// laplacian : {"tqlbo", "cotan", "uniform", "polygon"}
 ///     Operator (stiffness and ring mass).
 /// heat : float
-///     The constant of ``h_i = heat / d_i²`` (> 0, default 1 as in Baran & Popović); larger
-///     follows the nearest bone more closely.
+///     The constant of ``h_i = heat / d_i²`` (> 0, default 4; Baran & Popović and Blender use
+///     1); larger follows the nearest bone more closely (docs/skeleton.md has the measurements).
 /// prune : float
 ///     Relative threshold (0 … 0.5, default 1e-3) below which a vertex's weights are dropped.
 /// visibility : bool
 ///     Use the visibility test (default True).
+/// smooth_cut : bool
+///     Subtract the largest weight left out (or ``prune`` × the largest) from the weights kept
+///     instead of dropping the rest: continuous where two bones swap ranks (default True).
 /// progress : callable or None
 ///     ``progress(info)`` after the factorisation and every solve (the contract in
 ///     :mod:`tqlbo`): ``done``/``total`` count solves, three bones each; tool keys ``stage``

@@ -39,17 +39,18 @@ def segment_distances(P, heads, tails):
 
 
 def test_the_weights_solve_the_documented_system():
-    """Without the visibility test, pruning or top-k: (−C + M H) w_b = M H p_b with h = 1/d²
-    for the nearest bone, clamped at 0 and renormalised — solved here by scipy's sparse LU."""
+    """Without the visibility test, pruning or top-k: (−C + M H) w_b = M H p_b with
+    h = heat/d² for the nearest bone, clamped at 0 and renormalised — solved here by scipy's
+    sparse LU."""
     V, cv, fo = ellipsoid()
-    W = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, visibility=False, prune=0.0, max_influences=3)
+    W = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, visibility=False, prune=0.0, max_influences=3, heat=2.5)
     rows, cols, vals, mass = tqlbo.laplacian(V, cv, fo, kind="tqlbo", mass="ring")
     n = len(V)
     C = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
     d = segment_distances(V, HEADS, TAILS)
     nearest = d.argmin(axis=1)
     d2 = np.maximum(d.min(axis=1) ** 2, 1e-4 * mass)
-    mh = mass / d2
+    mh = 2.5 * mass / d2
     A = (-C + sp.diags(mh)).tocsc()
     P = np.zeros((n, 3))
     P[np.arange(n), nearest] = 1.0

@@ -112,7 +112,7 @@ fn a_tube_with_two_bones_blends_smoothly_at_the_joint() {
         let w = weights(&s, &h, &t, &Options::default());
         check_rows(&w, 4);
         for (i, p) in s.0.iter().enumerate() {
-            // Each end belongs to its bone (heat diffusion: a tail of a few % reaches 0.7 from
+            // Each end belongs to its bone (heat diffusion leaves a tail of under 2 % 0.7 from
             // the joint, 3.5 radii); the joint is shared; monotone in between.
             if p[0] < 0.3 {
                 assert!(at(&w, i, 0) > 0.98, "tris {tris}: x = {} has {}", p[0], at(&w, i, 0));
@@ -128,9 +128,12 @@ fn a_tube_with_two_bones_blends_smoothly_at_the_joint() {
         let mut ring: Vec<(f64, f64)> = (0..41).map(|j| (s.0[j * 16][0], at(&w, j * 16, 0))).collect();
         ring.sort_by(|a, b| a.0.total_cmp(&b.0));
         assert!(ring.windows(2).all(|p| p[1].1 <= p[0].1 + 1e-6), "bone 0's weight falls along the tube: {ring:?}");
-        // Smooth: 40 rings over a transition of ~0.5 — no jump larger than a few rings' worth.
+        // Smooth: no jump between neighbours beyond what the resolution gives — halving the
+        // edges (80 rings) halves the largest jump (a Lipschitz function, not a step).
         let jump = max_jump(&w, &s.1);
-        assert!(jump < 0.15, "tris {tris}: a jump of {jump} across an edge");
+        let fine = tube(0.0, 2.0, 0.2, 0.0, 16, 80, tris);
+        let jump_fine = max_jump(&weights(&fine, &h, &t, &Options::default()), &fine.1);
+        assert!(jump < 0.25 && jump_fine < 0.6 * jump, "tris {tris}: jumps {jump} (40 rings), {jump_fine} (80 rings)");
     }
 }
 

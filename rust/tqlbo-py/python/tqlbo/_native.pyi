@@ -238,9 +238,10 @@ def skin_weights(
     progress: _Progress = None,
     max_influences: int = 4,
     laplacian: _Kind = "tqlbo",
-    heat: float = 1.0,
+    heat: float = 4.0,
     prune: float = 0.001,
     visibility: bool = True,
+    smooth_cut: bool = True,
 ) -> NDArray[np.float32]: ...
 @final
 class SkeletonContraction:

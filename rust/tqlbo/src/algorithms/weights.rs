@@ -21,9 +21,11 @@
 //! weights of a vertex sum to 1 (a partition of unity) before any post-processing.
 //!
 //! Then per vertex: negative values (from obtuse cotangents) are clamped to 0, the
-//! `max_influences` largest kept, those below `prune` (relative to the largest) dropped, and
-//! the row renormalised to 1 (in `f64`, then rounded to `f32` and corrected on the largest
-//! entry so the `f32` row sums to 1 within one rounding).
+//! `max_influences` largest kept *less the first one left out* (a continuous cut: a bone
+//! leaves a vertex's top `k` with a weight already at 0, so there is no seam where bones swap
+//! ranks; `prune` × the largest is the least subtracted), and the row renormalised to 1 (in
+//! `f64`, then rounded to `f32` and corrected on the largest entry so the `f32` row sums to 1
+//! within one rounding).
 //!
 //! # Robust by construction
 //!
@@ -67,18 +69,22 @@ pub struct Options {
     pub kind: Kind,
     /// Bones per vertex at most (≥ 1; default 4, what game engines take).
     pub max_influences: usize,
-    /// The heat constant `c` of `h_i = c / d_i²` (> 0; Baran & Popović and Blender: 1). Larger:
-    /// weights follow the nearest bone more closely (sharper joints).
+    /// The heat constant `c` of `h_i = c / d_i²` (> 0; default 4, Baran & Popović and Blender
+    /// use 1). Larger: weights follow the nearest bone more closely (sharper joints); 4 gave the
+    /// lower stretch of a bent limb on 3 of the 5 models of scripts/bench_weights.py.
     pub heat: f64,
     /// Weights below `prune` × the vertex's largest are dropped before renormalising (0 … 0.5).
     pub prune: f64,
     /// Use the visibility test (a bone must lie behind the surface to see a vertex).
     pub visibility: bool,
+    /// Subtract the first weight left out from those kept (continuous across rank swaps; see
+    /// `normalise_row`) instead of dropping the rest.
+    pub smooth_cut: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { kind: Kind::Tqlbo, max_influences: 4, heat: 1.0, prune: 1e-3, visibility: true }
+        Options { kind: Kind::Tqlbo, max_influences: 4, heat: 4.0, prune: 1e-3, visibility: true, smooth_cut: true }
     }
 }
 
@@ -342,10 +348,10 @@ pub fn skin_weights(
         }
     }
 
-    // Clamp, keep the k largest, prune, renormalise.
+    // Clamp, keep the k largest (cut continuously), renormalise.
     let mut values = try_vec(n * nb, 0.0f32, "the weights")?;
     values.par_chunks_mut(nb).zip(raw.par_chunks(nb)).zip(sources.par_iter()).for_each(|((out, row), src)| {
-        normalise_row(row, src, k, options.prune, out);
+        normalise_row(row, src, k, options.prune, options.smooth_cut, out);
     });
     let nearest = try_collect(seeds.iter().map(|s| s.1), "the nearest bones")?;
     let unseen = seeds.iter().filter(|s| s.2).count();
@@ -412,19 +418,36 @@ fn factor(
     Err(last.unwrap_or_else(|| Error::solver("the weights' system could not be factored")))
 }
 
-/// One vertex's row: clamp at 0, the `k` largest, drop those below `prune` × the largest,
-/// renormalise; the `f32` row sums to 1 (the rounding put on the largest entry). A row with
-/// nothing positive (a solve that lost every digit) takes its heat sources.
-fn normalise_row(row: &[f64], sources: &[(u32, f64)], k: usize, prune: f64, out: &mut [f32]) {
+/// One vertex's row: clamp at 0, keep the `k` largest, renormalise; the `f32` row sums to 1 (the
+/// rounding put on the largest entry). A row with nothing positive (a solve that lost every
+/// digit) takes its heat sources.
+///
+/// The cut: with `smooth_cut`, the threshold `t = max(w₍ₖ₊₁₎, prune · w₍₁₎)` is *subtracted*
+/// from the kept weights (`max(w − t, 0)`), so a bone leaves a vertex's top `k` with a weight that
+/// has already fallen to 0 — the result is continuous where two bones swap ranks (a plain cut
+/// jumps there by `w₍ₖ₎/Σ`). Should that leave nothing (the kept weights all equal to `t`), the
+/// plain cut is used. Without `smooth_cut`, weights below `t` are dropped.
+fn normalise_row(row: &[f64], sources: &[(u32, f64)], k: usize, prune: f64, smooth_cut: bool, out: &mut [f32]) {
     let mut idx: Vec<(f64, usize)> = row.iter().enumerate().filter(|(_, &w)| w > 0.0 && w.is_finite()).map(|(b, &w)| (w, b)).collect();
     if idx.is_empty() {
         idx = sources.iter().map(|&(b, s)| (s, b as usize)).collect();
     }
     // Largest first; ties by bone index (deterministic).
     idx.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let next = idx.get(k).map_or(0.0, |p| p.0);
     idx.truncate(k);
     let top = idx[0].0;
-    idx.retain(|&(w, _)| w >= prune * top);
+    let t = next.max(prune * top);
+    let cut: Vec<(f64, usize)> = if smooth_cut { idx.iter().filter(|p| p.0 > t).map(|&(w, b)| (w - t, b)).collect() } else { Vec::new() };
+    let mut idx = if cut.is_empty() {
+        idx.retain(|&(w, _)| w >= t);
+        idx
+    } else {
+        cut
+    };
+    if idx.is_empty() {
+        idx.push((1.0, sources.first().map_or(0, |s| s.0 as usize)));
+    }
     let sum: f64 = idx.iter().map(|p| p.0).sum();
     let mut s32 = 0.0f32;
     for &(w, b) in &idx {
@@ -445,7 +468,7 @@ mod tests {
     fn a_row_is_clamped_truncated_and_sums_to_one() {
         let row = [0.5, -0.01, 0.3, 0.1, 0.05, 0.06];
         let mut out = [0.0f32; 6];
-        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, &mut out);
+        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, false, &mut out);
         assert_eq!(out[1], 0.0);
         assert_eq!(out[4], 0.0, "the fifth largest is dropped");
         assert_eq!(out.iter().filter(|&&w| w > 0.0).count(), 4);
@@ -453,8 +476,20 @@ mod tests {
         assert!((out[0] as f64 - 0.5 / 0.96).abs() < 1e-6);
         // Nothing positive: the heat sources.
         let mut out = [0.0f32; 3];
-        normalise_row(&[-1.0, f64::NAN, 0.0], &[(2, 1.0)], 4, 1e-3, &mut out);
+        normalise_row(&[-1.0, f64::NAN, 0.0], &[(2, 1.0)], 4, 1e-3, true, &mut out);
         assert_eq!(out, [0.0, 0.0, 1.0]);
+        // The smooth cut subtracts the fifth largest (0.05) from the four kept.
+        let mut out = [0.0f32; 6];
+        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, true, &mut out);
+        let kept = [0.45, 0.0, 0.25, 0.05, 0.0, 0.01];
+        for (o, w) in out.iter().zip(kept) {
+            assert!((*o as f64 - w / 0.76).abs() < 1e-6, "{out:?}");
+        }
+        // Continuous: as the 5th and 4th swap ranks, the two rows agree.
+        let (mut a, mut b) = ([0.0f32; 6], [0.0f32; 6]);
+        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06, 0.06 - 1e-9], &[(0, 1.0)], 4, 0.0, true, &mut a);
+        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06 - 1e-9, 0.06], &[(0, 1.0)], 4, 0.0, true, &mut b);
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6), "{a:?} {b:?}");
     }
 
     #[test]

@@ -31,6 +31,7 @@ from demo_job.smooth import (  # noqa: E402
     section_smooth_scan,
     section_stack,
 )
+from demo_job.weights import section_weights  # noqa: E402
 
 
 @dataclass
@@ -66,6 +67,7 @@ class Job:
 SECTIONS = (
     section_operators,
     section_skeleton,
+    section_weights,
     section_brush,
     section_smooth_scan,
     section_enhance_family,

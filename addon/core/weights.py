@@ -57,7 +57,12 @@ def compute(tqlbo, mesh_obj, arm_obj, bones, max_influences=4, progress=None):
 
 def write_groups(mesh_obj, names, weights):
     """One vertex group per name with the weights' column (0 = not in the group); existing
-    groups of those names are emptied and refilled. Returns the names that were replaced."""
+    groups of those names are emptied and refilled. Returns the names that were replaced.
+
+    One ``VertexGroup.add`` per vertex and weight (all the weights of exactly 1 in one call):
+    0.52 s for 59k vertices and 53 bones. A bmesh deform layer takes half that, but its round
+    trip changes the mesh's attributes (measured on a torus: the test of the skeleton's
+    parenting caught it), and the user's mesh must stay as it was."""
     n = weights.shape[0]
     replaced = [name for name in names if name in mesh_obj.vertex_groups]
     everyone = list(range(n))

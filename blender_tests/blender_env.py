@@ -182,6 +182,18 @@ def import_obj(path):
     return obj
 
 
+def select_only(objs, active):
+    """Select exactly ``objs`` (deselecting the rest of the view layer) and make ``active`` active
+    — the context Ctrl+P and the parenting operators read."""
+    import bpy
+
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    for o in objs:
+        o.select_set(True)
+    bpy.context.view_layer.objects.active = active
+
+
 def start_blender(zip_path, user_dir=None):
     """Isolate, import bpy, install + enable the zip, import the shipped tqlbo. Once per process."""
     user_dir = isolate_user_folder(user_dir)

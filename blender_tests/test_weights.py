@@ -5,8 +5,10 @@ replaced and reported), the Armature modifier where Blender puts it, the parent,
 step, the posed mesh following the bones, save/reload, and bad input (a report, nothing
 changed, no empty groups left behind)."""
 
+import importlib
 import math
 
+import blender_env
 import numpy as np
 import pytest
 from support import assert_unchanged, new_mesh_object, snapshot
@@ -43,22 +45,9 @@ def rig(bpy, name="rig", deform=(True, True, False)):
     return obj
 
 
-def select(bpy, objs, active):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    for o in objs:
-        o.select_set(True)
-    bpy.context.view_layer.objects.active = active
-
-
 def group_weights(obj, name):
-    gi = obj.vertex_groups[name].index
-    w = np.zeros(len(obj.data.vertices))
-    for v in obj.data.vertices:
-        for g in v.groups:
-            if g.group == gi:
-                w[v.index] = g.weight
-    return w
+    """The add-on's own reader (``core.mesh_io.vertex_group_weights``)."""
+    return importlib.import_module(f"{blender_env.ADDON_MODULE}.core.mesh_io").vertex_group_weights(obj, name)
 
 
 def evaluated_positions(bpy, obj):
@@ -77,7 +66,7 @@ def test_parent_with_tq_weights_like_automatic_weights(bpy, run_op):
     old.add(list(range(len(mesh.data.vertices))), 0.9, 'REPLACE')
     arm = rig(bpy)
     before = snapshot(mesh.data)
-    select(bpy, [mesh, arm], arm)
+    blender_env.select_only([mesh, arm], arm)
     result, reports = run_op(bpy.ops.object.tq_parent_weights)
     assert result == {'FINISHED'}
     assert len(reports) == 1 and reports[0].startswith("Info: Parented 'arm' to 'rig' with TQ weights: 2 deform bones")
@@ -110,7 +99,7 @@ def test_parent_with_tq_weights_like_automatic_weights(bpy, run_op):
 def test_one_undo_step_and_save_reload(bpy, tmp_path):
     mesh = tube(bpy)
     arm = rig(bpy)
-    select(bpy, [mesh, arm], arm)
+    blender_env.select_only([mesh, arm], arm)
     bpy.ops.ed.undo_push(message="before")  # background Blender: undo starts with the first push
     bpy.ops.object.tq_parent_weights('EXEC_DEFAULT', True)  # as the UI calls it: with its undo push
     assert len(bpy.data.objects["arm"].vertex_groups) == 2
@@ -134,9 +123,9 @@ def test_the_armature_modifier_goes_where_blender_puts_it(bpy):
         o.modifiers.new("Bevel", 'BEVEL')
         o.modifiers.new("Subdivision", 'SUBSURF')
     arm = rig(bpy)
-    select(bpy, [theirs, arm], arm)
+    blender_env.select_only([theirs, arm], arm)
     bpy.ops.object.parent_set(type='ARMATURE_AUTO')
-    select(bpy, [mesh, arm], arm)
+    blender_env.select_only([mesh, arm], arm)
     bpy.ops.object.tq_parent_weights()
     blender = [(m.type, getattr(m, "object", None)) for m in theirs.modifiers]
     assert [(m.type, getattr(m, "object", None)) for m in mesh.modifiers] == blender, "the stack Ctrl+P makes"
@@ -150,7 +139,7 @@ def test_the_armature_modifier_goes_where_blender_puts_it(bpy):
 def test_several_meshes_at_once(bpy):
     a, b = tube(bpy, "a"), tube(bpy, "b", length=1.0)
     arm = rig(bpy)
-    select(bpy, [a, b, arm], arm)
+    blender_env.select_only([a, b, arm], arm)
     bpy.ops.object.tq_parent_weights(max_influences=1)
     for o in (a, b):
         assert o.parent == arm and len(o.vertex_groups) == 2
@@ -163,7 +152,7 @@ def test_no_deform_bones_is_refused_and_changes_nothing(bpy):
     mesh = tube(bpy)
     arm = rig(bpy, deform=(False, False, False))
     before = snapshot(mesh.data)
-    select(bpy, [mesh, arm], arm)
+    blender_env.select_only([mesh, arm], arm)
     with pytest.raises(RuntimeError, match="Armature 'rig' has no deform bones"):
         bpy.ops.object.tq_parent_weights()
     assert_unchanged(before, mesh.data)
@@ -179,7 +168,7 @@ def test_an_infinite_coordinate_is_refused_and_changes_nothing(bpy):
     mesh.data.update()
     arm = rig(bpy)
     before = snapshot(mesh.data)
-    select(bpy, [other, mesh, arm], arm)
+    blender_env.select_only([other, mesh, arm], arm)
     with pytest.raises(RuntimeError, match=r"Mesh 'arm': vertex 5 has a non-finite coordinate"):
         bpy.ops.object.tq_parent_weights()
     assert_unchanged(before, mesh.data)
@@ -190,10 +179,10 @@ def test_an_infinite_coordinate_is_refused_and_changes_nothing(bpy):
 def test_nothing_selected_or_no_armature_says_why(bpy):
     mesh = tube(bpy)
     arm = rig(bpy)
-    select(bpy, [arm], arm)
+    blender_env.select_only([arm], arm)
     with pytest.raises(RuntimeError, match="Select one or more meshes"):
         bpy.ops.object.tq_parent_weights()
-    select(bpy, [mesh], mesh)
+    blender_env.select_only([mesh], mesh)
     with pytest.raises(RuntimeError, match="active object must be an armature"):
         bpy.ops.object.tq_parent_weights()
     assert len(mesh.vertex_groups) == 0

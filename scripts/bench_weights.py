@@ -133,14 +133,6 @@ def max_bones(obj, names):
     return max((sum(1 for g in v.groups if g.group in idx and g.weight > 0) for v in obj.data.vertices), default=0)
 
 
-def select_only(bpy, objs, active):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    for o in objs:
-        o.select_set(True)
-    bpy.context.view_layer.objects.active = active
-
-
 def copy_object(bpy, obj, name):
     new = obj.copy()
     new.data = obj.data.copy()
@@ -151,14 +143,14 @@ def copy_object(bpy, obj, name):
 
 
 def parent_ours(bpy, mesh_obj, rig):
-    select_only(bpy, [mesh_obj, rig], rig)
+    blender_env.select_only([mesh_obj, rig], rig)
     t = time.perf_counter()
     bpy.ops.object.tq_parent_weights()
     return time.perf_counter() - t, "ok"
 
 
 def parent_blender(bpy, mesh_obj, rig):
-    select_only(bpy, [mesh_obj, rig], rig)
+    blender_env.select_only([mesh_obj, rig], rig)
     t = time.perf_counter()
     import io
     from contextlib import redirect_stdout
@@ -287,7 +279,7 @@ def rig_along(bpy, name, points, scale=1.0):
     arm = bpy.data.armatures.new(name)
     rig = bpy.data.objects.new(name, arm)
     bpy.context.scene.collection.objects.link(rig)
-    select_only(bpy, [rig], rig)
+    blender_env.select_only([rig], rig)
     bpy.ops.object.mode_set(mode='EDIT')
     prev = None
     for k in range(len(points) - 1):
@@ -394,14 +386,11 @@ def bounds(obj):
 
 def paint(obj, group):
     """A colour attribute: the weight of ``group`` as a blue (0) → red (1) heat map."""
+    import importlib
+
     n = len(obj.data.vertices)
-    w = np.zeros(n)
-    if group in obj.vertex_groups:
-        gi = obj.vertex_groups[group].index
-        for v in obj.data.vertices:
-            for g in v.groups:
-                if g.group == gi:
-                    w[v.index] = g.weight
+    mesh_io = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.mesh_io")
+    w = mesh_io.vertex_group_weights(obj, group) if group in obj.vertex_groups else np.zeros(n)
     t = np.clip(w, 0.0, 1.0)[:, None]
     cold, mid, hot = np.array([0.1, 0.2, 0.8]), np.array([0.95, 0.95, 0.3]), np.array([0.85, 0.1, 0.1])
     rgb = np.where(t < 0.5, cold + (mid - cold) * (2 * t), mid + (hot - mid) * (2 * t - 1))
@@ -464,18 +453,18 @@ def main(argv=None):
             # The big ones: the skeleton's armature of the model as it is ("@rig0"), or of the
             # subdivided mesh.
             if "@rig0" in name:
-                select_only(bpy, [obj], obj)
+                blender_env.select_only([obj], obj)
                 bpy.ops.object.tq_skeleton(parenting='NONE', create_mesh=False)
             if "+cc1" in name:
                 mod = obj.modifiers.new("cc", 'SUBSURF')
                 mod.levels = 1
-                select_only(bpy, [obj], obj)
+                blender_env.select_only([obj], obj)
                 bpy.ops.object.modifier_apply(modifier=mod.name)
             if "+tri" in name:
                 mod = obj.modifiers.new("tri", 'TRIANGULATE')
                 bpy.ops.object.modifier_apply(modifier=mod.name)
             if "@rig0" not in name:
-                select_only(bpy, [obj], obj)
+                blender_env.select_only([obj], obj)
                 bpy.ops.object.tq_skeleton(parenting='NONE', create_mesh=False)
             rig = bpy.data.objects[f"{obj.name}.rig"]
             for r in run_case(bpy, name, obj, rig, rows, pictures=args.pictures if "+" not in name else None):

@@ -192,8 +192,9 @@ def test_a_rust_panic_becomes_a_python_exception():
     assert tqlbo.laplacian(np.eye(3), [0, 1, 2], [0, 3])[2].shape == (9,)
 
 
-def test_the_gil_is_released_during_assembly():
-    V, cv, fo = cube_sphere(120, "quads")  # ~86k vertices: tens of milliseconds
+def ticks_during(call):
+    """How many times a counting thread got to run while ``call()`` ran (thousands when the
+    call released the GIL, a handful when it held it)."""
     ticks = 0
     stop = False
 
@@ -206,10 +207,18 @@ def test_the_gil_is_released_during_assembly():
     t.start()
     time.sleep(0.01)
     before = ticks
-    tqlbo.laplacian(V, cv, fo, kind="polygon", mass="voronoi")
-    during = ticks - before
-    stop = True
-    t.join()
+    try:
+        call()
+    finally:
+        during = ticks - before
+        stop = True
+        t.join()
+    return during
+
+
+def test_the_gil_is_released_during_assembly():
+    V, cv, fo = cube_sphere(120, "quads")  # ~86k vertices: tens of milliseconds
+    during = ticks_during(lambda: tqlbo.laplacian(V, cv, fo, kind="polygon", mass="voronoi"))
     assert during > 1000, f"the counting thread barely ran ({during}): GIL held?"
 
 

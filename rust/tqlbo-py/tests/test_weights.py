@@ -2,15 +2,13 @@
 """``tqlbo.skin_weights``: the documented system solved independently (scipy on the operator
 ``tqlbo.laplacian`` returns), the invariants of the result, dtype and shape, islands and loose
 vertices, scale, determinism, progress and the GIL."""
-import threading
-import time
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import tqlbo
 from shapes import cube_sphere, flat
+from test_operators import ticks_during
 
 
 def ellipsoid(n=12):
@@ -122,22 +120,7 @@ def test_the_gil_is_released():
     V, cv, fo = cube_sphere(80, "quads")  # ~38k vertices
     V = V * [2.0, 0.5, 0.5]
     heads = np.array([[-2.0 + 0.2 * b, 0.0, 0.0] for b in range(20)])
-    ticks = 0
-    stop = False
-
-    def count():
-        nonlocal ticks
-        while not stop:
-            ticks += 1
-
-    t = threading.Thread(target=count)
-    t.start()
-    time.sleep(0.01)
-    before = ticks
-    tqlbo.skin_weights(V, cv, fo, heads, heads + [0.2, 0.0, 0.0])
-    during = ticks - before
-    stop = True
-    t.join()
+    during = ticks_during(lambda: tqlbo.skin_weights(V, cv, fo, heads, heads + [0.2, 0.0, 0.0]))
     assert during > 1000, f"the counting thread barely ran ({during}): GIL held?"
 
 

@@ -2,8 +2,8 @@
 """object.tq_parent_weights (Ctrl+P → With TQ Weights) and the skeleton's parenting='TQ' inside
 Blender: groups per deform bone named after it (the user's other groups kept, same-named ones
 replaced and reported), the Armature modifier where Blender puts it, the parent, one undo
-step, the posed mesh following the bones, save/reload, and bad input (a report, nothing
-changed, no empty groups left behind)."""
+step, the posed mesh following the bones, save/reload, the extension disabled, a linked
+duplicate, and bad input (a report, nothing changed, no empty groups left behind)."""
 
 import importlib
 import math
@@ -212,3 +212,33 @@ def test_the_menus_offer_tq_weights(bpy, addon_module):
     auto = [e for e in entries if e is not None].index(("   With Automatic Weights", 'ARMATURE_AUTO', False))
     assert entries[auto + 1] is None, "With TQ Weights right after With Automatic Weights"
     assert hasattr(bpy.types, "VIEW3D_MT_tq_parent_set")
+
+
+def test_the_rig_works_without_the_extension_and_for_a_linked_duplicate(bpy, tmp_path):
+    """What the operator leaves is Blender's own data (groups, an Armature modifier, a parent):
+    a saved file poses the same with the extension disabled, and Alt+D's linked duplicate (same
+    mesh, its own modifier) follows the rig too."""
+    from test_deform_production import _disabled
+
+    mesh = tube(bpy)
+    arm = rig(bpy)
+    blender_env.select_only([mesh, arm], arm)
+    bpy.ops.object.tq_parent_weights()
+    blender_env.select_only([mesh], mesh)
+    bpy.ops.object.duplicate_move_linked()
+    twin = bpy.context.active_object
+    assert twin.data == mesh.data and twin.modifiers[0].object == arm
+    pb = arm.pose.bones["lower"]
+    pb.rotation_mode = 'XYZ'
+    pb.rotation_euler = (0.0, 0.0, math.radians(60))
+    bpy.context.view_layer.update()
+    posed = evaluated_positions(bpy, mesh)
+    offset = np.array(twin.matrix_world.translation) - np.array(mesh.matrix_world.translation)
+    np.testing.assert_allclose(evaluated_positions(bpy, twin), posed, atol=1e-5)
+    assert np.abs(offset).max() < 1e-6  # duplicate_move_linked without a move: the same place
+    path = str(tmp_path / "posed.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    with _disabled(bpy):
+        bpy.ops.wm.open_mainfile(filepath=path)
+        again = evaluated_positions(bpy, bpy.data.objects["arm"])
+    np.testing.assert_allclose(again, posed, atol=1e-5)

@@ -184,6 +184,19 @@ NATIVE_FREE = {
 NEEDS_VIEWPORT = {"sculpt.tq_enhance_stroke"}
 
 
+def _armature_active(bpy, mesh):
+    """Ctrl+P's context for Parent with TQ Weights: the mesh selected, an armature active."""
+    rig = bpy.data.objects.new("rig", bpy.data.armatures.new("rig"))
+    bpy.context.collection.objects.link(rig)
+    mesh.select_set(True)
+    rig.select_set(True)
+    bpy.context.view_layer.objects.active = rig
+
+
+# Operators that need more than an active mesh before they ask for the library.
+CONTEXTS = {"object.tq_parent_weights": _armature_active}
+
+
 def test_the_poll_list_is_every_operator(bpy):
     """The poll test below takes its operators from rna_snapshot.json (which test_addon_layout keeps
     equal to what is registered): a new operator is in it unless listed as not needing tqlbo."""
@@ -196,9 +209,12 @@ def test_the_poll_list_is_every_operator(bpy):
 
 @pytest.mark.parametrize("idname", [op for op in _snapshot_operators() if op not in NATIVE_FREE])
 def test_every_operator_poll_says_what_is_wrong(bpy, broken, idname):
-    """With a mesh active in the operator's mode (what poll checks before the library), poll
-    fails and its message is the diagnosis: the greyed-out button's tooltip says why."""
-    new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    """With a mesh active in the operator's mode (what poll checks before the library; the
+    operators of ``CONTEXTS`` get their own context), poll fails and its message is the
+    diagnosis: the greyed-out button's tooltip says why."""
+    mesh = new_mesh_object("quad", [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    if idname in CONTEXTS:
+        CONTEXTS[idname](bpy, mesh)
     sculpt = idname.startswith("sculpt.")
     if sculpt:
         bpy.ops.object.mode_set(mode='SCULPT')

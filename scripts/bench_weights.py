@@ -42,6 +42,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
 
+import benchrecord  # noqa: E402
 import blender_env  # noqa: E402
 
 MODELS = ("camel.obj", "hand_lowres_open.obj", "cactus.obj", "penguin_control_mesh.obj", "spot_quadrangulated.obj")
@@ -430,6 +431,7 @@ def main(argv=None):
     ap.add_argument("--no-failures", action="store_true", help="skip Blender's known failure cases")
     ap.add_argument("--pictures", help="render heat maps and the bent limb into this folder")
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
+    benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
 
     zip_path = blender_env.extension_zip(ROOT, args.zip)
@@ -480,6 +482,8 @@ def main(argv=None):
                      f"start), {ANGLE:g}° bend of a limb bone\n\n{text}\n")
         with open(os.path.join(args.out, "bench_weights.json"), "w", encoding="utf-8") as fh:
             json.dump(rows, fh, indent=1)
+        benchrecord.write(args.record, "weights", [benchrecord.table("weights", rows, key=["model", "weights"])],
+                          models=args.models, big=not args.no_big, failures=not args.no_failures)
     finally:
         shutil.rmtree(user_dir, ignore_errors=True)
     if blender_env.shutdown(bpy):

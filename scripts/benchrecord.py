@@ -50,6 +50,7 @@ BENCHMARKS = {
     "skeleton": ("bench_skeleton.py", ["--sizes", "10k", "--no-quality", "--timeout", "60"]),
     "brush": ("bench_brush.py", ["--quick"]),
     "batch": ("bench_batch.py", ["--generated", "6", "--iterations", "1"]),
+    "weights": ("bench_weights.py", ["--models", "cactus.obj,hand_lowres_open.obj", "--no-big", "--no-failures"]),
 }
 
 

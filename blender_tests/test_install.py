@@ -19,6 +19,7 @@ def _zip_manifest(zip_path):
 PLATFORM_OF_TAG = {
     "manylinux_2_28_x86_64": "linux-x64",
     "win_amd64": "windows-x64",
+    "win_arm64": "windows-arm64",
     "macosx_11_0_arm64": "macos-arm64",
     "macosx_11_0_x86_64": "macos-x64",
 }
@@ -237,6 +238,7 @@ def test_blender_ext_validate_passes(bpy, blender, tmp_path):
 SYSCONFIG_PLATFORM = {
     "linux-x64": "linux-x86_64",
     "windows-x64": "win-amd64",
+    "windows-arm64": "win-arm64",
     "macos-arm64": "macosx-11.0-arm64",
     "macos-x64": "macosx-10.13-x86_64",
 }

@@ -79,6 +79,7 @@ def test_this_host_satisfies_the_wheel(native):
 @pytest.mark.parametrize(
     "system, machine, here, zip_name",
     [("win32", "AMD64", "Windows x86-64", "windows-x64 (tq_laplacian-<version>-windows_x64.zip)"),
+     ("win32", "ARM64", "Windows ARM64", "windows-arm64 (tq_laplacian-<version>-windows_arm64.zip)"),
      ("darwin", "arm64", "macOS ARM64", "macos-arm64 (tq_laplacian-<version>-macos_arm64.zip)"),
      ("linux", "aarch64", "Linux ARM64", None)],
 )
@@ -96,7 +97,16 @@ def test_unsupported_platform(native, system, machine, here, zip_name):
 
 
 ALL_WHEELS = [f"./wheels/tqlbo-0.1.0-cp311-abi3-{tag}.whl"
-              for tag in ("manylinux_2_28_x86_64", "win_amd64", "macosx_11_0_arm64", "macosx_11_0_x86_64")]
+              for tag in ("manylinux_2_28_x86_64", "win_amd64", "win_arm64", "macosx_11_0_arm64", "macosx_11_0_x86_64")]
+
+
+def test_windows_x64_zip_on_windows_on_arm(native):
+    """The windows_x64 zip on a Windows ARM64 Blender (4.4+): Blender skips the win_amd64 wheel
+    (its tag is not win_arm64); the cause is the CPU and the remedy the ARM64 zip."""
+    d = _diagnose(native, system="win32", machine="ARM64", libc="",
+                  wheels=["./wheels/tqlbo-0.1.0-cp311-abi3-win_amd64.whl"])
+    assert d.cause == "TQ Laplacian's native library is built for Windows x86-64 only; this Blender runs on Windows ARM64"
+    assert d.remedy.startswith("install the extension zip for windows-arm64 (tq_laplacian-<version>-windows_arm64.zip)")
 
 
 def test_apple_silicon_zip_on_an_intel_mac(native):

@@ -7,14 +7,15 @@
 # Rust standard library for its target, which rustup cannot download here; Debian's `rustc-web`,
 # `cargo-web` and `rust-web-src` (Rust 1.96 with std's source) build it from source instead
 # (`-Zbuild-std`, allowed on a stable compiler by RUSTC_BOOTSTRAP=1). Linkers: Debian's mingw-w64 for
-# Windows x64, zig (PyPI `ziglang`, which maturin --zig drives) for macOS. Wine (Debian `wine64`)
-# runs the Windows builds for `scripts/test --platforms`. Everything comes from Debian's archive,
+# Windows x64, zig (PyPI `ziglang`, which maturin --zig and cargo-zigbuild drive) for Windows ARM64
+# and macOS. Wine (Debian `wine64`) runs the Windows x64 builds for `scripts/test --platforms`. Everything comes from Debian's archive,
 # PyPI or crates.io, installed by ensure_cross_toolchain: nothing by hand.
 
 # Blender's platform names (the manifest's `platforms`) → Rust target, in build order.
 declare -A TQ_TARGET=(
     [linux-x64]=x86_64-unknown-linux-gnu
     [windows-x64]=x86_64-pc-windows-gnu
+    [windows-arm64]=aarch64-pc-windows-gnullvm
     [macos-arm64]=aarch64-apple-darwin
     [macos-x64]=x86_64-apple-darwin
 )
@@ -22,11 +23,11 @@ declare -A TQ_TARGET=(
 declare -A TQ_WHEEL_TAG=(
     [linux-x64]=manylinux_2_28_x86_64
     [windows-x64]=win_amd64
+    [windows-arm64]=win_arm64
     [macos-arm64]=macosx_11_0_arm64
     [macos-x64]=macosx_11_0_x86_64
 )
-TQ_ALL_PLATFORMS=(linux-x64 windows-x64 macos-arm64 macos-x64)
-# Not built: windows-arm64 (docs/platforms.md, "What cannot be built here", says what fails).
+TQ_ALL_PLATFORMS=(linux-x64 windows-x64 windows-arm64 macos-arm64 macos-x64)
 
 # The oldest macOS the wheels ask for: Blender 4.2's own floor on Apple Silicon and Intel (11.0).
 MACOS_MIN=11.0
@@ -78,10 +79,33 @@ build_wheel() {
             # as `python -m ziglang` with the first python on PATH: the venv's.
             PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" build --release --quiet --zig \
                 --compatibility manylinux_2_28 -m "$manifest" -o "$out" >&2 ;;
-        windows-*)
+        windows-x64)
             # mingw-w64 links; pyo3 (>= 0.29) links python3.dll by raw-dylib, so no import library.
             cross_env PYO3_CROSS_PYTHON_VERSION=3.11 "$VENV/bin/maturin" build --release --quiet \
                 --target "$target" -Zbuild-std=std,panic_unwind -m "$manifest" -o "$out" >&2 ;;
+        windows-arm64)
+            # zig links (LLVM's mingw flavour, gnullvm). maturin cannot: for this target the .def
+            # file it writes names `PyInit_tqlbo._native` (the module's dotted path) and lld-link
+            # fails on it. So cargo-zigbuild links the DLL with scripts/platforms/native.def (the
+            # one export, PyInit__native), and the wheel is the windows-x64 wheel (built first:
+            # the same Python files and notices) with this DLL and the win_arm64 tag, re-packed
+            # by PyPA's `wheel` (which writes RECORD). The x64 wheel's SBOM lists x86-only crates,
+            # so it is left out.
+            local x64=("$WHEELS"/tqlbo-*-win_amd64.whl) dll work
+            [[ -f "${x64[0]}" ]] || { log "error: windows-arm64 is packed from the windows-x64 wheel: build it first"; return 1; }
+            (cd "$ROOT/rust/tqlbo-py" && cross_env PYO3_CROSS_PYTHON_VERSION=3.11 "$VENV/bin/cargo-zigbuild" rustc \
+                --release --quiet --lib --target "$target" -Zbuild-std=std,panic_unwind \
+                -- -C link-arg="$ROOT/scripts/platforms/native.def") >&2 || return 1
+            dll="$CROSS_TARGET_DIR/$target/release/_native.dll"
+            work="$(mktemp -d "${TMPDIR:-/tmp}/tq-win-arm64-XXXXXX")"
+            "$VENV/bin/python" -m wheel unpack "${x64[0]}" -d "$work" >&2 || return 1
+            local unpacked=("$work"/tqlbo-*)
+            cp "$dll" "${unpacked[0]}/tqlbo/_native.pyd"
+            sed -i 's/^Tag: cp311-abi3-win_amd64$/Tag: cp311-abi3-win_arm64/' "${unpacked[0]}"/tqlbo-*.dist-info/WHEEL
+            rm -rf "${unpacked[0]}"/tqlbo-*.dist-info/sboms
+            mkdir -p "$out"
+            "$VENV/bin/python" -m wheel pack "${unpacked[0]}" -d "$out" >&2 || return 1
+            rm -rf "$work" ;;
         macos-*)
             # zig links (and ad-hoc signs arm64 output, which Apple Silicon requires). Strip is off:
             # it needs `rust-objcopy`, which Debian's Rust does not ship. zig's Mach-O linker

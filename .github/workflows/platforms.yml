@@ -40,6 +40,7 @@ jobs:
         include:
           - { os: ubuntu-latest, platform: linux-x64, bpy: "5.0.1" }
           - { os: windows-latest, platform: windows-x64, bpy: "5.0.1" }
+          - { os: windows-11-arm, platform: windows-arm64, bpy: "5.0.1" }
           - { os: macos-14, platform: macos-arm64, bpy: "5.0.1" }
           - { os: macos-13, platform: macos-x64, bpy: "4.5.5" }
     defaults:
@@ -139,6 +140,7 @@ jobs:
         include:
           - { os: ubuntu-latest, platform: linux-x64, bpy: "5.0.1" }
           - { os: windows-latest, platform: windows-x64, bpy: "5.0.1" }
+          - { os: windows-11-arm, platform: windows-arm64, bpy: "5.0.1" }
           - { os: macos-14, platform: macos-arm64, bpy: "5.0.1" }
           - { os: macos-13, platform: macos-x64, bpy: "4.5.5" }
     defaults:

@@ -145,6 +145,7 @@ def _platform_name(system, machine):
 BUILT_PLATFORMS = {
     ("linux", "x86_64"): "linux-x64",
     ("win32", "x86_64"): "windows-x64",
+    ("win32", "aarch64"): "windows-arm64",
     ("darwin", "aarch64"): "macos-arm64",
     ("darwin", "x86_64"): "macos-x64",
 }

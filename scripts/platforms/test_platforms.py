@@ -39,11 +39,12 @@ import compare_runs  # noqa: E402
 TAGS = {
     "linux-x64": "manylinux_2_28_x86_64",
     "windows-x64": "win_amd64",
+    "windows-arm64": "win_arm64",
     "macos-arm64": "macosx_11_0_arm64",
     "macos-x64": "macosx_11_0_x86_64",
 }
 FOREIGN = [p for p in TAGS if p != "linux-x64"]
-NATIVE = {"linux-x64": "tqlbo/_native.abi3.so", "windows-x64": "tqlbo/_native.pyd",
+NATIVE = {"linux-x64": "tqlbo/_native.abi3.so", "windows-x64": "tqlbo/_native.pyd", "windows-arm64": "tqlbo/_native.pyd",
           "macos-arm64": "tqlbo/_native.abi3.so", "macos-x64": "tqlbo/_native.abi3.so"}
 #: The DLLs every Windows installation has (the API sets included), the only ones the module may
 #: import besides python3.dll.
@@ -129,21 +130,30 @@ def test_every_platform_was_built(wheels):
     assert sorted(wheels) == sorted(TAGS)
 
 
-def test_windows_binary_is_an_x64_dll(binaries):
+WINDOWS = ["windows-x64", "windows-arm64"]
+
+
+@pytest.mark.parametrize("platform", WINDOWS)
+def test_windows_binary_is_a_dll_for_its_cpu(binaries, platform):
     import lief
 
-    pe = _pe(binaries["windows-x64"])
-    assert pe.header.machine == lief.PE.Header.MACHINE_TYPES.AMD64
+    pe = _pe(binaries[platform])
+    want = {"windows-x64": lief.PE.Header.MACHINE_TYPES.AMD64, "windows-arm64": lief.PE.Header.MACHINE_TYPES.ARM64}
+    assert pe.header.machine == want[platform]
     assert pe.header.has_characteristic(lief.PE.Header.CHARACTERISTICS.DLL)
 
 
-def test_windows_exports_only_the_module_entry_point(binaries):
-    pe = _pe(binaries["windows-x64"])
+@pytest.mark.parametrize("platform", WINDOWS)
+def test_windows_exports_only_the_module_entry_point(binaries, platform):
+    pe = _pe(binaries[platform])
     assert [f.name for f in pe.exported_functions] == ["PyInit__native"]
 
 
-def test_windows_imports_python3_dll_and_system_dlls_only(binaries):
-    pe = _pe(binaries["windows-x64"])
+@pytest.mark.parametrize("platform", WINDOWS)
+def test_windows_imports_python3_dll_and_system_dlls_only(binaries, platform):
+    """x64 (mingw-w64) links the C runtime msvcrt.dll, ARM64 (LLVM mingw) the Universal CRT through
+    its api-ms-win-crt-* sets: both ship with Windows (the UCRT since Windows 10, the first on ARM)."""
+    pe = _pe(binaries[platform])
     imports = {lib.name.lower() for lib in pe.imports}
     assert "python3.dll" in imports, imports
     assert not [n for n in imports if re.fullmatch(r"python3\d+\.dll", n)], imports

@@ -119,50 +119,54 @@ def test_apple_silicon_zip_on_an_intel_mac(native):
     assert "Rosetta" in d.remedy
 
 
-def test_apple_silicon_binary_refused_by_an_intel_mac(native):
-    """The same, when the arm64 library was copied in by hand: dyld's own words give it away."""
-    error = ImportError("dlopen(/Users/a/Library/Application Support/Blender/4.2/extensions/.local/lib/python3.11/"
-                        "site-packages/tqlbo/_native.abi3.so, 0x0002): tried: '...' (mach-o file, but is an "
-                        "incompatible architecture (have 'arm64', need 'x86_64'))")
-    d = _diagnose(native, error, system="darwin", machine="x86_64", libc="", wheels=ALL_WHEELS)
-    assert d.cause == "macOS refused TQ Laplacian's native library: it is built for arm64, this Blender runs on x86_64"
-    assert "macos-x64" in d.remedy and "Rosetta" in d.remedy
-    assert "incompatible architecture" in d.detail
+#: The Windows and macOS loaders' own words (what their ImportError says), with the host, the
+#: cause expected (its start) and what the remedy must name.
+LOADER_WORDS = {
+    # An arm64 library copied by hand onto an Intel Mac: dyld names both CPUs.
+    "apple_silicon_binary_on_an_intel_mac": (
+        "dlopen(/Users/a/Library/Application Support/Blender/4.2/extensions/.local/lib/python3.11/site-packages/"
+        "tqlbo/_native.abi3.so, 0x0002): tried: '...' (mach-o file, but is an incompatible architecture (have "
+        "'arm64', need 'x86_64'))",
+        ("darwin", "x86_64"),
+        "macOS refused TQ Laplacian's native library: it is built for arm64, this Blender runs on x86_64",
+        ("macos-x64", "Rosetta")),
+    "windows_binary_for_another_cpu": (
+        "DLL load failed while importing _native: %1 is not a valid Win32 application.",
+        ("win32", "AMD64"),
+        "Windows refused TQ Laplacian's native library as built for another CPU than this Windows x86-64 "
+        '("not a valid Win32 application")',
+        ("install the extension zip for windows-x64",)),
+    # python3.dll missing next to Blender, or a system DLL: Windows says only "DLL load failed".
+    "windows_dll_load_failed": (
+        "DLL load failed while importing _native: The specified module could not be found.",
+        ("win32", "AMD64"),
+        "Windows could not load TQ Laplacian's native library (\"DLL load failed\"): a DLL it needs is missing "
+        "(python3.dll",
+        ("python3.dll", "quarantine")),
+    "windows_blocked_by_an_antivirus": (
+        "DLL load failed while importing _native: An Application Control policy has blocked this file.",
+        ("win32", "AMD64"),
+        "Windows blocked TQ Laplacian's native library (_native.pyd)",
+        ("antivirus",)),
+    # A zip unpacked by Archive Utility from a download keeps Gatekeeper's quarantine attribute.
+    "macos_quarantine": (
+        "dlopen(.../tqlbo/_native.abi3.so, 0x0002): tried: '.../_native.abi3.so' (code signature in <1F2E> "
+        "'.../_native.abi3.so' not valid for use in process: library load disallowed by system policy)",
+        ("darwin", "arm64"),
+        "macOS (Gatekeeper) refused TQ Laplacian's native library: the downloaded zip left the quarantine "
+        "attribute on it",
+        ("xattr -dr com.apple.quarantine",)),
+}
 
 
-def test_windows_binary_for_another_cpu(native):
-    error = ImportError("DLL load failed while importing _native: %1 is not a valid Win32 application.")
-    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
-    assert d.cause == ("Windows refused TQ Laplacian's native library as built for another CPU than this "
-                       'Windows x86-64 ("not a valid Win32 application")')
-    assert d.remedy.startswith("install the extension zip for windows-x64")
-
-
-def test_windows_dll_load_failed(native):
-    """python3.dll missing next to Blender, or a system DLL: Windows says only "DLL load failed"."""
-    error = ImportError("DLL load failed while importing _native: The specified module could not be found.")
-    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
-    assert d.cause.startswith("Windows could not load TQ Laplacian's native library (\"DLL load failed\")")
-    assert "python3.dll" in d.cause and "python3.dll" in d.remedy
-    assert "DLL load failed" in d.detail
-
-
-def test_windows_blocked_by_an_antivirus(native):
-    error = ImportError("DLL load failed while importing _native: An Application Control policy has blocked this file.")
-    d = _diagnose(native, error, system="win32", machine="AMD64", libc="", wheels=ALL_WHEELS)
-    assert d.cause.startswith("Windows blocked TQ Laplacian's native library (_native.pyd)")
-    assert "antivirus" in d.remedy
-
-
-def test_macos_quarantine(native):
-    """A zip unpacked by Archive Utility from a download keeps Gatekeeper's quarantine attribute."""
-    error = ImportError("dlopen(.../tqlbo/_native.abi3.so, 0x0002): tried: '.../_native.abi3.so' (code signature in "
-                        "<1F2E> '.../_native.abi3.so' not valid for use in process: library load disallowed by "
-                        "system policy)")
-    d = _diagnose(native, error, system="darwin", machine="arm64", libc="", wheels=ALL_WHEELS)
-    assert d.cause == ("macOS (Gatekeeper) refused TQ Laplacian's native library: the downloaded zip left the "
-                       "quarantine attribute on it")
-    assert "xattr -dr com.apple.quarantine" in d.remedy
+@pytest.mark.parametrize("case", sorted(LOADER_WORDS))
+def test_the_loaders_own_words_name_the_cause(native, case):
+    text, (system, machine), cause, remedy_words = LOADER_WORDS[case]
+    d = _diagnose(native, ImportError(text), system=system, machine=machine, libc="", wheels=ALL_WHEELS)
+    assert d.cause.startswith(cause), d.cause
+    for word in remedy_words:
+        assert word in d.remedy, (word, d.remedy)
+    assert text in d.detail
 
 
 def test_loader_words_of_one_system_are_not_read_on_another(native):

@@ -8,8 +8,8 @@
 # `cargo-web` and `rust-web-src` (Rust 1.96 with std's source) build it from source instead
 # (`-Zbuild-std`, allowed on a stable compiler by RUSTC_BOOTSTRAP=1). Linkers: Debian's mingw-w64 for
 # Windows x64, zig (PyPI `ziglang`, which maturin --zig and cargo-zigbuild drive) for Windows ARM64
-# and macOS. Wine (Debian `wine64`) runs the Windows x64 builds for `scripts/test --platforms`. Everything comes from Debian's archive,
-# PyPI or crates.io, installed by ensure_cross_toolchain: nothing by hand.
+# and macOS. Wine (Debian `wine64`) runs the Windows x64 builds for `scripts/test`. Everything comes
+# from Debian's archive, PyPI or crates.io, installed by ensure_cross_toolchain: nothing by hand.
 
 # Blender's platform names (the manifest's `platforms`) → Rust target, in build order.
 declare -A TQ_TARGET=(

@@ -15,25 +15,31 @@ import re
 import sys
 import tomllib
 
-#: Wheel platform tags → Blender's platform names (what blender_ext.py's
-#: ``blender_platforms_from_wheel_platform`` maps them to, for the tags this project builds).
-BLENDER_PLATFORMS = (
-    (r"manylinux_\d+_\d+_x86_64|manylinux\d*_x86_64|linux_x86_64", "linux-x64"),
-    (r"manylinux_\d+_\d+_aarch64|manylinux\d*_aarch64|linux_aarch64", "linux-arm64"),
-    (r"win_amd64", "windows-x64"),
-    (r"win_arm64", "windows-arm64"),
-    (r"macosx_\d+_\d+_x86_64", "macos-x64"),
-    (r"macosx_\d+_\d+_arm64", "macos-arm64"),
-)
+
+def blender_ext():
+    """Blender's extension tool (``blender_ext.py``) from the bpy wheel of this Python, as a module:
+    its ``blender_platforms_from_wheel_platform`` is the mapping the extension builder itself uses."""
+    import glob
+    import importlib.util
+    import sysconfig
+
+    hits = sorted(glob.glob(os.path.join(sysconfig.get_paths()["platlib"], "bpy", "*", "scripts", "addons_core",
+                                         "bl_pkg", "cli", "blender_ext.py")))
+    if not hits:
+        raise SystemExit(f"no blender_ext.py in {sys.executable}'s bpy wheel")
+    spec = importlib.util.spec_from_file_location("tq_blender_ext", hits[-1])
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def blender_platform(wheel):
+def blender_platform(wheel, ext):
     """Blender's name for the platform of a wheel file name (``win_amd64`` → ``windows-x64``)."""
     tag = wheel[: -len(".whl")].split("-")[-1]
-    for pattern, name in BLENDER_PLATFORMS:
-        if re.fullmatch(pattern, tag):
-            return name
-    raise SystemExit(f"{wheel}: no Blender platform for the wheel tag {tag!r}")
+    names = ext.blender_platforms_from_wheel_platform(tag)
+    if len(names) != 1:
+        raise SystemExit(f"{wheel}: the wheel tag {tag!r} is for {names}, not one platform")
+    return names[0]
 
 
 def wheel_version(wheel):
@@ -58,7 +64,8 @@ def sync(manifest_path, *wheel_paths):
     if len(versions) != 1:
         raise SystemExit(f"the wheels disagree on the version: {', '.join(versions)}")
     (version,) = versions
-    platforms = [blender_platform(w) for w in wheels]
+    ext = blender_ext()
+    platforms = [blender_platform(w, ext) for w in wheels]
     if len(set(platforms)) != len(platforms):
         raise SystemExit(f"two wheels for one platform: {', '.join(wheels)}")
     listed = [f"./wheels/{w}" for w in wheels]

@@ -151,6 +151,11 @@ BUILT_PLATFORMS = {
 }
 
 
+#: Added to the remedy on an Intel Mac facing an Apple Silicon build: Blender may be the Intel
+#: build running under Rosetta on an Apple Silicon Mac.
+ROSETTA = "; on an Apple Silicon Mac, run the Apple Silicon build of Blender rather than the Intel one under Rosetta"
+
+
 def _other_zip(facts, arch):
     """What to install instead on this machine: the zip of its platform, if the project builds one."""
     blender_platform = BUILT_PLATFORMS.get((facts.system, arch))
@@ -174,8 +179,7 @@ def _wrong_cpu(facts, arch, detail):
         built, need = (have[1], have[2]) if have else ("another CPU", facts.machine)
         remedy = _other_zip(facts, arch)
         if arch == "x86_64":
-            remedy += ("; on an Apple Silicon Mac, run the Apple Silicon build of Blender rather than "
-                       "the Intel one under Rosetta")
+            remedy += ROSETTA
         return Diagnosis(
             f"macOS refused TQ Laplacian's native library: it is built for {built}, this Blender "
             f"runs on {need}", remedy, detail)
@@ -233,8 +237,7 @@ def diagnose(error, host_facts=None, addon_dir=ADDON_DIR, wheels=None, find_spec
         built = ", ".join(sorted({_platform_name(n.system, n.arch) for n in needs}))
         remedy = _other_zip(facts, arch)
         if facts.system == "darwin" and arch == "x86_64" and any(n.arch == "aarch64" for n in needs):
-            remedy += ("; on an Apple Silicon Mac, run the Apple Silicon build of Blender rather than "
-                       "the Intel one under Rosetta")
+            remedy += ROSETTA
         return Diagnosis(
             f"TQ Laplacian's native library is built for {built} only; this Blender runs on {here}",
             remedy, detail)

@@ -294,3 +294,31 @@ fn kept_work_buffers_do_not_leak_between_calls() {
         assert!(moved > 1e-3, "{solver:?}: nothing moved ({moved:e})");
     }
 }
+
+#[test]
+fn a_kept_operator_gives_the_fresh_result_whatever_came_before() {
+    // A Smoother keeps the operator assembled from the last call's positions (a TQ step's λ
+    // slider changes only λ): a λ after any history of λs, positions and masses is bit for bit
+    // the result of a fresh Smoother. CG and Cholesky, both masses.
+    let (pos, mesh) = cube_sphere(100, Split::RandomHalf(5));
+    let pos: Vec<Vec3> = pos.iter().enumerate().map(|(i, p)| [p[0] + 0.01 * ((i * 7919 % 101) as f64 / 101.0 - 0.5), p[1], p[2]]).collect();
+    let other: Vec<Vec3> = pos.iter().map(|p| [p[0], p[1] * 1.1, p[2]]).collect();
+    for solver in [Solver::ConjugateGradient, Solver::Cholesky] {
+        for normalized in [true, false] {
+            let at = |lam: f64| SmoothParams { lambda_factor: lam, use_normalized: normalized, solver, ..Default::default() };
+            let fresh = |p: &[Vec3], lam: f64| smooth(&mesh, p, None, Kind::Tqlbo, &at(lam), &mut no_progress()).unwrap();
+            let (want, report) = fresh(&pos, -5.0);
+            let mut s = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+            let mut run = |p: &[Vec3], params: &SmoothParams| s.smooth(p, None, params, &mut no_progress()).unwrap().0;
+            run(&pos, &at(-2.0));
+            run(&pos, &SmoothParams { mass: tqlbo::MassKind::Barycentric, ..at(-8.0) });
+            assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: after other λs");
+            run(&other, &at(-5.0));
+            run(&pos, &SmoothParams { iterations: 2, ..at(3.0) });
+            assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: after other positions");
+            assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: again");
+            assert_eq!(run(&other, &at(-5.0)), fresh(&other, -5.0).0, "{solver:?} normalized={normalized}: the other positions");
+            assert_eq!(report.solver, if solver == Solver::Cholesky { "cholesky" } else { "cg" });
+        }
+    }
+}

@@ -232,6 +232,16 @@ pub struct Smoother {
     /// The kept λ-family ([`SmoothParams::family`]) and its check's tolerance.
     family: Option<Box<family::Family>>,
     family_tol: f64,
+    /// The operator of the last call's first step, with the positions it was assembled from
+    /// (see [`Smoother::operator_at`]).
+    kept_operator: Option<KeptOperator>,
+}
+
+/// An assembled operator and what it is a function of besides the Smoother's topology.
+struct KeptOperator {
+    positions: Vec<Vec3>,
+    mass: MassKind,
+    op: Arc<Laplacian>,
 }
 
 impl Smoother {
@@ -265,6 +275,7 @@ impl Smoother {
             scale: 1.0,
             family: None,
             family_tol: family::FAMILY_TOL,
+            kept_operator: None,
         })
     }
 
@@ -422,7 +433,7 @@ impl Smoother {
         }
 
         let mass_kind = params.mass;
-        let mut op: Option<Laplacian> = None;
+        let mut op: Option<Arc<Laplacian>> = None;
         let mut chol: Option<Cholesky> = None;
         let mut boundary_chol: Option<Cholesky> = None;
         for it in 0..params.iterations {
@@ -431,9 +442,9 @@ impl Smoother {
             }
             let rebuild = params.update_operator || op.is_none();
             if rebuild {
-                op = Some(self.assembler.assemble(&self.mesh, &x, mass_kind)?);
+                op = Some(self.operator_at(&x, mass_kind, it == 0)?);
             }
-            let l = op.as_ref().unwrap();
+            let l = op.as_deref().unwrap();
             // Work buffers come from (and go back to) `scratch`: no page faults per call.
             let mut b = scratch::take_vec3(n, "the smoothing right-hand side")?;
             b.copy_from_slice(&x);
@@ -501,6 +512,32 @@ impl Smoother {
         }
         report.volume_after = signed_volume(&self.mesh, &x, centroid);
         Ok((x, report))
+    }
+
+    /// The operator assembled at `x` with `mass`: the kept one when it was assembled from the
+    /// same positions (bit for bit) and mass, so calls that change only `lambda_factor` (a TQ
+    /// step's λ slider, a redo-panel tweak) skip the assembly — the part of a mild-λ smooth that
+    /// does not depend on λ (~¾ of it at 358k vertices, docs/smooth.md). Assembly is a pure
+    /// function of the positions, so the result is bit-identical to a fresh assembly whatever
+    /// came before. `keep`: remember this one (the first step of a call; later iterations start
+    /// from moved positions). Costs one operator (values and mass, ~2× the pattern's indices)
+    /// and a copy of the positions while the Smoother lives.
+    fn operator_at(&mut self, x: &[Vec3], mass: MassKind, keep: bool) -> Result<Arc<Laplacian>> {
+        if let Some(k) = &self.kept_operator {
+            let same =
+                k.positions.len() == x.len() && k.positions.iter().zip(x).all(|(a, b)| (0..3).all(|c| a[c].to_bits() == b[c].to_bits()));
+            if k.mass == mass && same {
+                return Ok(k.op.clone());
+            }
+        }
+        if keep {
+            self.kept_operator = None; // freed before the new one is made
+        }
+        let op = Arc::new(self.assembler.assemble(&self.mesh, x, mass)?);
+        if keep {
+            self.kept_operator = Some(KeptOperator { positions: try_to_vec(x, "the kept operator's positions")?, mass, op: op.clone() });
+        }
+        Ok(op)
     }
 
     /// Stage 1 of a step: solves the boundary curve of `b` (the positions the step starts from)

@@ -28,6 +28,7 @@ One concept per file:
 ``pieces.py``      the pieces in the file: entries, node modifiers, helpers (add, find, order,
                    rename, show, remove, duplicates, orphans)
 ``staging.py``     Blender's evaluation of a step's input
+``inputs.py``      when a step's kept input stands for that evaluation (a λ change, a frame)
 ``compute.py``     computing the steps of one object for one depsgraph; the status line
 ``digests.py``     what a result is kept under (topology signature, step digest)
 ``state.py``       what is kept in memory between evaluations, the benchmark switches

@@ -22,7 +22,7 @@ import bpy
 import numpy as np
 
 from .. import cache, checks, frame_eval, mesh_io, native, smoothing
-from . import digests, nodes, pieces, prefetch, staging, state
+from . import digests, inputs, nodes, pieces, prefetch, staging, state
 
 LEGACY_NOTE = ("Converted from the shape-key TQ stack of an earlier version: the 'TQ Result' key was removed "
                "and the steps now sit at the top of the modifier stack (same result)")
@@ -70,49 +70,98 @@ def _settings(emod):
             float(getattr(emod, "vertex_group_influence", 1.0)))
 
 
-def _weights(mesh, obj, vertex_group, invert, influence):
+def _check_group(obj, vertex_group):
+    if vertex_group and vertex_group not in obj.vertex_groups:
+        raise smoothing.SmoothError(f"Vertex group '{vertex_group}' not found on object '{obj.name}'")
+
+
+def _captured_weights(mesh, vertex_group):
+    """The step's vertex group as the modifiers above interpolated it (Capture mode), or None."""
     if not vertex_group:
         return None
-    if vertex_group not in obj.vertex_groups:
-        raise smoothing.SmoothError(f"Vertex group '{vertex_group}' not found on object '{obj.name}'")
     attr = mesh.attributes.get(nodes.WEIGHT_ATTRIBUTE)
     if attr is None or attr.domain != 'POINT':
         raise smoothing.SmoothError("the step's input has no evaluated weights: press Update")
     w = np.empty(len(mesh.vertices), dtype=np.float32)
     attr.data.foreach_get("value", w)
-    w = w.astype(np.float64)
+    return w
+
+
+def _weights(raw, invert, influence):
+    if raw is None:
+        return None
+    w = raw.astype(np.float64)
     if invert:
         w = 1.0 - w
     return w if influence == 1.0 else (1.0 - influence) + influence * w
 
 
+def _timed(name, t0):
+    state.times[name] = state.times.get(name, 0.0) + time.perf_counter() - t0
+
+
 class _Run:
     """One evaluation of one object's steps."""
 
-    def __init__(self, obj, depsgraph, tqlbo):
+    def __init__(self, obj, depsgraph, tqlbo, reuse):
         self.obj, self.depsgraph, self.tqlbo = obj, depsgraph, tqlbo
         self.uid = obj.session_uid
-        self.render = depsgraph.mode == 'RENDER'
+        # A render's depsgraph, or any during a render: no input kept or reused (inputs.py).
+        self.render = depsgraph.mode == 'RENDER' or frame_eval.rendering()
         self.animated = prefetch.animated_paths(obj)
         self.computed = 0
         self.prefetch = None
         self.first_input = None  # (topology, x32) of the first computed step
+        self.reuse = None if self.render or not state.switches["reuse_input"] else reuse  # see inputs.py
+        self.fingerprints = {}
+        self.wrote = False  # a helper was written in this evaluation
 
-    def step(self, stages, k, position, i, mod, settings):
-        """Compute step ``k`` (at ``position`` in Blender's stack) and write its helper."""
-        params, vertex_group, invert, influence = settings
-        ev = stages.input_of(position, vertex_group if vertex_group in self.obj.vertex_groups else "")
+    def fingerprint_all(self, rows):
+        """Every step's input fingerprint, taken before any stage switches a modifier."""
+        if not self.render:
+            mesh = inputs.mesh_fingerprint(self.obj)
+            self.fingerprints = {k: inputs.fingerprint(self.obj, self.depsgraph, position, mesh)
+                                 for k, (position, _i, _mod, _md) in enumerate(rows)}
+
+    def _input(self, stages, k, position, mod, group):
+        """The step's input: the kept capture when it stands for this evaluation's (inputs.py),
+        Blender's stage evaluation otherwise."""
+        key = None if self.render else (self.fingerprints.get(k), group)
+        if (self.reuse and not self.wrote and key[0] is not None
+                and (self.reuse == "update" or inputs.frame_independent(self.obj, position))):
+            kept = inputs.get(self.uid, k, key)
+            if kept is not None:
+                state.stats["reused"] += 1
+                return kept.x32, kept.cv, kept.fo, kept.topo, kept.raw_weights
+        t0 = time.perf_counter()
+        ev = stages.input_of(position, group)
+        _timed("capture", t0)
+        t0 = time.perf_counter()
         mesh = ev.data
         x32 = mesh_io.read_positions32(mesh)
         problem = input_problem(mod, mesh, x32)
         if problem is not None:
+            state.inputs.pop((self.uid, k), None)
             raise InputProblem(problem)
         cv, fo = mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh)
         topo = digests.topology((self.uid, k), len(x32), cv, fo)
-        weights = _weights(mesh, self.obj, vertex_group, invert, influence)
+        raw = _captured_weights(mesh, group)
+        inputs.keep(self.uid, k, key, x32, cv, fo, topo, raw)
+        _timed("read", t0)
+        return x32, cv, fo, topo, raw
+
+    def step(self, stages, k, position, i, mod, settings):
+        """Compute step ``k`` (at ``position`` in Blender's stack) and write its helper."""
+        params, vertex_group, invert, influence = settings
+        group = vertex_group if vertex_group in self.obj.vertex_groups else ""
+        x32, cv, fo, topo, raw = self._input(stages, k, position, mod, group)
+        _check_group(self.obj, vertex_group)
+        t0 = time.perf_counter()
+        weights = _weights(raw, invert, influence)
         family = (state.switches["family"] and params["iterations"] == 1
                   and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in self.animated)
         digest = digests.step_digest(topo, x32, weights, params, family)
+        _timed("digest", t0)
         key = (self.uid, k)
         if k == 0:
             self.first_input = len(x32)
@@ -122,22 +171,34 @@ class _Run:
             return
         out32 = state.results.get((self.uid, k, digest), digest)
         if out32 is None:
+            t0 = time.perf_counter()
             x = x32.astype(np.float64)
             smoother = cache.smoother_for(self.tqlbo, ("stack", self.uid, k, params["laplacian"]), topo, x, cv, fo,
                                           params["laplacian"])
             out = smoother.smooth(x, weights=weights, family=family, **smoothing.solver_kwargs(params))
             out32 = state.results.put((self.uid, k, digest), digest, np.asarray(out, dtype=np.float32), len(out))
+            _timed("solve", t0)
             self.computed += 1
             if family and k == 0:
                 self.prefetch = (i, smoother, topo, x32, weights, params)
         state.memo[key] = (digest, out32)
+        self.write(stages, helper, out32)
+
+    def write(self, stages, helper, out32):
+        t0 = time.perf_counter()
         write_helper(helper, out32)
+        self.wrote = True
+        stages.touched = True  # the final evaluation shows it
+        _timed("write", t0)
 
 
-def evaluate(obj, depsgraph, write_status=True):
+def evaluate(obj, depsgraph, write_status=True, reuse=None):
     """Compute every step of ``obj`` for the state of ``depsgraph`` (a frame of the viewport or
     of a render), top to bottom, and write the helpers that changed. Reads only this
-    evaluation's data. Returns how many steps were solved (not found in the kept results)."""
+    evaluation's data. ``reuse``: "update" (a depsgraph update that touched no ID but the object
+    and its helpers) or "frame" (a frame change) lets a step use its kept input where
+    ``inputs.py`` says it stands for a capture. Returns how many steps were solved (not found
+    in the kept results)."""
     t0 = time.perf_counter()
     state.stats["evaluations"] += 1
     st = obj.tq_smooth_stack
@@ -161,10 +222,12 @@ def evaluate(obj, depsgraph, write_status=True):
     settings = [_settings(evst.modifiers[i] if same else mod) for _, i, mod, _ in rows]
     errs = (smoothing.SmoothError, *native.errors(tqlbo)) if tqlbo is not None else (smoothing.SmoothError,)
     prefetch.drain()
-    run = _Run(obj, depsgraph, tqlbo)
+    run = _Run(obj, depsgraph, tqlbo, reuse)
+    run.fingerprint_all(rows)
     stages = staging.Stages(obj, depsgraph)
     busy, state.busy[0] = state.busy[0], True  # the stages' updates call the handlers: no re-entry
     try:
+        stages.sync()
         for k, (position, i, mod, md) in enumerate(rows):
             key = (uid, k)
             if not stages.enabled(md):
@@ -184,9 +247,11 @@ def evaluate(obj, depsgraph, write_status=True):
             if key in reasons:
                 state.memo.pop(key, None)
                 if mod.helper is not None and len(mod.helper.data.vertices):
-                    write_helper(mod.helper, None)
+                    run.write(stages, mod.helper, None)
     finally:
+        t0 = time.perf_counter()
         stages.restore()
+        _timed("final", t0)
         state.busy[0] = busy
     for k in range(len(rows)):
         if (uid, k) in reasons:

@@ -21,7 +21,7 @@ step's vertex group shows its effect live.
 import bpy
 
 from .. import frame_eval
-from . import compute, digests, migration, pieces, prefetch, state
+from . import compute, digests, inputs, migration, pieces, prefetch, state
 
 CLIENT = "tq_stack"
 
@@ -52,7 +52,7 @@ def on_frame(scene, depsgraph, ctx):
             for k in range(len(ob.tq_smooth_stack.modifiers)):
                 state.reasons[(ob.session_uid, k)] = f"Not evaluated during the render: {ctx.reason}"
             continue
-        _safe(ob, compute.evaluate, ob, depsgraph, not ctx.rendering)
+        _safe(ob, compute.evaluate, ob, depsgraph, not ctx.rendering, "frame")
 
 
 def _users(objs, data):
@@ -99,7 +99,8 @@ def on_update(scene, depsgraph, ctx):
             continue
         if not ob.tq_smooth_stack.modifiers or pieces.is_legacy(ob):
             continue
-        _safe(ob, compute.evaluate, ob, depsgraph)
+        reuse = "update" if inputs.self_only(ob, depsgraph.updates) else None  # a λ change: no capture
+        _safe(ob, compute.evaluate, ob, depsgraph, True, reuse)
 
 
 def _tidy(ob):
@@ -118,6 +119,7 @@ def on_reset(kind):
         prefetch.stop()
         prefetch._prefetched.clear()
     state.memo.clear()
+    state.inputs.clear()
     digests.clear()
     if kind != 'RENDER_END':
         state.results.clear()
@@ -144,4 +146,5 @@ def unregister_handlers():
     prefetch._prefetched.clear()
     digests.clear()
     state.memo.clear()
+    state.inputs.clear()
     state.reasons.clear()

@@ -41,6 +41,17 @@ class Stages:
         self.capture = None  # the step modifier in Capture mode
         self.touched = False
 
+    def sync(self):
+        """Evaluate what is still tagged before the first stage (viewport only). Measured with bpy
+        5.0.1: after an object was added to or removed from the scene, a stage's
+        ``Depsgraph.update()`` from the handler crashed Blender in a later evaluation
+        (``BKE_object_eval_eval_base_flags``, a stale base), before issue 23 too; a
+        ``ViewLayer.update()`` first does not (nothing left to evaluate: it costs nothing after the
+        evaluation that called the handler). Not in a render's depsgraph: that would evaluate
+        the viewport's."""
+        if not self.render:
+            self.depsgraph.view_layer.update()
+
     def enabled(self, md):
         """Whether ``md`` takes part in this depsgraph's evaluation (as the user set it)."""
         return md.name in self.off or getattr(md, self.flag)

@@ -1,0 +1,223 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The λ slider of a TQ step (issue 23): a change that touches only the object reuses the step's
+kept input instead of a stage evaluation (``core/stack/inputs.py``), and a frame whose input does
+not depend on the frame does too. Each test compares with the captured path or with a direct
+``tqlbo.smooth`` of an independently evaluated input, after different histories, and checks that
+anything else changed in the same update is seen (a modifier above, the mesh, a shape key, the
+transform under a modifier that reads it)."""
+
+import numpy as np
+import pytest
+from smooth_support import noisy_quad_cube, positions32
+from test_stack import TOL, _diag, _direct, _evaluated, _step
+
+
+@pytest.fixture
+def stack(addon_module):
+    return addon_module("core.stack")
+
+
+def _setup(bpy, level=1, lam=-30.0):
+    obj = noisy_quad_cube(6, noise=0.02, name="cube")
+    bpy.context.view_layer.objects.active = obj
+    sub = obj.modifiers.new("Sub", 'SUBSURF')
+    sub.levels = sub.render_levels = level
+    bpy.ops.object.tq_stack_add(kind='ENHANCE')
+    _step(obj).lambda_factor = lam
+    return obj
+
+
+def _forget(stack):
+    """Drop every kept result and Smoother: the next evaluation solves from nothing."""
+    stack.results.clear()
+    stack.state.memo.clear()
+    stack.cache.smoothers.clear()
+
+
+def test_a_lambda_change_reuses_the_input_and_equals_the_captured_path(bpy, tqlbo, stack):
+    # (The reference input is made once at the end: an object sharing the mesh, made and removed
+    # between λ changes, crashes Blender in the next evaluations — also before issue 23.)
+    obj = _setup(bpy)
+    stack.evaluate_now(obj)
+    mod = _step(obj)
+    for lam in (-31.0, -12.5, -47.25):
+        reused, stages = stack.state.stats["reused"], stack.state.stats["stages"]
+        mod.lambda_factor = lam
+        got = _evaluated(bpy, obj).copy()
+        assert stack.state.stats["reused"] == reused + 1, "the kept input stood for the capture"
+        assert stack.state.stats["stages"] == stages + 1, "one evaluation: the final one"
+        # The captured path, from nothing, gives the same bits.
+        _forget(stack)
+        stack.state.switches["reuse_input"] = False
+        try:
+            mod.lambda_factor = lam + 1.0
+            _evaluated(bpy, obj)
+            _forget(stack)
+            stages = stack.state.stats["stages"]
+            mod.lambda_factor = lam
+            captured = _evaluated(bpy, obj)
+            assert stack.state.stats["stages"] == stages + 2, "captured: the stage and the final evaluation"
+        finally:
+            stack.state.switches["reuse_input"] = True
+        assert captured.tobytes() == got.tobytes(), f"λ = {lam}: the kept input is the captured one"
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-47.25))
+    assert np.abs(got - want).max() < TOL * _diag(inp)
+
+
+def test_the_same_lambda_after_different_histories_is_bit_identical(bpy, tqlbo, stack):
+    obj = _setup(bpy)
+    mod = _step(obj)
+    results = []
+    for history in ((-2.0, -9.0), (-80.0,), (-20.0, 3.0, -19.0)):
+        _forget(stack)
+        for lam in history:
+            mod.lambda_factor = lam
+            _evaluated(bpy, obj)
+        stack.results.clear()  # computed again, on the Smoother this history left (kept operator)
+        mod.lambda_factor = -20.0
+        results.append(_evaluated(bpy, obj).copy())
+    assert all(r.tobytes() == results[0].tobytes() for r in results[1:])
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-20.0))
+    assert np.abs(results[0] - want).max() < TOL * _diag(inp)
+
+
+@pytest.mark.parametrize("change", ["levels", "mesh", "shape_key", "modifier_hidden", "vertex_group"])
+def test_anything_else_changed_with_lambda_is_seen(bpy, tqlbo, stack, change):
+    """λ and something the input depends on changed before one depsgraph evaluation: the input is
+    captured again (the result is that of the new input, not of the kept one)."""
+    obj = _setup(bpy)
+    mod = _step(obj)
+    p = positions32(obj.data)
+    obj.shape_key_add(name="Basis")
+    key = obj.shape_key_add(name="Bulge")
+    key.points.foreach_set("co", (p * 1.3).ravel())
+    key.value = 0.0
+    stack.evaluate_now(obj)
+    reused = stack.state.stats["reused"]
+    mod.lambda_factor = -24.0
+    _evaluated(bpy, obj)
+    assert stack.state.stats["reused"] == reused + 1, "λ alone: the kept input (shape keys fingerprinted)"
+    mod.lambda_factor = -25.0
+    upto, weights = 1, None
+    if change == "levels":
+        obj.modifiers["Sub"].levels = 2
+    elif change == "mesh":
+        co = positions32(obj.data)
+        co[:, 0] *= 1.5
+        obj.data.shape_keys.key_blocks["Basis"].points.foreach_set("co", co.ravel())
+        obj.data.attributes["position"].data.foreach_set("vector", co.ravel())
+        obj.data.update()
+    elif change == "shape_key":
+        key.value = 0.5
+    elif change == "modifier_hidden":
+        obj.modifiers["Sub"].show_viewport = False
+        upto = 0
+    else:  # an object with vertex groups is always captured (their weights are not fingerprinted)
+        vg = obj.vertex_groups.new(name="zone")
+        vg.add([i for i in range(len(p)) if p[i, 2] > 0.2], 1.0, 'REPLACE')
+        mod.vertex_group, weights = "zone", "zone"
+    got = _evaluated(bpy, obj)
+    want, inp = _direct(tqlbo, bpy, obj, upto, dict(lambda_factor=-25.0), weights_group=weights)
+    assert len(got) == len(want)
+    assert np.abs(got - want).max() < TOL * _diag(inp), change
+
+
+@pytest.mark.parametrize("mover", ["target", "cube"])
+def test_a_modifier_reading_another_object_or_the_transform_is_followed(bpy, tqlbo, stack, mover):
+    """A Cast towards an empty: moving the empty (another ID) or the object itself (its
+    transform) together with λ is seen."""
+    obj = _setup(bpy)
+    target = bpy.data.objects.new("target", None)
+    bpy.context.scene.collection.objects.link(target)
+    cast = obj.modifiers.new("Cast", 'CAST')
+    cast.factor, cast.object = 0.8, target
+    cast.use_transform = True
+    bpy.ops.object.modifier_move_to_index(modifier="Cast", index=0)
+    stack.sort_steps(obj)
+    mod = _step(obj)
+    stack.evaluate_now(obj)
+    reused = stack.state.stats["reused"]
+    mod.lambda_factor = -22.0
+    before = _evaluated(bpy, obj).copy()
+    assert stack.state.stats["reused"] == reused + 1, "λ alone: the kept input"
+    stack.results.clear()
+    mod.lambda_factor = -21.0
+    bpy.data.objects[mover].location.x += 0.4
+    _evaluated(bpy, obj)
+    assert stack.state.stats["reused"] == reused + 1, "captured again"
+    mod.lambda_factor = -22.0
+    got = _evaluated(bpy, obj)
+    assert np.abs(got - before).max() > 1e-3 * _diag(before), "the move changed the input"
+    if mover == "target":  # (the reference object sits at the origin: only the target can move)
+        want, inp = _direct(tqlbo, bpy, obj, 2, dict(lambda_factor=-22.0))
+        assert np.abs(got - want).max() < TOL * _diag(inp)
+    else:  # the captured path from nothing
+        _forget(stack)
+        stack.state.switches["reuse_input"] = False
+        try:
+            mod.lambda_factor = -23.0
+            _evaluated(bpy, obj)
+            mod.lambda_factor = -22.0
+            assert _evaluated(bpy, obj).tobytes() == got.tobytes()
+        finally:
+            stack.state.switches["reuse_input"] = True
+
+
+def test_frames_reuse_a_frame_independent_input_and_capture_an_animated_one(bpy, tqlbo, stack):
+    obj = _setup(bpy)
+    mod = _step(obj)
+    mod.lambda_factor = 0.0
+    mod.keyframe_insert("lambda_factor", frame=1)
+    mod.lambda_factor = -60.0
+    mod.keyframe_insert("lambda_factor", frame=20)
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    got, reused = {}, stack.state.stats["reused"]
+    for frame in (12, 3, 20):
+        scene.frame_set(frame)
+        got[frame] = _evaluated(bpy, obj).copy()
+    assert stack.state.stats["reused"] == reused + 3, "λ alone is keyed: the input stands"
+    stack.state.switches["reuse_input"] = False
+    try:
+        for frame in got:
+            _forget(stack)
+            scene.frame_set(frame)
+            assert _evaluated(bpy, obj).tobytes() == got[frame].tobytes(), f"frame {frame}: the captured result"
+    finally:
+        stack.state.switches["reuse_input"] = True
+    # A keyed Subdivision level makes the input depend on the frame: captured every frame.
+    sub = obj.modifiers["Sub"]
+    sub.levels = 1
+    sub.keyframe_insert("levels", frame=1)
+    sub.levels = 2
+    sub.keyframe_insert("levels", frame=20)
+    reused, animated = stack.state.stats["reused"], {}
+    for frame in (20, 1, 20, 12):
+        scene.frame_set(frame)
+        animated[frame] = _evaluated(bpy, obj).copy()
+    assert stack.state.stats["reused"] == reused
+    assert len(animated[20]) > len(animated[1]), "the keyed level"
+    for frame, result in animated.items():
+        scene.frame_set(frame)
+        want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=float(mod.lambda_factor)))
+        assert len(result) == len(want), frame
+        assert np.abs(result - want).max() < TOL * _diag(inp), frame
+
+
+def test_render_after_lambda_changes_is_the_exact_result(bpy, tqlbo, stack, tmp_path):
+    """A render never reuses a kept input: after λ changes in the viewport, F12 renders the
+    result of the render's own input (render levels differ from the viewport's)."""
+    from test_stack import _render_frames, _render_scene
+
+    obj = _setup(bpy)
+    obj.modifiers["Sub"].render_levels = 2
+    mod = _step(obj)
+    for lam in (-10.0, -33.0):
+        mod.lambda_factor = lam
+        _evaluated(bpy, obj)
+    scene = _render_scene(bpy, tmp_path / "f_", 16)
+    rendered = _render_frames(bpy, scene, obj, 1, ((1, 1),))
+    obj.modifiers["Sub"].levels = 2
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-33.0))
+    assert len(rendered[1]) == len(want)
+    assert np.abs(rendered[1] - want).max() < TOL * _diag(inp)

@@ -221,3 +221,60 @@ def test_render_after_lambda_changes_is_the_exact_result(bpy, tqlbo, stack, tmp_
     want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-33.0))
     assert len(rendered[1]) == len(want)
     assert np.abs(rendered[1] - want).max() < TOL * _diag(inp)
+
+
+@pytest.fixture
+def ahead(stack):
+    """Compute ahead in the parameter's callback, as in an interactive session."""
+    stack.state.switches["ahead"] = True
+    yield
+    stack.state.switches["ahead"] = None
+
+
+def test_headless_scripts_do_not_compute_in_the_callback(bpy, stack):
+    obj = _setup(bpy)
+    stack.evaluate_now(obj)
+    computed = stack.state.stats["computed"]
+    _step(obj).lambda_factor = -17.0
+    assert stack.state.stats["computed"] == computed, "a script may set several parameters: one solve later"
+    _evaluated(bpy, obj)
+    assert stack.state.stats["computed"] == computed + 1
+
+
+def test_computed_ahead_in_the_callback_is_the_update_result(bpy, tqlbo, stack, ahead):
+    obj = _setup(bpy)
+    stack.evaluate_now(obj)
+    mod = _step(obj)
+    for lam in (-31.0, -12.5):
+        computed, stages = stack.state.stats["computed"], stack.state.stats["stages"]
+        mod.lambda_factor = lam
+        assert stack.state.stats["computed"] == computed + 1, "solved in the callback"
+        got = _evaluated(bpy, obj).copy()
+        assert stack.state.stats["computed"] == computed + 1, "the update found it in the helper"
+        assert stack.state.stats["stages"] == stages, "Blender's own re-evaluation showed it: no other"
+        _forget(stack)
+        stack.state.switches.update(reuse_input=False, ahead=False)
+        try:
+            mod.lambda_factor = lam + 1.0
+            _evaluated(bpy, obj)
+            _forget(stack)
+            mod.lambda_factor = lam
+            assert _evaluated(bpy, obj).tobytes() == got.tobytes(), f"λ = {lam}: the captured path's bits"
+        finally:
+            stack.state.switches.update(reuse_input=True, ahead=True)
+
+
+def test_computed_ahead_then_the_mesh_changed_is_computed_again(bpy, tqlbo, stack, ahead):
+    obj = _setup(bpy)
+    stack.evaluate_now(obj)
+    mod = _step(obj)
+    computed = stack.state.stats["computed"]
+    mod.lambda_factor = -26.0  # computed ahead on the kept input
+    co = positions32(obj.data)
+    co[:, 2] *= 1.4
+    obj.data.attributes["position"].data.foreach_set("vector", co.ravel())
+    obj.data.update()
+    got = _evaluated(bpy, obj)
+    assert stack.state.stats["computed"] == computed + 2, "the update saw the new mesh"
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-26.0))
+    assert np.abs(got - want).max() < TOL * _diag(inp)

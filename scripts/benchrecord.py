@@ -46,6 +46,7 @@ BENCHMARKS = {
     "smooth": ("bench_smooth.py", ["--levels", "0", "1", "--repeat", "1", "--skip-blender-above", "30000"]),
     "family": ("bench_family.py", ["--levels", "0", "--frames", "8"]),
     "stack": ("bench_stack.py", ["--frames", "6", "--blender-frames", "1"]),
+    "stack_lambda": ("bench_stack_lambda.py", ["--quick", "--changes", "3"]),
     "deform": ("bench_deform.py", ["--repeats", "1", "--sizes", "camel", "--blender-max-vertices", "30000"]),
     "skeleton": ("bench_skeleton.py", ["--sizes", "10k", "--no-quality", "--timeout", "60"]),
     "brush": ("bench_brush.py", ["--quick"]),

@@ -128,11 +128,13 @@ class _Run:
         Blender's stage evaluation otherwise."""
         key = None if self.render else (self.fingerprints.get(k), group)
         if (self.reuse and not self.wrote and key[0] is not None
-                and (self.reuse == "update" or inputs.frame_independent(self.obj, position))):
+                and (self.reuse != "frame" or inputs.frame_independent(self.obj, position))):
             kept = inputs.get(self.uid, k, key)
             if kept is not None:
                 state.stats["reused"] += 1
                 return kept.x32, kept.cv, kept.fo, kept.topo, kept.raw_weights
+        if self.reuse == "ahead":
+            raise _Later()
         t0 = time.perf_counter()
         ev = stages.input_of(position, group)
         _timed("capture", t0)
@@ -321,6 +323,60 @@ def request_update(obj):
     (``handlers.on_update``) evaluates the stack with the new value, read from the evaluated
     object — as for Blender's own modifiers, headless scripts see it at the next
     ``evaluated_depsgraph_get()`` or ``frame_set``. (Evaluating inside the property callback would
-    read the evaluated copy before Blender has synced the new value to it.)"""
+    read the evaluated copy before Blender has synced the new value to it.) In an interactive
+    session the steps whose kept input stands are computed ahead (:func:`compute_ahead`)."""
     if obj is not None and obj.type == 'MESH' and not state.busy[0]:
         obj.update_tag()
+        ahead = state.switches["ahead"]
+        if ahead or (ahead is None and frame_eval.interactive()):
+            try:
+                compute_ahead(obj)
+            except Exception:  # a property callback never raises: the update's evaluation reports it
+                import traceback
+
+                traceback.print_exc()
+
+
+class _Later(Exception):
+    """compute_ahead: this step needs its input captured; the update's evaluation does it."""
+
+
+def compute_ahead(obj):
+    """Compute, inside the parameter's callback and before Blender re-evaluates the object, the
+    steps (top to bottom) whose kept input stands for a capture (``inputs.py``; the depsgraph
+    test is made afterwards), with the parameters just set, and write their helpers. Blender's
+    own re-evaluation, which the change causes anyway, then shows the result: a λ change costs
+    the solve and that one evaluation, not a second one after the helper is written. The
+    update's evaluation (``handlers.on_update``) checks everything as usual — the evaluated
+    parameters, the updated IDs, the fingerprints — and finds the result already in the helper
+    (same digest), or computes the step again when anything else changed. Never during renders
+    (the render thread owns the data). Returns how many steps were solved."""
+    if (not pieces.has_stack(obj) or frame_eval.rendering() or obj.mode == 'EDIT' or obj.library is not None
+            or pieces.is_legacy(obj) or bpy.context.view_layer is None):
+        return 0
+    try:
+        tqlbo = native.load()
+    except native.NativeUnavailable:
+        return 0
+    depsgraph = bpy.context.view_layer.depsgraph  # not evaluated here: Blender does it after the callback
+    rows = pieces.steps(obj)
+    settings = [_settings(mod) for _, _, mod, _ in rows]  # the original holds the value just set
+    errs = (smoothing.SmoothError, _Later, *native.errors(tqlbo))
+    run = _Run(obj, depsgraph, tqlbo, "ahead")
+    run.fingerprint_all(rows)
+    stages = staging.Stages(obj, depsgraph)  # never evaluated: a step that needs a capture stops here
+    busy, state.busy[0] = state.busy[0], True
+    try:
+        for k, (position, i, mod, md) in enumerate(rows):
+            if not stages.enabled(md):
+                continue
+            if mod.helper is None or (obj.session_uid, k) in state.reasons:
+                break
+            try:
+                run.step(stages, k, position, i, mod, settings[k])
+            except errs:
+                break
+    finally:
+        state.busy[0] = busy
+    state.stats["computed"] += run.computed
+    return run.computed

@@ -25,8 +25,9 @@ stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0, "stages": 0, "reu
 #: for benchmarks (scripts/bench_stack_lambda.py), reset by them.
 times = {}
 #: Switches for benchmarks and diagnosis: the λ-family for a keyed λ, its background precompute,
-#: and the kept input standing for a capture (``inputs.py``).
-switches = {"family": True, "prefetch": True, "reuse_input": True}
+#: the kept input standing for a capture (``inputs.py``), and computing ahead in a parameter's
+#: callback (``compute.compute_ahead``; None: in an interactive session only, True: always).
+switches = {"family": True, "prefetch": True, "reuse_input": True, "ahead": None}
 
 
 def forget(uid=None):

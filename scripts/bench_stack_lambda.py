@@ -1,0 +1,220 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark: one λ change of a TQ Enhance step under a Subdivision (the λ slider, a value never
+seen before) against Blender's own Subdivision re-evaluation of the same mesh, in one process,
+with the time broken down.
+
+    .venv/bin/python scripts/bench_stack_lambda.py [--zip dist/tq_laplacian-<v>.zip]
+                                                   [--cases torus spot] [--changes 8] [--quick]
+
+Cases (``--quick``: the same cages at lower levels):
+
+* ``torus``: a 27,456-quad torus cage (156 × 176, bumped) under Subdivision level 2: 439,296
+  vertices (the issue's 438k case);
+* ``spot``: ``spot_quadrangulated`` (2,928 quads) under Subdivision level 4: 749,570 vertices.
+
+Rows, each the median over ``--changes`` λ changes (−30.37, −30.74, …: never seen before):
+
+* *Blender's Subdivision re-evaluation (the floor)*: the object without a TQ step, its mesh
+  tagged and the depsgraph evaluated (the evaluated vertices read: Blender defers the last
+  Subdivision to the GPU otherwise). A λ change makes Blender re-evaluate the object's stack
+  (an ID property of the object changed), so this is paid by any add-on's step.
+* *… with the TQ step's node group, nothing computed*: the same with the step present and the
+  add-on's handlers held off: the node group's share.
+* *one λ change*: *input captured* (the stage evaluation of issue 21 forced, as before), *the
+  kept input* (no stage evaluation: what a headless script gets) and *the kept input, computed
+  ahead* (solved in the property's callback, before Blender's own re-evaluation shows it: what
+  the slider gets in an interactive session; forced on here). Each is the whole
+  ``lambda_factor = λ`` + depsgraph evaluation, then its phases from the stack's timers
+  (``state.times``): stage evaluation (*capture*), *read* (positions, topology, weights),
+  *digest*, *solve* (``Smoother.smooth``: assembly + solve), helper *write*, and the *final*
+  evaluation that shows the result. "Blender's own" is what is left: the re-evaluation Blender
+  made before the add-on's handler ran (≈ the floor).
+* *the solve alone*: ``Smoother.smooth`` on the same input with a new λ, the operator kept
+  (what a λ change pays), and with a freshly assembled operator (positions moved by one ulp),
+  with the CG iteration counts.
+
+Prints a markdown table per case; ``--record`` hands them to ``scripts/bench``.
+"""
+
+import argparse
+import importlib
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "blender_tests"))
+
+import benchrecord  # noqa: E402
+import blender_env  # noqa: E402
+
+PHASES = ("capture", "read", "digest", "solve", "write", "final")
+
+
+def _torus(bpy, nu, nv, name="cage"):
+    """A closed quad torus cage with bumps (nu × nv quads)."""
+    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)[:, None]
+    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)[None, :]
+    r = 0.35 + 0.02 * np.sin(7 * u) * np.cos(5 * v) + 0.01 * np.sin(23 * u + 11 * v)
+    x = (1.0 + r * np.cos(v)) * np.cos(u)
+    y = (1.0 + r * np.cos(v)) * np.sin(u)
+    z = r * np.sin(v) * np.ones_like(u)
+    verts = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = i * nv + j, ((i + 1) % nu) * nv + j
+    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
+    faces = np.stack([a, b, c, d], axis=-1).reshape(-1, 4)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts.tolist(), [], faces.tolist())
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _setup(bpy, models, case, quick):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    if case == "torus":
+        obj, level = _torus(bpy, 156, 176), (1 if quick else 2)
+    else:
+        obj, level = blender_env.import_obj(os.path.join(models, "spot_quadrangulated.obj")), (2 if quick else 4)
+    sub = obj.modifiers.new("Sub", 'SUBSURF')
+    sub.levels = sub.render_levels = level
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    return obj, level
+
+
+def _evaluated_count(bpy, obj):
+    dg = bpy.context.evaluated_depsgraph_get()
+    return len(obj.evaluated_get(dg).data.vertices)
+
+
+def _median_ms(values):
+    return 1000.0 * statistics.median(values)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--zip", help="extension zip (default: the one in dist/)")
+    ap.add_argument("--cases", nargs="+", default=["torus", "spot"], choices=["torus", "spot"])
+    ap.add_argument("--changes", type=int, default=8, help="λ changes per row")
+    ap.add_argument("--quick", action="store_true", help="lower Subdivision levels (47k–110k vertices)")
+    ap.add_argument("--out", default=os.path.join(ROOT, "out"))
+    benchrecord.add_argument(ap)
+    args = ap.parse_args(argv)
+    zip_path = blender_env.extension_zip(ROOT, args.zip)
+    os.makedirs(args.out, exist_ok=True)
+    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
+    models = os.path.join(ROOT, "..", "shared", "models")
+    try:
+        env = blender_env.start_blender(zip_path, user_dir)
+        bpy = env.bpy
+        stack = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.stack")
+        state = stack.state
+        lines = [f"# TQ step λ change: Blender {bpy.app.version_string}, {os.cpu_count()} cores, "
+                 "load average %.1f %.1f %.1f at the start" % os.getloadavg()]
+        tables, lam = [], [-30.0]
+
+        def new_lambda():
+            lam[0] -= 0.37
+            return lam[0]
+
+        for case in args.cases:
+            obj, level = _setup(bpy, models, case, args.quick)
+            n = _evaluated_count(bpy, obj)
+            label = f"{case} cage ({len(obj.data.polygons):,} faces) + Subdivision {level}: {n:,} vertices"
+            rows = []
+
+            def floor(reps):
+                spent = []
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    obj.data.update()
+                    assert _evaluated_count(bpy, obj) == n
+                    spent.append(time.perf_counter() - t0)
+                return spent
+
+            floor(1)
+            floor_s = floor(args.changes)
+            rows.append(dict(row="Blender's Subdivision re-evaluation (the floor)", ms=_median_ms(floor_s)))
+            bpy.ops.object.tq_stack_add(kind='ENHANCE')
+            mod = obj.tq_smooth_stack.modifiers[0]
+            stack.evaluate_now(obj)
+            state.busy[0] = True  # the handlers held off: Blender alone with the node group
+            try:
+                nodes_s = floor(args.changes)
+            finally:
+                state.busy[0] = False
+            rows.append(dict(row="… with the TQ step's node group, nothing computed", ms=_median_ms(nodes_s)))
+
+            def changes(label, reuse, ahead):
+                state.switches.update(reuse_input=reuse, ahead=ahead)
+                total, phases, reused = [], {p: [] for p in PHASES}, state.stats["reused"]
+                for _ in range(args.changes):
+                    state.times.clear()
+                    t0 = time.perf_counter()
+                    mod.lambda_factor = new_lambda()
+                    assert _evaluated_count(bpy, obj) == n
+                    total.append(time.perf_counter() - t0)
+                    for p in PHASES:
+                        phases[p].append(state.times.get(p, 0.0))
+                row = dict(row=label, ms=_median_ms(total), reused=state.stats["reused"] - reused)
+                row.update({f"{p}_ms": _median_ms(phases[p]) for p in PHASES})
+                row["blender_ms"] = row["ms"] - sum(row[f"{p}_ms"] for p in PHASES)
+                rows.append(row)
+
+            changes("one λ change, input captured (as in issue 21)", False, False)
+            changes("one λ change, the kept input (headless scripts)", True, False)
+            changes("one λ change, the kept input, computed ahead (interactive sessions)", True, True)
+            state.switches.update(reuse_input=True, ahead=None)
+
+            # The solve alone, on the step's own input and Smoother.
+            kept = state.inputs[(obj.session_uid, 0)]
+            smoother = [v for k, v in stack.cache.smoothers.items() if k[0] == "stack"][-1]
+            x = kept.x32.astype(np.float64)
+            opts = dict(lambda_border=0.0, iterations=1, use_volume_preserve=True, return_report=True)
+            nudged = x.copy()
+            nudged[0, 0] = np.nextafter(x[0, 0], np.inf)
+            for label_, inputs_ in (("the solve alone, operator kept", (x, x)),
+                                    ("the solve alone, operator assembled", (x, nudged))):
+                spent, its = [], []
+                for rep_ in range(max(4, args.changes)):
+                    y = inputs_[rep_ % 2]
+                    t0 = time.perf_counter()
+                    _, rep = smoother.smooth(y, lambda_factor=new_lambda(), **opts)
+                    spent.append(time.perf_counter() - t0)
+                    its.append(rep["cg_iterations"])
+                rows.append(dict(row=label_, ms=_median_ms(spent[1:]), cg_iterations=int(statistics.median(its))))
+
+            floor_ms = rows[0]["ms"]
+            lines += ["", f"## {label}", "",
+                      "| row | per change (ms) | × the floor | capture | read | digest | solve | write | final "
+                      "| Blender's own | inputs reused | CG its |",
+                      "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+            for r in rows:
+                cells = [f"{r[f'{p}_ms']:.1f}" if f"{p}_ms" in r else "—" for p in PHASES]
+                cells.append(f"{r['blender_ms']:.1f}" if "blender_ms" in r else "—")
+                cells += [str(r.get("reused", "—")), str(r.get("cg_iterations", "—"))]
+                lines.append(f"| {r['row']} | {r['ms']:.1f} | {r['ms'] / floor_ms:.2f} | " + " | ".join(cells) + " |")
+            for r in rows:
+                r["case"], r["vertices"] = case, n
+            tables.append(benchrecord.table(f"lambda_{case}", rows, key=["row"]))
+        text = "\n".join(lines)
+        print(text)
+        with open(os.path.join(args.out, "bench_stack_lambda.md"), "w") as fh:
+            fh.write(text + "\n")
+        benchrecord.write(args.record, "stack_lambda", tables, changes=args.changes, quick=args.quick)
+        blender_env.shutdown(bpy)
+    finally:
+        shutil.rmtree(user_dir, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

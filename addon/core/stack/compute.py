@@ -254,9 +254,9 @@ def evaluate(obj, depsgraph, write_status=True, reuse=None):
                 if mod.helper is not None and len(mod.helper.data.vertices):
                     run.write(stages, mod.helper, None)
     finally:
-        t0 = time.perf_counter()
+        t_final = time.perf_counter()
         stages.restore()
-        _timed("final", t0)
+        _timed("final", t_final)
         state.busy[0] = busy
     for k in range(len(rows)):
         if (uid, k) in reasons:

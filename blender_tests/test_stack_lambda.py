@@ -179,11 +179,11 @@ def test_frames_reuse_a_frame_independent_input_and_capture_an_animated_one(bpy,
     mod.keyframe_insert("lambda_factor", frame=20)
     scene = bpy.context.scene
     scene.frame_set(1)
-    got, stages = {}, stack.state.stats["stages"]
+    got, reused = {}, stack.state.stats["reused"]
     for frame in (12, 3, 20):
         scene.frame_set(frame)
         got[frame] = _evaluated(bpy, obj).copy()
-    assert stack.state.stats["stages"] == stages + 3, "λ alone is keyed: no stage, the final evaluation only"
+    assert stack.state.stats["reused"] == reused + 3, "λ alone is keyed: the input stands"
     stack.state.switches["reuse_input"] = False
     try:
         for frame in got:
@@ -287,11 +287,9 @@ def test_computed_ahead_then_the_mesh_changed_is_computed_again(bpy, tqlbo, stac
     assert np.abs(got - want).max() < TOL * _diag(inp)
 
 
-def test_a_frame_seen_before_is_written_ahead_and_costs_no_evaluation_of_ours(bpy, tqlbo, stack, no_prefetch):
-    """Scrubbing back over keyed frames: ``frame_change_pre`` writes the kept result of the
-    frame's λ (read from the F-curve), Blender's own frame evaluation shows it, and
-    ``frame_change_post`` finds it in place — no stage, no final evaluation; each frame's result
-    is the one its first visit computed, bit for bit."""
+def test_a_frame_seen_before_costs_the_final_evaluation_only(bpy, tqlbo, stack, no_prefetch):
+    """Scrubbing back over keyed frames: the kept input and the kept result — no stage; each
+    frame's result is the one its first visit computed, bit for bit."""
     obj = _setup(bpy)
     mod = _step(obj)
     mod.lambda_factor = 0.0
@@ -304,13 +302,13 @@ def test_a_frame_seen_before_is_written_ahead_and_costs_no_evaluation_of_ours(bp
         scene.frame_set(frame)
         first[frame] = _evaluated(bpy, obj).copy()
     stages, computed = stack.state.stats["stages"], stack.state.stats["computed"]
-    for frame in (19, 2, 11, 7, 2):
+    order = (19, 2, 11, 7, 2)
+    for frame in order:
         scene.frame_set(frame)
         assert _evaluated(bpy, obj).tobytes() == first[frame].tobytes(), frame
     assert stack.state.stats["computed"] == computed
-    assert stack.state.stats["stages"] == stages, "written ahead: Blender's frame evaluation showed it"
-    # A frame never seen is solved after the frame's evaluation, as before.
-    scene.frame_set(15)
+    assert stack.state.stats["stages"] == stages + len(order), "the final evaluation only"
+    scene.frame_set(15)  # never seen: solved
     assert stack.state.stats["computed"] == computed + 1
     want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=float(mod.lambda_factor)))
     assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)

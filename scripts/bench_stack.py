@@ -14,24 +14,21 @@ Blender's absolute 1e-5 locking threshold does not freeze it (ours is scale-inva
 Rows, each the mean per frame over frames visited in a shuffled order:
 
 * The floor: one evaluation of the object with its SUBSURF (the mesh tagged, the depsgraph
-  evaluated): what Blender pays for any frame of this object. A TQ frame computed anew pays two
-  more (the stage that reads the step's input, the object again after the helper write); a
-  frame seen before, none now (see the scrubbing rows).
+  evaluated). A keyed λ alone does not make Blender re-evaluate the object's modifiers on a
+  frame change; the helper written after it does (one floor). A frame whose input is captured
+  pays one more (the stage); Blender's modifier one.
 * TQ step, first pass: every frame once, each a never-seen λ, three ways — a full solve per
   frame (the λ-family switched off: the kept Smoother saves the pattern and the solver analysis,
   the solve is new); the λ-family on demand (``family=True``: exact snapshots on a fixed λ ladder
   made as the frames need them, then a reduced-basis solve); and after the background precompute
   of the keyed frames (its duration is printed under the table). "TQ step alone" is the add-on's
-  own time in the ``frame_change_post`` handler (stage evaluation, reads, topology comparison,
-  digest, smoothing, helper write, the final evaluation; not the write-ahead of
-  ``frame_change_pre``, which "per frame" includes), from the stack's stats; "its CPU" the same calls' CPU time on Blender's main thread
+  own time in the frame handler (stage evaluation, reads, topology comparison, digest,
+  smoothing, helper write, the final evaluation), from the stack's stats; "its CPU" the same calls' CPU time on Blender's main thread
   (``time.thread_time``: what other processes on a loaded machine barely change; the solver's
   worker threads are not in it).
 * TQ step, scrubbing again: the same frames in another order (results kept by input digest),
-  three ways: as in issue 21 (the input captured by a stage evaluation, the result written after
-  the frame's evaluation, which is then evaluated again), with the kept input standing for the
-  capture (``core/stack/inputs.py``), and as now (the kept result also written ahead of the
-  frame's evaluation, in ``frame_change_pre``: no evaluation of ours).
+  as in issue 21 (the input captured by a stage evaluation) and as now (the kept input stands
+  for it when nothing under the step is animated, ``core/stack/inputs.py``).
 * Blender LAPLACIANSMOOTH below the same SUBSURF, λ keyed the same way (``--blender-frames``
   frames only: it takes seconds per frame at this size).
 
@@ -177,17 +174,15 @@ def main(argv=None):
             stack.wait_prefetch()
             precompute = time.perf_counter() - t0
             scrub("TQ step, first pass, after the background precompute", first)
-            # Frames seen before, as in issue 21 (input captured, result written after the
-            # frame's evaluation), then as now (kept input, result written ahead of it).
-            switches.update(reuse_input=False, frame_ahead=False)
-            scrub("TQ step, scrubbing again, as in issue 21 (captured, written after)", again)
-            switches.update(reuse_input=True, frame_ahead=False)
-            scrub("TQ step, scrubbing again, kept input, written after", again)
-            switches.update(reuse_input=True, frame_ahead=True)
+            # Frames seen before, as in issue 21 (the input captured by a stage evaluation), then
+            # as now (the kept input stands for it: core/stack/inputs.py).
+            switches["reuse_input"] = False
+            scrub("TQ step, scrubbing again, input captured (as in issue 21)", again)
+            switches["reuse_input"] = True
             scrub("TQ step, scrubbing again", again)
         finally:
             compute.evaluate = evaluate
-            switches.update(family=True, prefetch=True, reuse_input=True, frame_ahead=True)
+            switches.update(family=True, prefetch=True, reuse_input=True)
 
         obj = _setup(bpy, models)
         lap = obj.modifiers.new("Laplacian", 'LAPLACIANSMOOTH')

@@ -23,11 +23,6 @@ A client registers ``add_client(name, update=..., frame=..., reset=...)``:
   frame of a render, a bake). The client must compute the frame's result **from that frame's
   inputs only** (no warm start from the previous frame: frames are evaluated in any order, on
   several machines) and may write it only when ``ctx.may_write``.
-* ``frame_pre(scene, ctx)`` — optional: ``frame_change_pre`` outside renders (the new frame is
-  set, nothing of it evaluated yet). A client may write *ahead* what it already knows this frame
-  will show (a kept result for the frame's inputs, its keyed values read from the F-curves), so
-  the frame's own evaluation shows it without a second one; its ``frame`` call must still check
-  the frame's real inputs and compute as usual.
 * ``update(scene, depsgraph, ctx)`` — ``depsgraph_update_post`` outside renders (the user or a
   script changed something). ``ctx.preview`` is True only in an interactive session (a window,
   no render running): only then may the client show a cheaper, history-dependent preview, and it
@@ -99,9 +94,9 @@ def ensure_render_lock(scene):
     return True
 
 
-def add_client(name, *, update=None, frame=None, reset=None, frame_pre=None):
+def add_client(name, *, update=None, frame=None, reset=None):
     """Register (or replace) a client and make sure the handlers are installed."""
-    _clients[name] = {"update": update, "frame": frame, "reset": reset, "frame_pre": frame_pre}
+    _clients[name] = {"update": update, "frame": frame, "reset": reset}
     for hooks, fn in _HOOKS:
         if fn not in hooks:
             hooks.append(fn)
@@ -145,13 +140,6 @@ def _on_depsgraph_update(scene, depsgraph):
     if rendering():
         return
     _call("update", scene, depsgraph, Context('UPDATE', scene))
-
-
-@persistent
-def _on_frame_change_pre(scene, *_args):
-    if rendering():
-        return
-    _call("frame_pre", scene, Context('FRAME', scene))
 
 
 @persistent
@@ -200,7 +188,6 @@ def _on_undo(*_args):
 
 _HOOKS = (
     (bpy.app.handlers.depsgraph_update_post, _on_depsgraph_update),
-    (bpy.app.handlers.frame_change_pre, _on_frame_change_pre),
     (bpy.app.handlers.frame_change_post, _on_frame_change),
     (bpy.app.handlers.render_init, _on_render_init),
     (bpy.app.handlers.render_complete, _on_render_end),

@@ -115,7 +115,6 @@ class _Run:
         self.reuse = None if self.render or not state.switches["reuse_input"] else reuse  # see inputs.py
         self.fingerprints = {}
         self.wrote = False  # a helper was written in this evaluation
-        self.solve = True  # False: only results already kept (compute_ahead of a frame)
 
     def fingerprint_all(self, rows):
         """Every step's input fingerprint, taken before any stage switches a modifier."""
@@ -129,12 +128,12 @@ class _Run:
         Blender's stage evaluation otherwise."""
         key = None if self.render else (self.fingerprints.get(k), group)
         if (self.reuse and not self.wrote and key[0] is not None
-                and (self.reuse not in ("frame", "ahead_frame") or inputs.frame_independent(self.obj, position))):
+                and (self.reuse != "frame" or inputs.frame_independent(self.obj, position))):
             kept = inputs.get(self.uid, k, key)
             if kept is not None:
                 state.stats["reused"] += 1
                 return kept.x32, kept.cv, kept.fo, kept.topo, kept.raw_weights
-        if self.reuse in ("ahead", "ahead_frame"):
+        if self.reuse == "ahead":
             raise _Later()
         t0 = time.perf_counter()
         ev = stages.input_of(position, group)
@@ -173,8 +172,6 @@ class _Run:
         if memo is not None and memo[0] == digest and len(helper.data.vertices) == len(memo[1]):
             return
         out32 = state.results.get((self.uid, k, digest), digest)
-        if out32 is None and not self.solve:
-            raise _Later()
         if out32 is None:
             t0 = time.perf_counter()
             x = x32.astype(np.float64)
@@ -340,54 +337,20 @@ def request_update(obj):
                 traceback.print_exc()
 
 
-class _AtFrame:
-    """A step's parameters with its keyed float values at a frame (compute_ahead)."""
-
-    def __init__(self, mod, values):
-        self._mod, self._values = mod, values
-
-    def __getattr__(self, name):
-        return self._values[name] if name in self._values else getattr(self._mod, name)
-
-
-def _settings_at(obj, i, mod, frame):
-    """:func:`_settings` of step entry ``i`` at ``frame``, its animated values read from their
-    F-curves as the property stores them, or None when one is not a keyed float (a driver, NLA,
-    an animated integer or switch: left to the frame's own evaluation)."""
-    prefix = f"tq_smooth_stack.modifiers[{i}]."
-    values = {}
-    for path in prefetch.animated_paths(obj):
-        if path.startswith(prefix):
-            name = path[len(prefix):]
-            if not isinstance(getattr(mod, name, None), float):
-                return None
-            keyed = prefetch.keyed_values(obj, path, [frame])
-            if keyed is None:
-                return None
-            values[name] = keyed[0]
-    return _settings(_AtFrame(mod, values))
-
-
 class _Later(Exception):
     """compute_ahead: this step needs its input captured; the update's evaluation does it."""
 
 
-def compute_ahead(obj, frame=None):
-    """Compute, before Blender evaluates the object, the steps (top to bottom) whose kept input
-    stands for a capture (``inputs.py``; the depsgraph test is made afterwards), and write their
-    helpers, so that Blender's own evaluation — which follows anyway — shows them:
-
-    * inside a parameter's callback (``frame`` None), with the parameters just set: a λ change
-      costs the solve and that one evaluation, not a second one after the helper is written;
-    * before a frame is evaluated (``frame``: ``handlers.on_frame_pre``), with the step's keyed
-      values at ``frame`` read from their F-curves, and only a result already kept (never a
-      solve: ``on_frame`` solves, and starts the background precompute): a frame seen before
-      costs about Blender's own evaluation of it.
-
-    The evaluation that follows (``handlers.on_update`` / ``on_frame``) checks everything as
-    usual — the evaluated parameters, the updated IDs, the fingerprints — and finds the result
-    already in the helper (same digest), or computes the step when anything differs. Never
-    during renders (the render thread owns the data). Returns how many steps were solved."""
+def compute_ahead(obj):
+    """Compute, inside the parameter's callback and before Blender re-evaluates the object, the
+    steps (top to bottom) whose kept input stands for a capture (``inputs.py``; the depsgraph
+    test is made afterwards), with the parameters just set, and write their helpers. Blender's
+    own re-evaluation, which the change causes anyway, then shows the result: a λ change costs
+    the solve and that one evaluation, not a second one after the helper is written. The
+    update's evaluation (``handlers.on_update``) checks everything as usual — the evaluated
+    parameters, the updated IDs, the fingerprints — and finds the result already in the helper
+    (same digest), or computes the step again when anything else changed. Never during renders
+    (the render thread owns the data). Returns how many steps were solved."""
     if (not pieces.has_stack(obj) or frame_eval.rendering() or obj.mode == 'EDIT' or obj.library is not None
             or pieces.is_legacy(obj) or bpy.context.view_layer is None):
         return 0
@@ -397,14 +360,9 @@ def compute_ahead(obj, frame=None):
         return 0
     depsgraph = bpy.context.view_layer.depsgraph  # not evaluated here: Blender does it after the callback
     rows = pieces.steps(obj)
-    if frame is None:
-        settings = [_settings(mod) for _, _, mod, _ in rows]  # the original holds the value just set
-    else:
-        settings = [_settings_at(obj, i, mod, frame) for _, i, mod, _ in rows]
+    settings = [_settings(mod) for _, _, mod, _ in rows]  # the original holds the value just set
     errs = (smoothing.SmoothError, _Later, *native.errors(tqlbo))
-    prefetch.drain()
-    run = _Run(obj, depsgraph, tqlbo, "ahead" if frame is None else "ahead_frame")
-    run.solve = frame is None
+    run = _Run(obj, depsgraph, tqlbo, "ahead")
     run.fingerprint_all(rows)
     stages = staging.Stages(obj, depsgraph)  # never evaluated: a step that needs a capture stops here
     busy, state.busy[0] = state.busy[0], True
@@ -412,7 +370,7 @@ def compute_ahead(obj, frame=None):
         for k, (position, i, mod, md) in enumerate(rows):
             if not stages.enabled(md):
                 continue
-            if mod.helper is None or (obj.session_uid, k) in state.reasons or settings[k] is None:
+            if mod.helper is None or (obj.session_uid, k) in state.reasons:
                 break
             try:
                 run.step(stages, k, position, i, mod, settings[k])

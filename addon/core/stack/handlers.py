@@ -5,8 +5,6 @@ shared with Laplacian Deform).
 * ``frame`` — every frame change, each frame of a render: every stack is computed from that
   frame's inputs only (``compute.py``), in the depsgraph of that frame (a render's own during a
   render); the stages leave it evaluated with the frame's results.
-* ``frame_pre`` — before a frame of the viewport is evaluated: results already kept for its
-  inputs are written ahead (``compute.compute_ahead``), checked again by ``frame``.
 * ``update`` — ``depsgraph_update_post`` outside renders: edits of the object, its mesh, its
   modifiers, the steps' parameters, an Action or a shape key. Before evaluating it brings the
   object's pieces in order (a step modifier removed in Blender's panel removes the step; a
@@ -55,17 +53,6 @@ def on_frame(scene, depsgraph, ctx):
                 state.reasons[(ob.session_uid, k)] = f"Not evaluated during the render: {ctx.reason}"
             continue
         _safe(ob, compute.evaluate, ob, depsgraph, not ctx.rendering, "frame")
-
-
-def on_frame_pre(scene, ctx):
-    """Before the frame is evaluated: write ahead the results already kept for its inputs
-    (``compute.compute_ahead``), so Blender's own frame evaluation shows them and ``on_frame``
-    finds them in place — a frame seen before costs about one evaluation of the object."""
-    if not ctx.may_write or not state.switches["frame_ahead"]:
-        return
-    for ob in stack_objects():
-        if ob.mode != 'EDIT' and not pieces.is_legacy(ob) and ob.library is None:
-            _safe(ob, compute.compute_ahead, ob, scene.frame_current + scene.frame_subframe)
 
 
 def _users(objs, data):
@@ -150,7 +137,7 @@ def on_reset(kind):
 
 
 def register_handlers():
-    frame_eval.add_client(CLIENT, update=on_update, frame=on_frame, reset=on_reset, frame_pre=on_frame_pre)
+    frame_eval.add_client(CLIENT, update=on_update, frame=on_frame, reset=on_reset)
 
 
 def unregister_handlers():

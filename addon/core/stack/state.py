@@ -26,9 +26,8 @@ stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0, "stages": 0, "reu
 times = {}
 #: Switches for benchmarks and diagnosis: the λ-family for a keyed λ, its background precompute,
 #: the kept input standing for a capture (``inputs.py``), and computing ahead in a parameter's
-#: callback (``compute.compute_ahead``; None: in an interactive session only, True: always), and
-#: writing a kept result ahead of a frame's evaluation (``handlers.on_frame_pre``).
-switches = {"family": True, "prefetch": True, "reuse_input": True, "ahead": None, "frame_ahead": True}
+#: callback (``compute.compute_ahead``; None: in an interactive session only, True: always).
+switches = {"family": True, "prefetch": True, "reuse_input": True, "ahead": None}
 
 
 def forget(uid=None):

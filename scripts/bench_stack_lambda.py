@@ -13,10 +13,13 @@ Cases (``--quick``: the same cages at lower levels):
   vertices (the issue's 438k case);
 * ``spot``: ``spot_quadrangulated`` (2,928 quads) under Subdivision level 4: 749,570 vertices.
 
-Rows, each the median over ``--changes`` λ changes (−30.37, −30.74, …: never seen before):
+Rows, each the median over ``--changes`` rounds (λ −30.37, −30.74, …: never seen before); every
+round runs each row once, in turn, so that all rows sample the same moments of a shared
+machine's load; "× the floor" is the median of each round's ratio to that round's floor:
 
-* *Blender's Subdivision re-evaluation (the floor)*: the object without a TQ step, its mesh
-  tagged and the depsgraph evaluated (the evaluated vertices read: Blender defers the last
+* *Blender's Subdivision re-evaluation (the floor)*: a twin of the object without a TQ step (the
+  same cage and Subdivision, in the same scene), its mesh tagged and the depsgraph evaluated (the
+  evaluated vertices read: Blender defers the last
   Subdivision to the GPU otherwise). A λ change makes Blender re-evaluate the object's stack
   (an ID property of the object changed), so this is paid by any add-on's step.
 * *… with the TQ step's node group, nothing computed*: the same with the step present and the
@@ -130,79 +133,95 @@ def main(argv=None):
             obj, level = _setup(bpy, models, case, args.quick)
             n = _evaluated_count(bpy, obj)
             label = f"{case} cage ({len(obj.data.polygons):,} faces) + Subdivision {level}: {n:,} vertices"
-            rows = []
-
-            def floor(reps):
-                spent = []
-                for _ in range(reps):
-                    t0 = time.perf_counter()
-                    obj.data.update()
-                    assert _evaluated_count(bpy, obj) == n
-                    spent.append(time.perf_counter() - t0)
-                return spent
-
-            floor(1)
-            floor_s = floor(args.changes)
-            rows.append(dict(row="Blender's Subdivision re-evaluation (the floor)", ms=_median_ms(floor_s)))
+            # The floor on a twin without a TQ step (same cage, same Subdivision), in the same scene.
+            twin = bpy.data.objects.new("twin", obj.data.copy())
+            bpy.context.scene.collection.objects.link(twin)
+            twin.modifiers.new("Sub", 'SUBSURF').levels = level
             bpy.ops.object.tq_stack_add(kind='ENHANCE')
             mod = obj.tq_smooth_stack.modifiers[0]
             stack.evaluate_now(obj)
-            state.busy[0] = True  # the handlers held off: Blender alone with the node group
-            try:
-                nodes_s = floor(args.changes)
-            finally:
-                state.busy[0] = False
-            rows.append(dict(row="… with the TQ step's node group, nothing computed", ms=_median_ms(nodes_s)))
-
-            def changes(label, reuse, ahead):
-                state.switches.update(reuse_input=reuse, ahead=ahead)
-                total, phases, reused = [], {p: [] for p in PHASES}, state.stats["reused"]
-                for _ in range(args.changes):
-                    state.times.clear()
-                    t0 = time.perf_counter()
-                    mod.lambda_factor = new_lambda()
-                    assert _evaluated_count(bpy, obj) == n
-                    total.append(time.perf_counter() - t0)
-                    for p in PHASES:
-                        phases[p].append(state.times.get(p, 0.0))
-                row = dict(row=label, ms=_median_ms(total), reused=state.stats["reused"] - reused)
-                row.update({f"{p}_ms": _median_ms(phases[p]) for p in PHASES})
-                row["blender_ms"] = row["ms"] - sum(row[f"{p}_ms"] for p in PHASES)
-                rows.append(row)
-
-            changes("one λ change, input captured (as in issue 21)", False, False)
-            changes("one λ change, the kept input (headless scripts)", True, False)
-            changes("one λ change, the kept input, computed ahead (interactive sessions)", True, True)
-            state.switches.update(reuse_input=True, ahead=None)
-
-            # The solve alone, on the step's own input and Smoother.
             kept = state.inputs[(obj.session_uid, 0)]
             smoother = [v for k, v in stack.cache.smoothers.items() if k[0] == "stack"][-1]
             x = kept.x32.astype(np.float64)
-            opts = dict(lambda_border=0.0, iterations=1, use_volume_preserve=True, return_report=True)
             nudged = x.copy()
             nudged[0, 0] = np.nextafter(x[0, 0], np.inf)
-            for label_, inputs_ in (("the solve alone, operator kept", (x, x)),
-                                    ("the solve alone, operator assembled", (x, nudged))):
-                spent, its = [], []
-                for rep_ in range(max(4, args.changes)):
-                    y = inputs_[rep_ % 2]
-                    t0 = time.perf_counter()
-                    _, rep = smoother.smooth(y, lambda_factor=new_lambda(), **opts)
-                    spent.append(time.perf_counter() - t0)
-                    its.append(rep["cg_iterations"])
-                rows.append(dict(row=label_, ms=_median_ms(spent[1:]), cg_iterations=int(statistics.median(its))))
+            opts = dict(lambda_border=0.0, iterations=1, use_volume_preserve=True, return_report=True)
 
-            floor_ms = rows[0]["ms"]
+            def reevaluate(ob, count):
+                ob.data.update()
+                assert _evaluated_count(bpy, ob) == count
+
+            def held_off():  # Blender alone, with the step's node group: the add-on's handlers held off
+                state.busy[0] = True
+                try:
+                    reevaluate(obj, n)
+                finally:
+                    state.busy[0] = False
+
+            def change(reuse, ahead):
+                def run():
+                    state.switches.update(reuse_input=reuse, ahead=ahead)
+                    mod.lambda_factor = new_lambda()
+                    assert _evaluated_count(bpy, obj) == n
+                return run
+
+            def solve(positions):
+                def run():
+                    _, rep = smoother.smooth(positions, lambda_factor=new_lambda(), **opts)
+                    its.append(rep["cg_iterations"])
+                return run
+
+            def back_to_the_input():  # untimed: the Smoother's kept operator is the input's again
+                smoother.smooth(x, lambda_factor=new_lambda(), **opts)
+
+            its = []
+            configs = [  # (row, run, phases timed, untimed after)
+                ("Blender's Subdivision re-evaluation (the floor)", lambda: reevaluate(twin, n), False, None),
+                ("… with the TQ step's node group, nothing computed", held_off, False, None),
+                ("one λ change, input captured (as in issue 21)", change(False, False), True, None),
+                ("one λ change, the kept input (headless scripts)", change(True, False), True, None),
+                ("one λ change, the kept input, computed ahead (interactive sessions)", change(True, True), True, None),
+                ("the solve alone, operator assembled", solve(nudged), False, back_to_the_input),
+                ("the solve alone, operator kept", solve(x), False, None),
+            ]
+            samples = {c[0]: [] for c in configs}
+            phases = {c[0]: {p: [] for p in PHASES} for c in configs}
+            for round_ in range(args.changes + 1):  # round 0 warms up and is dropped
+                for name, run, timed, after in configs:
+                    state.times.clear()
+                    t0 = time.perf_counter()
+                    run()
+                    spent = time.perf_counter() - t0
+                    if round_:
+                        samples[name].append(spent)
+                        if timed:
+                            for p in PHASES:
+                                phases[name][p].append(state.times.get(p, 0.0))
+                    if after is not None:
+                        after()
+            state.switches.update(reuse_input=True, ahead=None)
+            floor_s = samples[configs[0][0]]
+            rows = []
+            for name, _run, timed, _after in configs:
+                row = dict(row=name, ms=_median_ms(samples[name]),
+                           ratio=statistics.median(t / f for t, f in zip(samples[name], floor_s)))
+                if timed:
+                    row.update({f"{p}_ms": _median_ms(phases[name][p]) for p in PHASES})
+                    row["blender_ms"] = row["ms"] - sum(row[f"{p}_ms"] for p in PHASES)
+                if name.startswith("the solve alone"):
+                    row["cg_iterations"] = int(statistics.median(its))
+                rows.append(row)
+            bpy.data.objects.remove(twin)
+
             lines += ["", f"## {label}", "",
                       "| row | per change (ms) | × the floor | capture | read | digest | solve | write | final "
-                      "| Blender's own | inputs reused | CG its |",
-                      "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                      "| Blender's own | CG its |",
+                      "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
             for r in rows:
                 cells = [f"{r[f'{p}_ms']:.1f}" if f"{p}_ms" in r else "—" for p in PHASES]
                 cells.append(f"{r['blender_ms']:.1f}" if "blender_ms" in r else "—")
-                cells += [str(r.get("reused", "—")), str(r.get("cg_iterations", "—"))]
-                lines.append(f"| {r['row']} | {r['ms']:.1f} | {r['ms'] / floor_ms:.2f} | " + " | ".join(cells) + " |")
+                cells.append(str(r.get("cg_iterations", "—")))
+                lines.append(f"| {r['row']} | {r['ms']:.1f} | {r['ratio']:.2f} | " + " | ".join(cells) + " |")
             for r in rows:
                 r["case"], r["vertices"] = case, n
             tables.append(benchrecord.table(f"lambda_{case}", rows, key=["row"]))

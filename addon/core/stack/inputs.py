@@ -33,7 +33,7 @@ again), never for :func:`compute.evaluate_now` (Update, operators, undo, load).
 
 A reused input is bit for bit the array a capture would read — it is a function of what the
 three tests cover — so the result is the capture path's (tested after different histories in
-``blender_tests/test_stack_speed.py``). What the fingerprint does not see would have to change
+``blender_tests/test_stack_lambda.py``). What the fingerprint does not see would have to change
 the evaluated mesh without tagging any ID but the object and without changing an RNA value of
 the object or its modifiers; Blender tags the data it changes.
 """

@@ -312,3 +312,28 @@ def test_a_frame_seen_before_costs_the_final_evaluation_only(bpy, tqlbo, stack, 
     assert stack.state.stats["computed"] == computed + 1
     want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=float(mod.lambda_factor)))
     assert np.abs(_evaluated(bpy, obj) - want).max() < TOL * _diag(inp)
+
+
+@pytest.mark.parametrize("removed", [False, True])
+def test_lambda_changes_after_an_object_was_added_do_not_crash(bpy, tqlbo, stack, removed):
+    """An object added to the scene (and removed again) after the stack was evaluated, then two λ
+    changes: before the view layer was made to evaluate first (``staging.Stages.sync``), the
+    stage's ``Depsgraph.update()`` left a stale base and the second evaluation crashed Blender
+    (``BKE_object_eval_eval_base_flags``) — this test then kills the test process."""
+    obj = _setup(bpy)
+    stack.evaluate_now(obj)
+    mod = _step(obj)
+    other = bpy.data.objects.new("other", bpy.data.meshes.new("other"))
+    bpy.context.collection.objects.link(other)
+    bpy.context.evaluated_depsgraph_get()
+    if removed:
+        bpy.data.objects.remove(other)
+    stack.state.switches["reuse_input"] = False  # the stage evaluations of the captured path
+    try:
+        for lam in (-12.0, -13.0, -12.0):
+            mod.lambda_factor = lam
+            got = _evaluated(bpy, obj)
+    finally:
+        stack.state.switches["reuse_input"] = True
+    want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-12.0))
+    assert np.abs(got - want).max() < TOL * _diag(inp)

@@ -132,7 +132,7 @@ class _Run:
             kept = inputs.get(self.uid, k, key)
             if kept is not None:
                 state.stats["reused"] += 1
-                return kept.x32, kept.cv, kept.fo, kept.topo, kept.raw_weights
+                return kept.x32, kept.cv, kept.fo, kept.topo, kept.raw_weights, kept.head
         if self.reuse == "ahead":
             raise _Later()
         t0 = time.perf_counter()
@@ -148,21 +148,24 @@ class _Run:
         cv, fo = mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh)
         topo = digests.topology((self.uid, k), len(x32), cv, fo)
         raw = _captured_weights(mesh, group)
-        inputs.keep(self.uid, k, key, x32, cv, fo, topo, raw)
         _timed("read", t0)
-        return x32, cv, fo, topo, raw
+        t0 = time.perf_counter()
+        head = digests.input_digest(topo, x32)
+        _timed("digest", t0)
+        inputs.keep(self.uid, k, key, x32, cv, fo, topo, raw, head)
+        return x32, cv, fo, topo, raw, head
 
     def step(self, stages, k, position, i, mod, settings):
         """Compute step ``k`` (at ``position`` in Blender's stack) and write its helper."""
         params, vertex_group, invert, influence = settings
         group = vertex_group if vertex_group in self.obj.vertex_groups else ""
-        x32, cv, fo, topo, raw = self._input(stages, k, position, mod, group)
+        x32, cv, fo, topo, raw, head = self._input(stages, k, position, mod, group)
         _check_group(self.obj, vertex_group)
         t0 = time.perf_counter()
         weights = _weights(raw, invert, influence)
         family = (state.switches["family"] and params["iterations"] == 1
                   and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in self.animated)
-        digest = digests.step_digest(topo, x32, weights, params, family)
+        digest = digests.step_digest(topo, x32, weights, params, family, head)
         _timed("digest", t0)
         key = (self.uid, k)
         if k == 0:

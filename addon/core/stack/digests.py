@@ -18,11 +18,19 @@ def digest(*parts):
     return h.digest()
 
 
-def step_digest(topo, x, weights, params, family):
-    """The key of a step's result: its input's topology signature and positions, the weights, the
-    parameters and whether the λ-family solved it."""
-    return digest(topo, x, b"" if weights is None else weights, repr(sorted(params.items())).encode(),
-                  b"family" if family else b"")
+def input_digest(topo, x):
+    """The part of :func:`step_digest` that is the input itself (topology and positions): kept
+    with a kept input (``inputs.py``), so a λ change does not hash the positions again (7 ms at
+    439k vertices)."""
+    return digest(topo, x)
+
+
+def step_digest(topo, x, weights, params, family, head=None):
+    """The key of a step's result: its input's topology signature and positions (``head``:
+    their :func:`input_digest` when the caller has it), the weights, the parameters and whether
+    the λ-family solved it."""
+    return digest(input_digest(topo, x) if head is None else head, b"" if weights is None else weights,
+                  repr(sorted(params.items())).encode(), b"family" if family else b"")
 
 
 def topology(key, n, cv, fo):

@@ -199,11 +199,12 @@ def frame_independent(obj, position):
 class Kept:
     """A captured input: what :func:`compute._Run.step` read, and what it was read under."""
 
-    __slots__ = ("above", "cv", "fo", "key", "raw_weights", "topo", "x32")
+    __slots__ = ("above", "cv", "fo", "head", "key", "raw_weights", "topo", "x32")
 
-    def __init__(self, key, above, x32, cv, fo, topo, raw_weights):
+    def __init__(self, key, above, x32, cv, fo, topo, raw_weights, head):
         self.key, self.above = key, above
         self.x32, self.cv, self.fo, self.topo, self.raw_weights = x32, cv, fo, topo, raw_weights
+        self.head = head  # digests.input_digest(topo, x32)
 
 
 def above(uid, k):
@@ -220,8 +221,8 @@ def get(uid, k, key):
     return kept
 
 
-def keep(uid, k, key, x32, cv, fo, topo, raw_weights):
+def keep(uid, k, key, x32, cv, fo, topo, raw_weights, head):
     if key is None:
         state.inputs.pop((uid, k), None)
     else:
-        state.inputs[(uid, k)] = Kept(key, above(uid, k), x32, cv, fo, topo, raw_weights)
+        state.inputs[(uid, k)] = Kept(key, above(uid, k), x32, cv, fo, topo, raw_weights, head)

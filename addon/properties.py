@@ -114,5 +114,6 @@ def unregister():
     from .core import stack
 
     stack.unregister_handlers()
+    stack.remove_all_helpers()  # no TQ data left behind once the extension is disabled
     del bpy.types.Object.tq_smooth_stack
     _unregister_classes()

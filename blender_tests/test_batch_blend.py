@@ -5,6 +5,7 @@ matching mesh objects processed, the result saved to --out; the input file never
 import hashlib
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -250,8 +251,26 @@ def test_blend_base_mesh_keeps_the_stack_on_the_new_base(bpy, tqlbo, stacked_fil
     assert_shows_its_chain(bpy, tqlbo, obj, "the stack on the batch's new base mesh")
 
 
+_LOCK_HOOK = """\
+import builtins
+import os
+
+_open, _locked = builtins.open, os.environ["TQ_TEST_LOCKED"]
+
+
+def _guarded(file, *args, **kwargs):
+    if isinstance(file, (str, os.PathLike)) and os.fspath(file) == _locked:
+        raise PermissionError(13, "The process cannot access the file because it is being used by another process",
+                              _locked)
+    return _open(file, *args, **kwargs)
+
+
+builtins.open = _guarded
+"""
+
+
 def test_blend_missing_and_unreadable_inputs_are_error_rows(bpy, tqlbo, stacked_file, tmp_path):
-    """A missing input and a file Blender cannot open: each its own error row, exit status 1, no
+    """A missing input, a locked one and a file Blender cannot open: each its own error row, exit status 1, no
     traceback, and --out is created with the report in it (the CLI, in a fresh process)."""
     import subprocess
     import sys
@@ -260,16 +279,27 @@ def test_blend_missing_and_unreadable_inputs_are_error_rows(bpy, tqlbo, stacked_
     bad = tmp_path / "broken.blend"
     bad.write_bytes(b"not a blend file" * 64)
     missing = tmp_path / "missing.blend"
+    locked = tmp_path / "locked.blend"
+    shutil.copy(path, locked)
+    # Root reads every file, so another program's lock (Windows' sharing violation) is simulated
+    # in the CLI's process: its open() of that one file raises the PermissionError Windows gives.
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_LOCK_HOOK)
     out = tmp_path / "never_made"
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(tqlbo.__file__)))
-    run = subprocess.run([sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(missing), str(bad), str(path),
-                          "--blend", "--out", str(out), "--workers", "1"], capture_output=True, text=True, env=env,
-                         timeout=600, check=False)
+    env = dict(os.environ, TQ_TEST_LOCKED=str(locked),
+               PYTHONPATH=os.pathsep.join([str(hook), os.path.dirname(os.path.dirname(tqlbo.__file__))]))
+    run = subprocess.run([sys.executable, "-m", "tqlbo.cli", "batch", "smooth", str(missing), str(bad), str(locked),
+                          str(path), "--blend", "--out", str(out), "--workers", "1"], capture_output=True, text=True,
+                         env=env, timeout=600, check=False)
     assert run.returncode == 1, run.stderr
     assert "Traceback" not in run.stderr, run.stderr
     rows = {os.path.basename(r["input"]): r for r in json.loads((out / "tqlbo-report.json").read_text())["rows"]}
     assert rows["missing.blend"]["status"] == "error" and "missing.blend" in rows["missing.blend"]["message"]
     assert rows["broken.blend"]["status"] == "error" and "broken.blend" in rows["broken.blend"]["message"]
+    assert rows["locked.blend"]["status"] == "error", rows["locked.blend"]
+    assert "locked.blend" in rows["locked.blend"]["message"], rows["locked.blend"]
+    assert "locked by another program" in rows["locked.blend"]["message"], rows["locked.blend"]
     assert rows["stacked.blend"]["status"] == "ok", rows["stacked.blend"]["message"]
     # Only missing inputs: still a report in the created --out.
     alone = tmp_path / "alone"

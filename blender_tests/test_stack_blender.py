@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 from smooth_support import noisy_quad_cube, positions32
-from stack_support import assert_shows_its_chain, build_chain, chain_of, diag, evaluated, tq_data_counts
+from stack_support import assert_shows_its_chain, build_chain, chain_of, diag, evaluated, hand_chain, tq_data_counts
 from support import new_mesh_object
 
 CHAIN = [('SUBSURF', 1), ('TQ', 0.5), ('SUBSURF', 1), ('TQ', -20.0), ('MIRROR', None)]
@@ -367,6 +367,42 @@ def test_removing_the_last_step_leaves_no_tq_data(bpy, tqlbo):
         assert bpy.ops.object.tq_stack_remove(index=0) == {'FINISHED'}
     assert tq_data_counts(bpy) == (0, 0, [])
     assert [m.type for m in obj.modifiers] == ['SUBSURF', 'SUBSURF', 'MIRROR']
+
+
+def test_disabling_the_extension_leaves_no_tq_data_and_enabling_recomputes(bpy, tqlbo, addon_module, tmp_path):
+    """Disabled, the extension leaves no helper object or mesh; its steps' node modifiers stay
+    where they were and pass their input through (the object shows Blender's modifiers alone).
+    Enabled again, the helpers come back and the object shows its stack as before; so does a file
+    saved while it was disabled, once opened with it enabled."""
+    import addon_utils
+
+    obj = _object(bpy)
+    obj_name = obj.name
+    shown = evaluated(bpy, obj)
+    chain = chain_of(obj)
+    types = [m.type for m in obj.modifiers]
+    module = addon_module("core.stack").__name__.rsplit(".core", 1)[0]
+    addon_utils.disable(module, default_set=True)
+    try:
+        assert tq_data_counts(bpy) == (0, 0, [])
+        assert not hasattr(obj, "tq_smooth_stack")
+        assert [m.type for m in obj.modifiers] == types
+        plain = hand_chain(bpy, tqlbo, obj.data, [c for c in chain if c[0] != 'TQ'])
+        got = evaluated(bpy, obj)
+        assert got.shape == plain.shape
+        assert np.abs(got - plain).max() <= 1e-5 * diag(plain), "the steps pass their input through"
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "disabled.blend"), copy=True)
+    finally:
+        addon_utils.enable(module, default_set=True)
+    assert tq_data_counts(bpy)[:2] == (2, 2)
+    st = obj.tq_smooth_stack
+    assert [m.error for m in st.modifiers] == ["", ""] and st.status_level == 'INFO', st.status
+    again = evaluated(bpy, obj)
+    assert np.abs(again - shown).max() <= 1e-6 * diag(shown), "the same result once enabled again"
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "disabled.blend"))
+    obj = bpy.data.objects[obj_name]
+    assert tq_data_counts(bpy)[:2] == (2, 2) and obj.tq_smooth_stack.status_level == 'INFO', obj.tq_smooth_stack.status
+    assert np.abs(evaluated(bpy, obj) - shown).max() <= 1e-6 * diag(shown), "the saved file's stack, computed on load"
 
 
 def test_inf_in_a_shape_key_under_a_new_step_is_an_error(bpy, tqlbo):

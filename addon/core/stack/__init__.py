@@ -57,6 +57,7 @@ from .pieces import (
     move_step,
     own_pieces,
     prune,
+    remove_all_helpers,
     remove_orphans,
     remove_step,
     rename_step,
@@ -76,7 +77,7 @@ __all__ = [
     "CLIENT", "LEGACY_NOTE", "STEP_GROUP", "WEIGHT_ATTRIBUTE", "add_step", "animated_paths", "apply_all",
     "apply_modifier", "base_problem", "cache", "carrier_problem", "convert_legacy", "evaluate", "evaluate_now",
     "has_stack", "input_problem", "is_helper", "is_legacy", "is_step_modifier", "move_step", "own_pieces",
-    "prefetch", "prune", "reason", "register_handlers", "remove_orphans", "remove_step", "rename_step", "repair",
+    "prefetch", "prune", "reason", "register_handlers", "remove_all_helpers", "remove_orphans", "remove_step", "rename_step", "repair",
     "request_update", "results", "show_step", "sort_steps", "stack_objects", "state", "step_group",
     "step_modifier", "steps", "stop_prefetch", "unregister_handlers", "upgrade", "wait_prefetch",
 ]

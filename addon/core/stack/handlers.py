@@ -127,7 +127,7 @@ def on_reset(kind):
             if pieces.is_legacy(ob):
                 _safe(ob, migration.convert_legacy, ob)
             else:
-                _safe(ob, compute.evaluate_now, ob)
+                _safe(ob, _revive, ob)  # a file saved with the extension disabled has no helpers
     elif kind == 'UNDO':
         for ob in stack_objects():
             if not pieces.is_legacy(ob):
@@ -136,6 +136,27 @@ def on_reset(kind):
 
 def register_handlers():
     frame_eval.add_client(CLIENT, update=on_update, frame=on_frame, reset=on_reset)
+    revive()
+
+
+def revive():
+    """The extension was enabled in a running Blender (after a disable, which removed the
+    helpers, ``pieces.remove_all_helpers``): recreate the helpers and compute every stack. At
+    start-up ``bpy.data`` is restricted and the file's load handler does it instead."""
+    try:
+        objs = stack_objects()
+    except AttributeError:  # bpy.data restricted: Blender is starting
+        return
+    if frame_eval.rendering():
+        return
+    for ob in objs:
+        if ob.library is None and not pieces.is_legacy(ob):
+            _safe(ob, _revive, ob)
+
+
+def _revive(ob):
+    pieces.repair(ob)
+    compute.evaluate_now(ob)
 
 
 def unregister_handlers():

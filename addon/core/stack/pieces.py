@@ -7,12 +7,14 @@ renames, shows and removes them; it never evaluates.
 A helper is not linked to any scene; it is marked (``helper["tq_role"] = 'HELPER'``) and points
 at the object it serves (``helper.tq_smooth_stack.owner``), so duplicates, batch runs and clean-ups
 can tell it from the user's objects. Removing the last step removes every helper: no TQ data is
-left in the file (tested by counting objects and meshes).
+left in the file (tested by counting objects and meshes); so does disabling the extension
+(:func:`remove_all_helpers`: the steps then pass their input through, as a modifier whose add-on
+is missing should; enabling it again recreates and recomputes them, :func:`repair`).
 """
 
 import bpy
 
-from .. import checks, mesh_io
+from .. import checks, frame_eval, mesh_io
 from . import nodes, state
 
 HELPER_ROLE = 'HELPER'
@@ -144,6 +146,29 @@ def prune(obj):
         mod = st.modifiers[i]
         if mod.helper is not None and step_modifier(obj, mod) is None:
             forget_step(obj, i)
+
+
+def remove_all_helpers():
+    """Remove every helper of this file (the extension is being disabled), with its mesh.
+
+    The steps' node modifiers stay where the user put them, in the file's own data; with no helper
+    they pass their input through (``nodes.py``), so the object shows Blender's modifiers alone,
+    as it would with any modifier whose add-on is gone, and no TQ object or mesh is left behind.
+    The entries keep their parameters (``Object.tq_smooth_stack`` is ID-property data once the
+    class is unregistered): enabling the extension again recreates the helpers and computes them
+    (:func:`repair`, ``handlers.revive``). A file *saved* with the extension enabled still holds
+    its helpers, so opening it where the extension is not installed shows the last result.
+    Library data and a running render are left alone. Returns how many helpers were removed."""
+    try:
+        objects = bpy.data.objects
+    except AttributeError:  # Blender starting or quitting: bpy.data is restricted, nothing to do
+        return 0
+    if frame_eval.rendering():  # the render reads them
+        return 0
+    helpers = [ob for ob in objects if ob.get("tq_role") == HELPER_ROLE and ob.library is None]
+    for ob in helpers:
+        remove_object(ob)
+    return len(helpers)
 
 
 def repair(obj):

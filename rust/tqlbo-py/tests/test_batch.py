@@ -288,6 +288,36 @@ def test_bad_inputs_become_error_rows_the_others_go_on(models_dir, tmp_path):
     assert {Path(r["input"]).name: r["status"] for r in csv_rows} == {k: v["status"] for k, v in rows.items()}
 
 
+def test_locked_and_unreadable_inputs_are_error_rows(models_dir, tmp_path, monkeypatch):
+    """A file another program holds locked (Windows' sharing violation, PermissionError) and a
+    file without read permission: each its own row naming it, the others go on."""
+    d = tmp_path / "in"
+    d.mkdir()
+    for name in ("good.obj", "locked.obj", "noperm.obj"):
+        shutil.copy(models_dir / "penguin_control_mesh.obj", d / name)
+    locked, noperm = str(d / "locked.obj"), str(d / "noperm.obj")
+    real_open = open
+
+    def guarded(file, *args, **kwargs):
+        name = os.fspath(file) if isinstance(file, (str, os.PathLike)) else None
+        if name == locked:
+            raise PermissionError(13, "The process cannot access the file because it is being used by another process",
+                                  name)
+        if name == noperm:
+            raise PermissionError(13, "Permission denied", name)
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr("builtins.open", guarded)  # root reads any file: the OS's refusal, simulated
+    out = tmp_path / "o"
+    assert cli("smooth", d / "good.obj", locked, noperm, "--out", out, "--workers", 1, "-q") == 1
+    rows = report(out)
+    assert rows["good.obj"]["status"] == "ok"
+    expect = {"locked.obj": "locked by another program", "noperm.obj": "Permission denied"}
+    for name, text in expect.items():
+        assert rows[name]["status"] == "error", name
+        assert text in rows[name]["message"] and name in rows[name]["message"], rows[name]["message"]
+
+
 def test_a_dying_worker_costs_only_its_own_input(models_dir, tmp_path):
     from batch_helpers import crash_on_named_input
     from tqlbo.batch.plan import plan_jobs

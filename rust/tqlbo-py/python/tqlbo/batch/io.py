@@ -336,11 +336,29 @@ def format_of(path) -> str:
     return ext
 
 
+def readable(path) -> Path:
+    """``path`` as a Path when it is a file this process can read; else a :class:`MeshFileError`
+    that names it and says why — missing, not a file, locked by another program (Windows) or
+    without permission — so the report gets its own row, never a traceback."""
+    path = Path(path)
+    if not path.exists():
+        raise MeshFileError(f"{path}: no such file")
+    if not path.is_file():
+        raise MeshFileError(f"{path}: not a file")
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except PermissionError as ex:
+        raise MeshFileError(f"{path}: cannot be read: locked by another program, or no permission "
+                            f"({ex.strerror or ex})") from None
+    except OSError as ex:
+        raise MeshFileError(f"{path}: cannot be read ({ex.strerror or ex})") from None
+    return path
+
+
 def read_mesh(path) -> Mesh:
     """Read ``path`` (format from its extension) and validate it (not empty, finite)."""
-    path = Path(path)
-    if not path.is_file():
-        raise MeshFileError(f"{path}: no such file")
+    path = readable(path)
     mesh = _READERS[format_of(path)](path)
     validate(mesh, path)
     return mesh

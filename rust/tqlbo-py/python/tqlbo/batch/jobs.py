@@ -132,7 +132,9 @@ def run_job(job: dict) -> dict:
     try:
         import tqlbo
 
-        digest = sha256_of(job["input"])
+        from .io import readable
+
+        digest = sha256_of(readable(job["input"]))  # missing, locked, unreadable: a row naming it
         if not job.get("force") and (meta := _recorded(job, digest)) is not None:
             if job.get("run") is not None and meta.get("run") == job["run"]:
                 # Made earlier in this same run by a worker whose record was lost when another

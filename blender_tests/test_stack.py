@@ -507,16 +507,6 @@ def test_apply_first_step(bpy, tqlbo, stack, run_op):
     np.testing.assert_array_equal(positions32(obj.data), want)
 
 
-def test_apply_refused_below_another_modifier(bpy, tqlbo, stack):
-    obj = _cube(bpy)
-    obj.modifiers.new("Sub", 'SUBSURF').levels = 1
-    bpy.ops.object.tq_stack_add(kind='SMOOTH')
-    before = positions32(obj.data).copy()
-    with pytest.raises(RuntimeError, match="not first"):
-        bpy.ops.object.tq_stack_apply()
-    assert positions32(obj.data).tobytes() == before.tobytes()
-
-
 def test_legacy_shape_key_stack_is_converted_on_load(bpy, tqlbo, stack, tmp_path):
     """A file saved by the shape-key version: Basis + 'TQ Result', a modifier entry without a
     node modifier. On load the key goes, the step sits at the top, same result, a note."""

@@ -288,6 +288,49 @@ def test_tq_apply_refuses_multi_user_data_then_applies_after_make_single_user(bp
     assert evaluated(bpy, other).shape == shown.shape, "the former duplicate keeps its own step"
 
 
+@pytest.mark.parametrize("group", [False, True], ids=["whole", "vertex-group"])
+def test_tq_apply_of_a_step_that_is_not_first_works_on_the_mesh_as_blender_does(bpy, tqlbo, run_op, group):
+    """Blender's Apply of a modifier that is not first runs it on the mesh itself, ignoring the
+    modifiers above, and says so; TQ Apply of the step under a Subdivision does the same: the
+    mesh becomes tqlbo.smooth of the mesh (its vertex group as the mesh holds it)."""
+    obj = _object(bpy, chain=[('SUBSURF', 1), ('TQ', 0.5), ('SUBSURF', 1)])
+    mesh = obj.data
+    p = positions32(mesh).astype(np.float64)
+    cv, fo = np.empty(len(mesh.loops), np.int32), np.empty(len(mesh.polygons) + 1, np.int32)
+    mesh.attributes[".corner_vert"].data.foreach_get("value", cv)
+    mesh.polygons.foreach_get("loop_start", fo[:-1])
+    fo[-1] = len(cv)
+    weights = None
+    if group:
+        weights = np.clip((p[:, 0] - p[:, 0].min()) / np.ptp(p[:, 0]), 0.0, 1.0)
+        vg = obj.vertex_groups.new(name="ramp")
+        for i, w in enumerate(weights):
+            vg.add([i], float(w), 'REPLACE')
+        weights = weights.astype(np.float32).astype(np.float64)  # a vertex group holds float32
+        obj.tq_smooth_stack.modifiers[0].vertex_group = "ramp"
+    want = tqlbo.smooth(p, cv, fo, weights=weights, lambda_factor=0.5, lambda_border=0.0, iterations=1,
+                        use_volume_preserve=True).astype(np.float32)
+    _only_selected(bpy, obj)
+    result, reports = run_op(bpy.ops.object.tq_stack_apply, index=0)
+    assert result == {'FINISHED'}
+    assert any("not first" in r for r in reports), reports  # Blender's own note
+    assert not obj.tq_smooth_stack.modifiers and [m.type for m in obj.modifiers] == ['SUBSURF', 'SUBSURF']
+    assert np.abs(positions32(obj.data) - want).max() <= 1e-6 * diag(want)
+    assert tq_data_counts(bpy)[:2] == (0, 0)
+
+
+def test_tq_apply_of_a_step_that_is_not_first_on_a_mesh_with_shape_keys_is_refused(bpy, tqlbo):
+    obj = _object(bpy, chain=[('SUBSURF', 1), ('TQ', 0.5)])
+    obj.shape_key_add(name="Basis")
+    shown = evaluated(bpy, obj)
+    before = positions32(obj.data).copy()
+    _only_selected(bpy, obj)
+    with pytest.raises(RuntimeError, match="Modifier cannot be applied to a mesh with shape keys"):
+        bpy.ops.object.tq_stack_apply(index=0)
+    assert positions32(obj.data).tobytes() == before.tobytes() and len(obj.tq_smooth_stack.modifiers) == 1
+    assert evaluated(bpy, obj).tobytes() == shown.tobytes()
+
+
 def test_tq_apply_is_one_undo_step(bpy, tqlbo):
     obj = _object(bpy, chain=[('TQ', 0.5)])
     before = positions32(obj.data).copy()

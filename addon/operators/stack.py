@@ -146,7 +146,7 @@ class OBJECT_OT_tq_stack_move(_ModifierOperator, Operator):
 
 
 class OBJECT_OT_tq_stack_apply(_ModifierOperator, Operator):
-    """Apply a TQ step that is first in the modifier stack: write its result into the mesh and remove it"""
+    """Apply a TQ step as Blender applies a modifier: write its result into the mesh and remove it"""
 
     bl_idname = "object.tq_stack_apply"
     bl_label = "Apply TQ Modifier"

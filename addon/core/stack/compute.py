@@ -70,20 +70,42 @@ def _settings(emod):
             float(getattr(emod, "vertex_group_influence", 1.0)))
 
 
-def _weights(mesh, obj, vertex_group, invert, influence):
+def _weights(mesh, obj, vertex_group, invert, influence, on_mesh=False):
+    """The step's weights: its vertex group as the modifiers above interpolated it (the captured
+    attribute of the evaluated ``mesh``), or, ``on_mesh``, as the object's own mesh holds it."""
     if not vertex_group:
         return None
     if vertex_group not in obj.vertex_groups:
         raise smoothing.SmoothError(f"Vertex group '{vertex_group}' not found on object '{obj.name}'")
-    attr = mesh.attributes.get(nodes.WEIGHT_ATTRIBUTE)
-    if attr is None or attr.domain != 'POINT':
-        raise smoothing.SmoothError("the step's input has no evaluated weights: press Update")
-    w = np.empty(len(mesh.vertices), dtype=np.float32)
-    attr.data.foreach_get("value", w)
-    w = w.astype(np.float64)
+    if on_mesh:
+        w = mesh_io.vertex_group_weights(obj, vertex_group)
+    else:
+        attr = mesh.attributes.get(nodes.WEIGHT_ATTRIBUTE)
+        if attr is None or attr.domain != 'POINT':
+            raise smoothing.SmoothError("the step's input has no evaluated weights: press Update")
+        w = np.empty(len(mesh.vertices), dtype=np.float32)
+        attr.data.foreach_get("value", w)
+        w = w.astype(np.float64)
     if invert:
         w = 1.0 - w
     return w if influence == 1.0 else (1.0 - influence) + influence * w
+
+
+def result_on_mesh(obj, mod):
+    """Step ``mod`` computed on ``obj``'s own mesh, its vertex group as the mesh holds it: what
+    Blender's Apply of a modifier that is not first works on (it ignores the modifiers above).
+    Raises InputProblem / SmoothError / tqlbo's errors and changes nothing when it cannot."""
+    params, vertex_group, invert, influence = _settings(mod)
+    mesh = obj.data
+    x32 = mesh_io.read_positions32(mesh)
+    problem = input_problem(mod, mesh, x32)
+    if problem is not None:
+        raise InputProblem(problem)
+    weights = _weights(mesh, obj, vertex_group, invert, influence, on_mesh=True)
+    tqlbo = native.load()
+    out = tqlbo.smooth(x32.astype(np.float64), mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh),
+                       weights=weights, laplacian=params["laplacian"], **smoothing.solver_kwargs(params))
+    return np.asarray(out, dtype=np.float32)
 
 
 class _Run:

@@ -412,12 +412,16 @@ def family_lambdas(start, end, steps):
 
 
 def family_key_names(lambdas, prefix="TQ λ="):
-    """``"TQ λ=-5.0"`` … with the fewest decimals (at least one) that keep the names distinct."""
-    for decimals in range(1, 7):
-        names = [f"{prefix}{lam:.{decimals}f}" for lam in lambdas]
-        if len(set(names)) == len(names):
-            return names
-    return [f"{prefix}{lam!r}" for lam in lambdas]
+    """``"TQ λ=-5.0"`` … with the fewest decimals (at least one) that keep the names distinct: the
+    batch's own naming of a family's members (``tqlbo.batch.tools.family_member_names``), so a
+    shape key and a batch output of the same λ have the same name. Needs the native library,
+    as computing a family does."""
+    from .native import load
+
+    load()  # puts the installed tqlbo on the path, or raises NativeUnavailable
+    from tqlbo.batch.tools import family_member_names
+
+    return family_member_names(lambdas, None, prefix)
 
 
 def subdivided_copy(context, obj, levels):

@@ -96,6 +96,25 @@ def _weights(raw, invert, influence):
     return w if influence == 1.0 else (1.0 - influence) + influence * w
 
 
+def result_on_mesh(obj, mod):
+    """Step ``mod`` computed on ``obj``'s own mesh, its vertex group as the mesh holds it: what
+    Blender's Apply of a modifier that is not first works on (it ignores the modifiers above).
+    Raises InputProblem / SmoothError / tqlbo's errors and changes nothing when it cannot."""
+    params, vertex_group, invert, influence = _settings(mod)
+    mesh = obj.data
+    x32 = mesh_io.read_positions32(mesh)
+    problem = input_problem(mod, mesh, x32)
+    if problem is not None:
+        raise InputProblem(problem)
+    _check_group(obj, vertex_group)
+    raw = mesh_io.vertex_group_weights(obj, vertex_group) if vertex_group else None
+    weights = _weights(raw, invert, influence)
+    tqlbo = native.load()
+    out = tqlbo.smooth(x32.astype(np.float64), mesh_io.read_corner_verts(mesh), mesh_io.read_face_offsets(mesh),
+                       weights=weights, laplacian=params["laplacian"], **smoothing.solver_kwargs(params))
+    return np.asarray(out, dtype=np.float32)
+
+
 def _timed(name, t0):
     state.times[name] = state.times.get(name, 0.0) + time.perf_counter() - t0
 

@@ -156,10 +156,21 @@ def fingerprint(obj, depsgraph, position, mesh_digest):
     return tuple(parts)
 
 
-def self_only(obj, updates):
-    """Whether the depsgraph ``updates`` touched no ID but ``obj``, its mesh and shape keys (which
-    Blender lists whenever it re-evaluates the object: :func:`mesh_fingerprint` checks them) and
-    its helpers."""
+def updated_ids(updates):
+    """The ``session_uid`` of every ID of the depsgraph ``updates`` but scenes (read at once: an
+    update's ID may be removed by what the handler does next, and is then no longer readable)."""
+    out = set()
+    for update in updates:
+        ident = update.id.original if update.id.original is not None else update.id
+        if not isinstance(ident, bpy.types.Scene):
+            out.add(ident.session_uid)
+    return out
+
+
+def self_only(obj, updated):
+    """Whether the IDs ``updated`` (:func:`updated_ids`) are only ``obj``, its mesh and shape keys
+    (which Blender lists whenever it re-evaluates the object: :func:`mesh_fingerprint` checks
+    them) and its helpers."""
     own = {obj.session_uid, obj.data.session_uid}
     if obj.data.shape_keys is not None:
         own.add(obj.data.shape_keys.session_uid)
@@ -167,11 +178,7 @@ def self_only(obj, updates):
         if mod.helper is not None:
             own.add(mod.helper.session_uid)
             own.add(mod.helper.data.session_uid)
-    for update in updates:
-        ident = update.id.original if update.id.original is not None else update.id
-        if ident.session_uid not in own and not isinstance(ident, bpy.types.Scene):
-            return False
-    return True
+    return updated <= own
 
 
 def frame_independent(obj, position):

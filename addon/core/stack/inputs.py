@@ -2,7 +2,7 @@
 """When a step's kept input stands for a new capture (the stage evaluation skipped).
 
 Reading a step's input costs one evaluation of the object's stack (``staging.py``): under a
-Subdivision, one more Subdivision (docs/performance.md, *The TQ stack*). A λ change — the slider
+Subdivision, one more Subdivision (docs/performance.md, *Where the time goes: the TQ stack*). A λ change — the slider
 — and a frame whose input does not change with the frame need not pay it: the input is what the
 last capture read. The kept input (positions, corners, faces, the captured vertex group) is used
 only when nothing it is a function of can have changed since:
@@ -29,7 +29,9 @@ only when nothing it is a function of can have changed since:
     above points at another ID (an object that may move, a texture that may be animated).
 
 Never in a render's depsgraph (it has its own visibility switches and evaluates the animation
-again), never for :func:`compute.evaluate_now` (Update, operators, undo, load).
+again), never for :func:`compute.evaluate_now` (Update, operators, undo, load). The same tests,
+but the depsgraph's (made afterwards by the update's evaluation), let a parameter's callback
+solve ahead in an interactive session (:func:`compute.compute_ahead`).
 
 A reused input is bit for bit the array a capture would read — it is a function of what the
 three tests cover — so the result is the capture path's (tested after different histories in
@@ -109,7 +111,7 @@ def mesh_fingerprint(obj):
     corners, edges, creases, UVs, …) and every shape key — or None when it cannot be taken: an
     attribute of another type, or vertex groups (Blender has no array access to their weights,
     and a weight edit updates the mesh as a λ change does). The mesh is the cage, often far
-    smaller than the evaluated input (27k vertices under 438k: ~3 ms)."""
+    smaller than the evaluated input (27k vertices under 439k)."""
     mesh = obj.data
     if len(obj.vertex_groups):
         return None

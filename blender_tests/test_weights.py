@@ -96,6 +96,35 @@ def test_parent_with_tq_weights_like_automatic_weights(bpy, run_op):
     assert abs(P[tip, 0] - 1.0) < 0.05 and abs(abs(P[tip, 1]) - 1.0) < 0.05, P[tip]
 
 
+def test_the_groups_hold_exactly_the_weights_and_nothing_else(bpy):
+    """The bulk write (float attributes turned into groups by Blender's attribute_convert, the
+    object hidden meanwhile): every group holds tqlbo.skin_weights' column bit for bit, only its
+    non-zero weights are stored, and the object's selection, visibility, attributes and active
+    attribute are as they were."""
+    tqlbo = importlib.import_module("tqlbo")
+    mesh = tube(bpy)
+    colour = mesh.data.color_attributes.new("paint", 'FLOAT_COLOR', 'POINT')
+    mesh.data.attributes.active = colour
+    arm = rig(bpy)
+    blender_env.select_only([mesh, arm], arm)
+    before = snapshot(mesh.data)
+    bpy.ops.object.tq_parent_weights()
+    assert_unchanged(before, mesh.data)
+    assert mesh.select_get() and not mesh.hide_viewport and not mesh.hide_get()
+    assert mesh.data.attributes.active.name == "paint"
+    mesh_io = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.mesh_io")
+    P, cv, fo = mesh_io.read_mesh(mesh.data)
+    bones = [arm.data.bones["upper"], arm.data.bones["lower"]]
+    heads = np.array([b.head_local[:] for b in bones])
+    tails = np.array([b.tail_local[:] for b in bones])
+    want = tqlbo.skin_weights(P, cv, fo, heads, tails)
+    for b, name in enumerate(("upper", "lower")):
+        np.testing.assert_array_equal(group_weights(mesh, name).astype(np.float32), want[:, b])
+    stored = sum(len(v.groups) for v in mesh.data.vertices)
+    assert stored == np.count_nonzero(want), "no zero weights stored"
+    assert 0 < np.count_nonzero(want[:, 0] * want[:, 1]), "the joint is shared (the test sees blending)"
+
+
 def test_one_undo_step_and_save_reload(bpy, tmp_path):
     mesh = tube(bpy)
     arm = rig(bpy)

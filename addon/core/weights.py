@@ -57,33 +57,68 @@ def compute(tqlbo, mesh_obj, arm_obj, bones, max_influences=4, progress=None):
 
 def write_groups(mesh_obj, names, weights):
     """One vertex group per name with the weights' column (0 = not in the group); existing
-    groups of those names are emptied and refilled. Returns the names that were replaced.
+    groups of those names keep their place and are emptied and refilled. Returns the names that
+    were replaced.
 
-    One ``VertexGroup.add`` per vertex and weight (all the weights of exactly 1 in one call):
-    0.52 s for 59k vertices and 53 bones. A bmesh deform layer takes half that, but its round
-    trip changes the mesh's attributes (measured on a torus: the test of the skeleton's
-    parenting caught it), and the user's mesh must stay as it was."""
+    New groups are written in bulk: a float point attribute per bone (``foreach_set``), turned
+    into a vertex group by Blender's own ``geometry.attribute_convert(mode='VERTEX_GROUP')``,
+    which keeps only the non-zero weights, exactly. While it runs the object is hidden from the
+    viewport (``hide_viewport``; it and the selection restored after): ``bpy.ops`` evaluates the view layer around every
+    call, and a mesh in the depsgraph then shares its deform weights with its evaluated copy, so
+    each conversion copied all the groups written so far. Measured on the 59k-vertex camel with
+    53 bones (228k weights, load ~7): one ``VertexGroup.add`` per weight 2.5 s, the conversion
+    while visible 1.7 s, hidden 0.35 s (bench_weights.py's write column has the figures at
+    rest). A bmesh deform layer is not used: its round trip changes the mesh's attributes (it
+    drops an all-zero ``material_index``). Groups that already exist are refilled one
+    ``VertexGroup.add`` per weight (all weights of exactly 1 in one call), as before."""
     n = weights.shape[0]
     replaced = [name for name in names if name in mesh_obj.vertex_groups]
+    fresh = [(b, name) for b, name in enumerate(names) if name not in mesh_obj.vertex_groups]
     everyone = list(range(n))
     for b, name in enumerate(names):
         vg = mesh_obj.vertex_groups.get(name)
         if vg is None:
-            vg = mesh_obj.vertex_groups.new(name=name)
-        else:
-            vg.remove(everyone)
+            continue
+        vg.remove(everyone)
         column = weights[:, b]
         idx = np.flatnonzero(column > 0.0)
-        if len(idx) == 0:
-            continue
-        # Vertices of equal weight in one call: a weight of exactly 1 is the common case.
         ones = idx[column[idx] == 1.0]
         if len(ones):
             vg.add(ones.tolist(), 1.0, 'REPLACE')
         add = vg.add
-        for i, w in zip(idx[column[idx] != 1.0].tolist(), column[idx][column[idx] != 1.0].tolist()):
+        rest = idx[column[idx] != 1.0]
+        for i, w in zip(rest.tolist(), column[rest].tolist()):
             add((i,), w, 'REPLACE')
+    if fresh:
+        _convert_columns(mesh_obj, [(np.ascontiguousarray(weights[:, b], dtype=np.float32), name) for b, name in fresh])
     return replaced
+
+
+def _convert_columns(mesh_obj, columns):
+    """New vertex groups ``name`` from ``(column, name)`` pairs through float point attributes
+    and Blender's ``attribute_convert`` (see :func:`write_groups`), in order, at the end."""
+    me = mesh_obj.data
+    temp = "tq_weights_column"
+    while temp in me.attributes:
+        temp += "_"
+    hidden, selected = mesh_obj.hide_viewport, mesh_obj.select_get()
+    active = me.attributes.active.name if me.attributes.active is not None else None
+    mesh_obj.hide_viewport = True
+    try:
+        with bpy.context.temp_override(object=mesh_obj, active_object=mesh_obj):
+            for column, name in columns:
+                attr = me.attributes.new(temp, 'FLOAT', 'POINT')
+                attr.data.foreach_set("value", column)
+                me.attributes.active = attr
+                bpy.ops.geometry.attribute_convert(mode='VERTEX_GROUP')
+                mesh_obj.vertex_groups[-1].name = name
+    finally:
+        mesh_obj.hide_viewport = hidden
+        mesh_obj.select_set(selected)  # hiding deselects
+        if temp in me.attributes:  # a failed conversion leaves no attribute behind
+            me.attributes.remove(me.attributes[temp])
+        if active is not None and active in me.attributes:
+            me.attributes.active = me.attributes[active]
 
 
 def parent(context, meshes, arm_obj, preserve_volume=True):

@@ -16,10 +16,12 @@ options! {
     pub struct WeightsOptions {
         max_influences: usize = 4,
         laplacian: String = "tqlbo".into(),
-        heat: f64 = 4.0,
+        heat: f64 = 6.0,
         prune: f64 = 1e-3,
         visibility: bool = true,
         smooth_cut: bool = true,
+        near_cut: f64 = 0.1,
+        smooth_passes: usize = 1,
     }
 }
 
@@ -32,6 +34,8 @@ impl WeightsOptions {
             prune: self.prune,
             visibility: self.visibility,
             smooth_cut: self.smooth_cut,
+            near_cut: self.near_cut,
+            smooth_passes: self.smooth_passes,
         };
         o.validate().map_err(to_py)?;
         Ok(o)
@@ -45,7 +49,10 @@ impl WeightsOptions {
 /// *Weights*): ``(−C + M H) w_b = M H p_b`` with ``h_i = heat / d_i²``, ``d_i`` the distance
 /// from vertex ``i`` to the nearest bone that sees it (whose closest point lies behind the
 /// surface; the nearest bone when none does), then per vertex: clamped at 0, the
-/// ``max_influences`` largest kept (less the first one left out: ``smooth_cut``), renormalised.
+/// ``max_influences`` largest kept (less the first one left out: ``smooth_cut``), what was cut
+/// handed to the kept bones near the bones it came from (``near_cut``), renormalised; then
+/// ``smooth_passes`` times the same system on the cut weights, ``(−C + M H) w' = M H w``, and
+/// the cut again.
 ///
 /// Every vertex gets weights — islands no bone sees, loose vertices, zero-area faces,
 /// non-manifold edges, bones outside the mesh — and the weights do not depend on the model's
@@ -62,7 +69,7 @@ impl WeightsOptions {
 /// laplacian : {"tqlbo", "cotan", "uniform", "polygon"}
 ///     Operator (stiffness and ring mass).
 /// heat : float
-///     The constant of ``h_i = heat / d_i²`` (> 0, default 4; Baran & Popović and Blender use
+///     The constant of ``h_i = heat / d_i²`` (> 0, default 6; Baran & Popović and Blender use
 ///     1); larger follows the nearest bone more closely (docs/skeleton.md has the measurements).
 /// prune : float
 ///     Relative threshold (0 … 0.5, default 1e-3) below which a vertex's weights are dropped.
@@ -71,10 +78,19 @@ impl WeightsOptions {
 /// smooth_cut : bool
 ///     Subtract the largest weight left out (or ``prune`` × the largest) from the weights kept
 ///     instead of dropping the rest: continuous where two bones swap ranks (default True).
+/// near_cut : float
+///     With ``smooth_cut``: what the cut takes from bone ``j`` goes to the kept bones ``i`` in
+///     proportion to ``e_i / (D_ji/ℓ + near_cut)²`` (``D`` the distance between the bones, ``ℓ``
+///     the median bone length, ``e_i`` the kept weight): mostly to the bones touching ``j``.
+///     0 gives it to every kept bone alike (0 … 10, default 0.1).
+/// smooth_passes : int
+///     Passes of the same system on the cut weights, each followed by the cut (0 … 8, default
+///     1): smooths the cut's kinks over the heat's own length, the factorisation reused.
 /// progress : callable or None
 ///     ``progress(info)`` after the factorisation and every solve (the contract in
-///     :mod:`tqlbo`): ``done``/``total`` count solves, three bones each; tool keys ``stage``
-///     ("factor", "solve", "normalise") and ``bones`` (bones solved so far).
+///     :mod:`tqlbo`): ``done``/``total`` count solves, three bones each, over every pass; tool
+///     keys ``stage`` ("factor", "solve", "normalise") and ``bones`` (bones solved so far in
+///     this pass).
 ///
 /// Returns
 /// -------

@@ -41,7 +41,8 @@ def test_the_weights_solve_the_documented_system():
     h = heat/d² for the nearest bone, clamped at 0 and renormalised — solved here by scipy's
     sparse LU."""
     V, cv, fo = ellipsoid()
-    W = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, visibility=False, prune=0.0, max_influences=3, heat=2.5)
+    W = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, visibility=False, prune=0.0, max_influences=3, heat=2.5,
+                           smooth_passes=0)
     rows, cols, vals, mass = tqlbo.laplacian(V, cv, fo, kind="tqlbo", mass="ring")
     n = len(V)
     C = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
@@ -58,8 +59,34 @@ def test_the_weights_solve_the_documented_system():
     want /= want.sum(axis=1, keepdims=True)
     check_rows(W, 3)
     assert np.abs(W - want).max() < 2e-6
+    # The smoothing passes: the same factorisation on the (cut) weights, (−C + M H) w' = M H w,
+    # clamped and renormalised again.
+    lu = spla.splu(A)
+    for passes in (1, 2):
+        Wp = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, visibility=False, prune=0.0, max_influences=3, heat=2.5,
+                                smooth_passes=passes)
+        ref = want
+        for _ in range(passes):
+            ref = np.maximum(lu.solve(mh[:, None] * ref), 0.0)
+            ref /= ref.sum(axis=1, keepdims=True)
+        check_rows(Wp, 3)
+        assert np.abs(Wp - ref).max() < 4e-6, passes
+        assert np.abs(Wp - want).max() > 1e-3, "the pass changes the weights"
     # Each end belongs to its bone.
     assert W[V[:, 0] < -1.6, 0].min() > 0.9 and W[V[:, 0] > 1.6, 2].min() > 0.9
+
+
+def test_the_near_cut():
+    """With a cut (two of three bones), the near cut changes where the leftovers go but keeps
+    the invariants; without one (k = B) it changes nothing."""
+    V, cv, fo = ellipsoid()
+    plain = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, max_influences=2, near_cut=0.0, smooth_passes=0)
+    near = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, max_influences=2, smooth_passes=0)
+    check_rows(near, 2)
+    assert np.abs(near - plain).max() > 1e-4
+    np.testing.assert_array_equal(np.count_nonzero(near, axis=1) > 0, True)
+    full = [tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, max_influences=3, prune=0.0, near_cut=c) for c in (0.0, 0.1)]
+    np.testing.assert_array_equal(full[0], full[1])
 
 
 def test_top_k_and_the_defaults():
@@ -70,7 +97,9 @@ def test_top_k_and_the_defaults():
     W1 = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, max_influences=1)
     check_rows(W1, 1)
     assert set(np.unique(W1)) == {0.0, 1.0}
-    # The one bone kept is the largest weight of the full answer.
+    # Without the smoothing pass, the one bone kept is the largest weight of the full answer
+    # (the pass moves the boundary between bones a little: 11 of 866 vertices here).
+    W1, W4 = (tqlbo.skin_weights(V, cv, fo, HEADS, TAILS, max_influences=k, smooth_passes=0) for k in (1, 4))
     np.testing.assert_array_equal(W1.argmax(axis=1), W4.argmax(axis=1))
 
 
@@ -109,8 +138,9 @@ def test_progress_reports_the_solves():
     heads = np.array([[-1.8 + 0.5 * b, 0.0, 0.0] for b in range(7)])
     infos = []
     tqlbo.skin_weights(V, cv, fo, heads, heads + [0.5, 0.0, 0.0], progress=infos.append)
-    assert [i["stage"] for i in infos] == ["factor", "solve", "solve", "solve", "normalise"]
-    assert [(i["done"], i["total"], i["bones"]) for i in infos[1:4]] == [(1, 3, 3), (2, 3, 6), (3, 3, 7)]
+    assert [i["stage"] for i in infos] == ["factor"] + ["solve"] * 6 + ["normalise"]
+    assert [(i["done"], i["total"], i["bones"]) for i in infos[1:7]] == [(1, 6, 3), (2, 6, 6), (3, 6, 7), (4, 6, 3),
+                                                                         (5, 6, 6), (6, 6, 7)], "two passes"
     assert all(i["tool"] == "skin_weights" for i in infos)
     with pytest.raises(tqlbo.Cancelled):
         tqlbo.skin_weights(V, cv, fo, heads, heads + [0.5, 0.0, 0.0], progress=lambda i: i["done"] < 2)

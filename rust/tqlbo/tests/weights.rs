@@ -137,6 +137,36 @@ fn a_tube_with_two_bones_blends_smoothly_at_the_joint() {
     }
 }
 
+/// Seven short bones in a chain along a tube of radius 0.3: the cut to two bones per vertex
+/// drops a third bone of real weight at the joints.
+type Shape = (Vec<Vec3>, Vec<Vec<u32>>);
+
+fn chain_tube() -> (Shape, Vec<Vec3>, Vec<Vec3>) {
+    let s = tube(0.0, 2.0, 0.3, 0.0, 12, 60, false);
+    let heads: Vec<Vec3> = (0..7).map(|b| [0.28 * b as f64, 0.0, 0.0]).collect();
+    let tails: Vec<Vec3> = (0..7).map(|b| [0.28 * (b + 1) as f64, 0.0, 0.0]).collect();
+    (s, heads, tails)
+}
+
+#[test]
+fn smoothing_passes_and_the_near_cut_keep_the_invariants() {
+    // Every combination keeps ≥ 0, rows summing to 1 and ≤ k bones, and each option changes
+    // the weights (the binding's test checks the pass against the documented system). What
+    // they do to a bent limb is measured by scripts/bench_weights.py (docs/skeleton.md): on
+    // this even chain they change the weights' roughness and their distance to the uncut
+    // weights by under 3 %, so no claim about those is made here.
+    let (s, heads, tails) = chain_tube();
+    let mut seen: Vec<Vec<f32>> = Vec::new();
+    for passes in [0, 1, 2] {
+        for near_cut in [0.0, 0.1] {
+            let w = weights(&s, &heads, &tails, &Options { max_influences: 2, smooth_passes: passes, near_cut, ..Options::default() });
+            check_rows(&w, 2);
+            assert!(seen.iter().all(|v| v != &w.values), "passes {passes}, near_cut {near_cut} changed nothing");
+            seen.push(w.values);
+        }
+    }
+}
+
 #[test]
 fn quads_and_their_triangulation_agree() {
     let (h, t) = two_bones();
@@ -247,7 +277,17 @@ fn progress_counts_the_bones_and_cancel_stops() {
     })
     .unwrap();
     let solves: Vec<(usize, usize, usize)> = seen.iter().filter(|p| p.stage == Stage::Solve).map(|p| (p.done, p.total, p.bones)).collect();
-    assert_eq!(solves, vec![(1, 3, 3), (2, 3, 6), (3, 3, 7)], "three bones per solve");
+    assert_eq!(solves, vec![(1, 6, 3), (2, 6, 6), (3, 6, 7), (4, 6, 3), (5, 6, 6), (6, 6, 7)], "three bones per solve, two passes");
+    let mut solves = Vec::new();
+    let o = Options { smooth_passes: 0, ..Options::default() };
+    skin_weights(&mesh_of(&s), &s.0, &heads, &tails, &o, &mut |p| {
+        if p.stage == Stage::Solve {
+            solves.push((p.done, p.total, p.bones));
+        }
+        true
+    })
+    .unwrap();
+    assert_eq!(solves, vec![(1, 3, 3), (2, 3, 6), (3, 3, 7)], "without the smoothing pass");
     assert!(seen.windows(2).all(|p| p[1].fraction >= p[0].fraction));
     assert_eq!(seen.last().unwrap().fraction, 1.0);
     let mut calls = 0;

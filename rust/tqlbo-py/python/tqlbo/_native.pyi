@@ -238,10 +238,12 @@ def skin_weights(
     progress: _Progress = None,
     max_influences: int = 4,
     laplacian: _Kind = "tqlbo",
-    heat: float = 4.0,
+    heat: float = 6.0,
     prune: float = 0.001,
     visibility: bool = True,
     smooth_cut: bool = True,
+    near_cut: float = 0.1,
+    smooth_passes: int = 1,
 ) -> NDArray[np.float32]: ...
 @final
 class SkeletonContraction:

@@ -23,9 +23,17 @@
 //! Then per vertex: negative values (from obtuse cotangents) are clamped to 0, the
 //! `max_influences` largest kept *less the first one left out* (a continuous cut: a bone
 //! leaves a vertex's top `k` with a weight already at 0, so there is no seam where bones swap
-//! ranks; `prune` × the largest is the least subtracted), and the row renormalised to 1 (in
-//! `f64`, then rounded to `f32` and corrected on the largest entry so the `f32` row sums to 1
-//! within one rounding).
+//! ranks; `prune` × the largest is the least subtracted), what the cut took handed back to the
+//! kept bones *near* the bones it took it from (the **near cut**, `near_cut`: a bone's
+//! neighbours along its chain move as it does, a bone of another limb does not), and the row
+//! renormalised to 1 (in `f64`, then rounded to `f32` and corrected on the largest entry so the
+//! `f32` row sums to 1 within one rounding).
+//!
+//! **Smoothing passes** (`smooth_passes`, default 1): the cut weights are the sources of the
+//! same system once more, `(−C + M H) w'_b = M H w_b` — the factorisation reused — and the
+//! result is cut again. The cut leaves a kink where a bone leaves a vertex's top `k`; the pass
+//! spreads it over the heat's own length `d_i/√heat` (local: a finger's joint stays narrow, a
+//! body's blends wider) and keeps the partition of unity (`C·1 = 0`, `Σ_b w_b = 1`).
 //!
 //! # Robust by construction
 //!
@@ -69,9 +77,10 @@ pub struct Options {
     pub kind: Kind,
     /// Bones per vertex at most (≥ 1; default 4, what game engines take).
     pub max_influences: usize,
-    /// The heat constant `c` of `h_i = c / d_i²` (> 0; default 4, Baran & Popović and Blender
-    /// use 1). Larger: weights follow the nearest bone more closely (sharper joints); 4 gave the
-    /// lower stretch of a bent limb on 3 of the 5 models of scripts/bench_weights.py.
+    /// The heat constant `c` of `h_i = c / d_i²` (> 0; default 6, Baran & Popović and Blender
+    /// use 1). Larger: weights follow the nearest bone more closely (sharper joints); 6, with
+    /// the near cut and one smoothing pass, met the most goals of scripts/bench_weights.py
+    /// (docs/skeleton.md, *Weights*).
     pub heat: f64,
     /// Weights below `prune` × the vertex's largest are dropped before renormalising (0 … 0.5).
     pub prune: f64,
@@ -80,11 +89,29 @@ pub struct Options {
     /// Subtract the first weight left out from those kept (continuous across rank swaps; see
     /// `normalise_row`) instead of dropping the rest.
     pub smooth_cut: bool,
+    /// What the cut takes from a vertex's bones goes to the kept bones *near* each of them
+    /// (affinity `1/(D/ℓ + near_cut)²`, `D` the distance between the bones, `ℓ` the median bone
+    /// length; see `normalise_row`) instead of to all kept bones alike; 0 turns it off
+    /// (0 … 10).
+    pub near_cut: f64,
+    /// Passes of the same heat system on the cut weights (each followed by the cut again):
+    /// smooths the cut's kinks over the heat's own length, `d_i / √heat`, with the partition of
+    /// unity kept (0 … 8).
+    pub smooth_passes: usize,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { kind: Kind::Tqlbo, max_influences: 4, heat: 4.0, prune: 1e-3, visibility: true, smooth_cut: true }
+        Options {
+            kind: Kind::Tqlbo,
+            max_influences: 4,
+            heat: 6.0,
+            prune: 1e-3,
+            visibility: true,
+            smooth_cut: true,
+            near_cut: 0.1,
+            smooth_passes: 1,
+        }
     }
 }
 
@@ -100,6 +127,13 @@ impl Options {
         if !(0.0..=0.5).contains(&self.prune) {
             return Err(Error::param(format!("prune must be in [0, 0.5], got {}", self.prune)));
         }
+        if !(0.0..=10.0).contains(&self.near_cut) {
+            return Err(Error::param(format!("near_cut must be in [0, 10], got {}", self.near_cut)));
+        }
+        if self.smooth_passes > 8 {
+            return Err(Error::param(format!("smooth_passes must be 0 … 8, got {}", self.smooth_passes)));
+        }
+
         Ok(())
     }
 }
@@ -297,7 +331,8 @@ pub fn skin_weights(
 
     // The system (−C + M H), factored once.
     let (chol, diag_h) = factor(mesh, positions, options, &seeds, &root, length)?;
-    let solves = nb.div_ceil(3);
+    let per_pass = nb.div_ceil(3);
+    let solves = per_pass * (1 + options.smooth_passes);
     if !progress(Progress { stage: Stage::Factor, done: 0, total: solves, bones: 0, fraction: 0.3 }) {
         return Err(Error::Cancelled);
     }
@@ -322,43 +357,90 @@ pub fn skin_weights(
         }),
         "the heat sources",
     )?;
+    let affinity = if options.near_cut > 0.0 { Some(bone_affinity(heads, tails, options.near_cut)?) } else { None };
+    let cut = Cut { k, prune: options.prune, smooth: options.smooth_cut, affinity: affinity.as_deref() };
 
     let mut raw = try_vec(n * nb, 0.0f64, "the raw weights")?;
+    let mut values = try_vec(n * nb, 0.0f32, "the weights")?;
     let mut rhs = try_vec(n, [0.0f64; 3], "the weights' right-hand side")?;
-    for b0 in (0..nb).step_by(3) {
-        rhs.iter_mut().for_each(|r| *r = [0.0; 3]);
-        for (i, src) in sources.iter().enumerate() {
-            for &(b, s) in src {
-                let b = b as usize;
-                if b >= b0 && b < b0 + 3 {
-                    rhs[i][b - b0] = diag_h[i] * s;
+    let total_bones = nb * (1 + options.smooth_passes);
+    for pass in 0..=options.smooth_passes {
+        for b0 in (0..nb).step_by(3) {
+            rhs.iter_mut().for_each(|r| *r = [0.0; 3]);
+            if pass == 0 {
+                for (i, src) in sources.iter().enumerate() {
+                    for &(b, s) in src {
+                        let b = b as usize;
+                        if b >= b0 && b < b0 + 3 {
+                            rhs[i][b - b0] = diag_h[i] * s;
+                        }
+                    }
+                }
+            } else {
+                // A pass of smoothing: the cut weights are the heat's sources.
+                for (i, r) in rhs.iter_mut().enumerate() {
+                    for c in 0..3.min(nb - b0) {
+                        r[c] = diag_h[i] * values[i * nb + b0 + c] as f64;
+                    }
                 }
             }
-        }
-        chol.solve_points(&mut rhs)?;
-        for (i, r) in rhs.iter().enumerate() {
-            for c in 0..3.min(nb - b0) {
-                raw[i * nb + b0 + c] = r[c];
+            chol.solve_points(&mut rhs)?;
+            for (i, r) in rhs.iter().enumerate() {
+                for c in 0..3.min(nb - b0) {
+                    raw[i * nb + b0 + c] = r[c];
+                }
+            }
+            let bones = (b0 + 3).min(nb);
+            let done = pass * per_pass + b0 / 3 + 1;
+            let fraction = 0.3 + 0.65 * (pass * nb + bones) as f64 / total_bones as f64;
+            if !progress(Progress { stage: Stage::Solve, done, total: solves, bones, fraction }) {
+                return Err(Error::Cancelled);
             }
         }
-        let bones = (b0 + 3).min(nb);
-        let done = b0 / 3 + 1;
-        if !progress(Progress { stage: Stage::Solve, done, total: solves, bones, fraction: 0.3 + 0.65 * bones as f64 / nb as f64 }) {
-            return Err(Error::Cancelled);
-        }
+        // Clamp, keep the k largest (cut continuously), renormalise.
+        values.par_chunks_mut(nb).zip(raw.par_chunks(nb)).zip(sources.par_iter()).for_each(|((out, row), src)| {
+            out.iter_mut().for_each(|w| *w = 0.0);
+            normalise_row(row, src, &cut, out);
+        });
     }
-
-    // Clamp, keep the k largest (cut continuously), renormalise.
-    let mut values = try_vec(n * nb, 0.0f32, "the weights")?;
-    values.par_chunks_mut(nb).zip(raw.par_chunks(nb)).zip(sources.par_iter()).for_each(|((out, row), src)| {
-        normalise_row(row, src, k, options.prune, options.smooth_cut, out);
-    });
     let nearest = try_collect(seeds.iter().map(|s| s.1), "the nearest bones")?;
     let unseen = seeds.iter().filter(|s| s.2).count();
     if !progress(Progress { stage: Stage::Normalise, done: solves, total: solves, bones: nb, fraction: 1.0 }) {
         return Err(Error::Cancelled);
     }
     Ok(Weights { n, bones: nb, values, nearest, unseen })
+}
+
+/// The distance between segments `a0–a1` and `b0–b1`: the least over 33 points evenly along
+/// each of the distance to the other (exact for touching bones, within 1/64 of the shorter
+/// length otherwise — the affinity only ranks near bones).
+fn segment_distance(a0: Vec3, a1: Vec3, b0: Vec3, b1: Vec3) -> f64 {
+    let mut best = f64::INFINITY;
+    for s in 0..=32 {
+        let t = s as f64 / 32.0;
+        let p = add(a0, scale(sub(a1, a0), t));
+        let q = add(b0, scale(sub(b1, b0), t));
+        best = best.min(norm2(sub(closest_on_segment(p, b0, b1), p))).min(norm2(sub(closest_on_segment(q, a0, a1), q)));
+    }
+    best.sqrt()
+}
+
+/// `A[j·B + i] = 1 / (D_ji / ℓ + δ)²` (`ℓ` the median bone length, or the model's scale when
+/// every bone has zero length): how much of bone `j`'s weight the cut gives to a kept bone `i`.
+fn bone_affinity(heads: &[Vec3], tails: &[Vec3], delta: f64) -> Result<Vec<f64>> {
+    let nb = heads.len();
+    let mut lengths: Vec<f64> = try_collect(heads.iter().zip(tails).map(|(h, t)| norm2(sub(*t, *h)).sqrt()), "the bones' lengths")?;
+    lengths.sort_by(f64::total_cmp);
+    let median = lengths[nb / 2];
+    let ell = if median > 0.0 { median } else { bbox_diagonal(&heads.iter().chain(tails).copied().collect::<Vec<_>>()).max(1e-300) };
+    try_par_collect(
+        (0..nb * nb).into_par_iter().map(|ji| {
+            let (j, i) = (ji / nb, ji % nb);
+            let d = if i == j { 0.0 } else { segment_distance(heads[j], tails[j], heads[i], tails[i]) };
+            1.0 / (d / ell + delta).powi(2)
+        }),
+        "the bones' affinity",
+    )
 }
 
 /// Factors `−C + M H` (`seeds`: squared distance to each vertex's heat source), returning the
@@ -418,45 +500,72 @@ fn factor(
     Err(last.unwrap_or_else(|| Error::solver("the weights' system could not be factored")))
 }
 
+/// How a vertex's row is cut to its `k` largest weights (see [`normalise_row`]).
+struct Cut<'a> {
+    k: usize,
+    prune: f64,
+    smooth: bool,
+    /// `B × B`, [`bone_affinity`]: with it, the cut's leftovers go to the kept bones near theirs.
+    affinity: Option<&'a [f64]>,
+}
+
 /// One vertex's row: clamp at 0, keep the `k` largest, renormalise; the `f32` row sums to 1 (the
 /// rounding put on the largest entry). A row with nothing positive (a solve that lost every
 /// digit) takes its heat sources.
 ///
-/// The cut: with `smooth_cut`, the threshold `t = max(w₍ₖ₊₁₎, prune · w₍₁₎)` is *subtracted*
-/// from the kept weights (`max(w − t, 0)`), so a bone leaves a vertex's top `k` with a weight that
-/// has already fallen to 0 — the result is continuous where two bones swap ranks (a plain cut
-/// jumps there by `w₍ₖ₎/Σ`). Should that leave nothing (the kept weights all equal to `t`), the
-/// plain cut is used. Without `smooth_cut`, weights below `t` are dropped.
-fn normalise_row(row: &[f64], sources: &[(u32, f64)], k: usize, prune: f64, smooth_cut: bool, out: &mut [f32]) {
+/// The cut: with `smooth`, the threshold `t = max(w₍ₖ₊₁₎, prune · w₍₁₎)` is *subtracted*
+/// from the kept weights (`e_i = max(w_i − t, 0)`), so a bone leaves a vertex's top `k` with a
+/// weight that has already fallen to 0 — the result is continuous where two bones swap ranks (a
+/// plain cut jumps there by `w₍ₖ₎/Σ`). What is left, `min(w_j, t)` of every bone `j`, goes back
+/// to the kept bones: all alike (renormalising), or with an affinity `A` in proportion to
+/// `A_ji e_i` — mostly to the kept bones near bone `j` (its neighbours along the chain move
+/// as it does), still continuous because every share is proportional to an `e_i` that is 0 at a
+/// swap (with every `A_ji > 0`, as [`bone_affinity`] makes them: the top bone's `e` is then always
+/// part of each denominator). Should the subtraction leave nothing (the kept weights all equal to `t`), the plain cut
+/// is used. Without `smooth`, weights below `t` are dropped.
+fn normalise_row(row: &[f64], sources: &[(u32, f64)], cut: &Cut, out: &mut [f32]) {
+    let nb = out.len();
     let mut idx: Vec<(f64, usize)> = row.iter().enumerate().filter(|(_, &w)| w > 0.0 && w.is_finite()).map(|(b, &w)| (w, b)).collect();
     if idx.is_empty() {
         idx = sources.iter().map(|&(b, s)| (s, b as usize)).collect();
     }
     // Largest first; ties by bone index (deterministic).
     idx.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-    let next = idx.get(k).map_or(0.0, |p| p.0);
-    idx.truncate(k);
+    let next = idx.get(cut.k).map_or(0.0, |p| p.0);
     let top = idx[0].0;
-    let t = next.max(prune * top);
-    let cut: Vec<(f64, usize)> = if smooth_cut { idx.iter().filter(|p| p.0 > t).map(|&(w, b)| (w - t, b)).collect() } else { Vec::new() };
-    let mut idx = if cut.is_empty() {
-        idx.retain(|&(w, _)| w >= t);
-        idx
-    } else {
-        cut
-    };
-    if idx.is_empty() {
-        idx.push((1.0, sources.first().map_or(0, |s| s.0 as usize)));
+    let t = next.max(cut.prune * top);
+    let mut kept: Vec<(f64, usize)> =
+        if cut.smooth { idx.iter().take(cut.k).filter(|p| p.0 > t).map(|&(w, b)| (w - t, b)).collect() } else { Vec::new() };
+    if let (Some(a), false) = (cut.affinity, kept.is_empty()) {
+        let mut extra = vec![0.0f64; kept.len()];
+        for &(w, j) in &idx {
+            let rest = w.min(t);
+            let den: f64 = kept.iter().map(|&(e, i)| a[j * nb + i] * e).sum();
+            if rest > 0.0 && den > 0.0 {
+                for (x, &(e, i)) in extra.iter_mut().zip(&kept) {
+                    *x += rest * a[j * nb + i] * e / den;
+                }
+            }
+        }
+        kept.iter_mut().zip(&extra).for_each(|(p, x)| p.0 += x);
     }
-    let sum: f64 = idx.iter().map(|p| p.0).sum();
+    if kept.is_empty() {
+        idx.truncate(cut.k);
+        idx.retain(|&(w, _)| w >= t);
+        kept = idx;
+    }
+    if kept.is_empty() {
+        kept.push((1.0, sources.first().map_or(0, |s| s.0 as usize)));
+    }
+    let sum: f64 = kept.iter().map(|p| p.0).sum();
     let mut s32 = 0.0f32;
-    for &(w, b) in &idx {
+    for &(w, b) in &kept {
         out[b] = (w / sum) as f32;
     }
-    for &(_, b) in idx.iter().rev() {
+    for &(_, b) in kept.iter().rev() {
         s32 += out[b];
     }
-    let b0 = idx[0].1;
+    let b0 = kept[0].1;
     out[b0] += 1.0 - s32;
 }
 
@@ -464,11 +573,15 @@ fn normalise_row(row: &[f64], sources: &[(u32, f64)], k: usize, prune: f64, smoo
 mod tests {
     use super::*;
 
+    fn cut(k: usize, prune: f64, smooth: bool) -> Cut<'static> {
+        Cut { k, prune, smooth, affinity: None }
+    }
+
     #[test]
     fn a_row_is_clamped_truncated_and_sums_to_one() {
         let row = [0.5, -0.01, 0.3, 0.1, 0.05, 0.06];
         let mut out = [0.0f32; 6];
-        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, false, &mut out);
+        normalise_row(&row, &[(0, 1.0)], &cut(4, 1e-3, false), &mut out);
         assert_eq!(out[1], 0.0);
         assert_eq!(out[4], 0.0, "the fifth largest is dropped");
         assert_eq!(out.iter().filter(|&&w| w > 0.0).count(), 4);
@@ -476,20 +589,56 @@ mod tests {
         assert!((out[0] as f64 - 0.5 / 0.96).abs() < 1e-6);
         // Nothing positive: the heat sources.
         let mut out = [0.0f32; 3];
-        normalise_row(&[-1.0, f64::NAN, 0.0], &[(2, 1.0)], 4, 1e-3, true, &mut out);
+        normalise_row(&[-1.0, f64::NAN, 0.0], &[(2, 1.0)], &cut(4, 1e-3, true), &mut out);
         assert_eq!(out, [0.0, 0.0, 1.0]);
         // The smooth cut subtracts the fifth largest (0.05) from the four kept.
         let mut out = [0.0f32; 6];
-        normalise_row(&row, &[(0, 1.0)], 4, 1e-3, true, &mut out);
+        normalise_row(&row, &[(0, 1.0)], &cut(4, 1e-3, true), &mut out);
         let kept = [0.45, 0.0, 0.25, 0.05, 0.0, 0.01];
         for (o, w) in out.iter().zip(kept) {
             assert!((*o as f64 - w / 0.76).abs() < 1e-6, "{out:?}");
         }
         // Continuous: as the 5th and 4th swap ranks, the two rows agree.
         let (mut a, mut b) = ([0.0f32; 6], [0.0f32; 6]);
-        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06, 0.06 - 1e-9], &[(0, 1.0)], 4, 0.0, true, &mut a);
-        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06 - 1e-9, 0.06], &[(0, 1.0)], 4, 0.0, true, &mut b);
+        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06, 0.06 - 1e-9], &[(0, 1.0)], &cut(4, 0.0, true), &mut a);
+        normalise_row(&[0.5, 0.0, 0.3, 0.1, 0.06 - 1e-9, 0.06], &[(0, 1.0)], &cut(4, 0.0, true), &mut b);
         assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6), "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn the_near_cut_hands_leftovers_to_the_near_kept_bones() {
+        // Bones 0, 1, 2; bone 2 is dropped (k = 2), t = 0.2: e = (0.3, 0.1). Bone 2 is near
+        // bone 1 (A₂₁ = 9, A₂₀ = 1); bones 0 and 1 mostly keep their own leftovers (every entry
+        // positive, as `bone_affinity` makes them: that is what keeps the cut continuous).
+        let a = [1.0, 0.01, 0.01, 0.01, 1.0, 0.01, 1.0, 9.0, 1.0];
+        let near = Cut { k: 2, prune: 0.0, smooth: true, affinity: Some(&a) };
+        let mut out = [0.0f32; 3];
+        normalise_row(&[0.5, 0.3, 0.2], &[(0, 1.0)], &near, &mut out);
+        // Each leftover of 0.2 splits as A_j0·0.3 : A_j1·0.1.
+        let split = |a0: f64, a1: f64| (0.2 * a0 * 0.3 / (a0 * 0.3 + a1 * 0.1), 0.2 * a1 * 0.1 / (a0 * 0.3 + a1 * 0.1));
+        let (l0, l1, l2) = (split(1.0, 0.01), split(0.01, 1.0), split(1.0, 9.0));
+        assert!((l2.0 - 0.05).abs() < 1e-12 && (l2.1 - 0.15).abs() < 1e-12, "bone 2's share goes 1 : 3");
+        let want = [0.3 + l0.0 + l1.0 + l2.0, 0.1 + l0.1 + l1.1 + l2.1, 0.0];
+        for (o, w) in out.iter().zip(want) {
+            assert!((*o as f64 - w).abs() < 1e-6, "{out:?} vs {want:?}");
+        }
+        // Plain renormalisation for comparison: (0.75, 0.25).
+        normalise_row(&[0.5, 0.3, 0.2], &[(0, 1.0)], &cut(2, 0.0, true), &mut out);
+        assert!((out[0] - 0.75).abs() < 1e-6);
+        // Still continuous where two bones swap ranks.
+        let (mut x, mut y) = ([0.0f32; 3], [0.0f32; 3]);
+        normalise_row(&[0.5, 0.25, 0.25 - 1e-9], &[(0, 1.0)], &near, &mut x);
+        normalise_row(&[0.5, 0.25 - 1e-9, 0.25], &[(0, 1.0)], &near, &mut y);
+        assert!(x.iter().zip(&y).all(|(p, q)| (p - q).abs() < 1e-6), "{x:?} {y:?}");
+    }
+
+    #[test]
+    fn bones_that_touch_are_near() {
+        let a = bone_affinity(&[[0.0; 3], [1.0, 0.0, 0.0], [0.0, 5.0, 0.0]], &[[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, 5.0, 0.0]], 0.1)
+            .unwrap();
+        assert!((a[1] - 100.0).abs() < 1e-9 && (a[0] - 100.0).abs() < 1e-9, "touching: 1/δ²");
+        assert!(a[2] < 0.05, "five lengths away: {}", a[2]);
+        assert!(a.iter().all(|v| v.is_finite() && *v > 0.0));
     }
 
     #[test]

@@ -31,6 +31,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -47,6 +48,9 @@ import blender_env  # noqa: E402
 
 MODELS = ("camel.obj", "hand_lowres_open.obj", "cactus.obj", "penguin_control_mesh.obj", "spot_quadrangulated.obj")
 ANGLE = 75.0
+# ~50k vertices: bone heat fails on every variant of the subdivided camel; the spot after two
+# Catmull-Clark levels (46.9k) and the hand after three (51.6k) it weights.
+BIG = ("spot_quadrangulated.obj+cc2", "hand_lowres_open.obj+cc3", "camel.obj+cc1", "camel.obj+cc1+tri", "camel.obj+cc1@rig0")
 
 
 # --- metrics (numpy) ---------------------------------------------------------------------------
@@ -344,6 +348,16 @@ def render_pair(bpy, name, mine, theirs, rig, bone, folder):
     rig.hide_render = True
     shift = mathutils.Vector((0.0, 0.0, 0.0))
     shift[side] = (-1.15 if view == 0 else 1.15) * ext[side]
+    # Blender's copy stands beside ours with a copy of the posed rig moved along: the Armature
+    # modifier deforms in the rig's space, so a mesh moved away from its rig would be bent about
+    # bones that are no longer where they were (the turned part thrown by (R − I)·shift).
+    twin = rig.copy()
+    twin.hide_render = True
+    for c in rig.users_collection:
+        c.objects.link(twin)
+    twin.matrix_world = mathutils.Matrix.Translation(shift) @ rig.matrix_world
+    mod = theirs.modifiers["Armature"]
+    mod.object = twin
     theirs.matrix_world = mathutils.Matrix.Translation(shift) @ saved
     cam = bpy.data.objects.get("bench camera") or bpy.data.objects.new("bench camera", bpy.data.cameras.new("bench camera"))
     if cam.name not in scene.collection.objects:
@@ -373,6 +387,8 @@ def render_pair(bpy, name, mine, theirs, rig, bone, folder):
         bpy.ops.render.render(write_still=True)
         written.append(path)
     theirs.matrix_world = saved
+    mod.object = rig
+    bpy.data.objects.remove(twin)
     for o in (mine, theirs):
         o.modifiers["Armature"].show_render = o.modifiers["Armature"].show_viewport = True
     return written
@@ -427,7 +443,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--zip", help="extension zip (default: the one in dist/)")
     ap.add_argument("--models", default=",".join(MODELS), help="comma-separated model files of ../shared/models")
-    ap.add_argument("--no-big", action="store_true", help="skip the ~59k-vertex camel (Catmull-Clark once)")
+    ap.add_argument("--no-big", action="store_true", help="skip the ~50k-vertex meshes (Catmull-Clark levels)")
+    ap.add_argument("--big", default=",".join(BIG), help="the ~50k-vertex meshes: model+ccN (N Catmull-Clark levels), "
+                    "+tri (triangulated), @rig0 (the armature of the model before subdivision)")
     ap.add_argument("--no-failures", action="store_true", help="skip Blender's known failure cases")
     ap.add_argument("--pictures", help="render heat maps and the bent limb into this folder")
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
@@ -447,7 +465,7 @@ def main(argv=None):
               f"{os.cpu_count()} cores, {load} at the start", flush=True)
         todo = [m for m in args.models.split(",") if m]
         if not args.no_big:
-            todo += ["camel.obj+cc1", "camel.obj+cc1+tri", "camel.obj+cc1@rig0"]
+            todo += [m for m in args.big.split(",") if m]
         for name in todo:
             bpy.ops.wm.read_homefile(use_empty=True)
             file = name.split("+")[0]
@@ -457,9 +475,9 @@ def main(argv=None):
             if "@rig0" in name:
                 blender_env.select_only([obj], obj)
                 bpy.ops.object.tq_skeleton(parenting='NONE', create_mesh=False)
-            if "+cc1" in name:
+            if (cc := re.search(r"\+cc(\d)", name)) is not None:
                 mod = obj.modifiers.new("cc", 'SUBSURF')
-                mod.levels = 1
+                mod.levels = int(cc.group(1))
                 blender_env.select_only([obj], obj)
                 bpy.ops.object.modifier_apply(modifier=mod.name)
             if "+tri" in name:

@@ -15,9 +15,9 @@
   is); vertices in no deform group or with all weights 0 ("unweighted"); the wall time of the
   operator (ours: the whole operator, weights written; Blender's: the whole parent_set). Each
   mesh is deformed by the Armature modifier its operator set up (ours: Preserve Volume on).
-* the camel after one Catmull-Clark level (~59k vertices, quads), the same triangulated, and
-  the quads with the armature of the camel before subdivision (``@rig0``): the ~50k timing of
-  the issue (``--no-big`` skips them).
+* ~50k vertices (``BIG``; ``--big`` to choose, ``--no-big`` skips them): the spot, penguin and
+  cactus after 2, 4 and 3 Catmull-Clark levels, where bone heat succeeds — the ~50k timing of
+  the issue — and the camel after one (58.6k), where it fails.
 * Blender's known failure cases, Blender's outcome beside ours: a part no bone sees (a prop in
   front of the body), a garment shell over a body, tiny faces at scale 1e-3, a non-manifold
   scan (a fin of three faces on one edge).
@@ -48,9 +48,10 @@ import blender_env  # noqa: E402
 
 MODELS = ("camel.obj", "hand_lowres_open.obj", "cactus.obj", "penguin_control_mesh.obj", "spot_quadrangulated.obj")
 ANGLE = 75.0
-# ~50k vertices: bone heat fails on every variant of the subdivided camel; the spot after two
-# Catmull-Clark levels (46.9k) and the hand after three (51.6k) it weights.
-BIG = ("spot_quadrangulated.obj+cc2", "hand_lowres_open.obj+cc3", "camel.obj+cc1", "camel.obj+cc1+tri", "camel.obj+cc1@rig0")
+# ~50k vertices: bone heat weights the spot after two Catmull-Clark levels (46.9k vertices), the
+# penguin after four (53.8k) and the cactus after three (59.3k); it fails on the camel after one
+# (58.6k; also triangulated, and with the rig of the camel before subdivision: "+tri", "@rig0").
+BIG = ("spot_quadrangulated.obj+cc2", "penguin_control_mesh.obj+cc4", "cactus.obj+cc3", "camel.obj+cc1")
 
 
 # --- metrics (numpy) ---------------------------------------------------------------------------

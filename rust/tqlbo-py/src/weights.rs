@@ -19,6 +19,7 @@ options! {
         heat: f64 = 6.0,
         prune: f64 = 1e-3,
         visibility: bool = true,
+        segment_test: bool = false,
         smooth_cut: bool = true,
         near_cut: f64 = 0.1,
         smooth_passes: usize = 1,
@@ -33,6 +34,7 @@ impl WeightsOptions {
             heat: self.heat,
             prune: self.prune,
             visibility: self.visibility,
+            segment_test: self.segment_test,
             smooth_cut: self.smooth_cut,
             near_cut: self.near_cut,
             smooth_passes: self.smooth_passes,
@@ -75,6 +77,11 @@ impl WeightsOptions {
 ///     Relative threshold (0 … 0.5, default 1e-3) below which a vertex's weights are dropped.
 /// visibility : bool
 ///     Use the visibility test (default True).
+/// segment_test : bool
+///     With ``visibility``: among the bones the local test lets through, prefer the nearest
+///     whose segment from the vertex crosses no other face (Blender's ray test; a face grid).
+///     Default False: it mends a torso that takes the flipper beside it (the penguin after four
+///     subdivision levels) but widened the camel's tail onto its rump (docs/skeleton.md).
 /// smooth_cut : bool
 ///     Subtract the largest weight left out (or ``prune`` × the largest) from the weights kept
 ///     instead of dropping the rest: continuous where two bones swap ranks (default True).

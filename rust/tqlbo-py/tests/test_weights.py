@@ -89,6 +89,27 @@ def test_the_near_cut():
     np.testing.assert_array_equal(full[0], full[1])
 
 
+def test_the_segment_test():
+    """A torso whose own bone is short and a flipper beside it (two closed tubes): the local
+    visibility test lets the flipper's bone take the torso's upper side; with segment_test the
+    segment to it leaves the torso and the torso keeps its bone. Deterministic, valid rows."""
+    V1, cv1, fo1 = cube_sphere(10, "quads", seed=1)
+    V1 = V1 * [1.0, 0.5, 0.5]
+    V2 = V1 * [1.0, 0.2, 0.2] + [0.0, 0.7, 0.0]
+    n = len(V1)
+    V = np.vstack([V1, V2])
+    cv = np.concatenate([cv1, cv1 + n]).astype(np.int32)
+    fo = np.concatenate([fo1, fo1[1:] + fo1[-1]]).astype(np.int32)
+    heads, tails = np.array([[-0.95, 0.0, 0.0], [-0.9, 0.7, 0.0]]), np.array([[-0.7, 0.0, 0.0], [0.9, 0.7, 0.0]])
+    side = (np.arange(len(V)) < n) & (V[:, 0] > 0.0) & (V[:, 1] > 0.1) & (V[:, 1] < 0.3)
+    local = tqlbo.skin_weights(V, cv, fo, heads, tails)
+    seg = tqlbo.skin_weights(V, cv, fo, heads, tails, segment_test=True)
+    check_rows(seg, 4)
+    assert seg.tobytes() == tqlbo.skin_weights(V, cv, fo, heads, tails, segment_test=True).tobytes()
+    assert side.sum() > 10
+    assert local[side, 1].mean() > 0.5 and seg[side, 1].mean() < 0.05, (local[side, 1].mean(), seg[side, 1].mean())
+
+
 def test_top_k_and_the_defaults():
     V, cv, fo = ellipsoid()
     W4 = tqlbo.skin_weights(V, cv, fo, HEADS, TAILS)

@@ -213,6 +213,31 @@ fn visibility_keeps_each_leg_on_its_own_bone() {
 }
 
 #[test]
+fn the_segment_test_keeps_a_torso_off_the_flipper_beside_it() {
+    // A torso (radius 0.5) whose own bone covers only its first 0.3, and a flipper (radius 0.1)
+    // 0.1 beside it with a bone along its whole length. From the torso's upper side, far from
+    // its bone, the flipper's bone is nearer and behind the torso's tangent plane: the local
+    // test lets it through, and the torso takes it. The segment to it leaves the torso and
+    // enters the flipper: with the segment test the torso keeps its own bone.
+    let mut s = tube(0.0, 2.0, 0.5, 0.0, 24, 40, false);
+    let torso = s.0.len();
+    join(&mut s, tube(0.0, 2.0, 0.1, 0.7, 12, 40, false));
+    let heads = [[0.05, 0.0, 0.0], [0.05, 0.7, 0.0]];
+    let tails = [[0.3, 0.0, 0.0], [1.95, 0.7, 0.0]];
+    let flipper_on_torso = |o: &Options| {
+        let w = weights(&s, &heads, &tails, o);
+        check_rows(&w, 2);
+        let side: Vec<usize> = (0..torso).filter(|&i| s.0[i][0] > 1.0 && s.0[i][1] > 0.1 && s.0[i][1] < 0.3).collect();
+        assert!(side.len() > 20);
+        side.iter().map(|&i| at(&w, i, 1)).sum::<f64>() / side.len() as f64
+    };
+    let local = flipper_on_torso(&Options::default());
+    let segment = flipper_on_torso(&Options { segment_test: true, ..Options::default() });
+    assert!(local > 0.5, "the local test alone lets the flipper's bone take the torso's side: {local}");
+    assert!(segment < 0.05, "with the segment test the torso keeps its bone: {segment}");
+}
+
+#[test]
 fn scale_does_not_change_the_weights() {
     let s = tube(0.0, 2.0, 0.2, 0.0, 16, 40, false);
     let (h, t) = two_bones();

@@ -241,6 +241,7 @@ def skin_weights(
     heat: float = 6.0,
     prune: float = 0.001,
     visibility: bool = True,
+    segment_test: bool = False,
     smooth_cut: bool = True,
     near_cut: float = 0.1,
     smooth_passes: int = 1,

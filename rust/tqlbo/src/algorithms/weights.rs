@@ -68,7 +68,7 @@ use crate::geometry::{add, bbox_diagonal, cross, dot, norm2, polygon_vector_area
 use crate::mesh::{check_geometry, unit_vertex_normals, DisjointSets, Mesh};
 use crate::operators::{laplacian, Kind, MassKind};
 use crate::solve::{Cholesky, CholeskyOptions, SymMatrix};
-use crate::util::{try_collect, try_par_collect, try_vec};
+use crate::util::{try_collect, try_par_collect, try_to_vec, try_vec, try_with_capacity};
 
 /// Options of [`skin_weights`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +86,9 @@ pub struct Options {
     pub prune: f64,
     /// Use the visibility test (a bone must lie behind the surface to see a vertex).
     pub visibility: bool,
+    /// With `visibility`: prefer the bones whose segment from the vertex crosses no other face
+    /// (Blender's ray test) among those the local test lets through.
+    pub segment_test: bool,
     /// Subtract the first weight left out from those kept (continuous across rank swaps; see
     /// `normalise_row`) instead of dropping the rest.
     pub smooth_cut: bool,
@@ -108,6 +111,7 @@ impl Default for Options {
             heat: 6.0,
             prune: 1e-3,
             visibility: true,
+            segment_test: false,
             smooth_cut: true,
             near_cut: 0.1,
             smooth_passes: 1,
@@ -269,6 +273,154 @@ impl Sight {
     }
 }
 
+/// Blender's half of the visibility test, for the bones the local test lets through: does the
+/// segment from a vertex to a bone's closest point cross a face of the mesh (other than the
+/// vertex's own)? Triangles (polygons as fans) in a uniform grid of about two cells per
+/// triangle, the segment walked cell by cell (Amanatides & Woo), Möller–Trumbore per triangle.
+struct SegmentGrid {
+    lo: Vec3,
+    h: f64,
+    dims: [usize; 3],
+    /// CSR: the triangles of each cell.
+    ptr: Vec<u32>,
+    items: Vec<u32>,
+    /// Per triangle: its corners and its face.
+    tris: Vec<([Vec3; 3], u32)>,
+}
+
+impl SegmentGrid {
+    fn new(mesh: &Mesh, x: &[Vec3]) -> Result<SegmentGrid> {
+        let total: usize = (0..mesh.n_faces()).map(|f| mesh.face(f).len().saturating_sub(2)).sum();
+        let mut tris = try_with_capacity(total, "the face grid's triangles")?;
+        for f in 0..mesh.n_faces() {
+            let face = mesh.face(f);
+            for w in 1..face.len().saturating_sub(1) {
+                tris.push(([x[face[0] as usize], x[face[w] as usize], x[face[w + 1] as usize]], f as u32));
+            }
+        }
+        let (lo, hi) = crate::geometry::bbox(x);
+        let ext = sub(hi, lo);
+        let volume = ext.iter().map(|e| e.max(1e-12 * (ext[0] + ext[1] + ext[2]).max(1e-300))).product::<f64>();
+        let h = (volume / (2.0 * tris.len().max(1) as f64)).cbrt().max(1e-300);
+        let dims = [0, 1, 2].map(|k| ((ext[k] / h).floor() as usize + 1).clamp(1, 512));
+        let h = (0..3).map(|k| ext[k] / dims[k] as f64).fold(h, f64::max);
+        let mut grid = SegmentGrid { lo, h, dims, ptr: Vec::new(), items: Vec::new(), tris: Vec::new() };
+        let cells = dims[0] * dims[1] * dims[2];
+        let mut count = try_vec(cells + 1, 0u32, "the face grid")?;
+        let ranges: Vec<([usize; 3], [usize; 3])> = try_collect(
+            tris.iter().map(|(c, _)| {
+                let a = grid.cell(c.iter().fold([f64::INFINITY; 3], |m, p| [m[0].min(p[0]), m[1].min(p[1]), m[2].min(p[2])]));
+                let b = grid.cell(c.iter().fold([f64::NEG_INFINITY; 3], |m, p| [m[0].max(p[0]), m[1].max(p[1]), m[2].max(p[2])]));
+                (a, b)
+            }),
+            "the face grid",
+        )?;
+        let each = |(a, b): &([usize; 3], [usize; 3]), f: &mut dyn FnMut(usize)| {
+            for i in a[0]..=b[0] {
+                for j in a[1]..=b[1] {
+                    for k in a[2]..=b[2] {
+                        f((i * dims[1] + j) * dims[2] + k);
+                    }
+                }
+            }
+        };
+        for r in &ranges {
+            each(r, &mut |c| count[c + 1] += 1);
+        }
+        for c in 0..cells {
+            count[c + 1] += count[c];
+        }
+        let mut items = try_vec(count[cells] as usize, 0u32, "the face grid")?;
+        let mut fill = try_to_vec(&count, "the face grid")?;
+        for (t, r) in ranges.iter().enumerate() {
+            each(r, &mut |c| {
+                items[fill[c] as usize] = t as u32;
+                fill[c] += 1;
+            });
+        }
+        grid.ptr = count;
+        grid.items = items;
+        grid.tris = tris;
+        Ok(grid)
+    }
+
+    fn cell(&self, p: Vec3) -> [usize; 3] {
+        [0, 1, 2].map(|k| (((p[k] - self.lo[k]) / self.h).floor().max(0.0) as usize).min(self.dims[k] - 1))
+    }
+
+    /// Whether the open segment `a → b` crosses a triangle of a face not in `own` (sorted).
+    fn blocked(&self, a: Vec3, b: Vec3, own: &[u32]) -> bool {
+        let d = sub(b, a);
+        let mut c = self.cell(a);
+        let end = self.cell(b);
+        let step = [0, 1, 2].map(|k| if d[k] > 0.0 { 1i64 } else { -1 });
+        let mut t_max = [0.0f64; 3];
+        let mut t_delta = [f64::INFINITY; 3];
+        for k in 0..3 {
+            if d[k] != 0.0 {
+                let next = self.lo[k] + (c[k] as f64 + if d[k] > 0.0 { 1.0 } else { 0.0 }) * self.h;
+                t_max[k] = (next - a[k]) / d[k];
+                t_delta[k] = self.h / d[k].abs();
+            } else {
+                t_max[k] = f64::INFINITY;
+            }
+        }
+        let total = self.dims[0] + self.dims[1] + self.dims[2] + 3;
+        for _ in 0..total {
+            let id = (c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2];
+            for &t in &self.items[self.ptr[id] as usize..self.ptr[id + 1] as usize] {
+                let (tri, f) = &self.tris[t as usize];
+                if own.binary_search(f).is_err() && segment_hits_triangle(a, d, tri, 0.0) {
+                    return true;
+                }
+            }
+            if c == end {
+                return false;
+            }
+            let k = if t_max[0] <= t_max[1] && t_max[0] <= t_max[2] {
+                0
+            } else if t_max[1] <= t_max[2] {
+                1
+            } else {
+                2
+            };
+            if t_max[k] > 1.0 {
+                return false;
+            }
+            let next = c[k] as i64 + step[k];
+            if next < 0 || next >= self.dims[k] as i64 {
+                return false;
+            }
+            c[k] = next as usize;
+            t_max[k] += t_delta[k];
+        }
+        false
+    }
+}
+
+/// Möller–Trumbore: whether `a + t·d`, `from < t < 1`, crosses the triangle (its edges included).
+fn segment_hits_triangle(a: Vec3, d: Vec3, tri: &[Vec3; 3], from: f64) -> bool {
+    let e1 = sub(tri[1], tri[0]);
+    let e2 = sub(tri[2], tri[0]);
+    let p = cross(d, e2);
+    let det = dot(e1, p);
+    if det.abs() <= 1e-14 * (norm2(e1) * norm2(d)).sqrt() * norm2(e2).sqrt() {
+        return false;
+    }
+    let s = sub(a, tri[0]);
+    let u = dot(s, p) / det;
+    if !(0.0..=1.0).contains(&u) {
+        return false;
+    }
+    let q = cross(s, e1);
+    let v = dot(d, q) / det;
+    if v < 0.0 || u + v > 1.0 {
+        return false;
+    }
+    let t = dot(e2, q) / det;
+    t > from.max(1e-9) && t < 1.0 - 1e-9
+}
+
 /// Skinning weights of `mesh` at `positions` for the bones `heads[b]–tails[b]` (same space).
 ///
 /// `progress` is called after the factorisation and after every three bones; returning
@@ -309,22 +461,52 @@ pub fn skin_weights(
     let root = component_roots(mesh)?;
     let sight = if options.visibility && mesh.n_faces() > 0 { Some(Sight::new(mesh, positions, &root)?) } else { None };
     // Per vertex: (squared distance to the nearest seeing bone, its index, whether none sees it).
-    let seeds: Vec<(f64, u32, bool)> = try_par_collect(
+    let grid = if sight.is_some() && options.segment_test { Some(SegmentGrid::new(mesh, positions)?) } else { None };
+    // The level of bone `b` at vertex `i` (lower sees better): 0 behind every face around the
+    // vertex and the segment to it crossing no other face; 1 behind those faces only; 2 behind
+    // the vertex normal only; 3 in front. Without the segment test levels 0 and 1 are one.
+    let level_of = |i: usize, q: Vec3| -> usize {
+        let x = positions[i];
+        match sight.as_ref().map_or(0, |s| s.level(i, sub(q, x))) {
+            0 => match (&grid, &sight) {
+                (Some(g), Some(s)) if g.blocked(x, q, s.faces.of(i)) => 1,
+                _ => 0,
+            },
+            l => l + 1,
+        }
+    };
+    // Per vertex: (squared distance to the nearest seeing bone, its index, whether none sees
+    // it, its level). The segment test is run only on the bones the local test lets through,
+    // nearest first, until one passes.
+    let seeds: Vec<(f64, u32, bool, u8)> = try_par_collect(
         (0..n).into_par_iter().map(|i| {
             let x = positions[i];
-            let mut best = [(f64::INFINITY, u32::MAX); 3];
+            let mut best = [(f64::INFINITY, u32::MAX); 4];
+            let mut local = Vec::new();
             for b in 0..nb {
                 let q = closest_on_segment(x, heads[b], tails[b]);
                 let d2 = norm2(sub(q, x));
-                let level = sight.as_ref().map_or(0, |s| s.level(i, sub(q, x)));
-                for l in level..3 {
+                let level = sight.as_ref().map_or(0, |s| s.level(i, sub(q, x))) + 1;
+                if level == 1 && grid.is_some() {
+                    local.push((d2, b as u32, q));
+                }
+                for l in level..4 {
                     if d2 < best[l].0 {
                         best[l] = (d2, b as u32);
                     }
                 }
             }
-            let pick = best.iter().position(|b| b.1 != u32::MAX).unwrap_or(2);
-            (best[pick].0, best[pick].1, pick == 2 && sight.is_some())
+            local.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            match (&grid, &sight) {
+                (Some(g), Some(s)) => {
+                    if let Some(&(d2, b, _)) = local.iter().find(|c| !g.blocked(x, c.2, s.faces.of(i))) {
+                        best[0] = (d2, b);
+                    }
+                }
+                _ => best[0] = best[1],
+            }
+            let pick = best.iter().position(|b| b.1 != u32::MAX).unwrap_or(3);
+            (best[pick].0, best[pick].1, pick == 3 && sight.is_some(), pick as u8)
         }),
         "the nearest bones",
     )?;
@@ -341,14 +523,12 @@ pub fn skin_weights(
     // that see the vertex as well.
     let sources: Vec<Vec<(u32, f64)>> = try_par_collect(
         (0..n).into_par_iter().map(|i| {
-            let (d2, b0, _) = seeds[i];
+            let (d2, b0, _, level0) = seeds[i];
             let x = positions[i];
-            let level0 = sight.as_ref().map_or(0, |s| s.level(i, sub(closest_on_segment(x, heads[b0 as usize], tails[b0 as usize]), x)));
             let ties: Vec<u32> = (0..nb)
                 .filter(|&b| {
                     let q = closest_on_segment(x, heads[b], tails[b]);
-                    b == b0 as usize
-                        || (norm2(sub(q, x)) <= d2 * (1.0 + 2e-6) && sight.as_ref().map_or(0, |s| s.level(i, sub(q, x))) <= level0)
+                    b == b0 as usize || (norm2(sub(q, x)) <= d2 * (1.0 + 2e-6) && level_of(i, q) <= level0 as usize)
                 })
                 .map(|b| b as u32)
                 .collect();
@@ -456,7 +636,7 @@ fn factor(
     mesh: &Mesh,
     positions: &[Vec3],
     options: &Options,
-    seeds: &[(f64, u32, bool)],
+    seeds: &[(f64, u32, bool, u8)],
     root: &[u32],
     length: f64,
 ) -> Result<(Cholesky, Vec<f64>)> {
@@ -639,6 +819,25 @@ mod tests {
         assert!((a[1] - 100.0).abs() < 1e-9 && (a[0] - 100.0).abs() < 1e-9, "touching: 1/δ²");
         assert!(a[2] < 0.05, "five lengths away: {}", a[2]);
         assert!(a.iter().all(|v| v.is_finite() && *v > 0.0));
+    }
+
+    #[test]
+    fn segments_through_faces_are_blocked() {
+        let tri = [[0.0, -1.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]];
+        assert!(segment_hits_triangle([-1.0, 0.0, 0.0], [2.0, 0.0, 0.0], &tri, 0.0));
+        assert!(!segment_hits_triangle([-1.0, 0.0, 0.0], [0.5, 0.0, 0.0], &tri, 0.0), "stops short");
+        assert!(!segment_hits_triangle([-1.0, 0.0, 0.0], [2.0, 0.0, 0.0], &tri, 0.6), "the hit at t = 0.5 is too near the start");
+        assert!(!segment_hits_triangle([-1.0, 5.0, 0.0], [2.0, 0.0, 0.0], &tri, 0.0), "passes beside");
+        // A wall of two quads in x = 0; a segment through it is blocked, one beside it, one
+        // starting on the wall's own face, and one along the grid's diagonal are not / are.
+        let pos = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0], [0.0, 2.0, 0.0], [0.0, 2.0, 1.0], [3.0, 3.0, 3.0]];
+        let polys = vec![vec![0, 1, 2, 3], vec![1, 4, 5, 2]];
+        let mesh = Mesh::from_polygons(pos.len(), &polys).unwrap();
+        let g = SegmentGrid::new(&mesh, &pos).unwrap();
+        assert!(g.blocked([-1.0, 0.5, 0.5], [1.0, 1.5, 0.5], &[]));
+        assert!(!g.blocked([-1.0, 2.5, 0.5], [1.0, 2.5, 0.5], &[]));
+        assert!(!g.blocked([0.0, 0.5, 0.5], [1.0, 0.5, 0.5], &[0]), "its own face does not count");
+        assert!(g.blocked([-1.0, 0.2, 0.2], [3.0, 1.0, 0.6], &[]), "across several cells");
     }
 
     #[test]

@@ -30,11 +30,16 @@ and wall time. The machine is shared: wall times include waiting for a core.
 
 ARAP section (same process, no Blender needed; ``--arap-only`` skips the Blender part): our
 ``DeformBinding(energy="arap")`` against libigl's ``arap_precomputation`` / ``arap_solve``
-(spokes and rims) on the same triangle meshes — camel (9,770 vertices) and the sword
-triangulated and Loop-subdivided once (``igl.loop``, ~89k vertices); same anchors as above, the
+(spokes and rims) on the same triangle meshes — camel (9,770 vertices), spot triangulated and
+Loop-subdivided twice (``igl.loop``, 46,850 vertices: issue 23's ~50k) and the sword
+triangulated and Loop-subdivided once (~89k vertices); same anchors as above, the
 far end turned 40° and pushed sideways. Bind = our constructor / libigl's precomputation; one
 iteration = (time of 11 − time of 1 iterations) / 10, plain local/global steps on both sides
-(ours with ``accelerate=False, guidance=False``), wall time, best of ``--repeats``. Quality
+(ours with ``accelerate=False, guidance=False``), wall time, best of ``--repeats``; ``speedup``
+is libigl's wall time per iteration over ours. ``phases_ms``: our plain step split into its
+phases (``DeformBinding._arap_phase_seconds``: positions from the displacements, covariances,
+polar decompositions, right-hand side, triangular solves; wall ms per step, best of the
+repeats). Quality
 table: edge strain ``|l/l₀ − 1|`` (median, p99, over all edges) and the mean relative change of
 the differential-coordinate magnitudes ``|C(x) x|`` over the free vertices, for ours (both
 energies, defaults), libigl's ARAP (same iteration counts) and a linear blend of the far
@@ -293,6 +298,8 @@ def bench_arap(tqlbo, models, repeats):
     import igl
 
     meshes = [("camel.obj", *read_obj_triangles(os.path.join(models, "camel.obj")))]
+    v, f = read_obj_triangles(os.path.join(models, "spot_quadrangulated.obj"))
+    meshes.append(("spot (triangulated, Loop ×2)", *igl.loop(v, f, 2)))
     v, f = read_obj_triangles(os.path.join(models, "sword_quad_dominant.obj"))
     meshes.append(("sword (triangulated, Loop ×1)", *igl.loop(v, f, 1)))
     rows = []
@@ -320,11 +327,17 @@ def bench_arap(tqlbo, models, repeats):
         i1, _ = _best_wall(lambda: igl_solve(1), repeats)
         i11, x_igl = _best_wall(lambda: igl_solve(11), repeats)
         it_ours, it_igl = (t11 - t1) / 10, (i11 - i1) / 10
+        # Where an iteration goes (wall ms per plain step, each phase the best of the repeats).
+        phases = {}
+        for _ in range(repeats):
+            for k, sec in ours._arap_phase_seconds(bc, 11).items():
+                phases[k] = min(phases.get(k, float("inf")), 1e3 * sec / 11)
         t_bind, t_ibind, t1, i1, it_ours, it_igl = (x.tolist() for x in (t_bind, t_ibind, t1, i1, it_ours, it_igl))
         diag = float(np.linalg.norm(np.ptp(v, 0)))
         row = {"mesh": name, "vertices": len(v), "anchors": len(b), "ours_bind": t_bind, "igl_bind": t_ibind,
                "ours_iter": it_ours, "igl_iter": it_igl, "ours_1": t1, "igl_1": i1,
-               "diff_11": float(np.abs(x_ours - x_igl).max() / diag), "factor_nnz": ours.info["factor_nnz"]}
+               "diff_11": float(np.abs(x_ours - x_igl).max() / diag), "factor_nnz": ours.info["factor_nnz"],
+               "speedup": it_igl[0] / it_ours[0], "phases_ms": phases}
         print("  arap:", json.dumps(row), flush=True)
         rows.append(row)
     head = ["mesh", "vertices", "anchors", "ours bind (s)", "libigl precompute (s)", "ours per iteration (ms)",

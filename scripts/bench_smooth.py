@@ -14,7 +14,11 @@ volume preservation on, all axes (ours: the TQLBO operator, the default).
   mesh into numpy, the Rust call, writing back, the report — on a fresh topology, and once more
   on the kept topology (what a redo-panel tweak costs); then the same steps timed one by
   one (read, topology setup = ``tqlbo.Smoother``, smoothing = assembly + solve + volume,
-  write-back) to show where the time goes; plus ``tqlbo.laplacian`` alone (assembly).
+  write-back) to show where the time goes, the smoothing call split by the core's own clock
+  (``Smoother._phase_seconds``: ``core_start`` — copy, centroid, volume; ``core_assembly`` —
+  operator and mass; ``core_systems`` — row scales, blocks, right-hand sides; ``core_solve`` —
+  CG or Cholesky; ``core_step`` — moving the vertices, volume preservation); plus
+  ``tqlbo.laplacian`` alone (pattern and assembly, a yardstick).
 * Blender: wall time of evaluating the object with a LAPLACIANSMOOTH modifier through the
   depsgraph (its own copy in and out included), on the same positions.
 * scale: every corner triangle of the sword is smaller than 1e-5 (it is ~1 unit long), so
@@ -157,6 +161,9 @@ def ours_phases(bpy, tqlbo, smoothing, mesh_io, obj):
                                                               target.face_offsets, laplacian="tqlbo"))
         kw = {k: v for k, v in PARAMS.items()}
         row["smooth"], (x, report) = timed(lambda: smoother.smooth(target.positions, return_report=True, **kw))
+        # Inside the smoothing call (the core's own clock, see Smoother._phase_seconds).
+        for k, sec in smoother._phase_seconds().items():
+            row[f"core_{k}"] = sec
         row["write"], _ = timed(lambda: smoothing.write_target(target, x))
         row["report"], _ = timed(lambda: smoothing.warnings_for(target, report))
         row["assembly"], _ = timed(lambda: tqlbo.laplacian(target.positions, target.corner_verts, target.face_offsets,

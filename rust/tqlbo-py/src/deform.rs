@@ -245,6 +245,28 @@ impl DeformBinding {
         points(py, &x)
     }
 
+    /// For the benchmarks' time breakdown (``scripts/bench_deform.py``): wall seconds of the
+    /// phases of ``steps`` plain ARAP local/global steps to the hard anchors' targets
+    /// (``anchor_positions``, one per anchor), summed over the steps, as a dict with the keys
+    /// ``positions``, ``covariances``, ``polar``, ``rhs``, ``solve``. ARAP energy only.
+    #[pyo3(signature = (anchor_positions, steps))]
+    fn _arap_phase_seconds<'py>(
+        &self,
+        py: Python<'py>,
+        anchor_positions: &Bound<'py, PyAny>,
+        steps: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let targets = Positions::extract(anchor_positions, "anchor_positions")?;
+        let t = targets.as_rows();
+        let b = &self.inner;
+        let s = run(py, || b.arap_phase_seconds(t, steps.min(1000)))?;
+        let d = PyDict::new(py);
+        for (k, v) in ["positions", "covariances", "polar", "rhs", "solve"].iter().zip(s) {
+            d.set_item(*k, v)?;
+        }
+        Ok(d)
+    }
+
     /// (N, 3, 3) per-vertex rotations from the rest mesh to ``positions`` (the estimator's).
     fn rotations<'py>(&self, py: Python<'py>, positions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let p = Positions::extract(positions, "positions")?;

@@ -332,6 +332,18 @@ impl Smoother {
         })
     }
 
+    /// For the benchmarks' time breakdown (``scripts/bench_smooth.py``): wall seconds of the
+    /// phases of the last :meth:`smooth` on the ordinary path, a dict with the keys ``start``,
+    /// ``assembly``, ``systems``, ``solve``, ``step`` (see the core's ``Smoother::phase_seconds``).
+    fn _phase_seconds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.with(py, |s| Ok(s.phase_seconds()))?;
+        let d = PyDict::new(py);
+        for (k, v) in ["start", "assembly", "systems", "solve", "step"].iter().zip(s) {
+            d.set_item(*k, v)?;
+        }
+        Ok(d)
+    }
+
     /// Number of exact solutions ("snapshots") the kept λ-family holds.
     #[getter]
     fn family_snapshots(&self, py: Python<'_>) -> PyResult<usize> {

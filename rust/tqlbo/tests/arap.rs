@@ -418,8 +418,10 @@ fn arap_uses_its_own_weights_whatever_the_laplacian_option() {
     assert!(Energy::parse("rigid").unwrap_err().to_string().contains("expected \"arap\" or \"laplacian\""));
 }
 
-/// Phase timings at ~90k (run with `--ignored --nocapture`; needs /tmp/arap/sword_loop1.obj):
-/// process CPU seconds (all threads; /proc/self/stat), less disturbed by a loaded machine than wall time.
+/// Phase timings (run with `--ignored --nocapture`; the mesh is `$TQ_ARAP_MESH`, default
+/// /tmp/arap/sword_loop1.obj — e.g. a Loop subdivision made with libigl): process CPU seconds
+/// (all threads; /proc/self/stat), less disturbed by a loaded machine than wall time, and the
+/// wall time of each phase of an iteration (`Binding::arap_phase_seconds`).
 #[test]
 #[ignore]
 fn zz_phase_timings() {
@@ -428,12 +430,12 @@ fn zz_phase_timings() {
         let f: Vec<&str> = s.rsplit(')').next().unwrap().split_whitespace().collect();
         (f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()) / 100.0
     };
-    let path = std::path::Path::new("/tmp/arap/sword_loop1.obj");
-    let (pos, mesh) = load_obj(path);
+    let path = std::env::var("TQ_ARAP_MESH").unwrap_or_else(|_| "/tmp/arap/sword_loop1.obj".into());
+    let (pos, mesh) = load_obj(std::path::Path::new(&path));
     let w = end_caps(&pos, longest_axis(&pos), 0.08);
     let c = cpu();
     let b = Binding::new(&mesh, &pos, &w, plain()).unwrap();
-    println!("bind {:.2} s CPU {:?}", cpu() - c, b.info().seconds);
+    println!("{} vertices: bind {:.2} s CPU {:?}", pos.len(), cpu() - c, b.info().seconds);
     let targets = bend(&pos, &w, 40.0);
     let x = b.solve(&targets, 1).unwrap();
     let c = cpu();
@@ -446,6 +448,16 @@ fn zz_phase_timings() {
     let _ = b.solve(&targets, 21).unwrap();
     let it = (cpu() - c) / 42.0;
     println!("CPU per local step {:.1} ms, per iteration {:.1} ms", 1e3 * local, 1e3 * it);
+    let mut best = [f64::INFINITY; 5];
+    for _ in 0..5 {
+        let s = b.arap_phase_seconds(&targets, 11).unwrap();
+        for k in 0..5 {
+            best[k] = best[k].min(s[k] / 11.0);
+        }
+    }
+    let names = ["positions", "covariances", "polar", "right-hand side", "solve"];
+    let parts: Vec<String> = names.iter().zip(best).map(|(n, s)| format!("{n} {:.2}", 1e3 * s)).collect();
+    println!("wall ms per iteration (best of 5): {} = {:.2}", parts.join(", "), 1e3 * best.iter().sum::<f64>());
 }
 
 #[test]

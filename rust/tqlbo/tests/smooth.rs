@@ -294,3 +294,40 @@ fn kept_work_buffers_do_not_leak_between_calls() {
         assert!(moved > 1e-3, "{solver:?}: nothing moved ({moved:e})");
     }
 }
+
+/// Phase timings of the smoothing operator's core (run with `--ignored --nocapture`; the mesh
+/// is `$TQ_SMOOTH_MESH`, e.g. the sword after one or three levels of Blender's Catmull-Clark,
+/// written as OBJ): wall time of the topology set-up (`Smoother::new`) and of one smooth with
+/// `bench_smooth.py`'s parameters (λ = 1, border 0, one iteration, normalized, volume kept),
+/// first and again on the kept topology, best of 5.
+#[test]
+#[ignore]
+fn zz_phase_timings() {
+    let Ok(path) = std::env::var("TQ_SMOOTH_MESH") else {
+        return;
+    };
+    let (pos, mesh) = load_obj(std::path::Path::new(&path));
+    let params = SmoothParams { lambda_factor: 1.0, lambda_border: 0.0, ..SmoothParams::default() };
+    let (mut setup, mut first, mut again) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut solver = "";
+    let mut phases = [f64::INFINITY; 5];
+    for _ in 0..5 {
+        let t = std::time::Instant::now();
+        let mut s = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+        setup = setup.min(t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let (_, rep) = s.smooth(&pos, None, &params, &mut no_progress()).unwrap();
+        first = first.min(t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let _ = s.smooth(&pos, None, &params, &mut no_progress()).unwrap();
+        again = again.min(t.elapsed().as_secs_f64());
+        for (b, p) in phases.iter_mut().zip(s.phase_seconds()) {
+            *b = b.min(p);
+        }
+        solver = rep.solver;
+    }
+    println!("{} vertices: set-up {:.1} ms, smooth {:.1} ms, again {:.1} ms ({solver})", pos.len(), 1e3 * setup, 1e3 * first, 1e3 * again);
+    let names = ["start", "assembly", "systems", "solve", "step"];
+    let parts: Vec<String> = names.iter().zip(phases).map(|(n, p)| format!("{n} {:.1}", 1e3 * p)).collect();
+    println!("again, by phase (ms, best of 5): {}", parts.join(", "));
+}

@@ -302,6 +302,23 @@ impl Arap {
         });
     }
 
+    /// The two halves of [`Arap::rotations_into`] apart, for the phase timings of
+    /// `Binding::arap_phase_seconds`: every covariance into `out`, then (`polar`) every
+    /// covariance replaced by its best rotation. Same results as `rotations_into`.
+    pub fn covariances_into(&self, x: &[Vec3], out: &mut [Mat3]) {
+        out.par_chunks_mut(POLAR_CHUNK).enumerate().for_each(|(c, part)| {
+            let i0 = c * POLAR_CHUNK;
+            for (k, m) in part.iter_mut().enumerate() {
+                *m = self.covariance(i0 + k, x);
+            }
+        });
+    }
+
+    /// See [`Arap::covariances_into`].
+    pub fn polar_in_place(out: &mut [Mat3]) {
+        out.par_chunks_mut(POLAR_CHUNK).for_each(best_rotations_in_place);
+    }
+
     /// `ρᵢ = b(R)ᵢ − b(I)ᵢ = Σ_j (R_j − I) hᵢⱼ`, the change of row `i` of the right-hand side for
     /// per-vertex rotations `rot`.
     #[inline]
@@ -321,6 +338,13 @@ impl Arap {
     /// is never used), straight into the solve's vector — the same arithmetic as
     /// summing a `#V` array `ρ` first, without that array.
     pub fn step(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
+        let mut b = self.step_rhs(rot, g, rel_of_soft)?;
+        self.factor.solve_points(&mut b)?;
+        Ok(b)
+    }
+
+    /// The right-hand side of [`Arap::step`] (before the solve).
+    pub fn step_rhs(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let wl2 = self.wl2;
         let mut b: Vec<Vec3> = try_par_collect(
             self.unknowns.par_iter().with_min_len(CHUNK).map(|&v| {
@@ -336,8 +360,12 @@ impl Arap {
         for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
             b[u as usize] = add(b[u as usize], scale(*r, w2));
         }
-        self.factor.solve_points(&mut b)?;
         Ok(b)
+    }
+
+    /// The solve of [`Arap::step`]: `b` (its right-hand side) becomes the unknowns' displacement.
+    pub fn step_solve(&self, b: &mut [Vec3]) -> Result<()> {
+        self.factor.solve_points(b)
     }
 
     /// The global step for the unknowns' displacement: `K u = w_l² (ρ − g)_U (+ soft anchors'

@@ -158,10 +158,14 @@ fn polar_in_place_generic(part: &mut [Mat3]) {
                     x[e][l] = next;
                 }
             }
-            // Quadratic convergence: a step that changed every lane by < 1e-12 left them
-            // orthogonal to rounding (checked below anyway). Near-rigid one-rings — the usual
-            // case — get there in 4–5 of the POLAR_STEPS.
-            if change.iter().all(|&d| d < 1e-24) {
+            // Quadratic convergence: a step that changed every lane by < 1e-8 (the iterate it
+            // started from was that far from the polar factor) left them at ~½(1e-8)²·κ, i.e.
+            // orthogonal to rounding for the covariances of a one-ring (κ ≲ 1e2; checked below
+            // anyway, and by `vectorised_polar_is_exact_to_rounding`). The scalar route
+            // stops at the same change. Near-rigid one-rings — the usual case — get there in
+            // 3–4 of the POLAR_STEPS; waiting for a change of 1e-12 cost one more step per
+            // group of eight (issue 23: 1.7 → see docs/performance.md, *ARAP*).
+            if change.iter().all(|&d| d < 1e-16) {
                 break;
             }
         }
@@ -308,6 +312,46 @@ mod tests {
             let det = dot(r[0], cross(r[1], r[2]));
             assert!((det - 1.0).abs() < 1e-9);
         }
+    }
+
+    /// The vectorised route is the polar factor to rounding for the covariances the local
+    /// steps see (a rotation times a stretch of condition number up to 100): every entry within
+    /// 1e-14 of the rotation the matrix was made from. Fails if the early exit of the Newton
+    /// steps stops before the iterate is orthogonal to rounding (a change threshold of 1e-6
+    /// gives 3.5e-13 here).
+    #[test]
+    fn vectorised_polar_is_exact_to_rounding() {
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (mut mats, mut rots) = (Vec::new(), Vec::new());
+        for k in 0..2000 {
+            let r = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
+            // A stretch U diag(σ) Uᵀ with σ in [1, κ], κ from 1 (rigid) to 100.
+            let u = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
+            let kappa = 1.0 + 99.0 * (k as f64 / 1999.0).powi(2);
+            let sig = [1.0, 1.0 + (kappa - 1.0) * 0.5 * (1.0 + rnd()), kappa];
+            let mut s = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    // (R U diag(σ) Uᵀ)ᵢⱼ
+                    s[i][j] = (0..3).map(|a| (0..3).map(|m| r[i][m] * u[m][a]).sum::<f64>() * sig[a] * u[j][a]).sum();
+                }
+            }
+            mats.push(s);
+            rots.push(r);
+        }
+        best_rotations_in_place(&mut mats);
+        let worst = mats
+            .iter()
+            .zip(&rots)
+            .map(|(m, r)| (0..9).map(|e| (m[e / 3][e % 3] - r[e / 3][e % 3]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-14, "the vectorised polar factor is {worst:e} off the rotation");
     }
 
     #[test]

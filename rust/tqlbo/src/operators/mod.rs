@@ -202,6 +202,18 @@ impl Assembler {
     /// Assembles `C` and `M` for `positions` (`#V`, finite) on the mesh the assembler was
     /// built for.
     pub fn assemble(&self, mesh: &Mesh, positions: &[Vec3], mass: MassKind) -> Result<Laplacian> {
+        self.assemble_with(mesh, positions, mass, true)
+    }
+
+    /// [`Assembler::assemble`], or with `keep_mass = false` the stiffness alone: no corner
+    /// masses stored and no gather of them, [`Laplacian::mass`] then empty. For callers that
+    /// never read the mass — the normalized smoothing (`D⁻¹C`, Blender's default): at ~90k
+    /// quads the mixed Voronoi areas and their gather were a good part of the assembly (issue
+    /// 23). The stiffness is that of `assemble(…, mass)` bit for bit: the kinds whose kernels
+    /// compute it independently of the mass (all but [`Kind::Polygon`], whose triangles take
+    /// another route with Voronoi masses) then use the cheapest mass, the polygon Laplacian
+    /// keeps `mass`.
+    pub(crate) fn assemble_with(&self, mesh: &Mesh, positions: &[Vec3], mass: MassKind, keep_mass: bool) -> Result<Laplacian> {
         check_geometry(mesh, positions)?;
         if mesh.n_faces() != self.n_faces || mesh.n_corners() != self.n_corners || mesh.n_vertices() != self.pattern.n() {
             return Err(Error::mesh(format!(
@@ -221,29 +233,41 @@ impl Assembler {
         let fo = mesh.face_offsets();
         let face_blocks: Vec<usize> = (0..=nf.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(nf)).collect();
         let pair_bounds: Vec<usize> = face_blocks.iter().map(|&f| fp[f] as usize).collect();
-        let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| fo[f] as usize).collect();
+        let with_mass = keep_mass;
+        // Without masses the kernels still write a face's corner shares: into a per-task
+        // scratch of one face, with the cheapest kind where the stiffness allows it.
+        let mass = if with_mass || kind == Kind::Polygon { mass } else { MassKind::Ring };
+        let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| if with_mass { fo[f] as usize } else { 0 }).collect();
 
         let mut pair_w = pattern::try_filled(self.pattern.n_pairs(), 0.0f64, "pair weights")?;
-        let mut corner_m = pattern::try_filled(mesh.n_corners(), 0.0f64, "corner masses")?;
+        let mut corner_m = pattern::try_filled(if with_mass { mesh.n_corners() } else { 0 }, 0.0f64, "corner masses")?;
         let pw_parts = split_mut_at(&mut pair_w, &pair_bounds);
         let cm_parts = split_mut_at(&mut corner_m, &corner_bounds);
-        pw_parts.into_par_iter().zip(cm_parts).enumerate().for_each_init(Local::default, |l, (b, (pw, cm))| {
+        let init = || (Local::default(), Vec::new());
+        pw_parts.into_par_iter().zip(cm_parts).enumerate().for_each_init(init, |(l, one), (b, (pw, cm))| {
             let mut k = 0usize;
             let mut c = 0usize;
             for f in face_blocks[b]..face_blocks[b + 1] {
                 let face = mesh.face(f);
                 let (n, np) = (face.len(), layout.count(face.len()));
-                face_into(kind, mass, face, positions, l, &mut pw[k..k + np], &mut cm[c..c + n]);
+                if with_mass {
+                    face_into(kind, mass, face, positions, l, &mut pw[k..k + np], &mut cm[c..c + n]);
+                    c += n;
+                } else {
+                    one.resize(n, 0.0);
+                    face_into(kind, mass, face, positions, l, &mut pw[k..k + np], &mut one[..n]);
+                }
                 k += np;
-                c += n;
             }
         });
 
         let mut values = pattern::try_filled(self.pattern.nnz(), 0.0f64, "stiffness values")?;
         self.pattern.gather_values(&pair_w, kind == Kind::Uniform, &mut values);
         drop(pair_w);
-        let mut m = pattern::try_filled(mesh.n_vertices(), 0.0f64, "masses")?;
-        self.pattern.gather_corners(&corner_m, &mut m);
+        let mut m = pattern::try_filled(if with_mass { mesh.n_vertices() } else { 0 }, 0.0f64, "masses")?;
+        if with_mass {
+            self.pattern.gather_corners(&corner_m, &mut m);
+        }
         Ok(Laplacian { pattern: self.pattern.clone(), values, mass: m })
     }
 }
@@ -311,4 +335,69 @@ impl FaceWeights {
 pub fn laplacian(mesh: &Mesh, positions: &[Vec3], kind: Kind, mass: MassKind) -> Result<Laplacian> {
     check_geometry(mesh, positions)?;
     Assembler::new(mesh, kind)?.assemble(mesh, positions, mass)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The stiffness-only assembly (`keep_mass = false`, the normalized smoothing's) gives the
+    /// stiffness of the full assembly bit for bit, for every kind and every face size, and no
+    /// mass.
+    #[test]
+    fn stiffness_alone_equals_the_full_assembly() {
+        // A triangle, a quad, a pentagon and a hexagon sharing edges, slightly non-planar.
+        let polys: Vec<Vec<u32>> = vec![vec![0, 1, 2], vec![1, 3, 4, 2], vec![3, 5, 6, 7, 4], vec![0, 2, 8, 9, 10, 11]];
+        let mesh = Mesh::from_polygons(12, &polys).unwrap();
+        let x: Vec<Vec3> = (0..12)
+            .map(|i| [(i as f64 * 0.7).cos() * (1.0 + 0.1 * i as f64), (i as f64 * 0.7).sin(), 0.05 * ((i * i) % 5) as f64])
+            .collect();
+        for kind in [Kind::Tqlbo, Kind::Cotan, Kind::Uniform, Kind::Polygon] {
+            let a = Assembler::new(&mesh, kind).unwrap();
+            for mass in [MassKind::Ring, MassKind::Barycentric, MassKind::Voronoi] {
+                let alone = a.assemble_with(&mesh, &x, mass, false).unwrap();
+                assert!(alone.mass().is_empty());
+                let full = a.assemble(&mesh, &x, mass).unwrap();
+                assert_eq!(full.mass().len(), 12);
+                assert!(full.values().iter().zip(alone.values()).all(|(p, q)| p.to_bits() == q.to_bits()), "{kind:?} {mass:?}");
+                assert!(full.values().iter().any(|&v| v != 0.0));
+            }
+        }
+    }
+}
+
+/// Side-by-side timing of the assembly with and without the masses (run with `--ignored
+/// --nocapture`; the mesh is the OBJ at `$TQ_SMOOTH_MESH`): best of 9 each, interleaved.
+#[cfg(test)]
+#[test]
+#[ignore]
+fn zz_assembly_with_and_without_masses() {
+    let Ok(path) = std::env::var("TQ_SMOOTH_MESH") else {
+        return;
+    };
+    let text = std::fs::read_to_string(path).unwrap();
+    let (mut x, mut polys) = (Vec::new(), Vec::new());
+    for line in text.lines() {
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f64> = it.map(|t| t.parse().unwrap()).collect();
+                x.push([c[0], c[1], c[2]]);
+            }
+            Some("f") => polys.push(it.map(|t| t.split('/').next().unwrap().parse::<u32>().unwrap() - 1).collect::<Vec<u32>>()),
+            _ => {}
+        }
+    }
+    let mesh = Mesh::from_polygons(x.len(), &polys).unwrap();
+    let a = Assembler::new(&mesh, Kind::Tqlbo).unwrap();
+    let (mut with, mut without) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..9 {
+        let t = std::time::Instant::now();
+        let _ = a.assemble(&mesh, &x, MassKind::Voronoi).unwrap();
+        with = with.min(t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let _ = a.assemble_with(&mesh, &x, MassKind::Voronoi, false).unwrap();
+        without = without.min(t.elapsed().as_secs_f64());
+    }
+    println!("{} vertices: assembly with Voronoi masses {:.2} ms, stiffness alone {:.2} ms", x.len(), 1e3 * with, 1e3 * without);
 }

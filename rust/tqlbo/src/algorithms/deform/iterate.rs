@@ -204,6 +204,62 @@ impl Binding {
         finite_positions(self.assemble(if accelerate { &last } else { &u }, tbar, targets)?)
     }
 
+    /// Wall seconds of the phases of `steps` plain ARAP local/global steps (no acceleration,
+    /// libigl's start: the rest pose with the anchors at `targets`), for the benchmarks' time
+    /// breakdown (`scripts/bench_deform.py`, docs/performance.md): summed over the steps,
+    /// `[positions from the displacements, covariances, polar decompositions, right-hand side,
+    /// triangular solves]`. The steps are those of [`Binding::solve`] with
+    /// `accelerate = false`, only timed apart; [`Error::Param`] for the Laplacian energy.
+    #[doc(hidden)]
+    pub fn arap_phase_seconds(&self, targets: &[Vec3], steps: usize) -> Result<[f64; 5]> {
+        let Some(a) = &self.arap else {
+            return Err(Error::param("the phase timings are for the ARAP energy"));
+        };
+        if targets.len() != self.anchors.len() {
+            return Err(Error::param(format!("{} anchor positions given for {} anchors", targets.len(), self.anchors.len())));
+        }
+        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
+        let disp: Vec<Vec3> =
+            try_collect(self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])), "the anchor displacements")?;
+        let wsum: f64 = self.anchor_w.iter().sum();
+        let mut tbar = [0.0; 3];
+        for (d, w) in disp.iter().zip(&self.anchor_w) {
+            tbar = add(tbar, scale(*d, *w));
+        }
+        tbar = scale(tbar, 1.0 / wsum);
+        let rel: Vec<Vec3> = try_collect(disp.iter().map(|d| sub(*d, tbar)), "the anchor displacements")?;
+        let g = self.anchor_rows(&rel)?;
+        let mut x = try_to_vec(&self.rest, "the positions")?;
+        for (&v, t) in self.anchors.iter().zip(targets) {
+            x[v as usize] = *t;
+        }
+        let mut rot: Vec<Mat3> = try_vec(self.n, [[0.0; 3]; 3], "the rotations")?;
+        let mut secs = [0.0; 5];
+        let mut u: Vec<Vec3> = Vec::new();
+        for k in 0..steps {
+            let mut clock = std::time::Instant::now();
+            let mut lap = |i: usize, secs: &mut [f64; 5]| {
+                let now = std::time::Instant::now();
+                secs[i] += (now - clock).as_secs_f64();
+                clock = now;
+            };
+            if k > 0 {
+                self.assemble_into(&u, tbar, targets, &mut x);
+            }
+            lap(0, &mut secs);
+            a.covariances_into(&x, &mut rot);
+            lap(1, &mut secs);
+            Arap::polar_in_place(&mut rot);
+            lap(2, &mut secs);
+            let mut b = a.step_rhs(Some(&rot), &g, &rel)?;
+            lap(3, &mut secs);
+            a.step_solve(&mut b)?;
+            lap(4, &mut secs);
+            u = b;
+        }
+        Ok(secs)
+    }
+
     /// Full positions from the unknowns' displacement `u`.
     pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Result<Vec<Vec3>> {
         let mut x: Vec<Vec3> = try_to_vec(&self.rest, "the positions")?;

@@ -232,7 +232,12 @@ pub struct Smoother {
     /// The kept λ-family ([`SmoothParams::family`]) and its check's tolerance.
     family: Option<Box<family::Family>>,
     family_tol: f64,
+    /// Wall seconds of the phases of the last [`Smoother::smooth`] (see [`Smoother::phase_seconds`]).
+    seconds: [f64; PHASES],
 }
+
+/// Number of phases [`Smoother::phase_seconds`] reports.
+pub const PHASES: usize = 5;
 
 impl Smoother {
     /// Prepares smoothing of `mesh` with the operator `kind`. Fails on a face with more than
@@ -265,12 +270,24 @@ impl Smoother {
             scale: 1.0,
             family: None,
             family_tol: family::FAMILY_TOL,
+            seconds: [0.0; PHASES],
         })
     }
 
     /// Number of vertices.
     pub fn n_vertices(&self) -> usize {
         self.mesh.n_vertices()
+    }
+
+    /// Wall seconds of the phases of the last [`Smoother::smooth`] on the ordinary path, summed
+    /// over its iterations, for the benchmarks' time breakdown (`scripts/bench_smooth.py`,
+    /// docs/performance.md): `[start (copy, centroid, volume), assembly of the operator and mass,
+    /// the systems (row scales, blocks, right-hand sides, the boundary curve), the interior
+    /// solve (CG or Cholesky, with the solver's estimate), the step (moving the vertices, volume
+    /// preservation, the final volume)]`. Zeros before the first call; the λ-family path
+    /// ([`SmoothParams::family`]) leaves them at zero.
+    pub fn phase_seconds(&self) -> [f64; PHASES] {
+        self.seconds
     }
 
     /// Drops the kept λ-family (its snapshots and Gram matrices; see [`family`]).
@@ -360,6 +377,13 @@ impl Smoother {
         progress: &mut dyn FnMut(Progress) -> bool,
     ) -> Result<(Vec<Vec3>, SmoothReport)> {
         let n = self.mesh.n_vertices();
+        self.seconds = [0.0; PHASES];
+        let mut clock = std::time::Instant::now();
+        let mut lap = |phase: usize, seconds: &mut [f64; PHASES]| {
+            let now = std::time::Instant::now();
+            seconds[phase] += (now - clock).as_secs_f64();
+            clock = now;
+        };
         self.scale = crate::geometry::bbox_diagonal(positions).max(f64::MIN_POSITIVE);
         if self.mesh.n_faces() == 0 {
             return Err(Error::mesh("nothing to smooth: the mesh has no faces (only loose vertices or edges)"));
@@ -421,7 +445,9 @@ impl Smoother {
             return Ok((x, report));
         }
 
-        let mass_kind = params.mass;
+        lap(0, &mut self.seconds);
+        // The normalized operator never reads the mass: assemble the stiffness alone.
+        let (mass_kind, keep_mass) = (params.mass, !params.use_normalized);
         let mut op: Option<Laplacian> = None;
         let mut chol: Option<Cholesky> = None;
         let mut boundary_chol: Option<Cholesky> = None;
@@ -431,8 +457,9 @@ impl Smoother {
             }
             let rebuild = params.update_operator || op.is_none();
             if rebuild {
-                op = Some(self.assembler.assemble(&self.mesh, &x, mass_kind)?);
+                op = Some(self.assembler.assemble_with(&self.mesh, &x, mass_kind, keep_mass)?);
             }
+            lap(1, &mut self.seconds);
             let l = op.as_ref().unwrap();
             // Work buffers come from (and go back to) `scratch`: no page faults per call.
             let mut b = scratch::take_vec3(n, "the smoothing right-hand side")?;
@@ -450,6 +477,7 @@ impl Smoother {
             let (d, block) = self.interior_setup(l, &interior_free, params.use_normalized)?;
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol)?;
+                lap(2, &mut self.seconds);
                 // CG's iteration estimate, computed only if it is needed (at most once).
                 let estimate = std::cell::OnceCell::new();
                 let cg_its = || *estimate.get_or_init(|| spectrum::cg_iterations(&a, CG_TOL));
@@ -491,6 +519,7 @@ impl Smoother {
                     scratch::keep_vec3(rhs);
                 }
                 scratch::keep_f64(std::mem::take(&mut a.values));
+                lap(3, &mut self.seconds);
             }
             report.free_vertices = block.vertices.len() + report.boundary_vertices;
 
@@ -498,8 +527,10 @@ impl Smoother {
             scratch::keep_vec3(b);
             scratch::keep_vec3(sol);
             report.iterations = it + 1;
+            lap(4, &mut self.seconds);
         }
         report.volume_after = signed_volume(&self.mesh, &x, centroid);
+        lap(4, &mut self.seconds);
         Ok((x, report))
     }
 

@@ -296,13 +296,19 @@ def nothing_to_smooth(target, params):
 
 
 def warnings_for(target, report):
-    """Short notes for a successful run: non-manifold edges, loose vertices left in place."""
-    facts = mesh_facts(target)
+    """Short notes for a successful run: non-manifold edges, loose vertices left in place. The
+    counts come from ``report`` (``tqlbo`` counts them once per topology) when it has them, else
+    from Blender's edges (3 ms at 90k vertices, 60 ms at 1.4M: issue 23)."""
+    if report is not None and "non_manifold_edges" in report and "loose_vertices" in report:
+        non_manifold, loose = int(report["non_manifold_edges"]), int(report["loose_vertices"])
+    else:
+        facts = mesh_facts(target)
+        non_manifold, loose = facts.non_manifold_edges, facts.loose_vertices
     notes = []
-    if facts.non_manifold_edges:
-        notes.append(f"{facts.non_manifold_edges} non-manifold edges treated as boundary")
-    if facts.loose_vertices:
-        notes.append(f"{facts.loose_vertices} loose vertices left in place")
+    if non_manifold:
+        notes.append(f"{non_manifold} non-manifold edges treated as boundary")
+    if loose:
+        notes.append(f"{loose} loose vertices left in place")
     return notes
 
 

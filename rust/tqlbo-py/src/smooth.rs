@@ -75,6 +75,8 @@ fn report_dict<'py>(py: Python<'py>, r: &SmoothReport) -> PyResult<Bound<'py, Py
     d.set_item("centroid", (r.centroid[0], r.centroid[1], r.centroid[2]))?;
     d.set_item("volume_before", r.volume_before)?;
     d.set_item("volume_after", r.volume_after)?;
+    d.set_item("non_manifold_edges", r.non_manifold_edges)?;
+    d.set_item("loose_vertices", r.loose_vertices)?;
     Ok(d)
 }
 

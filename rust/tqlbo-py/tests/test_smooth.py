@@ -32,6 +32,19 @@ def test_report(spot):
     assert abs(rep["volume_after"] - rep["volume_before"]) <= 1e-9 * abs(rep["volume_before"])
 
 
+def test_report_counts_non_manifold_edges_and_loose_vertices(spot):
+    V, cv, fo = spot
+    _out, rep = tqlbo.smooth(V, cv, fo, lambda_factor=1.0, return_report=True)
+    assert (rep["non_manifold_edges"], rep["loose_vertices"]) == (0, 0)
+    # Three quads on the edge 0–1 (a fin: one non-manifold edge), vertex 8 in no face.
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, -1, 0.2], [1, -1, 0.2], [0, 0, 1], [1, 0, 1],
+                  [5, 5, 5]], dtype=np.float64)
+    cv = np.array([0, 1, 3, 2, 1, 0, 4, 5, 0, 1, 7, 6], dtype=np.int32)
+    fo = np.array([0, 4, 8, 12], dtype=np.int32)
+    _out, rep = tqlbo.Smoother(V, cv, fo).smooth(V, lambda_factor=1.0, lambda_border=0.5, return_report=True)
+    assert (rep["non_manifold_edges"], rep["loose_vertices"]) == (1, 1)
+
+
 def test_float32_positions(spot):
     V, cv, fo = spot
     a = tqlbo.smooth(V, cv, fo, lambda_factor=1.0)

@@ -331,3 +331,26 @@ fn zz_phase_timings() {
     let parts: Vec<String> = names.iter().zip(phases).map(|(n, p)| format!("{n} {:.1}", 1e3 * p)).collect();
     println!("again, by phase (ms, best of 5): {}", parts.join(", "));
 }
+
+#[test]
+fn the_report_counts_non_manifold_edges_and_loose_vertices() {
+    // Three quads on the edge 0–1 (a fin) and vertex 8 in no face; a closed cube has neither.
+    let pos: Vec<Vec3> = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, -1.0, 0.2],
+        [1.0, -1.0, 0.2],
+        [0.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [5.0, 5.0, 5.0],
+    ];
+    let mesh = Mesh::from_polygons(9, &[[0u32, 1, 3, 2], [1, 0, 4, 5], [0, 1, 7, 6]]).unwrap();
+    let params = SmoothParams { lambda_factor: 1.0, lambda_border: 0.5, ..SmoothParams::default() };
+    let (_, rep) = smooth(&mesh, &pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
+    assert_eq!((rep.non_manifold_edges, rep.loose_vertices), (1, 1));
+    let (cube, cmesh) = cube_sphere(3, Split::Quads);
+    let (_, rep) = smooth(&cmesh, &cube, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
+    assert_eq!((rep.non_manifold_edges, rep.loose_vertices), (0, 0));
+}

@@ -213,6 +213,11 @@ pub struct SmoothReport {
     /// Signed cone volume from the centroid, before (or the reference) and after.
     pub volume_before: f64,
     pub volume_after: f64,
+    /// Edges used by three or more faces (treated as boundary) and vertices without faces (left
+    /// in place) of the Smoother's topology: the add-on's warnings, counted once at
+    /// [`Smoother::new`] instead of from Blender's edges after every run (issue 23).
+    pub non_manifold_edges: usize,
+    pub loose_vertices: usize,
 }
 
 /// Smoothing state for one topology: the operator's pattern, boundary classification and the
@@ -226,6 +231,9 @@ pub struct Smoother {
     has_face: Vec<bool>,
     /// Edges not shared by exactly two faces.
     boundary_edges: Vec<[u32; 2]>,
+    /// See [`SmoothReport::non_manifold_edges`], [`SmoothReport::loose_vertices`].
+    non_manifold_edges: usize,
+    loose_vertices: usize,
     interior_cache: Option<(Vec<u32>, Arc<Block>)>,
     /// Bounding-box diagonal of the positions being smoothed (CG's stopping scale).
     scale: f64,
@@ -258,7 +266,19 @@ impl Smoother {
             is_boundary[e[0] as usize] = true;
             is_boundary[e[1] as usize] = true;
         }
-        let has_face = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
+        let has_face: Vec<bool> = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
+        let loose_vertices = has_face.iter().filter(|&&f| !f).count();
+        let non_manifold_edges = {
+            let p = assembler.pattern();
+            let (rp, ci, ef) = (p.row_ptr(), p.col_idx(), p.edge_faces());
+            boundary_edges
+                .iter()
+                .filter(|e| {
+                    let (s, t) = (rp[e[0] as usize] as usize, rp[e[0] as usize + 1] as usize);
+                    ci[s..t].binary_search(&e[1]).is_ok_and(|k| ef[s + k] >= 3)
+                })
+                .count()
+        };
         Ok(Smoother {
             mesh,
             reorder,
@@ -266,6 +286,8 @@ impl Smoother {
             is_boundary,
             has_face,
             boundary_edges,
+            non_manifold_edges,
+            loose_vertices,
             interior_cache: None,
             scale: 1.0,
             family: None,
@@ -391,7 +413,12 @@ impl Smoother {
         let w = clamp_weights(weights, n)?;
         let lam = params.lambda_factor.abs();
         let lam_b = params.lambda_border.abs();
-        let mut report = SmoothReport { solver: "none", ..Default::default() };
+        let mut report = SmoothReport {
+            solver: "none",
+            non_manifold_edges: self.non_manifold_edges,
+            loose_vertices: self.loose_vertices,
+            ..Default::default()
+        };
         let mut x: Vec<Vec3> = try_to_vec(positions, "the smoothed positions")?;
         let (centroid, v0) = match params.volume_reference {
             Some((c, v)) => (c, v),

@@ -46,7 +46,7 @@ def load(paths):
         with open(p, encoding="utf-8") as fh:
             doc = json.load(fh)
         if "benchmarks" not in doc and "bench" in doc:
-            created = datetime.datetime.fromtimestamp(os.path.getmtime(p), datetime.timezone.utc).isoformat()
+            created = datetime.datetime.fromtimestamp(os.path.getmtime(p), datetime.UTC).isoformat()
             doc = {"created": created, "commit": "?", "mode": "one benchmark", "benchmarks": {doc["bench"]: doc}}
         out.append((p, doc))
     return out
@@ -143,7 +143,7 @@ ARAP_PHASES = [("positions", "positions"), ("covariances", "covariances"), ("pol
 def plot_phases(plt, smooth, arap, out):
     fig, axes = plt.subplots(2, 1, figsize=(8, 4.2), dpi=110)
     if smooth:
-        path, rec, rows = smooth
+        rows = smooth[2]
         r = nearest(rows, 90_000)
         p = r["phases"]
         left, ax = 0.0, axes[0]
@@ -157,7 +157,7 @@ def plot_phases(plt, smooth, arap, out):
                      fontsize=9)
         ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.25), frameon=False)
     if arap:
-        path, rec, rows = arap
+        rows = arap[2]
         r = nearest(rows, 50_000)
         p = r.get("phases_ms") or {}
         left, ax = 0.0, axes[1]

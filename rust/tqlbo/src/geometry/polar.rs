@@ -90,6 +90,9 @@ const PL: usize = 8;
 
 #[inline(always)]
 fn polar_in_place_generic(part: &mut [Mat3]) {
+    // Every per-lane quantity is an array over the eight lanes, and every loop runs over the
+    // lanes innermost (element-major, lane-minor), so that each statement is a few SIMD
+    // instructions: no per-lane reductions inside, no branches (selects instead).
     for group in part.chunks_mut(PL) {
         let n = group.len();
         // Element-major, lane-minor: x[e][l] is element e (row-major) of matrix l.
@@ -105,20 +108,32 @@ fn polar_in_place_generic(part: &mut [Mat3]) {
             }
         }
         let mut ok = [true; PL];
-        let mut fro = [0.0f64; PL];
-        for l in 0..PL {
-            fro[l] = (0..9).map(|e| x[e][l] * x[e][l]).sum::<f64>().sqrt();
-            if !(fro[l] > 0.0 && fro[l].is_finite()) {
-                ok[l] = false;
-                fro[l] = 1.0;
-            }
-        }
+        let mut fx = [0.0f64; PL];
         for e in 0..9 {
             for l in 0..PL {
-                x[e][l] /= fro[l];
+                fx[l] += x[e][l] * x[e][l];
             }
         }
-        // Scaled Newton X ← ½(γX + γ⁻¹X⁻ᵀ), a fixed number of steps for every lane.
+        let mut inv_fro = [0.0f64; PL];
+        for l in 0..PL {
+            let fro = fx[l].sqrt();
+            // `fro < ∞` rather than `is_finite()`: the same for a non-negative norm (NaN fails
+            // both comparisons), and it keeps the loop one SIMD select.
+            let good = fro > 0.0 && fro < f64::INFINITY;
+            ok[l] = good;
+            inv_fro[l] = if good { 1.0 / fro } else { 1.0 };
+        }
+        // X₀ = S / ‖S‖_F (the polar factor does not depend on the scale).
+        let mut fx = [0.0f64; PL];
+        for e in 0..9 {
+            for l in 0..PL {
+                x[e][l] *= inv_fro[l];
+                fx[l] += x[e][l] * x[e][l];
+            }
+        }
+        // Scaled Newton X ← ½(γX + γ⁻¹X⁻ᵀ), X⁻ᵀ = cof(X) / det X, Higham's Frobenius scaling
+        // γ = (‖X⁻¹‖_F / ‖X‖_F)^½ = (‖cof X‖²_F / (‖X‖²_F det²))^¼ for the first steps; a fixed
+        // number of steps at most for every lane.
         for it in 0..POLAR_STEPS {
             let mut c = [[0.0f64; PL]; 9];
             for l in 0..PL {
@@ -132,55 +147,68 @@ fn polar_in_place_generic(part: &mut [Mat3]) {
                 c[7][l] = x[2][l] * x[3][l] - x[0][l] * x[5][l];
                 c[8][l] = x[0][l] * x[4][l] - x[1][l] * x[3][l];
             }
-            let mut a = [0.0f64; PL];
-            let mut b = [0.0f64; PL];
+            let mut det = [0.0f64; PL];
             for l in 0..PL {
-                let det = x[0][l] * c[0][l] + x[1][l] * c[1][l] + x[2][l] * c[2][l];
-                if !(det > 1e-30) {
-                    ok[l] = false;
+                det[l] = x[0][l] * c[0][l] + x[1][l] * c[1][l] + x[2][l] * c[2][l];
+                let good = det[l] > 1e-30;
+                ok[l] &= good;
+                det[l] = if good { det[l] } else { 1.0 };
+            }
+            let (mut a, mut b) = ([0.5f64; PL], [0.0f64; PL]);
+            if it < 4 {
+                let mut fc = [0.0f64; PL];
+                for e in 0..9 {
+                    for l in 0..PL {
+                        fc[l] += c[e][l] * c[e][l];
+                    }
                 }
-                let inv = 1.0 / if det > 1e-30 { det } else { 1.0 };
-                let g = if it < 4 {
-                    let fx: f64 = (0..9).map(|e| x[e][l] * x[e][l]).sum();
-                    let fc: f64 = (0..9).map(|e| c[e][l] * c[e][l]).sum();
-                    (fc.sqrt() * inv / fx.sqrt()).sqrt()
-                } else {
-                    1.0
-                };
-                a[l] = 0.5 * g;
-                b[l] = 0.5 * inv / g;
+                for l in 0..PL {
+                    let g = (fc[l] / (fx[l] * det[l] * det[l])).sqrt().sqrt();
+                    a[l] = 0.5 * g;
+                    b[l] = 0.5 / (g * det[l]);
+                }
+            } else {
+                for l in 0..PL {
+                    b[l] = 0.5 / det[l];
+                }
             }
             let mut change = [0.0f64; PL];
+            let mut next_fx = [0.0f64; PL];
             for e in 0..9 {
                 for l in 0..PL {
                     let next = a[l] * x[e][l] + b[l] * c[e][l];
                     change[l] += (next - x[e][l]) * (next - x[e][l]);
+                    next_fx[l] += next * next;
                     x[e][l] = next;
                 }
             }
+            fx = next_fx;
             // Quadratic convergence: a step that changed every lane by < 1e-8 (the iterate it
             // started from was that far from the polar factor) left them at ~½(1e-8)²·κ, i.e.
             // orthogonal to rounding for the covariances of a one-ring (κ ≲ 1e2; checked below
             // anyway, and by `vectorised_polar_is_exact_to_rounding`). The scalar route
             // stops at the same change. Near-rigid one-rings — the usual case — get there in
             // 3–4 of the POLAR_STEPS; waiting for a change of 1e-12 cost one more step per
-            // group of eight (issue 23: 1.7 → see docs/performance.md, *ARAP*).
+            // group of eight (issue 23, see docs/performance.md, *ARAP*).
             if change.iter().all(|&d| d < 1e-16) {
                 break;
             }
         }
-        for (l, m) in group.iter_mut().enumerate() {
-            let r: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| x[3 * i + j][l]));
-            // Converged means orthogonal to rounding; otherwise (reflection, rank < 3, or slow
-            // convergence) the careful scalar route.
-            let mut err = 0.0f64;
-            for i in 0..3 {
-                for j in 0..3 {
-                    let d = dot(r[i], r[j]) - if i == j { 1.0 } else { 0.0 };
-                    err = err.max(d.abs());
+        // Converged means orthogonal to rounding: max |XᵀX − I| (rows of X) per lane.
+        let mut err = [0.0f64; PL];
+        for i in 0..3 {
+            for j in i..3 {
+                for l in 0..PL {
+                    let d = x[3 * i][l] * x[3 * j][l] + x[3 * i + 1][l] * x[3 * j + 1][l] + x[3 * i + 2][l] * x[3 * j + 2][l]
+                        - if i == j { 1.0 } else { 0.0 };
+                    err[l] = err[l].max(d.abs());
                 }
             }
-            *m = if ok[l] && err < 1e-10 && r.iter().flatten().all(|v| v.is_finite()) {
+        }
+        for (l, m) in group.iter_mut().enumerate() {
+            let r: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| x[3 * i + j][l]));
+            // Otherwise (reflection, rank < 3, or slow convergence) the careful scalar route.
+            *m = if ok[l] && err[l] < 1e-10 && r.iter().flatten().all(|v| v.is_finite()) {
                 r
             } else if m.iter().flatten().all(|&v| v == 0.0) {
                 IDENTITY
@@ -352,6 +380,37 @@ mod tests {
             .map(|(m, r)| (0..9).map(|e| (m[e / 3][e % 3] - r[e / 3][e % 3]).abs()).fold(0.0, f64::max))
             .fold(0.0, f64::max);
         assert!(worst <= 1e-14, "the vectorised polar factor is {worst:e} off the rotation");
+    }
+
+    /// The cost of the batched route on covariances like a smooth surface's one-rings (a
+    /// rotation times a stretch whose smallest singular value is 1 … 1e-3 of the largest): run
+    /// with `--ignored --nocapture`, under `valgrind --tool=callgrind` for instruction counts
+    /// (independent of the machine's load).
+    #[test]
+    #[ignore]
+    fn zz_polar_cost() {
+        let mut seed = 9u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 48_000;
+        let mut mats: Vec<Mat3> = (0..n)
+            .map(|k| {
+                let r = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
+                let u = rot([rnd(), rnd(), rnd()], 3.0 * rnd());
+                let small = 10f64.powf(-3.0 * (k % 97) as f64 / 96.0);
+                let sig = [1.0, 0.5 + 0.5 * rnd().abs(), small];
+                std::array::from_fn(|i| {
+                    std::array::from_fn(|j| (0..3).map(|a| (0..3).map(|m| r[i][m] * u[m][a]).sum::<f64>() * sig[a] * u[j][a]).sum())
+                })
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        best_rotations_in_place(&mut mats);
+        println!("{n} polar factors: {:.2} ms", 1e3 * t.elapsed().as_secs_f64());
     }
 
     #[test]

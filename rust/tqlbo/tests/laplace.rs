@@ -490,3 +490,23 @@ fn the_pattern_knows_each_edges_face_count() {
         }
     }
 }
+
+/// `open_edges` skips the blocks of rows without an open edge: a closed mesh of several blocks
+/// with two holes, one near its first rows and one near its last, gives exactly the holes' rims
+/// (the edge table's edges with a face count other than 2), in order.
+#[test]
+fn open_edges_finds_holes_in_any_block() {
+    let (_, closed) = cube_sphere(40, Split::Quads);
+    assert!(closed.n_vertices() > 3 * 2048);
+    let nf = closed.n_faces();
+    let polys: Vec<Vec<u32>> = closed.faces().enumerate().filter(|(f, _)| *f != 3 && *f != nf - 5).map(|(_, p)| p.to_vec()).collect();
+    let mesh = Mesh::from_polygons(closed.n_vertices(), &polys).unwrap();
+    let pattern = tqlbo::operators::Pattern::new(&mesh, Kind::Tqlbo.layout()).unwrap();
+    let table = mesh.edge_table().unwrap();
+    let open: Vec<[u32; 2]> = table.edges.iter().zip(&table.face_count).filter(|(_, &c)| c != 2).map(|(e, _)| *e).collect();
+    assert_eq!(open.len(), 8);
+    assert!(open[0][0] < 2048 && open[7][0] >= 4096, "the holes are not in the first and a later block: {open:?}");
+    assert_eq!(pattern.open_edges(), open);
+    let closed_pattern = tqlbo::operators::Pattern::new(&closed, Kind::Tqlbo.layout()).unwrap();
+    assert!(closed_pattern.open_edges().is_empty());
+}

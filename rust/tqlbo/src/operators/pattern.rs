@@ -418,9 +418,28 @@ impl Pattern {
 
     /// Edges used by a number of faces other than two (boundary and non-manifold edges),
     /// each once as `(a, b)` with `a < b`.
+    ///
+    /// Most entries are interior edges (2 faces) or diagonals (0), so the rows are scanned in
+    /// blocks first — one branch-free pass over a block's bytes (`k & !2` is zero exactly for 0
+    /// and 2) — and only blocks with an open edge are walked row by row: on a closed mesh the
+    /// whole call is that scan (issue 23: the row-by-row walk of every entry was the largest
+    /// serial part of the smoothing's set-up, ~13M instructions at 90k quads).
     pub fn open_edges(&self) -> Vec<[u32; 2]> {
         let mut out = Vec::new();
-        for r in 0..self.n {
+        for b in (0..self.n).step_by(BLOCK) {
+            let (r0, r1) = (b, (b + BLOCK).min(self.n));
+            let bytes = &self.edge_faces[self.row_ptr[r0] as usize..self.row_ptr[r1] as usize];
+            if bytes.iter().fold(0u8, |acc, &k| acc | (k & !2)) == 0 {
+                continue;
+            }
+            self.open_edges_of_rows(r0, r1, &mut out);
+        }
+        out
+    }
+
+    /// [`Pattern::open_edges`] of rows `r0..r1`, appended to `out` in row order.
+    fn open_edges_of_rows(&self, r0: usize, r1: usize, out: &mut Vec<[u32; 2]>) {
+        for r in r0..r1 {
             for e in self.row_ptr[r] as usize..self.row_ptr[r + 1] as usize {
                 let c = self.col_idx[e];
                 let k = self.edge_faces[e];
@@ -429,7 +448,6 @@ impl Pattern {
                 }
             }
         }
-        out
     }
 
     /// The pattern as a solver pattern (shared, built once), for systems `S + s·C` on all rows

@@ -19,18 +19,26 @@ use super::sym::SymMatrix;
 /// then says nothing; κ is estimated instead ([`jacobi_condition`]).
 pub fn cg_iterations(a: &SymMatrix, tol: f64) -> usize {
     let p = &*a.pattern;
-    let mut kappa: f64 = 1.0;
-    for i in 0..p.n {
-        let dgl = a.values[p.diag[i] as usize];
-        let off: f64 =
-            (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != p.diag[i] as usize).map(|e| a.values[e].abs()).sum();
+    // The rows' Gershgorin ratios in parallel (a max, so the result does not depend on the
+    // split; issue 23: this serial loop was a fifth of the smoothing call's serial work at 90k).
+    // A row that is not dominant enough (or NaN) gives `None` and the mat-vec estimate.
+    let ratio = |i: usize| -> Option<f64> {
+        let d = p.diag[i] as usize;
+        let dgl = a.values[d];
+        let off: f64 = (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != d).map(|e| a.values[e].abs()).sum();
         let t = off / dgl;
-        if !(t < 0.99) {
-            kappa = jacobi_condition(a);
-            break;
-        }
-        kappa = kappa.max((1.0 + t) / (1.0 - t));
-    }
+        (t < 0.99).then(|| (1.0 + t) / (1.0 - t))
+    };
+    let worst = if p.n >= 20_000 {
+        (0..p.n).into_par_iter().with_min_len(4096).map(ratio).try_reduce(|| 1.0f64, |x, y| Some(x.max(y)))
+    } else {
+        // Small systems on the calling thread (no rayon call).
+        (0..p.n).map(ratio).try_fold(1.0f64, |x, y| y.map(|y| x.max(y)))
+    };
+    let kappa = match worst {
+        Some(k) => k.max(1.0),
+        None => jacobi_condition(a),
+    };
     (0.5 * kappa.sqrt() * (2.0 / tol).ln()).ceil() as usize
 }
 

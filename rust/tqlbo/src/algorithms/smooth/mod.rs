@@ -66,6 +66,8 @@ mod volume;
 
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
 use crate::mesh::{check_geometry, Mesh, Reordering};
@@ -613,18 +615,30 @@ impl Smoother {
         let n = x.len();
         let s_in = params.lambda_factor.signum();
         let s_bd = params.lambda_border.signum();
+        // The interior vertices are marked, then every vertex steps in parallel (interior and
+        // free boundary vertices are disjoint; each vertex's own arithmetic, so the result does
+        // not depend on the split).
         let mut moved = try_vec(n, false, "the moved-vertex flags")?;
         for &v in interior {
             moved[v as usize] = true;
-            step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
         }
-        for i in 0..n {
-            if b_free[i] {
-                moved[i] = true;
-                step(&mut x[i], sol[i], s_bd, params.axes);
-            }
-        }
-        if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+        let axes = params.axes;
+        let finite = x
+            .par_iter_mut()
+            .zip(moved.par_iter_mut())
+            .zip(sol.par_iter().zip(b_free.par_iter()))
+            .with_min_len(4096)
+            .map(|((p, m), (&s, &bf))| {
+                if *m {
+                    step(p, s, s_in, axes);
+                } else if bf {
+                    *m = true;
+                    step(p, s, s_bd, axes);
+                }
+                p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+            })
+            .all(|ok| ok);
+        if !finite {
             return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
         }
         if params.use_volume_preserve {

@@ -59,7 +59,7 @@ pub(super) fn preserve_volume(
     v0: f64,
 ) -> crate::error::Result<()> {
     let scaled = |beta: f64, x: &[Vec3]| -> crate::error::Result<Vec<Vec3>> {
-        let it = x.iter().zip(moved).map(|(p, &m)| {
+        let it = x.par_iter().zip(moved.par_iter()).with_min_len(4096).map(|(p, &m)| {
             if !m {
                 return *p;
             }
@@ -71,7 +71,7 @@ pub(super) fn preserve_volume(
             }
             q
         });
-        crate::util::try_collect(it, "the volume-preserving scale")
+        crate::util::try_par_collect(it, "the volume-preserving scale")
     };
     let v1 = signed_volume(mesh, x, c);
     if !(v0.abs() > 0.0) || !(v1.abs() > 0.0) || v0.signum() != v1.signum() {

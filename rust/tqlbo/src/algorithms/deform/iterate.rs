@@ -54,11 +54,7 @@ impl Binding {
         guess: Option<&[Vec3]>,
         progress: &mut dyn FnMut(Progress) -> bool,
     ) -> Result<Vec<Vec3>> {
-        let na = self.anchors.len();
-        if targets.len() != na {
-            return Err(Error::param(format!("{} anchor positions given for {na} anchors", targets.len())));
-        }
-        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
+        let (tbar, rel) = self.relative_targets(targets)?;
         if let Some(g) = guess {
             if g.len() != self.n {
                 return Err(Error::param(format!("guess has {} positions for a mesh of {} vertices", g.len(), self.n)));
@@ -68,17 +64,6 @@ impl Binding {
         if iterations > 1000 {
             return Err(Error::param(format!("iterations must be at most 1000, got {iterations}")));
         }
-
-        // Anchor displacements and their weighted mean.
-        let disp: Vec<Vec3> =
-            try_collect(self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])), "the anchor displacements")?;
-        let wsum: f64 = self.anchor_w.iter().sum();
-        let mut tbar = [0.0; 3];
-        for (d, w) in disp.iter().zip(&self.anchor_w) {
-            tbar = add(tbar, scale(*d, *w));
-        }
-        tbar = scale(tbar, 1.0 / wsum);
-        let rel: Vec<Vec3> = try_collect(disp.iter().map(|d| sub(*d, tbar)), "the anchor displacements")?;
 
         // g = −C_·A û_A (hard anchors' contribution to every row), computed once.
         let g = self.anchor_rows(&rel)?;
@@ -215,19 +200,7 @@ impl Binding {
         let Some(a) = &self.arap else {
             return Err(Error::param("the phase timings are for the ARAP energy"));
         };
-        if targets.len() != self.anchors.len() {
-            return Err(Error::param(format!("{} anchor positions given for {} anchors", targets.len(), self.anchors.len())));
-        }
-        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
-        let disp: Vec<Vec3> =
-            try_collect(self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])), "the anchor displacements")?;
-        let wsum: f64 = self.anchor_w.iter().sum();
-        let mut tbar = [0.0; 3];
-        for (d, w) in disp.iter().zip(&self.anchor_w) {
-            tbar = add(tbar, scale(*d, *w));
-        }
-        tbar = scale(tbar, 1.0 / wsum);
-        let rel: Vec<Vec3> = try_collect(disp.iter().map(|d| sub(*d, tbar)), "the anchor displacements")?;
+        let (tbar, rel) = self.relative_targets(targets)?;
         let g = self.anchor_rows(&rel)?;
         let mut x = try_to_vec(&self.rest, "the positions")?;
         for (&v, t) in self.anchors.iter().zip(targets) {
@@ -258,6 +231,26 @@ impl Binding {
             u = b;
         }
         Ok(secs)
+    }
+
+    /// Checks the anchors' targets (one finite position per anchor) and returns the anchors'
+    /// weighted mean displacement `t̄` and each anchor's displacement relative to it.
+    fn relative_targets(&self, targets: &[Vec3]) -> Result<(Vec3, Vec<Vec3>)> {
+        let na = self.anchors.len();
+        if targets.len() != na {
+            return Err(Error::param(format!("{} anchor positions given for {na} anchors", targets.len())));
+        }
+        check_positions(targets).map_err(|e| Error::param(format!("anchor positions: {e}")))?;
+        let disp: Vec<Vec3> =
+            try_collect(self.anchors.iter().zip(targets).map(|(&a, t)| sub(*t, self.rest[a as usize])), "the anchor displacements")?;
+        let wsum: f64 = self.anchor_w.iter().sum();
+        let mut tbar = [0.0; 3];
+        for (d, w) in disp.iter().zip(&self.anchor_w) {
+            tbar = add(tbar, scale(*d, *w));
+        }
+        tbar = scale(tbar, 1.0 / wsum);
+        let rel: Vec<Vec3> = try_collect(disp.iter().map(|d| sub(*d, tbar)), "the anchor displacements")?;
+        Ok((tbar, rel))
     }
 
     /// Full positions from the unknowns' displacement `u`.

@@ -10,7 +10,7 @@ newest one in ``bench/`` that has each table — and writes three PNGs:
 
 * ``bench_smooth.png`` — ``smooth / smooth``: our ``object.tq_smooth`` (first call, and again on
   the kept topology) and Blender's LAPLACIANSMOOTH against the vertex count, log–log, with the
-  ratio at every size both ran, the line "Blender ÷ 150" (issue 23's goal) and the 0.8 s goal at
+  ratio to the first call at every size both ran (above its point), the line "Blender ÷ 150" (issue 23's goal) and the 0.8 s goal at
   1.4M vertices;
 * ``bench_arap.png`` — ``deform / arap``: one ARAP iteration, ours and libigl's ``arap_solve``
   (wall time), with the ratio and the line "libigl ÷ 10";
@@ -92,7 +92,7 @@ def plot_smooth(plt, found, out):
         for r in rows:
             if r.get("blender_s") is not None:
                 ax.annotate(f"{r['blender_s'] / r['ours_s']:.0f}×", (r["vertices"], r["ours_s"]),
-                            textcoords="offset points", xytext=(6, -14), fontsize=9, color="C0")
+                            textcoords="offset points", xytext=(-30, 8), fontsize=9, color="C0")
     ax.plot([SMOOTH_BIG_GOAL[0]], [SMOOTH_BIG_GOAL[1]], "v", color="k", label="goal at 1.4M: ≤ 0.8 s")
     ax.set_xlabel("vertices (the sword and its Catmull-Clark levels)")
     ax.set_ylabel("seconds (wall)")
@@ -116,7 +116,7 @@ def plot_arap(plt, found, out):
     ax.loglog(n, igl, "s-", color="C2", label="libigl arap_solve")
     ax.loglog(n, [t / ARAP_GOAL for t in igl], ":", color="C2", label=f"libigl ÷ {ARAP_GOAL:g} (goal)")
     for x, o, i in zip(n, ours, igl):
-        ax.annotate(f"{i / o:.1f}×", (x, o), textcoords="offset points", xytext=(6, -14), fontsize=9, color="C0")
+        ax.annotate(f"{i / o:.1f}×", (x, o), textcoords="offset points", xytext=(-30, 8), fontsize=9, color="C0")
     ax.set_xlabel("vertices (camel, spot Loop ×2, sword Loop ×1)")
     ax.set_ylabel("ms per iteration (wall)")
     ax.set_title("One ARAP local/global iteration (spokes and rims)")

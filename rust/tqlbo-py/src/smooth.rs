@@ -75,6 +75,8 @@ fn report_dict<'py>(py: Python<'py>, r: &SmoothReport) -> PyResult<Bound<'py, Py
     d.set_item("centroid", (r.centroid[0], r.centroid[1], r.centroid[2]))?;
     d.set_item("volume_before", r.volume_before)?;
     d.set_item("volume_after", r.volume_after)?;
+    d.set_item("non_manifold_edges", r.non_manifold_edges)?;
+    d.set_item("loose_vertices", r.loose_vertices)?;
     Ok(d)
 }
 
@@ -330,6 +332,18 @@ impl Smoother {
             s.clear_family();
             Ok(())
         })
+    }
+
+    /// For the benchmarks' time breakdown (``scripts/bench_smooth.py``): wall seconds of the
+    /// phases of the last :meth:`smooth` on the ordinary path, a dict with the keys ``start``,
+    /// ``assembly``, ``systems``, ``solve``, ``step`` (see the core's ``Smoother::phase_seconds``).
+    fn _phase_seconds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.with(py, |s| Ok(s.phase_seconds()))?;
+        let d = PyDict::new(py);
+        for (k, v) in ["start", "assembly", "systems", "solve", "step"].iter().zip(s) {
+            d.set_item(*k, v)?;
+        }
+        Ok(d)
     }
 
     /// Number of exact solutions ("snapshots") the kept λ-family holds.

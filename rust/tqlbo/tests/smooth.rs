@@ -313,6 +313,8 @@ fn a_kept_operator_gives_the_fresh_result_whatever_came_before() {
             run(&pos, &at(-2.0));
             run(&pos, &SmoothParams { mass: tqlbo::MassKind::Barycentric, ..at(-8.0) });
             assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: after other λs");
+            run(&pos, &SmoothParams { use_normalized: !normalized, ..at(-3.0) }); // with and without the mass
+            assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: after the other normalization");
             run(&other, &at(-5.0));
             run(&pos, &SmoothParams { iterations: 2, ..at(3.0) });
             assert_eq!(run(&pos, &at(-5.0)), want, "{solver:?} normalized={normalized}: after other positions");
@@ -321,4 +323,64 @@ fn a_kept_operator_gives_the_fresh_result_whatever_came_before() {
             assert_eq!(report.solver, if solver == Solver::Cholesky { "cholesky" } else { "cg" });
         }
     }
+}
+
+/// Phase timings of the smoothing operator's core (run with `--ignored --nocapture`; the mesh
+/// is `$TQ_SMOOTH_MESH`, e.g. the sword after one or three levels of Blender's Catmull-Clark,
+/// written as OBJ): wall time of the topology set-up (`Smoother::new`) and of one smooth with
+/// `bench_smooth.py`'s parameters (λ = 1, border 0, one iteration, normalized, volume kept),
+/// first and again on the kept topology, best of 5.
+#[test]
+#[ignore]
+fn zz_phase_timings() {
+    let Ok(path) = std::env::var("TQ_SMOOTH_MESH") else {
+        return;
+    };
+    let (pos, mesh) = load_obj(std::path::Path::new(&path));
+    let params = SmoothParams { lambda_factor: 1.0, lambda_border: 0.0, ..SmoothParams::default() };
+    let (mut setup, mut first, mut again) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut solver = "";
+    let mut phases = [f64::INFINITY; 5];
+    for _ in 0..5 {
+        let t = std::time::Instant::now();
+        let mut s = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+        setup = setup.min(t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let (_, rep) = s.smooth(&pos, None, &params, &mut no_progress()).unwrap();
+        first = first.min(t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let _ = s.smooth(&pos, None, &params, &mut no_progress()).unwrap();
+        again = again.min(t.elapsed().as_secs_f64());
+        for (b, p) in phases.iter_mut().zip(s.phase_seconds()) {
+            *b = b.min(p);
+        }
+        solver = rep.solver;
+    }
+    println!("{} vertices: set-up {:.1} ms, smooth {:.1} ms, again {:.1} ms ({solver})", pos.len(), 1e3 * setup, 1e3 * first, 1e3 * again);
+    let names = ["start", "assembly", "systems", "solve", "step"];
+    let parts: Vec<String> = names.iter().zip(phases).map(|(n, p)| format!("{n} {:.1}", 1e3 * p)).collect();
+    println!("again, by phase (ms, best of 5): {}", parts.join(", "));
+}
+
+#[test]
+fn the_report_counts_non_manifold_edges_and_loose_vertices() {
+    // Three quads on the edge 0–1 (a fin) and vertex 8 in no face; a closed cube has neither.
+    let pos: Vec<Vec3> = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, -1.0, 0.2],
+        [1.0, -1.0, 0.2],
+        [0.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [5.0, 5.0, 5.0],
+    ];
+    let mesh = Mesh::from_polygons(9, &[[0u32, 1, 3, 2], [1, 0, 4, 5], [0, 1, 7, 6]]).unwrap();
+    let params = SmoothParams { lambda_factor: 1.0, lambda_border: 0.5, ..SmoothParams::default() };
+    let (_, rep) = smooth(&mesh, &pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
+    assert_eq!((rep.non_manifold_edges, rep.loose_vertices), (1, 1));
+    let (cube, cmesh) = cube_sphere(3, Split::Quads);
+    let (_, rep) = smooth(&cmesh, &cube, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
+    assert_eq!((rep.non_manifold_edges, rep.loose_vertices), (0, 0));
 }

@@ -66,6 +66,8 @@ mod volume;
 
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::geometry::Vec3;
 use crate::mesh::{check_geometry, Mesh, Reordering};
@@ -213,6 +215,11 @@ pub struct SmoothReport {
     /// Signed cone volume from the centroid, before (or the reference) and after.
     pub volume_before: f64,
     pub volume_after: f64,
+    /// Edges used by three or more faces (treated as boundary) and vertices without faces (left
+    /// in place) of the Smoother's topology: the add-on's warnings, counted once at
+    /// [`Smoother::new`] instead of from Blender's edges after every run (issue 23).
+    pub non_manifold_edges: usize,
+    pub loose_vertices: usize,
 }
 
 /// Smoothing state for one topology: the operator's pattern, boundary classification and the
@@ -226,12 +233,17 @@ pub struct Smoother {
     has_face: Vec<bool>,
     /// Edges not shared by exactly two faces.
     boundary_edges: Vec<[u32; 2]>,
+    /// See [`SmoothReport::non_manifold_edges`], [`SmoothReport::loose_vertices`].
+    non_manifold_edges: usize,
+    loose_vertices: usize,
     interior_cache: Option<(Vec<u32>, Arc<Block>)>,
     /// Bounding-box diagonal of the positions being smoothed (CG's stopping scale).
     scale: f64,
     /// The kept λ-family ([`SmoothParams::family`]) and its check's tolerance.
     family: Option<Box<family::Family>>,
     family_tol: f64,
+    /// Wall seconds of the phases of the last [`Smoother::smooth`] (see [`Smoother::phase_seconds`]).
+    seconds: [f64; PHASES],
     /// The operator of the last call's first step, with the positions it was assembled from
     /// (see [`Smoother::operator_at`]).
     kept_operator: Option<KeptOperator>,
@@ -241,8 +253,13 @@ pub struct Smoother {
 struct KeptOperator {
     positions: Vec<Vec3>,
     mass: MassKind,
+    /// Whether the mass was assembled too (the normalized operator never reads it).
+    with_mass: bool,
     op: Arc<Laplacian>,
 }
+
+/// Number of phases [`Smoother::phase_seconds`] reports.
+pub const PHASES: usize = 5;
 
 impl Smoother {
     /// Prepares smoothing of `mesh` with the operator `kind`. Fails on a face with more than
@@ -263,7 +280,19 @@ impl Smoother {
             is_boundary[e[0] as usize] = true;
             is_boundary[e[1] as usize] = true;
         }
-        let has_face = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
+        let has_face: Vec<bool> = try_collect((0..n).map(|v| assembler.pattern().vertex_face_count(v) > 0), "the vertex flags")?;
+        let loose_vertices = has_face.iter().filter(|&&f| !f).count();
+        let non_manifold_edges = {
+            let p = assembler.pattern();
+            let (rp, ci, ef) = (p.row_ptr(), p.col_idx(), p.edge_faces());
+            boundary_edges
+                .iter()
+                .filter(|e| {
+                    let (s, t) = (rp[e[0] as usize] as usize, rp[e[0] as usize + 1] as usize);
+                    ci[s..t].binary_search(&e[1]).is_ok_and(|k| ef[s + k] >= 3)
+                })
+                .count()
+        };
         Ok(Smoother {
             mesh,
             reorder,
@@ -271,17 +300,31 @@ impl Smoother {
             is_boundary,
             has_face,
             boundary_edges,
+            non_manifold_edges,
+            loose_vertices,
             interior_cache: None,
             scale: 1.0,
             family: None,
             family_tol: family::FAMILY_TOL,
             kept_operator: None,
+            seconds: [0.0; PHASES],
         })
     }
 
     /// Number of vertices.
     pub fn n_vertices(&self) -> usize {
         self.mesh.n_vertices()
+    }
+
+    /// Wall seconds of the phases of the last [`Smoother::smooth`] on the ordinary path, summed
+    /// over its iterations, for the benchmarks' time breakdown (`scripts/bench_smooth.py`,
+    /// docs/performance.md): `[start (copy, centroid, volume), assembly of the operator and mass,
+    /// the systems (row scales, blocks, right-hand sides, the boundary curve), the interior
+    /// solve (CG or Cholesky, with the solver's estimate), the step (moving the vertices, volume
+    /// preservation, the final volume)]`. Zeros before the first call; the λ-family path
+    /// ([`SmoothParams::family`]) leaves them at zero.
+    pub fn phase_seconds(&self) -> [f64; PHASES] {
+        self.seconds
     }
 
     /// Drops the kept λ-family (its snapshots and Gram matrices; see [`family`]).
@@ -371,6 +414,13 @@ impl Smoother {
         progress: &mut dyn FnMut(Progress) -> bool,
     ) -> Result<(Vec<Vec3>, SmoothReport)> {
         let n = self.mesh.n_vertices();
+        self.seconds = [0.0; PHASES];
+        let mut clock = std::time::Instant::now();
+        let mut lap = |phase: usize, seconds: &mut [f64; PHASES]| {
+            let now = std::time::Instant::now();
+            seconds[phase] += (now - clock).as_secs_f64();
+            clock = now;
+        };
         self.scale = crate::geometry::bbox_diagonal(positions).max(f64::MIN_POSITIVE);
         if self.mesh.n_faces() == 0 {
             return Err(Error::mesh("nothing to smooth: the mesh has no faces (only loose vertices or edges)"));
@@ -378,7 +428,12 @@ impl Smoother {
         let w = clamp_weights(weights, n)?;
         let lam = params.lambda_factor.abs();
         let lam_b = params.lambda_border.abs();
-        let mut report = SmoothReport { solver: "none", ..Default::default() };
+        let mut report = SmoothReport {
+            solver: "none",
+            non_manifold_edges: self.non_manifold_edges,
+            loose_vertices: self.loose_vertices,
+            ..Default::default()
+        };
         let mut x: Vec<Vec3> = try_to_vec(positions, "the smoothed positions")?;
         let (centroid, v0) = match params.volume_reference {
             Some((c, v)) => (c, v),
@@ -432,7 +487,9 @@ impl Smoother {
             return Ok((x, report));
         }
 
-        let mass_kind = params.mass;
+        lap(0, &mut self.seconds);
+        // The normalized operator never reads the mass: assemble the stiffness alone.
+        let (mass_kind, keep_mass) = (params.mass, !params.use_normalized);
         let mut op: Option<Arc<Laplacian>> = None;
         let mut chol: Option<Cholesky> = None;
         let mut boundary_chol: Option<Cholesky> = None;
@@ -442,8 +499,9 @@ impl Smoother {
             }
             let rebuild = params.update_operator || op.is_none();
             if rebuild {
-                op = Some(self.operator_at(&x, mass_kind, it == 0)?);
+                op = Some(self.operator_at(&x, mass_kind, keep_mass, it == 0)?);
             }
+            lap(1, &mut self.seconds);
             let l = op.as_deref().unwrap();
             // Work buffers come from (and go back to) `scratch`: no page faults per call.
             let mut b = scratch::take_vec3(n, "the smoothing right-hand side")?;
@@ -461,6 +519,7 @@ impl Smoother {
             let (d, block) = self.interior_setup(l, &interior_free, params.use_normalized)?;
             if !block.vertices.is_empty() {
                 let (mut a, rhs) = interior_system(&block, l, &d, &w, lam, &b, &sol)?;
+                lap(2, &mut self.seconds);
                 // CG's iteration estimate, computed only if it is needed (at most once).
                 let estimate = std::cell::OnceCell::new();
                 let cg_its = || *estimate.get_or_init(|| spectrum::cg_iterations(&a, CG_TOL));
@@ -502,6 +561,7 @@ impl Smoother {
                     scratch::keep_vec3(rhs);
                 }
                 scratch::keep_f64(std::mem::take(&mut a.values));
+                lap(3, &mut self.seconds);
             }
             report.free_vertices = block.vertices.len() + report.boundary_vertices;
 
@@ -509,8 +569,10 @@ impl Smoother {
             scratch::keep_vec3(b);
             scratch::keep_vec3(sol);
             report.iterations = it + 1;
+            lap(4, &mut self.seconds);
         }
         report.volume_after = signed_volume(&self.mesh, &x, centroid);
+        lap(4, &mut self.seconds);
         Ok((x, report))
     }
 
@@ -519,23 +581,29 @@ impl Smoother {
     /// step's λ slider, a redo-panel tweak) skip the assembly — the part of a mild-λ smooth that
     /// does not depend on λ (~¾ of it at 358k vertices, docs/smooth.md). Assembly is a pure
     /// function of the positions, so the result is bit-identical to a fresh assembly whatever
-    /// came before. `keep`: remember this one (the first step of a call; later iterations start
-    /// from moved positions). Costs one operator (values and mass, ~2× the pattern's indices)
+    /// came before. `with_mass`: assemble the mass too (the normalized operator never reads it;
+    /// a kept operator with its mass serves a call without). `keep`: remember this one (the first
+    /// step of a call; later iterations start from moved positions). Costs one operator (values and mass, ~2× the pattern's indices)
     /// and a copy of the positions while the Smoother lives.
-    fn operator_at(&mut self, x: &[Vec3], mass: MassKind, keep: bool) -> Result<Arc<Laplacian>> {
+    fn operator_at(&mut self, x: &[Vec3], mass: MassKind, with_mass: bool, keep: bool) -> Result<Arc<Laplacian>> {
         if let Some(k) = &self.kept_operator {
             let same =
                 k.positions.len() == x.len() && k.positions.iter().zip(x).all(|(a, b)| (0..3).all(|c| a[c].to_bits() == b[c].to_bits()));
-            if k.mass == mass && same {
+            if k.mass == mass && (k.with_mass || !with_mass) && same {
                 return Ok(k.op.clone());
             }
         }
         if keep {
             self.kept_operator = None; // freed before the new one is made
         }
-        let op = Arc::new(self.assembler.assemble(&self.mesh, x, mass)?);
+        let op = Arc::new(self.assembler.assemble_with(&self.mesh, x, mass, with_mass)?);
         if keep {
-            self.kept_operator = Some(KeptOperator { positions: try_to_vec(x, "the kept operator's positions")?, mass, op: op.clone() });
+            self.kept_operator = Some(KeptOperator {
+                positions: try_to_vec(x, "the kept operator's positions")?,
+                mass,
+                with_mass,
+                op: op.clone(),
+            });
         }
         Ok(op)
     }
@@ -592,18 +660,30 @@ impl Smoother {
         let n = x.len();
         let s_in = params.lambda_factor.signum();
         let s_bd = params.lambda_border.signum();
+        // The interior vertices are marked, then every vertex steps in parallel (interior and
+        // free boundary vertices are disjoint; each vertex's own arithmetic, so the result does
+        // not depend on the split).
         let mut moved = try_vec(n, false, "the moved-vertex flags")?;
         for &v in interior {
             moved[v as usize] = true;
-            step(&mut x[v as usize], sol[v as usize], s_in, params.axes);
         }
-        for i in 0..n {
-            if b_free[i] {
-                moved[i] = true;
-                step(&mut x[i], sol[i], s_bd, params.axes);
-            }
-        }
-        if x.iter().any(|p| !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite())) {
+        let axes = params.axes;
+        let finite = x
+            .par_iter_mut()
+            .zip(moved.par_iter_mut())
+            .zip(sol.par_iter().zip(b_free.par_iter()))
+            .with_min_len(4096)
+            .map(|((p, m), (&s, &bf))| {
+                if *m {
+                    step(p, s, s_in, axes);
+                } else if bf {
+                    *m = true;
+                    step(p, s, s_bd, axes);
+                }
+                p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+            })
+            .all(|ok| ok);
+        if !finite {
             return Err(Error::solver("the solve produced non-finite positions; the mesh is left unchanged"));
         }
         if params.use_volume_preserve {

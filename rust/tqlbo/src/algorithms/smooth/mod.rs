@@ -598,12 +598,8 @@ impl Smoother {
         }
         let op = Arc::new(self.assembler.assemble_with(&self.mesh, x, mass, with_mass)?);
         if keep {
-            self.kept_operator = Some(KeptOperator {
-                positions: try_to_vec(x, "the kept operator's positions")?,
-                mass,
-                with_mass,
-                op: op.clone(),
-            });
+            self.kept_operator =
+                Some(KeptOperator { positions: try_to_vec(x, "the kept operator's positions")?, mass, with_mass, op: op.clone() });
         }
         Ok(op)
     }

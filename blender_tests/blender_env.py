@@ -48,7 +48,9 @@ The Blender *application* (``blender -b``) is unaffected. Callers that must exit
 (pytest, the demo) end with :func:`exit_process` on those versions.
 """
 
+import contextlib
 import os
+import shutil
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -206,6 +208,20 @@ def start_blender(zip_path, user_dir=None):
     prefer_extension_site_packages(site_packages)
     tqlbo = check_shipped_tqlbo(site_packages)
     return BlenderEnv(user_dir, os.path.abspath(zip_path), site_packages, bpy, addon, tqlbo)
+
+
+@contextlib.contextmanager
+def bench_blender(root, zip_arg, out):
+    """The benchmark scripts' Blender: ``out`` created, the extension zip (``zip_arg``, or the
+    newest in ``root``'s dist/) installed and enabled in a temporary user folder, removed on the
+    way out. Yields the :class:`BlenderEnv`."""
+    zip_path = extension_zip(root, zip_arg)
+    os.makedirs(out, exist_ok=True)
+    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
+    try:
+        yield start_blender(zip_path, user_dir)
+    finally:
+        shutil.rmtree(user_dir, ignore_errors=True)
 
 
 def extension_zip(root, explicit=None):

@@ -42,9 +42,7 @@ Writes ``<out>/bench_smooth.md`` and ``<out>/bench_smooth.json``.
 import argparse
 import json
 import os
-import shutil
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -234,11 +232,7 @@ def main(argv=None):
     benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
 
-    zip_path = blender_env.extension_zip(ROOT, args.zip)
-    os.makedirs(args.out, exist_ok=True)
-    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
-    try:
-        env = blender_env.start_blender(zip_path, user_dir)
+    with blender_env.bench_blender(ROOT, args.zip, args.out) as env:
         bpy, tqlbo = env.bpy, env.tqlbo
         import importlib
 
@@ -311,8 +305,6 @@ def main(argv=None):
                 row["speedup"] = row["blender_s"] / row["ours_s"]
         benchrecord.write(args.record, "smooth", [benchrecord.table("smooth", rows, key=["mesh"])],
                           params=PARAMS, repeat=args.repeat)
-    finally:
-        shutil.rmtree(user_dir, ignore_errors=True)
     return 0
 
 

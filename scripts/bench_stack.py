@@ -39,9 +39,7 @@ import argparse
 import importlib
 import os
 import random
-import shutil
 import sys
-import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -87,11 +85,7 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
-    zip_path = blender_env.extension_zip(ROOT, args.zip)
-    os.makedirs(args.out, exist_ok=True)
-    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
-    try:
-        env = blender_env.start_blender(zip_path, user_dir)
+    with blender_env.bench_blender(ROOT, args.zip, args.out) as env:
         bpy = env.bpy
         stack = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.stack")
         models = os.path.join(ROOT, "..", "shared", "models")
@@ -220,8 +214,6 @@ def main(argv=None):
             benchrecord.table("precompute", [{"vertices": n, "precompute_s": precompute}], key=["vertices"]),
         ], vertices=n, frames=args.frames)
         blender_env.shutdown(bpy)
-    finally:
-        shutil.rmtree(user_dir, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -43,10 +43,8 @@ Prints a markdown table per case; ``--record`` hands them to ``scripts/bench``.
 import argparse
 import importlib
 import os
-import shutil
 import statistics
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -112,12 +110,8 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
-    zip_path = blender_env.extension_zip(ROOT, args.zip)
-    os.makedirs(args.out, exist_ok=True)
-    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
     models = os.path.join(ROOT, "..", "shared", "models")
-    try:
-        env = blender_env.start_blender(zip_path, user_dir)
+    with blender_env.bench_blender(ROOT, args.zip, args.out) as env:
         bpy = env.bpy
         stack = importlib.import_module(f"{blender_env.ADDON_MODULE}.core.stack")
         state = stack.state
@@ -231,8 +225,6 @@ def main(argv=None):
             fh.write(text + "\n")
         benchrecord.write(args.record, "stack_lambda", tables, changes=args.changes, quick=args.quick)
         blender_env.shutdown(bpy)
-    finally:
-        shutil.rmtree(user_dir, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -32,9 +32,7 @@ import json
 import math
 import os
 import re
-import shutil
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -453,12 +451,8 @@ def main(argv=None):
     benchrecord.add_argument(ap)
     args = ap.parse_args(argv)
 
-    zip_path = blender_env.extension_zip(ROOT, args.zip)
-    os.makedirs(args.out, exist_ok=True)
-    user_dir = tempfile.mkdtemp(prefix="tq-bench-user-")
     rows = []
-    try:
-        env = blender_env.start_blender(zip_path, user_dir)
+    with blender_env.bench_blender(ROOT, args.zip, args.out) as env:
         bpy = env.bpy
         models = os.path.join(ROOT, "..", "shared", "models")
         load = "load average %.1f %.1f %.1f" % os.getloadavg()
@@ -503,8 +497,6 @@ def main(argv=None):
             json.dump(rows, fh, indent=1)
         benchrecord.write(args.record, "weights", [benchrecord.table("weights", rows, key=["model", "weights"])],
                           models=args.models, big=not args.no_big, failures=not args.no_failures)
-    finally:
-        shutil.rmtree(user_dir, ignore_errors=True)
     if blender_env.shutdown(bpy):
         return 0
     blender_env.exit_process(0)

@@ -170,13 +170,20 @@ def no_prefetch(stack):
     stack.state.switches["prefetch"] = True
 
 
-def test_frames_reuse_a_frame_independent_input_and_capture_an_animated_one(bpy, tqlbo, stack, no_prefetch):
+def _keyed(bpy):
+    """The set-up with its step's λ keyed: 0 at frame 1, −60 at frame 20."""
     obj = _setup(bpy)
     mod = _step(obj)
     mod.lambda_factor = 0.0
     mod.keyframe_insert("lambda_factor", frame=1)
     mod.lambda_factor = -60.0
     mod.keyframe_insert("lambda_factor", frame=20)
+    return obj
+
+
+def test_frames_reuse_a_frame_independent_input_and_capture_an_animated_one(bpy, tqlbo, stack, no_prefetch):
+    obj = _keyed(bpy)
+    mod = _step(obj)
     scene = bpy.context.scene
     scene.frame_set(1)
     got, reused = {}, stack.state.stats["reused"]
@@ -290,12 +297,8 @@ def test_computed_ahead_then_the_mesh_changed_is_computed_again(bpy, tqlbo, stac
 def test_a_frame_seen_before_costs_the_final_evaluation_only(bpy, tqlbo, stack, no_prefetch):
     """Scrubbing back over keyed frames: the kept input and the kept result — no stage; each
     frame's result is the one its first visit computed, bit for bit."""
-    obj = _setup(bpy)
+    obj = _keyed(bpy)
     mod = _step(obj)
-    mod.lambda_factor = 0.0
-    mod.keyframe_insert("lambda_factor", frame=1)
-    mod.lambda_factor = -60.0
-    mod.keyframe_insert("lambda_factor", frame=20)
     scene = bpy.context.scene
     first = {}
     for frame in (7, 2, 19, 11):

@@ -77,6 +77,19 @@ def wall(v):
     return float(v[0]) if isinstance(v, (list, tuple)) else float(v)
 
 
+def _finish(plt, fig, ax, xlabel, ylabel, title, text, path):
+    """Labels, grid, legend and the record's caption of a size plot; written to ``path``."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.text(0.01, 0.01, text, fontsize=7, color="0.4")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def plot_smooth(plt, found, out):
     path, rec, rows = found
     rows = sorted(rows, key=lambda r: r["vertices"])
@@ -94,15 +107,9 @@ def plot_smooth(plt, found, out):
                 ax.annotate(f"{r['blender_s'] / r['ours_s']:.0f}×", (r["vertices"], r["ours_s"]),
                             textcoords="offset points", xytext=(-30, 8), fontsize=9, color="C0")
     ax.plot([SMOOTH_BIG_GOAL[0]], [SMOOTH_BIG_GOAL[1]], "v", color="k", label="goal at 1.4M: ≤ 0.8 s")
-    ax.set_xlabel("vertices (the sword and its Catmull-Clark levels)")
-    ax.set_ylabel("seconds (wall)")
-    ax.set_title("Laplacian smoothing, λ = 1, one iteration")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    fig.text(0.01, 0.01, caption(path, rec, "smooth"), fontsize=7, color="0.4")
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    fig.savefig(os.path.join(out, "bench_smooth.png"))
-    plt.close(fig)
+    _finish(plt, fig, ax, "vertices (the sword and its Catmull-Clark levels)", "seconds (wall)",
+            "Laplacian smoothing, λ = 1, one iteration", caption(path, rec, "smooth"),
+            os.path.join(out, "bench_smooth.png"))
 
 
 def plot_arap(plt, found, out):
@@ -117,15 +124,9 @@ def plot_arap(plt, found, out):
     ax.loglog(n, [t / ARAP_GOAL for t in igl], ":", color="C2", label=f"libigl ÷ {ARAP_GOAL:g} (goal)")
     for x, o, i in zip(n, ours, igl):
         ax.annotate(f"{i / o:.1f}×", (x, o), textcoords="offset points", xytext=(-30, 8), fontsize=9, color="C0")
-    ax.set_xlabel("vertices (camel, spot Loop ×2, sword Loop ×1)")
-    ax.set_ylabel("ms per iteration (wall)")
-    ax.set_title("One ARAP local/global iteration (spokes and rims)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    fig.text(0.01, 0.01, caption(path, rec, "deform"), fontsize=7, color="0.4")
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    fig.savefig(os.path.join(out, "bench_arap.png"))
-    plt.close(fig)
+    _finish(plt, fig, ax, "vertices (camel, spot Loop ×2, sword Loop ×1)", "ms per iteration (wall)",
+            "One ARAP local/global iteration (spokes and rims)", caption(path, rec, "deform"),
+            os.path.join(out, "bench_arap.png"))
 
 
 def nearest(rows, n):

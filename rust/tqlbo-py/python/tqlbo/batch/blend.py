@@ -195,10 +195,10 @@ def run_blend(job):
 
     bpy = import_bpy()
 
-    from .io import MeshFileError, atomic_path, readable, validate, write_json
+    from .io import MeshFileError, atomic_path, validate, write_json
     from .tools import check_mesh, family_lambdas, family_member_names, native_errors
 
-    src = readable(job["input"])  # missing, locked, unreadable: an error row naming it
+    src = Path(job["input"])  # jobs.run_job checked it is readable before hashing it
     base_mesh = bool(job.get("base_mesh"))
     stack = tq_stack(bpy)
     try:

@@ -59,8 +59,7 @@ def apply_modifier(obj, index):
         result = compute.result_on_mesh(obj, mod)  # before anything changes: it may raise
         busy, state.busy[0] = state.busy[0], True  # the stack's handlers must not recompute the helper now
         try:
-            compute.write_helper(mod.helper, result)
-            mod.helper.data.update()
+            compute.write_helper(mod.helper, result)  # tags the helper's mesh for update
             bpy.context.evaluated_depsgraph_get()  # Blender's Apply reads the helper as evaluated
         finally:
             state.busy[0] = busy

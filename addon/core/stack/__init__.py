@@ -19,7 +19,7 @@ The data flows one way, step after step, top to bottom::
     Blender's evaluated input of step k  (staging.py: the object down to step k)
       → arrays                           (core/mesh_io.py)
       → tqlbo.Smoother                   (core/cache.py; results by digest: digests.py, state.py)
-      → the helper of step k             (evaluate.py), read by step k's node modifier
+      → the helper of step k             (compute.py), read by step k's node modifier
 
 One concept per file:
 

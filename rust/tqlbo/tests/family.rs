@@ -26,35 +26,6 @@ fn bits(x: &[Vec3]) -> Vec<[u64; 3]> {
     x.iter().map(|p| p.map(f64::to_bits)).collect()
 }
 
-/// One linear split: a face point per face, a midpoint per edge, each n-gon into n quads
-/// (Catmull-Clark's topology with linear positions): the sword's 22k vertices become ~90k.
-fn split(pos: &[Vec3], mesh: &Mesh) -> (Vec<Vec3>, Mesh<'static>) {
-    let mut out = pos.to_vec();
-    let mut edge: HashMap<(u32, u32), u32> = HashMap::new();
-    let mut polys = Vec::new();
-    for f in 0..mesh.n_faces() {
-        let face = mesh.face(f).to_vec();
-        let c = face.iter().fold([0.0; 3], |s, &v| std::array::from_fn(|k| s[k] + pos[v as usize][k] / face.len() as f64));
-        let fc = out.len() as u32;
-        out.push(c);
-        let mut mid = |a: u32, b: u32, out: &mut Vec<Vec3>| {
-            *edge.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                out.push(std::array::from_fn(|k| 0.5 * (pos[a as usize][k] + pos[b as usize][k])));
-                out.len() as u32 - 1
-            })
-        };
-        let n = face.len();
-        for i in 0..n {
-            let (prev, v, next) = (face[(i + n - 1) % n], face[i], face[(i + 1) % n]);
-            let m0 = mid(prev, v, &mut out);
-            let m1 = mid(v, next, &mut out);
-            polys.push(vec![v, m1, fc, m0]);
-        }
-    }
-    let m = Mesh::from_polygons(out.len(), &polys).unwrap();
-    (out, m)
-}
-
 /// Family vs the ordinary Cholesky solve over a λ sweep: returns the largest error / diagonal
 /// and how many calls the reduced solve answered.
 fn sweep(pos: &[Vec3], mesh: &Mesh, w: Option<&[f64]>, base: SmoothParams, lambdas: &[f64]) -> (f64, usize) {

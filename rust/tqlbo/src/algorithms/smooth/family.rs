@@ -126,6 +126,8 @@ struct Key {
     lambda_border: u64,
     normalized: bool,
     mass: MassKind,
+    /// The Krylov path (`SmoothParams::krylov`) or the ladder.
+    krylov: bool,
 }
 
 impl Key {
@@ -133,6 +135,7 @@ impl Key {
         self.lambda_border == params.lambda_border.abs().to_bits()
             && self.normalized == params.use_normalized
             && self.mass == params.mass
+            && self.krylov == params.krylov
             && self.positions.len() == x.len()
             && self.positions.iter().zip(x).all(|(a, b)| (0..3).all(|k| a[k].to_bits() == b[k].to_bits()))
             && self.weights.len() == w.len()
@@ -162,28 +165,35 @@ pub(super) struct Family {
     pub(super) b_free: Vec<bool>,
     pub(super) boundary_vertices: Option<usize>,
     /// `−C_ff`, `G = D/W`, `b` and `r = C_fp x_p` on the block's rows.
-    k: SymMatrix,
-    g: Vec<f64>,
-    bf: Vec<Vec3>,
-    r: Vec<Vec3>,
+    pub(super) k: SymMatrix,
+    pub(super) g: Vec<f64>,
+    pub(super) bf: Vec<Vec3>,
+    pub(super) r: Vec<Vec3>,
     snapshots: BTreeMap<i32, Vec<Vec3>>,
     windows: BTreeMap<(i32, i32), Reduced>,
+    /// The Lanczos basis of the Krylov path (`SmoothParams::krylov`, see [`super::krylov`]).
+    pub(super) krylov: Option<Box<super::krylov::Krylov>>,
 }
 
 /// How the interior of a family step was solved.
 pub(super) enum Solved {
     /// The reduced-basis solution passed the check.
     Reduced(Vec<Vec3>),
-    /// The exact solve at λ (the check failed).
-    Exact(Vec<Vec3>),
+    /// The direct solve at λ (the check failed), and the solver that made it.
+    Exact(Vec<Vec3>, &'static str),
     /// No interior vertex is free.
     Nothing,
 }
 
 impl Family {
+    /// The ordinary path's interior system at `lam`: the matrix and the right-hand side.
+    pub(super) fn system(&self, lam: f64) -> Result<(SymMatrix, Vec<Vec3>)> {
+        interior_system(&self.block, &self.l, &self.d, &self.key.weights, lam, &self.key.positions, &self.base)
+    }
+
     /// The exact interior solve at `lam`: the ordinary path's system and Cholesky factor.
-    fn exact(&self, lam: f64) -> Result<Vec<Vec3>> {
-        let (a, mut y) = interior_system(&self.block, &self.l, &self.d, &self.key.weights, lam, &self.key.positions, &self.base)?;
+    pub(super) fn exact(&self, lam: f64) -> Result<Vec<Vec3>> {
+        let (a, mut y) = self.system(lam)?;
         let chol = self.block.cholesky(&a)?;
         chol.solve_points(&mut y)?;
         scratch::keep_f64(a.values);
@@ -366,7 +376,7 @@ impl Family {
                 return Ok(Solved::Reduced(y));
             }
         }
-        Ok(Solved::Exact(self.exact(lam)?))
+        Ok(Solved::Exact(self.exact(lam)?, "cholesky"))
     }
 
     /// Number of kept snapshots.
@@ -407,6 +417,7 @@ impl Smoother {
             lambda_border: params.lambda_border.abs().to_bits(),
             normalized: params.use_normalized,
             mass: params.mass,
+            krylov: params.krylov,
         };
         Ok(Box::new(Family {
             key,
@@ -422,6 +433,7 @@ impl Smoother {
             r,
             snapshots: BTreeMap::new(),
             windows: BTreeMap::new(),
+            krylov: None,
         }))
     }
 }

@@ -61,6 +61,7 @@
 //! solvers and the CG-or-Cholesky estimates are [`crate::solve`].
 
 pub mod family;
+pub mod krylov;
 mod system;
 mod volume;
 
@@ -144,6 +145,14 @@ pub struct SmoothParams {
     /// ordinary solve and depend only on this call's inputs. `solver` is then not used (the
     /// family's exact solves are Cholesky).
     pub family: bool,
+    /// Solve through the Smoother's kept Krylov basis (see [`krylov`]): for calls that differ
+    /// only in `lambda_factor` on a big mesh (a λ slider). Used when `iterations == 1`, λ ≠ 0
+    /// and `use_normalized` (the area-weighted operator's mass is a poor preconditioner on
+    /// meshes of uneven density, and the only one the basis can share); the ordinary path
+    /// otherwise. Results are those of the ordinary CG to its
+    /// tolerance (float32 rounding included) and depend only on this call's inputs. `solver`
+    /// is then not used. Not with `family`.
+    pub krylov: bool,
 }
 
 impl Default for SmoothParams {
@@ -160,6 +169,7 @@ impl Default for SmoothParams {
             mass: MassKind::Voronoi,
             volume_reference: None,
             family: false,
+            krylov: false,
         }
     }
 }
@@ -183,6 +193,9 @@ impl SmoothParams {
                 return Err(Error::param("volume_reference must be a finite (centroid, volume) pair"));
             }
         }
+        if self.family && self.krylov {
+            return Err(Error::param("family and krylov are two kinds of λ-family: choose one"));
+        }
         if self.iterations > MAX_ITERATIONS {
             return Err(Error::param(format!("iterations = {} is more than {MAX_ITERATIONS}", self.iterations)));
         }
@@ -201,7 +214,8 @@ pub struct Progress {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SmoothReport {
     pub iterations: usize,
-    /// `"cholesky"`, `"cg"`, `"family"` (the λ-family's reduced solve, [`SmoothParams::family`])
+    /// `"cholesky"`, `"cg"`, `"family"` (the λ-family's reduced solve, [`SmoothParams::family`]),
+    /// `"krylov"` (the kept Krylov basis, [`SmoothParams::krylov`])
     /// or `"none"` (nothing to solve).
     pub solver: &'static str,
     /// CG iterations summed over all solves.
@@ -242,6 +256,8 @@ pub struct Smoother {
     /// The kept λ-family ([`SmoothParams::family`]) and its check's tolerance.
     family: Option<Box<family::Family>>,
     family_tol: f64,
+    /// Most bytes the Krylov basis may keep ([`Smoother::set_krylov_budget`]).
+    krylov_bytes: usize,
     /// Wall seconds of the phases of the last [`Smoother::smooth`] (see [`Smoother::phase_seconds`]).
     seconds: [f64; PHASES],
     /// The operator of the last call's first step, with the positions it was assembled from
@@ -306,6 +322,7 @@ impl Smoother {
             scale: 1.0,
             family: None,
             family_tol: family::FAMILY_TOL,
+            krylov_bytes: krylov::MAX_BASIS_BYTES,
             kept_operator: None,
             seconds: [0.0; PHASES],
         })
@@ -335,6 +352,18 @@ impl Smoother {
     /// Number of snapshots the kept λ-family holds (0 without one).
     pub fn family_snapshots(&self) -> usize {
         self.family.as_ref().map_or(0, |f| f.snapshots())
+    }
+
+    /// Sets the most memory the Krylov basis may keep (bytes; default
+    /// [`krylov::MAX_BASIS_BYTES`]). A λ that needs more is solved by the ordinary CG. For
+    /// tests, and for callers short of memory.
+    pub fn set_krylov_budget(&mut self, bytes: usize) {
+        self.krylov_bytes = bytes;
+    }
+
+    /// Lanczos steps the kept Krylov basis holds ([`SmoothParams::krylov`]; 0 without one).
+    pub fn krylov_steps(&self) -> usize {
+        self.family.as_ref().map_or(0, |f| f.krylov_steps())
     }
 
     /// Makes the λ-family's snapshots and small matrices for `lambdas` ahead of the calls that
@@ -456,16 +485,24 @@ impl Smoother {
         let boundary_free =
             try_collect((0..n).map(|i| self.has_face[i] && self.is_boundary[i] && w[i] > 0.0 && lam_b > 0.0), "the free-vertex flags")?;
 
-        if params.family && params.iterations == 1 && lam > 0.0 {
+        if (params.family || (params.krylov && params.use_normalized)) && params.iterations == 1 && lam > 0.0 {
             if !progress(Progress { iteration: 0, iterations: 1 }) {
                 return Err(Error::Cancelled);
             }
             let mut fam = self.family_for(&x, &w, params, &interior_free, &boundary_free)?;
-            let solved = fam.solve(lam, self.family_tol * self.scale);
+            let solved = if !params.krylov {
+                fam.solve(lam, self.family_tol * self.scale)
+            } else if fam.bf.is_empty() {
+                Ok(family::Solved::Nothing)
+            } else {
+                let cfg = krylov::KrylovCfg { cg_tol: CG_TOL * self.scale, max_bytes: self.krylov_bytes };
+                fam.krylov_solve(lam, cfg).map(|(y, solver)| family::Solved::Exact(y, solver))
+            };
+            report.cg_iterations = fam.krylov_steps();
             let out = solved.and_then(|solved| {
                 let (y, solver) = match solved {
                     family::Solved::Reduced(y) => (y, "family"),
-                    family::Solved::Exact(y) => (y, "cholesky"),
+                    family::Solved::Exact(y, solver) => (y, solver),
                     family::Solved::Nothing => (Vec::new(), "none"),
                 };
                 let mut sol = try_to_vec(&fam.base, "the smoothed positions")?;

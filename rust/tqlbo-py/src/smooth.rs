@@ -43,6 +43,7 @@ options! {
         mass: String = "voronoi".into(),
         volume_reference: Option<([f64; 3], f64)> = None,
         family: bool = false,
+        krylov: bool = false,
         return_report: bool = false,
     }
 }
@@ -61,6 +62,7 @@ impl SmoothOptions {
             mass: tqlbo::MassKind::parse(&self.mass).map_err(to_py)?,
             volume_reference: self.volume_reference,
             family: self.family,
+            krylov: self.krylov,
         })
     }
 }
@@ -202,6 +204,17 @@ fn run_smooth<'py>(
 ///     ``solver`` is not used (the family's exact solves are Cholesky). Memory: up to 24
 ///     snapshots (~52 MB at 90k vertices) plus the operator; :meth:`Smoother.clear_family`
 ///     frees them. Default False. With :func:`smooth` the family lives for one call only.
+/// krylov : bool
+///     Many calls differing only in ``lambda_factor`` on a big mesh (a λ slider): solve
+///     through the :class:`Smoother`'s kept Krylov basis — one Lanczos run answers every λ
+///     (the systems of different λ are shifts of one another), extended when a λ needs more
+///     steps. A λ change then costs one pass over the basis instead of a CG solve whose
+///     iteration count grows with √|λ|; the result is the ordinary CG's to its tolerance
+///     (checked, else CG finishes it) and depends only on this call's inputs. Used with
+///     ``iterations=1``, λ ≠ 0 and ``use_normalized`` (the ordinary path otherwise). The
+///     report's ``solver`` is ``"krylov"`` (``cg_iterations``: the steps used) or ``"cg"``.
+///     Memory: ``24 N`` bytes per step (≈ 50–100 steps at λ ≈ −30), at most 2 GiB (more: CG);
+///     :meth:`Smoother.clear_family` frees it. Not with ``family``. Default False.
 /// return_report : bool
 ///     Also return a dict: iterations, solver, cg_iterations, free_vertices,
 ///     boundary_vertices, centroid, volume_before, volume_after.
@@ -326,7 +339,8 @@ impl Smoother {
         })
     }
 
-    /// Drop the kept λ-family (see ``family=True``): its snapshots and small matrices.
+    /// Drop the kept λ-family (see ``family=True``): its snapshots and small matrices, and the
+    /// Krylov basis (``krylov=True``).
     fn clear_family(&self, py: Python<'_>) -> PyResult<()> {
         self.inner.with(py, |s| {
             s.clear_family();
@@ -344,6 +358,12 @@ impl Smoother {
             d.set_item(*k, v)?;
         }
         Ok(d)
+    }
+
+    /// Lanczos steps the kept Krylov basis holds (see ``krylov=True``).
+    #[getter]
+    fn krylov_steps(&self, py: Python<'_>) -> PyResult<usize> {
+        self.inner.with(py, |s| Ok(s.krylov_steps()))
     }
 
     /// Number of exact solutions ("snapshots") the kept λ-family holds.

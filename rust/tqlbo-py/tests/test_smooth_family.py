@@ -97,3 +97,40 @@ def test_prepared_snapshots_give_the_same_results(camel):
         s.prepare_family(V, [-1.0, -2.0], progress=lambda info: False, **kw)
     with pytest.raises(tqlbo.ParameterError, match=r"lambdas\[1\]"):
         s.prepare_family(V, [-1.0, float("nan")])
+
+
+# --- krylov=True: the kept Krylov basis of a λ slider (rust/tqlbo/tests/krylov.rs has the numerics)
+
+
+@pytest.mark.parametrize("opts", [
+    dict(lambda_border=0.6),
+    dict(lambda_border=-0.3, use_y=False, use_volume_preserve=False),
+    dict(lambda_border=0.0, invert_weights=True),
+])
+def test_krylov_matches_the_ordinary_solve(hybrid, opts):
+    V, cv, fo = hybrid
+    w = np.clip(0.5 + 0.5 * np.sin(7 * V[:, 0]), 0, 1) * (V[:, 1] > -0.2)
+    kr, exact = tqlbo.Smoother(V, cv, fo), tqlbo.Smoother(V, cv, fo)
+    for lam in LAMBDAS:
+        x, rep = kr.smooth(V, weights=w, lambda_factor=lam, krylov=True, return_report=True, **opts)
+        y = exact.smooth(V, weights=w, lambda_factor=lam, solver="cholesky", **opts)
+        assert rep["solver"] == "krylov" and rep["cg_iterations"] == kr.krylov_steps > 0
+        assert np.abs(x - y).max() <= 5e-8 * diag(V), lam
+    kr.clear_family()
+    assert kr.krylov_steps == 0
+
+
+def test_krylov_results_do_not_depend_on_the_order(camel):
+    V, cv, fo = camel
+    a, b = tqlbo.Smoother(V, cv, fo), tqlbo.Smoother(V, cv, fo)
+    first = {lam: a.smooth(V, lambda_factor=lam, krylov=True).tobytes() for lam in LAMBDAS}
+    for lam in reversed(LAMBDAS):
+        assert b.smooth(V, lambda_factor=lam, krylov=True).tobytes() == first[lam], lam
+    # The one-shot function builds and drops a basis: the same bits.
+    assert tqlbo.smooth(V, cv, fo, lambda_factor=LAMBDAS[1], krylov=True).tobytes() == first[LAMBDAS[1]]
+
+
+def test_krylov_and_family_together_is_a_clear_error(camel):
+    V, cv, fo = camel
+    with pytest.raises(tqlbo.ParameterError, match="choose one"):
+        tqlbo.Smoother(V, cv, fo).smooth(V, lambda_factor=-3.0, krylov=True, family=True)

@@ -81,6 +81,7 @@ def smooth(
     mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
     volume_reference: tuple[tuple[float, float, float], float] | None = None,
     family: bool = False,
+    krylov: bool = False,
     return_report: Literal[False] = False,
 ) -> _Points: ...
 @overload
@@ -106,6 +107,7 @@ def smooth(
     mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
     volume_reference: tuple[tuple[float, float, float], float] | None = None,
     family: bool = False,
+    krylov: bool = False,
     return_report: Literal[True],
 ) -> tuple[_Points, dict[str, Any]]: ...
 @final
@@ -117,6 +119,8 @@ class Smoother:
     def laplacian(self) -> str: ...
     @property
     def family_snapshots(self) -> int: ...
+    @property
+    def krylov_steps(self) -> int: ...
     def clear_family(self) -> None: ...
     def prepare_family(
         self,
@@ -139,6 +143,7 @@ class Smoother:
         mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
         volume_reference: tuple[tuple[float, float, float], float] | None = None,
         family: bool = False,
+        krylov: bool = False,
         return_report: bool = False,
     ) -> int: ...
     @overload
@@ -162,6 +167,7 @@ class Smoother:
         mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
         volume_reference: tuple[tuple[float, float, float], float] | None = None,
         family: bool = False,
+        krylov: bool = False,
         return_report: Literal[False] = False,
     ) -> _Points: ...
     @overload
@@ -185,6 +191,7 @@ class Smoother:
         mass: Literal["voronoi", "ring", "barycentric"] = "voronoi",
         volume_reference: tuple[tuple[float, float, float], float] | None = None,
         family: bool = False,
+        krylov: bool = False,
         return_report: Literal[True],
     ) -> tuple[_Points, dict[str, Any]]: ...
 

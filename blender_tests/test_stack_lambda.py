@@ -340,3 +340,59 @@ def test_lambda_changes_after_an_object_was_added_do_not_crash(bpy, tqlbo, stack
         stack.state.switches["reuse_input"] = True
     want, inp = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=-12.0))
     assert np.abs(got - want).max() < TOL * _diag(inp)
+
+
+@pytest.fixture
+def krylov_everywhere(stack):
+    """The Krylov basis from any input size (it starts at 20k vertices; the test cube has 1.5k)."""
+    stack.state.switches["krylov_min"] = 0
+    yield
+    stack.state.switches["krylov_min"] = 20_000
+
+
+def _fresh_krylov(tqlbo, bpy, obj, lam):
+    """The Krylov path's result at ``lam`` on a new Smoother of an independently evaluated input."""
+    from test_stack import _reference_input
+
+    p, cv, fo, _w = _reference_input(bpy, obj, 1)
+    s = tqlbo.Smoother(p, cv, fo)
+    out, rep = s.smooth(p, lambda_factor=lam, lambda_border=0.0, iterations=1, use_volume_preserve=True, krylov=True,
+                        return_report=True)
+    assert rep["solver"] == "krylov"
+    return out.astype(np.float32), p
+
+
+def test_lambda_changes_through_the_krylov_basis_are_a_fresh_solve_bit_for_bit(bpy, tqlbo, stack, krylov_everywhere):
+    """Issue 23: a λ change on the kept Krylov basis (`compute.krylov_path`) gives the bits a new
+    Smoother gives at that λ — whichever λs came before, extending the basis or not — and the
+    ordinary CG's result to its tolerance; a render gives the same mesh."""
+    from test_stack import _render_frames, _render_scene
+
+    obj = _setup(bpy)
+    mod = _step(obj)
+    mod.lambda_border = 0.0
+    got = {}
+    for lam in (-12.5, -47.25, -20.0, -3.0, -47.25):
+        mod.lambda_factor = lam
+        got.setdefault(lam, []).append(_evaluated(bpy, obj).copy())
+    smoother = [v for k, v in stack.cache.smoothers.items() if k[0] == "stack"][-1]
+    steps = smoother.krylov_steps
+    assert steps > 0, "the step solved through the Krylov basis"
+    for lam, results in got.items():
+        want, inp = _fresh_krylov(tqlbo, bpy, obj, lam)
+        for r in results:
+            assert r.tobytes() == want.tobytes(), f"λ = {lam}"
+        ordinary, _ = _direct(tqlbo, bpy, obj, 1, dict(lambda_factor=lam))
+        assert np.abs(results[0] - ordinary).max() < TOL * _diag(inp)
+    assert smoother.krylov_steps == steps, "λ = −47.25 made the longest basis; the others used a prefix"
+    # Without the basis (the switch, or a keyed λ) the digest differs: computed again, by CG.
+    stack.state.switches["krylov"] = False
+    try:
+        assert _evaluated(bpy, obj).tobytes() != got[-47.25][0].tobytes()
+    finally:
+        stack.state.switches["krylov"] = True
+    # F12 renders the same bits (the render's own input, the same path).
+    mod.lambda_factor = -20.0
+    scene = _render_scene(bpy, bpy.app.tempdir + "krylov_", 16)
+    rendered = _render_frames(bpy, scene, obj, 1, ((1, 1),))
+    assert rendered[1].tobytes() == got[-20.0][0].tobytes()

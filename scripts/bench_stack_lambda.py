@@ -152,31 +152,34 @@ def main(argv=None):
                 finally:
                     state.busy[0] = False
 
-            def change(reuse, ahead):
+            def change(reuse, ahead, krylov=True):
                 def run():
-                    state.switches.update(reuse_input=reuse, ahead=ahead)
+                    state.switches.update(reuse_input=reuse, ahead=ahead, krylov=krylov)
                     mod.lambda_factor = new_lambda()
                     assert _evaluated_count(bpy, obj) == n
                 return run
 
-            def solve(positions):
+            def solve(positions, krylov=False):
                 def run():
-                    _, rep = smoother.smooth(positions, lambda_factor=new_lambda(), **opts)
-                    its.append(rep["cg_iterations"])
+                    _, rep = smoother.smooth(positions, lambda_factor=new_lambda(), krylov=krylov, **opts)
+                    its[krylov].append(rep["cg_iterations"])
                 return run
 
             def back_to_the_input():  # untimed: the Smoother's kept operator is the input's again
                 smoother.smooth(x, lambda_factor=new_lambda(), **opts)
 
-            its = []
+            its = {False: [], True: []}  # CG iterations, or the Krylov steps used
             configs = [  # (row, run, phases timed, untimed after)
                 ("Blender's Subdivision re-evaluation (the floor)", lambda: reevaluate(twin, n), False, None),
                 ("… with the TQ step's node group, nothing computed", held_off, False, None),
                 ("one λ change, input captured (as in issue 21)", change(False, False), True, None),
                 ("one λ change, the kept input (headless scripts)", change(True, False), True, None),
+                ("one λ change, the kept input, computed ahead, CG (before the Krylov basis)", change(True, True, False),
+                 True, None),
                 ("one λ change, the kept input, computed ahead (interactive sessions)", change(True, True), True, None),
                 ("the solve alone, operator assembled", solve(nudged), False, back_to_the_input),
                 ("the solve alone, operator kept", solve(x), False, None),
+                ("the solve alone, Krylov basis kept", solve(x, True), False, None),
             ]
             samples = {c[0]: [] for c in configs}
             phases = {c[0]: {p: [] for p in PHASES} for c in configs}
@@ -193,7 +196,7 @@ def main(argv=None):
                                 phases[name][p].append(state.times.get(p, 0.0))
                     if after is not None:
                         after()
-            state.switches.update(reuse_input=True, ahead=None)
+            state.switches.update(reuse_input=True, ahead=None, krylov=True)
             floor_s = samples[configs[0][0]]
             rows = []
             for name, _run, timed, _after in configs:
@@ -203,7 +206,7 @@ def main(argv=None):
                     row.update({f"{p}_ms": _median_ms(phases[name][p]) for p in PHASES})
                     row["blender_ms"] = row["ms"] - sum(row[f"{p}_ms"] for p in PHASES)
                 if name.startswith("the solve alone"):
-                    row["cg_iterations"] = int(statistics.median(its))
+                    row["cg_iterations"] = int(statistics.median(its["Krylov" in name]))
                 rows.append(row)
             bpy.data.objects.remove(twin)
 

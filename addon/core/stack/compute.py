@@ -119,6 +119,17 @@ def _timed(name, t0):
     state.times[name] = state.times.get(name, 0.0) + time.perf_counter() - t0
 
 
+def krylov_path(params, n, family):
+    """Whether a step solves through its Smoother's kept Krylov basis (``tqlbo`` ``krylov=True``):
+    one step of the normalized operator on an input of at least ``state.switches["krylov_min"]``
+    vertices whose λ is not keyed (a keyed λ has the ladder family). Then a λ change on a big
+    mesh costs one pass over the basis, not a CG solve. A function of the step's settings and
+    input size only, so every evaluation of the same input (viewport, ahead, render) takes the
+    same path and gives the same mesh."""
+    return (not family and state.switches["krylov"] and params["iterations"] == 1 and params["use_normalized"]
+            and n >= state.switches["krylov_min"])
+
+
 class _Run:
     """One evaluation of one object's steps."""
 
@@ -184,7 +195,9 @@ class _Run:
         weights = _weights(raw, invert, influence)
         family = (state.switches["family"] and params["iterations"] == 1
                   and f"tq_smooth_stack.modifiers[{i}].lambda_factor" in self.animated)
-        digest = digests.step_digest(topo, x32, weights, params, family, head)
+        krylov = krylov_path(params, len(x32), family)
+        digest = digests.step_digest(topo, x32, weights, params, "family" if family else "krylov" if krylov else "",
+                                     head)
         _timed("digest", t0)
         key = (self.uid, k)
         if k == 0:
@@ -199,7 +212,7 @@ class _Run:
             x = x32.astype(np.float64)
             smoother = cache.smoother_for(self.tqlbo, ("stack", self.uid, k, params["laplacian"]), topo, x, cv, fo,
                                           params["laplacian"])
-            out = smoother.smooth(x, weights=weights, family=family, **smoothing.solver_kwargs(params))
+            out = smoother.smooth(x, weights=weights, family=family, krylov=krylov, **smoothing.solver_kwargs(params))
             out32 = state.results.put((self.uid, k, digest), digest, np.asarray(out, dtype=np.float32), len(out))
             _timed("solve", t0)
             self.computed += 1

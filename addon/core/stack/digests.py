@@ -25,12 +25,12 @@ def input_digest(topo, x):
     return digest(topo, x)
 
 
-def step_digest(topo, x, weights, params, family, head=None):
+def step_digest(topo, x, weights, params, path, head=None):
     """The key of a step's result: its input's topology signature and positions (``head``:
-    their :func:`input_digest` when the caller has it), the weights, the parameters and whether
-    the λ-family solved it."""
+    their :func:`input_digest` when the caller has it), the weights, the parameters and the
+    solve's path (``""``, ``"family"`` or ``"krylov"``: their results differ in the last digits)."""
     return digest(input_digest(topo, x) if head is None else head, b"" if weights is None else weights,
-                  repr(sorted(params.items())).encode(), b"family" if family else b"")
+                  repr(sorted(params.items())).encode(), path.encode())
 
 
 def topology(key, n, cv, fo):

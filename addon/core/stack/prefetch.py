@@ -100,7 +100,7 @@ def _prefetch_job(job, event):
             return
         # The digest a frame at this λ computes in ``evaluate``; hashlib releases the GIL on the
         # large buffers, so the main thread does not pay for the frames' digests either.
-        digest = digests.step_digest(job["topo"], job["x32"], job["weights"], dict(job["params"], lambda_factor=lam), True)
+        digest = digests.step_digest(job["topo"], job["x32"], job["weights"], dict(job["params"], lambda_factor=lam), "family")
         if digest in seen:
             continue
         seen.add(digest)
@@ -120,7 +120,7 @@ def start(obj, i, depsgraph, smoother, topo, x32, weights, params):
     values = keyed_values(obj, f"tq_smooth_stack.modifiers[{i}].lambda_factor", frames)
     if values is None:
         return
-    base = digests.step_digest(topo, x32, weights, dict(params, lambda_factor=None), True)  # all but λ
+    base = digests.step_digest(topo, x32, weights, dict(params, lambda_factor=None), "family")  # all but λ
     if base == _prefetch["base"] and _prefetch["thread"] is not None and _prefetch["thread"].is_alive():
         return
     stop()

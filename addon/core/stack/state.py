@@ -26,8 +26,10 @@ stats = {"evaluations": 0, "computed": 0, "last_seconds": 0.0, "stages": 0, "reu
 times = {}
 #: Switches for benchmarks and diagnosis: the λ-family for a keyed λ, its background precompute,
 #: the kept input standing for a capture (``inputs.py``), and computing ahead in a parameter's
-#: callback (``compute.compute_ahead``; None: in an interactive session only, True: always).
-switches = {"family": True, "prefetch": True, "reuse_input": True, "ahead": None}
+#: callback (``compute.compute_ahead``; None: in an interactive session only, True: always), and
+#: the kept Krylov basis of an un-keyed λ from this many input vertices (``compute.krylov_path``).
+switches = {"family": True, "prefetch": True, "reuse_input": True, "ahead": None, "krylov": True,
+            "krylov_min": 20_000}
 
 
 def forget(uid=None):

@@ -171,8 +171,10 @@ pub(super) struct Family {
     pub(super) r: Vec<Vec3>,
     snapshots: BTreeMap<i32, Vec<Vec3>>,
     windows: BTreeMap<(i32, i32), Reduced>,
-    /// The Lanczos basis of the Krylov path (`SmoothParams::krylov`, see [`super::krylov`]).
+    /// The Lanczos basis of the Krylov path (`SmoothParams::krylov`, see [`super::krylov`]),
+    /// and the vectors of the previous input's basis it may reuse.
     pub(super) krylov: Option<Box<super::krylov::Krylov>>,
+    pub(super) spare: Vec<Vec<Vec3>>,
 }
 
 /// How the interior of a family step was solved.
@@ -397,10 +399,13 @@ impl Smoother {
         interior_free: &[bool],
         boundary_free: &[bool],
     ) -> Result<Box<Family>> {
-        if let Some(f) = self.family.take() {
+        // A new input's Krylov basis reuses the last one's vectors (no fresh pages to fault in).
+        let mut spare = Vec::new();
+        if let Some(mut f) = self.family.take() {
             if f.key.matches(x, w, params) {
                 return Ok(f);
             }
+            spare = f.krylov.take().map(|k| k.into_spare()).unwrap_or_default();
         }
         let l = self.assembler.assemble(&self.mesh, x, params.mass)?;
         let mut base = try_to_vec(x, "the family's step data")?;
@@ -434,6 +439,7 @@ impl Smoother {
             snapshots: BTreeMap::new(),
             windows: BTreeMap::new(),
             krylov: None,
+            spare,
         }))
     }
 }

@@ -99,6 +99,9 @@ pub(super) struct Krylov {
     sp: [f64; 3],
     /// `G_i / K_ii` (the bound's second form).
     g_over_k: Vec<f64>,
+    /// Vectors of an earlier basis of the same size, reused for new steps (every entry is
+    /// written before it is read).
+    spare: Vec<Vec<Vec3>>,
 }
 
 /// How the Krylov basis is used: the ordinary CG's tolerance (absolute, `CG_TOL` × the
@@ -180,7 +183,7 @@ fn tridiagonal_solve(k: &Krylov, c: usize, m: usize, sigma: f64) -> Vec<f64> {
 
 impl Krylov {
     /// Starts the recurrence for `f = r − K b` (no step made yet).
-    fn new(fam: &Family) -> Result<Krylov> {
+    fn new(fam: &Family, mut spare: Vec<Vec<Vec3>>) -> Result<Krylov> {
         let n = fam.bf.len();
         let mut kb = try_vec(n, [0.0; 3], "the Krylov right-hand side")?;
         fam.k.mul_points(&fam.bf, &mut kb);
@@ -217,7 +220,18 @@ impl Krylov {
             sc: beta0.map(|b| if b > 0.0 { 1.0 / b } else { 0.0 }),
             sp: [0.0; 3],
             g_over_k,
+            spare: {
+                spare.retain(|v| v.len() == n);
+                spare
+            },
         })
+    }
+
+    /// The kept vectors, for the next input's basis.
+    pub(super) fn into_spare(self) -> Vec<Vec<Vec3>> {
+        let mut v = self.basis;
+        v.extend(self.spare);
+        v
     }
 
     /// One Lanczos step: stores `p_j`, makes `α_j`, `β_j` and `p_j+1` (two fused passes).
@@ -226,7 +240,10 @@ impl Krylov {
         let j = self.alpha.len();
         let (sc, sp) = (self.sc, self.sp);
         let beta_prev = if j > 0 { self.beta[j - 1] } else { [0.0; 3] };
-        let mut store: Vec<Vec3> = try_vec(n, [0.0; 3], "the Krylov basis")?;
+        let mut store = match self.spare.pop() {
+            Some(v) => v,
+            None => try_vec(n, [0.0; 3], "the Krylov basis")?,
+        };
         // Pass 1: u = G⁻¹K p_j − β_j−1 p_j−1 (into prev), α_j = p_jᵀ G u; p_j stored.
         let cur = &self.cur;
         let parts: Vec<Vec3> = self
@@ -343,7 +360,10 @@ impl Family {
     pub(super) fn krylov_solve(&mut self, lam: f64, cfg: KrylovCfg) -> Result<(Vec<Vec3>, &'static str)> {
         let mut kr = match self.krylov.take() {
             Some(k) => k,
-            None => Box::new(Krylov::new(self)?),
+            None => {
+                let spare = std::mem::take(&mut self.spare);
+                Box::new(Krylov::new(self, spare)?)
+            }
         };
         let out = self.krylov_in(&mut kr, lam, cfg);
         self.krylov = Some(kr);

@@ -41,6 +41,7 @@ pub mod normal_eq;
 pub mod operator_cg;
 pub mod pcg;
 pub mod qr;
+pub mod shifted;
 pub mod spectrum;
 mod supernodal;
 pub mod sym;
@@ -52,6 +53,7 @@ pub use normal_eq::SquarePlan;
 pub use operator_cg::{operator_cg, CgStop, OperatorCgOptions, OperatorCgReport};
 pub use pcg::{pcg, PcgOptions, PcgReport, PcgStop};
 pub use qr::LeastSquares;
+pub use shifted::ShiftedLanczos;
 pub use sym::{Restriction, SymMatrix, SymPattern};
 
 /// `Mat::from_fn(nrows, ncols, f)` for a dense right-hand side, or

@@ -173,7 +173,7 @@ pub(super) struct Family {
     windows: BTreeMap<(i32, i32), Reduced>,
     /// The Lanczos basis of the Krylov path (`SmoothParams::krylov`, see [`super::krylov`]),
     /// and the vectors of the previous input's basis it may reuse.
-    pub(super) krylov: Option<Box<super::krylov::Krylov>>,
+    pub(super) krylov: Option<Box<crate::solve::ShiftedLanczos>>,
     pub(super) spare: Vec<Vec<Vec3>>,
 }
 

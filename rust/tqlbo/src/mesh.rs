@@ -274,7 +274,7 @@ impl<'a> Mesh<'a> {
             ptr[v + 1] += ptr[v];
         }
         let mut fill = crate::util::try_to_vec(&ptr[..n], "the vertex → corner map")?;
-        let mut out = try_vec(cv.len(), 0u32, "the vertex → corner map")?;
+        let mut out = crate::util::try_zeroed(cv.len(), "the vertex → corner map")?;
         for (c, &v) in cv.iter().enumerate() {
             out[fill[v as usize] as usize] = c as u32;
             fill[v as usize] += 1;
@@ -293,7 +293,7 @@ impl<'a> Mesh<'a> {
     /// Corner → face map (`#C`).
     pub fn corner_faces(&self) -> Result<Vec<u32>> {
         let fo = self.face_offsets();
-        let mut c2f = try_vec(self.n_corners(), 0u32, "the corner → face map")?;
+        let mut c2f = crate::util::try_zeroed::<u32>(self.n_corners(), "the corner → face map")?;
         c2f.par_chunks_mut(VALIDATE_BLOCK).enumerate().for_each(|(b, part)| {
             let c0 = b * VALIDATE_BLOCK;
             let mut f = fo.partition_point(|&o| o as usize <= c0) - 1;

@@ -89,6 +89,29 @@ pub fn try_vec<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
     Ok(v)
 }
 
+/// `len` zeros (`vec![0; len]`), or [`out_of_memory`] instead of an abort. Allocated zeroed
+/// (`calloc`): fresh pages from the kernel are already zero, so a big buffer that is about to be
+/// overwritten is not written twice — first by a `memset`, then by its owner (issue 23: the
+/// pattern's arrays and maps, ~6 % of a 90k-vertex smoothing set-up's instructions).
+pub fn try_zeroed<T: bytemuck::Zeroable>(len: usize, what: &str) -> Result<Vec<T>> {
+    let size = std::mem::size_of::<T>();
+    if len == 0 || size == 0 {
+        let mut v = try_with_capacity(len, what)?;
+        v.resize_with(len, T::zeroed);
+        return Ok(v);
+    }
+    let layout = std::alloc::Layout::array::<T>(len).map_err(|_| out_of_memory(len.saturating_mul(size), what))?;
+    // SAFETY: the layout has a non-zero size (len > 0, size > 0).
+    let ptr = unsafe { std::alloc::alloc_zeroed(layout) }.cast::<T>();
+    if ptr.is_null() {
+        return Err(out_of_memory(layout.size(), what));
+    }
+    // SAFETY: `ptr` comes from the global allocator with the layout of `[T; len]` (so capacity
+    // `len` matches it), and all-zero bytes are a valid `T` (`Zeroable`), so all `len` items
+    // are initialised.
+    Ok(unsafe { Vec::from_raw_parts(ptr, len, len) })
+}
+
 /// `iter.collect::<Vec<_>>()` for an iterator of known length, or [`out_of_memory`].
 pub fn try_collect<T>(iter: impl ExactSizeIterator<Item = T>, what: &str) -> Result<Vec<T>> {
     let mut v = try_with_capacity(iter.len(), what)?;
@@ -188,6 +211,12 @@ mod tests {
         assert!(msg.starts_with("not enough memory for the test buffer ("), "{msg}");
         assert!(matches!(e, Error::InvalidMesh(_)));
         assert_eq!(try_vec(3, 7u8, "x").unwrap(), vec![7, 7, 7]);
+        assert_eq!(try_zeroed::<u32>(3, "x").unwrap(), vec![0, 0, 0]);
+        assert_eq!(try_zeroed::<[f64; 3]>(0, "x").unwrap(), Vec::<[f64; 3]>::new());
+        let big = try_zeroed::<f64>(1 << 20, "x").unwrap();
+        assert!(big.len() == 1 << 20 && big.capacity() == 1 << 20 && big.iter().all(|&x| x == 0.0));
+        let e = try_zeroed::<u64>(usize::MAX / 16, "the test buffer").unwrap_err();
+        assert!(e.to_string().starts_with("not enough memory for the test buffer ("), "{e}");
         assert_eq!(try_collect([1, 2].into_iter(), "x").unwrap(), vec![1, 2]);
         use rayon::prelude::*;
         assert_eq!(try_par_collect((0..5).into_par_iter().map(|i| i * 2), "x").unwrap(), vec![0, 2, 4, 6, 8]);

@@ -239,7 +239,7 @@ impl Assembler {
         let mass = if with_mass || kind == Kind::Polygon { mass } else { MassKind::Ring };
         let corner_bounds: Vec<usize> = face_blocks.iter().map(|&f| if with_mass { fo[f] as usize } else { 0 }).collect();
 
-        let mut pair_w = pattern::try_filled(self.pattern.n_pairs(), 0.0f64, "pair weights")?;
+        let mut pair_w = pattern::try_zeroed::<f64>(self.pattern.n_pairs(), "pair weights")?;
         let mut corner_m = pattern::try_filled(if with_mass { mesh.n_corners() } else { 0 }, 0.0f64, "corner masses")?;
         let pw_parts = split_mut_at(&mut pair_w, &pair_bounds);
         let cm_parts = split_mut_at(&mut corner_m, &corner_bounds);
@@ -261,7 +261,7 @@ impl Assembler {
             }
         });
 
-        let mut values = pattern::try_filled(self.pattern.nnz(), 0.0f64, "stiffness values")?;
+        let mut values = pattern::try_zeroed::<f64>(self.pattern.nnz(), "stiffness values")?;
         self.pattern.gather_values(&pair_w, kind == Kind::Uniform, &mut values);
         drop(pair_w);
         let mut m = pattern::try_filled(if with_mass { mesh.n_vertices() } else { 0 }, 0.0f64, "masses")?;

@@ -11,7 +11,7 @@
 //! Layout: a symmetric matrix stored as CSR with sorted columns and an explicit diagonal.
 //! Because it is symmetric, the same arrays are also its CSC form (faer's `SparseColMat`).
 
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
@@ -45,6 +45,11 @@ fn out_of_memory(bytes: usize, what: &str) -> Error {
 /// [`crate::util::try_with_capacity`] for one of the Laplacian's buffers.
 pub(crate) fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
     crate::util::try_with_capacity(len, &format!("the Laplacian's {what}"))
+}
+
+/// [`crate::util::try_zeroed`] for one of the Laplacian's buffers.
+pub(crate) fn try_zeroed<T: bytemuck::Zeroable>(len: usize, what: &str) -> Result<Vec<T>> {
+    crate::util::try_zeroed(len, &format!("the Laplacian's {what}"))
 }
 
 /// [`crate::util::try_vec`] for one of the Laplacian's buffers.
@@ -154,12 +159,11 @@ pub struct Pattern {
     layout: PairLayout,
     /// `#F + 1` offsets: face `f`'s pairs are `face_pairs[f]..face_pairs[f + 1]`.
     face_pairs: Vec<u32>,
-    /// CSR row pointers (`#V + 1`).
-    row_ptr: Vec<u32>,
-    /// CSR column indices, sorted within each row, diagonal included.
-    col_idx: Vec<u32>,
-    /// Position of each row's diagonal entry in `col_idx`.
-    diag: Vec<u32>,
+    /// The structure — CSR row pointers (`#V + 1`), column indices sorted within each row with
+    /// the diagonal included, each row's diagonal position — held as the solver pattern itself,
+    /// so that [`Pattern::sym_pattern`] shares it instead of copying it (issue 23: the copy was
+    /// ~60 MB of fresh memory on a first smoothing call at 1.4M vertices).
+    sym: Arc<SymPattern>,
     /// `nnz + 1` offsets into `gather`: the pairs that add up to each entry (empty on the
     /// diagonal, which is minus the row sum).
     gather_ptr: Vec<u32>,
@@ -170,8 +174,6 @@ pub struct Pattern {
     /// For each entry, how many faces have it as an edge (0 for a diagonal pair or the
     /// diagonal entry; 1 on a boundary, 2 inside a manifold, ≥ 3 non-manifold; saturating).
     edge_faces: Vec<u8>,
-    /// The same structure as a solver pattern, made on first use.
-    sym: OnceLock<Arc<SymPattern>>,
 }
 
 /// Marks a gathered pair as a polygon edge (as opposed to a diagonal) during construction.
@@ -223,10 +225,26 @@ impl Pattern {
                 let a = c as usize - s;
                 let partners = if layout == PairLayout::Complete { k - 1 } else { 3 };
                 out.try_reserve(partners).map_err(|_| out_of_memory(8 * (out.len() + partners), "row entries"))?;
+                let (verts, base) = (&cv[s..s + k], face_pairs[f]);
+                if layout == PairLayout::Complete {
+                    // The same entries in the same order as `partners` and `index` give (tested
+                    // against them), without the per-pair layout dispatch and bounds checks:
+                    // pair (lo, hi) of a complete face sits at `lo·k − lo(lo+1)/2 + hi − lo − 1`.
+                    for (b, &vb) in verts.iter().enumerate() {
+                        if b == a {
+                            continue;
+                        }
+                        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                        let edge = if hi == lo + 1 || (lo == 0 && hi == k - 1) { EDGE_BIT } else { 0 };
+                        let idx = lo * k - lo * (lo + 1) / 2 + (hi - lo - 1);
+                        out.push((vb, (base + idx as u32) | edge));
+                    }
+                    continue;
+                }
                 layout.partners(k, a, |b| {
                     let (lo, hi) = if a < b { (a, b) } else { (b, a) };
                     let edge = if hi == lo + 1 || (lo == 0 && hi == k - 1) { EDGE_BIT } else { 0 };
-                    out.push((cv[s + b], (face_pairs[f] + layout.index(k, lo, hi) as u32) | edge));
+                    out.push((verts[b], (base + layout.index(k, lo, hi) as u32) | edge));
                 });
             }
             out.sort_unstable();
@@ -270,11 +288,11 @@ impl Pattern {
         let nnz = acc as usize;
 
         // Pass 2: columns, diagonal positions, gather offsets and gathered pair ids.
-        let mut col_idx = try_filled(nnz, 0u32, "column indices")?;
-        let mut gather_ptr = try_filled(nnz + 1, 0u32, "gather offsets")?;
-        let mut gather = try_filled(gacc as usize, 0u32, "gather map")?;
-        let mut diag = try_filled(n, 0u32, "diagonal positions")?;
-        let mut edge_faces = try_filled(nnz, 0u8, "edge counts")?;
+        let mut col_idx = try_zeroed(nnz, "column indices")?;
+        let mut gather_ptr = try_zeroed(nnz + 1, "gather offsets")?;
+        let mut gather = try_zeroed(gacc as usize, "gather map")?;
+        let mut diag = try_zeroed(n, "diagonal positions")?;
+        let mut edge_faces = try_zeroed(nnz, "edge counts")?;
         {
             let entry_bounds: Vec<usize> = row_blocks.iter().map(|&r| row_ptr[r] as usize).collect();
             let gather_bounds: Vec<usize> = row_blocks.iter().map(|&r| gather_row[r] as usize).collect();
@@ -327,7 +345,8 @@ impl Pattern {
         // A diagonal entry starts where the next column group starts, so its range is empty.
         gather_ptr[nnz] = gacc as u32;
 
-        Ok(Pattern { n, layout, face_pairs, row_ptr, col_idx, diag, gather_ptr, gather, v2c_ptr, v2c, edge_faces, sym: Default::default() })
+        let sym = Arc::new(SymPattern { n, col_ptr: row_ptr, row_idx: col_idx, diag });
+        Ok(Pattern { n, layout, face_pairs, sym, gather_ptr, gather, v2c_ptr, v2c, edge_faces })
     }
 
     /// `#V`.
@@ -336,7 +355,7 @@ impl Pattern {
     }
     /// Number of stored entries (diagonal included).
     pub fn nnz(&self) -> usize {
-        self.col_idx.len()
+        self.sym.row_idx.len()
     }
     /// The pair layout the pattern was built for.
     pub fn layout(&self) -> PairLayout {
@@ -344,15 +363,15 @@ impl Pattern {
     }
     /// CSR row pointers.
     pub fn row_ptr(&self) -> &[u32] {
-        &self.row_ptr
+        &self.sym.col_ptr
     }
     /// CSR column indices.
     pub fn col_idx(&self) -> &[u32] {
-        &self.col_idx
+        &self.sym.row_idx
     }
     /// Diagonal entry positions.
     pub fn diag(&self) -> &[u32] {
-        &self.diag
+        &self.sym.diag
     }
     /// Face pair offsets (`#F + 1`).
     pub fn face_pairs(&self) -> &[u32] {
@@ -368,13 +387,13 @@ impl Pattern {
     pub fn gather_values(&self, pair_w: &[f64], unit: bool, values: &mut [f64]) {
         debug_assert_eq!(values.len(), self.nnz());
         let row_blocks: Vec<usize> = (0..=self.n.div_ceil(BLOCK)).map(|b| (b * BLOCK).min(self.n)).collect();
-        let bounds: Vec<usize> = row_blocks.iter().map(|&r| self.row_ptr[r] as usize).collect();
+        let bounds: Vec<usize> = row_blocks.iter().map(|&r| self.sym.col_ptr[r] as usize).collect();
         let parts = split_mut_at(values, &bounds);
         parts.into_par_iter().enumerate().for_each(|(b, vals)| {
             let e0 = bounds[b];
             for r in row_blocks[b]..row_blocks[b + 1] {
-                let (s, t) = (self.row_ptr[r] as usize, self.row_ptr[r + 1] as usize);
-                let d = self.diag[r] as usize;
+                let (s, t) = (self.sym.col_ptr[r] as usize, self.sym.col_ptr[r + 1] as usize);
+                let d = self.sym.diag[r] as usize;
                 let mut sum = 0.0;
                 for e in s..t {
                     if e == d {
@@ -428,7 +447,7 @@ impl Pattern {
         let mut out = Vec::new();
         for b in (0..self.n).step_by(BLOCK) {
             let (r0, r1) = (b, (b + BLOCK).min(self.n));
-            let bytes = &self.edge_faces[self.row_ptr[r0] as usize..self.row_ptr[r1] as usize];
+            let bytes = &self.edge_faces[self.sym.col_ptr[r0] as usize..self.sym.col_ptr[r1] as usize];
             if bytes.iter().fold(0u8, |acc, &k| acc | (k & !2)) == 0 {
                 continue;
             }
@@ -440,8 +459,8 @@ impl Pattern {
     /// [`Pattern::open_edges`] of rows `r0..r1`, appended to `out` in row order.
     fn open_edges_of_rows(&self, r0: usize, r1: usize, out: &mut Vec<[u32; 2]>) {
         for r in r0..r1 {
-            for e in self.row_ptr[r] as usize..self.row_ptr[r + 1] as usize {
-                let c = self.col_idx[e];
+            for e in self.sym.col_ptr[r] as usize..self.sym.col_ptr[r + 1] as usize {
+                let c = self.sym.row_idx[e];
                 let k = self.edge_faces[e];
                 if (r as u32) < c && k != 0 && k != 2 {
                     out.push([r as u32, c]);
@@ -450,14 +469,10 @@ impl Pattern {
         }
     }
 
-    /// The pattern as a solver pattern (shared, built once), for systems `S + s·C` on all rows
+    /// The pattern as a solver pattern (shared, not copied), for systems `S + s·C` on all rows
     /// and for mat-vecs with the operator.
     pub fn sym_pattern(&self) -> Arc<SymPattern> {
-        self.sym
-            .get_or_init(|| {
-                Arc::new(SymPattern { n: self.n, col_ptr: self.row_ptr.clone(), row_idx: self.col_idx.clone(), diag: self.diag.clone() })
-            })
-            .clone()
+        self.sym.clone()
     }
 
     /// Number of faces around each vertex (`#V`).
@@ -479,4 +494,54 @@ pub(crate) fn check_face_sizes(face_offsets: &[u32]) -> Result<()> {
          with the square of a face's corner count: this face alone would couple {} corner pairs); triangulate or split the face",
         n * (n - 1) / 2
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every entry gathers exactly the face pairs that join its row and column (by
+    /// [`PairLayout::for_each`] and [`PairLayout::index`]), in ascending pair order, and its edge
+    /// count is the number of those pairs that are polygon edges — for every layout, on a mesh
+    /// of triangles, quads, a pentagon and a hexagon (the Complete layout has its own row loop).
+    #[test]
+    fn entries_gather_the_pairs_that_join_them() {
+        let faces: Vec<Vec<u32>> =
+            vec![vec![0, 1, 2], vec![0, 2, 3, 4], vec![2, 5, 6, 3], vec![3, 6, 7, 8, 4], vec![6, 9, 10, 11, 12, 7], vec![1, 5, 2]];
+        let mesh = Mesh::from_polygons(13, &faces).unwrap();
+        for layout in [PairLayout::Complete, PairLayout::Fan, PairLayout::Edges] {
+            let p = Pattern::new(&mesh, layout).unwrap();
+            let mut want: std::collections::BTreeMap<(u32, u32), (Vec<u32>, u8)> = Default::default();
+            let mut base = 0u32;
+            for f in &faces {
+                let k = f.len();
+                layout.for_each(k, |a, b| {
+                    let id = base + layout.index(k, a, b) as u32;
+                    let edge = u8::from(b == a + 1 || (a == 0 && b == k - 1));
+                    for (r, c) in [(f[a], f[b]), (f[b], f[a])] {
+                        let w = want.entry((r, c)).or_default();
+                        w.0.push(id);
+                        w.1 += edge;
+                    }
+                });
+                base += layout.count(k) as u32;
+            }
+            let mut got: std::collections::BTreeMap<(u32, u32), (Vec<u32>, u8)> = Default::default();
+            for r in 0..p.n() {
+                for e in p.row_ptr()[r] as usize..p.row_ptr()[r + 1] as usize {
+                    let c = p.col_idx()[e];
+                    let g = p.gather[p.gather_ptr[e] as usize..p.gather_ptr[e + 1] as usize].to_vec();
+                    if c as usize == r {
+                        assert!(g.is_empty() && p.edge_faces()[e] == 0 && p.diag()[r] as usize == e);
+                    } else {
+                        got.insert((r as u32, c), (g, p.edge_faces()[e]));
+                    }
+                }
+            }
+            for w in want.values_mut() {
+                w.0.sort_unstable();
+            }
+            assert_eq!(got, want, "{layout:?}");
+        }
+    }
 }

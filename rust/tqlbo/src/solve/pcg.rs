@@ -96,9 +96,10 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
         try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
     let row = |r: usize, x: &[Vec3]| -> Vec3 {
         let mut s = [0.0; 3];
-        for e in p.col_ptr[r] as usize..p.col_ptr[r + 1] as usize {
-            let xc = x[p.row_idx[e] as usize];
-            let w = v[e];
+        let (lo, hi) = (p.col_ptr[r] as usize, p.col_ptr[r + 1] as usize);
+        // Zipped row slices: one bounds check per entry (on `x`) instead of three.
+        for (&c, &w) in p.row_idx[lo..hi].iter().zip(&v[lo..hi]) {
+            let xc = x[c as usize];
             s[0] += w * xc[0];
             s[1] += w * xc[1];
             s[2] += w * xc[2];

@@ -25,7 +25,10 @@ pub fn cg_iterations(a: &SymMatrix, tol: f64) -> usize {
     let ratio = |i: usize| -> Option<f64> {
         let d = p.diag[i] as usize;
         let dgl = a.values[d];
-        let off: f64 = (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != d).map(|e| a.values[e].abs()).sum();
+        let lo = p.col_ptr[i] as usize;
+        let row = &a.values[lo..p.col_ptr[i + 1] as usize];
+        // The same sum in the same order as over `lo..hi` without `d`, one bounds check per row.
+        let off: f64 = row.iter().enumerate().filter(|&(k, _)| lo + k != d).map(|(_, v)| v.abs()).sum();
         let t = off / dgl;
         (t < 0.99).then(|| (1.0 + t) / (1.0 - t))
     };

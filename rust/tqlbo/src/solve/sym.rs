@@ -216,9 +216,10 @@ impl Restriction {
 pub(crate) fn csr_mul_points(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x: &[Vec3], y: &mut [Vec3], rows_per_task: usize) {
     y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| {
         let mut s = [0.0; 3];
-        for e in row_ptr[r] as usize..row_ptr[r + 1] as usize {
-            let xc = x[col_idx[e] as usize];
-            let a = values[e];
+        let (lo, hi) = (row_ptr[r] as usize, row_ptr[r + 1] as usize);
+        // Zipped row slices: one bounds check per entry (on `x`) instead of three.
+        for (&c, &a) in col_idx[lo..hi].iter().zip(&values[lo..hi]) {
+            let xc = x[c as usize];
             s[0] += a * xc[0];
             s[1] += a * xc[1];
             s[2] += a * xc[2];
@@ -231,8 +232,9 @@ pub(crate) fn csr_mul_points(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x
 pub(crate) fn csr_mul(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x: &[f64], y: &mut [f64], rows_per_task: usize) {
     y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| {
         let mut s = 0.0;
-        for e in row_ptr[r] as usize..row_ptr[r + 1] as usize {
-            s += values[e] * x[col_idx[e] as usize];
+        let (lo, hi) = (row_ptr[r] as usize, row_ptr[r + 1] as usize);
+        for (&c, &a) in col_idx[lo..hi].iter().zip(&values[lo..hi]) {
+            s += a * x[c as usize];
         }
         *yr = s;
     });

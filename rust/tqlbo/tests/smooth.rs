@@ -384,3 +384,25 @@ fn the_report_counts_non_manifold_edges_and_loose_vertices() {
     let (_, rep) = smooth(&cmesh, &cube, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap();
     assert_eq!((rep.non_manifold_edges, rep.loose_vertices), (0, 0));
 }
+
+#[test]
+fn results_are_bit_identical_for_every_thread_count() {
+    // The sword (22k vertices) takes the parallel CG path; its sums (CG's dot products, the
+    // volumes) are made per fixed chunk and added in order, so neither the thread count nor how
+    // rayon happens to split the work changes a bit (a rayon `reduce` did, from run to run).
+    let (pos, mesh) = load_obj(&models_dir().join("sword_quad_dominant.obj"));
+    let params = SmoothParams { lambda_factor: 1.0, lambda_border: 0.0, ..Default::default() };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| smooth(&mesh, &pos, None, Kind::Tqlbo, &params, &mut no_progress()).unwrap())
+    };
+    let (a, ra) = run(1);
+    assert_eq!(ra.solver, "cg");
+    for threads in [2, 3, 7, 2] {
+        let (b, rb) = run(threads);
+        let same = a.iter().zip(&b).all(|(p, q)| (0..3).all(|k| p[k].to_bits() == q[k].to_bits()));
+        assert!(same, "{threads} threads changed the result");
+        assert_eq!(ra.volume_after.to_bits(), rb.volume_after.to_bits(), "{threads} threads");
+        assert_eq!(ra.cg_iterations, rb.cg_iterations);
+    }
+}

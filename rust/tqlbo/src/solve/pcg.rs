@@ -81,6 +81,11 @@ impl Drop for PcgWork {
 
 /// Jacobi-preconditioned CG for `A X = B` (three columns), warm-started at the given `x`.
 ///
+/// Deterministic: the sums of a pass are made per fixed chunk of rows and added in chunk order
+/// on the calling thread, so the result does not depend on how rayon splits the work nor on the
+/// thread count (a rayon `reduce` associates them as the work was stolen, which changed the last
+/// bits of a 1.4M-vertex smoothing from run to run).
+///
 /// `A` must be symmetric positive definite with a positive diagonal. Each iteration makes
 /// two fused passes over the rows — `x += αp, r −= αq, z = D⁻¹r` with `rᵀz` and the largest
 /// Jacobi correction; then `p = z + βp` and `q = A p = A z + βq` (the recurrence of
@@ -159,7 +164,9 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                 .zip(z.par_chunks_mut(CHUNK))
                 .enumerate()
                 .map(|(c, (rs, zs))| init(rs, zs, c * CHUNK))
-                .reduce(|| NO_SUMS, merge)
+                .collect::<Vec<_>>()
+                .into_iter()
+                .fold(NO_SUMS, merge)
         } else {
             init(r, z, 0)
         };
@@ -188,7 +195,9 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                     .zip(q.par_chunks_mut(CHUNK))
                     .enumerate()
                     .map(|(c, (ps, qs))| one(ps, qs, c * CHUNK))
-                    .reduce(|| [0.0; 3], add3)
+                    .collect::<Vec<_>>()
+                    .into_iter()
+                    .fold([0.0; 3], add3)
             } else {
                 one(pd, q, 0)
             }
@@ -219,7 +228,9 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
                     .zip(z.par_chunks_mut(CHUNK))
                     .enumerate()
                     .map(|(c, ((xs, rs), zs))| upd(xs, rs, zs, c * CHUNK))
-                    .reduce(|| NO_SUMS, merge)
+                    .collect::<Vec<_>>()
+                    .into_iter()
+                    .fold(NO_SUMS, merge)
             } else {
                 upd(x, r, z, 0)
             };
@@ -235,12 +246,16 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     Err(Error::solver(format!("conjugate gradients did not converge in {} iterations", opts.max_iter)))
 }
 
+/// Column dot products, summed in fixed chunks added in chunk order (deterministic, see
+/// [`pcg`]).
 fn col_dots(a: &[Vec3], b: &[Vec3]) -> [f64; 3] {
-    a.par_iter()
-        .zip(b.par_iter())
-        .with_min_len(ROWS_PER_TASK)
-        .map(|(x, y)| [x[0] * y[0], x[1] * y[1], x[2] * y[2]])
-        .reduce(|| [0.0; 3], |s, t| [s[0] + t[0], s[1] + t[1], s[2] + t[2]])
+    let add = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
+    let parts: Vec<[f64; 3]> = a
+        .par_chunks(ROWS_PER_TASK)
+        .zip(b.par_chunks(ROWS_PER_TASK))
+        .map(|(xs, ys)| xs.iter().zip(ys).fold([0.0; 3], |s, (x, y)| add(s, [x[0] * y[0], x[1] * y[1], x[2] * y[2]])))
+        .collect();
+    parts.into_iter().fold([0.0; 3], add)
 }
 
 fn col_norms(a: &[Vec3]) -> [f64; 3] {

@@ -62,8 +62,10 @@ pub fn jacobi_condition(a: &SymMatrix) -> f64 {
     let mut lmax: f64 = 0.0;
     for _ in 0..8 {
         a.mul(&x, &mut y);
-        let xay: f64 = x.par_iter().zip(&y).map(|(a, b)| a * b).sum();
-        let xdx: f64 = x.par_iter().zip(&d).map(|(a, b)| a * a * b).sum();
+        // Fixed-chunk sums (deterministic: the estimate picks the solver).
+        let xay = super::dot::det_dot(&x, &y);
+        let xd: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a * b).collect();
+        let xdx = super::dot::det_dot(&x, &xd);
         lmax = lmax.max(xay / xdx);
         let scale = y.iter().zip(&d).map(|(v, di)| (v / di).abs()).fold(0.0, f64::max);
         if !(scale > 0.0 && scale.is_finite()) {

@@ -26,24 +26,31 @@ pub(super) fn face_centroid(x: &[Vec3], has_face: &[bool]) -> Vec3 {
     }
 }
 
-/// Signed volume of the cones from `c` over every face (fan-triangulated).
+/// Signed volume of the cones from `c` over every face (fan-triangulated). Summed per fixed
+/// block of faces, the blocks in order: the same bits whatever the thread count or the split.
 pub fn signed_volume(mesh: &Mesh, x: &[Vec3], c: Vec3) -> f64 {
+    const FACES: usize = 4096;
     let fo = mesh.face_offsets();
-    (0..mesh.n_faces())
+    let nf = mesh.n_faces();
+    let parts: Vec<f64> = (0..nf.div_ceil(FACES))
         .into_par_iter()
-        .with_min_len(4096)
-        .map(|f| {
-            let face = &mesh.corner_verts()[fo[f] as usize..fo[f + 1] as usize];
-            let a = sub(x[face[0] as usize], c);
-            let mut v = 0.0;
-            for k in 1..face.len() - 1 {
-                let p = sub(x[face[k] as usize], c);
-                let q = sub(x[face[k + 1] as usize], c);
-                v += crate::geometry::dot(a, crate::geometry::cross(p, q));
-            }
-            v / 6.0
-        })
-        .sum()
+        .map(|b| (b * FACES..((b + 1) * FACES).min(nf)).map(|f| cone_volume(mesh, fo, x, c, f)).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+/// Signed volume of the cone from `c` over face `f` (fan-triangulated).
+#[inline]
+fn cone_volume(mesh: &Mesh, fo: &[u32], x: &[Vec3], c: Vec3, f: usize) -> f64 {
+    let face = &mesh.corner_verts()[fo[f] as usize..fo[f + 1] as usize];
+    let a = sub(x[face[0] as usize], c);
+    let mut v = 0.0;
+    for k in 1..face.len() - 1 {
+        let p = sub(x[face[k] as usize], c);
+        let q = sub(x[face[k + 1] as usize], c);
+        v += crate::geometry::dot(a, crate::geometry::cross(p, q));
+    }
+    v / 6.0
 }
 
 /// Scales the `moved` vertices about `c` on the enabled axes so the signed volume returns to
@@ -126,8 +133,14 @@ pub(super) fn preserve_volume(
         t
     };
     if beta.is_finite() && beta > 0.0 {
-        let y = scaled(beta, x)?;
-        x.copy_from_slice(&y);
+        // In place (the same arithmetic as `scaled`): no fresh `#V` buffer and copy per step.
+        x.par_iter_mut().zip(moved.par_iter()).with_min_len(4096).filter(|(_, &m)| m).for_each(|(p, _)| {
+            for k in 0..3 {
+                if axes[k] {
+                    p[k] = c[k] + beta * (p[k] - c[k]);
+                }
+            }
+        });
     }
     Ok(())
 }

@@ -33,7 +33,7 @@ struct Pool<T> {
     bufs: Mutex<Vec<Vec<T>>>,
 }
 
-impl<T: Copy + Default> Pool<T> {
+impl<T: Copy + Default + bytemuck::Zeroable> Pool<T> {
     const fn new() -> Pool<T> {
         Pool { bufs: Mutex::new(Vec::new()) }
     }
@@ -45,7 +45,12 @@ impl<T: Copy + Default> Pool<T> {
             let fit = (0..bufs.len()).filter(|&i| bufs[i].capacity() >= n).min_by_key(|&i| bufs[i].capacity());
             fit.map(|i| bufs.swap_remove(i))
         };
-        let mut v = kept.unwrap_or_default();
+        // A fresh buffer is allocated zeroed (calloc): pages straight from the kernel are not
+        // zeroed a second time (at 1.4M vertices the smoothing system's 103 MB of values are
+        // above the kept budget, so every call makes them afresh).
+        let Some(mut v) = kept else {
+            return crate::util::try_zeroed(n, what);
+        };
         v.clear();
         if v.capacity() < n {
             v.try_reserve_exact(n).map_err(|_| out_of_memory(n.saturating_mul(std::mem::size_of::<T>()), what))?;

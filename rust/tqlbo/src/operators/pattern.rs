@@ -247,7 +247,8 @@ impl Pattern {
                     out.push((verts[b], (base + layout.index(k, lo, hi) as u32) | edge));
                 });
             }
-            out.sort_unstable();
+            // Lexicographic (column, pair) order as one u64 key: one compare per step.
+            out.sort_unstable_by_key(|&(c, p)| (u64::from(c) << 32) | u64::from(p));
             Ok(())
         };
 

@@ -269,7 +269,7 @@ def main(argv=None):
                 write32(mesh, original)
                 t, _ = ours_operator(bpy, obj)  # a redo-panel tweak: the topology is kept
                 agains.append(t)
-                # Same result (to round-off: tqlbo's parallel sums are not bit-reproducible).
+                # Same result (the core is bit-reproducible since issue 23; the float32 round trip is checked to round-off).
                 assert np.abs(read32(mesh) - ours).max() <= 1e-6 * diag
                 write32(mesh, original)
             smoothing.forget_kept()

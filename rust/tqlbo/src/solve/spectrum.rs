@@ -25,7 +25,10 @@ pub fn cg_iterations(a: &SymMatrix, tol: f64) -> usize {
     let ratio = |i: usize| -> Option<f64> {
         let d = p.diag[i] as usize;
         let dgl = a.values[d];
-        let off: f64 = (p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize).filter(|&e| e != d).map(|e| a.values[e].abs()).sum();
+        let lo = p.col_ptr[i] as usize;
+        let row = &a.values[lo..p.col_ptr[i + 1] as usize];
+        // The same sum in the same order as over `lo..hi` without `d`, one bounds check per row.
+        let off: f64 = row.iter().enumerate().filter(|&(k, _)| lo + k != d).map(|(_, v)| v.abs()).sum();
         let t = off / dgl;
         (t < 0.99).then(|| (1.0 + t) / (1.0 - t))
     };
@@ -59,8 +62,10 @@ pub fn jacobi_condition(a: &SymMatrix) -> f64 {
     let mut lmax: f64 = 0.0;
     for _ in 0..8 {
         a.mul(&x, &mut y);
-        let xay: f64 = x.par_iter().zip(&y).map(|(a, b)| a * b).sum();
-        let xdx: f64 = x.par_iter().zip(&d).map(|(a, b)| a * a * b).sum();
+        // Fixed-chunk sums (deterministic: the estimate picks the solver).
+        let xay = super::dot::det_dot(&x, &y);
+        let xd: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a * b).collect();
+        let xdx = super::dot::det_dot(&x, &xd);
         lmax = lmax.max(xay / xdx);
         let scale = y.iter().zip(&d).map(|(v, di)| (v / di).abs()).fold(0.0, f64::max);
         if !(scale > 0.0 && scale.is_finite()) {

@@ -120,6 +120,12 @@ fn krylov_results_do_not_depend_on_the_call_order_or_the_kept_basis() {
     let other = run(&mut a, &moved, None, &p(-37.0)).0;
     assert_ne!(bits(&other), first[2]);
     assert_eq!(bits(&run(&mut a, &pos, None, &p(-240.0)).0), first[1]);
+    // And for every thread count.
+    for threads in [1, 3] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut c = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
+        assert_eq!(pool.install(|| bits(&run(&mut c, &pos, None, &p(-37.0)).0)), first[2], "{threads} threads");
+    }
 }
 
 #[test]

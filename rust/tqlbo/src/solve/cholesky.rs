@@ -211,6 +211,24 @@ impl Cholesky {
         Ok(())
     }
 
+    /// The factor's row order when the factor is supernodal (`None` for a simplicial one):
+    /// position `k` of [`Cholesky::solve_points_in_factor_order`]'s vector is row `order[k]` of
+    /// `A`. A caller that makes its right-hand sides in this order and reads its solution from
+    /// it saves the solve's two permutation passes and its copy of the vector.
+    pub fn factor_order(&self) -> Option<&[u32]> {
+        self.symbolic.sweeps.as_ref().map(|sw| sw.order())
+    }
+
+    /// [`Cholesky::solve_points`] for `x` in the factor's order ([`Cholesky::factor_order`]), in
+    /// place and in that order: bit for bit the same solution, without the permutations.
+    /// [`Error::Solver`] for a simplicial factor.
+    pub fn solve_points_in_factor_order(&self, x: &mut [Vec3]) -> Result<()> {
+        match &self.symbolic.sweeps {
+            Some(sw) => sw.solve_points_permuted(&self.values, x),
+            None => Err(Error::solver("internal: a solve in the factor's order needs a supernodal factor")),
+        }
+    }
+
     /// Solves `A X = B` for a point field with one step of iterative refinement: `X = L⁻ᵀL⁻¹B`,
     /// then `X += L⁻ᵀL⁻¹(B − A X)` with the residual computed from `a`, the matrix this factor
     /// was made of. Worth its mat-vec and second pair of sweeps where the matrix is badly
@@ -386,6 +404,28 @@ pub(crate) mod tests {
             let (err, top) = max_error(&x, &want);
             assert!(err <= 1e-10 * top, "{threads} threads: error {err:e} (top {top:e})");
         }
+    }
+
+    #[test]
+    fn a_solve_in_the_factor_order_is_the_permuted_solve_bit_for_bit() {
+        let k = grid_bilaplacian(60);
+        let b = rhs(k.n());
+        for par in [Par::Seq, Par::rayon(0)] {
+            let ch = Cholesky::new(&k, CholeskyOptions { par, ..CholeskyOptions::solve_many() }).unwrap();
+            let order = ch.factor_order().unwrap();
+            // A fill-reducing order, not the identity (else the test would not test it).
+            assert!(order.iter().enumerate().any(|(i, &r)| r as usize != i));
+            let mut want = b.clone();
+            ch.solve_points(&mut want).unwrap();
+            let mut x: Vec<Vec3> = order.iter().map(|&r| b[r as usize]).collect();
+            ch.solve_points_in_factor_order(&mut x).unwrap();
+            for (k, &r) in order.iter().enumerate() {
+                assert!(x[k].iter().zip(&want[r as usize]).all(|(a, w)| a.to_bits() == w.to_bits()), "{par:?}: row {r} differs");
+            }
+        }
+        let simplicial = Cholesky::new(&k, CholeskyOptions { layout: Layout::Simplicial, ..Default::default() }).unwrap();
+        assert!(simplicial.factor_order().is_none());
+        assert!(matches!(simplicial.solve_points_in_factor_order(&mut b.clone()), Err(Error::Solver(_))));
     }
 
     #[test]

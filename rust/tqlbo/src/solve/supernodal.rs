@@ -22,7 +22,7 @@ use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
 use faer::Par;
 use rayon::prelude::*;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geometry::{add, Vec3};
 use crate::util::{try_collect, try_par_collect, try_to_vec, try_vec, try_with_capacity};
 
@@ -128,6 +128,10 @@ impl Supernodal {
         for s in 0..ns {
             let pat = sym.supernode(s).pattern();
             let (b, e) = (sym.supernode_begin()[s], sym.supernode_end()[s]);
+            // The sweeps split a pattern at the end of a subtree's column range.
+            if !pat.windows(2).all(|w| w[0] < w[1]) || pat.first().is_some_and(|&p| p < e) {
+                return Err(Error::solver("internal: a supernode's rows are not ascending below it"));
+            }
             let r0 = rows.len() as u32;
             rows.extend_from_slice(pat);
             max_rows = max_rows.max(pat.len());
@@ -145,24 +149,43 @@ impl Supernodal {
     /// Solves `L Lᵀ X = B` (with the fill-reducing permutation) for a point field, in place;
     /// `values` are the numeric factor of the symbolic analysis this layout was made from.
     pub(crate) fn solve_points(&self, values: &[f64], b: &mut [Vec3]) -> Result<()> {
-        let sw = Sweep { s: self, values };
-        let n = b.len();
         let mut x: Vec<Vec3> = if self.parallel {
             try_par_collect(self.fwd.par_iter().with_min_len(PERMUTE_PER_TASK).map(|&i| b[i as usize]), "the permuted right-hand side")?
         } else {
             try_collect(self.fwd.iter().map(|&i| b[i as usize]), "the permuted right-hand side")?
         };
+        self.solve_points_permuted(values, &mut x)?;
+        if self.parallel {
+            b.par_iter_mut().with_min_len(PERMUTE_PER_TASK).zip(self.inv.par_iter()).for_each(|(bj, &i)| *bj = x[i as usize]);
+        } else {
+            b.iter_mut().zip(&self.inv).for_each(|(bj, &i)| *bj = x[i as usize]);
+        }
+        Ok(())
+    }
+
+    /// The factor's row order: `order()[k]` is the row of the factored matrix at position `k`
+    /// of [`Supernodal::solve_points_permuted`]'s vector.
+    pub(crate) fn order(&self) -> &[u32] {
+        &self.fwd
+    }
+
+    /// [`Supernodal::solve_points`] for a right-hand side already in the factor's order
+    /// ([`Supernodal::order`]), in place and in that order: the sweeps alone, without the two
+    /// permutation passes and the permuted copy (the same arithmetic, so the same bits).
+    pub(crate) fn solve_points_permuted(&self, values: &[f64], x: &mut [Vec3]) -> Result<()> {
+        let sw = Sweep { s: self, values };
+        let n = x.len();
         let plan = &self.plan;
         let scratch = || Scratch::new(self.max_rows, self.max_cols);
         if plan.bins.is_empty() {
             let mut sc = scratch();
-            sw.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
-            sw.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
+            sw.forward(&plan.top, x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
+            sw.backward(&plan.top, x, 0, n as u32, &[], &plan.top_of, &mut sc);
         } else {
             let nt = plan.top_cols.len();
             // Forward: subtrees in parallel (their updates of top rows into private buffers).
             let bufs: Vec<Vec<Vec3>> = self
-                .split(&mut x)
+                .split(x)
                 .into_par_iter()
                 .map(|parts| -> Result<Vec<Vec3>> {
                     let mut buf = try_vec(nt, [0.0; 3], "the sweep's top rows")?;
@@ -180,21 +203,16 @@ impl Supernodal {
             }
             // Top supernodes, serially, both sweeps.
             let mut sc = scratch();
-            sw.forward(&plan.top, &mut x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
-            sw.backward(&plan.top, &mut x, 0, n as u32, &[], &plan.top_of, &mut sc);
+            sw.forward(&plan.top, x, 0, n as u32, &mut [], &plan.top_of, &mut sc);
+            sw.backward(&plan.top, x, 0, n as u32, &[], &plan.top_of, &mut sc);
             // Backward: subtrees in parallel, reading the finished top rows.
             let top_x: Vec<Vec3> = try_collect(plan.top_cols.iter().map(|&c| x[c as usize]), "the sweep's top rows")?;
-            self.split(&mut x).into_par_iter().for_each(|parts| {
+            self.split(x).into_par_iter().for_each(|parts| {
                 let mut sc = scratch();
                 for (st, xs) in parts {
                     sw.backward(&plan.order[st.s0 as usize..st.s1 as usize], xs, st.c0, st.c1, &top_x, &plan.top_of, &mut sc);
                 }
             });
-        }
-        if self.parallel {
-            b.par_iter_mut().with_min_len(PERMUTE_PER_TASK).zip(self.inv.par_iter()).for_each(|(bj, &i)| *bj = x[i as usize]);
-        } else {
-            b.iter_mut().zip(&self.inv).for_each(|(bj, &i)| *bj = x[i as usize]);
         }
         Ok(())
     }
@@ -340,8 +358,17 @@ impl Sweep<'_> {
                 axpy3(&vals[j * nr + nc..(j + 1) * nr], [-d0[j], -d1[j], -d2[j]], t0, t1, t2);
                 j += 1;
             }
-            for (idx, &p) in pat.iter().enumerate() {
-                let dst = if p < c1 { &mut xs[(p - c0) as usize] } else { &mut tb[top_of[p as usize] as usize] };
+            // The rows are ascending: those of this range first, then the top rows.
+            let own = pat.partition_point(|&p| p < c1);
+            let (t0, t1, t2) = (&t0[..m], &t1[..m], &t2[..m]);
+            for (idx, &p) in pat[..own].iter().enumerate() {
+                let dst = &mut xs[(p - c0) as usize];
+                dst[0] -= t0[idx];
+                dst[1] -= t1[idx];
+                dst[2] -= t2[idx];
+            }
+            for (idx, &p) in pat.iter().enumerate().skip(own) {
+                let dst = &mut tb[top_of[p as usize] as usize];
                 dst[0] -= t0[idx];
                 dst[1] -= t1[idx];
                 dst[2] -= t2[idx];
@@ -370,8 +397,16 @@ impl Sweep<'_> {
             if m > 0 {
                 let [t0, t1, t2] = &mut sc.t;
                 let (t0, t1, t2) = (&mut t0[..m], &mut t1[..m], &mut t2[..m]);
-                for (idx, &p) in pat.iter().enumerate() {
-                    let v = if p < c1 { xs[(p - c0) as usize] } else { tx[top_of[p as usize] as usize] };
+                // The rows are ascending: those of this range first, then the top rows.
+                let own = pat.partition_point(|&p| p < c1);
+                for (idx, &p) in pat[..own].iter().enumerate() {
+                    let v = xs[(p - c0) as usize];
+                    t0[idx] = v[0];
+                    t1[idx] = v[1];
+                    t2[idx] = v[2];
+                }
+                for (idx, &p) in pat.iter().enumerate().skip(own) {
+                    let v = tx[top_of[p as usize] as usize];
                     t0[idx] = v[0];
                     t1[idx] = v[1];
                     t2[idx] = v[2];

@@ -117,8 +117,17 @@ pub(crate) struct Arap {
     rhs_w: Vec<Vec3>,
     /// Unknown → vertex (as the binding's).
     unknowns: Vec<u32>,
-    /// Soft anchors: `(unknown, weight²)`; `w_l²` scales the energy's rows.
+    /// The global step's own order of the unknowns, the factor's (its fill-reducing
+    /// permutation; the binding's order for a simplicial factor): slot → vertex, and vertex →
+    /// slot (`NONE` for a vertex that is not an unknown). [`Arap::step`] makes its right-hand
+    /// side in this order and returns the displacement in it, so the triangular solve needs no
+    /// permutation passes.
+    order: Vec<u32>,
+    slot_of: Vec<u32>,
+    /// Soft anchors: `(unknown, weight²)`; `w_l²` scales the energy's rows. `soft_slot`: the
+    /// same anchors' slots.
     soft: Vec<(u32, f64)>,
+    soft_slot: Vec<u32>,
     wl2: f64,
     factor: Cholesky,
     /// Stored entries of the factored matrix, entries of the factor, check-solve error.
@@ -242,6 +251,15 @@ impl Arap {
         }
         let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
         let check_error = factor.check_error(&k)?;
+        let order: Vec<u32> = match factor.factor_order() {
+            Some(rows) => try_collect(rows.iter().map(|&u| unknowns[u as usize]), "the ARAP step's order")?,
+            None => try_to_vec(unknowns, "the ARAP step's order")?,
+        };
+        let mut slot_of = try_vec(unknown_of.len(), NONE, "the ARAP step's slots")?;
+        for (k, &v) in order.iter().enumerate() {
+            slot_of[v as usize] = k as u32;
+        }
+        let soft_slot = try_collect(soft.iter().map(|&(u, _)| slot_of[unknowns[u as usize] as usize]), "the soft anchors' slots")?;
         if !(check_error <= ACCURACY_LIMIT) {
             return Err(Error::solver(format!(
                 "the ARAP system is too ill-conditioned for its Cholesky factor (check solve relative error {check_error:.1e})"
@@ -252,7 +270,10 @@ impl Arap {
             cov_w,
             rhs_w,
             unknowns: try_to_vec(unknowns, "the ARAP unknowns")?,
+            order,
+            slot_of,
             soft,
+            soft_slot,
             wl2,
             matrix_nnz: k.values.len(),
             factor_nnz: factor.factor_nnz(),
@@ -264,16 +285,15 @@ impl Arap {
     /// The covariance `Sᵢ = Σ_{p ≠ i} (x_p − xᵢ) aᵢₚᵀ` of vertex `i` at positions `x`.
     #[inline]
     fn covariance(&self, i: usize, x: &[Vec3]) -> Mat3 {
-        let (rp, ci) = (&self.lap.col_ptr[..], &self.lap.row_idx[..]);
+        let (e0, e1) = (self.lap.col_ptr[i] as usize, self.lap.col_ptr[i + 1] as usize);
         let xi = x[i];
         let mut s = [[0.0; 3]; 3];
-        for e in rp[i] as usize..rp[i + 1] as usize {
-            let p = ci[e] as usize;
+        for (&p, a) in self.lap.row_idx[e0..e1].iter().zip(&self.cov_w[e0..e1]) {
+            let p = p as usize;
             if p == i {
                 continue;
             }
             let d = sub(x[p], xi);
-            let a = self.cov_w[e];
             for r in 0..3 {
                 for c in 0..3 {
                     s[r][c] += d[r] * a[c];
@@ -323,23 +343,30 @@ impl Arap {
     /// per-vertex rotations `rot`.
     #[inline]
     fn rho_row(&self, i: usize, rot: &[Mat3]) -> Vec3 {
-        let (rp, ci) = (&self.lap.col_ptr[..], &self.lap.row_idx[..]);
+        let (e0, e1) = (self.lap.col_ptr[i] as usize, self.lap.col_ptr[i + 1] as usize);
         let mut s = [0.0; 3];
-        for e in rp[i] as usize..rp[i + 1] as usize {
-            let m = &rot[ci[e] as usize];
-            let h = self.rhs_w[e];
+        for (&j, &h) in self.lap.row_idx[e0..e1].iter().zip(&self.rhs_w[e0..e1]) {
+            let m = &rot[j as usize];
             s = add(s, sub([dot(m[0], h), dot(m[1], h), dot(m[2], h)], h));
         }
         s
     }
 
+    /// Vertex → its slot in the displacement of [`Arap::step`] (`NONE` for a vertex that is
+    /// not an unknown).
+    pub fn slot_of(&self) -> &[u32] {
+        &self.slot_of
+    }
+
     /// One global step for per-vertex rotations `rot` (`None`: identities, `ρ = 0`): the
     /// right-hand side of [`Arap::solve`] summed for the unknowns' rows only (an anchor's `ρ`
     /// is never used), straight into the solve's vector — the same arithmetic as
-    /// summing a `#V` array `ρ` first, without that array.
+    /// summing a `#V` array `ρ` first, without that array. The vector and the returned
+    /// displacement are in the step's own order ([`Arap::slot_of`]), the factor's: each row is
+    /// the same number as in the binding's order, the solve skips its two permutations.
     pub fn step(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let mut b = self.step_rhs(rot, g, rel_of_soft)?;
-        self.factor.solve_points(&mut b)?;
+        self.step_solve(&mut b)?;
         Ok(b)
     }
 
@@ -347,7 +374,7 @@ impl Arap {
     pub fn step_rhs(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let wl2 = self.wl2;
         let mut b: Vec<Vec3> = try_par_collect(
-            self.unknowns.par_iter().with_min_len(CHUNK).map(|&v| {
+            self.order.par_iter().with_min_len(CHUNK).map(|&v| {
                 let v = v as usize;
                 let r = match rot {
                     Some(rot) => self.rho_row(v, rot),
@@ -357,18 +384,23 @@ impl Arap {
             }),
             "the right-hand side",
         )?;
-        for (&(u, w2), r) in self.soft.iter().zip(rel_of_soft) {
-            b[u as usize] = add(b[u as usize], scale(*r, w2));
+        for ((&(_, w2), &k), r) in self.soft.iter().zip(&self.soft_slot).zip(rel_of_soft) {
+            b[k as usize] = add(b[k as usize], scale(*r, w2));
         }
         Ok(b)
     }
 
-    /// The solve of [`Arap::step`]: `b` (its right-hand side) becomes the unknowns' displacement.
+    /// The solve of [`Arap::step`]: `b` (its right-hand side) becomes the unknowns'
+    /// displacement, both in the step's order.
     pub fn step_solve(&self, b: &mut [Vec3]) -> Result<()> {
-        self.factor.solve_points(b)
+        match self.factor.factor_order() {
+            Some(_) => self.factor.solve_points_in_factor_order(b),
+            None => self.factor.solve_points(b),
+        }
     }
 
-    /// The global step for the unknowns' displacement: `K u = w_l² (ρ − g)_U (+ soft anchors'
+    /// The global step for the unknowns' displacement, in the binding's order of the unknowns
+    /// (the guidance's solves): `K u = w_l² (ρ − g)_U (+ soft anchors'
     /// `w² û_A`)`, `g = −C_·A û_A` the hard anchors' columns (see `Binding::anchor_rows`),
     /// `rel` the anchors' displacements (relative to the mean one), in anchor order.
     pub fn solve(&self, rho: &[Vec3], g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {

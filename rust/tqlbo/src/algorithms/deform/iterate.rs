@@ -99,7 +99,7 @@ impl Binding {
         }
         let mut u = self.solve_displacement(&rho, &g, &rel)?;
         if !rotate || iterations == 0 {
-            return finite_positions(self.assemble(&u, tbar, targets)?);
+            return finite_positions(self.assemble(&u, &self.unknown_of, tbar, targets)?);
         }
         // Rotation iterations u ← Φ(u) = solve(ρ(rotations at u)), Anderson-accelerated.
         let mut aa = Anderson::new(ANDERSON_MEMORY);
@@ -108,7 +108,7 @@ impl Binding {
             if !progress(Progress { solve: k + 1, solves }) {
                 return Err(Error::Cancelled);
             }
-            let x = self.assemble(&u, tbar, targets)?;
+            let x = self.assemble(&u, &self.unknown_of, tbar, targets)?;
             self.rotated_change(&x, &mut rho)?;
             let v = self.solve_displacement(&rho, &g, &rel)?;
             let next = if self.opts.accelerate { aa.step(bytemuck::cast_slice(&u), bytemuck::cast_slice(&v))? } else { None };
@@ -118,7 +118,7 @@ impl Binding {
                 None => try_to_vec(&last, "the displacements")?,
             };
         }
-        finite_positions(self.assemble(&last, tbar, targets)?)
+        finite_positions(self.assemble(&last, &self.unknown_of, tbar, targets)?)
     }
 
     /// [`Energy::Arap`](super::Energy::Arap): `steps + 1` local/global steps in all (libigl's
@@ -160,8 +160,9 @@ impl Binding {
                 a.step(Some(&rot), g, rel)?
             }
         };
+        let slots = a.slot_of();
         if steps == 0 {
-            return finite_positions(self.assemble(&u, tbar, targets)?);
+            return finite_positions(self.assemble(&u, slots, tbar, targets)?);
         }
         let accelerate = self.opts.accelerate;
         let mut aa = Anderson::new(ANDERSON_MEMORY);
@@ -172,7 +173,7 @@ impl Binding {
             if !progress(Progress { solve: k + 1, solves }) {
                 return Err(Error::Cancelled);
             }
-            self.assemble_into(&u, tbar, targets, &mut x);
+            self.assemble_into(&u, slots, tbar, targets, &mut x);
             a.rotations_into(&x, &mut rot);
             let v = a.step(Some(&rot), g, rel)?;
             if accelerate {
@@ -186,7 +187,7 @@ impl Binding {
                 u = v;
             }
         }
-        finite_positions(self.assemble(if accelerate { &last } else { &u }, tbar, targets)?)
+        finite_positions(self.assemble(if accelerate { &last } else { &u }, slots, tbar, targets)?)
     }
 
     /// Wall seconds of the phases of `steps` plain ARAP local/global steps (no acceleration,
@@ -217,7 +218,7 @@ impl Binding {
                 clock = now;
             };
             if k > 0 {
-                self.assemble_into(&u, tbar, targets, &mut x);
+                self.assemble_into(&u, a.slot_of(), tbar, targets, &mut x);
             }
             lap(0, &mut secs);
             a.covariances_into(&x, &mut rot);
@@ -253,17 +254,19 @@ impl Binding {
         Ok((tbar, rel))
     }
 
-    /// Full positions from the unknowns' displacement `u`.
-    pub(super) fn assemble(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3]) -> Result<Vec<Vec3>> {
+    /// Full positions from the unknowns' displacement `u`, stored in the order `slot_of` gives
+    /// (vertex → index into `u`, `NONE` if not an unknown): the binding's `unknown_of`, or the
+    /// ARAP step's [`Arap::slot_of`].
+    pub(super) fn assemble(&self, u: &[Vec3], slot_of: &[u32], tbar: Vec3, targets: &[Vec3]) -> Result<Vec<Vec3>> {
         let mut x: Vec<Vec3> = try_to_vec(&self.rest, "the positions")?;
-        self.assemble_into(u, tbar, targets, &mut x);
+        self.assemble_into(u, slot_of, tbar, targets, &mut x);
         Ok(x)
     }
 
     /// [`Binding::assemble`] into `x` (`#V`; its contents are replaced).
-    fn assemble_into(&self, u: &[Vec3], tbar: Vec3, targets: &[Vec3], x: &mut [Vec3]) {
+    fn assemble_into(&self, u: &[Vec3], slot_of: &[u32], tbar: Vec3, targets: &[Vec3], x: &mut [Vec3]) {
         x.copy_from_slice(&self.rest);
-        x.par_iter_mut().zip(self.unknown_of.par_iter()).zip(self.roles.par_iter()).for_each(|((xv, &uv), &role)| {
+        x.par_iter_mut().zip(slot_of.par_iter()).zip(self.roles.par_iter()).for_each(|((xv, &uv), &role)| {
             if uv != NONE {
                 *xv = add(add(*xv, tbar), u[uv as usize]);
             } else if role == Role::Follower {

@@ -8,7 +8,10 @@
 //! applied to three columns, often many times on one factor, and the solve is then the whole
 //! cost: here the supernodal elimination tree is cut into independent subtrees (balanced by
 //! their number of factor entries) that are swept in parallel; only the few supernodes above
-//! the cut (the top separators) run serially. Each supernode is handled like faer does (dense
+//! the cut (the top separators) run serially. Of the cuts the greedy split passes through, the
+//! plan takes the one with the shortest critical path (serial top + heaviest bin, in factor
+//! entries): at 47k vertices (spot, Loop ×2, 1.89M entries, two threads) 1.088M instead of the
+//! 1.131M of the last cut (the top: 6 supernodes with 276k entries instead of 14 with 374k). Each supernode is handled like faer does (dense
 //! triangular block, then the off-diagonal block as a product into a contiguous buffer that is
 //! scattered once), with the right-hand side stored as points and the three coordinates
 //! processed together by kernels compiled for AVX-512 / AVX2 ([`crate::util::dispatch`]).
@@ -612,19 +615,45 @@ impl TreePlan {
         if (0..ns).any(|s| s as u32 - first[s] + 1 != count[s]) {
             return Ok(serial);
         }
-        // Greedy cut: split the heaviest subtree until all are small or the top gets heavy.
-        let mut roots: Vec<u32> = (0..ns as u32).filter(|&s| parent[s as usize] == NONE).collect();
-        let mut top = Vec::new();
+        // Greedy cut: split the heaviest subtree (its root goes to the top) while the top stays
+        // light; of the cuts on the way, keep the one with the shortest critical path — the
+        // top's work (serial) plus the heaviest bin of the subtrees' assignment below.
+        let makespan = |roots: &[u32]| -> u64 {
+            let mut w: Vec<u64> = roots.iter().map(|&r| sub[r as usize]).collect();
+            w.sort_unstable_by(|a, b| b.cmp(a));
+            let mut load = vec![0u64; threads];
+            for x in w {
+                *load.iter_mut().min().unwrap() += x;
+            }
+            load.into_iter().max().unwrap_or(0)
+        };
+        let start: Vec<u32> = (0..ns as u32).filter(|&s| parent[s as usize] == NONE).collect();
+        let mut roots = start.clone();
+        let mut cuts = Vec::new();
         let mut top_work = 0u64;
-        let target = total / (4 * threads as u64);
+        let mut best = (makespan(&roots), 0usize);
+        let floor = total / (64 * threads as u64);
         while let Some((i, &r)) = roots.iter().enumerate().max_by_key(|(_, &r)| sub[r as usize]) {
-            if sub[r as usize] <= target || top_work + work[r as usize] > total / 5 {
+            if sub[r as usize] <= floor || top_work + work[r as usize] > total / 5 {
                 break;
             }
             roots.swap_remove(i);
-            top.push(r);
+            cuts.push(r);
             top_work += work[r as usize];
             roots.extend_from_slice(&children[r as usize]);
+            let cost = top_work + makespan(&roots);
+            if cost < best.0 {
+                best = (cost, cuts.len());
+            }
+        }
+        // Replay the best cut.
+        let mut roots = start;
+        let mut top: Vec<u32> = cuts[..best.1].to_vec();
+        for &r in &top {
+            if let Some(i) = roots.iter().position(|&x| x == r) {
+                roots.swap_remove(i);
+                roots.extend_from_slice(&children[r as usize]);
+            }
         }
         if top.is_empty() && roots.len() < 2 {
             return Ok(serial);

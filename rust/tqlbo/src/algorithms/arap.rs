@@ -118,10 +118,12 @@ pub(crate) struct Arap {
     /// Unknown → vertex (as the binding's).
     unknowns: Vec<u32>,
     /// The global step's own order of the unknowns, the factor's (its fill-reducing
-    /// permutation; the binding's order for a simplicial factor): slot → vertex, and vertex →
-    /// slot (`NONE` for a vertex that is not an unknown). [`Arap::step`] makes its right-hand
-    /// side in this order and returns the displacement in it, so the triangular solve needs no
-    /// permutation passes.
+    /// permutation; the binding's order for a simplicial factor): slot → unknown, and vertex →
+    /// slot (`NONE` for a vertex that is not an unknown). [`Arap::step`] hands the solve its
+    /// right-hand side in this order and returns the displacement in it, so the triangular solve
+    /// needs neither its permutation passes nor its copy. The rows themselves are summed in
+    /// vertex order (contiguous pattern rows, neighbouring rotations in cache: summed in the
+    /// factor's order they took 2–3× as long) and gathered once.
     order: Vec<u32>,
     slot_of: Vec<u32>,
     /// Soft anchors: `(unknown, weight²)`; `w_l²` scales the energy's rows. `soft_slot`: the
@@ -252,12 +254,12 @@ impl Arap {
         let factor = Cholesky::new(&k, CholeskyOptions::solve_many())?;
         let check_error = factor.check_error(&k)?;
         let order: Vec<u32> = match factor.factor_order() {
-            Some(rows) => try_collect(rows.iter().map(|&u| unknowns[u as usize]), "the ARAP step's order")?,
-            None => try_to_vec(unknowns, "the ARAP step's order")?,
+            Some(rows) => try_to_vec(rows, "the ARAP step's order")?,
+            None => try_collect(0..unknowns.len() as u32, "the ARAP step's order")?,
         };
         let mut slot_of = try_vec(unknown_of.len(), NONE, "the ARAP step's slots")?;
-        for (k, &v) in order.iter().enumerate() {
-            slot_of[v as usize] = k as u32;
+        for (k, &u) in order.iter().enumerate() {
+            slot_of[unknowns[u as usize] as usize] = k as u32;
         }
         let soft_slot = try_collect(soft.iter().map(|&(u, _)| slot_of[unknowns[u as usize] as usize]), "the soft anchors' slots")?;
         if !(check_error <= ACCURACY_LIMIT) {
@@ -373,8 +375,8 @@ impl Arap {
     /// The right-hand side of [`Arap::step`] (before the solve).
     pub fn step_rhs(&self, rot: Option<&[Mat3]>, g: &[Vec3], rel_of_soft: &[Vec3]) -> Result<Vec<Vec3>> {
         let wl2 = self.wl2;
-        let mut b: Vec<Vec3> = try_par_collect(
-            self.order.par_iter().with_min_len(CHUNK).map(|&v| {
+        let rows: Vec<Vec3> = try_par_collect(
+            self.unknowns.par_iter().with_min_len(CHUNK).map(|&v| {
                 let v = v as usize;
                 let r = match rot {
                     Some(rot) => self.rho_row(v, rot),
@@ -383,6 +385,10 @@ impl Arap {
                 scale(sub(r, g[v]), wl2)
             }),
             "the right-hand side",
+        )?;
+        let mut b: Vec<Vec3> = try_par_collect(
+            self.order.par_iter().with_min_len(CHUNK).map(|&u| rows[u as usize]),
+            "the right-hand side in the factor's order",
         )?;
         for ((&(_, w2), &k), r) in self.soft.iter().zip(&self.soft_slot).zip(rel_of_soft) {
             b[k as usize] = add(b[k as usize], scale(*r, w2));

@@ -99,18 +99,7 @@ pub fn pcg(a: &SymMatrix, b: &[Vec3], x: &mut [Vec3], opts: PcgOptions) -> Resul
     let v = &a.values;
     let inv_d =
         try_collect(p.diag.iter().map(|&d| if v[d as usize] > 0.0 { 1.0 / v[d as usize] } else { 1.0 }), "the Jacobi preconditioner")?;
-    let row = |r: usize, x: &[Vec3]| -> Vec3 {
-        let mut s = [0.0; 3];
-        let (lo, hi) = (p.col_ptr[r] as usize, p.col_ptr[r + 1] as usize);
-        // Zipped row slices: one bounds check per entry (on `x`) instead of three.
-        for (&c, &w) in p.row_idx[lo..hi].iter().zip(&v[lo..hi]) {
-            let xc = x[c as usize];
-            s[0] += w * xc[0];
-            s[1] += w * xc[1];
-            s[2] += w * xc[2];
-        }
-        s
-    };
+    let row = |r: usize, x: &[Vec3]| a.row_points(r, x);
     let add3 = |s: [f64; 3], t: [f64; 3]| [s[0] + t[0], s[1] + t[1], s[2] + t[2]];
     let mul3 = |s: Vec3, t: Vec3| [s[0] * t[0], s[1] * t[1], s[2] * t[2]];
     let bn = if opts.parallel {

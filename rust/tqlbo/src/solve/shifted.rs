@@ -28,7 +28,7 @@ use rayon::prelude::*;
 
 use super::SymMatrix;
 use crate::error::Result;
-use crate::geometry::Vec3;
+use crate::geometry::{add, Vec3};
 use crate::util::{try_collect, try_vec};
 
 /// Rows per chunk of the passes and their sums (chunk sums are added in chunk order).
@@ -55,25 +55,6 @@ pub struct ShiftedLanczos {
     /// Vectors of an earlier basis of the same size, reused for new steps (every entry is
     /// written before it is read).
     spare: Vec<Vec<Vec3>>,
-}
-
-/// `(A x)_i` for one row of a CSR symmetric matrix, three columns.
-#[inline]
-fn row(a: &SymMatrix, i: usize, x: &[Vec3]) -> Vec3 {
-    let p = &*a.pattern;
-    let mut s = [0.0; 3];
-    for e in p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize {
-        let xc = x[p.row_idx[e] as usize];
-        let w = a.values[e];
-        s[0] += w * xc[0];
-        s[1] += w * xc[1];
-        s[2] += w * xc[2];
-    }
-    s
-}
-
-fn add3(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
 fn max3(a: Vec3, b: Vec3) -> Vec3 {
@@ -148,7 +129,7 @@ impl ShiftedLanczos {
                 s
             })
             .collect();
-        let b2 = parts.iter().fold([0.0; 3], |s, &p| add3(s, p));
+        let b2 = parts.iter().fold([0.0; 3], |s, &p| add(s, p));
         let beta0: Vec3 = b2.map(f64::sqrt);
         let diag = &k.pattern.diag;
         let g_over_k = try_collect((0..n).map(|i| g[i] / k.values[diag[i] as usize]), "the Krylov bounds")?;
@@ -199,7 +180,7 @@ impl ShiftedLanczos {
                 let mut s = [0.0; 3];
                 for k in 0..ps.len() {
                     let i = ch * ROWS + k;
-                    let kp = row(a, i, cur);
+                    let kp = a.row_points(i, cur);
                     let g = g[i];
                     for c in 0..3 {
                         let pj = sc[c] * cur[i][c];
@@ -212,7 +193,7 @@ impl ShiftedLanczos {
                 s
             })
             .collect();
-        let alpha = parts.iter().fold([0.0; 3], |s, &p| add3(s, p));
+        let alpha = parts.iter().fold([0.0; 3], |s, &p| add(s, p));
         // Pass 2: w = u − α_j p_j (into prev), β_j² = wᵀ G w, the bounds of w.
         type Sums = (Vec3, Vec3, Vec3);
         let g_over_k = &self.g_over_k;
@@ -236,7 +217,7 @@ impl ShiftedLanczos {
                 (s, pm, pg)
             })
             .collect();
-        let (b2, pm, pg) = parts.iter().fold(([0.0; 3], [0.0; 3], [0.0; 3]), |a, p| (add3(a.0, p.0), max3(a.1, p.1), max3(a.2, p.2)));
+        let (b2, pm, pg) = parts.iter().fold(([0.0; 3], [0.0; 3], [0.0; 3]), |a, p| (add(a.0, p.0), max3(a.1, p.1), max3(a.2, p.2)));
         let mut beta = [0.0; 3];
         let mut next = [0.0; 3];
         for c in 0..3 {

@@ -123,6 +123,12 @@ impl SymMatrix {
         csr_mul_points(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, x, y, ROWS_PER_TASK);
     }
 
+    /// Row `i` of `A x` for a point field.
+    #[inline]
+    pub fn row_points(&self, i: usize, x: &[Vec3]) -> Vec3 {
+        csr_row_points(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, i, x)
+    }
+
     /// `y = A x` for a scalar field.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         csr_mul(&self.pattern.col_ptr, &self.pattern.row_idx, &self.values, x, y, ROWS_PER_TASK);
@@ -214,18 +220,23 @@ impl Restriction {
 /// tasks of at least `rows_per_task`. Each row is summed in storage order, so the result does
 /// not depend on the task size.
 pub(crate) fn csr_mul_points(row_ptr: &[u32], col_idx: &[u32], values: &[f64], x: &[Vec3], y: &mut [Vec3], rows_per_task: usize) {
-    y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| {
-        let mut s = [0.0; 3];
-        let (lo, hi) = (row_ptr[r] as usize, row_ptr[r + 1] as usize);
-        // Zipped row slices: one bounds check per entry (on `x`) instead of three.
-        for (&c, &a) in col_idx[lo..hi].iter().zip(&values[lo..hi]) {
-            let xc = x[c as usize];
-            s[0] += a * xc[0];
-            s[1] += a * xc[1];
-            s[2] += a * xc[2];
-        }
-        *yr = s;
-    });
+    y.par_iter_mut().enumerate().with_min_len(rows_per_task).for_each(|(r, yr)| *yr = csr_row_points(row_ptr, col_idx, values, r, x));
+}
+
+/// Row `r` of `A x` for a point field (the kernel of [`csr_mul_points`], for the solvers'
+/// fused passes).
+#[inline]
+pub(crate) fn csr_row_points(row_ptr: &[u32], col_idx: &[u32], values: &[f64], r: usize, x: &[Vec3]) -> Vec3 {
+    let mut s = [0.0; 3];
+    let (lo, hi) = (row_ptr[r] as usize, row_ptr[r + 1] as usize);
+    // Zipped row slices: one bounds check per entry (on `x`) instead of three.
+    for (&c, &a) in col_idx[lo..hi].iter().zip(&values[lo..hi]) {
+        let xc = x[c as usize];
+        s[0] += a * xc[0];
+        s[1] += a * xc[1];
+        s[2] += a * xc[2];
+    }
+    s
 }
 
 /// `y = A x` for a scalar field (see [`csr_mul_points`]).

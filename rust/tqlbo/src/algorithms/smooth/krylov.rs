@@ -69,8 +69,8 @@ use rayon::prelude::*;
 
 use super::family::Family;
 use crate::error::Result;
-use crate::geometry::Vec3;
-use crate::solve::{pcg, PcgOptions, PcgStop, ShiftedLanczos, SymMatrix};
+use crate::geometry::{add, Vec3};
+use crate::solve::{pcg, PcgOptions, PcgStop, ShiftedLanczos};
 use crate::util::try_vec;
 
 /// Most memory the basis may take by default (bytes; `Smoother::set_krylov_budget`).
@@ -90,25 +90,6 @@ const ROWS: usize = 4096;
 pub(super) struct KrylovCfg {
     pub(super) cg_tol: f64,
     pub(super) max_bytes: usize,
-}
-
-/// `(A x)_i` for one row of a CSR symmetric matrix, three columns.
-#[inline]
-fn row(a: &SymMatrix, i: usize, x: &[Vec3]) -> Vec3 {
-    let p = &*a.pattern;
-    let mut s = [0.0; 3];
-    for e in p.col_ptr[i] as usize..p.col_ptr[i + 1] as usize {
-        let xc = x[p.row_idx[e] as usize];
-        let w = a.values[e];
-        s[0] += w * xc[0];
-        s[1] += w * xc[1];
-        s[2] += w * xc[2];
-    }
-    s
-}
-
-fn add3(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
 impl Family {
@@ -149,7 +130,7 @@ impl Family {
             }
         }
         let mut y = kr.combine(&t)?;
-        y.par_iter_mut().zip(self.bf.par_iter()).with_min_len(ROWS).for_each(|(z, b)| *z = add3(*b, *z));
+        y.par_iter_mut().zip(self.bf.par_iter()).with_min_len(ROWS).for_each(|(z, b)| *z = add(*b, *z));
         if self.jacobi_correction(lam, &y)? <= CHECK_SLACK * tol {
             return Ok((y, "krylov"));
         }
@@ -165,7 +146,7 @@ impl Family {
             .map(|ch| {
                 let mut worst = 0.0f64;
                 for i in ch * ROWS..((ch + 1) * ROWS).min(y.len()) {
-                    let ky = row(&self.k, i, y);
+                    let ky = self.k.row_points(i, y);
                     let g = self.g[i] * sigma;
                     let a = g + self.k.values[diag[i] as usize];
                     for c in 0..3 {

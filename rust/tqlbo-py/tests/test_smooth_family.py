@@ -27,14 +27,23 @@ def diag(V):
     return float(np.linalg.norm(V.max(0) - V.min(0)))
 
 
-@pytest.mark.parametrize("opts", [
+#: Options that reach the core: border λ, a masked axis, no volume preservation, inverted weights.
+OPTIONS = [
     dict(lambda_border=0.6),
     dict(lambda_border=-0.3, use_y=False, use_volume_preserve=False),
     dict(lambda_border=0.0, invert_weights=True),
-])
+]
+
+
+def band_weights(V):
+    """Smooth weights in [0, 1] with a pinned band (weight 0)."""
+    return np.clip(0.5 + 0.5 * np.sin(7 * V[:, 0]), 0, 1) * (V[:, 1] > -0.2)
+
+
+@pytest.mark.parametrize("opts", OPTIONS)
 def test_family_matches_the_ordinary_solve(hybrid, opts):
     V, cv, fo = hybrid
-    w = np.clip(0.5 + 0.5 * np.sin(7 * V[:, 0]), 0, 1) * (V[:, 1] > -0.2)
+    w = band_weights(V)
     fam, exact = tqlbo.Smoother(V, cv, fo), tqlbo.Smoother(V, cv, fo)
     solvers = []
     for lam in LAMBDAS:
@@ -102,14 +111,10 @@ def test_prepared_snapshots_give_the_same_results(camel):
 # --- krylov=True: the kept Krylov basis of a λ slider (rust/tqlbo/tests/krylov.rs has the numerics)
 
 
-@pytest.mark.parametrize("opts", [
-    dict(lambda_border=0.6),
-    dict(lambda_border=-0.3, use_y=False, use_volume_preserve=False),
-    dict(lambda_border=0.0, invert_weights=True),
-])
+@pytest.mark.parametrize("opts", OPTIONS)
 def test_krylov_matches_the_ordinary_solve(hybrid, opts):
     V, cv, fo = hybrid
-    w = np.clip(0.5 + 0.5 * np.sin(7 * V[:, 0]), 0, 1) * (V[:, 1] > -0.2)
+    w = band_weights(V)
     kr, exact = tqlbo.Smoother(V, cv, fo), tqlbo.Smoother(V, cv, fo)
     for lam in LAMBDAS:
         x, rep = kr.smooth(V, weights=w, lambda_factor=lam, krylov=True, return_report=True, **opts)

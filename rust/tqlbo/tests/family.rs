@@ -10,7 +10,7 @@ mod common;
 use std::collections::HashMap;
 
 use common::*;
-use tqlbo::algorithms::smooth::{family, Progress, SmoothParams, SmoothReport, Smoother, Solver};
+use tqlbo::algorithms::smooth::{family, Progress, SmoothParams, Smoother, Solver};
 use tqlbo::geometry::bbox_diagonal;
 use tqlbo::{Kind, Mesh, Vec3};
 
@@ -18,31 +18,10 @@ fn no_progress() -> impl FnMut(Progress) -> bool {
     |_| true
 }
 
-fn run(s: &mut Smoother, pos: &[Vec3], w: Option<&[f64]>, p: &SmoothParams) -> (Vec<Vec3>, SmoothReport) {
-    s.smooth(pos, w, p, &mut no_progress()).unwrap()
-}
-
-fn bits(x: &[Vec3]) -> Vec<[u64; 3]> {
-    x.iter().map(|p| p.map(f64::to_bits)).collect()
-}
-
-/// Family vs the ordinary Cholesky solve over a λ sweep: returns the largest error / diagonal
-/// and how many calls the reduced solve answered.
-fn sweep(pos: &[Vec3], mesh: &Mesh, w: Option<&[f64]>, base: SmoothParams, lambdas: &[f64]) -> (f64, usize) {
-    let diag = bbox_diagonal(pos);
-    let mut fam = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
-    let mut exact = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
-    let (mut worst, mut reduced) = (0.0f64, 0);
-    for &lam in lambdas {
-        let p = SmoothParams { lambda_factor: lam, ..base.clone() };
-        let (x, rep) = run(&mut fam, pos, w, &SmoothParams { family: true, ..p.clone() });
-        let (y, rep_e) = run(&mut exact, pos, w, &SmoothParams { solver: Solver::Cholesky, ..p });
-        worst = worst.max(max_dist(&x, &y) / diag);
-        reduced += usize::from(rep.solver == "family");
-        assert_eq!((rep.free_vertices, rep.boundary_vertices), (rep_e.free_vertices, rep_e.boundary_vertices));
-        assert!((rep.volume_after - rep_e.volume_after).abs() <= 1e-6 * rep_e.volume_after.abs().max(1e-30), "{lam}");
-    }
-    (worst, reduced)
+/// Family vs the ordinary Cholesky solve over a λ sweep: the largest error / diagonal and how
+/// many calls the reduced solve answered.
+fn family_sweep(pos: &[Vec3], mesh: &Mesh, w: Option<&[f64]>, base: SmoothParams, lambdas: &[f64]) -> (f64, usize) {
+    sweep(pos, mesh, w, base, lambdas, |p| SmoothParams { family: true, ..p }, "family")
 }
 
 /// λ of the thesis's 48-shape family (0 → −240) plus a few smoothing ones.
@@ -60,7 +39,7 @@ fn family_matches_the_exact_solve_on_the_real_models() {
     {
         let (pos, mesh) = load_obj(&models_dir().join(name));
         let p = SmoothParams { lambda_border: border, ..base.clone() };
-        let (err, reduced) = sweep(&pos, &mesh, None, p, &lambdas());
+        let (err, reduced) = family_sweep(&pos, &mesh, None, p, &lambdas());
         eprintln!("{name}: max error / diagonal {err:.2e}, {reduced}/{} reduced", lambdas().len());
         assert!(err <= 1e-7, "{name}: {err:e}");
         assert!(reduced >= lambdas().len() * 3 / 4, "{name}: only {reduced} reduced solves");
@@ -74,7 +53,7 @@ fn family_matches_the_exact_solve_with_weights_a_border_and_masked_axes() {
     let w: Vec<f64> = pos.iter().map(|p| (0.5 + 0.5 * (7.0 * p[0]).sin()).clamp(0.0, 1.0) * f64::from(u8::from(p[1] > -0.2))).collect();
     assert!(w.contains(&0.0));
     let base = SmoothParams { lambda_border: -0.4, axes: [true, false, true], ..Default::default() };
-    let (err, reduced) = sweep(&pos, &mesh, Some(&w), base.clone(), &lambdas());
+    let (err, reduced) = family_sweep(&pos, &mesh, Some(&w), base.clone(), &lambdas());
     assert!(err <= 1e-7, "{err:e}");
     assert!(reduced >= lambdas().len() * 3 / 4, "only {reduced} reduced solves");
     // Pinned vertices and the masked axis stay bit-identical.
@@ -94,7 +73,7 @@ fn family_matches_the_exact_solve_on_the_sword_subdivided_to_90k() {
     let (pos, mesh) = split(&pos, &mesh);
     assert!(pos.len() > 85_000, "{}", pos.len());
     let lams: Vec<f64> = [-5.0, -31.0, -97.5, -160.0, -240.0].to_vec();
-    let (err, reduced) = sweep(&pos, &mesh, None, SmoothParams { lambda_border: 0.0, ..Default::default() }, &lams);
+    let (err, reduced) = family_sweep(&pos, &mesh, None, SmoothParams { lambda_border: 0.0, ..Default::default() }, &lams);
     eprintln!("sword 90k: max error / diagonal {err:.2e}, {reduced}/{} reduced", lams.len());
     assert!(err <= 1e-7, "{err:e}");
     assert_eq!(reduced, lams.len());

@@ -10,35 +10,14 @@ mod common;
 use std::collections::HashMap;
 
 use common::*;
-use tqlbo::algorithms::smooth::{Progress, SmoothParams, SmoothReport, Smoother, Solver};
+use tqlbo::algorithms::smooth::{Progress, SmoothParams, Smoother, Solver};
 use tqlbo::geometry::bbox_diagonal;
 use tqlbo::{Kind, Mesh, Vec3};
 
-fn run(s: &mut Smoother, pos: &[Vec3], w: Option<&[f64]>, p: &SmoothParams) -> (Vec<Vec3>, SmoothReport) {
-    s.smooth(pos, w, p, &mut |_: Progress| true).unwrap()
-}
-
-fn bits(x: &[Vec3]) -> Vec<[u64; 3]> {
-    x.iter().map(|p| p.map(f64::to_bits)).collect()
-}
-
 /// Krylov vs the ordinary Cholesky solve over a λ sweep: the largest error / diagonal and how
 /// many calls the Krylov basis answered (the others fell back to CG).
-fn sweep(pos: &[Vec3], mesh: &Mesh, w: Option<&[f64]>, base: SmoothParams, lambdas: &[f64]) -> (f64, usize) {
-    let diag = bbox_diagonal(pos);
-    let mut kr = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
-    let mut exact = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
-    let (mut worst, mut answered) = (0.0f64, 0);
-    for &lam in lambdas {
-        let p = SmoothParams { lambda_factor: lam, ..base.clone() };
-        let (x, rep) = run(&mut kr, pos, w, &SmoothParams { krylov: true, ..p.clone() });
-        let (y, rep_e) = run(&mut exact, pos, w, &SmoothParams { solver: Solver::Cholesky, ..p });
-        worst = worst.max(max_dist(&x, &y) / diag);
-        answered += usize::from(rep.solver == "krylov");
-        assert_eq!((rep.free_vertices, rep.boundary_vertices), (rep_e.free_vertices, rep_e.boundary_vertices));
-        assert!((rep.volume_after - rep_e.volume_after).abs() <= 1e-6 * rep_e.volume_after.abs().max(1e-30), "{lam}");
-    }
-    (worst, answered)
+fn krylov_sweep(pos: &[Vec3], mesh: &Mesh, w: Option<&[f64]>, base: SmoothParams, lambdas: &[f64]) -> (f64, usize) {
+    sweep(pos, mesh, w, base, lambdas, |p| SmoothParams { krylov: true, ..p }, "krylov")
 }
 
 /// A slider's λs, in the order a drag visits them (out, back, out further), and a smoothing one.
@@ -53,7 +32,7 @@ fn krylov_matches_the_exact_solve_on_the_real_models() {
     {
         let (pos, mesh) = load_obj(&models_dir().join(name));
         let p = SmoothParams { lambda_border: border, use_normalized: normalized, ..Default::default() };
-        let (err, answered) = sweep(&pos, &mesh, None, p, &lambdas());
+        let (err, answered) = krylov_sweep(&pos, &mesh, None, p, &lambdas());
         eprintln!("{name} (normalized {normalized}): max error / diagonal {err:.2e}, {answered}/{} by the basis", lambdas().len());
         // The ordinary CG's accuracy: position error ≲ 1e-8 of the diagonal (float32 rounding
         // of the basis included).
@@ -68,7 +47,7 @@ fn krylov_matches_the_exact_solve_with_weights_a_border_and_masked_axes() {
     let w: Vec<f64> = pos.iter().map(|p| (0.5 + 0.5 * (7.0 * p[0]).sin()).clamp(0.0, 1.0) * f64::from(u8::from(p[1] > -0.2))).collect();
     assert!(w.contains(&0.0));
     let base = SmoothParams { lambda_border: -0.4, axes: [true, false, true], ..Default::default() };
-    let (err, answered) = sweep(&pos, &mesh, Some(&w), base.clone(), &lambdas());
+    let (err, answered) = krylov_sweep(&pos, &mesh, Some(&w), base.clone(), &lambdas());
     assert!(err <= 5e-8, "{err:e}");
     assert_eq!(answered, lambdas().len());
     let mut s = Smoother::new(mesh.clone(), Kind::Tqlbo).unwrap();
@@ -87,7 +66,7 @@ fn krylov_matches_the_exact_solve_on_the_sword_subdivided_to_90k() {
     let (pos, mesh) = split(&pos, &mesh);
     assert!(pos.len() > 85_000, "{}", pos.len());
     let lams = [-5.0, -31.0, -97.5, -20.0];
-    let (err, answered) = sweep(&pos, &mesh, None, SmoothParams { lambda_border: 0.0, ..Default::default() }, &lams);
+    let (err, answered) = krylov_sweep(&pos, &mesh, None, SmoothParams { lambda_border: 0.0, ..Default::default() }, &lams);
     eprintln!("sword 90k: max error / diagonal {err:.2e}, {answered}/{} by the basis", lams.len());
     assert!(err <= 5e-8, "{err:e}");
     assert_eq!(answered, lams.len());

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use tqlbo::algorithms::smooth::{Progress, SmoothParams, SmoothReport, Smoother, Solver};
 use tqlbo::geometry::{norm, sub};
 use tqlbo::{Mesh, Vec3};
 
@@ -319,4 +320,44 @@ pub fn split(pos: &[Vec3], mesh: &Mesh) -> (Vec<Vec3>, Mesh<'static>) {
     }
     let m = Mesh::from_polygons(out.len(), &polys).unwrap();
     (out, m)
+}
+
+// --- the λ-family paths of `Smoother` (tests/family.rs, tests/krylov.rs) ---
+
+/// One `Smoother::smooth` call without progress reports.
+pub fn run(s: &mut Smoother, pos: &[Vec3], w: Option<&[f64]>, p: &SmoothParams) -> (Vec<Vec3>, SmoothReport) {
+    s.smooth(pos, w, p, &mut |_: Progress| true).unwrap()
+}
+
+/// The bits of a point field (for bit-for-bit comparisons).
+pub fn bits(x: &[Vec3]) -> Vec<[u64; 3]> {
+    x.iter().map(|p| p.map(f64::to_bits)).collect()
+}
+
+/// A λ-family path (`path` turns the parameters into its call: `family` or `krylov`) against
+/// the ordinary Cholesky solve over a λ sweep: the largest error / diagonal and how many calls
+/// that path's own solve answered (report solver `answered`; the others fell back).
+pub fn sweep(
+    pos: &[Vec3],
+    mesh: &Mesh,
+    w: Option<&[f64]>,
+    base: SmoothParams,
+    lambdas: &[f64],
+    path: fn(SmoothParams) -> SmoothParams,
+    answered: &str,
+) -> (f64, usize) {
+    let diag = tqlbo::geometry::bbox_diagonal(pos);
+    let mut fam = Smoother::new(mesh.clone(), tqlbo::Kind::Tqlbo).unwrap();
+    let mut exact = Smoother::new(mesh.clone(), tqlbo::Kind::Tqlbo).unwrap();
+    let (mut worst, mut count) = (0.0f64, 0);
+    for &lam in lambdas {
+        let p = SmoothParams { lambda_factor: lam, ..base.clone() };
+        let (x, rep) = run(&mut fam, pos, w, &path(p.clone()));
+        let (y, rep_e) = run(&mut exact, pos, w, &SmoothParams { solver: Solver::Cholesky, ..p });
+        worst = worst.max(max_dist(&x, &y) / diag);
+        count += usize::from(rep.solver == answered);
+        assert_eq!((rep.free_vertices, rep.boundary_vertices), (rep_e.free_vertices, rep_e.boundary_vertices));
+        assert!((rep.volume_after - rep_e.volume_after).abs() <= 1e-6 * rep_e.volume_after.abs().max(1e-30), "{lam}");
+    }
+    (worst, count)
 }
